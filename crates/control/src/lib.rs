@@ -1,0 +1,1 @@
+//! Tracking controller with prescribed performance (to be built in issue 4).

@@ -1,0 +1,101 @@
+//! The crate's error type. Both critic modules add variants here (keep data in variants).
+
+/// Errors of the `critic` crate.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A setting is out of its domain.
+    #[error("invalid setting `{name}` = {value}: {reason}")]
+    InvalidSetting {
+        /// Setting name, e.g. `k_c`, `capacity`, `gamma`.
+        name: String,
+        /// Offending value (a representative number for matrices).
+        value: f64,
+        /// Why it is rejected.
+        reason: String,
+    },
+    /// Sizes of two objects do not agree.
+    #[error("dimension mismatch for `{what}`: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// What was checked.
+        what: String,
+        /// Expected size.
+        expected: usize,
+        /// Given size.
+        got: usize,
+    },
+    /// A matrix that must be symmetric positive definite is not.
+    #[error("`{name}` is not symmetric positive definite (smallest eigenvalue {min_eigenvalue:e})")]
+    NotPositiveDefinite {
+        /// Which matrix (`Gamma`, `R`, ...).
+        name: String,
+        /// Its smallest eigenvalue (or the failing pivot).
+        min_eigenvalue: f64,
+    },
+    /// The running cost is undefined at an evaluation point (a barrier is crossed).
+    #[error("running cost undefined at t = {time} s: component {index} = {value} reached bound {bound}")]
+    CostUndefined {
+        /// 1-based component index as numbered by the problem.
+        index: usize,
+        /// Time (s).
+        time: f64,
+        /// Value.
+        value: f64,
+        /// Bound.
+        bound: f64,
+    },
+    /// The explicit integrator's step is outside the stability interval of the critic law.
+    #[error("step too large: dt = {dt} s gives dt*stiffness = {stiffness} beyond the RK4 stability bound {bound}")]
+    StepTooLarge {
+        /// Step (s).
+        dt: f64,
+        /// `dt * max(k_c |Y|^2, k_e lambda_max(S))` (dimensionless).
+        stiffness: f64,
+        /// The real-axis stability bound of classical RK4 (≈ 2.785).
+        bound: f64,
+    },
+    /// A non-finite number appeared in a computation (which quantity, where).
+    #[error("non-finite {what} at t = {time} s")]
+    NonFinite {
+        /// What became non-finite.
+        what: String,
+        /// Time (s).
+        time: f64,
+    },
+    /// The CARE has no stabilising solution for this data (unstabilisable pair, eigenvalues on the axis, ...).
+    #[error("CARE has no stabilising solution: {reason}")]
+    NoStabilisingSolution {
+        /// Why.
+        reason: String,
+    },
+    /// An iterative solver did not converge.
+    #[error("{solver} did not converge in {iterations} iterations (last residual {residual:e})")]
+    NoConvergence {
+        /// Which solver.
+        solver: String,
+        /// Iterations performed.
+        iterations: usize,
+        /// Last residual or update norm.
+        residual: f64,
+    },
+    /// A linear-algebra decomposition failed.
+    #[error("decomposition failed: {what}")]
+    Decomposition {
+        /// Which.
+        what: String,
+    },
+}
+
+impl From<crate::CostUndefined> for Error {
+    fn from(c: crate::CostUndefined) -> Self {
+        Error::CostUndefined {
+            index: c.index,
+            time: c.time,
+            value: c.value,
+            bound: c.bound,
+        }
+    }
+}
+
+/// Crate result alias.
+pub type Result<T> = std::result::Result<T, Error>;

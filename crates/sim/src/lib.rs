@@ -1,0 +1,1 @@
+//! Closed-loop simulation (to be built in issue 4).
