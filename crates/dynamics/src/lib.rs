@@ -1,93 +1,82 @@
 //! Control-affine systems `xdot = f(x) + g(x) u`, references `xdot_r = y(x_r)`, and the
 //! Euler–Lagrange 2-DoF manipulator of the paper (SPEC §1, §3).
 //!
-//! API CONTRACT (skeleton written by the lead; bodies to be implemented). Keep the public
-//! names and signatures; add items freely.
+//! # Systems and references (SPEC §1)
+//!
+//! A plant is [`ControlAffine<N, M>`]: `xdot = f(x) + g(x) u`, `x ∈ R^N`, `u ∈ R^M`. The
+//! tracking controller needs the left inverse
+//!
+//! ```text
+//! g⁺(x) = (g(x)ᵀ g(x))⁻¹ g(x)ᵀ        (M × N, [R1]: the paper prints it N × M)
+//! ```
+//!
+//! provided generically by [`left_inverse`] (with a relative conditioning test,
+//! [`LEFT_INVERSE_RCOND_TOL`]) and overridable by a closed form. A [`Reference<N>`] is an
+//! autonomous generator `xdot_r = y(x_r)` with a trajectory `x_r(t)`; the feedforward is
+//! `nu = g⁺(x_r)(y(x_r) − f(x_r))`.
+//!
+//! # The manipulator (SPEC §3, paper §5)
+//!
+//! ```text
+//! M(q) q̈ + C(q, q̇) q̇ + F_d q̇ + F_s(q̇) = tau,        x = [q1, q2, q̇1, q̇2]
+//! m11 = p1 + 2 p3 cos q2,  m12 = m21 = p2 + p3 cos q2,  m22 = p2
+//! c11 = −p3 sin q2 q̇2,  c12 = −p3 sin q2 (q̇1 + q̇2),  c21 = p3 sin q2 q̇1,  c22 = 0
+//! F_d = diag(fd1, fd2),  F_s(q̇) = [fs1 tanh q̇1, fs2 tanh q̇2]
+//! p = (3.4743, 0.196, 0.242) kg·m²,  fd = (5.3, 1.1) N·m·s/rad,  fs = (8.45, 2.35) N·m
+//! ```
+//!
+//! **[R3]** The paper prints `f = [x3, x4, M⁻¹(−C − F_d)[x3, x4] − F_s]`, with the static
+//! friction outside `M⁻¹`; that does not follow from the equation of motion. Solving it for
+//! `q̈` gives what [`Manipulator`] implements:
+//!
+//! ```text
+//! f(x) = [q̇; M(q)⁻¹(−(C(q, q̇) + F_d) q̇ − F_s(q̇))],   g(x) = [0₂ₓ₂; M(q)⁻¹],   f(0) = 0
+//! g⁺(x) = [0₂ₓ₂, M(q)]                                (exact closed form)
+//! ```
+//!
+//! `det M = p1 p2 − p2² − p3² cos² q2 ≥ p1 p2 − p2² − p3² > 0`, so `M` is symmetric positive
+//! definite for every `q2` ([`ManipulatorParams::validate`] enforces it); `Ṁ − 2C` is
+//! skew-symmetric, so without input the kinetic energy `½ q̇ᵀ M q̇` has rate
+//! `−q̇ᵀ F_d q̇ − q̇ᵀ F_s(q̇) ≤ 0`. [`Manipulator::linearisation_at_rest`] gives the
+//! linearisation of SPEC §10 [R7], checked against the generic central difference
+//! [`linearise`].
+//!
+//! # The reference (SPEC §3)
+//!
+//! ```text
+//! x_r(t) = [0.5 cos 2t, cos t, −sin 2t, −sin t],   y(x_r) = [x_r3, x_r4, −4 x_r1, −x_r2],
+//! x_r(0) = [0.5, 1, 0, 0]
+//! ```
+//!
+//! **[R4]** The paper writes `y` as a function of `t`; the method needs the autonomous
+//! generator `y(x_r)` (the auxiliary state `eta = [e; x_r]` evolves without explicit time).
+//! [`PaperReference`] returns the closed form from [`Reference::x_r`] (the default) and the
+//! linear oscillator from [`Reference::y`]; integrating `y` with [`rk4_reference`] reproduces
+//! the closed form.
+//!
+//! # Linear known-answer problems (SPEC §8)
+//!
+//! [`LinearSystem`] (`f = A x`, `g = B`) and [`LinearReference`] (`x_r(t) = expm(H t) x0`,
+//! `y = H x_r`).
+//!
+//! # Not provided yet
+//!
+//! A sum-of-sinusoids joint reference `q_ri(t) = Σ a_k sin(ω_k t + φ_k)` (velocity reference
+//! its derivative). Its autonomous generator needs a state augmentation (one harmonic
+//! oscillator per component), after which `x_r = [q_r; q̇_r]` is a linear *output* of the
+//! oscillator state rather than the state itself, which [`Reference`] does not express; for a
+//! single frequency per joint it is a [`LinearReference`] (as [`PaperReference`] is).
 
 #![deny(clippy::float_cmp)]
 
-use nalgebra::{SMatrix, SVector};
+mod error;
+mod linear;
+mod manipulator;
+mod reference;
+mod system;
 
-/// Errors of the `dynamics` crate.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum Error {
-    /// A model parameter is out of its domain.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
-    InvalidParameter {
-        /// Parameter name (`p1`, `fd2`, ...).
-        name: String,
-        /// Offending value.
-        value: f64,
-        /// Why it is rejected.
-        reason: &'static str,
-    },
-    /// `g(x)^T g(x)` is singular (or numerically so): no left inverse at this state.
-    #[error("g(x)^T g(x) is singular at x = {x:?} (reciprocal condition {rcond:e})")]
-    SingularInputMatrix {
-        /// The state.
-        x: Vec<f64>,
-        /// Estimated reciprocal condition number.
-        rcond: f64,
-    },
-    /// The inertia matrix is not positive definite at this configuration.
-    #[error("inertia matrix not positive definite at q2 = {q2} rad (det = {det})")]
-    MassNotPositiveDefinite {
-        /// Joint 2 angle (rad).
-        q2: f64,
-        /// Determinant.
-        det: f64,
-    },
-}
-
-/// Crate result alias.
-pub type Result<T> = std::result::Result<T, Error>;
-
-/// A control-affine plant with `N` states and `M` inputs.
-pub trait ControlAffine<const N: usize, const M: usize> {
-    /// Drift `f(x)`.
-    fn f(&self, x: &SVector<f64, N>) -> SVector<f64, N>;
-    /// Input matrix `g(x)` (N × M).
-    fn g(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, M>;
-    /// `f(x) + g(x) u`.
-    fn xdot(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.f(x) + self.g(x) * u
-    }
-    /// Left inverse `g+(x) = (g^T g)^{-1} g^T` (M × N); override with a closed form.
-    fn g_plus(&self, x: &SVector<f64, N>) -> Result<SMatrix<f64, M, N>> {
-        left_inverse(&self.g(x), x)
-    }
-}
-
-/// A reference generated by an autonomous system `xdot_r = y(x_r)`.
-pub trait Reference<const N: usize> {
-    /// `x_r(t)`, t in seconds (closed form or integrated).
-    fn x_r(&self, t: f64) -> SVector<f64, N>;
-    /// The generator `y(x_r)`.
-    fn y(&self, x_r: &SVector<f64, N>) -> SVector<f64, N>;
-}
-
-/// `(g^T g)^{-1} g^T` with a typed error when `g^T g` is singular. `x` is only for the message.
-pub fn left_inverse<const N: usize, const M: usize>(
-    g: &SMatrix<f64, N, M>,
-    x: &SVector<f64, N>,
-) -> Result<SMatrix<f64, M, N>> {
-    let _ = (g, x);
-    todo!("left_inverse")
-}
-
-// To be implemented (signatures are the contract):
-// #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)] #[serde(deny_unknown_fields)]
-// pub struct ManipulatorParams { pub p1, pub p2, pub p3, pub fd1, pub fd2, pub fs1, pub fs2: f64 }
-//   Default = the paper's values (SPEC §3); pub fn validate(&self) -> Result<Manipulator>
-//   (finite, p_i > 0, fd, fs >= 0, and p1 p2 - p2^2 - p3^2 > 0 so M is PD for every q2).
-// pub struct Manipulator (validated; Clone, Debug), Manipulator::paper(), params(),
-//   mass_matrix(&self, q2: f64) -> Matrix2<f64>;  mass_matrix_inverse(q2) -> Matrix2 (closed form)
-//   coriolis(&self, q: &Vector2, qd: &Vector2) -> Matrix2;  viscous_friction() -> Matrix2 (F_d)
-//   static_friction(qd: &Vector2) -> Vector2 (F_s);  inverse_dynamics(q, qd, qdd) -> Vector2 (tau, N·m)
-//   linearisation_at_rest(&self) -> (SMatrix<f64,4,4>, SMatrix<f64,4,2>)  // SPEC §10 [R7] A, B
-// impl ControlAffine<4, 2> for Manipulator  ([R3] f; g = [0; M^-1]; g_plus = [0, M] closed form)
-// pub fn linearise<const N, const M, S: ControlAffine<N, M>>(sys, x, u, h) -> (A, B)   // central FD
-// #[derive(Debug, Clone, Copy, Default)] pub struct PaperReference;  impl Reference<4>
-//   x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t], y = [x3, x4, -4 x1, -x2]; PaperReference::X0
-// pub fn rk4_reference<const N, R: Reference<N>>(r: &R, x0, t_end, dt) -> SVector (integrates y)
+pub use error::{Error, Result};
+pub use linear::LinearSystem;
+pub use manipulator::{Manipulator, ManipulatorParams};
+pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
+pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};

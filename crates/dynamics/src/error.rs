@@ -1,0 +1,52 @@
+//! The crate's error type.
+
+/// Errors of the `dynamics` crate.
+///
+/// Every variant carries the data needed to locate the failure (name, value, state).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A model parameter, matrix entry or numerical argument (step size, horizon) is out of its
+    /// domain.
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// Parameter name (`p1`, `fd2`, `a[1,2]`, `dt`, ...; matrix indices are 1-based).
+        name: String,
+        /// Offending value.
+        value: f64,
+        /// Why it is rejected.
+        reason: &'static str,
+    },
+    /// `g(x)^T g(x)` is singular (or numerically so): no left inverse at this state.
+    #[error("g(x)^T g(x) is singular at x = {x:?} (reciprocal condition {rcond:e})")]
+    SingularInputMatrix {
+        /// The state.
+        x: Vec<f64>,
+        /// Reciprocal 1-norm condition number of `g^T g` (0 when its Cholesky factorisation
+        /// fails).
+        rcond: f64,
+    },
+    /// `g(x)` has a non-finite entry, so no left inverse can be formed at this state.
+    #[error("g(x) has a non-finite entry {value} at row {row}, column {col} (x = {x:?})")]
+    NonFiniteInputMatrix {
+        /// The state.
+        x: Vec<f64>,
+        /// Row of the offending entry (1-based).
+        row: usize,
+        /// Column of the offending entry (1-based).
+        col: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// The inertia matrix is not positive definite at this configuration.
+    #[error("inertia matrix not positive definite at q2 = {q2} rad (det = {det})")]
+    MassNotPositiveDefinite {
+        /// Joint 2 angle (rad).
+        q2: f64,
+        /// Determinant (kg²·m⁴).
+        det: f64,
+    },
+}
+
+/// Crate result alias.
+pub type Result<T> = std::result::Result<T, Error>;
