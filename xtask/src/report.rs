@@ -1,0 +1,456 @@
+//! `REPORT.md`: one row per claim of the paper with the measured value and a verdict, the
+//! pre-flight results, the deviations per suite, and a summary table.
+//!
+//! Every verdict is computed from the `metrics.json` values written beside it (the report reads
+//! the same JSON objects), and every rule is printed in the table, so a reader can check it.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde_json::Value;
+
+/// Verdict of a claim.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The measurement supports the claim.
+    Holds,
+    /// The measurement contradicts the claim.
+    Fails,
+    /// The claim cannot be evaluated on this suite (not run, or ended before it applies).
+    NotApplicable,
+}
+
+impl Verdict {
+    fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Holds => "holds",
+            Verdict::Fails => "fails",
+            Verdict::NotApplicable => "not applicable",
+        }
+    }
+}
+
+/// One row of the claims table.
+#[derive(Debug, Clone)]
+pub struct ClaimRow {
+    /// The claim, in the paper's words.
+    pub claim: String,
+    /// The paper's value.
+    pub paper: String,
+    /// Suite the claim is measured on.
+    pub suite: String,
+    /// The measured value, with the rule that decides the verdict.
+    pub measured: String,
+    /// Verdict.
+    pub verdict: Verdict,
+    /// Relative link to the figure.
+    pub figure: String,
+}
+
+fn num(v: &Value, key: &str) -> Option<f64> {
+    v.get(key).and_then(Value::as_f64)
+}
+
+fn fmt_opt(x: Option<f64>, unit: &str) -> String {
+    match x {
+        Some(x) => format!("{}{unit}", sig(x)),
+        None => "null".to_string(),
+    }
+}
+
+/// A number with 4 significant digits, plain or scientific as fits.
+pub fn sig(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e5).contains(&a) {
+        format!("{x:.3e}")
+    } else {
+        let digits = if a == 0.0 {
+            3
+        } else {
+            (3 - a.log10().floor() as i32).clamp(0, 6) as usize
+        };
+        format!("{x:.digits$}")
+    }
+}
+
+fn status(m: &Value) -> &str {
+    m.get("status").and_then(Value::as_str).unwrap_or("missing")
+}
+
+fn ratios(m: &Value, key: &str) -> Vec<f64> {
+    m.get(key)
+        .and_then(Value::as_array)
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+fn failure_text(m: &Value) -> String {
+    match m.get("failure") {
+        Some(f) if !f.is_null() => {
+            let kind = f.get("kind").and_then(Value::as_str).unwrap_or("?");
+            let t = f.get("time_s").and_then(Value::as_f64);
+            let msg = f.get("message").and_then(Value::as_str).unwrap_or("");
+            format!(
+                "{kind} at t = {} s: {msg}",
+                t.map(sig).unwrap_or_else(|| "?".into())
+            )
+        }
+        _ => String::new(),
+    }
+}
+
+/// Claim "W converges after T s".
+fn convergence_claim(paper_case: &str, t_paper: f64, suite: &str, m: Option<&Value>) -> ClaimRow {
+    let claim = format!("{paper_case}: W converges after {t_paper} s (no probing noise)");
+    let figure = format!("[weights]({suite}/weights.png)");
+    let Some(m) = m else {
+        return ClaimRow {
+            claim,
+            paper: format!("{t_paper} s"),
+            suite: suite.into(),
+            measured: "suite not run".into(),
+            verdict: Verdict::NotApplicable,
+            figure,
+        };
+    };
+    let converged = m.get("converged").and_then(Value::as_bool).unwrap_or(false);
+    let tc = num(m, "convergence_time_s");
+    let tp = num(m, "convergence_time_paper_s");
+    let wdot = num(m, "wdot_norm_last_1s");
+    let hjb = num(m, "hjb_residual_rms");
+    let st = status(m);
+    let measured = format!(
+        "status {st}; convergence_time_s = {}, paper reading {}; mean |Wdot| last 1 s = {}; HJB residual RMS = {}; `converged` = {converged} (rule: converged and convergence_time_s <= {t_paper} s)",
+        fmt_opt(tc, " s"),
+        fmt_opt(tp, " s"),
+        fmt_opt(wdot, ""),
+        fmt_opt(hjb, ""),
+    );
+    let verdict = if st != "completed" {
+        Verdict::Fails
+    } else if converged && tc.is_some_and(|t| t <= t_paper) {
+        Verdict::Holds
+    } else {
+        Verdict::Fails
+    };
+    ClaimRow {
+        claim,
+        paper: format!("{t_paper} s"),
+        suite: suite.into(),
+        measured,
+        verdict,
+        figure,
+    }
+}
+
+/// Claim "tracking is precise" (OTCP).
+fn precise_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
+    let claim = "OTCP: the manipulator tracks the reference precisely".to_string();
+    let figure = format!("[states]({suite}/states.png), [errors]({suite}/errors.png)");
+    let Some(m) = m else {
+        return ClaimRow {
+            claim,
+            paper: "qualitative (Figs. 3-4)".into(),
+            suite: suite.into(),
+            measured: "suite not run".into(),
+            verdict: Verdict::NotApplicable,
+            figure,
+        };
+    };
+    let rms = num(m, "rms_error_last_20s");
+    let settle = m
+        .get("settling_time_s")
+        .and_then(|s| s.get("1e-2"))
+        .and_then(Value::as_f64);
+    let st = status(m);
+    let verdict = if st == "completed" && rms.is_some_and(|r| r < 1e-2) && settle.is_some() {
+        Verdict::Holds
+    } else {
+        Verdict::Fails
+    };
+    ClaimRow {
+        claim,
+        paper: "qualitative (Figs. 3-4)".into(),
+        suite: suite.into(),
+        measured: format!(
+            "status {st}{}; RMS |e| over the last 20 s = {}; settles below |e| < 1e-2 at {} (rule: completed, RMS < 1e-2 and settling below 1e-2)",
+            if st == "completed" { String::new() } else { format!(" ({})", failure_text(m)) },
+            fmt_opt(rms, ""),
+            fmt_opt(settle, " s"),
+        ),
+        verdict,
+        figure,
+    }
+}
+
+/// Claim "e stays inside the funnel".
+fn funnel_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
+    let claim = "PP-OTCP: e stays inside ±alpha_i rho_i(t) for all t".to_string();
+    let figure = format!("[errors]({suite}/errors.png)");
+    let Some(m) = m else {
+        return ClaimRow {
+            claim,
+            paper: "all t in [0, 100] s".into(),
+            suite: suite.into(),
+            measured: "suite not run".into(),
+            verdict: Verdict::NotApplicable,
+            figure,
+        };
+    };
+    let st = status(m);
+    let r = ratios(m, "max_funnel_ratio");
+    let first = num(m, "first_violation_time_s");
+    let t_end = num(m, "t_end_s");
+    let verdict = if st == "completed" && first.is_none() && r.iter().all(|&x| x < 1.0) {
+        Verdict::Holds
+    } else {
+        Verdict::Fails
+    };
+    ClaimRow {
+        claim,
+        paper: "all t in [0, 100] s".into(),
+        suite: suite.into(),
+        measured: format!(
+            "status {st}{}; run ends at t = {}; max_t |e_i|/(alpha_i rho_i) = [{}]; first violation at {} (rule: completed, no ratio >= 1)",
+            if st == "completed" { String::new() } else { format!(" ({})", failure_text(m)) },
+            fmt_opt(t_end, " s"),
+            r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
+            fmt_opt(first, " s"),
+        ),
+        verdict,
+        figure,
+    }
+}
+
+/// Claim "the quadratic-cost controller violates the e1 and e2 bounds".
+fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
+    let claim =
+        "PP-OTCP vs OTCP: the quadratic-cost controller violates the e1 and e2 bounds".to_string();
+    let figure = "[compare/e1](compare/e1.png), [compare/e2](compare/e2.png)".to_string();
+    let Some(m) = m else {
+        return ClaimRow {
+            claim,
+            paper: "e1, e2 leave the funnel (Figs. 7-8)".into(),
+            suite: quad_suite.into(),
+            measured: "suite not run".into(),
+            verdict: Verdict::NotApplicable,
+            figure,
+        };
+    };
+    let r = ratios(m, "max_funnel_ratio");
+    let st = status(m);
+    let (r1, r2) = (r.first().copied(), r.get(1).copied());
+    let verdict = match (r1, r2) {
+        (Some(a), Some(b)) if a >= 1.0 && b >= 1.0 => Verdict::Holds,
+        (Some(_), Some(_)) => Verdict::Fails,
+        _ => Verdict::NotApplicable,
+    };
+    ClaimRow {
+        claim,
+        paper: "e1, e2 leave the funnel (Figs. 7-8)".into(),
+        suite: quad_suite.into(),
+        measured: format!(
+            "status {st}; max funnel ratio of the quadratic-cost run: e1 = {}, e2 = {} (rule: both >= 1)",
+            fmt_opt(r1, ""),
+            fmt_opt(r2, ""),
+        ),
+        verdict,
+        figure,
+    }
+}
+
+/// All claims, for the literal and the working pair of suites.
+pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
+    let get = |s: &str| metrics.get(s);
+    let mut rows = Vec::new();
+    for (otcp, pp) in [("otcp-paper", "pp-paper"), ("otcp", "pp")] {
+        if get(otcp).is_none() && get(pp).is_none() {
+            continue;
+        }
+        rows.push(convergence_claim("OTCP", 40.0, otcp, get(otcp)));
+        rows.push(precise_claim(otcp, get(otcp)));
+        rows.push(convergence_claim("PP-OTCP", 50.0, pp, get(pp)));
+        rows.push(funnel_claim(pp, get(pp)));
+        rows.push(quadratic_violates_claim(otcp, get(otcp)));
+    }
+    rows
+}
+
+fn escape(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
+/// The whole `REPORT.md`.
+pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option<&str>) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "# Reproduction report\n");
+    let _ = writeln!(out, "{header}\n");
+    let _ = writeln!(
+        out,
+        "Each verdict below is computed from the `metrics.json` of the suite named in its row, with the rule given in the *measured* column. `*-paper` suites are the paper's literal settings (with SPEC [R1] [R3] [R4] only); `otcp` and `pp` are the working configurations of SPEC §10, whose departures are listed per suite below.\n"
+    );
+    let _ = writeln!(out, "## Claims of the paper\n");
+    let _ = writeln!(
+        out,
+        "| claim | paper | suite | measured | verdict | figure |\n|---|---|---|---|---|---|"
+    );
+    for r in claims(metrics) {
+        let _ = writeln!(
+            out,
+            "| {} | {} | `{}` | {} | **{}** | {} |",
+            escape(&r.claim),
+            escape(&r.paper),
+            r.suite,
+            escape(&r.measured),
+            r.verdict.as_str(),
+            r.figure
+        );
+    }
+    let _ = writeln!(out, "\n## Summary per suite\n");
+    let _ = writeln!(
+        out,
+        "| suite | status | t_end [s] | failure | convergence [s] | max funnel ratio e1..e4 | RMS e (last 20 s) | buffer rank (B^T B) / required | full rank at [s] | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for (name, m) in metrics {
+        let r = ratios(m, "max_funnel_ratio");
+        let buf = m.get("buffer");
+        let rank = buf.and_then(|b| b.get("rank_bbt")).and_then(Value::as_u64);
+        let req = buf
+            .and_then(|b| b.get("required_rank"))
+            .and_then(Value::as_u64);
+        let full = buf
+            .and_then(|b| b.get("full_rank_time_s"))
+            .and_then(Value::as_f64);
+        let _ = writeln!(
+            out,
+            "| `{name}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            status(m),
+            fmt_opt(num(m, "t_end_s"), ""),
+            escape(&failure_text(m)),
+            fmt_opt(num(m, "convergence_time_s"), ""),
+            if r.is_empty() {
+                "n/a".to_string()
+            } else {
+                r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
+            },
+            fmt_opt(num(m, "rms_error_last_20s"), ""),
+            match (rank, req) {
+                (Some(a), Some(b)) => format!("{a} / {b}"),
+                _ => "n/a".into(),
+            },
+            fmt_opt(full, ""),
+            fmt_opt(num(m, "wall_time_s"), ""),
+        );
+    }
+    let _ = writeln!(out, "\n## Pre-flight checks (SPEC [R2])\n");
+    let _ = writeln!(out, "| suite | feasible | failure |\n|---|---|---|");
+    for (name, m) in metrics {
+        let Some(p) = m.get("preflight").filter(|p| !p.is_null()) else {
+            continue;
+        };
+        let feasible = p.get("feasible").and_then(Value::as_bool);
+        let failure = match p.get("failure") {
+            Some(f) if !f.is_null() => f
+                .get("message")
+                .and_then(Value::as_str)
+                .map(str::to_string)
+                .unwrap_or_else(|| f.to_string()),
+            _ => String::new(),
+        };
+        let _ = writeln!(
+            out,
+            "| `{name}` | {} | {} |",
+            feasible
+                .map(|b| b.to_string())
+                .unwrap_or_else(|| "?".into()),
+            escape(&failure)
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\n## Deviations from the paper's literal setting, per suite\n"
+    );
+    for (name, m) in metrics {
+        let devs: Vec<&str> = m
+            .get("deviations")
+            .and_then(Value::as_array)
+            .map(|a| a.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        let _ = writeln!(out, "### `{name}`\n");
+        if devs.is_empty() {
+            let _ = writeln!(out, "- none\n");
+        } else {
+            for d in devs {
+                let _ = writeln!(out, "- {d}");
+            }
+            let _ = writeln!(out);
+        }
+    }
+    if let Some(k) = known_lqr {
+        let _ = writeln!(out, "## Known answers (`known-lqr`, SPEC §8)\n\n{k}\n");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn suite(status: &str, converged: bool, tc: f64, ratios: [f64; 4]) -> Value {
+        json!({
+            "status": status, "converged": converged, "convergence_time_s": tc,
+            "convergence_time_paper_s": tc, "wdot_norm_last_1s": 1e-6, "hjb_residual_rms": 1e-5,
+            "max_funnel_ratio": ratios, "first_violation_time_s": if ratios.iter().any(|r| *r >= 1.0) { json!(1.0) } else { Value::Null },
+            "rms_error_last_20s": 1e-3, "settling_time_s": {"1e-2": 5.0, "1e-3": null},
+            "t_end_s": 100.0, "failure": null, "deviations": ["x"], "preflight": {"feasible": true, "failure": null},
+        })
+    }
+
+    #[test]
+    fn verdicts_follow_the_numbers() {
+        let mut m = BTreeMap::new();
+        m.insert(
+            "otcp".to_string(),
+            suite("completed", true, 30.0, [1.5, 1.2, 0.5, 0.5]),
+        );
+        m.insert(
+            "pp".to_string(),
+            suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]),
+        );
+        let rows = claims(&m);
+        let v: Vec<Verdict> = rows.iter().map(|r| r.verdict).collect();
+        assert_eq!(
+            v,
+            vec![
+                Verdict::Holds, // OTCP converges by 40 s
+                Verdict::Holds, // precise
+                Verdict::Fails, // PP does not converge
+                Verdict::Holds, // funnel kept
+                Verdict::Holds, // quadratic violates e1, e2
+            ]
+        );
+        let text = render(&m, "header", None);
+        assert!(text.contains("| **fails** |"));
+    }
+
+    #[test]
+    fn a_failed_run_fails_its_claims() {
+        let mut m = BTreeMap::new();
+        let mut pp = suite("barrier_crossed", false, 1.0, [0.9, 0.4, 0.3, 1.0]);
+        pp["failure"] = json!({"kind": "barrier_crossed", "time_s": 0.8, "message": "e4"});
+        m.insert("pp-paper".to_string(), pp);
+        let rows = claims(&m);
+        assert!(rows
+            .iter()
+            .filter(|r| r.suite == "pp-paper")
+            .all(|r| r.verdict == Verdict::Fails));
+        assert!(rows
+            .iter()
+            .filter(|r| r.suite == "otcp-paper")
+            .all(|r| r.verdict == Verdict::NotApplicable));
+    }
+}
