@@ -61,7 +61,9 @@ fn finite_or_overflow(quantity: &'static str, v: f64, t: f64) -> Result<f64> {
 /// The error funnel gives `alpha_i`, `rho_i`; the optional reference funnel gives `beta_i`
 /// (its `alpha`) and its **own** PPF `rho_ri` (SPEC \[R2\]). `k_i, h_i >= 0` are dimensionless
 /// weights; `P` is dimensionless. Inside both funnels the result is finite and `>= 0`;
-/// outside, an error, never NaN or ∞.
+/// outside, an error, never NaN or ∞. `P(0, 0, t)` is exactly `+0.0`; a non-zero component
+/// gives `P > 0` as long as `(zeta_i/alpha_i)²` does not underflow (`|zeta_i/alpha_i| >~
+/// 1e-154`; below that the exact term is under `1e-308 k_i` and rounds to `0`).
 ///
 /// ```
 /// use nalgebra::Vector2;
