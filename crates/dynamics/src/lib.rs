@@ -15,6 +15,18 @@
 //! autonomous generator `xdot_r = y(x_r)` with a trajectory `x_r(t)`; the feedforward is
 //! `nu = g⁺(x_r)(y(x_r) − f(x_r))`.
 //!
+//! ```
+//! use dynamics::{ControlAffine, Manipulator, PaperReference, Reference};
+//!
+//! let arm = Manipulator::paper();
+//! let xr = PaperReference.x_r(1.0);
+//! let y = PaperReference.y(&xr);
+//! // Feedforward torque (N·m) that keeps the arm on the reference.
+//! let nu = arm.g_plus(&xr)? * (y - arm.f(&xr));
+//! assert!((arm.xdot(&xr, &nu) - y).amax() < 1e-12);
+//! # Ok::<(), dynamics::Error>(())
+//! ```
+//!
 //! # The manipulator (SPEC §3, paper §5)
 //!
 //! ```text
@@ -25,7 +37,7 @@
 //! p = (3.4743, 0.196, 0.242) kg·m²,  fd = (5.3, 1.1) N·m·s/rad,  fs = (8.45, 2.35) N·m
 //! ```
 //!
-//! **[R3]** The paper prints `f = [x3, x4, M⁻¹(−C − F_d)[x3, x4] − F_s]`, with the static
+//! **\[R3\]** The paper prints `f = [x3, x4, M⁻¹(−C − F_d)[x3, x4] − F_s]`, with the static
 //! friction outside `M⁻¹`; that does not follow from the equation of motion. Solving it for
 //! `q̈` gives what [`Manipulator`] implements:
 //!
@@ -38,7 +50,7 @@
 //! definite for every `q2` ([`ManipulatorParams::validate`] enforces it); `Ṁ − 2C` is
 //! skew-symmetric, so without input the kinetic energy `½ q̇ᵀ M q̇` has rate
 //! `−q̇ᵀ F_d q̇ − q̇ᵀ F_s(q̇) ≤ 0`. [`Manipulator::linearisation_at_rest`] gives the
-//! linearisation of SPEC §10 [R7], checked against the generic central difference
+//! linearisation of SPEC §10 \[R7\], checked against the generic central difference
 //! [`linearise`].
 //!
 //! # The reference (SPEC §3)
@@ -48,7 +60,7 @@
 //! x_r(0) = [0.5, 1, 0, 0]
 //! ```
 //!
-//! **[R4]** The paper writes `y` as a function of `t`; the method needs the autonomous
+//! **\[R4\]** The paper writes `y` as a function of `t`; the method needs the autonomous
 //! generator `y(x_r)` (the auxiliary state `eta = [e; x_r]` evolves without explicit time).
 //! [`PaperReference`] returns the closed form from [`Reference::x_r`] (the default) and the
 //! linear oscillator from [`Reference::y`]; integrating `y` with [`rk4_reference`] reproduces

@@ -1,4 +1,4 @@
-//! The Euler–Lagrange 2-DoF planar manipulator of the paper's §5 (SPEC §3, [R3]).
+//! The Euler–Lagrange 2-DoF planar manipulator of the paper's §5 (SPEC §3, \[R3\]).
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use serde::{Deserialize, Serialize};
@@ -98,7 +98,7 @@ impl ManipulatorParams {
 /// The validated 2-DoF manipulator `M(q) q̈ + C(q, q̇) q̇ + F_d q̇ + F_s(q̇) = tau`.
 ///
 /// State `x = [q1, q2, q̇1, q̇2]` (rad, rad, rad/s, rad/s); input `u = tau` (N·m). As a
-/// [`ControlAffine<4, 2>`] system, `f(x) = [q̇; M⁻¹(−(C + F_d) q̇ − F_s(q̇))]` ([R3]),
+/// [`ControlAffine<4, 2>`] system, `f(x) = [q̇; M⁻¹(−(C + F_d) q̇ − F_s(q̇))]` (\[R3\]),
 /// `g(x) = [0; M⁻¹]`, and `g⁺(x) = [0, M(q)]` in closed form.
 ///
 /// Built only through [`ManipulatorParams::validate`] or [`Manipulator::paper`], so `M(q)` is
@@ -211,7 +211,7 @@ impl Manipulator {
         qd.dot(tau) - qd.dot(&(self.viscous_friction() * qd)) - qd.dot(&self.static_friction(qd))
     }
 
-    /// Analytic linearisation at rest, `x = 0`, `u = 0` (SPEC §10 [R7]):
+    /// Analytic linearisation at rest, `x = 0`, `u = 0` (SPEC §10 \[R7\]):
     /// `A = [[0, I], [0, −M0⁻¹(F_d + diag(fs1, fs2))]]`, `B = [0; M0⁻¹]`, with `M0 = M(q2 = 0)`
     /// and `tanh′(0) = 1`; the Coriolis term is quadratic in `q̇` and drops out.
     /// Units: `A` in 1/s blocks, `B` in 1/(kg·m²).
@@ -237,7 +237,7 @@ fn split(x: &SVector<f64, 4>) -> (Vector2<f64>, Vector2<f64>) {
 }
 
 impl ControlAffine<4, 2> for Manipulator {
-    /// `f(x) = [q̇; M⁻¹(−(C + F_d) q̇ − F_s(q̇))]` ([R3]: `F_s` inside `M⁻¹`); `f(0) = 0`.
+    /// `f(x) = [q̇; M⁻¹(−(C + F_d) q̇ − F_s(q̇))]` (\[R3\]: `F_s` inside `M⁻¹`); `f(0) = 0`.
     fn f(&self, x: &SVector<f64, 4>) -> SVector<f64, 4> {
         let (q, qd) = split(x);
         let rhs =
@@ -254,7 +254,7 @@ impl ControlAffine<4, 2> for Manipulator {
         g
     }
 
-    /// Closed form `g⁺(x) = [0₂ₓ₂, M(q)]` ([R1]); never fails for a validated model.
+    /// Closed form `g⁺(x) = [0₂ₓ₂, M(q)]` (\[R1\]); never fails for a validated model.
     fn g_plus(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
         let mut gp = SMatrix::<f64, 2, 4>::zeros();
         gp.fixed_view_mut::<2, 2>(0, 2)
