@@ -10,7 +10,14 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
+pub mod basis;
+pub mod buffer;
 pub mod error;
+pub use basis::PolynomialBasis;
+pub use buffer::{
+    BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection, OfferOutcome, RecorderKind,
+    Replay, SkipReason, Slot, SwapSearch, ValidBufferSettings,
+};
 pub use error::{Error, Result};
 
 /// Why a running cost could not be evaluated (a barrier crossed): data of the first offending

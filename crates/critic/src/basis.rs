@@ -1,0 +1,354 @@
+//! Polynomial value-function bases with exact, sparse Jacobians (SPEC §4).
+//!
+//! A [`PolynomialBasis`] is a list of scaled monomials
+//!
+//! ```text
+//! Phi_k(eta) = s_k * prod_v eta_v^(p_kv),     k = 1..N,
+//! ```
+//!
+//! given by their exponent vectors `p_k ∈ N^D` and scales `s_k`. Its Jacobian row is
+//!
+//! ```text
+//! dPhi_k/deta_v = s_k * p_kv * eta_v^(p_kv - 1) * prod_{w != v} eta_w^(p_kw),
+//! ```
+//!
+//! which has at most as many non-zeros as the monomial has variables. Each monomial therefore
+//! stores its `(variable, exponent)` list, and [`Basis::jacobian`] writes zeros and then only
+//! those entries. No division is used, so the Jacobian is exact (to round-off) at `eta_v = 0`.
+//!
+//! Named instances:
+//! - [`PolynomialBasis::paper`]: the paper's 23-term basis (N = 23, D = 8) in the SPEC §4 order,
+//!   every term multiplied by ½ (so the "2 η_i η_j" terms have scale 1);
+//! - [`PolynomialBasis::quadratic`]: all `x_i x_j`, `i <= j`, ordered `[x1², x1x2, …, x1xD, x2²,
+//!   …]`, scale 1, so that `V = xᵀPx` has the weights `W* = [P11, 2P12, …, 2P1D, P22, …]`
+//!   (SPEC §8);
+//! - [`PolynomialBasis::quadratic_in`]: the same on a subset of the coordinates (e.g. only the
+//!   error part `e = eta[..n]` of the tracking problem).
+//!
+//! Feature names are 1-based, e.g. `"eta1^2*eta5^2"`, `"eta1*eta3"`, and `"1"` for the constant
+//! monomial.
+
+use nalgebra::{DMatrix, DVector, SVector};
+
+use crate::{Basis, Error, Result};
+
+/// One scaled monomial: `scale * prod (eta[var])^exp` over its non-zero exponents.
+#[derive(Debug, Clone, PartialEq)]
+struct Monomial {
+    /// `(variable index (0-based), exponent >= 1)`, in increasing variable order.
+    factors: Vec<(usize, u32)>,
+    /// Scale `s_k` (finite, non-zero).
+    scale: f64,
+}
+
+impl Monomial {
+    /// `prod_{w != skip} eta_w^(p_w)` (all factors when `skip` is `None`).
+    #[inline]
+    fn product_except<const D: usize>(&self, eta: &SVector<f64, D>, skip: Option<usize>) -> f64 {
+        let mut p = 1.0;
+        for (i, &(v, e)) in self.factors.iter().enumerate() {
+            if Some(i) != skip {
+                p *= powu(eta[v], e);
+            }
+        }
+        p
+    }
+}
+
+/// `x^e` for a small non-negative integer exponent (exact repeated multiplication for e <= 4).
+#[inline]
+fn powu(x: f64, e: u32) -> f64 {
+    match e {
+        0 => 1.0,
+        1 => x,
+        2 => x * x,
+        3 => x * x * x,
+        4 => {
+            let x2 = x * x;
+            x2 * x2
+        }
+        _ => x.powi(i32::try_from(e).unwrap_or(i32::MAX)),
+    }
+}
+
+/// A basis of scaled monomials in `D` variables (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolynomialBasis<const D: usize> {
+    exponents: Vec<[u32; D]>,
+    monomials: Vec<Monomial>,
+    names: Vec<String>,
+    variable: String,
+}
+
+impl<const D: usize> PolynomialBasis<D> {
+    /// A basis from exponent vectors and scales (one per feature).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if the lengths differ; [`Error::InvalidSetting`] if there
+    /// are no features, a scale is non-finite or zero, an exponent exceeds 64, or two exponent
+    /// vectors are equal (a duplicate monomial makes the weights non-identifiable).
+    pub fn new(exponents: Vec<[u32; D]>, scales: Vec<f64>) -> Result<Self> {
+        if exponents.len() != scales.len() {
+            return Err(Error::DimensionMismatch {
+                what: "basis scales (one per exponent vector)".into(),
+                expected: exponents.len(),
+                got: scales.len(),
+            });
+        }
+        if exponents.is_empty() {
+            return Err(Error::InvalidSetting {
+                name: "basis".into(),
+                value: 0.0,
+                reason: "a basis needs at least one feature".into(),
+            });
+        }
+        let mut monomials = Vec::with_capacity(exponents.len());
+        for (k, (p, &s)) in exponents.iter().zip(&scales).enumerate() {
+            if !s.is_finite() || s.abs() < f64::MIN_POSITIVE {
+                return Err(Error::InvalidSetting {
+                    name: format!("basis scale {}", k + 1),
+                    value: s,
+                    reason: "scales must be finite and non-zero".into(),
+                });
+            }
+            if let Some(&e) = p.iter().find(|&&e| e > 64) {
+                return Err(Error::InvalidSetting {
+                    name: format!("basis exponent of feature {}", k + 1),
+                    value: f64::from(e),
+                    reason: "exponents above 64 are not supported".into(),
+                });
+            }
+            if let Some(j) = exponents[..k].iter().position(|q| q == p) {
+                return Err(Error::InvalidSetting {
+                    name: format!("basis feature {}", k + 1),
+                    value: (j + 1) as f64,
+                    reason: format!(
+                        "duplicate monomial (same exponents as feature {}, given as value)",
+                        j + 1
+                    ),
+                });
+            }
+            let factors = p
+                .iter()
+                .enumerate()
+                .filter(|(_, &e)| e > 0)
+                .map(|(v, &e)| (v, e))
+                .collect();
+            monomials.push(Monomial { factors, scale: s });
+        }
+        let variable = "eta".to_string();
+        let names = exponents
+            .iter()
+            .map(|p| monomial_name(&variable, p))
+            .collect();
+        Ok(Self {
+            exponents,
+            monomials,
+            names,
+            variable,
+        })
+    }
+
+    /// The same basis with features named after `variable` instead of `eta` (e.g. `"x"` gives
+    /// `"x1*x2"`).
+    #[must_use]
+    pub fn with_variable_name(mut self, variable: &str) -> Self {
+        self.variable = variable.to_string();
+        self.names = self
+            .exponents
+            .iter()
+            .map(|p| monomial_name(variable, p))
+            .collect();
+        self
+    }
+
+    /// All quadratic monomials `x_i x_j`, `i <= j`, ordered `[x1², x1x2, …, x1xD, x2², x2x3,
+    /// …, xD²]`, scale 1 (N = D(D+1)/2). With this ordering `V = xᵀPx` has the weights
+    /// `W* = [P11, 2P12, …, 2P1D, P22, 2P23, …, PDD]`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] if `D = 0`.
+    pub fn quadratic() -> Result<Self> {
+        let vars: Vec<usize> = (0..D).collect();
+        Self::quadratic_in(&vars)
+    }
+
+    /// Quadratic monomials in the coordinates `vars` only (0-based, in the given order):
+    /// `[x_a², x_a x_b, …, x_b², …]` for `vars = [a, b, …]`, scale 1. For example
+    /// `quadratic_in(&[0, 1])` on the tracking problem's `eta = [e; x_r]` gives `[e1², e1e2,
+    /// e2²]`, whose weights for `V = eᵀPe` are `[P11, 2P12, P22]`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] if `vars` is empty, has an index `>= D` or a repeated index.
+    pub fn quadratic_in(vars: &[usize]) -> Result<Self> {
+        if vars.is_empty() {
+            return Err(Error::InvalidSetting {
+                name: "quadratic_in vars".into(),
+                value: 0.0,
+                reason: "at least one variable is needed".into(),
+            });
+        }
+        for (k, &v) in vars.iter().enumerate() {
+            if v >= D {
+                return Err(Error::InvalidSetting {
+                    name: "quadratic_in vars".into(),
+                    value: v as f64,
+                    reason: format!("variable index must be < D = {D} (0-based)"),
+                });
+            }
+            if vars[..k].contains(&v) {
+                return Err(Error::InvalidSetting {
+                    name: "quadratic_in vars".into(),
+                    value: v as f64,
+                    reason: "repeated variable index".into(),
+                });
+            }
+        }
+        let mut exps = Vec::with_capacity(vars.len() * (vars.len() + 1) / 2);
+        for (a, &i) in vars.iter().enumerate() {
+            for &j in &vars[a..] {
+                let mut p = [0u32; D];
+                p[i] += 1;
+                p[j] += 1;
+                exps.push(p);
+            }
+        }
+        let scales = vec![1.0; exps.len()];
+        Self::new(exps, scales)
+    }
+
+    /// Exponent vector of feature `k` (0-based), if it exists.
+    #[must_use]
+    pub fn exponents(&self, k: usize) -> Option<&[u32; D]> {
+        self.exponents.get(k)
+    }
+
+    /// Scale of feature `k` (0-based), if it exists.
+    #[must_use]
+    pub fn scale(&self, k: usize) -> Option<f64> {
+        self.monomials.get(k).map(|m| m.scale)
+    }
+
+    /// All feature names, in order.
+    #[must_use]
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+}
+
+impl PolynomialBasis<8> {
+    /// The paper's basis (SPEC §4), N = 23, in this order, all multiplied by ½:
+    /// `η1², η2², 2η1η3, 2η1η4, 2η2η3, 2η2η4, η1²η2²`, then `ηi²ηj²` for `i = 1..4` (outer) and
+    /// `j = 5..8` (inner). Scales are therefore ½, except 1 for the four `2ηiηj` terms.
+    #[must_use]
+    pub fn paper() -> Self {
+        let mut exps: Vec<[u32; 8]> = Vec::with_capacity(23);
+        let mut scales = Vec::with_capacity(23);
+        let mut push = |pairs: &[(usize, u32)], s: f64| {
+            let mut p = [0u32; 8];
+            for &(v, e) in pairs {
+                p[v] += e;
+            }
+            exps.push(p);
+            scales.push(s);
+        };
+        push(&[(0, 2)], 0.5);
+        push(&[(1, 2)], 0.5);
+        push(&[(0, 1), (2, 1)], 1.0);
+        push(&[(0, 1), (3, 1)], 1.0);
+        push(&[(1, 1), (2, 1)], 1.0);
+        push(&[(1, 1), (3, 1)], 1.0);
+        push(&[(0, 2), (1, 2)], 0.5);
+        for i in 0..4 {
+            for j in 4..8 {
+                push(&[(i, 2), (j, 2)], 0.5);
+            }
+        }
+        // The list above is fixed, valid and duplicate-free; `new` cannot fail on it. Build the
+        // value directly rather than unwrapping, so that no panic path exists.
+        let variable = "eta".to_string();
+        let names = exps.iter().map(|p| monomial_name(&variable, p)).collect();
+        let monomials = exps
+            .iter()
+            .zip(&scales)
+            .map(|(p, &scale)| Monomial {
+                factors: p
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &e)| e > 0)
+                    .map(|(v, &e)| (v, e))
+                    .collect(),
+                scale,
+            })
+            .collect();
+        Self {
+            exponents: exps,
+            monomials,
+            names,
+            variable,
+        }
+    }
+}
+
+/// `"eta1^2*eta5^2"` (1-based), `"1"` for the constant monomial.
+fn monomial_name<const D: usize>(variable: &str, p: &[u32; D]) -> String {
+    let parts: Vec<String> = p
+        .iter()
+        .enumerate()
+        .filter(|(_, &e)| e > 0)
+        .map(|(v, &e)| {
+            if e == 1 {
+                format!("{variable}{}", v + 1)
+            } else {
+                format!("{variable}{}^{e}", v + 1)
+            }
+        })
+        .collect();
+    if parts.is_empty() {
+        "1".to_string()
+    } else {
+        parts.join("*")
+    }
+}
+
+impl<const D: usize> Basis<D> for PolynomialBasis<D> {
+    fn len(&self) -> usize {
+        self.monomials.len()
+    }
+
+    fn name(&self, i: usize) -> String {
+        self.names
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| format!("<feature {} out of range>", i + 1))
+    }
+
+    /// Writes `Phi(eta)`. If `phi` does not have length N it is resized first (this allocates;
+    /// callers on the hot path pass correctly sized storage).
+    fn eval(&self, eta: &SVector<f64, D>, phi: &mut DVector<f64>) {
+        let n = self.monomials.len();
+        if phi.len() != n {
+            *phi = DVector::zeros(n);
+        }
+        for (k, m) in self.monomials.iter().enumerate() {
+            phi[k] = m.scale * m.product_except(eta, None);
+        }
+    }
+
+    /// Writes `dPhi/deta` (N × D): zeros, then the at most `#variables` non-zeros of each row.
+    /// If `jac` is not N × D it is resized first (this allocates; see [`Basis::eval`]).
+    fn jacobian(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>) {
+        let n = self.monomials.len();
+        if jac.nrows() != n || jac.ncols() != D {
+            *jac = DMatrix::zeros(n, D);
+        } else {
+            jac.fill(0.0);
+        }
+        for (k, m) in self.monomials.iter().enumerate() {
+            for (i, &(v, e)) in m.factors.iter().enumerate() {
+                let d = f64::from(e) * powu(eta[v], e - 1);
+                jac[(k, v)] = m.scale * d * m.product_except(eta, Some(i));
+            }
+        }
+    }
+}

@@ -1,0 +1,768 @@
+//! The experience buffer with its rank check (SPEC §4, [R5], [R6]; Chowdhary–Johnson 2011).
+//!
+//! # What is stored
+//!
+//! `P` slots ([`BufferSettings::capacity`]). Every slot keeps the point `(eta_l, t_l)`, its
+//! regressor `Y_l = ∇Phi(eta_l) etadot_l` and its running cost `Theta_l` *as recorded*, plus
+//! its weight `w_l` (1, or `1/(1 + Y_lᵀY_l)²` when the law normalises). `B = [Y_1, …, Y_P]ᵀ`
+//! (P × N).
+//!
+//! The two readings of the replayed term ([R5], [`Replay`]):
+//! - [`Replay::Frozen`]: `(Y_l, Theta_l)` are used as recorded. The buffer keeps
+//!   `S = Σ w_l Y_l Y_lᵀ` ([`ExperienceBuffer::s`]) and `b = Σ w_l Y_l Theta_l`
+//!   ([`ExperienceBuffer::b`]) up to date by rank-one updates/downdates on every append or swap,
+//!   so the replay term `Σ w_l Y_l (Theta_l + Wᵀ Y_l) = b + S W` costs one matrix–vector
+//!   product. Round-off drift is bounded by a full recomputation every
+//!   [`BufferSettings::recompute_every`] modifications, or on demand
+//!   ([`ExperienceBuffer::recompute_sums`]).
+//! - [`Replay::Reevaluated`]: the law recomputes `Y_l`, `Theta_l` at `(eta_l, t_l)` under the
+//!   current policy. `S` and `b` are still kept, but they are sums of the *recorded* rows and
+//!   mean nothing to that law. For the SV-max test the law passes the recomputed rows
+//!   (`stored × N`, row `l` = slot `l`) as `current_rows` to [`ExperienceBuffer::offer`]; then
+//!   `B` is formed from them (and `Y_last` of the novelty test is the recomputed row of the last
+//!   stored slot). Without `current_rows` the recorded rows are used.
+//!
+//! # Recorders ([`RecorderKind`])
+//!
+//! Every recorder first refuses non-finite data (an error, counted in
+//! [`ExperienceBuffer::refused_nonfinite`], nothing stored) and skips `|Y| <= 1e-8`.
+//! - `SvMax { eps_new }` (the paper's): skip if `|Y − Y_last| < eps_new |Y|`; append while not
+//!   full; when full, try each of the P swaps "slot l ← candidate" and keep the one maximising
+//!   `σ_min(B) = σ_N(B)` if it beats the current value (see *Acceptance* below). With `P < N`,
+//!   `σ_N(B) = 0` always and no swap ever happens: use `SvMaxRank`.
+//! - `SvMaxRank { rank: r, eps_new }` ([R6]): the same with the r-th largest singular value.
+//! - `Schedule { period: Δ }`: stores the points offered at `t = 0, Δ, 2Δ, …` until full and
+//!   never replaces them. **Rule:** an offer at `t` is taken iff `k = round(t/Δ) >= k_next` and
+//!   `|t − kΔ| <= ½ min(record_period, Δ)`; then `k_next = k + 1`. Offers arrive every
+//!   `record_period` (10 ms), so exactly the offer nearest to each instant `kΔ` is taken, for any
+//!   round-off in `t`. An instant whose offer was skipped (`|Y| <= 1e-8`) is lost, not taken
+//!   later.
+//!
+//! # The swap search ([`SwapSearch`]) and [R6]
+//!
+//! The criterion is `σ_k(B')` with `k = N` (SvMax) or `k = r` (SvMaxRank), over the P trial
+//! matrices `B'` (row l replaced by the candidate `c`). Three equivalent computations:
+//! - `Plain`: P SVDs of the `P × N` trial matrices (faer). The test oracle.
+//! - `Gram`: with `G = BᵀB`, the trial Gram matrix is `G' = G − y_l y_lᵀ + c cᵀ` and
+//!   `σ_k(B') = sqrt(λ_{N−k+1}(G'))` (ascending, 1-based): P symmetric `N × N` eigenvalue
+//!   problems, no vectors.
+//! - `RankOne` (default): `H = G + c cᵀ` is the same for every trial, and `G' = H − y_l y_lᵀ`
+//!   is a rank-one *downdate* of it. One eigendecomposition `H = QΛQᵀ` per offer; then for each
+//!   `l`, with `z = Qᵀ y_l`, the eigenvalues `μ` of `Λ − z zᵀ` interlace (`λ_{j−1} <= μ_j <= λ_j`)
+//!   and the number of them below `x` is `#{λ_i < x} + [f(x) < 0]`, `f(x) = 1 − Σ z_i²/(λ_i − x)`
+//!   (Haynsworth inertia of the bordered matrix `[[Λ − x, z], [zᵀ, 1]]`). Bisection on this count
+//!   inside the interlacing bracket gives the one eigenvalue needed in `O(N)` per step, so a
+//!   trial costs `O(N²)` (forming `z`) instead of `O(N³)`. Like LAPACK's `dstebz`, bisection on
+//!   an inertia count is backward stable: the eigenvalue is exact for a matrix within
+//!   `O(eps ‖H‖)`, the same accuracy as the `Gram` route.
+//!
+//! **Precision ([R6]).** Eigenvalues of a Gram matrix carry an absolute error
+//! `~ max(P, N) eps λ_max = max(P, N) eps σ_max²`, so a singular value obtained as `sqrt(λ)` is
+//! only known to `~ sqrt(max(P, N) eps) σ_max ≈ 7e-8 σ_max` (N = 23, P = 25) when it is small;
+//! the SVD knows it to `max(P, N) eps σ_max`. On the paper's experiment `σ_min(B)` is structurally
+//! zero (rank 17 < 23, see the tests) and every value compared is round-off.
+//!
+//! **Acceptance.** A swap is made only if the best trial beats the current value by more than
+//! the noise of the route used: `best > current + floor + 1e-9 current`, with
+//! `floor = max(P, N) eps σ_max(B)` (Plain) or `floor = sqrt(max(P, N) eps ‖B‖_F²)` (Gram,
+//! RankOne; `‖B‖_F >= σ_max`, so this bound is conservative and the same for both routes). Ties
+//! and round-off therefore never cause a swap; a criterion that is structurally zero (σ_min at
+//! rank < N) never swaps in the Gram routes. Among equal best trials the lowest slot wins. The
+//! routes make the same decisions whenever the criterion values are separated by more than the
+//! floor (tested).
+
+use nalgebra::{DMatrix, DVector, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::{Basis, Error, Result};
+
+mod diagnostics;
+mod search;
+
+pub use diagnostics::{BufferDiagnostics, BufferSummary, NullDirection};
+use search::SearchWorkspace;
+
+/// Regressors with `|Y| <=` this are skipped by every recorder (SPEC §4).
+pub const MIN_REGRESSOR_NORM: f64 = 1e-8;
+
+/// Relative part of the swap acceptance margin (see the module docs).
+pub const SWAP_RELATIVE_MARGIN: f64 = 1e-9;
+
+/// Which reading of the replayed term the law uses ([R5]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Replay {
+    /// `(Y_l, Theta_l)` used as recorded (the paper read literally, off-policy).
+    #[default]
+    Frozen,
+    /// `(eta_l, t_l)` re-evaluated under the current policy (Kamalapurkar et al. 2016).
+    Reevaluated,
+}
+
+/// The recording rule (SPEC §4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecorderKind {
+    /// Chowdhary–Johnson singular-value maximisation of `σ_min(B)`; `eps_new ∈ (0, 1)` is the
+    /// novelty threshold (`|Y − Y_last| < eps_new |Y|` → skip).
+    SvMax {
+        /// Novelty threshold, dimensionless, in (0, 1). Paper: 0.1.
+        eps_new: f64,
+    },
+    /// [R6]: maximise the `rank`-th largest singular value instead (`1 <= rank <= min(P, N)`).
+    SvMaxRank {
+        /// Which singular value (1-based, largest first). Paper's experiment: 17.
+        rank: usize,
+        /// Novelty threshold, dimensionless, in (0, 1).
+        eps_new: f64,
+    },
+    /// Deterministic: the points offered at `t = 0, Δ, 2Δ, …` until full, never replaced.
+    Schedule {
+        /// `Δ` in seconds, > 0. SPEC: 0.1 s.
+        period: f64,
+    },
+}
+
+impl Default for RecorderKind {
+    fn default() -> Self {
+        RecorderKind::SvMax { eps_new: 0.1 }
+    }
+}
+
+/// How the SV-max swap search computes the trial singular values (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SwapSearch {
+    /// One eigendecomposition per offer, then a rank-one-downdate bisection per trial.
+    #[default]
+    RankOne,
+    /// One `N × N` symmetric eigenvalue problem per trial.
+    Gram,
+    /// One `P × N` SVD per trial (oracle).
+    Plain,
+}
+
+/// Buffer settings (plain, serde). Checked once by [`BufferSettings::validate`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BufferSettings {
+    /// Number of slots `P` (>= 1). Paper: 25.
+    pub capacity: usize,
+    /// Recording rule.
+    pub recorder: RecorderKind,
+    /// Reading of the replayed term.
+    pub replay: Replay,
+    /// Absolute tolerance on singular values of `B` for the numerical rank; `None` gives
+    /// `max(rows, N) · eps · σ_max(B)`.
+    pub rank_tolerance: Option<f64>,
+    /// Whether the law normalises (`w_l = 1/(1 + Y_lᵀY_l)²` in `S`, `b`); else `w_l = 1`.
+    pub normalise: bool,
+    /// Swap-search computation.
+    pub search: SwapSearch,
+    /// Interval between offers from the caller, in seconds (> 0); sets the `Schedule`
+    /// acceptance window. SPEC: 0.01 s.
+    pub record_period: f64,
+    /// Recompute `S` and `b` from the slots after this many incremental modifications
+    /// (0 = never automatically).
+    pub recompute_every: usize,
+}
+
+impl Default for BufferSettings {
+    fn default() -> Self {
+        Self {
+            capacity: 25,
+            recorder: RecorderKind::default(),
+            replay: Replay::default(),
+            rank_tolerance: None,
+            normalise: false,
+            search: SwapSearch::default(),
+            record_period: 0.01,
+            recompute_every: 100,
+        }
+    }
+}
+
+/// [`BufferSettings`] checked against a basis size `N`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidBufferSettings {
+    settings: BufferSettings,
+    n_features: usize,
+}
+
+impl ValidBufferSettings {
+    /// The checked settings.
+    #[must_use]
+    pub fn settings(&self) -> &BufferSettings {
+        &self.settings
+    }
+    /// `N`.
+    #[must_use]
+    pub fn n_features(&self) -> usize {
+        self.n_features
+    }
+}
+
+fn invalid(name: &str, value: f64, reason: &str) -> Error {
+    Error::InvalidSetting {
+        name: name.into(),
+        value,
+        reason: reason.into(),
+    }
+}
+
+fn check_eps_new(eps_new: f64) -> Result<()> {
+    if eps_new.is_finite() && eps_new > 0.0 && eps_new < 1.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            "eps_new",
+            eps_new,
+            "must lie in the open interval (0, 1)",
+        ))
+    }
+}
+
+impl BufferSettings {
+    /// Checks every setting for a basis of `n_features` features.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for `capacity = 0`, `n_features = 0`, `eps_new ∉ (0, 1)`,
+    /// `period <= 0` or non-finite, `rank = 0` or `rank > min(P, N)`, a negative or non-finite
+    /// `rank_tolerance`, a non-positive or non-finite `record_period`.
+    pub fn validate(&self, n_features: usize) -> Result<ValidBufferSettings> {
+        if self.capacity == 0 {
+            return Err(invalid(
+                "capacity",
+                0.0,
+                "the buffer needs at least one slot",
+            ));
+        }
+        if n_features == 0 {
+            return Err(invalid("n_features", 0.0, "the basis has no features"));
+        }
+        match self.recorder {
+            RecorderKind::SvMax { eps_new } => check_eps_new(eps_new)?,
+            RecorderKind::SvMaxRank { rank, eps_new } => {
+                check_eps_new(eps_new)?;
+                let max = self.capacity.min(n_features);
+                if rank == 0 || rank > max {
+                    return Err(invalid(
+                        "rank",
+                        rank as f64,
+                        &format!("must be in 1..=min(capacity, N) = 1..={max}"),
+                    ));
+                }
+            }
+            RecorderKind::Schedule { period } => {
+                if !(period.is_finite() && period > 0.0) {
+                    return Err(invalid("period", period, "must be finite and > 0 (s)"));
+                }
+            }
+        }
+        if let Some(tol) = self.rank_tolerance {
+            if !(tol.is_finite() && tol >= 0.0) {
+                return Err(invalid("rank_tolerance", tol, "must be finite and >= 0"));
+            }
+        }
+        if !(self.record_period.is_finite() && self.record_period > 0.0) {
+            return Err(invalid(
+                "record_period",
+                self.record_period,
+                "must be finite and > 0 (s)",
+            ));
+        }
+        Ok(ValidBufferSettings {
+            settings: *self,
+            n_features,
+        })
+    }
+}
+
+/// Why an offer was not stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkipReason {
+    /// `|Y| <= 1e-8`.
+    SmallRegressor,
+    /// `|Y − Y_last| < eps_new |Y|` (SV-max recorders).
+    NotNovel,
+    /// `t` is not (within the window) an unused multiple of the schedule period.
+    OffSchedule,
+    /// The schedule's buffer is full; it never replaces.
+    Full,
+}
+
+/// What an offer did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OfferOutcome {
+    /// Stored in the given (0-based) slot, which was empty.
+    Appended(usize),
+    /// Replaced the given (0-based) slot (SV-max improvement).
+    Swapped {
+        /// 0-based slot index.
+        slot: usize,
+    },
+    /// The buffer was full and no swap improved the criterion beyond the tolerance.
+    Kept,
+    /// Not considered.
+    Skipped(SkipReason),
+}
+
+/// The criterion values of the last swap search (for logs and tests).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SwapSearchReport {
+    /// `σ_k(B)` before the offer.
+    pub current: f64,
+    /// Best `σ_k(B')` over the trials.
+    pub best: f64,
+    /// 0-based slot of the best trial.
+    pub best_slot: usize,
+    /// The route's noise floor used in the acceptance test.
+    pub floor: f64,
+    /// Whether the swap was made.
+    pub accepted: bool,
+}
+
+/// One stored point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Slot<const D: usize> {
+    /// `eta_l`.
+    pub eta: SVector<f64, D>,
+    /// Recording time `t_l` (s).
+    pub t: f64,
+    /// Regressor `Y_l` as recorded (length N).
+    pub y: DVector<f64>,
+    /// Running cost `Theta_l` as recorded.
+    pub theta: f64,
+    /// Weight `w_l` in `S` and `b` (1, or `1/(1 + Y_lᵀY_l)²` when normalising).
+    pub weight: f64,
+}
+
+/// The experience buffer (see the module docs). All storage is allocated at construction; an
+/// offer with the `RankOne` or `Gram` search does not allocate.
+#[derive(Debug, Clone)]
+pub struct ExperienceBuffer<const D: usize> {
+    settings: ValidBufferSettings,
+    slots: Vec<Slot<D>>,
+    stored: usize,
+    last: Option<usize>,
+    swaps: usize,
+    refused_nonfinite: usize,
+    schedule_next: i64,
+    s: DMatrix<f64>,
+    b: DVector<f64>,
+    modifications: usize,
+    last_search: Option<SwapSearchReport>,
+    work: SearchWorkspace,
+}
+
+impl<const D: usize> ExperienceBuffer<D> {
+    /// A buffer for a basis of `n_features` features.
+    ///
+    /// # Errors
+    /// As [`BufferSettings::validate`].
+    pub fn new(settings: &BufferSettings, n_features: usize) -> Result<Self> {
+        Ok(Self::from_valid(settings.validate(n_features)?))
+    }
+
+    /// A buffer from checked settings.
+    #[must_use]
+    pub fn from_valid(settings: ValidBufferSettings) -> Self {
+        let n = settings.n_features;
+        let p = settings.settings.capacity;
+        let slot = Slot {
+            eta: SVector::zeros(),
+            t: 0.0,
+            y: DVector::zeros(n),
+            theta: 0.0,
+            weight: 1.0,
+        };
+        Self {
+            settings,
+            slots: vec![slot; p],
+            stored: 0,
+            last: None,
+            swaps: 0,
+            refused_nonfinite: 0,
+            schedule_next: 0,
+            s: DMatrix::zeros(n, n),
+            b: DVector::zeros(n),
+            modifications: 0,
+            last_search: None,
+            work: SearchWorkspace::new(n, p),
+        }
+    }
+
+    /// Offers a candidate `(t, eta, Y, Theta)` with the configured search. `current_rows`: in
+    /// `Reevaluated` mode, the regressors of the stored slots recomputed with the current `W`
+    /// (`stored() × N`, row l = slot l), used to form `B` for the SV-max test and `Y_last`
+    /// for the novelty test; ignored in `Frozen` mode.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `y` is not of length N or `current_rows` is not
+    /// `stored × N`; [`Error::NonFinite`] (counted, nothing stored) if `t`, `eta`, `y`, `theta`
+    /// or `current_rows` has a non-finite entry; [`Error::Decomposition`] if faer fails.
+    pub fn offer(
+        &mut self,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+        current_rows: Option<&DMatrix<f64>>,
+    ) -> Result<OfferOutcome> {
+        let search = self.settings.settings.search;
+        self.offer_with(search, t, eta, y, theta, current_rows)
+    }
+
+    /// [`ExperienceBuffer::offer`] with the `Plain` search (the oracle).
+    ///
+    /// # Errors
+    /// As [`ExperienceBuffer::offer`].
+    pub fn offer_plain(
+        &mut self,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+        current_rows: Option<&DMatrix<f64>>,
+    ) -> Result<OfferOutcome> {
+        self.offer_with(SwapSearch::Plain, t, eta, y, theta, current_rows)
+    }
+
+    /// [`ExperienceBuffer::offer`] with an explicit search route.
+    ///
+    /// # Errors
+    /// As [`ExperienceBuffer::offer`].
+    pub fn offer_with(
+        &mut self,
+        search: SwapSearch,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+        current_rows: Option<&DMatrix<f64>>,
+    ) -> Result<OfferOutcome> {
+        let n = self.settings.n_features;
+        if y.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "offered regressor Y (basis size N)".into(),
+                expected: n,
+                got: y.len(),
+            });
+        }
+        let rows = match (self.settings.settings.replay, current_rows) {
+            (Replay::Reevaluated, Some(r)) => {
+                if r.nrows() != self.stored {
+                    return Err(Error::DimensionMismatch {
+                        what: "current_rows rows (stored slots)".into(),
+                        expected: self.stored,
+                        got: r.nrows(),
+                    });
+                }
+                if r.ncols() != n {
+                    return Err(Error::DimensionMismatch {
+                        what: "current_rows columns (basis size N)".into(),
+                        expected: n,
+                        got: r.ncols(),
+                    });
+                }
+                Some(r)
+            }
+            _ => None,
+        };
+        let nonfinite = if !t.is_finite() {
+            Some("offered time")
+        } else if !eta.iter().all(|v| v.is_finite()) {
+            Some("offered eta")
+        } else if !y.iter().all(|v| v.is_finite()) {
+            Some("offered regressor Y")
+        } else if !theta.is_finite() {
+            Some("offered Theta")
+        } else if rows.is_some_and(|r| !r.iter().all(|v| v.is_finite())) {
+            Some("current_rows")
+        } else {
+            None
+        };
+        if let Some(what) = nonfinite {
+            self.refused_nonfinite += 1;
+            return Err(Error::NonFinite {
+                what: what.into(),
+                time: t,
+            });
+        }
+        let y_norm = y.norm();
+        if y_norm <= MIN_REGRESSOR_NORM {
+            return Ok(OfferOutcome::Skipped(SkipReason::SmallRegressor));
+        }
+        let p = self.settings.settings.capacity;
+        match self.settings.settings.recorder {
+            RecorderKind::Schedule { period } => {
+                if self.stored >= p {
+                    return Ok(OfferOutcome::Skipped(SkipReason::Full));
+                }
+                let window = 0.5 * self.settings.settings.record_period.min(period);
+                let kf = (t / period).round();
+                // |t| / period beyond i64 range is off any reachable schedule.
+                if kf.abs() >= 9.0e15 {
+                    return Ok(OfferOutcome::Skipped(SkipReason::OffSchedule));
+                }
+                let k = kf as i64;
+                if k < self.schedule_next || (t - kf * period).abs() > window {
+                    return Ok(OfferOutcome::Skipped(SkipReason::OffSchedule));
+                }
+                self.schedule_next = k + 1;
+                Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)))
+            }
+            RecorderKind::SvMax { eps_new } | RecorderKind::SvMaxRank { eps_new, .. } => {
+                if let Some(l) = self.last {
+                    let mut d2 = 0.0;
+                    for i in 0..n {
+                        let yl = match rows {
+                            Some(r) => r[(l, i)],
+                            None => self.slots[l].y[i],
+                        };
+                        d2 += (y[i] - yl) * (y[i] - yl);
+                    }
+                    if d2.sqrt() < eps_new * y_norm {
+                        return Ok(OfferOutcome::Skipped(SkipReason::NotNovel));
+                    }
+                }
+                if self.stored < p {
+                    return Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)));
+                }
+                let k = match self.settings.settings.recorder {
+                    RecorderKind::SvMaxRank { rank, .. } => rank,
+                    _ => n,
+                };
+                self.work.load_rows(&self.slots[..self.stored], rows);
+                let report = self.work.search(search, y, k)?;
+                let margin = report.floor + SWAP_RELATIVE_MARGIN * report.current;
+                let accepted = report.best > report.current + margin;
+                self.last_search = Some(SwapSearchReport { accepted, ..report });
+                if accepted {
+                    self.replace(report.best_slot, t, eta, y, theta);
+                    Ok(OfferOutcome::Swapped {
+                        slot: report.best_slot,
+                    })
+                } else {
+                    Ok(OfferOutcome::Kept)
+                }
+            }
+        }
+    }
+
+    fn weight_of(&self, y: &DVector<f64>) -> f64 {
+        if self.settings.settings.normalise {
+            let d = 1.0 + y.norm_squared();
+            1.0 / (d * d)
+        } else {
+            1.0
+        }
+    }
+
+    fn write_slot(
+        &mut self,
+        l: usize,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+    ) {
+        let w = self.weight_of(y);
+        let slot = &mut self.slots[l];
+        slot.eta.copy_from(eta);
+        slot.t = t;
+        slot.y.copy_from(y);
+        slot.theta = theta;
+        slot.weight = w;
+        self.s.ger(w, &slot.y, &slot.y, 1.0);
+        self.b.axpy(w * theta, &slot.y, 1.0);
+        self.last = Some(l);
+    }
+
+    fn append(&mut self, t: f64, eta: &SVector<f64, D>, y: &DVector<f64>, theta: f64) -> usize {
+        let l = self.stored;
+        self.write_slot(l, t, eta, y, theta);
+        self.stored += 1;
+        self.note_modification();
+        l
+    }
+
+    fn replace(&mut self, l: usize, t: f64, eta: &SVector<f64, D>, y: &DVector<f64>, theta: f64) {
+        {
+            let old = &self.slots[l];
+            self.s.ger(-old.weight, &old.y, &old.y, 1.0);
+            self.b.axpy(-old.weight * old.theta, &old.y, 1.0);
+        }
+        self.write_slot(l, t, eta, y, theta);
+        self.swaps += 1;
+        self.note_modification();
+    }
+
+    fn note_modification(&mut self) {
+        self.modifications += 1;
+        let every = self.settings.settings.recompute_every;
+        if every > 0 && self.modifications >= every {
+            self.recompute_sums();
+        }
+    }
+
+    /// Recomputes `S` and `b` from the stored slots (bounds the drift of the incremental
+    /// updates).
+    pub fn recompute_sums(&mut self) {
+        self.s.fill(0.0);
+        self.b.fill(0.0);
+        for slot in &self.slots[..self.stored] {
+            self.s.ger(slot.weight, &slot.y, &slot.y, 1.0);
+            self.b.axpy(slot.weight * slot.theta, &slot.y, 1.0);
+        }
+        self.modifications = 0;
+    }
+
+    /// `S = Σ w_l Y_l Y_lᵀ` over the stored slots (N × N), recorded rows.
+    #[must_use]
+    pub fn s(&self) -> &DMatrix<f64> {
+        &self.s
+    }
+
+    /// `b = Σ w_l Y_l Theta_l` over the stored slots (N), recorded rows.
+    #[must_use]
+    pub fn b(&self) -> &DVector<f64> {
+        &self.b
+    }
+
+    /// The stored slots (`stored()` of them, slot l at index l).
+    #[must_use]
+    pub fn slots(&self) -> &[Slot<D>] {
+        &self.slots[..self.stored]
+    }
+
+    /// Number of stored points.
+    #[must_use]
+    pub fn stored(&self) -> usize {
+        self.stored
+    }
+
+    /// `P`.
+    #[must_use]
+    pub fn capacity(&self) -> usize {
+        self.settings.settings.capacity
+    }
+
+    /// Whether all `P` slots are used.
+    #[must_use]
+    pub fn is_full(&self) -> bool {
+        self.stored >= self.capacity()
+    }
+
+    /// `N`.
+    #[must_use]
+    pub fn n_features(&self) -> usize {
+        self.settings.n_features
+    }
+
+    /// Number of swaps made so far.
+    #[must_use]
+    pub fn swaps(&self) -> usize {
+        self.swaps
+    }
+
+    /// Number of offers refused because of non-finite data.
+    #[must_use]
+    pub fn refused_nonfinite(&self) -> usize {
+        self.refused_nonfinite
+    }
+
+    /// The replay reading.
+    #[must_use]
+    pub fn replay(&self) -> Replay {
+        self.settings.settings.replay
+    }
+
+    /// The checked settings.
+    #[must_use]
+    pub fn settings(&self) -> &ValidBufferSettings {
+        &self.settings
+    }
+
+    /// The criterion values of the last swap search, if any.
+    #[must_use]
+    pub fn last_search(&self) -> Option<&SwapSearchReport> {
+        self.last_search.as_ref()
+    }
+
+    /// The matrix `B` (stored × N) of recorded rows (allocates; cold path).
+    #[must_use]
+    pub fn rows(&self) -> DMatrix<f64> {
+        let n = self.n_features();
+        DMatrix::from_fn(self.stored, n, |l, i| self.slots[l].y[i])
+    }
+
+    fn rows_for(&self, current_rows: Option<&DMatrix<f64>>) -> Result<DMatrix<f64>> {
+        match (self.replay(), current_rows) {
+            (Replay::Reevaluated, Some(r)) => {
+                if r.nrows() != self.stored || r.ncols() != self.n_features() {
+                    return Err(Error::DimensionMismatch {
+                        what: "current_rows (stored × N)".into(),
+                        expected: self.stored * self.n_features(),
+                        got: r.nrows() * r.ncols(),
+                    });
+                }
+                Ok(r.clone())
+            }
+            _ => Ok(self.rows()),
+        }
+    }
+
+    /// Full diagnostics with the basis' feature names (cold path: one SVD and one symmetric
+    /// eigenvalue problem). `current_rows` as in [`ExperienceBuffer::offer`].
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if the basis size is not N or `current_rows` has the wrong
+    /// shape; [`Error::Decomposition`] if faer fails.
+    pub fn diagnostics<B: Basis<D>>(
+        &self,
+        basis: &B,
+        current_rows: Option<&DMatrix<f64>>,
+    ) -> Result<BufferDiagnostics> {
+        let names: Vec<String> = (0..basis.len()).map(|i| basis.name(i)).collect();
+        self.diagnostics_named(&names, current_rows)
+    }
+
+    /// [`ExperienceBuffer::diagnostics`] with the feature names given directly.
+    ///
+    /// # Errors
+    /// As [`ExperienceBuffer::diagnostics`].
+    pub fn diagnostics_named(
+        &self,
+        names: &[String],
+        current_rows: Option<&DMatrix<f64>>,
+    ) -> Result<BufferDiagnostics> {
+        if names.len() != self.n_features() {
+            return Err(Error::DimensionMismatch {
+                what: "feature names (basis size N)".into(),
+                expected: self.n_features(),
+                got: names.len(),
+            });
+        }
+        let rows = self.rows_for(current_rows)?;
+        diagnostics::diagnose(
+            &rows,
+            self.capacity(),
+            names,
+            self.settings.settings.rank_tolerance,
+            self.swaps,
+            self.refused_nonfinite,
+        )
+    }
+
+    /// Stored count, rank of `B`, `σ_min`, `σ_max` only (singular values, no vectors, no
+    /// names): for per-sample traces.
+    ///
+    /// # Errors
+    /// As [`ExperienceBuffer::diagnostics`].
+    pub fn summary(&self, current_rows: Option<&DMatrix<f64>>) -> Result<BufferSummary> {
+        let rows = self.rows_for(current_rows)?;
+        diagnostics::summarise(&rows, self.settings.settings.rank_tolerance)
+    }
+}
