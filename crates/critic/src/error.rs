@@ -25,7 +25,9 @@ pub enum Error {
         got: usize,
     },
     /// A matrix that must be symmetric positive definite is not.
-    #[error("`{name}` is not symmetric positive definite (smallest eigenvalue {min_eigenvalue:e})")]
+    #[error(
+        "`{name}` is not symmetric positive definite (smallest eigenvalue {min_eigenvalue:e})"
+    )]
     NotPositiveDefinite {
         /// Which matrix (`Gamma`, `R`, ...).
         name: String,
@@ -33,7 +35,9 @@ pub enum Error {
         min_eigenvalue: f64,
     },
     /// The running cost is undefined at an evaluation point (a barrier is crossed).
-    #[error("running cost undefined at t = {time} s: component {index} = {value} reached bound {bound}")]
+    #[error(
+        "running cost undefined at t = {time} s: component {index} = {value} reached bound {bound}"
+    )]
     CostUndefined {
         /// 1-based component index as numbered by the problem.
         index: usize,

@@ -12,13 +12,17 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 pub mod basis;
 pub mod buffer;
+pub mod care;
 pub mod error;
+pub mod projection;
 pub use basis::PolynomialBasis;
 pub use buffer::{
     BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection, OfferOutcome, RecorderKind,
     Replay, SkipReason, Slot, SwapSearch, ValidBufferSettings,
 };
+pub use care::{care, solve_care, CareSolution};
 pub use error::{Error, Result};
+pub use projection::{paper_projection, project_quadratic, Projection};
 
 /// Why a running cost could not be evaluated (a barrier crossed): data of the first offending
 /// component, 1-based.
