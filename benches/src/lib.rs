@@ -1,1 +1,62 @@
-//! Benchmarks live in `benches/benches/`.
+//! Shared, seeded inputs for the criterion benchmarks in `benches/benches/` (see
+//! `docs/PERFORMANCE.md` for the results and the flop analysis).
+//!
+//! Every input is drawn from [`SplitMix64`] with a fixed seed, so that a benchmark measures the
+//! same arithmetic on every run and machine. Setup (buffer filling, controller warm-up) is done
+//! here, outside the timed loops.
+
+#![deny(clippy::float_cmp)]
+
+use nalgebra::{DVector, SVector};
+
+/// Seed of every benchmark input.
+pub const SEED: u64 = 0x5EED_2024_0BEE_F00D;
+
+/// The SplitMix64 generator (Steele, Lea, Flood 2014): tiny, seedable, good enough for inputs.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// A generator with the given seed.
+    #[must_use]
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        // 53 random mantissa bits.
+        #[allow(clippy::cast_precision_loss)]
+        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        lo + (hi - lo) * u
+    }
+
+    /// A vector with entries uniform in `[lo, hi)`.
+    pub fn svector<const D: usize>(&mut self, lo: f64, hi: f64) -> SVector<f64, D> {
+        SVector::from_fn(|_, _| self.uniform(lo, hi))
+    }
+
+    /// A vector of length `n` with entries uniform in `[lo, hi)`.
+    pub fn dvector(&mut self, n: usize, lo: f64, hi: f64) -> DVector<f64> {
+        DVector::from_fn(n, |_, _| self.uniform(lo, hi))
+    }
+}
+
+/// A plausible auxiliary state `eta = [e; x_r]` of the paper's experiment: errors of a few
+/// tenths, a reference point on the paper's oscillator at a random phase.
+pub fn paper_eta(rng: &mut SplitMix64) -> SVector<f64, 8> {
+    let t = rng.uniform(0.0, 100.0);
+    let e: SVector<f64, 4> = rng.svector(-0.2, 0.2);
+    let (s1, c1) = t.sin_cos();
+    let (s2, c2) = (2.0 * t).sin_cos();
+    SVector::<f64, 8>::from_column_slice(&[e[0], e[1], e[2], e[3], 0.5 * c2, c1, -s2, -s1])
+}
