@@ -53,7 +53,8 @@ pub enum Error {
     StepTooLarge {
         /// Step (s).
         dt: f64,
-        /// `dt * max(k_c |Y|^2, k_e lambda_max(S))` (dimensionless).
+        /// `dt λ_max(Γ) (k_c c |Y|² + k_e λ_max(S))`, `c` the normalisation factor
+        /// (dimensionless; see `law` module docs).
         stiffness: f64,
         /// The real-axis stability bound of classical RK4 (≈ 2.785).
         bound: f64,
@@ -81,6 +82,12 @@ pub enum Error {
         iterations: usize,
         /// Last residual or update norm.
         residual: f64,
+    },
+    /// A quantity over the stored points was requested from an empty experience buffer.
+    #[error("{what}: the experience buffer is empty")]
+    EmptyBuffer {
+        /// What was requested.
+        what: String,
     },
     /// A linear-algebra decomposition failed.
     #[error("decomposition failed: {what}")]

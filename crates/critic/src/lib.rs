@@ -14,6 +14,7 @@ pub mod basis;
 pub mod buffer;
 pub mod care;
 pub mod error;
+pub mod law;
 pub mod projection;
 pub use basis::PolynomialBasis;
 pub use buffer::{
@@ -22,6 +23,10 @@ pub use buffer::{
 };
 pub use care::{care, solve_care, CareSolution};
 pub use error::{Error, Result};
+pub use law::{
+    Critic, Evaluation, GammaSpec, LawSettings, StepCheck, StepReport, StepVerdict, ValidLaw,
+    Workspace,
+};
 pub use projection::{paper_projection, project_quadratic, Projection};
 
 /// Why a running cost could not be evaluated (a barrier crossed): data of the first offending

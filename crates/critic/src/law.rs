@@ -1,0 +1,938 @@
+//! The concurrent-learning critic update law (SPEC §4, §5; paper eqs. `approximation LIP
+//! Lyapunov equation` … `approximation u`, numbered (22)–(25) in the order of the source) and the
+//! [`Critic`] that owns basis, law, experience buffer and workspace.
+//!
+//! # The law
+//!
+//! Value approximation `V(eta) ≈ Wᵀ Phi(eta)` (paper (20)). At an evaluation point `(eta, t)`
+//! with the current weights `W`:
+//!
+//! ```text
+//! mu  = −½ R⁻¹ G(eta)ᵀ ∇Phi(eta)ᵀ W                    policy, paper (25) "approximation u"
+//! Y   = ∇Phi(eta) (F(eta) + G(eta) mu)                  regressor (N)
+//! Θ   = r(eta, mu, t)                                   running cost (mu, not u)
+//! Θ~  = Θ + Wᵀ Y                                        Bellman (HJB) residual, paper (23)
+//! Ẇ   = −Γ k_c Y Θ~ − Σ_{l=1..P} Γ k_e Y_l Θ~_l          paper (24) "w update law"
+//! ```
+//!
+//! **[R5] Two readings of the replayed sum**, chosen by [`Replay`] in the buffer settings:
+//! - `Frozen`: slot `l` keeps `(Y_l, Θ_l)` as recorded; `Θ~_l = Θ_l + Wᵀ Y_l` with the current
+//!   `W` only. The sum is `k_e (b + S W)`, `S = Σ w_l Y_l Y_lᵀ`, `b = Σ w_l Y_l Θ_l`, kept
+//!   incrementally by the buffer: one `N × N` gemv per evaluation. Its fixed point (once `Y → 0`
+//!   along the trajectory) is `W_f = −S⁻¹ b`, the least-squares solution of the *Bellman
+//!   equations of the recorded policies* `Θ_l + Wᵀ Y_l = 0` — the values of the old policies
+//!   at the recorded points, not the optimal value (see [`crate::known_answer`], which measures
+//!   it).
+//! - `Reevaluated` (Kamalapurkar et al. 2016): `Y_l`, `Θ_l` are recomputed at `(eta_l, t_l)`
+//!   under the current policy at every evaluation (cost at the recording time `t_l`). Then
+//!   `Y_l Θ~_l` is the gradient of `½ Θ~_l²` (next paragraph) and the fixed point is the
+//!   least-squares HJB solution over the stored points.
+//!
+//! *Why `Y Θ~` is a gradient.* `Θ~(W) = r(eta, mu, t) + Wᵀ∇Phi (F + G mu)` is the Hamiltonian
+//! at `mu = mu(W)`, which minimises it over `mu`; by the envelope theorem `∂Θ~/∂mu = 0` there,
+//! so `dΘ~/dW = ∇Phi (F + G mu) = Y` exactly, and `Y Θ~ = ∇_W (½ Θ~²)`.
+//!
+//! **Normalisation** (Vamvoudakis–Lewis 2010, optional): each `Y Θ~` term is divided by
+//! `(1 + YᵀY)²` (the buffer applies the same weights `w_l` to `S`, `b`).
+//!
+//! # The step-size check
+//!
+//! The simulator integrates `[x; W]` with explicit classical RK4 (SPEC §5). Linearise the law in
+//! `W` at fixed policy: with `dΘ~/dW = Y` (above),
+//!
+//! ```text
+//! ∂Ẇ/∂W = −Γ (k_c c Y Yᵀ + k_e S) + O(Θ~),      c = 1 or 1/(1 + YᵀY)²,
+//! ```
+//!
+//! where the `O(Θ~)` term (`(∂Y/∂W) Θ~`) vanishes at the fixed point, and for `Frozen` the
+//! replay part is exact. `Γ ≻ 0` and the bracket `⪰ 0`, so the Jacobian is similar to
+//! `−Γ^{½}(…)Γ^{½}`: its eigenvalues are real and `≤ 0`, with
+//!
+//! ```text
+//! |λ|_max ≤ λ_max(Γ) (k_c c |Y|² + k_e λ_max(S)).
+//! ```
+//!
+//! RK4 applied to `ẇ = λ w`, `λ < 0`, is stable iff `dt |λ| ≤` [`RK4_REAL_STABILITY_BOUND`]
+//! `≈ 2.785293563405282` (the real root of `|1 + z + z²/2 + z³/6 + z⁴/24| = 1`). The check
+//! therefore compares `stiffness = dt λ_max(Γ) (k_c c |Y|² + k_e λ_max(S))` with that bound. It is
+//! a *sufficient* condition for the linearised law (never a false "fine"), conservative by at
+//! most a factor 2 (`λ_max(A + B) ≥ max(λ_max A, λ_max B)`), and by `cond(Γ)` for a non-scalar
+//! `Γ`. `λ_max(S)` is refreshed at every offer ([`Critic::offer`]) by a warm-started power
+//! iteration (in `Reevaluated`, on `S` formed with the current rows), so the check itself is
+//! O(1). What happens when it fails is set by [`StepCheck`].
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay};
+use crate::error::{Error, Result};
+use crate::{Basis, BufferDiagnostics, Problem};
+
+/// Real-axis stability bound of classical RK4: `|R(−x)| = 1` at `x = 2.785293563405282`,
+/// `R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`.
+pub const RK4_REAL_STABILITY_BOUND: f64 = 2.785_293_563_405_282;
+
+/// The gain matrix `Γ` (N × N, symmetric positive definite).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GammaSpec {
+    /// `Γ = scale · I` (scale > 0). Paper: scale 1.
+    Identity {
+        /// Positive scale.
+        scale: f64,
+    },
+    /// `Γ = diag(d)`, every `d_i > 0`, length N.
+    Diagonal(Vec<f64>),
+    /// A full symmetric positive definite `Γ`, N rows of N entries.
+    Full(Vec<Vec<f64>>),
+}
+
+impl Default for GammaSpec {
+    fn default() -> Self {
+        GammaSpec::Identity { scale: 1.0 }
+    }
+}
+
+/// What [`Critic::check_step`] does when `dt` is outside the RK4 stability interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepCheck {
+    /// Return [`Error::StepTooLarge`] (default): a blow-up is explained before it happens.
+    #[default]
+    Error,
+    /// Return `Ok` with [`StepVerdict::Exceeded`]; the caller reports it (e.g. as a warning in
+    /// the run's metrics) and goes on.
+    Warn,
+    /// Do not compute anything; always [`StepVerdict::Unchecked`].
+    Off,
+}
+
+/// Settings of the update law (plain, serde). Checked once by [`LawSettings::validate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LawSettings {
+    /// Gain of the current-point term, `k_c >= 0` (1/s per unit cost²). Paper: 100.
+    pub k_c: f64,
+    /// Gain of the replayed term, `k_e >= 0`. Paper: 10.
+    pub k_e: f64,
+    /// `Γ`. Paper: `I`.
+    pub gamma: GammaSpec,
+    /// Vamvoudakis–Lewis normalisation `1/(1 + YᵀY)²`. Paper: off. Must agree with
+    /// [`BufferSettings::normalise`] (checked by [`Critic::new`]).
+    pub normalise: bool,
+    /// Step-size check behaviour.
+    pub step_check: StepCheck,
+}
+
+impl Default for LawSettings {
+    /// The paper's law: `k_c = 100`, `k_e = 10`, `Γ = I`, no normalisation, step check on.
+    fn default() -> Self {
+        Self {
+            k_c: 100.0,
+            k_e: 10.0,
+            gamma: GammaSpec::default(),
+            normalise: false,
+            step_check: StepCheck::Error,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Gamma {
+    Scalar(f64),
+    Diagonal(DVector<f64>),
+    Full(DMatrix<f64>),
+}
+
+/// [`LawSettings`] checked against a basis size `N` (construct with [`LawSettings::validate`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidLaw {
+    settings: LawSettings,
+    n: usize,
+    gamma: Gamma,
+    gamma_lambda_max: f64,
+}
+
+impl ValidLaw {
+    /// The checked settings.
+    #[must_use]
+    pub fn settings(&self) -> &LawSettings {
+        &self.settings
+    }
+    /// `N`.
+    #[must_use]
+    pub fn n_features(&self) -> usize {
+        self.n
+    }
+    /// `λ_max(Γ)`.
+    #[must_use]
+    pub fn gamma_lambda_max(&self) -> f64 {
+        self.gamma_lambda_max
+    }
+    /// `Γ` as a dense matrix (cold path).
+    #[must_use]
+    pub fn gamma_matrix(&self) -> DMatrix<f64> {
+        match &self.gamma {
+            Gamma::Scalar(c) => DMatrix::identity(self.n, self.n) * *c,
+            Gamma::Diagonal(d) => DMatrix::from_diagonal(d),
+            Gamma::Full(g) => g.clone(),
+        }
+    }
+    /// `v ← Γ v` (no allocation; `tmp` of length N is scratch for a full `Γ`).
+    fn apply_gamma(&self, v: &mut DVector<f64>, tmp: &mut DVector<f64>) {
+        match &self.gamma {
+            Gamma::Scalar(c) => {
+                if (c - 1.0).abs() > 0.0 {
+                    *v *= *c;
+                }
+            }
+            Gamma::Diagonal(d) => v.component_mul_assign(d),
+            Gamma::Full(g) => {
+                tmp.gemv(1.0, g, v, 0.0);
+                v.copy_from(tmp);
+            }
+        }
+    }
+    /// Normalisation factor `1` or `1/(1 + y2)²`.
+    fn weight(&self, y_norm2: f64) -> f64 {
+        if self.settings.normalise {
+            let d = 1.0 + y_norm2;
+            1.0 / (d * d)
+        } else {
+            1.0
+        }
+    }
+}
+
+fn invalid(name: &str, value: f64, reason: &str) -> Error {
+    Error::InvalidSetting {
+        name: name.into(),
+        value,
+        reason: reason.into(),
+    }
+}
+
+impl LawSettings {
+    /// Checks the settings for a basis of `n_features` features.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a negative or non-finite `k_c`, `k_e`, a non-finite or
+    /// non-positive `Γ` scale/diagonal entry, a non-finite or non-symmetric full `Γ`, or
+    /// `n_features = 0`; [`Error::DimensionMismatch`] if `Γ` is not N × N (or length N);
+    /// [`Error::NotPositiveDefinite`] if a full `Γ` is not positive definite.
+    pub fn validate(&self, n_features: usize) -> Result<ValidLaw> {
+        let n = n_features;
+        if n == 0 {
+            return Err(invalid("n_features", 0.0, "the basis has no features"));
+        }
+        for (name, k) in [("k_c", self.k_c), ("k_e", self.k_e)] {
+            if !k.is_finite() || k < 0.0 {
+                return Err(invalid(name, k, "must be finite and >= 0"));
+            }
+        }
+        let (gamma, gamma_lambda_max) = match &self.gamma {
+            GammaSpec::Identity { scale } => {
+                if !scale.is_finite() || *scale <= 0.0 {
+                    return Err(invalid("gamma.scale", *scale, "must be finite and > 0"));
+                }
+                (Gamma::Scalar(*scale), *scale)
+            }
+            GammaSpec::Diagonal(d) => {
+                if d.len() != n {
+                    return Err(Error::DimensionMismatch {
+                        what: "gamma diagonal (basis size N)".into(),
+                        expected: n,
+                        got: d.len(),
+                    });
+                }
+                if let Some(v) = d.iter().find(|v| !v.is_finite() || **v <= 0.0) {
+                    return Err(invalid(
+                        "gamma.diagonal",
+                        *v,
+                        "every entry must be finite and > 0",
+                    ));
+                }
+                let max = d.iter().copied().fold(0.0, f64::max);
+                (Gamma::Diagonal(DVector::from_column_slice(d)), max)
+            }
+            GammaSpec::Full(rows) => {
+                if rows.len() != n {
+                    return Err(Error::DimensionMismatch {
+                        what: "gamma rows (basis size N)".into(),
+                        expected: n,
+                        got: rows.len(),
+                    });
+                }
+                if let Some(r) = rows.iter().find(|r| r.len() != n) {
+                    return Err(Error::DimensionMismatch {
+                        what: "gamma row length (basis size N)".into(),
+                        expected: n,
+                        got: r.len(),
+                    });
+                }
+                let g = DMatrix::from_fn(n, n, |i, j| rows[i][j]);
+                if let Some(v) = g.iter().find(|v| !v.is_finite()) {
+                    return Err(invalid("gamma", *v, "non-finite entry"));
+                }
+                let asym = (&g - g.transpose()).norm();
+                if asym > 1e-12 * g.norm() {
+                    return Err(invalid(
+                        "gamma",
+                        asym,
+                        "must be symmetric (‖Γ − Γᵀ‖_F shown)",
+                    ));
+                }
+                // Validated by Cholesky; the error carries the smallest eigenvalue.
+                crate::care::spd_inverse("Gamma", &g)?;
+                let max = max_eigenvalue_sym(&g)?;
+                (Gamma::Full(g), max)
+            }
+        };
+        Ok(ValidLaw {
+            settings: self.clone(),
+            n,
+            gamma,
+            gamma_lambda_max,
+        })
+    }
+}
+
+fn max_eigenvalue_sym(s: &DMatrix<f64>) -> Result<f64> {
+    let neg = -s;
+    Ok(-crate::care::min_eigenvalue(&neg)?)
+}
+
+/// What one evaluation point gives (the regressor `Y` stays in the workspace,
+/// [`Critic::regressor`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation<const M: usize> {
+    /// Policy `mu = −½ R⁻¹ Gᵀ ∇Phiᵀ W`.
+    pub mu: SVector<f64, M>,
+    /// Running cost `Θ = r(eta, mu, t)`.
+    pub theta: f64,
+    /// Bellman residual `Θ~ = Θ + Wᵀ Y`.
+    pub residual: f64,
+    /// `|Y|²`.
+    pub y_norm2: f64,
+}
+
+/// Outcome of [`Critic::check_step`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepVerdict {
+    /// `stiffness <= bound`.
+    Within,
+    /// `stiffness > bound` and [`StepCheck::Warn`] is set.
+    Exceeded,
+    /// [`StepCheck::Off`]: not computed.
+    Unchecked,
+}
+
+/// The step-size check's numbers (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepReport {
+    /// Step (s).
+    pub dt: f64,
+    /// `dt λ_max(Γ) k_c c |Y|²` (0 when unchecked).
+    pub current: f64,
+    /// `dt λ_max(Γ) k_e λ_max(S)` (0 when unchecked).
+    pub replay: f64,
+    /// `current + replay`.
+    pub stiffness: f64,
+    /// [`RK4_REAL_STABILITY_BOUND`].
+    pub bound: f64,
+    /// The verdict.
+    pub verdict: StepVerdict,
+}
+
+/// Preallocated per-step storage of a [`Critic`]; nothing on the per-step path allocates.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    /// `∇Phi` (N × D).
+    jac: DMatrix<f64>,
+    /// Regressor of the last [`Critic::evaluate`] (N).
+    y: DVector<f64>,
+    /// Regressor of a replayed slot (N).
+    y_l: DVector<f64>,
+    /// Offer candidate (N).
+    cand: DVector<f64>,
+    /// Scratch (N).
+    tmp: DVector<f64>,
+    /// `rows[k]`: k × N, the current rows of the first k slots (Reevaluated offers).
+    rows: Vec<DMatrix<f64>>,
+    /// P × N copy of the current rows after an offer (power iteration).
+    rows_full: DMatrix<f64>,
+    /// Slot weights under the current rows (P).
+    row_weights: DVector<f64>,
+    /// Power-iteration vectors (N, N) and scratch (P).
+    pow_v: DVector<f64>,
+    pow_u: DVector<f64>,
+    pow_s: DVector<f64>,
+}
+
+impl Workspace {
+    /// Storage for `n` features, `d = dim eta`, `p` buffer slots.
+    #[must_use]
+    pub fn new(n: usize, d: usize, p: usize) -> Self {
+        Self {
+            jac: DMatrix::zeros(n, d),
+            y: DVector::zeros(n),
+            y_l: DVector::zeros(n),
+            cand: DVector::zeros(n),
+            tmp: DVector::zeros(n),
+            rows: (0..=p).map(|k| DMatrix::zeros(k, n)).collect(),
+            rows_full: DMatrix::zeros(p, n),
+            row_weights: DVector::zeros(p),
+            pow_v: DVector::from_element(n, 1.0 / (n.max(1) as f64).sqrt()),
+            pow_u: DVector::zeros(n),
+            pow_s: DVector::zeros(p),
+        }
+    }
+}
+
+/// The critic: basis, validated law, experience buffer, `R⁻¹` and workspace.
+///
+/// The problem's running cost must use the same `R` as the critic (`r(eta, mu, t) = … +
+/// muᵀ R mu`); the critic does not see the cost's internals.
+#[derive(Debug, Clone)]
+pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
+    basis: B,
+    law: ValidLaw,
+    buffer: ExperienceBuffer<D>,
+    r: SMatrix<f64, M, M>,
+    r_inv: SMatrix<f64, M, M>,
+    replay_lambda_max: f64,
+    ws: Workspace,
+}
+
+/// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point.
+#[allow(clippy::too_many_arguments)]
+fn eval_point<B, P, const D: usize, const M: usize>(
+    basis: &B,
+    r_inv: &SMatrix<f64, M, M>,
+    problem: &P,
+    eta: &SVector<f64, D>,
+    t: f64,
+    w: &DVector<f64>,
+    jac: &mut DMatrix<f64>,
+    y: &mut DVector<f64>,
+) -> Result<Evaluation<M>>
+where
+    B: Basis<D>,
+    P: Problem<D, M>,
+{
+    basis.jacobian(eta, jac);
+    let mut grad = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        grad[d] = jac.column(d).dot(w);
+    }
+    let g = problem.input_matrix(eta, t);
+    let mu: SVector<f64, M> = -0.5 * (r_inv * (g.transpose() * grad));
+    if mu.iter().any(|v| !v.is_finite()) {
+        return Err(nonfinite("policy mu", t));
+    }
+    let etadot = problem.drift(eta, t) + g * mu;
+    y.gemv(1.0, jac, &etadot, 0.0);
+    let y_norm2 = y.norm_squared();
+    if !y_norm2.is_finite() {
+        return Err(nonfinite("regressor Y", t));
+    }
+    let theta = problem.running_cost(eta, &mu, t)?;
+    if !theta.is_finite() {
+        return Err(nonfinite("running cost Theta", t));
+    }
+    let residual = theta + w.dot(y);
+    if !residual.is_finite() {
+        return Err(nonfinite("Bellman residual", t));
+    }
+    Ok(Evaluation {
+        mu,
+        theta,
+        residual,
+        y_norm2,
+    })
+}
+
+fn nonfinite(what: &str, time: f64) -> Error {
+    Error::NonFinite {
+        what: what.into(),
+        time,
+    }
+}
+
+impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
+    /// A critic for `basis` with the update law `law`, a buffer with `buffer` settings and the
+    /// control weight `R` (`M × M`, symmetric positive definite).
+    ///
+    /// # Errors
+    /// As [`LawSettings::validate`] and [`BufferSettings::validate`];
+    /// [`Error::InvalidSetting`] if `R` is non-finite or not symmetric, or if
+    /// `law.normalise != buffer.normalise`; [`Error::NotPositiveDefinite`] for `R`;
+    /// [`Error::DimensionMismatch`] if `D = 0` or `M = 0`.
+    pub fn new(
+        basis: B,
+        law: LawSettings,
+        buffer: BufferSettings,
+        r: SMatrix<f64, M, M>,
+    ) -> Result<Self> {
+        if D == 0 || M == 0 {
+            return Err(Error::DimensionMismatch {
+                what: "dim eta D and inputs M (at least 1)".into(),
+                expected: 1,
+                got: D.min(M),
+            });
+        }
+        let n = basis.len();
+        let law = law.validate(n)?;
+        if law.settings.normalise != buffer.normalise {
+            return Err(invalid(
+                "normalise",
+                f64::from(u8::from(law.settings.normalise)),
+                "the law and the buffer settings must agree on normalisation \
+                 (the buffer weights S and b with it)",
+            ));
+        }
+        let buffer = ExperienceBuffer::new(&buffer, n)?;
+        let rd = DMatrix::from_fn(M, M, |i, j| r[(i, j)]);
+        if let Some(v) = rd.iter().find(|v| !v.is_finite()) {
+            return Err(invalid("R", *v, "non-finite entry"));
+        }
+        let asym = (&rd - rd.transpose()).norm();
+        if asym > 1e-12 * rd.norm() {
+            return Err(invalid("R", asym, "must be symmetric (‖R − Rᵀ‖_F shown)"));
+        }
+        let r_inv_d = crate::care::spd_inverse("R", &rd)?;
+        let r_inv = SMatrix::<f64, M, M>::from_fn(|i, j| r_inv_d[(i, j)]);
+        let p = buffer.capacity();
+        Ok(Self {
+            basis,
+            law,
+            buffer,
+            r,
+            r_inv,
+            replay_lambda_max: 0.0,
+            ws: Workspace::new(n, D, p),
+        })
+    }
+
+    fn check_len(&self, what: &str, got: usize) -> Result<()> {
+        let n = self.law.n;
+        if got == n {
+            Ok(())
+        } else {
+            Err(Error::DimensionMismatch {
+                what: format!("{what} (basis size N)"),
+                expected: n,
+                got,
+            })
+        }
+    }
+
+    /// The policy `mu = −½ R⁻¹ Gᵀ ∇Phi(eta)ᵀ W` (paper (25)) for a given `G = G(eta)`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `w` is not of length N; [`Error::NonFinite`] if `mu` is
+    /// not finite (with `time = NaN`: this function is not told the time).
+    pub fn policy(
+        &mut self,
+        eta: &SVector<f64, D>,
+        g: &SMatrix<f64, D, M>,
+        w: &DVector<f64>,
+    ) -> Result<SVector<f64, M>> {
+        self.check_len("weights W", w.len())?;
+        self.basis.jacobian(eta, &mut self.ws.jac);
+        let mut grad = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            grad[d] = self.ws.jac.column(d).dot(w);
+        }
+        let mu = -0.5 * (self.r_inv * (g.transpose() * grad));
+        if mu.iter().any(|v| !v.is_finite()) {
+            return Err(nonfinite("policy mu", f64::NAN));
+        }
+        Ok(mu)
+    }
+
+    /// `mu`, `Θ`, `Θ~`, `|Y|²` at `(eta, t)` under `w`; `Y` is kept ([`Critic::regressor`]).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a wrong `w` length; [`Error::CostUndefined`] with the
+    /// problem's data; [`Error::NonFinite`] naming the quantity and `t`.
+    pub fn evaluate<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        eta: &SVector<f64, D>,
+        t: f64,
+        w: &DVector<f64>,
+    ) -> Result<Evaluation<M>> {
+        self.check_len("weights W", w.len())?;
+        eval_point(
+            &self.basis,
+            &self.r_inv,
+            problem,
+            eta,
+            t,
+            w,
+            &mut self.ws.jac,
+            &mut self.ws.y,
+        )
+    }
+
+    /// The regressor `Y` of the last [`Critic::evaluate`] / [`Critic::wdot`].
+    #[must_use]
+    pub fn regressor(&self) -> &DVector<f64> {
+        &self.ws.y
+    }
+
+    /// `Ẇ` of paper (24) at `(eta, t)` under `w`, into `out` (length N), in the buffer's reading
+    /// ([R5]). No allocation. Returns the current point's [`Evaluation`].
+    ///
+    /// # Errors
+    /// As [`Critic::evaluate`], for the current point and (Reevaluated) every stored point;
+    /// [`Error::DimensionMismatch`] if `out` is not of length N; [`Error::NonFinite`] if `Ẇ`
+    /// is not finite.
+    pub fn wdot<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        eta: &SVector<f64, D>,
+        t: f64,
+        w: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> Result<Evaluation<M>> {
+        self.check_len("W_dot output", out.len())?;
+        let ev = self.evaluate(problem, eta, t, w)?;
+        let s = &self.law.settings;
+        let (k_c, k_e) = (s.k_c, s.k_e);
+        out.copy_from(&self.ws.y);
+        *out *= -k_c * self.law.weight(ev.y_norm2) * ev.residual;
+        if k_e > 0.0 {
+            match self.buffer.replay() {
+                Replay::Frozen => {
+                    out.gemv(-k_e, self.buffer.s(), w, 1.0);
+                    out.axpy(-k_e, self.buffer.b(), 1.0);
+                }
+                Replay::Reevaluated => {
+                    for slot in self.buffer.slots() {
+                        let evl = eval_point(
+                            &self.basis,
+                            &self.r_inv,
+                            problem,
+                            &slot.eta,
+                            slot.t,
+                            w,
+                            &mut self.ws.jac,
+                            &mut self.ws.y_l,
+                        )?;
+                        let c = -k_e * self.law.weight(evl.y_norm2) * evl.residual;
+                        out.axpy(c, &self.ws.y_l, 1.0);
+                    }
+                }
+            }
+        }
+        self.law.apply_gamma(out, &mut self.ws.tmp);
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(nonfinite("W_dot", t));
+        }
+        Ok(ev)
+    }
+
+    /// Recomputes the rows `Y_l` of the stored slots under `w` into `ws.rows[stored]`, with
+    /// their weights; returns the sum of squared residuals.
+    fn current_rows_into<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<f64> {
+        let k = self.buffer.stored();
+        let mut ss = 0.0;
+        for (l, slot) in self.buffer.slots().iter().enumerate() {
+            let ev = eval_point(
+                &self.basis,
+                &self.r_inv,
+                problem,
+                &slot.eta,
+                slot.t,
+                w,
+                &mut self.ws.jac,
+                &mut self.ws.y_l,
+            )?;
+            self.ws.rows[k].row_mut(l).tr_copy_from(&self.ws.y_l);
+            self.ws.row_weights[l] = self.law.weight(ev.y_norm2);
+            ss += ev.residual * ev.residual;
+        }
+        Ok(ss)
+    }
+
+    /// Offers the point `(t, eta)` to the recorder (between integration steps): computes the
+    /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the stored rows are recomputed under `w`
+    /// for the SV test. Then refreshes `λ_max(S)` for [`Critic::check_step`].
+    ///
+    /// # Errors
+    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`].
+    pub fn offer<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        t: f64,
+        eta: &SVector<f64, D>,
+        w: &DVector<f64>,
+    ) -> Result<OfferOutcome> {
+        self.check_len("weights W", w.len())?;
+        let ev = eval_point(
+            &self.basis,
+            &self.r_inv,
+            problem,
+            eta,
+            t,
+            w,
+            &mut self.ws.jac,
+            &mut self.ws.cand,
+        )?;
+        let k = self.buffer.stored();
+        let outcome = match self.buffer.replay() {
+            Replay::Frozen => self.buffer.offer(t, eta, &self.ws.cand, ev.theta, None)?,
+            Replay::Reevaluated => {
+                self.current_rows_into(problem, w)?;
+                self.buffer
+                    .offer(t, eta, &self.ws.cand, ev.theta, Some(&self.ws.rows[k]))?
+            }
+        };
+        self.refresh_replay_lambda(outcome, k, ev.y_norm2);
+        Ok(outcome)
+    }
+
+    /// Updates the cached `λ_max(S)` after an offer (power iteration, warm-started).
+    fn refresh_replay_lambda(&mut self, outcome: OfferOutcome, k_before: usize, cand_norm2: f64) {
+        let stored = self.buffer.stored();
+        match self.buffer.replay() {
+            Replay::Frozen => {
+                let s = self.buffer.s();
+                self.replay_lambda_max = power_lambda_max(
+                    |v, u| u.gemv(1.0, s, v, 0.0),
+                    &mut self.ws.pow_v,
+                    &mut self.ws.pow_u,
+                );
+            }
+            Replay::Reevaluated => {
+                let ws = &mut self.ws;
+                ws.rows_full
+                    .rows_mut(0, k_before)
+                    .copy_from(&ws.rows[k_before]);
+                let changed = match outcome {
+                    OfferOutcome::Appended(l) => Some(l),
+                    OfferOutcome::Swapped { slot } => Some(slot),
+                    _ => None,
+                };
+                if let Some(l) = changed {
+                    ws.rows_full.row_mut(l).tr_copy_from(&ws.cand);
+                    ws.row_weights[l] = self.law.weight(cand_norm2);
+                }
+                let rows = ws.rows_full.rows(0, stored);
+                let weights = ws.row_weights.rows(0, stored);
+                let s = &mut ws.pow_s;
+                self.replay_lambda_max = power_lambda_max(
+                    |v, u| {
+                        let mut sv = s.rows_mut(0, stored);
+                        sv.gemv(1.0, &rows, v, 0.0);
+                        sv.component_mul_assign(&weights);
+                        u.gemv_tr(1.0, &rows, &sv, 0.0);
+                    },
+                    &mut ws.pow_v,
+                    &mut ws.pow_u,
+                );
+            }
+        }
+    }
+
+    /// The cached `λ_max(S)` of the replayed term (refreshed at each offer).
+    #[must_use]
+    pub fn replay_lambda_max(&self) -> f64 {
+        self.replay_lambda_max
+    }
+
+    /// Checks `dt` against the RK4 stability bound for the current point's `|Y|² = y_norm2`
+    /// (module docs: `stiffness = dt λ_max(Γ) (k_c c |Y|² + k_e λ_max(S))`).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] if `dt` is not finite and > 0 or `y_norm2` is negative or not
+    /// finite; [`Error::StepTooLarge`] if the bound is exceeded and [`StepCheck::Error`] is set.
+    pub fn check_step(&self, dt: f64, y_norm2: f64) -> Result<StepReport> {
+        if !dt.is_finite() || dt <= 0.0 {
+            return Err(invalid("dt", dt, "must be finite and > 0 (s)"));
+        }
+        if !y_norm2.is_finite() || y_norm2 < 0.0 {
+            return Err(invalid("y_norm2", y_norm2, "must be finite and >= 0"));
+        }
+        let s = &self.law.settings;
+        let bound = RK4_REAL_STABILITY_BOUND;
+        if s.step_check == StepCheck::Off {
+            return Ok(StepReport {
+                dt,
+                current: 0.0,
+                replay: 0.0,
+                stiffness: 0.0,
+                bound,
+                verdict: StepVerdict::Unchecked,
+            });
+        }
+        let g = self.law.gamma_lambda_max;
+        let current = dt * g * s.k_c * self.law.weight(y_norm2) * y_norm2;
+        let replay = dt * g * s.k_e * self.replay_lambda_max;
+        let stiffness = current + replay;
+        let verdict = if stiffness <= bound {
+            StepVerdict::Within
+        } else if s.step_check == StepCheck::Warn {
+            StepVerdict::Exceeded
+        } else {
+            return Err(Error::StepTooLarge {
+                dt,
+                stiffness,
+                bound,
+            });
+        };
+        Ok(StepReport {
+            dt,
+            current,
+            replay,
+            stiffness,
+            bound,
+            verdict,
+        })
+    }
+
+    /// RMS of `Θ~_l = Θ_l + wᵀ Y_l` over the stored points, with `Y_l`, `Θ_l` re-evaluated
+    /// under `w` at `(eta_l, t_l)`, in either reading (SPEC §7 `hjb_residual_rms`).
+    ///
+    /// # Errors
+    /// [`Error::EmptyBuffer`] if nothing is stored; as [`Critic::evaluate`] otherwise.
+    pub fn hjb_residual_rms<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<f64> {
+        self.check_len("weights W", w.len())?;
+        let k = self.buffer.stored();
+        if k == 0 {
+            return Err(Error::EmptyBuffer {
+                what: "hjb_residual_rms".into(),
+            });
+        }
+        let ss = self.current_rows_into(problem, w)?;
+        Ok((ss / k as f64).sqrt())
+    }
+
+    /// The rows `Y_l` of the stored slots recomputed under `w` (`stored × N`; cold path,
+    /// returns a reference into the workspace).
+    ///
+    /// # Errors
+    /// As [`Critic::evaluate`].
+    pub fn current_rows<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<&DMatrix<f64>> {
+        self.check_len("weights W", w.len())?;
+        self.current_rows_into(problem, w)?;
+        Ok(&self.ws.rows[self.buffer.stored()])
+    }
+
+    /// Buffer diagnostics in the critic's reading: recorded rows (`Frozen`) or rows recomputed
+    /// under `w` (`Reevaluated`). Cold path.
+    ///
+    /// # Errors
+    /// As [`Critic::evaluate`] and [`ExperienceBuffer::diagnostics`].
+    pub fn diagnostics<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<BufferDiagnostics> {
+        match self.buffer.replay() {
+            Replay::Frozen => self.buffer.diagnostics(&self.basis, None),
+            Replay::Reevaluated => {
+                self.current_rows(problem, w)?;
+                let k = self.buffer.stored();
+                self.buffer.diagnostics(&self.basis, Some(&self.ws.rows[k]))
+            }
+        }
+    }
+
+    /// The basis.
+    #[must_use]
+    pub fn basis(&self) -> &B {
+        &self.basis
+    }
+    /// The experience buffer.
+    #[must_use]
+    pub fn buffer(&self) -> &ExperienceBuffer<D> {
+        &self.buffer
+    }
+    /// The validated law.
+    #[must_use]
+    pub fn law(&self) -> &ValidLaw {
+        &self.law
+    }
+    /// The control weight `R`.
+    #[must_use]
+    pub fn r(&self) -> &SMatrix<f64, M, M> {
+        &self.r
+    }
+    /// The replay reading.
+    #[must_use]
+    pub fn replay(&self) -> Replay {
+        self.buffer.replay()
+    }
+    /// Number of features `N`.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.law.n
+    }
+    /// Whether the basis is empty (never: `new` refuses it).
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.law.n == 0
+    }
+}
+
+/// Largest eigenvalue of a symmetric PSD operator by warm-started power iteration:
+/// returns the Rayleigh quotient plus the residual norm `|Sv − ρv|` (a safe side estimate),
+/// 0 for the zero operator. `v` keeps the last iterate (warm start for the next call).
+fn power_lambda_max<F>(mut apply: F, v: &mut DVector<f64>, u: &mut DVector<f64>) -> f64
+where
+    F: FnMut(&DVector<f64>, &mut DVector<f64>),
+{
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let norm = v.norm();
+    if !norm.is_finite() || norm <= 0.0 {
+        v.fill(1.0 / (n as f64).sqrt());
+    } else {
+        *v /= norm;
+    }
+    let mut rho = 0.0;
+    for it in 0..200 {
+        apply(v, u);
+        let new_rho = v.dot(u);
+        let un = u.norm();
+        if !un.is_finite() || un <= 0.0 {
+            // S v = 0: restart once from the uniform vector, else S = 0 on what we can see.
+            if it == 0 {
+                v.fill(1.0 / (n as f64).sqrt());
+                continue;
+            }
+            return 0.0;
+        }
+        let converged = (new_rho - rho).abs() <= 1e-10 * new_rho.abs();
+        rho = new_rho;
+        // residual |u − ρ v|
+        let res2 = (u.norm_squared() - rho * rho).max(0.0);
+        v.copy_from(u);
+        *v /= un;
+        if converged {
+            return rho + res2.sqrt();
+        }
+    }
+    apply(v, u);
+    let rho = v.dot(u);
+    let res2 = (u.norm_squared() - rho * rho).max(0.0);
+    rho + res2.sqrt()
+}
