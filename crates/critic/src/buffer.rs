@@ -1,4 +1,4 @@
-//! The experience buffer with its rank check (SPEC §4, [R5], [R6]; Chowdhary–Johnson 2011).
+//! The experience buffer with its rank check (SPEC §4, \[R5\], \[R6\]; Chowdhary–Johnson 2011).
 //!
 //! # What is stored
 //!
@@ -7,7 +7,7 @@
 //! its weight `w_l` (1, or `1/(1 + Y_lᵀY_l)²` when the law normalises). `B = [Y_1, …, Y_P]ᵀ`
 //! (P × N).
 //!
-//! The two readings of the replayed term ([R5], [`Replay`]):
+//! The two readings of the replayed term (\[R5\], [`Replay`]):
 //! - [`Replay::Frozen`]: `(Y_l, Theta_l)` are used as recorded. The buffer keeps
 //!   `S = Σ w_l Y_l Y_lᵀ` ([`ExperienceBuffer::s`]) and `b = Σ w_l Y_l Theta_l`
 //!   ([`ExperienceBuffer::b`]) up to date by rank-one updates/downdates on every append or swap,
@@ -30,7 +30,7 @@
 //!   full; when full, try each of the P swaps "slot l ← candidate" and keep the one maximising
 //!   `σ_min(B) = σ_N(B)` if it beats the current value (see *Acceptance* below). With `P < N`,
 //!   `σ_N(B) = 0` always and no swap ever happens: use `SvMaxRank`.
-//! - `SvMaxRank { rank: r, eps_new }` ([R6]): the same with the r-th largest singular value.
+//! - `SvMaxRank { rank: r, eps_new }` (\[R6\]): the same with the r-th largest singular value.
 //! - `Schedule { period: Δ }`: stores the points offered at `t = 0, Δ, 2Δ, …` until full and
 //!   never replaces them. **Rule:** an offer at `t` is taken iff `k = round(t/Δ) >= k_next` and
 //!   `|t − kΔ| <= ½ min(record_period, Δ)`; then `k_next = k + 1`. Offers arrive every
@@ -38,7 +38,7 @@
 //!   round-off in `t`. An instant whose offer was skipped (`|Y| <= 1e-8`) is lost, not taken
 //!   later.
 //!
-//! # The swap search ([`SwapSearch`]) and [R6]
+//! # The swap search ([`SwapSearch`]) and \[R6\]
 //!
 //! The criterion is `σ_k(B')` with `k = N` (SvMax) or `k = r` (SvMaxRank), over the P trial
 //! matrices `B'` (row l replaced by the candidate `c`). Three equivalent computations:
@@ -56,7 +56,7 @@
 //!   an inertia count is backward stable: the eigenvalue is exact for a matrix within
 //!   `O(eps ‖H‖)`, the same accuracy as the `Gram` route.
 //!
-//! **Precision ([R6]).** Eigenvalues of a Gram matrix carry an absolute error
+//! **Precision (\[R6\]).** Eigenvalues of a Gram matrix carry an absolute error
 //! `~ max(P, N) eps λ_max = max(P, N) eps σ_max²`, so a singular value obtained as `sqrt(λ)` is
 //! only known to `~ sqrt(max(P, N) eps) σ_max ≈ 7e-8 σ_max` (N = 23, P = 25) when it is small;
 //! the SVD knows it to `max(P, N) eps σ_max`. On the paper's experiment `σ_min(B)` is structurally
@@ -70,6 +70,38 @@
 //! rank < N) never swaps in the Gram routes. Among equal best trials the lowest slot wins. The
 //! routes make the same decisions whenever the criterion values are separated by more than the
 //! floor (tested).
+//!
+//! # The paper's experiment and Assumption 3
+//!
+//! For the paper's basis ([`crate::PolynomialBasis::paper`]) and points on the paper's
+//! reference manifold (`4x_r1² + x_r3² = 1`, `x_r2² + x_r4² = 1`, i.e. `eta5..8 = x_r`), with
+//! any error `e` and error rate, the regressors `Y = ∇Phi(eta) etadot` span exactly **17**
+//! dimensions (test `buffer_rank.rs`: σ_17 ≈ 8.5e-3, σ_18 ≈ 2e-16 with σ_max ≈ 1.5). So
+//! `rank(BBᵀ) = 23`, the paper's Assumption 3, is never reached on the paper's experiment,
+//! however the buffer is filled. Since `Y·W = d/dt (Wᵀ Phi)` along the motion, a null direction
+//! is a combination of features that is constant along every admissible motion on the manifold.
+//! The six, found by the diagnostics (`null_space_sparse`) and matching the hand derivation,
+//! are (in the features' own scaling, `Phi_k = ½ monomial`):
+//!
+//! ```text
+//! i = 1, 2:  4·[ηi²η5²] + [ηi²η7²] − [ηi²]      (½ηi²(4η5² + η7² − 1))
+//! i = 1, 2:    [ηi²η6²] + [ηi²η8²] − [ηi²]      (½ηi²(η6² + η8² − 1))
+//! i = 3, 4:  4·[ηi²η5²] + [ηi²η7²] − [ηi²η6²] − [ηi²η8²]   (½ηi²(4η5² + η7² − η6² − η8²))
+//! ```
+//!
+//! They vanish on the manifold and stem from `d/dt(4x_r1² + x_r3²) = 0` and
+//! `d/dt(x_r2² + x_r4²) = 0` along the reference (for i = 3, 4 only their difference appears,
+//! because η3², η4² are not in the basis). Consequences:
+//! - weights along these six directions are not identifiable from the Bellman residual. Every
+//!   regressor, current or stored, is orthogonal to them, so with `Gamma = I` the law never
+//!   moves `W` along them: those components keep their initial values exactly;
+//! - they are also harmless on the reference: each combination vanishes on the manifold, and so
+//!   does its gradient with respect to `e` (e.g. `∂/∂η1 ½η1²(4η5² + η7² − 1) = 0` there), so
+//!   neither `V` nor the policy `mu = −½R⁻¹Gᵀ∇Phiᵀ W` (G acts on the `e` part) depends on them;
+//! - the σ_min(B) that SV-max maximises is round-off (\[R6\]). With the acceptance margin SV-max
+//!   then never swaps (0 swaps in the test); the rank-aware `SvMaxRank { rank: 17 }` is the
+//!   meaningful recorder, and `rank_b = 17 < required_rank = 23` is a diagnostic to report, not
+//!   a failure.
 
 use nalgebra::{DMatrix, DVector, SVector};
 use serde::{Deserialize, Serialize};
@@ -88,7 +120,7 @@ pub const MIN_REGRESSOR_NORM: f64 = 1e-8;
 /// Relative part of the swap acceptance margin (see the module docs).
 pub const SWAP_RELATIVE_MARGIN: f64 = 1e-9;
 
-/// Which reading of the replayed term the law uses ([R5]).
+/// Which reading of the replayed term the law uses (\[R5\]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Replay {
@@ -109,7 +141,7 @@ pub enum RecorderKind {
         /// Novelty threshold, dimensionless, in (0, 1). Paper: 0.1.
         eps_new: f64,
     },
-    /// [R6]: maximise the `rank`-th largest singular value instead (`1 <= rank <= min(P, N)`).
+    /// \[R6\]: maximise the `rank`-th largest singular value instead (`1 <= rank <= min(P, N)`).
     SvMaxRank {
         /// Which singular value (1-based, largest first). Paper's experiment: 17.
         rank: usize,
