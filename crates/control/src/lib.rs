@@ -1,1 +1,53 @@
-//! Tracking controller with prescribed performance (to be built in issue 4).
+//! Tracking control with prescribed performance, learned online by an off-policy adaptive
+//! critic (SPEC §1, §2, §4, §5, §10).
+//!
+//! # The transform (SPEC §1)
+//!
+//! ```text
+//! e = x − x_r,  eta = [e; x_r],  nu = g⁺(x_r)(y(x_r) − f(x_r)),  u = mu + nu
+//! etadot = F(eta) + G(eta) mu,
+//! F = [f(e + x_r) − y(x_r) + g(e + x_r) nu; y(x_r)],  G = [g(e + x_r); 0]
+//! ```
+//!
+//! [`TrackingProblem`] implements it for any plant of [`dynamics::ControlAffine`] and any
+//! [`dynamics::Reference`], and is the [`critic::Problem`] the critic learns on, with a
+//! [`RunningCost`]: quadratic `eᵀQe + muᵀRmu` or prescribed-performance `P(eta, t) + muᵀRmu`
+//! (the barrier penalty of `ppf`, with the reference barrier on its own PPF, [R2]).
+//!
+//! # The controller
+//!
+//! [`Controller`] = tracking problem + critic (basis, buffer, law) + weights `W`, built from
+//! [`ControllerSettings`] (serde; the paper's and the working configurations as named
+//! constructors). It runs in a discrete-time loop ([`Controller::u`], [`Controller::update`])
+//! and, through the [`ClosedLoop`] trait it shares with the [`baselines`], in the simulator.
+//!
+//! # Before a run
+//!
+//! [`preflight()`] checks the reference against its barrier over the horizon and `e(0)` against
+//! the error funnel ([R2]); the initial weights of SPEC §10 [R7] come from [`initial`].
+
+#![deny(clippy::float_cmp)]
+
+pub mod baselines;
+mod controller;
+mod cost;
+mod error;
+pub mod initial;
+mod preflight;
+mod problem;
+mod settings;
+
+pub use baselines::{ComputedTorquePd, FeedforwardOnly, FixedCritic};
+pub use controller::{
+    BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, DIAGNOSTICS_PERIOD,
+    PROJECTION_SPAN,
+};
+pub use cost::{RunningCost, StateCost};
+pub use error::{Error, Result};
+pub use initial::Linearise;
+pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
+pub use problem::{check_eta_dim, split, stack, TrackingProblem};
+pub use settings::{
+    ControllerSettings, CostSettings, InitialWeights, PrescribedSettings, ReferencePpf,
+    ValidSettings, PAPER_L, PAPER_RHO_0, PAPER_RHO_INF,
+};

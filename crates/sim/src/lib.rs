@@ -1,1 +1,38 @@
-//! Closed-loop simulation (to be built in issue 4).
+//! Closed-loop simulation (SPEC §5, §7): fixed-step classical RK4 on `[x; W]`, the recorder's
+//! offers between steps, barrier and divergence outcomes, the trace, the metrics, and atomic
+//! result files.
+//!
+//! ```text
+//! for each step i (t = i dt):
+//!   before_step(t, x, W)          // recorder offer when t is a recording instant
+//!   check_step(dt)                // StepTooLarge before the step, for a learner
+//!   k1..k4 at (t, x, W), (t + dt/2, …), (t + dt/2, …), (t + dt, …)
+//!                                 // every stage: finite & |W_i| <= limit, cost defined
+//!   [x; W] += dt/6 (k1 + 2 k2 + 2 k3 + k4)
+//!   sample the end point (metrics every step, trace every trace_period)
+//! ```
+//!
+//! Buffer diagnostics in the trace (`buffer_rank`, `sigma_min`) are cached by the loop: an SVD
+//! only when the buffer changed, and in the `Reevaluated` reading (rows depend on `W`) at most
+//! every 0.1 s ([`control::DIAGNOSTICS_PERIOD`]).
+//!
+//! Determinism: no threads, no hashing, fixed evaluation order; the same settings give the
+//! same bytes on the same machine. `sim` (with `xtask`) is the only crate that writes files.
+
+#![deny(clippy::float_cmp)]
+
+mod error;
+mod io;
+pub mod metrics;
+mod outcome;
+mod run;
+mod settings;
+mod trace;
+
+pub use error::{Error, Result};
+pub use io::{write_bytes_atomic, write_json_atomic};
+pub use metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder, SettlingTimes};
+pub use outcome::Outcome;
+pub use run::{failure_of, preflight_for, simulate, Run};
+pub use settings::{SimSettings, DEFAULT_DT, FINE_DT};
+pub use trace::{trace_csv, trace_header, write_trace_csv, TraceRow};

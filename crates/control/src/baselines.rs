@@ -1,0 +1,236 @@
+//! Fixed-policy baselines (SPEC §7): what a control engineer would compare against.
+//!
+//! - [`FeedforwardOnly`]: `u = nu` (the paper's policy at `W0 = 0`);
+//! - [`FixedCritic`]: the policy of fixed weights (the projected LQR `W0` of SPEC §10), no
+//!   learning;
+//! - [`ComputedTorquePd`]: `tau = M(q)(q̈_r − K_d ė_q − K_p e_q) + (C(q, q̇) + F_d) q̇ + F_s(q̇)`.
+//!
+//! Each is judged by a [`RunningCost`] (for the reproduction: the `pp` suite's PP cost), with
+//! `mu = u − nu`. None learns, so a funnel violation does not end its run.
+
+use critic::Basis;
+use dynamics::{ControlAffine, Manipulator, Reference};
+use nalgebra::{DVector, Matrix2, SVector, Vector2};
+
+use crate::controller::{ClosedLoop, Control, Controller};
+use crate::cost::RunningCost;
+use crate::error::{Error, Result};
+use crate::problem::TrackingProblem;
+
+fn finite_control<const M: usize>(c: Control<M>, t: f64) -> Result<Control<M>> {
+    match c.u.iter().position(|v| !v.is_finite()) {
+        None => Ok(c),
+        Some(i0) => Err(Error::NonFinite {
+            what: "control".into(),
+            index: i0 + 1,
+            time: t,
+        }),
+    }
+}
+
+/// `u = nu(x_r)`: exact inverse dynamics of the reference, no feedback, no parameters.
+#[derive(Debug, Clone)]
+pub struct FeedforwardOnly<S, R, const N: usize, const M: usize, const D: usize> {
+    problem: TrackingProblem<S, R, N, M, D>,
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> FeedforwardOnly<S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    /// Builds the baseline, judged by `cost`.
+    ///
+    /// # Errors
+    /// As [`TrackingProblem::new`].
+    pub fn new(plant: S, reference: R, cost: RunningCost<N, M>) -> Result<Self> {
+        Ok(Self {
+            problem: TrackingProblem::new(plant, reference, cost)?,
+        })
+    }
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
+    for FeedforwardOnly<S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    fn parameter_count(&self) -> usize {
+        0
+    }
+    fn initial_parameters(&self) -> DVector<f64> {
+        DVector::zeros(0)
+    }
+    fn reference(&self, t: f64) -> SVector<f64, N> {
+        self.problem.reference().x_r(t)
+    }
+    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
+        self.problem.plant().xdot(x, u)
+    }
+    fn control(&mut self, t: f64, _x: &SVector<f64, N>, _w: &DVector<f64>) -> Result<Control<M>> {
+        let nu = self.problem.feedforward(&self.problem.reference().x_r(t))?;
+        finite_control(
+            Control {
+                u: nu,
+                mu: SVector::zeros(),
+                nu,
+            },
+            t,
+        )
+    }
+    fn cost(&self) -> &RunningCost<N, M> {
+        self.problem.cost()
+    }
+    fn learns(&self) -> bool {
+        false
+    }
+}
+
+/// A [`Controller`]'s policy with its weights frozen at `W0` (no recording, no learning). The
+/// cost it is judged by is the controller's.
+pub struct FixedCritic<S, R, B, const N: usize, const M: usize, const D: usize>
+where
+    B: Basis<D>,
+{
+    inner: Controller<S, R, B, N, M, D>,
+}
+
+impl<S, R, B, const N: usize, const M: usize, const D: usize> FixedCritic<S, R, B, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+    B: Basis<D>,
+{
+    /// Freezes `controller` at its initial weights.
+    #[must_use]
+    pub fn new(controller: Controller<S, R, B, N, M, D>) -> Self {
+        Self { inner: controller }
+    }
+
+    /// The wrapped controller.
+    pub fn controller(&self) -> &Controller<S, R, B, N, M, D> {
+        &self.inner
+    }
+}
+
+impl<S, R, B, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
+    for FixedCritic<S, R, B, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+    B: Basis<D>,
+{
+    fn parameter_count(&self) -> usize {
+        self.inner.parameter_count()
+    }
+    fn initial_parameters(&self) -> DVector<f64> {
+        self.inner.initial_parameters()
+    }
+    fn reference(&self, t: f64) -> SVector<f64, N> {
+        ClosedLoop::reference(&self.inner, t)
+    }
+    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
+        self.inner.plant_rate(x, u)
+    }
+    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
+        self.inner.control_with(t, x, w)
+    }
+    fn cost(&self) -> &RunningCost<N, M> {
+        ClosedLoop::cost(&self.inner)
+    }
+    fn learns(&self) -> bool {
+        false
+    }
+}
+
+/// Computed torque with PD feedback on the manipulator:
+/// `tau = M(q)(q̈_r − K_d ė_q − K_p e_q) + (C(q, q̇) + F_d) q̇ + F_s(q̇)`, `e_q = q − q_r`.
+/// With the exact model the closed-loop error obeys `ë_q + K_d ė_q + K_p e_q = 0`.
+#[derive(Debug, Clone)]
+pub struct ComputedTorquePd<R> {
+    problem: TrackingProblem<Manipulator, R, 4, 2, 8>,
+    kp: Matrix2<f64>,
+    kd: Matrix2<f64>,
+}
+
+impl<R: Reference<4>> ComputedTorquePd<R> {
+    /// The SPEC §7 gains `K_p = 25 I`, `K_d = 10 I` (critically damped, `ω = 5 rad/s`).
+    ///
+    /// # Errors
+    /// As [`TrackingProblem::new`].
+    pub fn new(plant: Manipulator, reference: R, cost: RunningCost<4, 2>) -> Result<Self> {
+        Self::with_gains(
+            plant,
+            reference,
+            cost,
+            Matrix2::identity() * 25.0,
+            Matrix2::identity() * 10.0,
+        )
+    }
+
+    /// Any gains (1/s², 1/s).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for non-finite gains; as [`TrackingProblem::new`].
+    pub fn with_gains(
+        plant: Manipulator,
+        reference: R,
+        cost: RunningCost<4, 2>,
+        kp: Matrix2<f64>,
+        kd: Matrix2<f64>,
+    ) -> Result<Self> {
+        if let Some(v) = kp.iter().chain(kd.iter()).find(|v| !v.is_finite()) {
+            return Err(crate::error::invalid("kp/kd", *v, "gains must be finite"));
+        }
+        Ok(Self {
+            problem: TrackingProblem::new(plant, reference, cost)?,
+            kp,
+            kd,
+        })
+    }
+}
+
+impl<R: Reference<4>> ClosedLoop<4, 2> for ComputedTorquePd<R> {
+    fn parameter_count(&self) -> usize {
+        0
+    }
+    fn initial_parameters(&self) -> DVector<f64> {
+        DVector::zeros(0)
+    }
+    fn reference(&self, t: f64) -> SVector<f64, 4> {
+        self.problem.reference().x_r(t)
+    }
+    fn plant_rate(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
+        self.problem.plant().xdot(x, u)
+    }
+    fn control(&mut self, t: f64, x: &SVector<f64, 4>, _w: &DVector<f64>) -> Result<Control<2>> {
+        let plant = self.problem.plant();
+        let x_r = self.problem.reference().x_r(t);
+        let y = self.problem.reference().y(&x_r);
+        let q = Vector2::new(x[0], x[1]);
+        let qd = Vector2::new(x[2], x[3]);
+        let e_q = q - Vector2::new(x_r[0], x_r[1]);
+        let ed_q = qd - Vector2::new(x_r[2], x_r[3]);
+        let qdd_r = Vector2::new(y[2], y[3]);
+        let v = qdd_r - self.kd * ed_q - self.kp * e_q;
+        let tau = plant.mass_matrix(q[1]) * v
+            + (plant.coriolis(&q, &qd) + plant.viscous_friction()) * qd
+            + plant.static_friction(&qd);
+        let nu = self.problem.feedforward(&x_r)?;
+        finite_control(
+            Control {
+                u: tau,
+                mu: tau - nu,
+                nu,
+            },
+            t,
+        )
+    }
+    fn cost(&self) -> &RunningCost<4, 2> {
+        self.problem.cost()
+    }
+    fn learns(&self) -> bool {
+        false
+    }
+}

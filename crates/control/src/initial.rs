@@ -1,0 +1,149 @@
+//! Initial critic weights, SPEC §10 [R7]: the projected LQR value.
+//!
+//! Linearise the error dynamics at `x = x_r = 0` (`A = ∂f/∂x(0)`, `B = g(0)`), solve the CARE
+//! `AᵀP + PA − PBR⁻¹BᵀP + Q = 0` for the stabilising `P` ([`critic::care`]), and project
+//! `V = eᵀPe` on the basis: for the paper's basis by the closed rule of SPEC §10
+//! ([`critic::paper_projection`]: `W1 = 2P11, W2 = 2P22, W3..W6 = 2P13, 2P14, 2P23, 2P24,
+//! W17 = W19 = 2P33, W21 = W23 = 2P44`, using `x_r2² + x_r4² = 1` on the reference), for any
+//! other basis by least squares over sampled points near the reference
+//! ([`critic::project_quadratic`]).
+
+use critic::Basis;
+use dynamics::{ControlAffine, LinearSystem, Manipulator, Reference};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+
+use crate::error::{Error, Result};
+
+/// Finite-difference step of the default linearisation (units of `x` and `u`).
+pub const LINEARISE_STEP: f64 = 1e-5;
+
+/// A plant whose linearisation at the origin (`x = 0`, `u = 0`) is known, for the LQR initial
+/// weights. The provided method is the central difference of [`dynamics::linearise`]; plants
+/// with an analytic linearisation override it (`impl Linearise<N, M> for MyPlant {}` takes
+/// the default).
+pub trait Linearise<const N: usize, const M: usize>: ControlAffine<N, M> {
+    /// `(A, B) = (∂xdot/∂x, ∂xdot/∂u)` at `x = 0`, `u = 0`.
+    ///
+    /// # Errors
+    /// [`Error::Dynamics`] from the finite difference.
+    fn linearisation_at_origin(&self) -> Result<(SMatrix<f64, N, N>, SMatrix<f64, N, M>)>
+    where
+        Self: Sized,
+    {
+        Ok(dynamics::linearise(
+            self,
+            &SVector::zeros(),
+            &SVector::zeros(),
+            LINEARISE_STEP,
+        )?)
+    }
+}
+
+impl Linearise<4, 2> for Manipulator {
+    /// The analytic `A = [[0, I], [0, −M0⁻¹(F_d + diag(f_s))]]`, `B = [0; M0⁻¹]`.
+    fn linearisation_at_origin(&self) -> Result<(SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>)> {
+        Ok(self.linearisation_at_rest())
+    }
+}
+
+impl<const N: usize, const M: usize> Linearise<N, M> for LinearSystem<N, M> {
+    fn linearisation_at_origin(&self) -> Result<(SMatrix<f64, N, N>, SMatrix<f64, N, M>)> {
+        Ok((*self.a(), *self.b()))
+    }
+}
+
+/// Whether `basis` is the paper's basis (SPEC §4: same dimension, same features in the same
+/// order), for which the closed projection rule applies.
+pub fn is_paper_basis<B: Basis<D>, const D: usize>(basis: &B) -> bool {
+    if D != 8 {
+        return false;
+    }
+    let paper = critic::PolynomialBasis::<8>::paper();
+    basis.len() == paper.len() && (0..paper.len()).all(|i| basis.name(i) == paper.name(i))
+}
+
+/// Number of sample points of the least-squares projection.
+pub const PROJECTION_SAMPLES: usize = 2000;
+/// Amplitude of the sampled errors of the least-squares projection (units of `e`).
+pub const PROJECTION_ERROR_SCALE: f64 = 0.1;
+
+/// Sample points `eta = [e; x_r(t)]` of the least-squares projection: `t` uniform on
+/// `[0, span]`, `e` from a Halton sequence on `[−s, s]^N` (`s` = [`PROJECTION_ERROR_SCALE`]).
+/// Deterministic.
+pub fn projection_samples<const N: usize, const D: usize, R: Reference<N>>(
+    reference: &R,
+    span: f64,
+) -> Vec<SVector<f64, D>> {
+    const PRIMES: [u32; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
+    let halton = |mut k: u32, base: u32| {
+        let (mut f, mut r) = (1.0, 0.0);
+        while k > 0 {
+            f /= f64::from(base);
+            r += f * f64::from(k % base);
+            k /= base;
+        }
+        r
+    };
+    (0..PROJECTION_SAMPLES)
+        .map(|k| {
+            #[allow(clippy::cast_precision_loss)]
+            let t = span * k as f64 / (PROJECTION_SAMPLES - 1) as f64;
+            let x_r = reference.x_r(t);
+            let mut e = SVector::<f64, N>::zeros();
+            for i0 in 0..N {
+                let base = PRIMES[i0 % PRIMES.len()];
+                #[allow(clippy::cast_possible_truncation)]
+                let u = halton(k as u32 + 1, base);
+                e[i0] = PROJECTION_ERROR_SCALE * (2.0 * u - 1.0);
+            }
+            crate::problem::stack::<N, D>(&e, &x_r)
+        })
+        .collect()
+}
+
+/// The stabilising CARE solution `P` of the linearisation `(a, b)` with weights `q`, `r`.
+///
+/// # Errors
+/// [`Error::Critic`] from the CARE solver (no stabilising solution, ...).
+pub fn lqr_value<const N: usize, const M: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SMatrix<f64, N, M>,
+    q: &SMatrix<f64, N, N>,
+    r: &SMatrix<f64, M, M>,
+) -> Result<SMatrix<f64, N, N>> {
+    let to_d = |m: &[f64], rows: usize, cols: usize| DMatrix::from_column_slice(rows, cols, m);
+    let p = critic::care(
+        &to_d(a.as_slice(), N, N),
+        &to_d(b.as_slice(), N, M),
+        &to_d(q.as_slice(), N, N),
+        &to_d(r.as_slice(), M, M),
+    )?;
+    if p.nrows() != N || p.ncols() != N {
+        return Err(Error::DimensionMismatch {
+            what: "CARE solution".into(),
+            expected: N,
+            got: p.nrows(),
+        });
+    }
+    Ok(SMatrix::<f64, N, N>::from_fn(|i, j| p[(i, j)]))
+}
+
+/// Projects `V = eᵀ P e` on `basis`: the closed rule for the paper's basis, least squares over
+/// [`projection_samples`] (reference on `[0, span]` s) otherwise.
+///
+/// # Errors
+/// [`Error::Critic`] from the least-squares projection.
+pub fn project_value<B: Basis<D>, R: Reference<N>, const N: usize, const D: usize>(
+    basis: &B,
+    reference: &R,
+    p: &SMatrix<f64, N, N>,
+    span: f64,
+) -> Result<DVector<f64>> {
+    if N == 4 && is_paper_basis(basis) {
+        let p4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| p[(i, j)]);
+        return Ok(critic::paper_projection(&p4));
+    }
+    let samples = projection_samples::<N, D, R>(reference, span);
+    let pd = DMatrix::from_column_slice(N, N, p.as_slice());
+    Ok(critic::project_quadratic(basis, &pd, &samples)?)
+}

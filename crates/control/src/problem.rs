@@ -1,0 +1,189 @@
+//! The tracking-to-regulation transform of SPEC §1 (paper §3).
+//!
+//! ```text
+//! e = x − x_r,   eta = [e; x_r] ∈ R^{2N},   nu(x_r) = g⁺(x_r) (y(x_r) − f(x_r))   [R1]
+//! etadot = F(eta) + G(eta) mu,   u = mu + nu
+//! F(eta) = [ f(e + x_r) − y(x_r) + g(e + x_r) nu(x_r) ;  y(x_r) ]
+//! G(eta) = [ g(e + x_r) ; 0 ]
+//! ```
+//!
+//! `g⁺` is the plant's [`dynamics::ControlAffine::g_plus`]: the closed form where the plant
+//! gives one (the manipulator: `[0, M(q)]`), the generic left inverse otherwise. `2N` cannot
+//! be a const expression on stable Rust, so `D` is its own const generic and every constructor
+//! checks `D == 2N` ([`crate::Error::DimensionMismatch`]).
+
+use critic::CostUndefined;
+use dynamics::{ControlAffine, Reference};
+use nalgebra::{SMatrix, SVector};
+
+use crate::cost::RunningCost;
+use crate::error::{Error, Result};
+
+/// Checks `D == 2 N` (the auxiliary state stacks `e` and `x_r`).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] (`what = "D = dim eta"`).
+pub fn check_eta_dim<const N: usize, const D: usize>() -> Result<()> {
+    if D == 2 * N {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what: "D = dim eta (must be 2 N)".into(),
+            expected: 2 * N,
+            got: D,
+        })
+    }
+}
+
+/// `eta = [e; x_r]`. Callers guarantee `D == 2 N` (checked at construction).
+#[must_use]
+pub fn stack<const N: usize, const D: usize>(
+    e: &SVector<f64, N>,
+    x_r: &SVector<f64, N>,
+) -> SVector<f64, D> {
+    let mut eta = SVector::<f64, D>::zeros();
+    eta.fixed_rows_mut::<N>(0).copy_from(e);
+    eta.fixed_rows_mut::<N>(N).copy_from(x_r);
+    eta
+}
+
+/// `(e, x_r)` from `eta`. Callers guarantee `D == 2 N`.
+#[must_use]
+pub fn split<const N: usize, const D: usize>(
+    eta: &SVector<f64, D>,
+) -> (SVector<f64, N>, SVector<f64, N>) {
+    (
+        eta.fixed_rows::<N>(0).into_owned(),
+        eta.fixed_rows::<N>(N).into_owned(),
+    )
+}
+
+/// The tracking problem as a regulation problem in `eta` (implements [`critic::Problem`]).
+///
+/// Type parameters, in the workspace's order: plant `S`, reference `R`; then `N` states, `M`
+/// inputs, `D = 2N`.
+#[derive(Debug, Clone)]
+pub struct TrackingProblem<S, R, const N: usize, const M: usize, const D: usize> {
+    plant: S,
+    reference: R,
+    cost: RunningCost<N, M>,
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> TrackingProblem<S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    /// Builds the problem.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] unless `D == 2 N`; the plant's error if `g⁺(x_r(0))` does
+    /// not exist (the feedforward would be undefined from the start).
+    pub fn new(plant: S, reference: R, cost: RunningCost<N, M>) -> Result<Self> {
+        check_eta_dim::<N, D>()?;
+        let p = Self {
+            plant,
+            reference,
+            cost,
+        };
+        p.feedforward(&p.reference.x_r(0.0))?;
+        Ok(p)
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &S {
+        &self.plant
+    }
+
+    /// The reference.
+    pub fn reference(&self) -> &R {
+        &self.reference
+    }
+
+    /// The running cost.
+    pub fn cost(&self) -> &RunningCost<N, M> {
+        &self.cost
+    }
+
+    /// `eta = [x − x_r(t); x_r(t)]`.
+    #[must_use]
+    pub fn eta(&self, t: f64, x: &SVector<f64, N>) -> SVector<f64, D> {
+        let x_r = self.reference.x_r(t);
+        stack(&(x - x_r), &x_r)
+    }
+
+    /// The feedforward `nu(x_r) = g⁺(x_r)(y(x_r) − f(x_r))` (M), which keeps the plant on the
+    /// reference: `f(x_r) + g(x_r) nu = y(x_r)` whenever `y(x_r) − f(x_r)` is in the range of
+    /// `g(x_r)`.
+    ///
+    /// # Errors
+    /// [`Error::Dynamics`] when `g(x_r)` has no left inverse.
+    pub fn feedforward(&self, x_r: &SVector<f64, N>) -> Result<SVector<f64, M>> {
+        let g_plus = self.plant.g_plus(x_r)?;
+        Ok(g_plus * (self.reference.y(x_r) - self.plant.f(x_r)))
+    }
+
+    /// `F(eta)` (D), with the feedforward's error reported.
+    ///
+    /// # Errors
+    /// As [`TrackingProblem::feedforward`].
+    pub fn drift_checked(&self, eta: &SVector<f64, D>) -> Result<SVector<f64, D>> {
+        let (e, x_r) = split::<N, D>(eta);
+        let x = e + x_r;
+        let y = self.reference.y(&x_r);
+        let nu = self.feedforward(&x_r)?;
+        let de = self.plant.f(&x) - y + self.plant.g(&x) * nu;
+        Ok(stack(&de, &y))
+    }
+
+    /// `G(eta) = [g(e + x_r); 0]` (D × M).
+    #[must_use]
+    pub fn input(&self, eta: &SVector<f64, D>) -> SMatrix<f64, D, M> {
+        let (e, x_r) = split::<N, D>(eta);
+        let mut gm = SMatrix::<f64, D, M>::zeros();
+        gm.fixed_view_mut::<N, M>(0, 0)
+            .copy_from(&self.plant.g(&(e + x_r)));
+        gm
+    }
+
+    /// The running cost at `eta` (split into `e`, `x_r`), time `t`.
+    ///
+    /// # Errors
+    /// See [`RunningCost::evaluate`].
+    pub fn cost_at(
+        &self,
+        eta: &SVector<f64, D>,
+        mu: &SVector<f64, M>,
+        t: f64,
+    ) -> std::result::Result<f64, CostUndefined> {
+        let (e, x_r) = split::<N, D>(eta);
+        self.cost.evaluate(&e, &x_r, mu, t)
+    }
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> critic::Problem<D, M>
+    for TrackingProblem<S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    /// `F(eta)`. The trait cannot return an error: where the feedforward is undefined (no left
+    /// inverse of `g(x_r)`), every component is NaN, which the critic reports as non-finite.
+    fn drift(&self, eta: &SVector<f64, D>, _t: f64) -> SVector<f64, D> {
+        self.drift_checked(eta)
+            .unwrap_or_else(|_| SVector::from_element(f64::NAN))
+    }
+
+    fn input_matrix(&self, eta: &SVector<f64, D>, _t: f64) -> SMatrix<f64, D, M> {
+        self.input(eta)
+    }
+
+    fn running_cost(
+        &self,
+        eta: &SVector<f64, D>,
+        mu: &SVector<f64, M>,
+        t: f64,
+    ) -> std::result::Result<f64, CostUndefined> {
+        self.cost_at(eta, mu, t)
+    }
+}

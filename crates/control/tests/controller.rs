@@ -1,0 +1,255 @@
+//! The controller: initial weights (SPEC §10 [R7]), the discrete-time loop, the ClosedLoop
+//! trait, baselines, and the error variants.
+
+use control::{
+    ClosedLoop, ComputedTorquePd, Controller, ControllerSettings, Error, FeedforwardOnly,
+    FixedCritic, InitialWeights, Linearise, ManipulatorController, RunningCost,
+};
+use dynamics::{LinearSystem, Manipulator, PaperReference, Reference};
+use nalgebra::{DVector, Matrix1, Matrix2, SMatrix, Vector2, Vector4};
+
+type Res = Result<(), Box<dyn std::error::Error>>;
+
+fn x0() -> Vector4<f64> {
+    Vector4::new(0.4, 1.1, 0.0, 0.0)
+}
+
+#[test]
+fn analytic_linearisation_matches_finite_differences() -> Res {
+    let m = Manipulator::paper();
+    let (a, b) = m.linearisation_at_origin()?;
+    let (af, bf) = dynamics::linearise(&m, &Vector4::zeros(), &Vector2::zeros(), 1e-5)?;
+    assert!((a - af).amax() < 1e-8, "{a} {af}");
+    assert!((b - bf).amax() < 1e-8);
+    Ok(())
+}
+
+#[test]
+fn projected_lqr_weights_have_the_spec_norm() -> Res {
+    let c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let w0 = c.initial_weights();
+    assert_eq!(w0.len(), 23);
+    assert!((w0.norm() - 91.4497).abs() < 1e-4, "|W0| = {}", w0.norm());
+    // The projection rule: W17 = W19, W21 = W23, and e1e2-type terms absent.
+    assert!((w0[16] - w0[18]).abs() < 1e-12 && (w0[20] - w0[22]).abs() < 1e-12);
+    let z = ManipulatorController::paper(&ControllerSettings::paper_pp())?;
+    assert!(z.initial_weights().amax() < 1e-300);
+    Ok(())
+}
+
+#[test]
+fn zero_weights_give_the_feedforward() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::paper_otcp())?;
+    let t = 0.7;
+    let u = c.u(t, &x0())?;
+    let xr = PaperReference.x_r(t);
+    let nu = c.problem().feedforward(&xr)?;
+    assert!((u - nu).amax() < 1e-12);
+    let w = DVector::zeros(23);
+    let ctrl = ClosedLoop::control(&mut c, t, &x0(), &w)?;
+    assert!(ctrl.mu.amax() < 1e-300 && (ctrl.u - nu).amax() < 1e-12);
+    Ok(())
+}
+
+#[test]
+fn discrete_time_loop_learns_and_stays_finite() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let m = Manipulator::paper();
+    let dt = 1e-3;
+    let mut x = x0();
+    let w0 = c.weights().clone();
+    for i in 0..500 {
+        let t = f64::from(i) * dt;
+        let u = c.u(t, &x)?;
+        c.update(t, &x, dt)?;
+        // Explicit Euler plant for the test (a real loop has the hardware here).
+        x += dynamics::ControlAffine::xdot(&m, &x, &u) * dt;
+    }
+    assert!(c.weights().iter().all(|v| v.is_finite()));
+    assert!((c.weights() - w0).norm() > 0.0, "weights moved");
+    assert!(c.critic().buffer().stored() > 0);
+    assert!(matches!(
+        c.update(0.5, &x, -1.0),
+        Err(Error::InvalidSetting { .. })
+    ));
+    Ok(())
+}
+
+#[test]
+fn set_weights_checks_the_length() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::otcp())?;
+    assert!(matches!(
+        c.set_weights(&DVector::zeros(3)),
+        Err(Error::DimensionMismatch {
+            expected: 23,
+            got: 3,
+            ..
+        })
+    ));
+    c.set_weights(&DVector::from_element(23, 0.5))?;
+    assert!((c.weights()[4] - 0.5).abs() < 1e-15);
+    Ok(())
+}
+
+fn pp_cost() -> Result<RunningCost<4, 2>, Error> {
+    Ok(ControllerSettings::pp().validate::<4, 2>()?.cost().clone())
+}
+
+#[test]
+fn computed_torque_on_the_reference_is_the_feedforward() -> Res {
+    let mut b = ComputedTorquePd::new(Manipulator::paper(), PaperReference, pp_cost()?)?;
+    let none = DVector::zeros(0);
+    for k in 0..20 {
+        let t = 0.37 * f64::from(k);
+        let xr = PaperReference.x_r(t);
+        let c = b.control(t, &xr, &none)?;
+        assert!(
+            c.mu.amax() < 1e-10 * (1.0 + c.u.amax()),
+            "t = {t}: {}",
+            c.mu
+        );
+    }
+    // Off the reference the PD acts: mu = M0 (-Kp e_q) at rest with xr(0) velocities 0.
+    let c = b.control(0.0, &x0(), &none)?;
+    assert!(c.mu.norm() > 0.5);
+    assert!(!b.learns() && b.parameter_count() == 0);
+    Ok(())
+}
+
+#[test]
+fn feedforward_and_fixed_critic_baselines() -> Res {
+    let mut f =
+        FeedforwardOnly::<_, _, 4, 2, 8>::new(Manipulator::paper(), PaperReference, pp_cost()?)?;
+    let c = f.control(1.0, &x0(), &DVector::zeros(0))?;
+    assert!(c.mu.amax() < 1e-300 && !f.learns());
+    let ctrl = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let mut fixed = FixedCritic::new(ctrl);
+    let w = fixed.initial_parameters();
+    let mut out = DVector::from_element(23, 1.0);
+    fixed.parameter_rate(0.0, &x0(), &w, &mut out)?;
+    assert!(out.amax() < 1e-300 && !fixed.learns());
+    let c = fixed.control(0.0, &x0(), &w)?;
+    assert!(c.mu.norm() > 0.0);
+    Ok(())
+}
+
+/// One test per error variant, each reached through a real code path.
+#[test]
+fn every_error_variant_is_reachable_and_displays_its_data() -> Res {
+    // DimensionMismatch: D != 2 N.
+    let e = control::TrackingProblem::<_, _, 4, 2, 6>::new(
+        Manipulator::paper(),
+        PaperReference,
+        pp_cost()?,
+    )
+    .err()
+    .ok_or("expected an error")?;
+    assert!(matches!(
+        e,
+        Error::DimensionMismatch {
+            expected: 8,
+            got: 6,
+            ..
+        }
+    ));
+    assert!(e.to_string().contains("expected 8, got 6"));
+    // InvalidSetting.
+    let mut s = ControllerSettings::pp();
+    s.r[0] = 0.0;
+    let e = s.validate::<4, 2>().err().ok_or("expected an error")?;
+    assert!(e.to_string().contains("r[1]"), "{e}");
+    // Ppf.
+    let mut s = ControllerSettings::pp();
+    if let control::CostSettings::Prescribed(p) = &mut s.cost {
+        p.k[0] = -1.0;
+    }
+    assert!(matches!(s.validate::<4, 2>(), Err(Error::Ppf(_))));
+    // Critic (law settings rejected by the critic).
+    let mut s = ControllerSettings::pp();
+    s.buffer.capacity = 0;
+    assert!(matches!(
+        ManipulatorController::paper(&s),
+        Err(Error::Critic(_))
+    ));
+    // Dynamics: g = 0 has no left inverse.
+    let plant = LinearSystem::<2, 1>::new(Matrix2::identity(), SMatrix::<f64, 2, 1>::zeros())?;
+    let reference =
+        dynamics::LinearReference::<2>::new(Matrix2::zeros(), nalgebra::Vector2::new(1.0, 0.0))?;
+    let cost = RunningCost::<2, 1>::quadratic(Matrix2::identity(), Matrix1::new(1.0))?;
+    let e = control::TrackingProblem::<_, _, 2, 1, 4>::new(plant, reference, cost)
+        .err()
+        .ok_or("expected an error")?;
+    assert!(matches!(e, Error::Dynamics(_)), "{e}");
+    // NonFinite: a NaN state gives a NaN input.
+    let mut c = ManipulatorController::paper(&ControllerSettings::otcp())?;
+    let e = c
+        .u(0.0, &Vector4::new(f64::NAN, 0.0, 0.0, 0.0))
+        .err()
+        .ok_or("expected an error")?;
+    assert!(
+        matches!(e, Error::NonFinite { ref what, index: 1, .. } if what == "state"),
+        "{e}"
+    );
+    // CostUndefined (from the critic's type).
+    let e = Error::from(critic::CostUndefined {
+        index: 7,
+        time: 30.5,
+        value: 0.53,
+        bound: 0.52,
+    });
+    assert!(matches!(e, Error::CostUndefined { index: 7, .. }));
+    assert!(e.to_string().contains("component 7"));
+    // The controller's learning step outside the funnel reports the crossing.
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let far = PaperReference.x_r(0.0) + Vector4::new(0.0, 0.0, 0.0, 0.5);
+    let e = c.update(0.0, &far, 1e-3).err().ok_or("expected an error")?;
+    assert!(
+        matches!(
+            e,
+            Error::Critic(critic::Error::CostUndefined { index: 4, .. })
+                | Error::CostUndefined { index: 4, .. }
+        ),
+        "{e}"
+    );
+    Ok(())
+}
+
+#[test]
+fn generic_plants_use_the_least_squares_projection() -> Res {
+    // The linear tracking problem of SPEC §8 with a quadratic basis on eta.
+    let plant = LinearSystem::<2, 1>::new(
+        Matrix2::new(0.0, 1.0, -1.0, -1.0),
+        SMatrix::<f64, 2, 1>::new(0.0, 1.0),
+    )?;
+    let reference = dynamics::LinearReference::<2>::new(
+        Matrix2::new(0.0, 1.0, -1.0, 0.0),
+        nalgebra::Vector2::new(1.0, 0.0),
+    )?;
+    let basis = critic::PolynomialBasis::<4>::quadratic()?;
+    let mut s = ControllerSettings::otcp();
+    s.cost = control::CostSettings::Quadratic { q: vec![1.0; 2] };
+    s.r = vec![1.0];
+    s.initial_weights = InitialWeights::Lqr { q: vec![1.0; 2] };
+    let c = Controller::<_, _, _, 2, 1, 4>::new(plant, reference, basis, &s)?;
+    // Regulation part in e: P_ee = [[1.37841, 0.41421], [0.41421, 0.68179]] (SPEC §8), so
+    // with [e1², e1e2, e1xr1, e1xr2, e2², e2xr1, e2xr2, xr1², xr1xr2, xr2²] the exact fit is
+    // [P11, 2 P12, 0, 0, P22, 0, ...].
+    let w = c.initial_weights();
+    let expected = [
+        1.37841,
+        2.0 * 0.41421,
+        0.0,
+        0.0,
+        0.68179,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ];
+    assert_eq!(w.len(), 10);
+    for (k, (a, b)) in w.iter().zip(expected).enumerate() {
+        assert!((a - b).abs() < 2e-5, "w{} = {a}, expected {b}", k + 1);
+    }
+    Ok(())
+}

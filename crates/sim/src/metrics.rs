@@ -1,0 +1,374 @@
+//! The metrics of SPEC §7 (`metrics.json`), with exactly its definitions.
+//!
+//! A *sample* is the initial point and every step's end point (not only trace rows): maxima,
+//! settling, RMS and integrals (trapezoid rule) use every sample. With `T` the last sample's
+//! time and `W(T)` its weights:
+//!
+//! - `convergence_time_s`: first sample time `t` after which `|W(s) − W(T)| < 0.01 |W(T) − W(0)|`
+//!   for every later sample `s` (itself included); `null` if the threshold is 0 (no change)
+//!   or the loop does not learn. `convergence_time_paper_s`: the same with `0.01 |W(T)|`.
+//! - `wdot_norm_last_1s`: mean of `|Ẇ|` over the samples with `t >= T − 1` (`Ẇ` at each step's
+//!   start point, after the recorder's offer, and at `T`).
+//! - `max_funnel_ratio[i]`: `max |e_i| / (alpha_i rho_i(t))` (metrics funnel);
+//!   `max_funnel_ratio_after_10s` over `t >= 10` (`null` if the run ended before 10 s);
+//!   `first_violation_time_s`: first sample with some ratio `>= 1`.
+//! - `settling_time_s[thr]`: first sample time after which `|e| < thr` for every later
+//!   sample (`|e|` the Euclidean norm of the full error); `null` if the last sample is not below.
+//! - `rms_error_last_20s`: `sqrt(mean |e|²)` over the samples with `t >= T − 20`.
+//! - `control_energy = ∫ uᵀu dt`, `cost_integral = ∫ Theta dt` (`null` once Theta is undefined).
+
+use serde::{Deserialize, Serialize};
+
+/// Thresholds of `settling_time_s`.
+pub const SETTLING_THRESHOLDS: [f64; 2] = [1e-2, 1e-3];
+
+/// Slack (s) on the window boundaries `T − 1`, `T − 20`, `10` (sample times are `k · dt`).
+const WINDOW_SLACK: f64 = 1e-9;
+
+/// `settling_time_s` = `{"1e-2": t | null, "1e-3": t | null}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct SettlingTimes {
+    /// Threshold `|e| < 1e-2`.
+    #[serde(rename = "1e-2")]
+    pub below_1e_2: Option<f64>,
+    /// Threshold `|e| < 1e-3`.
+    #[serde(rename = "1e-3")]
+    pub below_1e_3: Option<f64>,
+}
+
+/// `failure` of `metrics.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Failure {
+    /// `error_barrier`, `reference_barrier`, `diverged`, `step_too_large`.
+    pub kind: String,
+    /// Time (s).
+    pub time_s: f64,
+    /// 1-based component (`e_i` → `i` for `error_barrier`, `x_ri` → `i` for
+    /// `reference_barrier`, `W_i` / `x_i` for `diverged`); `null` where none applies.
+    pub index: Option<usize>,
+    /// Offending value (`null` if not finite).
+    pub value: Option<f64>,
+    /// The bound it reached (`null` where none applies).
+    pub bound: Option<f64>,
+    /// Human-readable statement.
+    pub message: String,
+}
+
+/// `buffer` of `metrics.json` (final diagnostics, plus two over the run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BufferMetrics {
+    /// Capacity `P`.
+    pub size: usize,
+    /// Stored points at the end.
+    pub stored: usize,
+    /// Numerical rank of `B` at the end.
+    pub rank_b: usize,
+    /// Numerical rank of `B Bᵀ` at the end (as the critic defines it).
+    pub rank_bbt: usize,
+    /// Rank the method requires (Assumption 3: the number of features).
+    pub required_rank: usize,
+    /// `σ_min(B)` at the end.
+    pub sigma_min: f64,
+    /// `σ_max(B)` at the end.
+    pub sigma_max: f64,
+    /// The rank tolerance used (`max(P, N) · eps · σ_max` unless set).
+    pub rank_tolerance: f64,
+    /// Dimension of the numerical null space at the end.
+    pub null_space_dim: usize,
+    /// Swaps made by the recorder.
+    pub swaps: usize,
+    /// First trace time at which `rank_bbt >= required_rank`, if ever.
+    pub full_rank_time_s: Option<f64>,
+    /// Largest `rank_bbt` seen at the trace instants.
+    pub max_rank_bbt: usize,
+}
+
+/// The metrics of one run; field names are the `metrics.json` keys (the xtask adds `suite`,
+/// `config`, `deviations`, `preflight`, `wall_time_s`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// `completed`, `diverged`, `barrier_crossed`, `infeasible`, `step_too_large`.
+    pub status: String,
+    /// What ended the run early.
+    pub failure: Option<Failure>,
+    /// Time (s) the run ended (the horizon when completed, the failure time otherwise).
+    pub t_end_s: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Step (s).
+    pub dt: f64,
+    /// `rk4`.
+    pub integrator: String,
+    /// `frozen` / `reevaluated`, `null` without a buffer.
+    pub replay: Option<String>,
+    /// `svmax` / `svmax-rank` / `schedule`, `null` without a buffer.
+    pub recorder: Option<String>,
+    /// `W(T)`.
+    pub final_weights: Vec<f64>,
+    /// `W(0)`.
+    pub initial_weights: Vec<f64>,
+    /// `|W(T) − W(0)|`.
+    pub weight_change_norm: f64,
+    /// See the module docs.
+    pub convergence_time_s: Option<f64>,
+    /// See the module docs.
+    pub convergence_time_paper_s: Option<f64>,
+    /// See the module docs.
+    pub wdot_norm_last_1s: Option<f64>,
+    /// RMS of `Theta_l + Wᵀ Y_l` over the stored points with the final `W`.
+    pub hjb_residual_rms: Option<f64>,
+    /// Completed, `convergence_time_s < 0.8 T`, `wdot_norm_last_1s < 1e-4`,
+    /// `hjb_residual_rms < 1e-3`.
+    pub converged: bool,
+    /// `max_t |e_i| / (alpha_i rho_i(t))`, N numbers (metrics funnel).
+    pub max_funnel_ratio: Vec<f64>,
+    /// The same over `t >= 10 s`.
+    pub max_funnel_ratio_after_10s: Option<Vec<f64>>,
+    /// First sample with a ratio `>= 1`.
+    pub first_violation_time_s: Option<f64>,
+    /// See the module docs.
+    pub settling_time_s: SettlingTimes,
+    /// See the module docs.
+    pub rms_error_last_20s: f64,
+    /// `∫ uᵀu dt`.
+    pub control_energy: f64,
+    /// `∫ Theta dt` of the loop's own running cost; `null` when undefined somewhere.
+    pub cost_integral: Option<f64>,
+    /// Buffer diagnostics, `null` without a buffer.
+    pub buffer: Option<BufferMetrics>,
+}
+
+/// Weight and tracking metrics computed from the samples ([`MetricsRecorder::finish`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleMetrics {
+    /// Last sample time `T` (s).
+    pub t_end: f64,
+    /// `W(0)`.
+    pub initial_weights: Vec<f64>,
+    /// `W(T)`.
+    pub final_weights: Vec<f64>,
+    /// `|W(T) − W(0)|`.
+    pub weight_change_norm: f64,
+    /// See the module docs.
+    pub convergence_time: Option<f64>,
+    /// See the module docs.
+    pub convergence_time_paper: Option<f64>,
+    /// See the module docs.
+    pub wdot_norm_last_1s: Option<f64>,
+    /// See the module docs.
+    pub max_funnel_ratio: Vec<f64>,
+    /// See the module docs.
+    pub max_funnel_ratio_after_10s: Option<Vec<f64>>,
+    /// See the module docs.
+    pub first_violation_time: Option<f64>,
+    /// See the module docs.
+    pub settling: SettlingTimes,
+    /// See the module docs.
+    pub rms_error_last_20s: f64,
+    /// See the module docs.
+    pub control_energy: f64,
+    /// See the module docs.
+    pub cost_integral: Option<f64>,
+}
+
+/// Accumulates the samples of a run (every step end point) and computes the SPEC §7 metrics.
+#[derive(Debug, Clone, Default)]
+pub struct MetricsRecorder {
+    t: Vec<f64>,
+    e_norm2: Vec<f64>,
+    w: Vec<f64>,
+    n_w: usize,
+    max_ratio: Vec<f64>,
+    max_ratio_after: Option<Vec<f64>>,
+    first_violation: Option<f64>,
+    settle: [Option<f64>; 2],
+    energy: f64,
+    cost: Option<f64>,
+    last: Option<(f64, f64, Option<f64>)>,
+    wdot: Vec<(f64, f64)>,
+}
+
+impl MetricsRecorder {
+    /// A recorder for `n_w` parameters; `capacity` samples are reserved.
+    #[must_use]
+    pub fn new(n_w: usize, capacity: usize) -> Self {
+        Self {
+            t: Vec::with_capacity(capacity),
+            e_norm2: Vec::with_capacity(capacity),
+            w: Vec::with_capacity(capacity.saturating_mul(n_w)),
+            n_w,
+            cost: Some(0.0),
+            wdot: Vec::with_capacity(capacity),
+            ..Self::default()
+        }
+    }
+
+    /// Number of samples so far.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether no sample was pushed.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Adds a sample: time, error `e`, funnel ratios `|e_i| / bound_i`, input `u`, running
+    /// cost (`None` if undefined) and weights `w` (length `n_w`). Times must increase.
+    pub fn push(
+        &mut self,
+        t: f64,
+        e: &[f64],
+        ratios: &[f64],
+        u: &[f64],
+        theta: Option<f64>,
+        w: &[f64],
+    ) {
+        let e2: f64 = e.iter().map(|v| v * v).sum();
+        let uu: f64 = u.iter().map(|v| v * v).sum();
+        if self.max_ratio.is_empty() {
+            self.max_ratio = vec![0.0; ratios.len()];
+        }
+        for (m, r) in self.max_ratio.iter_mut().zip(ratios) {
+            *m = m.max(*r);
+        }
+        if t >= 10.0 - WINDOW_SLACK {
+            let after = self
+                .max_ratio_after
+                .get_or_insert_with(|| vec![0.0; ratios.len()]);
+            for (m, r) in after.iter_mut().zip(ratios) {
+                *m = m.max(*r);
+            }
+        }
+        if self.first_violation.is_none() && ratios.iter().any(|r| *r >= 1.0) {
+            self.first_violation = Some(t);
+        }
+        let e_norm = e2.sqrt();
+        for (s, thr) in self.settle.iter_mut().zip(SETTLING_THRESHOLDS) {
+            if e_norm < thr {
+                if s.is_none() {
+                    *s = Some(t);
+                }
+            } else {
+                *s = None;
+            }
+        }
+        if let Some((t0, uu0, th0)) = self.last {
+            let h = t - t0;
+            self.energy += 0.5 * (uu0 + uu) * h;
+            self.cost = match (self.cost, th0, theta) {
+                (Some(c), Some(a), Some(b)) => Some(c + 0.5 * (a + b) * h),
+                _ => None,
+            };
+        } else if theta.is_none() {
+            self.cost = None;
+        }
+        self.last = Some((t, uu, theta));
+        self.t.push(t);
+        self.e_norm2.push(e2);
+        self.w.extend_from_slice(&w[..self.n_w.min(w.len())]);
+    }
+
+    /// Time of the last sample.
+    #[must_use]
+    pub fn last_time(&self) -> Option<f64> {
+        self.t.last().copied()
+    }
+
+    /// Adds `|Ẇ|` at time `t` (each step's start point, and the end point).
+    pub fn push_wdot(&mut self, t: f64, norm: f64) {
+        self.wdot.push((t, norm));
+    }
+
+    fn w_at(&self, k: usize) -> &[f64] {
+        &self.w[k * self.n_w..(k + 1) * self.n_w]
+    }
+
+    fn dist(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// First sample time after which `|W(t) − W(T)| < thr` for every later sample.
+    fn convergence(&self, thr: f64) -> Option<f64> {
+        let n = self.t.len();
+        if n == 0 || thr <= 0.0 || !thr.is_finite() {
+            return None;
+        }
+        let w_end = self.w_at(n - 1);
+        let mut k = n;
+        while k > 0 && Self::dist(self.w_at(k - 1), w_end) < thr {
+            k -= 1;
+        }
+        (k < n).then(|| self.t[k])
+    }
+
+    /// Computes the metrics; `learns` = whether the weights are learned (the weight metrics
+    /// are `None` otherwise).
+    #[must_use]
+    pub fn finish(&self, learns: bool) -> SampleMetrics {
+        let n = self.t.len();
+        let t_end = self.t.last().copied().unwrap_or(0.0);
+        let (w0, w_end) = if n == 0 || self.n_w == 0 {
+            (Vec::new(), Vec::new())
+        } else {
+            (self.w_at(0).to_vec(), self.w_at(n - 1).to_vec())
+        };
+        let change = Self::dist(&w0, &w_end);
+        let w_end_norm = w_end.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (conv, conv_paper, wdot) = if learns && self.n_w > 0 {
+            let last: Vec<f64> = self
+                .wdot
+                .iter()
+                .filter(|(t, _)| *t >= t_end - 1.0 - WINDOW_SLACK)
+                .map(|(_, v)| *v)
+                .collect();
+            #[allow(clippy::cast_precision_loss)]
+            let mean = (!last.is_empty()).then(|| last.iter().sum::<f64>() / last.len() as f64);
+            (
+                self.convergence(0.01 * change),
+                self.convergence(0.01 * w_end_norm),
+                mean,
+            )
+        } else {
+            (None, None, None)
+        };
+        let window: Vec<f64> = self
+            .t
+            .iter()
+            .zip(&self.e_norm2)
+            .filter(|(t, _)| **t >= t_end - 20.0 - WINDOW_SLACK)
+            .map(|(_, e2)| *e2)
+            .collect();
+        #[allow(clippy::cast_precision_loss)]
+        let rms = if window.is_empty() {
+            0.0
+        } else {
+            (window.iter().sum::<f64>() / window.len() as f64).sqrt()
+        };
+        SampleMetrics {
+            t_end,
+            initial_weights: w0,
+            final_weights: w_end,
+            weight_change_norm: change,
+            convergence_time: conv,
+            convergence_time_paper: conv_paper,
+            wdot_norm_last_1s: wdot,
+            max_funnel_ratio: self.max_ratio.clone(),
+            max_funnel_ratio_after_10s: self.max_ratio_after.clone(),
+            first_violation_time: self.first_violation,
+            settling: SettlingTimes {
+                below_1e_2: self.settle[0],
+                below_1e_3: self.settle[1],
+            },
+            rms_error_last_20s: rms,
+            control_energy: self.energy,
+            cost_integral: if n == 0 { None } else { self.cost },
+        }
+    }
+}

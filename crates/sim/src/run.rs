@@ -1,0 +1,629 @@
+//! Fixed-step classical RK4 on `[x; W]` (SPEC §5), with recording, outcomes and metrics.
+
+use control::{ClosedLoop, Control, Preflight};
+use nalgebra::{DVector, SVector};
+
+use crate::error::{Error, Result};
+use crate::metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder};
+use crate::outcome::Outcome;
+use crate::settings::SimSettings;
+use crate::trace::TraceRow;
+
+/// The result of [`simulate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// How the run ended.
+    pub outcome: Outcome,
+    /// One row per trace period, up to the last finite step.
+    pub trace: Vec<TraceRow>,
+    /// The SPEC §7 metrics.
+    pub metrics: Metrics,
+    /// The pre-flight check of SPEC [R2] (run before the simulation).
+    pub preflight: Option<Preflight>,
+}
+
+/// Why integration stopped early (an [`Outcome`] other than `Completed`).
+enum Stop {
+    Outcome(Outcome),
+    Hard(Error),
+}
+
+impl From<Error> for Stop {
+    fn from(e: Error) -> Self {
+        Stop::Hard(e)
+    }
+}
+
+/// An undefined running cost: a barrier crossing, or (no finite bound) an overflow of the
+/// cost, which is a divergence.
+fn cost_stop(index: usize, time: f64, value: f64, bound: f64) -> Stop {
+    if bound.is_finite() {
+        Stop::Outcome(Outcome::BarrierCrossed {
+            time,
+            index,
+            value,
+            bound,
+        })
+    } else {
+        Stop::Outcome(Outcome::Diverged {
+            time,
+            what: "running cost".into(),
+            index,
+            value,
+        })
+    }
+}
+
+/// Maps an error of the closed loop at time `t` to an outcome where it is a numerical event.
+fn classify(err: control::Error, t: f64) -> Stop {
+    use control::Error as C;
+    match err {
+        C::CostUndefined {
+            index,
+            time,
+            value,
+            bound,
+        }
+        | C::Critic(critic::Error::CostUndefined {
+            index,
+            time,
+            value,
+            bound,
+        }) => cost_stop(index, time, value, bound),
+        C::Critic(critic::Error::StepTooLarge {
+            dt,
+            stiffness,
+            bound,
+        }) => Stop::Outcome(Outcome::StepTooLarge {
+            time: t,
+            dt,
+            stiffness,
+            bound,
+        }),
+        C::Critic(critic::Error::NonFinite { what, time }) => Stop::Outcome(Outcome::Diverged {
+            time,
+            what,
+            index: 0,
+            value: f64::NAN,
+        }),
+        C::NonFinite { what, index, time } => Stop::Outcome(Outcome::Diverged {
+            time,
+            what,
+            index,
+            value: f64::NAN,
+        }),
+        other => Stop::Hard(Error::Control(other)),
+    }
+}
+
+fn first_non_finite(v: &[f64]) -> Option<(usize, f64)> {
+    v.iter()
+        .position(|x| !x.is_finite())
+        .map(|i0| (i0 + 1, v[i0]))
+}
+
+/// `Diverged` if `x` or `w` is non-finite or `max |w_i| > limit`.
+fn check_divergence<const N: usize>(
+    t: f64,
+    x: &SVector<f64, N>,
+    w: &DVector<f64>,
+    limit: f64,
+) -> std::result::Result<(), Stop> {
+    if let Some((index, value)) = first_non_finite(x.as_slice()) {
+        return Err(Stop::Outcome(Outcome::Diverged {
+            time: t,
+            what: "state".into(),
+            index,
+            value,
+        }));
+    }
+    if let Some((index, value)) = first_non_finite(w.as_slice()) {
+        return Err(Stop::Outcome(Outcome::Diverged {
+            time: t,
+            what: "weights".into(),
+            index,
+            value,
+        }));
+    }
+    if let Some((i0, v)) = w.iter().enumerate().find(|(_, v)| v.abs() > limit) {
+        return Err(Stop::Outcome(Outcome::Diverged {
+            time: t,
+            what: "weights".into(),
+            index: i0 + 1,
+            value: *v,
+        }));
+    }
+    Ok(())
+}
+
+/// Evaluates one RK4 stage: `xdot` and `wdot` at `(t, x, w)`. For a learning loop the running
+/// cost is evaluated too, and an undefined cost (a barrier crossed) ends the run.
+fn stage<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+    cl: &mut C,
+    t: f64,
+    x: &SVector<f64, N>,
+    w: &DVector<f64>,
+    wdot: &mut DVector<f64>,
+    limit: f64,
+) -> std::result::Result<SVector<f64, N>, Stop> {
+    check_divergence(t, x, w, limit)?;
+    let ctrl = cl.control(t, x, w).map_err(|e| classify(e, t))?;
+    if cl.learns() {
+        if let Err(c) = cl.running_cost(t, x, &ctrl.mu) {
+            return Err(cost_stop(c.index, c.time, c.value, c.bound));
+        }
+    }
+    cl.parameter_rate(t, x, w, wdot)
+        .map_err(|e| classify(e, t))?;
+    Ok(cl.plant_rate(x, &ctrl.u))
+}
+
+/// `out = a + h * k` without allocation.
+fn axpy_into(out: &mut DVector<f64>, a: &DVector<f64>, h: f64, k: &DVector<f64>) {
+    out.copy_from(a);
+    out.axpy(h, k, 1.0);
+}
+
+/// State of the integration shared by the step loop and the end-point recording.
+struct Recording<'a, const N: usize> {
+    settings: &'a SimSettings<N>,
+    metrics: MetricsRecorder,
+    trace: Vec<TraceRow>,
+    full_rank_time: Option<f64>,
+    max_rank_bbt: usize,
+}
+
+impl<const N: usize> Recording<'_, N> {
+    /// Records the sample at `(t, x, w)`; `ctrl` and `theta` are the input and running cost
+    /// there; a trace row too when `trace_row`.
+    #[allow(clippy::too_many_arguments)]
+    fn sample<C: ClosedLoop<N, M>, const M: usize>(
+        &mut self,
+        cl: &mut C,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        ctrl: &Control<M>,
+        theta: Option<f64>,
+        trace_row: bool,
+    ) {
+        let x_r = cl.reference(t);
+        let e = x - x_r;
+        let ratios = self.settings.metrics_funnel.ratios(&e, t);
+        self.metrics.push(
+            t,
+            e.as_slice(),
+            ratios.as_slice(),
+            ctrl.u.as_slice(),
+            theta,
+            w.as_slice(),
+        );
+        if trace_row {
+            let status = cl.buffer_status(t, w);
+            if let Some(s) = status {
+                self.max_rank_bbt = self.max_rank_bbt.max(s.rank_bbt);
+                if self.full_rank_time.is_none()
+                    && s.required_rank > 0
+                    && s.rank_bbt >= s.required_rank
+                {
+                    self.full_rank_time = Some(t);
+                }
+            }
+            let f = &self.settings.metrics_funnel;
+            let rho: Vec<f64> = (0..N).map(|i0| ppf::Ppf::value(f.ppf(i0), t)).collect();
+            self.trace.push(TraceRow {
+                t,
+                x: x.iter().copied().collect(),
+                xr: x_r.iter().copied().collect(),
+                e: e.iter().copied().collect(),
+                rho,
+                u: ctrl.u.iter().copied().collect(),
+                theta,
+                w: w.iter().copied().collect(),
+                buffer_stored: status.map_or(0, |s| s.stored),
+                buffer_rank: status.map_or(0, |s| s.rank_b),
+                sigma_min: status.map_or(0.0, |s| {
+                    if s.sigma_min.is_finite() {
+                        s.sigma_min
+                    } else {
+                        0.0
+                    }
+                }),
+            });
+        }
+    }
+}
+
+/// The end-point evaluation: input and running cost at `(t, x, w)`. For a learning loop an
+/// undefined cost ends the run; for a fixed policy it is recorded as `None`.
+fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+    cl: &mut C,
+    t: f64,
+    x: &SVector<f64, N>,
+    w: &DVector<f64>,
+) -> std::result::Result<(Control<M>, Option<f64>), Stop> {
+    let ctrl = cl.control(t, x, w).map_err(|e| classify(e, t))?;
+    if let Some((index, value)) = first_non_finite(ctrl.u.as_slice()) {
+        return Err(Stop::Outcome(Outcome::Diverged {
+            time: t,
+            what: "control".into(),
+            index,
+            value,
+        }));
+    }
+    match cl.running_cost(t, x, &ctrl.mu) {
+        Ok(v) => Ok((ctrl, Some(v))),
+        Err(c) if cl.learns() || !c.bound.is_finite() => {
+            Err(cost_stop(c.index, c.time, c.value, c.bound))
+        }
+        Err(_) => Ok((ctrl, None)),
+    }
+}
+
+/// Runs the pre-flight check of SPEC [R2] for `cl` from `x0`: the loop's own funnels when its
+/// cost has them (prescribed performance), otherwise the metrics funnel and the settings'
+/// fallback reference funnel.
+///
+/// # Errors
+/// [`Error::Control`] from [`control::preflight`].
+pub fn preflight_for<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+    cl: &C,
+    x0: &SVector<f64, N>,
+    settings: &SimSettings<N>,
+) -> Result<Preflight> {
+    let cost = cl.cost();
+    let (ef, rf) = match cost.error_funnel() {
+        Some(ef) => (ef, cost.reference_funnel()),
+        None => (
+            &settings.metrics_funnel,
+            settings.preflight_reference_funnel.as_ref(),
+        ),
+    };
+    Ok(control::preflight(
+        |t| cl.reference(t),
+        x0,
+        ef,
+        rf,
+        settings.horizon,
+    )?)
+}
+
+fn replay_name(r: critic::Replay) -> String {
+    match r {
+        critic::Replay::Frozen => "frozen",
+        critic::Replay::Reevaluated => "reevaluated",
+    }
+    .into()
+}
+
+fn recorder_name(r: &critic::RecorderKind) -> String {
+    match r {
+        critic::RecorderKind::SvMax { .. } => "svmax",
+        critic::RecorderKind::SvMaxRank { .. } => "svmax-rank",
+        critic::RecorderKind::Schedule { .. } => "schedule",
+    }
+    .into()
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// `failure` of the metrics for an outcome (`None` when completed); `n` = number of states
+/// (to split the cost's index into error and reference barriers).
+#[must_use]
+pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<Failure> {
+    match outcome {
+        Outcome::Completed => None,
+        Outcome::Diverged {
+            time,
+            what,
+            index,
+            value,
+        } => Some(Failure {
+            kind: "diverged".into(),
+            time_s: *time,
+            index: (*index > 0).then_some(*index),
+            value: finite(*value),
+            bound: (value.is_finite() && what == "weights").then_some(divergence_limit),
+            message: if value.is_finite() {
+                format!("|{what}[{index}]| = {:e} exceeds the divergence limit {divergence_limit:e} at t = {time} s", value.abs())
+            } else {
+                format!("non-finite {what} (component {index}) at t = {time} s")
+            },
+        }),
+        Outcome::BarrierCrossed {
+            time,
+            index,
+            value,
+            bound,
+        }
+        | Outcome::Infeasible {
+            time,
+            index,
+            value,
+            bound,
+        } => {
+            let start = matches!(outcome, Outcome::Infeasible { .. });
+            let (kind, i, name) = if *index > n {
+                ("reference_barrier", index - n, format!("xr{}", index - n))
+            } else {
+                ("error_barrier", *index, format!("e{index}"))
+            };
+            Some(Failure {
+                kind: kind.into(),
+                time_s: *time,
+                index: Some(i),
+                value: finite(*value),
+                bound: finite(*bound),
+                message: format!(
+                    "{} barrier of {name} {} at t = {time} s: |{name}| = {} >= bound {}",
+                    if *index > n { "reference" } else { "tracking-error" },
+                    if start { "violated at the start" } else { "crossed" },
+                    value.abs(),
+                    bound
+                ),
+            })
+        }
+        Outcome::StepTooLarge {
+            time,
+            dt,
+            stiffness,
+            bound,
+        } => Some(Failure {
+            kind: "step_too_large".into(),
+            time_s: *time,
+            index: None,
+            value: finite(*stiffness),
+            bound: finite(*bound),
+            message: format!(
+                "dt = {dt} s is too large for the critic law at t = {time} s: dt * stiffness = {stiffness} > {bound}"
+            ),
+        }),
+    }
+}
+
+/// Integrates the closed loop `cl` from `x0` with fixed-step classical RK4 on `[x; W]`
+/// (SPEC §5):
+///
+/// 1. before each step at `t_i = i · dt`, the loop's [`ClosedLoop::before_step`] (the recorder
+///    is offered the current point when a recording instant is due; the four stages then use
+///    the buffer as updated, held constant within the step), and, for a learning loop, its
+///    step-size check ([`Outcome::StepTooLarge`] before the step is taken);
+/// 2. four stages; at each, a non-finite or too large state/weight ends the run as
+///    [`Outcome::Diverged`], and for a learning loop an undefined running cost as
+///    [`Outcome::BarrierCrossed`];
+/// 3. the end point is checked the same way, then sampled for the metrics (every step) and,
+///    every `trace_period`, for the trace.
+///
+/// A fixed policy (not [`ClosedLoop::learns`]) crossing the barrier goes on: the violation is
+/// in the metrics and `cost_integral` is `None`. Nothing non-finite is ever recorded.
+/// `progress` is called with the simulated time about once per simulated second.
+///
+/// # Errors
+/// [`Error::InvalidSetting`] for bad settings, [`Error::DimensionMismatch`] for a loop whose
+/// `initial_parameters` disagree with `parameter_count`, and hard (non-numerical) errors of
+/// the loop. Numerical events are [`Outcome`]s, not errors.
+#[allow(clippy::too_many_lines)]
+pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+    cl: &mut C,
+    x0: &SVector<f64, N>,
+    settings: &SimSettings<N>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Run> {
+    let (n_steps, trace_every) = settings.validate()?;
+    let dt = settings.dt;
+    let limit = settings.divergence_limit;
+    let preflight = preflight_for(cl, x0, settings)?;
+    let p = cl.parameter_count();
+    let mut w = cl.initial_parameters();
+    if w.len() != p {
+        return Err(Error::DimensionMismatch {
+            what: "initial parameters".into(),
+            expected: p,
+            got: w.len(),
+        });
+    }
+    let learns = cl.learns();
+    let mut x = *x0;
+    let (mut k1w, mut k2w, mut k3w, mut k4w, mut ws) = (
+        DVector::zeros(p),
+        DVector::zeros(p),
+        DVector::zeros(p),
+        DVector::zeros(p),
+        DVector::zeros(p),
+    );
+    #[allow(clippy::cast_possible_truncation)]
+    let capacity = (n_steps as usize).saturating_add(2);
+    let mut rec = Recording {
+        settings,
+        metrics: MetricsRecorder::new(p, capacity),
+        trace: Vec::with_capacity(capacity / trace_every.max(1) as usize + 2),
+        full_rank_time: None,
+        max_rank_bbt: 0,
+    };
+    let mut steps: u64 = 0;
+    let mut t_end = 0.0;
+
+    // The initial point: a learning loop whose cost is undefined here cannot start.
+    let outcome = 'run: {
+        if let Err(Stop::Outcome(o)) = check_divergence(0.0, &x, &w, limit) {
+            break 'run o;
+        }
+        let (ctrl0, theta0) = match end_point(cl, 0.0, &x, &w) {
+            Ok(v) => v,
+            Err(Stop::Outcome(Outcome::BarrierCrossed {
+                time,
+                index,
+                value,
+                bound,
+            })) => {
+                break 'run Outcome::Infeasible {
+                    time,
+                    index,
+                    value,
+                    bound,
+                }
+            }
+            Err(Stop::Outcome(o)) => break 'run o,
+            Err(Stop::Hard(e)) => return Err(e),
+        };
+        rec.sample(cl, 0.0, &x, &w, &ctrl0, theta0, true);
+        let mut next_progress = 1.0;
+        for i in 0..n_steps {
+            #[allow(clippy::cast_precision_loss)]
+            let t = i as f64 * dt;
+            #[allow(clippy::cast_precision_loss)]
+            let t1 = (i + 1) as f64 * dt;
+            let h = t1 - t;
+            let step =
+                (|| -> std::result::Result<(SVector<f64, N>, Control<M>, Option<f64>), Stop> {
+                    cl.before_step(t, &x, &w).map_err(|e| classify(e, t))?;
+                    if learns {
+                        cl.check_step(t, &x, &w, h).map_err(|e| classify(e, t))?;
+                    }
+                    let k1x = stage(cl, t, &x, &w, &mut k1w, limit)?;
+                    rec.metrics.push_wdot(t, k1w.norm());
+                    axpy_into(&mut ws, &w, 0.5 * h, &k1w);
+                    let k2x = stage(
+                        cl,
+                        t + 0.5 * h,
+                        &(x + k1x * (0.5 * h)),
+                        &ws,
+                        &mut k2w,
+                        limit,
+                    )?;
+                    axpy_into(&mut ws, &w, 0.5 * h, &k2w);
+                    let k3x = stage(
+                        cl,
+                        t + 0.5 * h,
+                        &(x + k2x * (0.5 * h)),
+                        &ws,
+                        &mut k3w,
+                        limit,
+                    )?;
+                    axpy_into(&mut ws, &w, h, &k3w);
+                    let k4x = stage(cl, t1, &(x + k3x * h), &ws, &mut k4w, limit)?;
+                    let x_new = x + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0);
+                    // ws = w + h/6 (k1 + 2 k2 + 2 k3 + k4)
+                    ws.copy_from(&w);
+                    ws.axpy(h / 6.0, &k1w, 1.0);
+                    ws.axpy(h / 3.0, &k2w, 1.0);
+                    ws.axpy(h / 3.0, &k3w, 1.0);
+                    ws.axpy(h / 6.0, &k4w, 1.0);
+                    check_divergence(t1, &x_new, &ws, limit)?;
+                    let (ctrl, theta) = end_point(cl, t1, &x_new, &ws)?;
+                    Ok((x_new, ctrl, theta))
+                })();
+            match step {
+                Ok((x_new, ctrl, theta)) => {
+                    x = x_new;
+                    w.copy_from(&ws);
+                    steps += 1;
+                    t_end = t1;
+                    rec.sample(cl, t1, &x, &w, &ctrl, theta, (i + 1) % trace_every == 0);
+                    if t1 + 1e-9 >= next_progress {
+                        progress(t1);
+                        next_progress = t1.floor() + 1.0;
+                    }
+                }
+                Err(Stop::Outcome(o)) => break 'run o,
+                Err(Stop::Hard(e)) => return Err(e),
+            }
+        }
+        Outcome::Completed
+    };
+    if !outcome.is_completed() {
+        t_end = match &outcome {
+            Outcome::Diverged { time, .. }
+            | Outcome::BarrierCrossed { time, .. }
+            | Outcome::StepTooLarge { time, .. }
+            | Outcome::Infeasible { time, .. } => *time,
+            Outcome::Completed => t_end,
+        };
+    }
+    // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point.
+    if learns && p > 0 && !rec.metrics.is_empty() && outcome.is_completed() {
+        let t_last = rec.metrics.last_time().unwrap_or(t_end);
+        if cl.parameter_rate(t_last, &x, &w, &mut k1w).is_ok() && k1w.iter().all(|v| v.is_finite())
+        {
+            rec.metrics.push_wdot(t_last, k1w.norm());
+        }
+    }
+    let sm = rec.metrics.finish(learns);
+    let hjb = match cl.hjb_residual_rms(&w) {
+        Some(Ok(v)) if v.is_finite() => Some(v),
+        _ => None,
+    };
+    let buffer = match cl.buffer_diagnostics(&w) {
+        Some(Ok(d)) => Some(BufferMetrics {
+            size: cl.buffer_capacity().unwrap_or(d.size),
+            stored: d.stored,
+            rank_b: d.rank_b,
+            rank_bbt: d.rank_bbt,
+            required_rank: d.required_rank,
+            sigma_min: if d.sigma_min.is_finite() {
+                d.sigma_min
+            } else {
+                0.0
+            },
+            sigma_max: if d.sigma_max.is_finite() {
+                d.sigma_max
+            } else {
+                0.0
+            },
+            rank_tolerance: d.rank_tolerance,
+            null_space_dim: d.null_space_dim,
+            swaps: cl.buffer_swaps().unwrap_or(d.swaps),
+            full_rank_time_s: rec.full_rank_time,
+            max_rank_bbt: rec.max_rank_bbt.max(d.rank_bbt),
+        }),
+        _ => None,
+    };
+    #[allow(clippy::cast_precision_loss)]
+    let horizon = n_steps as f64 * dt;
+    let converged = outcome.is_completed()
+        && sm.convergence_time.is_some_and(|t| t < 0.8 * horizon)
+        && sm.wdot_norm_last_1s.is_some_and(|v| v < 1e-4)
+        && hjb.is_some_and(|v| v < 1e-3);
+    let metrics = Metrics {
+        status: outcome.status().into(),
+        failure: failure_of(&outcome, N, limit),
+        t_end_s: t_end,
+        steps,
+        dt,
+        integrator: "rk4".into(),
+        replay: cl.replay().map(replay_name),
+        recorder: cl.recorder().as_ref().map(recorder_name),
+        final_weights: if sm.final_weights.is_empty() {
+            w.iter().copied().collect()
+        } else {
+            sm.final_weights.clone()
+        },
+        initial_weights: if sm.initial_weights.is_empty() {
+            cl.initial_parameters().iter().copied().collect()
+        } else {
+            sm.initial_weights.clone()
+        },
+        weight_change_norm: sm.weight_change_norm,
+        convergence_time_s: sm.convergence_time,
+        convergence_time_paper_s: sm.convergence_time_paper,
+        wdot_norm_last_1s: sm.wdot_norm_last_1s,
+        hjb_residual_rms: hjb,
+        converged,
+        max_funnel_ratio: sm.max_funnel_ratio,
+        max_funnel_ratio_after_10s: sm.max_funnel_ratio_after_10s,
+        first_violation_time_s: sm.first_violation_time,
+        settling_time_s: sm.settling,
+        rms_error_last_20s: sm.rms_error_last_20s,
+        control_energy: sm.control_energy,
+        cost_integral: sm.cost_integral,
+        buffer,
+    };
+    Ok(Run {
+        outcome,
+        trace: rec.trace,
+        metrics,
+        preflight: Some(preflight),
+    })
+}

@@ -1,0 +1,112 @@
+//! Closed-loop runs of the paper's manipulator.
+
+use control::{ControllerSettings, ManipulatorController};
+use nalgebra::Vector4;
+use sim::{simulate, trace_csv, Outcome, SimSettings};
+
+type Res = Result<(), Box<dyn std::error::Error>>;
+
+fn x0() -> Vector4<f64> {
+    Vector4::new(0.4, 1.1, 0.0, 0.0)
+}
+
+fn short(horizon: f64) -> SimSettings<4> {
+    SimSettings {
+        horizon,
+        ..SimSettings::paper()
+    }
+}
+
+#[test]
+fn the_pp_working_configuration_stays_inside_the_funnel() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let run = simulate(&mut c, &x0(), &short(3.0), &mut |_| {})?;
+    assert_eq!(run.outcome, Outcome::Completed, "{:?}", run.metrics.failure);
+    assert_eq!(run.metrics.steps, 3000);
+    assert_eq!(run.trace.len(), 301);
+    assert!(
+        run.metrics.max_funnel_ratio.iter().all(|r| *r < 1.0),
+        "{:?}",
+        run.metrics.max_funnel_ratio
+    );
+    assert!(run.metrics.first_violation_time_s.is_none());
+    assert!(run.metrics.cost_integral.is_some_and(f64::is_finite));
+    let csv = trace_csv(&run.trace)?;
+    assert!(!csv.contains("NaN") && !csv.contains("inf"));
+    let p = run.preflight.ok_or("preflight")?;
+    assert!(p.feasible);
+    assert_eq!(run.metrics.replay.as_deref(), Some("reevaluated"));
+    assert_eq!(run.metrics.recorder.as_deref(), Some("svmax"));
+    let b = run.metrics.buffer.as_ref().ok_or("buffer")?;
+    assert_eq!(b.size, 25);
+    assert!(b.stored > 0 && b.rank_b > 0);
+    assert!(run
+        .trace
+        .last()
+        .is_some_and(|r| r.buffer_stored == b.stored));
+    // Every key of the contract is in the JSON.
+    let v = serde_json::to_value(&run.metrics)?;
+    for key in [
+        "status",
+        "failure",
+        "t_end_s",
+        "steps",
+        "dt",
+        "integrator",
+        "replay",
+        "recorder",
+        "final_weights",
+        "initial_weights",
+        "weight_change_norm",
+        "convergence_time_s",
+        "convergence_time_paper_s",
+        "wdot_norm_last_1s",
+        "hjb_residual_rms",
+        "converged",
+        "max_funnel_ratio",
+        "max_funnel_ratio_after_10s",
+        "first_violation_time_s",
+        "settling_time_s",
+        "rms_error_last_20s",
+        "control_energy",
+        "cost_integral",
+        "buffer",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert!(v["settling_time_s"].get("1e-2").is_some());
+    Ok(())
+}
+
+#[test]
+fn runs_are_deterministic_to_the_byte() -> Res {
+    let mut bytes = Vec::new();
+    for _ in 0..2 {
+        let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+        let run = simulate(&mut c, &x0(), &short(1.5), &mut |_| {})?;
+        bytes.push((trace_csv(&run.trace)?, serde_json::to_string(&run.metrics)?));
+    }
+    assert_eq!(bytes[0], bytes[1]);
+    Ok(())
+}
+
+#[test]
+fn paper_pp_preflight_reports_the_reference_barrier() -> Res {
+    // Over the 100 s horizon (a shorter run checks only its own horizon).
+    let c = ManipulatorController::paper(&ControllerSettings::paper_pp())?;
+    let p = sim::preflight_for(&c, &x0(), &SimSettings::paper())?;
+    let f = p.failure.ok_or("failure")?;
+    assert_eq!(f.index, 3);
+    assert!((f.time_s - 30.566).abs() < 1e-3, "{}", f.time_s);
+    Ok(())
+}
+
+#[test]
+fn quadratic_suites_get_the_pp_preflight_for_information() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::otcp())?;
+    let run = simulate(&mut c, &x0(), &short(0.1), &mut |_| {})?;
+    let p = run.preflight.ok_or("preflight")?;
+    assert!(p.feasible, "{p:?}");
+    assert!(p.reference_min_margin.is_some());
+    Ok(())
+}
