@@ -14,6 +14,7 @@ pub mod basis;
 pub mod buffer;
 pub mod care;
 pub mod error;
+pub mod known_answer;
 pub mod law;
 pub mod projection;
 pub use basis::PolynomialBasis;

@@ -481,7 +481,10 @@ fn step_check_bound_separates_stable_from_divergent_rk4() {
     let stable = run(&mut c, 0.98 * dt_edge);
     let unstable = run(&mut c, 1.02 * dt_edge);
     assert!(stable.is_finite() && stable < 1e3, "stable run: {stable}");
-    assert!(unstable.is_nan() || unstable >= 1e6, "unstable run: {unstable}");
+    assert!(
+        unstable.is_nan() || unstable >= 1e6,
+        "unstable run: {unstable}"
+    );
 }
 
 // ---- typed errors ----
@@ -731,6 +734,18 @@ fn non_finite_results_name_the_quantity_and_time() {
         matches!(e, Error::NonFinite { time, .. } if (time - 0.5).abs() <= 0.0),
         "{e}"
     );
+}
+
+#[test]
+fn settings_round_trip_through_serde_and_default_is_the_paper() {
+    let d = LawSettings::default();
+    assert!((d.k_c - 100.0).abs() <= 0.0 && (d.k_e - 10.0).abs() <= 0.0 && !d.normalise);
+    assert_eq!(d.gamma, GammaSpec::Identity { scale: 1.0 });
+    let json = serde_json::to_string(&d).expect("serialise");
+    let back: LawSettings = serde_json::from_str(&json).expect("deserialise");
+    assert_eq!(back, d);
+    let partial: LawSettings = serde_json::from_str(r#"{"k_c": 10.0}"#).expect("partial");
+    assert!((partial.k_c - 10.0).abs() <= 0.0 && (partial.k_e - 10.0).abs() <= 0.0);
 }
 
 #[test]
