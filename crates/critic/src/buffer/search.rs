@@ -283,7 +283,7 @@ impl SearchWorkspace {
 /// Interlacing gives the bracket `[lam[j−1], lam[j]]` (`[lam[0] − zᵀz, lam[0]]` for `j = 0`);
 /// the number of eigenvalues below `x` is `#{lam_i < x} + [f(x) < 0]` with the secular function
 /// `f(x) = 1 − Σ z_i² / (lam_i − x)` (Haynsworth inertia additivity on the bordered matrix
-/// `[[diag(lam) − x, z], [zᵀ, 1]]`). Bisection on that count to the last bit of the bracket.
+/// `[[diag(lam) − x, z], [zᵀ, 1]]`). Bisection on that count, to a width of `eps · ‖H‖`.
 pub(crate) fn downdated_eigenvalue(lam: &[f64], z: &[f64], j: usize) -> f64 {
     let zz: f64 = z.iter().map(|v| v * v).sum();
     let mut hi = lam[j];
@@ -311,9 +311,13 @@ pub(crate) fn downdated_eigenvalue(lam: &[f64], z: &[f64], j: usize) -> f64 {
         }
         count
     };
+    // Stop at the bracket's last bit, or at a width of eps·‖H‖ (the accuracy of `lam` itself;
+    // this also avoids bisecting down to subnormals when the eigenvalue is ~0).
+    let scale = lam.iter().fold(zz, |m, l| m.max(l.abs()));
+    let width = f64::EPSILON * scale;
     for _ in 0..256 {
         let mid = 0.5 * (lo + hi);
-        if !(mid > lo && mid < hi) {
+        if !(mid > lo && mid < hi) || hi - lo <= width {
             break;
         }
         if count_below(mid) > j {
