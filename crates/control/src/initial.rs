@@ -1,7 +1,7 @@
-//! Initial critic weights, SPEC §10 [R7]: the projected LQR value.
+//! Initial critic weights, SPEC §10 \[R7\]: the projected LQR value.
 //!
 //! Linearise the error dynamics at `x = x_r = 0` (`A = ∂f/∂x(0)`, `B = g(0)`), solve the CARE
-//! `AᵀP + PA − PBR⁻¹BᵀP + Q = 0` for the stabilising `P` ([`critic::care`]), and project
+//! `AᵀP + PA − PBR⁻¹BᵀP + Q = 0` for the stabilising `P` ([`critic::care()`]), and project
 //! `V = eᵀPe` on the basis: for the paper's basis by the closed rule of SPEC §10
 //! ([`critic::paper_projection`]: `W1 = 2P11, W2 = 2P22, W3..W6 = 2P13, 2P14, 2P23, 2P24,
 //! W17 = W19 = 2P33, W21 = W23 = 2P44`, using `x_r2² + x_r4² = 1` on the reference), for any

@@ -12,7 +12,7 @@
 //! [`TrackingProblem`] implements it for any plant of [`dynamics::ControlAffine`] and any
 //! [`dynamics::Reference`], and is the [`critic::Problem`] the critic learns on, with a
 //! [`RunningCost`]: quadratic `eᵀQe + muᵀRmu` or prescribed-performance `P(eta, t) + muᵀRmu`
-//! (the barrier penalty of `ppf`, with the reference barrier on its own PPF, [R2]).
+//! (the barrier penalty of `ppf`, with the reference barrier on its own PPF, \[R2\]).
 //!
 //! # The controller
 //!
@@ -24,7 +24,7 @@
 //! # Before a run
 //!
 //! [`preflight()`] checks the reference against its barrier over the horizon and `e(0)` against
-//! the error funnel ([R2]); the initial weights of SPEC §10 [R7] come from [`initial`].
+//! the error funnel (\[R2\]); the initial weights of SPEC §10 \[R7\] come from [`initial`].
 
 #![deny(clippy::float_cmp)]
 

@@ -1,4 +1,4 @@
-//! The pre-flight check of SPEC [R2]: is the problem feasible before a run starts?
+//! The pre-flight check of SPEC \[R2\]: is the problem feasible before a run starts?
 //!
 //! 1. The reference stays inside its own barrier, `|x_ri(t)| < beta_i rho_ri(t)`, over the
 //!    whole horizon (sampled every `dt`, the first crossing refined by bisection).

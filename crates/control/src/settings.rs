@@ -66,11 +66,11 @@ pub struct PrescribedSettings {
     pub h: Vec<f64>,
     /// Reference barrier widths `beta_i > 0` (N): `|x_ri| < beta_i rho_ri(t)`.
     pub beta: Vec<f64>,
-    /// The reference barrier's PPF `rho_r` ([R2]).
+    /// The reference barrier's PPF `rho_r` (\[R2\]).
     pub reference_ppf: ReferencePpf,
 }
 
-/// The PPF of the reference barrier ([R2]).
+/// The PPF of the reference barrier (\[R2\]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ReferencePpf {
@@ -86,7 +86,7 @@ pub enum ReferencePpf {
 pub enum InitialWeights {
     /// `W0 = 0` (the paper; the initial policy is then `u = nu`).
     Zero,
-    /// The projected LQR value of SPEC §10 [R7], with `Q = diag(q)` (N) and the cost's `R`.
+    /// The projected LQR value of SPEC §10 \[R7\], with `Q = diag(q)` (N) and the cost's `R`.
     Lqr {
         /// Diagonal of the LQR state weight.
         q: Vec<f64>,
@@ -165,7 +165,7 @@ impl ControllerSettings {
 
     /// SPEC §10 `pp`: [`paper_pp`](Self::paper_pp) with `Reevaluated` replay, projected LQR
     /// `W0` (`Q = 8 I₄`), `k_c = 10`, `k_e = 1`, and the reference barrier on the constant
-    /// PPF `rho_r = rho_0` ([R2]).
+    /// PPF `rho_r = rho_0` (\[R2\]).
     #[must_use]
     pub fn pp() -> Self {
         let mut s = Self::paper_pp();

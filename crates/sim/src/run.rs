@@ -18,7 +18,7 @@ pub struct Run {
     pub trace: Vec<TraceRow>,
     /// The SPEC §7 metrics.
     pub metrics: Metrics,
-    /// The pre-flight check of SPEC [R2] (run before the simulation).
+    /// The pre-flight check of SPEC \[R2\] (run before the simulation).
     pub preflight: Option<Preflight>,
 }
 
@@ -260,7 +260,7 @@ fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     }
 }
 
-/// Runs the pre-flight check of SPEC [R2] for `cl` from `x0`: the loop's own funnels when its
+/// Runs the pre-flight check of SPEC \[R2\] for `cl` from `x0`: the loop's own funnels when its
 /// cost has them (prescribed performance), otherwise the metrics funnel and the settings'
 /// fallback reference funnel.
 ///
@@ -327,9 +327,9 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
             value: finite(*value),
             bound: (value.is_finite() && what == "weights").then_some(divergence_limit),
             message: if value.is_finite() {
-                format!("|{what}[{index}]| = {:e} exceeds the divergence limit {divergence_limit:e} at t = {time} s", value.abs())
+                format!("|{what}[{index}]| = {:e} exceeds the divergence limit {divergence_limit:e} at t = {time:.4} s", value.abs())
             } else {
-                format!("non-finite {what} (component {index}) at t = {time} s")
+                format!("non-finite {what} (component {index}) at t = {time:.4} s")
             },
         }),
         Outcome::BarrierCrossed {
@@ -357,7 +357,7 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
                 value: finite(*value),
                 bound: finite(*bound),
                 message: format!(
-                    "{} barrier of {name} {} at t = {time} s: |{name}| = {} >= bound {}",
+                    "{} barrier of {name} {} at t = {time:.4} s: |{name}| = {} >= bound {}",
                     if *index > n { "reference" } else { "tracking-error" },
                     if start { "violated at the start" } else { "crossed" },
                     value.abs(),
@@ -377,7 +377,7 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
             value: finite(*stiffness),
             bound: finite(*bound),
             message: format!(
-                "dt = {dt} s is too large for the critic law at t = {time} s: dt * stiffness = {stiffness} > {bound}"
+                "dt = {dt} s is too large for the critic law at t = {time:.4} s: dt * stiffness = {stiffness} > {bound}"
             ),
         }),
     }
@@ -475,7 +475,8 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             let t = i as f64 * dt;
             #[allow(clippy::cast_precision_loss)]
             let t1 = (i + 1) as f64 * dt;
-            let h = t1 - t;
+            // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
+            let h = dt;
             let step =
                 (|| -> std::result::Result<(SVector<f64, N>, Control<M>, Option<f64>), Stop> {
                     cl.before_step(t, &x, &w).map_err(|e| classify(e, t))?;

@@ -110,3 +110,29 @@ fn quadratic_suites_get_the_pp_preflight_for_information() -> Res {
     assert!(p.reference_min_margin.is_some());
     Ok(())
 }
+
+#[test]
+fn a_step_too_large_for_the_law_is_refused_before_it_is_taken() -> Res {
+    let mut s = ControllerSettings::otcp();
+    s.law.k_c = 1e7;
+    let mut c = ManipulatorController::paper(&s)?;
+    let run = simulate(&mut c, &x0(), &short(1.0), &mut |_| {})?;
+    let Outcome::StepTooLarge {
+        time,
+        dt,
+        stiffness,
+        bound,
+    } = run.outcome
+    else {
+        return Err(format!("{:?}", run.outcome).into());
+    };
+    assert!(time.abs() < 1e-12 && (dt - 1e-3).abs() < 1e-15);
+    assert!(stiffness > bound && (bound - 2.785).abs() < 1e-3);
+    assert_eq!(run.metrics.status, "step_too_large");
+    let f = run.metrics.failure.ok_or("failure")?;
+    assert_eq!(f.kind, "step_too_large");
+    assert_eq!(run.metrics.steps, 0);
+    // The initial point is recorded, nothing after it.
+    assert_eq!(run.trace.len(), 1);
+    Ok(())
+}
