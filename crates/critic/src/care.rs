@@ -1,5 +1,5 @@
 //! The continuous-time algebraic Riccati equation (CARE) and its stabilising solution
-//! (SPEC §10 **[R7]**, §8).
+//! (SPEC §10 **\[R7\]**, §8).
 //!
 //! Given `A` (n × n), `B` (n × m), `Q = Qᵀ ⪰ 0` (n × n) and `R = Rᵀ ≻ 0` (m × m), find the
 //! symmetric `P` with
@@ -10,7 +10,7 @@
 //!
 //! `V(x) = xᵀ P x` is then the value of the linear-quadratic regulator `u = −K x`, the known
 //! answer of the critic tests (SPEC §8) and the source of the projected initial weights
-//! (SPEC §10 **[R7]**).
+//! (SPEC §10 **\[R7\]**).
 //!
 //! # Method
 //!

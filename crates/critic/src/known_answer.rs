@@ -28,7 +28,7 @@
 //!   initial value (`Ẇ ∈ range Γ·span{Y}`, `Γ = I`). Any value `eᵀP_ee e + c (x_r1² + x_r2²)`
 //!   solves the HJB equation exactly; from `W0 = 0` the run converges to `c = 0`, i.e. `W*`.
 //!   The six other `x_r` terms are excited by the reference and are driven to 0. The recorder
-//!   for this case is `SvMaxRank { rank: 9 }` ([R6]: `σ_min` is structurally zero).
+//!   for this case is `SvMaxRank { rank: 9 }` (\[R6\]: `σ_min` is structurally zero).
 //!
 //! **Excitation.** The state decays to 0 under regulation, so learning relies on the replay
 //! buffer, and the replayed law converges at the rate `k_e λ_min(S)` while RK4 caps
@@ -38,7 +38,7 @@
 //! set of `R^n` (norm 0.8), then let the state decay. An input probing signal
 //! ([`Exploration`]) is available too (off by default).
 //!
-//! `W*` is obtained from the crate's own CARE solver ([`crate::care`]) and projected onto the
+//! `W*` is obtained from the crate's own CARE solver ([`mod@crate::care`]) and projected onto the
 //! basis by least squares over generic points ([`crate::projection`]; the projection is exact
 //! and full rank there).
 //!

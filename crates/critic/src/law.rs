@@ -15,7 +15,7 @@
 //! Ẇ   = −Γ k_c Y Θ~ − Σ_{l=1..P} Γ k_e Y_l Θ~_l          paper (24) "w update law"
 //! ```
 //!
-//! **[R5] Two readings of the replayed sum**, chosen by [`Replay`] in the buffer settings:
+//! **\[R5\] Two readings of the replayed sum**, chosen by [`Replay`] in the buffer settings:
 //! - `Frozen`: slot `l` keeps `(Y_l, Θ_l)` as recorded; `Θ~_l = Θ_l + Wᵀ Y_l` with the current
 //!   `W` only. The sum is `k_e (b + S W)`, `S = Σ w_l Y_l Y_lᵀ`, `b = Σ w_l Y_l Θ_l`, kept
 //!   incrementally by the buffer: one `N × N` gemv per evaluation. Its fixed point (once `Y → 0`
@@ -584,7 +584,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
     }
 
     /// `Ẇ` of paper (24) at `(eta, t)` under `w`, into `out` (length N), in the buffer's reading
-    /// ([R5]). No allocation. Returns the current point's [`Evaluation`].
+    /// (\[R5\]). No allocation. Returns the current point's [`Evaluation`].
     ///
     /// # Errors
     /// As [`Critic::evaluate`], for the current point and (Reevaluated) every stored point;

@@ -1,5 +1,5 @@
 //! Projection of a quadratic value `eᵀ P e` onto a value basis: the initial weights
-//! `W0` of SPEC §10 **[R7]**.
+//! `W0` of SPEC §10 **\[R7\]**.
 //!
 //! # General method: least squares over sample points
 //!
