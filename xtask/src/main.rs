@@ -1,21 +1,32 @@
-//! `cargo xtask`: workspace automation. `cargo xtask reproduce` runs the reproduction suites.
-// Wired into `reproduce` in the next step; until then the modules are exercised by their tests.
-#![allow(dead_code)]
+//! `cargo xtask`: workspace automation.
+//!
+//! - `cargo xtask reproduce [--out DIR] [--suite NAME]… [--dt DT] [--recorder svmax|svmax-rank|schedule]`
+//!   runs the reproduction suites of SPEC §7 and writes figures, metrics and `REPORT.md`.
 
 mod deviations;
+mod figures;
+mod known;
 mod plot;
 mod report;
+mod reproduce;
 
-use std::path::Path;
+use clap::{Parser, Subcommand};
 
-/// Temporary until `sim` provides its atomic writer.
-fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)?;
-    Ok(())
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "prescribed workspace tasks")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the reproduction suites (SPEC §7): figures, metrics.json, trace.csv, REPORT.md.
+    Reproduce(reproduce::Args),
 }
 
 fn main() -> anyhow::Result<()> {
-    anyhow::bail!("no xtask command yet")
+    match Cli::parse().command {
+        Command::Reproduce(args) => reproduce::reproduce(&args),
+    }
 }

@@ -47,6 +47,8 @@ pub struct Series {
     pub stroke: Stroke,
     /// Points `(t, value)`; non-finite values are skipped.
     pub points: Vec<(f64, f64)>,
+    /// Line width in pixels.
+    pub width: u32,
 }
 
 /// A shaded band `lower(t) <= y <= upper(t)` (the funnel).
@@ -101,8 +103,6 @@ pub mod palette {
     pub const REFERENCE: RGBColor = RGBColor(20, 20, 20);
     /// The funnel.
     pub const FUNNEL: RGBColor = RGBColor(214, 39, 40);
-    /// The quadratic-cost controller.
-    pub const QUADRATIC: RGBColor = RGBColor(255, 127, 14);
     /// Secondary signal.
     pub const SECOND: RGBColor = RGBColor(44, 160, 44);
     /// Controller palette for comparisons, in a fixed order.
@@ -207,6 +207,7 @@ where
     let mut chart = ChartBuilder::on(&chart_area)
         .caption(&panel.title, (FONT, 17))
         .margin(8)
+        .margin_right(24)
         .x_label_area_size(38)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
@@ -248,7 +249,7 @@ where
         }
     }
     for s in &panel.series {
-        let style = ShapeStyle::from(&s.color).stroke_width(2);
+        let style = ShapeStyle::from(&s.color).stroke_width(s.width);
         // Split at non-finite values so a gap is a gap, not a line to nowhere.
         let mut run: Vec<(f64, f64)> = Vec::new();
         let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
@@ -274,27 +275,41 @@ where
     }
     // Legend column beside the chart.
     let mut y = 40i32;
-    let entries: Vec<(String, RGBColor, bool)> = panel
+    let entries: Vec<(String, RGBColor, Option<Stroke>)> = panel
         .bands
         .iter()
-        .map(|b| (b.name.clone(), b.color, true))
+        .map(|b| (b.name.clone(), b.color, None))
         .chain(
             panel
                 .series
                 .iter()
-                .map(|s| (s.name.clone(), s.color, false)),
+                .map(|s| (s.name.clone(), s.color, Some(s.stroke))),
         )
         .collect();
     let step = if entries.len() > 14 { 14 } else { 18 };
-    for (name, color, is_band) in entries {
-        let style = if is_band {
-            ShapeStyle::from(&color.mix(0.5)).stroke_width(8)
-        } else {
-            ShapeStyle::from(&color).stroke_width(3)
-        };
-        legend_area
-            .draw(&PathElement::new(vec![(4, y), (24, y)], style))
-            .map_err(|e| anyhow::anyhow!("legend: {e:?}"))?;
+    for (name, color, stroke) in entries {
+        match stroke {
+            None => legend_area.draw(&PathElement::new(
+                vec![(4, y), (24, y)],
+                ShapeStyle::from(&color.mix(0.5)).stroke_width(8),
+            )),
+            Some(Stroke::Solid) => legend_area.draw(&PathElement::new(
+                vec![(4, y), (24, y)],
+                ShapeStyle::from(&color).stroke_width(3),
+            )),
+            Some(Stroke::Dashed) => legend_area
+                .draw(&PathElement::new(
+                    vec![(4, y), (10, y)],
+                    ShapeStyle::from(&color).stroke_width(3),
+                ))
+                .and_then(|()| {
+                    legend_area.draw(&PathElement::new(
+                        vec![(15, y), (24, y)],
+                        ShapeStyle::from(&color).stroke_width(3),
+                    ))
+                }),
+        }
+        .map_err(|e| anyhow::anyhow!("legend: {e:?}"))?;
         legend_area
             .draw(&Text::new(
                 name,
@@ -335,7 +350,7 @@ pub fn write_figure(dir: &Path, stem: &str, fig: &Figure) -> Result<()> {
         let root = SVGBackend::with_string(&mut svg, fig.size).into_drawing_area();
         draw_figure(root, fig).with_context(|| format!("drawing {stem}.svg"))?;
     }
-    crate::write_bytes_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())
+    sim::write_bytes_atomic(dir.join(format!("{stem}.svg")), svg.as_bytes())
         .with_context(|| format!("writing {stem}.svg"))?;
     // PNG: the bitmap backend encodes by file extension; render to a temporary name, rename.
     let tmp = dir.join(format!(".{stem}.tmp.png"));
@@ -365,6 +380,7 @@ mod tests {
                 color: palette::MEASURED,
                 stroke: Stroke::Solid,
                 points: pts,
+                width: 2,
             }],
             bands: vec![Band {
                 name: "funnel".into(),

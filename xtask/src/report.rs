@@ -243,9 +243,10 @@ fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
     let r = ratios(m, "max_funnel_ratio");
     let st = status(m);
     let (r1, r2) = (r.first().copied(), r.get(1).copied());
+    // A run that ended early without crossing can neither confirm nor refute the claim.
     let verdict = match (r1, r2) {
         (Some(a), Some(b)) if a >= 1.0 && b >= 1.0 => Verdict::Holds,
-        (Some(_), Some(_)) => Verdict::Fails,
+        (Some(_), Some(_)) if st == "completed" => Verdict::Fails,
         _ => Verdict::NotApplicable,
     };
     ClaimRow {
@@ -253,7 +254,8 @@ fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
         paper: "e1, e2 leave the funnel (Figs. 7-8)".into(),
         suite: quad_suite.into(),
         measured: format!(
-            "status {st}; max funnel ratio of the quadratic-cost run: e1 = {}, e2 = {} (rule: both >= 1)",
+            "status {st}, run ends at t = {}; max funnel ratio of the quadratic-cost run: e1 = {}, e2 = {} (rule: holds if both >= 1; fails if a completed run keeps either below 1; not applicable if the run ended early below 1)",
+            fmt_opt(num(m, "t_end_s"), " s"),
             fmt_opt(r1, ""),
             fmt_opt(r2, ""),
         ),

@@ -1,0 +1,314 @@
+//! The figures of a suite (`weights`, `states`, `errors`, `buffer`) and the comparison figures
+//! (`compare/e1 … e4`), built from trace rows.
+
+use std::path::Path;
+
+use anyhow::Result;
+use sim::TraceRow;
+
+use crate::plot::{palette, write_figure, Band, Figure, Panel, Series, Stroke};
+
+const T_LABEL: &str = "t [s]";
+
+/// Seconds shown in the `states` figure.
+const STATE_WINDOW: f64 = 20.0;
+
+fn series(
+    name: &str,
+    color: plotters::style::RGBColor,
+    stroke: Stroke,
+    pts: Vec<(f64, f64)>,
+) -> Series {
+    Series {
+        name: name.to_string(),
+        color,
+        stroke,
+        points: pts,
+        width: 2,
+    }
+}
+
+fn funnel_band(trace: &[TraceRow], alpha: &[f64], i: usize) -> Band {
+    Band {
+        name: format!("±α{} ρ{}(t)", i + 1, i + 1),
+        color: palette::FUNNEL,
+        points: trace
+            .iter()
+            .map(|r| {
+                let b = alpha[i] * r.rho[i];
+                (r.t, -b, b)
+            })
+            .collect(),
+    }
+}
+
+/// Units of the state components of the manipulator.
+fn state_unit(i: usize) -> &'static str {
+    if i < 2 {
+        "rad"
+    } else {
+        "rad/s"
+    }
+}
+
+fn state_name(i: usize) -> &'static str {
+    ["q1", "q2", "dq1/dt", "dq2/dt"][i.min(3)]
+}
+
+/// Writes `weights`, `states`, `errors` and `buffer` for one suite.
+pub fn suite_figures(dir: &Path, suite: &str, trace: &[TraceRow], alpha: &[f64]) -> Result<()> {
+    let n = trace.first().map_or(0, |r| r.x.len());
+    let nw = trace.first().map_or(0, |r| r.w.len());
+    // weights
+    let weights = Panel {
+        title: format!("critic weights Ŵ(t), {suite}"),
+        x_label: T_LABEL.into(),
+        y_label: "W_i [-]".into(),
+        series: (0..nw)
+            .map(|i| {
+                series(
+                    &format!("w{}", i + 1),
+                    palette::weight(i),
+                    if i < 12 {
+                        Stroke::Solid
+                    } else {
+                        Stroke::Dashed
+                    },
+                    trace.iter().map(|r| (r.t, r.w[i])).collect(),
+                )
+            })
+            .collect(),
+        bands: vec![],
+        y_range: None,
+    };
+    let w0: Vec<f64> = trace.first().map(|r| r.w.clone()).unwrap_or_default();
+    let change = Panel {
+        title: "learned change Ŵ(t) − Ŵ(0)".into(),
+        x_label: T_LABEL.into(),
+        y_label: "W_i(t) − W_i(0) [-]".into(),
+        series: (0..nw)
+            .map(|i| {
+                series(
+                    &format!("w{}", i + 1),
+                    palette::weight(i),
+                    if i < 12 {
+                        Stroke::Solid
+                    } else {
+                        Stroke::Dashed
+                    },
+                    trace.iter().map(|r| (r.t, r.w[i] - w0[i])).collect(),
+                )
+            })
+            .collect(),
+        bands: vec![],
+        y_range: None,
+    };
+    write_figure(
+        dir,
+        "weights",
+        &Figure {
+            title: format!("{suite}: critic weights"),
+            rows: 2,
+            cols: 1,
+            panels: vec![weights, change],
+            size: (1200, 1000),
+        },
+    )?;
+    // states: the first STATE_WINDOW seconds, where the transient is; the rest is periodic.
+    let window: Vec<&TraceRow> = trace
+        .iter()
+        .filter(|r| r.t <= STATE_WINDOW + 1e-9)
+        .collect();
+    let states: Vec<Panel> = (0..n)
+        .map(|i| Panel {
+            title: format!("{} and its reference", state_name(i)),
+            x_label: T_LABEL.into(),
+            y_label: format!("{} [{}]", state_name(i), state_unit(i)),
+            series: vec![
+                series(
+                    state_name(i),
+                    palette::MEASURED,
+                    Stroke::Solid,
+                    window.iter().map(|r| (r.t, r.x[i])).collect(),
+                ),
+                series(
+                    &format!("{} reference", state_name(i)),
+                    palette::REFERENCE,
+                    Stroke::Dashed,
+                    window.iter().map(|r| (r.t, r.xr[i])).collect(),
+                ),
+            ],
+            bands: vec![],
+            y_range: None,
+        })
+        .collect();
+    write_figure(
+        dir,
+        "states",
+        &Figure {
+            title: format!("{suite}: states against references (first {STATE_WINDOW} s)"),
+            rows: 2,
+            cols: 2,
+            panels: states,
+            size: (1400, 900),
+        },
+    )?;
+    // errors
+    let errors: Vec<Panel> = (0..n)
+        .map(|i| Panel {
+            title: format!("tracking error e{}", i + 1),
+            x_label: T_LABEL.into(),
+            y_label: format!("e{} [{}]", i + 1, state_unit(i)),
+            series: vec![series(
+                &format!("e{}", i + 1),
+                palette::MEASURED,
+                Stroke::Solid,
+                trace.iter().map(|r| (r.t, r.e[i])).collect(),
+            )],
+            bands: vec![funnel_band(trace, alpha, i)],
+            y_range: None,
+        })
+        .collect();
+    write_figure(
+        dir,
+        "errors",
+        &Figure {
+            title: format!("{suite}: tracking errors and the prescribed funnel"),
+            rows: 2,
+            cols: 2,
+            panels: errors,
+            size: (1400, 900),
+        },
+    )?;
+    // buffer
+    let rank = Panel {
+        title: "experience buffer: stored points and numerical rank of B".into(),
+        x_label: T_LABEL.into(),
+        y_label: "count [-]".into(),
+        series: vec![
+            series(
+                "stored",
+                palette::SECOND,
+                Stroke::Dashed,
+                trace
+                    .iter()
+                    .map(|r| (r.t, r.buffer_stored as f64))
+                    .collect(),
+            ),
+            series(
+                "rank B",
+                palette::MEASURED,
+                Stroke::Solid,
+                trace.iter().map(|r| (r.t, r.buffer_rank as f64)).collect(),
+            ),
+            series(
+                "required (N)",
+                palette::FUNNEL,
+                Stroke::Dashed,
+                trace.iter().map(|r| (r.t, nw as f64)).collect(),
+            ),
+        ],
+        bands: vec![],
+        y_range: Some((0.0, (nw.max(1) as f64) * 1.15 + 1.0)),
+    };
+    let sigma = Panel {
+        title: "smallest singular value of B, log10 (round-off level while rank B < N, SPEC [R6])"
+            .into(),
+        x_label: T_LABEL.into(),
+        y_label: "log10 σ_min(B) [-]".into(),
+        series: vec![series(
+            "log10 σ_min",
+            palette::MEASURED,
+            Stroke::Solid,
+            trace
+                .iter()
+                .map(|r| {
+                    (
+                        r.t,
+                        if r.sigma_min > 0.0 {
+                            r.sigma_min.log10()
+                        } else {
+                            f64::NAN
+                        },
+                    )
+                })
+                .collect(),
+        )],
+        bands: vec![],
+        y_range: None,
+    };
+    write_figure(
+        dir,
+        "buffer",
+        &Figure {
+            title: format!("{suite}: experience buffer"),
+            rows: 2,
+            cols: 1,
+            panels: vec![rank, sigma],
+            size: (1200, 900),
+        },
+    )?;
+    Ok(())
+}
+
+/// One controller's error trace for the comparison figures.
+pub struct Compared<'a> {
+    /// Legend name.
+    pub name: String,
+    /// Its trace (drawn up to its end, which is its failure time when it failed).
+    pub trace: &'a [TraceRow],
+}
+
+/// Writes `compare/e1 … e4`: every given controller's `e_i` with the funnel `±alpha_i rho_i`.
+pub fn compare_figures(
+    dir: &Path,
+    compared: &[Compared<'_>],
+    alpha: &[f64],
+    title: &str,
+) -> Result<()> {
+    let Some(longest) = compared.iter().max_by_key(|c| c.trace.len()) else {
+        return Ok(());
+    };
+    let n = longest.trace.first().map_or(0, |r| r.e.len());
+    for i in 0..n {
+        // The funnel is the same for every run: draw it from the longest trace.
+        let band = funnel_band(longest.trace, alpha, i);
+        let bound_max = band.points.iter().map(|p| p.2).fold(0.0_f64, f64::max);
+        let panel = Panel {
+            title: format!("e{}: {title}", i + 1),
+            x_label: T_LABEL.into(),
+            y_label: format!("e{} [{}]", i + 1, state_unit(i)),
+            series: compared
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    // Earlier curves wider, so a curve drawn on top of an identical one
+                    // leaves it visible at both edges.
+                    let mut s = series(
+                        &c.name,
+                        palette::CONTROLLERS[k % palette::CONTROLLERS.len()],
+                        Stroke::Solid,
+                        c.trace.iter().map(|r| (r.t, r.e[i])).collect(),
+                    );
+                    s.width = (2 * (compared.len() - k) as u32).clamp(2, 8);
+                    s
+                })
+                .collect(),
+            bands: vec![band],
+            // A diverging literal run must not squash the others: clip to 1.5× the funnel.
+            y_range: Some((-1.5 * bound_max, 1.5 * bound_max)),
+        };
+        write_figure(
+            dir,
+            &format!("e{}", i + 1),
+            &Figure {
+                title: format!("Comparison of the tracking error e{}", i + 1),
+                rows: 1,
+                cols: 1,
+                panels: vec![panel],
+                size: (1200, 600),
+            },
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,364 @@
+//! `cargo xtask reproduce`: the reproduction suites of SPEC §7, run in parallel, each written to
+//! `DIR/<suite>/` (metrics.json, trace.csv, figures), then `DIR/compare/` and `DIR/REPORT.md`.
+//!
+//! Each suite is data (settings, the paper's literal settings it is compared with, the plant,
+//! the start) plus one harness ([`run_manipulator_suite`]); the report reads back exactly the
+//! JSON objects that were written.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use control::{ControllerSettings, ManipulatorController, PrescribedSettings};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use nalgebra::SVector;
+use rayon::prelude::*;
+use serde_json::{json, Value};
+use sim::{SimSettings, TraceRow};
+
+use crate::deviations::deviations;
+use crate::figures::{compare_figures, suite_figures, Compared};
+use crate::report;
+
+/// Names of the suites, in report order (part of the contract of SPEC §7).
+pub const SUITES: [&str; 5] = ["otcp-paper", "pp-paper", "otcp", "pp", "known-lqr"];
+
+/// `--recorder` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecorderArg {
+    /// Chowdhary–Johnson σ_min maximisation (the paper's).
+    Svmax,
+    /// [R6] rank-aware: maximise the 17th singular value.
+    SvmaxRank,
+    /// Deterministic schedule every 0.1 s until full.
+    Schedule,
+}
+
+impl RecorderArg {
+    fn kind(self) -> critic::RecorderKind {
+        match self {
+            RecorderArg::Svmax => critic::RecorderKind::SvMax { eps_new: 0.1 },
+            RecorderArg::SvmaxRank => critic::RecorderKind::SvMaxRank {
+                rank: 17,
+                eps_new: 0.1,
+            },
+            RecorderArg::Schedule => critic::RecorderKind::Schedule { period: 0.1 },
+        }
+    }
+}
+
+/// Options of `cargo xtask reproduce`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "target/reproduce")]
+    pub out: PathBuf,
+    /// Suites to run (repeatable); all when absent.
+    #[arg(long = "suite", value_name = "NAME")]
+    pub suites: Vec<String>,
+    /// Integration step in seconds (default 1e-3).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Override the recorder of every learning suite.
+    #[arg(long, value_enum)]
+    pub recorder: Option<RecorderArg>,
+}
+
+/// The start of the paper's experiments, `x0 = [0.4, 1.1, 0, 0]`.
+pub fn paper_x0() -> SVector<f64, 4> {
+    SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0)
+}
+
+/// A manipulator suite as data.
+struct ManipulatorSuite {
+    name: &'static str,
+    settings: ControllerSettings,
+    paper: ControllerSettings,
+}
+
+fn manipulator_suite(name: &'static str) -> Option<ManipulatorSuite> {
+    let (settings, paper) = match name {
+        "otcp-paper" => (
+            ControllerSettings::paper_otcp(),
+            ControllerSettings::paper_otcp(),
+        ),
+        "pp-paper" => (
+            ControllerSettings::paper_pp(),
+            ControllerSettings::paper_pp(),
+        ),
+        "otcp" => (ControllerSettings::otcp(), ControllerSettings::paper_otcp()),
+        "pp" => (ControllerSettings::pp(), ControllerSettings::paper_pp()),
+        _ => return None,
+    };
+    Some(ManipulatorSuite {
+        name,
+        settings,
+        paper,
+    })
+}
+
+/// What a finished suite hands to the report.
+pub struct SuiteOutput {
+    /// Suite name.
+    pub name: String,
+    /// The `metrics.json` object as written.
+    pub metrics: Value,
+    /// The trace (for comparison figures).
+    pub trace: Vec<TraceRow>,
+    /// Markdown section for the report (known answers).
+    pub extra_markdown: Option<String>,
+}
+
+fn pp_alpha() -> Vec<f64> {
+    PrescribedSettings::paper().alpha
+}
+
+fn bar(mp: &MultiProgress, name: &str, horizon: f64) -> ProgressBar {
+    let pb = mp.add(ProgressBar::new((horizon * 10.0).round() as u64));
+    pb.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] t = {msg} s  ({elapsed})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(name.to_string());
+    pb
+}
+
+fn sim_settings(dt: Option<f64>) -> SimSettings<4> {
+    let mut s = SimSettings::<4>::paper();
+    if let Some(dt) = dt {
+        s.dt = dt;
+    }
+    s
+}
+
+/// Runs one manipulator suite and writes its files.
+fn run_manipulator_suite(
+    suite: ManipulatorSuite,
+    args: &Args,
+    pb: &ProgressBar,
+) -> Result<SuiteOutput> {
+    let mut settings = suite.settings.clone();
+    if let Some(r) = args.recorder {
+        settings.buffer.recorder = r.kind();
+    }
+    let sim_settings = sim_settings(args.dt);
+    let dir = args.out.join(suite.name);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+
+    let start = Instant::now();
+    let mut controller = ManipulatorController::paper(&settings)
+        .with_context(|| format!("suite {}: building the controller", suite.name))?;
+    let x0 = paper_x0();
+    let run = sim::simulate(&mut controller, &x0, &sim_settings, &mut |t| {
+        pb.set_position((t * 10.0).round() as u64);
+        pb.set_message(format!("{t:6.1}"));
+    })
+    .with_context(|| format!("suite {}: simulation", suite.name))?;
+    let wall = start.elapsed().as_secs_f64();
+    pb.finish_with_message(format!(
+        "{:6.1} {}",
+        run.metrics.t_end_s, run.metrics.status
+    ));
+
+    // Configuration and deviations: the controller settings plus the integration settings,
+    // compared with the paper's literal ones.
+    let config = json!({
+        "controller": settings,
+        "plant": dynamics::ManipulatorParams::default(),
+        "reference": "paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]",
+        "x0": x0.as_slice(),
+        "dt": sim_settings.dt,
+        "horizon_s": sim_settings.horizon,
+        "trace_period_s": sim_settings.trace_period,
+        "divergence_limit": sim_settings.divergence_limit,
+    });
+    let paper_config = json!({
+        "controller": suite.paper,
+        "plant": dynamics::ManipulatorParams::default(),
+        "reference": "paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]",
+        "x0": x0.as_slice(),
+        "dt": sim::DEFAULT_DT,
+        "horizon_s": 100.0,
+        "trace_period_s": 0.01,
+        "divergence_limit": 1e8,
+    });
+    let devs = deviations(&paper_config, &config);
+    let mut metrics = serde_json::to_value(&run.metrics)?;
+    let obj = metrics
+        .as_object_mut()
+        .context("metrics must serialise to a JSON object")?;
+    obj.insert("suite".into(), json!(suite.name));
+    obj.insert("config".into(), config);
+    obj.insert("deviations".into(), json!(devs));
+    obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
+    obj.insert("wall_time_s".into(), json!(wall));
+
+    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
+    sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
+    suite_figures(&dir, suite.name, &run.trace, &pp_alpha())?;
+    Ok(SuiteOutput {
+        name: suite.name.to_string(),
+        metrics,
+        trace: run.trace,
+        extra_markdown: None,
+    })
+}
+
+fn selected(args: &Args) -> Result<Vec<&'static str>> {
+    if args.suites.is_empty() {
+        return Ok(SUITES.to_vec());
+    }
+    let mut out = Vec::new();
+    for s in &args.suites {
+        match SUITES.iter().find(|k| **k == s.as_str()) {
+            Some(k) if !out.contains(k) => out.push(*k),
+            Some(_) => {}
+            None => bail!("unknown suite `{s}`; known suites: {}", SUITES.join(", ")),
+        }
+    }
+    Ok(out)
+}
+
+fn git_revision() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Entry point of `cargo xtask reproduce`.
+pub fn reproduce(args: &Args) -> Result<()> {
+    if let Some(dt) = args.dt {
+        if !(dt.is_finite() && dt > 0.0) {
+            bail!("--dt must be a positive number of seconds, got {dt}");
+        }
+    }
+    let names = selected(args)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let started = Instant::now();
+    let mp = MultiProgress::new();
+    let horizon = sim_settings(args.dt).horizon;
+    let jobs: Vec<(&'static str, ProgressBar)> =
+        names.iter().map(|n| (*n, bar(&mp, n, horizon))).collect();
+    let results: Vec<Result<SuiteOutput>> = jobs
+        .into_par_iter()
+        .map(|(name, pb)| {
+            if name == "known-lqr" {
+                crate::known::run(&args.out, &pb)
+            } else {
+                let suite = manipulator_suite(name).context("unknown manipulator suite")?;
+                run_manipulator_suite(suite, args, &pb)
+            }
+        })
+        .collect();
+    let mut outputs = Vec::new();
+    for r in results {
+        outputs.push(r?);
+    }
+
+    // Comparison figures: the working pair, with the literal runs up to where they ended.
+    let by_name: BTreeMap<&str, &SuiteOutput> =
+        outputs.iter().map(|o| (o.name.as_str(), o)).collect();
+    let compared: Vec<Compared<'_>> = ["pp", "otcp", "pp-paper", "otcp-paper"]
+        .iter()
+        .filter_map(|n| by_name.get(n))
+        .map(|o| Compared {
+            name: match o.name.as_str() {
+                "pp" => "PP cost (pp)".to_string(),
+                "otcp" => "quadratic cost (otcp)".to_string(),
+                other => format!("{other} (literal, until its end)"),
+            },
+            trace: &o.trace,
+        })
+        .collect();
+    if !compared.is_empty() {
+        compare_figures(
+            &args.out.join("compare"),
+            &compared,
+            &pp_alpha(),
+            "prescribed-performance cost against quadratic cost",
+        )?;
+    }
+
+    let metrics: BTreeMap<String, Value> = outputs
+        .iter()
+        .filter(|o| o.name != "known-lqr")
+        .map(|o| (o.name.clone(), o.metrics.clone()))
+        .collect();
+    let known_md = outputs
+        .iter()
+        .find(|o| o.name == "known-lqr")
+        .and_then(|o| o.extra_markdown.clone());
+    let header = format!(
+        "Generated by `cargo xtask reproduce` at git revision `{}` on a machine with {} cores; dt = {} s; recorder override: {}; total wall time {:.1} s.",
+        git_revision(),
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        args.dt.unwrap_or(sim::DEFAULT_DT),
+        args.recorder.map(|r| format!("{r:?}")).unwrap_or_else(|| "none".into()),
+        started.elapsed().as_secs_f64()
+    );
+    let text = report::render(&metrics, &header, known_md.as_deref());
+    sim::write_bytes_atomic(args.out.join("REPORT.md"), text.as_bytes())?;
+
+    // Summary table on stdout.
+    println!(
+        "{:<12} {:<16} {:>8} {:>12} {:>30} {:>10} {:>8} {:>8}",
+        "suite",
+        "status",
+        "t_end",
+        "converge[s]",
+        "max funnel ratio e1..e4",
+        "rms e",
+        "rank",
+        "wall[s]"
+    );
+    for o in &outputs {
+        let m = &o.metrics;
+        let f = |k: &str| m.get(k).and_then(Value::as_f64);
+        let ratios = m
+            .get("max_funnel_ratio")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(Value::as_f64)
+                    .map(report::sig)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .unwrap_or_default();
+        let rank = m
+            .get("buffer")
+            .and_then(|b| b.get("rank_bbt"))
+            .and_then(Value::as_u64)
+            .map(|r| r.to_string())
+            .unwrap_or_else(|| "-".into());
+        println!(
+            "{:<12} {:<16} {:>8} {:>12} {:>30} {:>10} {:>8} {:>8}",
+            o.name,
+            m.get("status").and_then(Value::as_str).unwrap_or("-"),
+            f("t_end_s").map(report::sig).unwrap_or_else(|| "-".into()),
+            f("convergence_time_s")
+                .map(report::sig)
+                .unwrap_or_else(|| "-".into()),
+            ratios,
+            f("rms_error_last_20s")
+                .map(report::sig)
+                .unwrap_or_else(|| "-".into()),
+            rank,
+            f("wall_time_s")
+                .map(|w| format!("{w:.2}"))
+                .unwrap_or_else(|| "-".into()),
+        );
+    }
+    println!(
+        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
+        args.out.display()
+    );
+    Ok(())
+}
