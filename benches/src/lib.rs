@@ -60,3 +60,60 @@ pub fn paper_eta(rng: &mut SplitMix64) -> SVector<f64, 8> {
     let (s2, c2) = (2.0 * t).sin_cos();
     SVector::<f64, 8>::from_column_slice(&[e[0], e[1], e[2], e[3], 0.5 * c2, c1, -s2, -s1])
 }
+
+/// `x0 = [0.4, 1.1, 0, 0]` of the paper's experiments (SPEC §6).
+#[must_use]
+pub fn paper_x0() -> SVector<f64, 4> {
+    SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0)
+}
+
+/// The working `pp` configuration (SPEC §10) with the given replay reading and the
+/// deterministic `Schedule { period: 0.1 }` recorder (full after 25 offers, at t = 2.4 s; no
+/// decomposition on the per-step path), the setting of the per-evaluation benchmarks.
+#[must_use]
+pub fn pp_schedule(replay: critic::Replay) -> control::ControllerSettings {
+    let mut s = control::ControllerSettings::pp();
+    s.buffer.recorder = critic::RecorderKind::Schedule { period: 0.1 };
+    s.buffer.replay = replay;
+    s
+}
+
+/// The `otcp-paper` suite's settings with the `Schedule` recorder (the literal settings
+/// otherwise, frozen reading), so that the 100 s run completes, and the step-size check set to
+/// `Warn`: with the `Error` default the (sufficient, up to 2× conservative) check stops the run
+/// at t = 10.66 s (`dt · stiffness = 3.04 > 2.785`), while the run itself stays finite to 100 s.
+#[must_use]
+pub fn otcp_paper_schedule() -> control::ControllerSettings {
+    let mut s = control::ControllerSettings::paper_otcp();
+    s.buffer.recorder = critic::RecorderKind::Schedule { period: 0.1 };
+    s.law.step_check = critic::StepCheck::Warn;
+    s
+}
+
+/// A controller with `settings` run by the simulator for `horizon` seconds from `x0`, and
+/// the end point `(t, x, W)` of that run: the state of the per-evaluation benchmarks (with
+/// `horizon >= 2.5` s and [`pp_schedule`], a full buffer of 25 points).
+///
+/// # Panics
+/// If the settings are rejected or the run does not complete (a bug elsewhere).
+#[must_use]
+#[allow(clippy::expect_used)]
+pub fn warmed_up(
+    settings: &control::ControllerSettings,
+    horizon: f64,
+) -> (
+    control::ManipulatorController,
+    f64,
+    SVector<f64, 4>,
+    DVector<f64>,
+) {
+    let mut c = control::ManipulatorController::paper(settings).expect("valid settings");
+    let mut sim_settings = sim::SimSettings::<4>::paper();
+    sim_settings.horizon = horizon;
+    let run = sim::simulate(&mut c, &paper_x0(), &sim_settings, &mut |_| {}).expect("simulate");
+    assert!(run.outcome.is_completed(), "warm-up run: {:?}", run.outcome);
+    let last = run.trace.last().expect("a trace row");
+    let x = SVector::<f64, 4>::from_column_slice(&last.x);
+    let w = DVector::from_column_slice(&run.metrics.final_weights);
+    (c, last.t, x, w)
+}
