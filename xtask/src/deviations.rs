@@ -18,7 +18,11 @@ pub const RESOLUTIONS: [&str; 3] = [
 
 /// Why a known departure is made, keyed by the JSON path prefix of the setting.
 fn reason(path: &str) -> Option<&'static str> {
-    const REASONS: [(&str, &str); 9] = [
+    const REASONS: [(&str, &str); 10] = [
+        (
+            "buffer.search",
+            "swap search overridden on the command line (--swap-search): a different computation of the same SV-max rule",
+        ),
         (
             "buffer.replay",
             "[R5] re-evaluated replay (Kamalapurkar et al. 2016): each stored point is re-costed under the current policy, so the replay term is the gradient of the squared HJB residual and its fixed point is the least-squares HJB solution; the frozen reading converges to a Lyapunov solution of old policies (SPEC §8)",

@@ -290,7 +290,7 @@ pub fn compare_figures(
                         Stroke::Solid,
                         c.trace.iter().map(|r| (r.t, r.e[i])).collect(),
                     );
-                    s.width = (2 * (compared.len() - k) as u32).clamp(2, 8);
+                    s.width = (compared.len() - k + 1).clamp(2, 5) as u32;
                     s
                 })
                 .collect(),

@@ -63,6 +63,32 @@ pub struct Args {
     /// Override the recorder of every learning suite.
     #[arg(long, value_enum)]
     pub recorder: Option<RecorderArg>,
+    /// Override how the SV-max swap search computes trial singular values (`plain`: one SVD
+    /// per trial, exact down to round-off of B; `gram`/`rank-one`: eigenvalues of BᵀB, fast but
+    /// blind below sqrt(eps)·|B|).
+    #[arg(long, value_enum)]
+    pub swap_search: Option<SwapSearchArg>,
+}
+
+/// `--swap-search` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SwapSearchArg {
+    /// P SVDs per offer.
+    Plain,
+    /// P symmetric eigenvalue problems per offer.
+    Gram,
+    /// One eigendecomposition and P rank-one downdates per offer (default).
+    RankOne,
+}
+
+impl SwapSearchArg {
+    fn search(self) -> critic::SwapSearch {
+        match self {
+            SwapSearchArg::Plain => critic::SwapSearch::Plain,
+            SwapSearchArg::Gram => critic::SwapSearch::Gram,
+            SwapSearchArg::RankOne => critic::SwapSearch::RankOne,
+        }
+    }
 }
 
 /// The start of the paper's experiments, `x0 = [0.4, 1.1, 0, 0]`.
@@ -125,12 +151,25 @@ fn bar(mp: &MultiProgress, name: &str, horizon: f64) -> ProgressBar {
     pb
 }
 
-fn sim_settings(dt: Option<f64>) -> SimSettings<4> {
+/// The PP cost of the `pp` suite (loose reference barrier), by which every suite is ranked.
+fn ranking_cost() -> Result<sim::ComparisonCost<4>> {
+    let pp = ControllerSettings::pp();
+    let control::CostSettings::Prescribed(p) = &pp.cost else {
+        bail!("the pp suite must have a prescribed-performance cost");
+    };
+    Ok(sim::ComparisonCost {
+        penalty: p.penalty::<4>()?,
+        r: pp.r.clone(),
+    })
+}
+
+fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
     let mut s = SimSettings::<4>::paper();
     if let Some(dt) = dt {
         s.dt = dt;
     }
-    s
+    s.comparison_cost = Some(ranking_cost()?);
+    Ok(s)
 }
 
 /// Runs one manipulator suite and writes its files.
@@ -143,7 +182,10 @@ fn run_manipulator_suite(
     if let Some(r) = args.recorder {
         settings.buffer.recorder = r.kind();
     }
-    let sim_settings = sim_settings(args.dt);
+    if let Some(s) = args.swap_search {
+        settings.buffer.search = s.search();
+    }
+    let sim_settings = sim_settings(args.dt)?;
     let dir = args.out.join(suite.name);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
 
@@ -243,7 +285,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let started = Instant::now();
     let mp = MultiProgress::new();
-    let horizon = sim_settings(args.dt).horizon;
+    let horizon = sim_settings(args.dt)?.horizon;
     let jobs: Vec<(&'static str, ProgressBar)> =
         names.iter().map(|n| (*n, bar(&mp, n, horizon))).collect();
     let results: Vec<Result<SuiteOutput>> = jobs
@@ -272,7 +314,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
             name: match o.name.as_str() {
                 "pp" => "PP cost (pp)".to_string(),
                 "otcp" => "quadratic cost (otcp)".to_string(),
-                other => format!("{other} (literal, until its end)"),
+                other => format!("{other} (literal)"),
             },
             trace: &o.trace,
         })

@@ -34,5 +34,5 @@ pub use io::{write_bytes_atomic, write_json_atomic};
 pub use metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder, SettlingTimes};
 pub use outcome::Outcome;
 pub use run::{failure_of, preflight_for, simulate, Run};
-pub use settings::{SimSettings, DEFAULT_DT, FINE_DT};
+pub use settings::{ComparisonCost, SimSettings, DEFAULT_DT, FINE_DT};
 pub use trace::{trace_csv, trace_header, write_trace_csv, TraceRow};

@@ -134,6 +134,10 @@ pub struct Metrics {
     pub control_energy: f64,
     /// `∫ Theta dt` of the loop's own running cost; `null` when undefined somewhere.
     pub cost_integral: Option<f64>,
+    /// `∫ Θ_cmp dt` of the settings' comparison cost (the PP cost of the `pp` suite in the
+    /// reproduction), trapezoid on every step; `null` when no comparison cost is set or it is
+    /// undefined somewhere on the run (a barrier crossed).
+    pub comparison_cost_integral: Option<f64>,
     /// Buffer diagnostics, `null` without a buffer.
     pub buffer: Option<BufferMetrics>,
 }

@@ -171,6 +171,10 @@ struct Recording<'a, const N: usize> {
     trace: Vec<TraceRow>,
     full_rank_time: Option<f64>,
     max_rank_bbt: usize,
+    /// Trapezoid of the comparison cost: last `(t, value)` and the running sum (`None` once
+    /// the cost was undefined at a sample).
+    comparison_last: Option<(f64, f64)>,
+    comparison_sum: Option<f64>,
 }
 
 impl<const N: usize> Recording<'_, N> {
@@ -190,6 +194,20 @@ impl<const N: usize> Recording<'_, N> {
         let x_r = cl.reference(t);
         let e = x - x_r;
         let ratios = self.settings.metrics_funnel.ratios(&e, t);
+        if let Some(cc) = &self.settings.comparison_cost {
+            match (
+                cc.evaluate(&e, &x_r, ctrl.mu.as_slice(), t),
+                self.comparison_sum,
+            ) {
+                (Some(v), Some(sum)) => {
+                    if let Some((t0, v0)) = self.comparison_last {
+                        self.comparison_sum = Some(sum + 0.5 * (v0 + v) * (t - t0));
+                    }
+                    self.comparison_last = Some((t, v));
+                }
+                _ => self.comparison_sum = None,
+            }
+        }
         self.metrics.push(
             t,
             e.as_slice(),
@@ -441,6 +459,8 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         trace: Vec::with_capacity(capacity / trace_every.max(1) as usize + 2),
         full_rank_time: None,
         max_rank_bbt: 0,
+        comparison_last: None,
+        comparison_sum: settings.comparison_cost.as_ref().map(|_| 0.0),
     };
     let mut steps: u64 = 0;
     let mut t_end = 0.0;
@@ -619,6 +639,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         rms_error_last_20s: sm.rms_error_last_20s,
         control_energy: sm.control_energy,
         cost_integral: sm.cost_integral,
+        comparison_cost_integral: rec.comparison_sum,
         buffer,
     };
     Ok(Run {

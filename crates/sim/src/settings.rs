@@ -1,6 +1,7 @@
 //! Simulation settings.
 
-use ppf::{ConstantPpf, ExponentialPpf, Funnel};
+use nalgebra::SVector;
+use ppf::{BarrierPenalty, ConstantPpf, ExponentialPpf, Funnel};
 
 use crate::error::{invalid, Result};
 
@@ -27,6 +28,37 @@ pub struct SimSettings<const N: usize> {
     /// costs): by default the loose barrier `beta = 10`, `rho_r = rho_0` of SPEC §10. `None`
     /// skips the reference check for such loops.
     pub preflight_reference_funnel: Option<Funnel<N>>,
+    /// A second running cost every loop is judged by besides its own (`comparison_cost_integral`
+    /// in the metrics), so that controllers with different costs can be ranked on one cost.
+    /// `None` by default.
+    pub comparison_cost: Option<ComparisonCost<N>>,
+}
+
+/// A prescribed-performance running cost `P(e, x_r, t) + Σ r_j mu_j²` used to rank loops whose
+/// own costs differ (SPEC §7: every controller is ranked on the PP cost of the `pp` suite).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ComparisonCost<const N: usize> {
+    /// The barrier penalty (error funnel and reference barrier).
+    pub penalty: BarrierPenalty<N>,
+    /// Diagonal of `R` (one entry per input).
+    pub r: Vec<f64>,
+}
+
+impl<const N: usize> ComparisonCost<N> {
+    /// The cost at a point, or `None` where a barrier is crossed (the cost is undefined there).
+    #[must_use]
+    pub fn evaluate(
+        &self,
+        e: &SVector<f64, N>,
+        x_r: &SVector<f64, N>,
+        mu: &[f64],
+        t: f64,
+    ) -> Option<f64> {
+        let p = self.penalty.value(e, x_r, t).ok()?;
+        let q: f64 = self.r.iter().zip(mu).map(|(r, m)| r * m * m).sum();
+        let v = p + q;
+        v.is_finite().then_some(v)
+    }
 }
 
 impl SimSettings<4> {
@@ -61,6 +93,7 @@ impl<const N: usize> SimSettings<N> {
             divergence_limit: 1e8,
             metrics_funnel,
             preflight_reference_funnel: None,
+            comparison_cost: None,
         }
     }
 

@@ -136,3 +136,44 @@ fn a_step_too_large_for_the_law_is_refused_before_it_is_taken() -> Res {
     assert_eq!(run.trace.len(), 1);
     Ok(())
 }
+
+/// The comparison cost integrates the same trapezoid as the loop's own cost: judged by its own
+/// PP cost, a `pp` run's two integrals agree to round-off; a quadratic-cost run gets a finite
+/// PP integral beside its own.
+#[test]
+fn the_comparison_cost_ranks_loops_on_one_cost() -> Res {
+    let pp = ControllerSettings::pp();
+    let control::CostSettings::Prescribed(p) = &pp.cost else {
+        return Err("pp has a prescribed cost".into());
+    };
+    let cmp = sim::ComparisonCost {
+        penalty: p.penalty::<4>()?,
+        r: pp.r.clone(),
+    };
+    let settings = SimSettings {
+        comparison_cost: Some(cmp),
+        ..short(1.0)
+    };
+    let mut c = ManipulatorController::paper(&pp)?;
+    let run = simulate(&mut c, &x0(), &settings, &mut |_| {})?;
+    let own = run.metrics.cost_integral.ok_or("own cost")?;
+    let other = run
+        .metrics
+        .comparison_cost_integral
+        .ok_or("comparison cost")?;
+    assert!((own - other).abs() <= 1e-12 * own.abs(), "{own} vs {other}");
+    let mut q = ManipulatorController::paper(&ControllerSettings::otcp())?;
+    let run = simulate(&mut q, &x0(), &settings, &mut |_| {})?;
+    let own = run.metrics.cost_integral.ok_or("own cost")?;
+    let other = run
+        .metrics
+        .comparison_cost_integral
+        .ok_or("comparison cost")?;
+    assert!(other.is_finite() && (own - other).abs() > 1e-6 * own.abs());
+    // Without a comparison cost the key is null.
+    assert!(simulate(&mut q, &x0(), &short(0.1), &mut |_| {})?
+        .metrics
+        .comparison_cost_integral
+        .is_none());
+    Ok(())
+}
