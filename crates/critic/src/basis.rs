@@ -16,6 +16,12 @@
 //! stores its `(variable, exponent)` list, and [`Basis::jacobian`] writes zeros and then only
 //! those entries. No division is used, so the Jacobian is exact (to round-off) at `eta_v = 0`.
 //!
+//! The products the critic needs per evaluation point, `Y = ∇Phi v` ([`Basis::jacobian_mul`])
+//! and `∇Phiᵀ W` ([`Basis::jacobian_tr_mul`]), are computed from the same sparse entries
+//! without forming the dense `N × D` matrix (for the paper's basis: ≤ 2 non-zeros per row, 44
+//! of 184 entries). The entries are evaluated by one routine with one order of operations,
+//! so the dense and sparse routes give the same entries bit for bit.
+//!
 //! Named instances:
 //! - [`PolynomialBasis::paper`]: the paper's 23-term basis (N = 23, D = 8) in the SPEC §4 order,
 //!   every term multiplied by ½ (so the "2 η_i η_j" terms have scale 1);
@@ -42,6 +48,39 @@ struct Monomial {
 }
 
 impl Monomial {
+    /// Calls `f(v, dPhi_k/deta_v)` for each non-zero Jacobian entry of this monomial, in
+    /// increasing variable order. The entries are `(s_k p_v eta_v^(p_v − 1)) · prod_{w ≠ v}
+    /// eta_w^(p_w)`, evaluated in exactly this order of operations by every Jacobian routine
+    /// (dense and sparse), so they agree bit for bit.
+    #[inline]
+    fn for_each_partial<const D: usize>(
+        &self,
+        eta: &SVector<f64, D>,
+        mut f: impl FnMut(usize, f64),
+    ) {
+        match self.factors.as_slice() {
+            [] => {}
+            &[(v, e)] => {
+                let d = f64::from(e) * powu(eta[v], e - 1);
+                f(v, self.scale * d);
+            }
+            &[(v0, e0), (v1, e1)] => {
+                let p0 = powu(eta[v0], e0);
+                let p1 = powu(eta[v1], e1);
+                let d0 = f64::from(e0) * powu(eta[v0], e0 - 1);
+                let d1 = f64::from(e1) * powu(eta[v1], e1 - 1);
+                f(v0, self.scale * d0 * p1);
+                f(v1, self.scale * d1 * p0);
+            }
+            factors => {
+                for (i, &(v, e)) in factors.iter().enumerate() {
+                    let d = f64::from(e) * powu(eta[v], e - 1);
+                    f(v, self.scale * d * self.product_except(eta, Some(i)));
+                }
+            }
+        }
+    }
+
     /// `prod_{w != skip} eta_w^(p_w)` (all factors when `skip` is `None`).
     #[inline]
     fn product_except<const D: usize>(&self, eta: &SVector<f64, D>, skip: Option<usize>) -> f64 {
@@ -345,10 +384,43 @@ impl<const D: usize> Basis<D> for PolynomialBasis<D> {
             jac.fill(0.0);
         }
         for (k, m) in self.monomials.iter().enumerate() {
-            for (i, &(v, e)) in m.factors.iter().enumerate() {
-                let d = f64::from(e) * powu(eta[v], e - 1);
-                jac[(k, v)] = m.scale * d * m.product_except(eta, Some(i));
-            }
+            m.for_each_partial(eta, |v, d| jac[(k, v)] = d);
         }
+    }
+
+    /// `y = ∇Phi(eta) v` from the sparse structure (at most `#variables` terms per row); `jac`
+    /// is not used. Each row is summed in increasing variable order, as a dense product would.
+    /// `y` is resized to N if needed (allocates; see [`Basis::eval`]).
+    fn jacobian_mul(
+        &self,
+        eta: &SVector<f64, D>,
+        v: &SVector<f64, D>,
+        _jac: &mut DMatrix<f64>,
+        y: &mut DVector<f64>,
+    ) {
+        let n = self.monomials.len();
+        if y.len() != n {
+            *y = DVector::zeros(n);
+        }
+        for (yk, m) in y.iter_mut().zip(&self.monomials) {
+            let mut acc = 0.0;
+            m.for_each_partial(eta, |var, d| acc += d * v[var]);
+            *yk = acc;
+        }
+    }
+
+    /// `∇Phi(eta)ᵀ w` from the sparse structure; `jac` is not used. Each component is summed
+    /// in increasing feature order, as a dense product would.
+    fn jacobian_tr_mul(
+        &self,
+        eta: &SVector<f64, D>,
+        w: &DVector<f64>,
+        _jac: &mut DMatrix<f64>,
+    ) -> SVector<f64, D> {
+        let mut grad = SVector::<f64, D>::zeros();
+        for (m, &wk) in self.monomials.iter().zip(w.iter()) {
+            m.for_each_partial(eta, |var, d| grad[var] += d * wk);
+        }
+        grad
     }
 }

@@ -89,6 +89,25 @@ pub enum Error {
         /// What was requested.
         what: String,
     },
+    /// The problem's running cost is not `q(eta, t) + muᵀ R mu` with the critic's `R` at a point
+    /// offered for storage (`Reevaluated` reading, checked at every insertion by
+    /// `Critic::offer`): `got = r(eta, mu, t)` at the current policy `mu` differs from
+    /// `expected = r(eta, 0, t) + muᵀ R mu` by more than
+    /// `1e-10 (|r(eta, 0, t)| + muᵀ R mu) + 1e-14`. The stored points' costs are cached as
+    /// `q + muᵀ R mu`, and the policy of paper (25) presumes this form, so the critic refuses
+    /// the point (nothing is stored). With `mu = 0` (e.g. `W = 0`) the check is vacuous.
+    #[error(
+        "running cost is not separable as q(eta, t) + mu^T R mu with the critic's R at t = {time} s: \
+         expected {expected}, got {got}"
+    )]
+    CostNotSeparable {
+        /// Time of the offered point (s).
+        time: f64,
+        /// `r(eta, 0, t) + muᵀ R mu`.
+        expected: f64,
+        /// `r(eta, mu, t)`.
+        got: f64,
+    },
     /// A linear-algebra decomposition failed.
     #[error("decomposition failed: {what}")]
     Decomposition {

@@ -32,6 +32,36 @@
 //! at `mu = mu(W)`, which minimises it over `mu`; by the envelope theorem `∂Θ~/∂mu = 0` there,
 //! so `dΘ~/dW = ∇Phi (F + G mu) = Y` exactly, and `Y Θ~ = ∇_W (½ Θ~²)`.
 //!
+//! # Evaluating the stored points (`Reevaluated`)
+//!
+//! For a stored slot `l`, everything but the policy is independent of `W`: with
+//! `J_l = ∇Phi(eta_l)`, `F_l = F(eta_l, t_l)`, `G_l = G(eta_l, t_l)` the critic keeps, from the
+//! moment the slot is written ([`Critic::offer`]),
+//!
+//! ```text
+//! c_l = J_l F_l  (N),    A_l = J_l G_l  (N × M),    q_l = r(eta_l, 0, t_l)
+//! ```
+//!
+//! and each evaluation under the current `W` is then
+//!
+//! ```text
+//! mu_l = −½ R⁻¹ A_lᵀ W,   Y_l = c_l + A_l mu_l,   Θ_l = q_l + mu_lᵀ R mu_l,   Θ~_l = Θ_l + Wᵀ Y_l
+//! ```
+//!
+//! — the formulas above with `J_l (F_l + G_l mu_l)` regrouped: `O(N M)` per slot, no call to
+//! the basis or the problem. The split `Θ = q + muᵀ R mu` is the form the policy (25) is
+//! derived from; it is checked at every insertion against the problem's own running cost
+//! ([`Error::CostNotSeparable`]). Consequently the `problem` passed to [`Critic::wdot`],
+//! [`Critic::hjb_residual_rms`], [`Critic::current_rows`] and [`Critic::diagnostics`] is used for
+//! the *current* point only; the stored points are evaluated with the problem they were
+//! offered with ([`Critic::refresh_slot_cache`] rebuilds the cache from another one). The
+//! results equal a full re-evaluation to round-off (tested against the reference
+//! implementation kept in the crate). `Frozen` is unchanged (`k_e (b + S W)`).
+//!
+//! At the current point the Jacobian enters only through `∇Phiᵀ W` and `∇Phi etadot`, which the
+//! basis computes without the dense `N × D` matrix ([`Basis::jacobian_tr_mul`],
+//! [`Basis::jacobian_mul`]).
+//!
 //! **Normalisation** (Vamvoudakis–Lewis 2010, optional): each `Y Θ~` term is divided by
 //! `(1 + YᵀY)²` (the buffer applies the same weights `w_l` to `S`, `b`).
 //!
@@ -393,7 +423,9 @@ impl Workspace {
 /// The critic: basis, validated law, experience buffer, `R⁻¹` and workspace.
 ///
 /// The problem's running cost must use the same `R` as the critic (`r(eta, mu, t) = … +
-/// muᵀ R mu`); the critic does not see the cost's internals.
+/// muᵀ R mu`); the critic does not see the cost's internals, but checks the split at every
+/// insertion in the `Reevaluated` reading. The stored points are evaluated with the problem
+/// they were offered with (module docs, *Evaluating the stored points*).
 #[derive(Debug, Clone)]
 pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
     basis: B,
@@ -403,11 +435,191 @@ pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
     r_inv: SMatrix<f64, M, M>,
     replay_lambda_max: f64,
     ws: Workspace,
+    cache: SlotCache,
 }
 
-/// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point.
+/// Relative part of the cost-separability check at insertion ([`Error::CostNotSeparable`]):
+/// `|r(eta, mu, t) − (q + muᵀRmu)| <= rel (|q| + muᵀRmu) + abs`.
+pub const SEPARABILITY_RELATIVE_TOLERANCE: f64 = 1e-10;
+
+/// Absolute part of the cost-separability check ([`SEPARABILITY_RELATIVE_TOLERANCE`]).
+pub const SEPARABILITY_ABSOLUTE_TOLERANCE: f64 = 1e-14;
+
+/// The `W`-independent data of the stored points (`Reevaluated` reading, module docs), one
+/// entry per buffer slot plus one staging entry (index `P`) for the offered candidate:
+/// `c_l = ∇Phi(eta_l) F(eta_l, t_l)` (N), `A_l = ∇Phi(eta_l) G(eta_l, t_l)` (N × M,
+/// column-major), `q_l = r(eta_l, 0, t_l)`. Flat storage, allocated once.
+#[derive(Debug, Clone)]
+struct SlotCache {
+    n: usize,
+    m: usize,
+    c: Vec<f64>,
+    a: Vec<f64>,
+    q: Vec<f64>,
+}
+
+impl SlotCache {
+    fn new(n: usize, m: usize, p: usize) -> Self {
+        Self {
+            n,
+            m,
+            c: vec![0.0; (p + 1) * n],
+            a: vec![0.0; (p + 1) * n * m],
+            q: vec![0.0; p + 1],
+        }
+    }
+
+    /// Index of the staging entry.
+    fn staging(&self) -> usize {
+        self.q.len() - 1
+    }
+
+    fn c(&self, l: usize) -> &[f64] {
+        &self.c[l * self.n..(l + 1) * self.n]
+    }
+
+    fn a(&self, l: usize) -> &[f64] {
+        let nm = self.n * self.m;
+        &self.a[l * nm..(l + 1) * nm]
+    }
+
+    /// Copies the staging entry into slot `l`.
+    fn commit(&mut self, l: usize) {
+        let (n, nm, st) = (self.n, self.n * self.m, self.staging());
+        self.c.copy_within(st * n..(st + 1) * n, l * n);
+        self.a.copy_within(st * nm..(st + 1) * nm, l * nm);
+        self.q[l] = self.q[st];
+    }
+
+    /// Writes `c`, `A`, `q` of the point `(eta, t)` into entry `l` (`tmp`: N scratch, `jac`:
+    /// scratch for a basis without sparse products). Returns `q`.
+    #[allow(clippy::too_many_arguments)]
+    fn build<B, P, const D: usize, const M: usize>(
+        &mut self,
+        l: usize,
+        basis: &B,
+        problem: &P,
+        eta: &SVector<f64, D>,
+        t: f64,
+        jac: &mut DMatrix<f64>,
+        tmp: &mut DVector<f64>,
+    ) -> Result<f64>
+    where
+        B: Basis<D>,
+        P: Problem<D, M>,
+    {
+        let (n, nm) = (self.n, self.n * self.m);
+        let f = problem.drift(eta, t);
+        let g = problem.input_matrix(eta, t);
+        basis.jacobian_mul(eta, &f, jac, tmp);
+        self.c[l * n..(l + 1) * n].copy_from_slice(tmp.as_slice());
+        for j in 0..M {
+            let gj: SVector<f64, D> = g.column(j).into_owned();
+            basis.jacobian_mul(eta, &gj, jac, tmp);
+            let start = l * nm + j * n;
+            self.a[start..start + n].copy_from_slice(tmp.as_slice());
+        }
+        let q = problem.state_cost(eta, t)?;
+        self.q[l] = q;
+        let finite = q.is_finite()
+            && self.c(l).iter().all(|v| v.is_finite())
+            && self.a(l).iter().all(|v| v.is_finite());
+        if finite {
+            Ok(q)
+        } else {
+            Err(nonfinite("stored-point data (J F, J G, state cost)", t))
+        }
+    }
+
+    /// `mu`, `Y` (into `y`), `Θ`, `Θ~` of entry `l` under `w` (module docs), `t` = the slot's
+    /// time (for errors only). `O(N M)`, no problem or basis call.
+    fn eval<const M: usize>(
+        &self,
+        l: usize,
+        w: &[f64],
+        r: &SMatrix<f64, M, M>,
+        r_inv: &SMatrix<f64, M, M>,
+        t: f64,
+        y: &mut [f64],
+    ) -> Result<Evaluation<M>> {
+        let n = self.n;
+        let (c, a) = (self.c(l), self.a(l));
+        let mut aw = SVector::<f64, M>::zeros();
+        for j in 0..M {
+            aw[j] = dot(&a[j * n..(j + 1) * n], w);
+        }
+        let mu: SVector<f64, M> = -0.5 * (r_inv * aw);
+        if mu.iter().any(|v| !v.is_finite()) {
+            return Err(nonfinite("policy mu", t));
+        }
+        y.copy_from_slice(c);
+        for j in 0..M {
+            let mj = mu[j];
+            for (yi, ai) in y.iter_mut().zip(&a[j * n..(j + 1) * n]) {
+                *yi += ai * mj;
+            }
+        }
+        let (mut y_norm2, mut wy) = (0.0, 0.0);
+        for (yi, wi) in y.iter().zip(w) {
+            y_norm2 += yi * yi;
+            wy += wi * yi;
+        }
+        if !y_norm2.is_finite() {
+            return Err(nonfinite("regressor Y", t));
+        }
+        let theta = self.q[l] + mu.dot(&(r * mu));
+        if !theta.is_finite() {
+            return Err(nonfinite("running cost Theta", t));
+        }
+        let residual = theta + wy;
+        if !residual.is_finite() {
+            return Err(nonfinite("Bellman residual", t));
+        }
+        Ok(Evaluation {
+            mu,
+            theta,
+            residual,
+            y_norm2,
+        })
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point, with the basis' (sparse) Jacobian
+/// products [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`] (`jac` is their scratch).
 #[allow(clippy::too_many_arguments)]
 fn eval_point<B, P, const D: usize, const M: usize>(
+    basis: &B,
+    r_inv: &SMatrix<f64, M, M>,
+    problem: &P,
+    eta: &SVector<f64, D>,
+    t: f64,
+    w: &DVector<f64>,
+    jac: &mut DMatrix<f64>,
+    y: &mut DVector<f64>,
+) -> Result<Evaluation<M>>
+where
+    B: Basis<D>,
+    P: Problem<D, M>,
+{
+    let grad = basis.jacobian_tr_mul(eta, w, jac);
+    let g = problem.input_matrix(eta, t);
+    let mu: SVector<f64, M> = -0.5 * (r_inv * (g.transpose() * grad));
+    if mu.iter().any(|v| !v.is_finite()) {
+        return Err(nonfinite("policy mu", t));
+    }
+    let etadot = problem.drift(eta, t) + g * mu;
+    basis.jacobian_mul(eta, &etadot, jac, y);
+    finish_eval(problem, eta, t, w, y, mu)
+}
+
+/// [`eval_point`] the straightforward way (dense Jacobian; the reference implementation).
+#[allow(clippy::too_many_arguments)]
+fn eval_point_reference<B, P, const D: usize, const M: usize>(
     basis: &B,
     r_inv: &SMatrix<f64, M, M>,
     problem: &P,
@@ -433,6 +645,21 @@ where
     }
     let etadot = problem.drift(eta, t) + g * mu;
     y.gemv(1.0, jac, &etadot, 0.0);
+    finish_eval(problem, eta, t, w, y, mu)
+}
+
+/// `|Y|²`, `Θ = r(eta, mu, t)`, `Θ~` once `mu` and `Y` are known.
+fn finish_eval<P, const D: usize, const M: usize>(
+    problem: &P,
+    eta: &SVector<f64, D>,
+    t: f64,
+    w: &DVector<f64>,
+    y: &DVector<f64>,
+    mu: SVector<f64, M>,
+) -> Result<Evaluation<M>>
+where
+    P: Problem<D, M>,
+{
     let y_norm2 = y.norm_squared();
     if !y_norm2.is_finite() {
         return Err(nonfinite("regressor Y", t));
@@ -451,6 +678,29 @@ where
         residual,
         y_norm2,
     })
+}
+
+/// [`Error::CostNotSeparable`] unless `ev.theta = r(eta, mu, t)` equals `q + muᵀ R mu`
+/// (tolerances [`SEPARABILITY_RELATIVE_TOLERANCE`], [`SEPARABILITY_ABSOLUTE_TOLERANCE`]).
+fn check_separable<const M: usize>(
+    r: &SMatrix<f64, M, M>,
+    time: f64,
+    q: f64,
+    ev: &Evaluation<M>,
+) -> Result<()> {
+    let mu_r_mu = ev.mu.dot(&(r * ev.mu));
+    let expected = q + mu_r_mu;
+    let tol = SEPARABILITY_RELATIVE_TOLERANCE * (q.abs() + mu_r_mu.abs())
+        + SEPARABILITY_ABSOLUTE_TOLERANCE;
+    if (ev.theta - expected).abs() <= tol {
+        Ok(())
+    } else {
+        Err(Error::CostNotSeparable {
+            time,
+            expected,
+            got: ev.theta,
+        })
+    }
 }
 
 fn nonfinite(what: &str, time: f64) -> Error {
@@ -512,6 +762,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
             r_inv,
             replay_lambda_max: 0.0,
             ws: Workspace::new(n, D, p),
+            cache: SlotCache::new(n, M, p),
         })
     }
 
@@ -540,11 +791,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         w: &DVector<f64>,
     ) -> Result<SVector<f64, M>> {
         self.check_len("weights W", w.len())?;
-        self.basis.jacobian(eta, &mut self.ws.jac);
-        let mut grad = SVector::<f64, D>::zeros();
-        for d in 0..D {
-            grad[d] = self.ws.jac.column(d).dot(w);
-        }
+        let grad = self.basis.jacobian_tr_mul(eta, w, &mut self.ws.jac);
         let mu = -0.5 * (self.r_inv * (g.transpose() * grad));
         if mu.iter().any(|v| !v.is_finite()) {
             return Err(nonfinite("policy mu", f64::NAN));
@@ -611,8 +858,64 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                     out.axpy(-k_e, self.buffer.b(), 1.0);
                 }
                 Replay::Reevaluated => {
+                    let ws = w.as_slice();
+                    for (l, slot) in self.buffer.slots().iter().enumerate() {
+                        let y_l = self.ws.y_l.as_mut_slice();
+                        let evl = self.cache.eval(l, ws, &self.r, &self.r_inv, slot.t, y_l)?;
+                        let c = -k_e * self.law.weight(evl.y_norm2) * evl.residual;
+                        out.axpy(c, &self.ws.y_l, 1.0);
+                    }
+                }
+            }
+        }
+        self.law.apply_gamma(out, &mut self.ws.tmp);
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(nonfinite("W_dot", t));
+        }
+        Ok(ev)
+    }
+
+    /// [`Critic::wdot`] computed the straightforward way: dense Jacobian at the current point
+    /// and, in `Reevaluated`, a full re-evaluation (Jacobian, `F`, `G`, running cost) of every
+    /// stored point under `problem`. The reference implementation the tests compare
+    /// [`Critic::wdot`] against (agreement to round-off); not for the hot path.
+    ///
+    /// # Errors
+    /// As [`Critic::wdot`].
+    #[doc(hidden)]
+    pub fn wdot_reference<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        eta: &SVector<f64, D>,
+        t: f64,
+        w: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> Result<Evaluation<M>> {
+        self.check_len("W_dot output", out.len())?;
+        self.check_len("weights W", w.len())?;
+        let ev = eval_point_reference(
+            &self.basis,
+            &self.r_inv,
+            problem,
+            eta,
+            t,
+            w,
+            &mut self.ws.jac,
+            &mut self.ws.y,
+        )?;
+        let s = &self.law.settings;
+        let (k_c, k_e) = (s.k_c, s.k_e);
+        out.copy_from(&self.ws.y);
+        *out *= -k_c * self.law.weight(ev.y_norm2) * ev.residual;
+        if k_e > 0.0 {
+            match self.buffer.replay() {
+                Replay::Frozen => {
+                    out.gemv(-k_e, self.buffer.s(), w, 1.0);
+                    out.axpy(-k_e, self.buffer.b(), 1.0);
+                }
+                Replay::Reevaluated => {
                     for slot in self.buffer.slots() {
-                        let evl = eval_point(
+                        let evl = eval_point_reference(
                             &self.basis,
                             &self.r_inv,
                             problem,
@@ -643,9 +946,49 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         w: &DVector<f64>,
     ) -> Result<f64> {
         let k = self.buffer.stored();
+        let reevaluated = self.buffer.replay() == Replay::Reevaluated;
         let mut ss = 0.0;
         for (l, slot) in self.buffer.slots().iter().enumerate() {
-            let ev = eval_point(
+            let ev = if reevaluated {
+                let y_l = self.ws.y_l.as_mut_slice();
+                self.cache
+                    .eval(l, w.as_slice(), &self.r, &self.r_inv, slot.t, y_l)?
+            } else {
+                eval_point(
+                    &self.basis,
+                    &self.r_inv,
+                    problem,
+                    &slot.eta,
+                    slot.t,
+                    w,
+                    &mut self.ws.jac,
+                    &mut self.ws.y_l,
+                )?
+            };
+            self.ws.rows[k].row_mut(l).tr_copy_from(&self.ws.y_l);
+            self.ws.row_weights[l] = self.law.weight(ev.y_norm2);
+            ss += ev.residual * ev.residual;
+        }
+        Ok(ss)
+    }
+
+    /// [`Critic::current_rows`] computed the straightforward way (every stored point fully
+    /// re-evaluated under `problem`, dense Jacobian); the reference implementation for the
+    /// tests. Returns the rows and the sum of the squared residuals.
+    ///
+    /// # Errors
+    /// As [`Critic::current_rows`].
+    #[doc(hidden)]
+    pub fn current_rows_reference<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<(&DMatrix<f64>, f64)> {
+        self.check_len("weights W", w.len())?;
+        let k = self.buffer.stored();
+        let mut ss = 0.0;
+        for (l, slot) in self.buffer.slots().iter().enumerate() {
+            let ev = eval_point_reference(
                 &self.basis,
                 &self.r_inv,
                 problem,
@@ -659,15 +1002,67 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
             self.ws.row_weights[l] = self.law.weight(ev.y_norm2);
             ss += ev.residual * ev.residual;
         }
-        Ok(ss)
+        Ok((&self.ws.rows[k], ss))
+    }
+
+    /// Rebuilds the cached data of every stored point (`Reevaluated` reading; module docs)
+    /// from `problem`, and checks the cost split at each with the policy under `w`. Needed
+    /// only if the problem passed to [`Critic::wdot`] is no longer the one the points were
+    /// offered with (e.g. a changed running cost); a no-op in `Frozen`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a wrong `w` length; [`Error::CostUndefined`],
+    /// [`Error::NonFinite`] or [`Error::CostNotSeparable`] at a stored point (the cache is
+    /// then partly rebuilt: call again with a valid problem before using the critic).
+    pub fn refresh_slot_cache<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<()> {
+        self.check_len("weights W", w.len())?;
+        if self.buffer.replay() != Replay::Reevaluated {
+            return Ok(());
+        }
+        for l in 0..self.buffer.stored() {
+            let (eta, t) = {
+                let slot = &self.buffer.slots()[l];
+                (slot.eta, slot.t)
+            };
+            let ev = eval_point(
+                &self.basis,
+                &self.r_inv,
+                problem,
+                &eta,
+                t,
+                w,
+                &mut self.ws.jac,
+                &mut self.ws.y_l,
+            )?;
+            let q = self.cache.build(
+                l,
+                &self.basis,
+                problem,
+                &eta,
+                t,
+                &mut self.ws.jac,
+                &mut self.ws.tmp,
+            )?;
+            check_separable(&self.r, t, q, &ev)?;
+        }
+        Ok(())
     }
 
     /// Offers the point `(t, eta)` to the recorder (between integration steps): computes the
     /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the stored rows are recomputed under `w`
-    /// for the SV test. Then refreshes `λ_max(S)` for [`Critic::check_step`].
+    /// for the SV test (from the cached slot data). Then refreshes `λ_max(S)` for
+    /// [`Critic::check_step`]. In `Reevaluated` the candidate's `W`-independent data (`c`, `A`,
+    /// `q`, module docs) are computed here and kept if it is stored.
     ///
     /// # Errors
-    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`].
+    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`]; in `Reevaluated`,
+    /// [`Error::CostNotSeparable`] if the problem's running cost at the candidate is not
+    /// `r(eta, 0, t) + muᵀ R mu` with the critic's `R`, and [`Error::NonFinite`] if its cached
+    /// data are not finite. On any error nothing is stored.
     pub fn offer<P: Problem<D, M>>(
         &mut self,
         problem: &P,
@@ -690,9 +1085,27 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let outcome = match self.buffer.replay() {
             Replay::Frozen => self.buffer.offer(t, eta, &self.ws.cand, ev.theta, None)?,
             Replay::Reevaluated => {
+                // Stage the candidate's W-independent data (and check the cost split) before
+                // the buffer changes, so that an error leaves buffer and cache consistent.
+                let st = self.cache.staging();
+                let q = self.cache.build(
+                    st,
+                    &self.basis,
+                    problem,
+                    eta,
+                    t,
+                    &mut self.ws.jac,
+                    &mut self.ws.tmp,
+                )?;
+                check_separable(&self.r, t, q, &ev)?;
                 self.current_rows_into(problem, w)?;
-                self.buffer
-                    .offer(t, eta, &self.ws.cand, ev.theta, Some(&self.ws.rows[k]))?
+                let outcome =
+                    self.buffer
+                        .offer(t, eta, &self.ws.cand, ev.theta, Some(&self.ws.rows[k]))?;
+                if let OfferOutcome::Appended(l) | OfferOutcome::Swapped { slot: l } = outcome {
+                    self.cache.commit(l);
+                }
+                outcome
             }
         };
         self.refresh_replay_lambda(outcome, k, ev.y_norm2);

@@ -57,6 +57,19 @@ pub trait Problem<const D: usize, const M: usize> {
         mu: &SVector<f64, M>,
         t: f64,
     ) -> std::result::Result<f64, CostUndefined>;
+    /// The state part `q(eta, t) = r(eta, 0, t)` of the running cost. The critic assumes
+    /// `r(eta, mu, t) = q(eta, t) + muᵀ R mu` with its own `R` (the policy of paper (25) is
+    /// derived from that form) and, in the `Reevaluated` reading, caches `q` of every stored
+    /// point; it checks the split at every insertion ([`Error::CostNotSeparable`]).
+    ///
+    /// Provided: `running_cost(eta, 0, t)`. Override it only when `q` is cheaper to evaluate
+    /// directly.
+    ///
+    /// # Errors
+    /// As [`Problem::running_cost`].
+    fn state_cost(&self, eta: &SVector<f64, D>, t: f64) -> std::result::Result<f64, CostUndefined> {
+        self.running_cost(eta, &SVector::<f64, M>::zeros(), t)
+    }
 }
 
 /// A value-function basis: `N` features and their exact Jacobian.
@@ -73,6 +86,42 @@ pub trait Basis<const D: usize> {
     fn eval(&self, eta: &SVector<f64, D>, phi: &mut DVector<f64>);
     /// `dPhi/deta` into `jac` (N × D), every entry written.
     fn jacobian(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>);
+    /// `y = ∇Phi(eta) v` (length N; the regressor `Y` for `v = etadot`).
+    ///
+    /// Provided: forms the dense Jacobian in the scratch `jac` (N × D, resized if needed) and
+    /// multiplies. A basis with a sparse Jacobian overrides it to skip the dense matrix
+    /// ([`PolynomialBasis`] does; it leaves `jac` untouched). `y` is resized to N if needed
+    /// (this allocates; hot-path callers pass storage of the right size).
+    fn jacobian_mul(
+        &self,
+        eta: &SVector<f64, D>,
+        v: &SVector<f64, D>,
+        jac: &mut DMatrix<f64>,
+        y: &mut DVector<f64>,
+    ) {
+        self.jacobian(eta, jac);
+        if y.len() != jac.nrows() {
+            *y = DVector::zeros(jac.nrows());
+        }
+        y.gemv(1.0, jac, v, 0.0);
+    }
+    /// `∇Phi(eta)ᵀ w` (length D; the value gradient `∂V/∂eta` for `V = wᵀ Phi`). `w` has length
+    /// N.
+    ///
+    /// Provided: forms the dense Jacobian in the scratch `jac` (as [`Basis::jacobian_mul`]).
+    fn jacobian_tr_mul(
+        &self,
+        eta: &SVector<f64, D>,
+        w: &DVector<f64>,
+        jac: &mut DMatrix<f64>,
+    ) -> SVector<f64, D> {
+        self.jacobian(eta, jac);
+        let mut grad = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            grad[d] = jac.column(d).dot(w);
+        }
+        grad
+    }
 }
 
 // To be implemented (signatures are the contract; `Error`/`Result` are the crate's thiserror enum):
