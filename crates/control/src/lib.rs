@@ -33,6 +33,7 @@ mod controller;
 mod cost;
 mod error;
 pub mod initial;
+mod mismatch;
 mod preflight;
 mod problem;
 mod settings;
@@ -45,6 +46,7 @@ pub use controller::{
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
 pub use initial::Linearise;
+pub use mismatch::Mismatched;
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
 pub use problem::{check_eta_dim, split, stack, TrackingProblem};
 pub use settings::{

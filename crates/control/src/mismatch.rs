@@ -1,0 +1,178 @@
+//! Model mismatch: a closed loop whose controller is designed on a *model* plant while the
+//! simulator integrates a different *true* plant.
+//!
+//! [`Mismatched`] wraps any [`ClosedLoop`] (the controller and everything it knows: model,
+//! reference, cost, critic) and replaces only [`ClosedLoop::plant_rate`] by the true plant's
+//! `xdot = f_true(x) + g_true(x) u`. The controller's feedforward `nu`, its policy, its
+//! learning law and its running cost keep using the model, exactly as on hardware, where the
+//! controller never sees the true parameters. With `true == model` the wrapped loop is the
+//! unwrapped one, step for step.
+
+use critic::{BufferDiagnostics, CostUndefined};
+use dynamics::ControlAffine;
+use nalgebra::{DVector, SVector};
+
+use crate::controller::{BufferStatus, ClosedLoop, Control};
+use crate::cost::RunningCost;
+use crate::error::Result;
+
+/// A closed loop `inner` whose plant is integrated as `true_plant` (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Mismatched<C, P> {
+    inner: C,
+    true_plant: P,
+}
+
+impl<C, P> Mismatched<C, P> {
+    /// Wraps `inner` so that the simulated plant is `true_plant`.
+    pub fn new(inner: C, true_plant: P) -> Self {
+        Self { inner, true_plant }
+    }
+
+    /// The wrapped loop (controller and model).
+    pub fn inner(&self) -> &C {
+        &self.inner
+    }
+
+    /// The wrapped loop, mutably.
+    pub fn inner_mut(&mut self) -> &mut C {
+        &mut self.inner
+    }
+
+    /// The true plant.
+    pub fn true_plant(&self) -> &P {
+        &self.true_plant
+    }
+
+    /// Unwraps into `(inner, true_plant)`.
+    pub fn into_parts(self) -> (C, P) {
+        (self.inner, self.true_plant)
+    }
+}
+
+impl<C, P, const N: usize, const M: usize> ClosedLoop<N, M> for Mismatched<C, P>
+where
+    C: ClosedLoop<N, M>,
+    P: ControlAffine<N, M>,
+{
+    fn parameter_count(&self) -> usize {
+        self.inner.parameter_count()
+    }
+
+    fn initial_parameters(&self) -> DVector<f64> {
+        self.inner.initial_parameters()
+    }
+
+    fn reference(&self, t: f64) -> SVector<f64, N> {
+        self.inner.reference(t)
+    }
+
+    /// The true plant's `xdot`: the only method not delegated to the controller.
+    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
+        self.true_plant.xdot(x, u)
+    }
+
+    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
+        self.inner.control(t, x, w)
+    }
+
+    fn parameter_rate(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> Result<()> {
+        self.inner.parameter_rate(t, x, w, out)
+    }
+
+    fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
+        self.inner.before_step(t, x, w)
+    }
+
+    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
+        self.inner.check_step(t, x, w, dt)
+    }
+
+    fn cost(&self) -> &RunningCost<N, M> {
+        self.inner.cost()
+    }
+
+    fn running_cost(
+        &self,
+        t: f64,
+        x: &SVector<f64, N>,
+        mu: &SVector<f64, M>,
+    ) -> std::result::Result<f64, CostUndefined> {
+        self.inner.running_cost(t, x, mu)
+    }
+
+    fn learns(&self) -> bool {
+        self.inner.learns()
+    }
+
+    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
+        self.inner.buffer_status(t, w)
+    }
+
+    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
+        self.inner.buffer_diagnostics(w)
+    }
+
+    fn buffer_swaps(&self) -> Option<usize> {
+        self.inner.buffer_swaps()
+    }
+
+    fn buffer_capacity(&self) -> Option<usize> {
+        self.inner.buffer_capacity()
+    }
+
+    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
+        self.inner.hjb_residual_rms(w)
+    }
+
+    fn replay(&self) -> Option<critic::Replay> {
+        self.inner.replay()
+    }
+
+    fn recorder(&self) -> Option<critic::RecorderKind> {
+        self.inner.recorder()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ControllerSettings, ManipulatorController};
+    use dynamics::{Manipulator, ManipulatorParams};
+
+    #[test]
+    fn only_the_plant_rate_changes() {
+        let settings = ControllerSettings::pp();
+        let mut plain = ManipulatorController::paper(&settings).expect("pp is valid");
+        let model = ManipulatorController::paper(&settings).expect("pp is valid");
+        let heavier = ManipulatorParams {
+            p1: 1.2 * ManipulatorParams::default().p1,
+            ..ManipulatorParams::default()
+        }
+        .validate()
+        .expect("valid");
+        let mut same = Mismatched::new(
+            ManipulatorController::paper(&settings).expect("pp is valid"),
+            Manipulator::paper(),
+        );
+        let mut off = Mismatched::new(model, heavier);
+        let x = SVector::<f64, 4>::new(0.4, 1.1, 0.3, -0.2);
+        let w = plain.initial_parameters();
+        let u = plain.control(0.5, &x, &w).expect("defined").u;
+        assert_eq!(
+            same.control(0.5, &x, &w).expect("defined"),
+            plain.control(0.5, &x, &w).expect("defined")
+        );
+        assert_eq!(same.plant_rate(&x, &u), plain.plant_rate(&x, &u));
+        assert_eq!(off.control(0.5, &x, &w).expect("defined").u, u);
+        assert_eq!(off.plant_rate(&x, &u), heavier.xdot(&x, &u));
+        assert_ne!(off.plant_rate(&x, &u), plain.plant_rate(&x, &u));
+        assert_eq!(off.parameter_count(), plain.parameter_count());
+    }
+}
