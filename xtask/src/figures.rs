@@ -262,6 +262,7 @@ pub struct Compared<'a> {
 /// Writes `compare/e1 … e4`: every given controller's `e_i` with the funnel `±alpha_i rho_i`.
 pub fn compare_figures(
     dir: &Path,
+    prefix: &str,
     compared: &[Compared<'_>],
     alpha: &[f64],
     title: &str,
@@ -300,7 +301,7 @@ pub fn compare_figures(
         };
         write_figure(
             dir,
-            &format!("e{}", i + 1),
+            &format!("{prefix}e{}", i + 1),
             &Figure {
                 title: format!("Comparison of the tracking error e{}", i + 1),
                 rows: 1,

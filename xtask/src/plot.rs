@@ -363,6 +363,126 @@ pub fn write_figure(dir: &Path, stem: &str, fig: &Figure) -> Result<()> {
     Ok(())
 }
 
+/// One bar chart: a value per labelled category (`None` = undefined, drawn as a labelled gap).
+#[derive(Debug, Clone)]
+pub struct BarPanel {
+    /// Panel title.
+    pub title: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// `(label, value, colour)` per bar.
+    pub bars: Vec<(String, Option<f64>, RGBColor)>,
+}
+
+fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &BarPanel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let n = panel.bars.len().max(1);
+    let top = panel
+        .bars
+        .iter()
+        .filter_map(|b| b.1)
+        .filter(|v| v.is_finite())
+        .fold(0.0_f64, f64::max);
+    let top = if top > 0.0 { top * 1.15 } else { 1.0 };
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FONT, 17))
+        .margin(10)
+        .margin_right(24)
+        .x_label_area_size(30)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..n as f64, 0.0..top)
+        .map_err(|e| anyhow::anyhow!("bar chart `{}`: {e:?}", panel.title))?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .y_desc(&panel.y_label)
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 13))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("bar mesh: {e:?}"))?;
+    for (k, (label, value, color)) in panel.bars.iter().enumerate() {
+        let x0 = k as f64 + 0.15;
+        let x1 = k as f64 + 0.85;
+        let (text, h) = match value {
+            Some(v) if v.is_finite() => (crate::report::sig(*v), *v),
+            _ => ("undefined".to_string(), 0.0),
+        };
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, 0.0), (x1, h)],
+                color.mix(0.85).filled(),
+            )))
+            .map_err(|e| anyhow::anyhow!("bar: {e:?}"))?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                text,
+                (x0, h + 0.02 * top),
+                (FONT, 12),
+            )))
+            .map_err(|e| anyhow::anyhow!("bar value: {e:?}"))?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (x0, -0.0),
+                (FONT, 11).into_font().color(&BLACK),
+            )))
+            .map_err(|e| anyhow::anyhow!("bar label: {e:?}"))?;
+    }
+    Ok(())
+}
+
+/// Write bar charts (one panel per row) as `stem.svg` and `stem.png` in `dir`, atomically.
+pub fn write_bars(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    panels: &[BarPanel],
+    size: (u32, u32),
+) -> Result<()> {
+    register_font();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    fn draw<DB: DrawingBackend>(
+        root: DrawingArea<DB, Shift>,
+        title: &str,
+        panels: &[BarPanel],
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)
+            .map_err(|e| anyhow::anyhow!("fill: {e:?}"))?;
+        let root = root
+            .titled(title, (FONT, 22))
+            .map_err(|e| anyhow::anyhow!("title: {e:?}"))?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, p) in areas.iter().zip(panels) {
+            draw_bars(area, p)?;
+        }
+        root.present()
+            .map_err(|e| anyhow::anyhow!("present: {e:?}"))?;
+        Ok(())
+    }
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw(root, title, panels).with_context(|| format!("drawing {stem}.svg"))?;
+    }
+    sim::write_bytes_atomic(dir.join(format!("{stem}.svg")), svg.as_bytes())
+        .with_context(|| format!("writing {stem}.svg"))?;
+    let tmp = dir.join(format!(".{stem}.tmp.png"));
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        draw(root, title, panels).with_context(|| format!("drawing {stem}.png"))?;
+    }
+    std::fs::rename(&tmp, dir.join(format!("{stem}.png")))
+        .with_context(|| format!("renaming {stem}.png"))?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

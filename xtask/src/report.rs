@@ -281,6 +281,141 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
     rows
 }
 
+/// Controllers of the comparison, in table order, with a short description.
+pub const COMPARED: [(&str, &str); 7] = [
+    ("pp", "learned, PP cost (working)"),
+    ("otcp", "learned, quadratic cost (working)"),
+    ("baseline-lqr", "fixed projected-LQR critic"),
+    ("baseline-ctpd", "computed torque + PD"),
+    ("baseline-feedforward", "u = nu (W0 = 0)"),
+    ("pp-paper", "learned, PP cost (literal)"),
+    ("otcp-paper", "learned, quadratic cost (literal)"),
+];
+
+fn ranking_cost(m: &Value) -> Option<f64> {
+    num(m, "comparison_cost_integral")
+}
+
+/// The comparison of every controller on the same funnel and the same (PP) cost.
+pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
+    if !COMPARED.iter().any(|(n, _)| metrics.contains_key(*n)) {
+        return None;
+    }
+    let mut out = String::new();
+    let lqr_cost = metrics.get("baseline-lqr").and_then(ranking_cost);
+    let _ = writeln!(
+        out,
+        "Every controller is judged on the same funnel (the PP-OTCP `alpha`, `rho`) and the same cost: the `pp` suite's PP running cost `P(eta, t) + mu^T R mu` with the loose reference barrier, integrated over the run (`comparison_cost_integral`; `null` when the run crosses a barrier, where the cost is undefined). `∫ u^T u` is in (N·m)²·s.\n"
+    );
+    let _ = writeln!(
+        out,
+        "| controller | what | status | first funnel violation [s] | max funnel ratio e1, e2, e3, e4 | settling \\|e\\| < 1e-2 / 1e-3 [s] | ∫ u^T u dt | PP cost ∫ Θ dt | cost / baseline-lqr |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for (name, what) in COMPARED {
+        let Some(m) = metrics.get(name) else {
+            continue;
+        };
+        let r = ratios(m, "max_funnel_ratio");
+        let settle = |k: &str| {
+            m.get("settling_time_s")
+                .and_then(|s| s.get(k))
+                .and_then(Value::as_f64)
+        };
+        let cost = ranking_cost(m);
+        let rel = match (cost, lqr_cost) {
+            (Some(c), Some(l)) if l > 0.0 => sig(c / l),
+            _ => "n/a".into(),
+        };
+        let st = status(m);
+        let status_text = if st == "completed" {
+            st.to_string()
+        } else {
+            format!("{st} at {} s", fmt_opt(num(m, "t_end_s"), ""))
+        };
+        let _ = writeln!(
+            out,
+            "| `{name}` | {what} | {status_text} | {} | {} | {} / {} | {} | {} | {rel} |",
+            fmt_opt(num(m, "first_violation_time_s"), ""),
+            if r.is_empty() {
+                "n/a".into()
+            } else {
+                r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
+            },
+            fmt_opt(settle("1e-2"), ""),
+            fmt_opt(settle("1e-3"), ""),
+            fmt_opt(num(m, "control_energy"), ""),
+            fmt_opt(cost, ""),
+        );
+    }
+    let cost_of = |n: &str| metrics.get(n).and_then(ranking_cost);
+    let pct = |a: f64, b: f64| 100.0 * (b - a) / b;
+    let mut sentence = String::new();
+    if let Some(pp) = cost_of("pp") {
+        match cost_of("baseline-lqr") {
+            Some(l) => {
+                let _ = write!(
+                    sentence,
+                    "Learning (`pp`) {} the PP cost by {:.1} % against the fixed LQR policy it starts from (`baseline-lqr`: {} vs {})",
+                    if pp <= l { "lowers" } else { "raises" },
+                    pct(pp, l).abs(),
+                    sig(pp),
+                    sig(l)
+                );
+            }
+            None => {
+                let _ = write!(sentence, "The fixed LQR policy was not run");
+            }
+        }
+        match cost_of("baseline-ctpd") {
+            Some(c) => {
+                let _ = write!(
+                    sentence,
+                    ", and is {:.1} % {} than computed torque + PD (`baseline-ctpd`: {})",
+                    pct(pp, c).abs(),
+                    if pp <= c { "cheaper" } else { "dearer" },
+                    sig(c)
+                );
+            }
+            None => {
+                let _ = write!(
+                    sentence,
+                    "; computed torque + PD was not run or crossed the funnel"
+                );
+            }
+        }
+        let _ = write!(sentence, ".");
+        if let (Some(m), Some(l)) = (metrics.get("pp"), metrics.get("baseline-lqr")) {
+            let rp = ratios(m, "max_funnel_ratio");
+            let rl = ratios(l, "max_funnel_ratio");
+            let _ = write!(
+                sentence,
+                " Both keep the funnel: largest ratio {} (pp) and {} (baseline-lqr).",
+                rp.iter().copied().fold(0.0_f64, f64::max).pipe(sig),
+                rl.iter().copied().fold(0.0_f64, f64::max).pipe(sig),
+            );
+        }
+    }
+    if !sentence.is_empty() {
+        let _ = writeln!(
+            out,
+            "\n**What learning buys, by the numbers.** {sentence}\n"
+        );
+    }
+    let _ = writeln!(
+        out,
+        "Figures: [compare/controllers-e1](compare/controllers-e1.png) … [e4](compare/controllers-e4.png) (every controller with the funnel), [compare/cost](compare/cost.png) (cost and control energy per controller).\n"
+    );
+    Some(out)
+}
+
+/// `x.pipe(f)` = `f(x)`, for readable chains.
+trait Pipe: Sized {
+    fn pipe<T>(self, f: impl FnOnce(Self) -> T) -> T {
+        f(self)
+    }
+}
+impl Pipe for f64 {}
+
 fn escape(s: &str) -> String {
     s.replace('|', "\\|").replace('\n', " ")
 }
@@ -310,6 +445,9 @@ pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option
             r.verdict.as_str(),
             r.figure
         );
+    }
+    if let Some(c) = comparison(metrics) {
+        let _ = writeln!(out, "\n## Comparison with baselines\n\n{c}");
     }
     let _ = writeln!(out, "\n## Summary per suite\n");
     let _ = writeln!(
@@ -454,5 +592,24 @@ mod tests {
             .iter()
             .filter(|r| r.suite == "otcp-paper")
             .all(|r| r.verdict == Verdict::NotApplicable));
+    }
+
+    #[test]
+    fn the_comparison_ranks_on_the_shared_cost() {
+        let mut m = BTreeMap::new();
+        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp["comparison_cost_integral"] = json!(0.9);
+        let mut lqr = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
+        lqr["comparison_cost_integral"] = json!(1.0);
+        let mut ff = suite("completed", false, 0.0, [9.0, 1.4, 0.1, 0.1]);
+        ff["comparison_cost_integral"] = Value::Null;
+        m.insert("pp".to_string(), pp);
+        m.insert("baseline-lqr".to_string(), lqr);
+        m.insert("baseline-feedforward".to_string(), ff);
+        let text = comparison(&m).unwrap_or_default();
+        assert!(text.contains("lowers the PP cost by 10.0 %"), "{text}");
+        assert!(text.contains("| `pp` | learned, PP cost (working) | completed |"));
+        assert!(text.contains("| 0.9000 |"));
+        assert!(text.contains("| n/a |"));
     }
 }

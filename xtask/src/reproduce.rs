@@ -22,7 +22,16 @@ use crate::figures::{compare_figures, suite_figures, Compared};
 use crate::report;
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 5] = ["otcp-paper", "pp-paper", "otcp", "pp", "known-lqr"];
+pub const SUITES: [&str; 8] = [
+    "otcp-paper",
+    "pp-paper",
+    "otcp",
+    "pp",
+    "baseline-feedforward",
+    "baseline-lqr",
+    "baseline-ctpd",
+    "known-lqr",
+];
 
 /// `--recorder` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -186,66 +195,169 @@ fn run_manipulator_suite(
         settings.buffer.search = s.search();
     }
     let sim_settings = sim_settings(args.dt)?;
-    let dir = args.out.join(suite.name);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-
+    let x0 = paper_x0();
+    // Configuration and deviations: the controller settings plus the integration settings,
+    // compared with the paper's literal ones.
+    let config = run_config(&json!(settings), &sim_settings, &x0);
+    let paper_config = run_config(&json!(suite.paper), &paper_sim_settings()?, &x0);
+    let devs = deviations(&paper_config, &config);
     let start = Instant::now();
     let mut controller = ManipulatorController::paper(&settings)
         .with_context(|| format!("suite {}: building the controller", suite.name))?;
+    run_loop(
+        suite.name,
+        &mut controller,
+        &sim_settings,
+        config,
+        devs,
+        start,
+        args,
+        pb,
+    )
+}
+
+/// The SPEC defaults the paper's literal configuration is integrated with.
+fn paper_sim_settings() -> Result<SimSettings<4>> {
+    sim_settings(None)
+}
+
+/// The `config` object of `metrics.json`: the controller, the plant, reference, start and
+/// integration settings, enough to rerun the suite.
+fn run_config(controller: &Value, sim: &SimSettings<4>, x0: &SVector<f64, 4>) -> Value {
+    json!({
+        "controller": controller,
+        "plant": dynamics::ManipulatorParams::default(),
+        "reference": "paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]",
+        "x0": x0.as_slice(),
+        "dt": sim.dt,
+        "horizon_s": sim.horizon,
+        "trace_period_s": sim.trace_period,
+        "divergence_limit": sim.divergence_limit,
+        "ranking_cost": "the pp suite's PP cost (comparison_cost_integral)",
+    })
+}
+
+/// The one harness every manipulator suite (learned or baseline) goes through: simulate, then
+/// write `metrics.json`, `trace.csv` and the figures of `DIR/<name>/`.
+#[allow(clippy::too_many_arguments)]
+fn run_loop<C: control::ClosedLoop<4, 2>>(
+    name: &str,
+    cl: &mut C,
+    sim_settings: &SimSettings<4>,
+    config: Value,
+    devs: Vec<String>,
+    start: Instant,
+    args: &Args,
+    pb: &ProgressBar,
+) -> Result<SuiteOutput> {
     let x0 = paper_x0();
-    let run = sim::simulate(&mut controller, &x0, &sim_settings, &mut |t| {
+    let run = sim::simulate(cl, &x0, sim_settings, &mut |t| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
     })
-    .with_context(|| format!("suite {}: simulation", suite.name))?;
+    .with_context(|| format!("suite {name}: simulation"))?;
     let wall = start.elapsed().as_secs_f64();
     pb.finish_with_message(format!(
         "{:6.1} {}",
         run.metrics.t_end_s, run.metrics.status
     ));
 
-    // Configuration and deviations: the controller settings plus the integration settings,
-    // compared with the paper's literal ones.
-    let config = json!({
-        "controller": settings,
-        "plant": dynamics::ManipulatorParams::default(),
-        "reference": "paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]",
-        "x0": x0.as_slice(),
-        "dt": sim_settings.dt,
-        "horizon_s": sim_settings.horizon,
-        "trace_period_s": sim_settings.trace_period,
-        "divergence_limit": sim_settings.divergence_limit,
-    });
-    let paper_config = json!({
-        "controller": suite.paper,
-        "plant": dynamics::ManipulatorParams::default(),
-        "reference": "paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]",
-        "x0": x0.as_slice(),
-        "dt": sim::DEFAULT_DT,
-        "horizon_s": 100.0,
-        "trace_period_s": 0.01,
-        "divergence_limit": 1e8,
-    });
-    let devs = deviations(&paper_config, &config);
     let mut metrics = serde_json::to_value(&run.metrics)?;
     let obj = metrics
         .as_object_mut()
         .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(suite.name));
+    obj.insert("suite".into(), json!(name));
     obj.insert("config".into(), config);
     obj.insert("deviations".into(), json!(devs));
     obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
     obj.insert("wall_time_s".into(), json!(wall));
 
+    let dir = args.out.join(name);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
-    suite_figures(&dir, suite.name, &run.trace, &pp_alpha())?;
+    suite_figures(&dir, name, &run.trace, &pp_alpha())?;
     Ok(SuiteOutput {
-        name: suite.name.to_string(),
+        name: name.to_string(),
         metrics,
         trace: run.trace,
         extra_markdown: None,
     })
+}
+
+/// The PP cost of the `pp` suite as a `control` running cost (what baselines are judged by).
+fn pp_running_cost() -> Result<control::RunningCost<4, 2>> {
+    Ok(ControllerSettings::pp().validate::<4, 2>()?.cost().clone())
+}
+
+/// The baseline suites of SPEC §7 (issue 6): fixed policies judged by the `pp` suite's PP cost.
+fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let sim_settings = sim_settings(args.dt)?;
+    let x0 = paper_x0();
+    let plant = dynamics::Manipulator::paper();
+    let reference = dynamics::PaperReference;
+    let common = "not a paper experiment: a fixed-policy baseline, judged by the pp suite's PP cost (loose reference barrier); a funnel violation does not end its run (recorded in first_violation_time_s; cost_integral is null past the bound)".to_string();
+    let start = Instant::now();
+    match name {
+        "baseline-feedforward" => {
+            let controller = json!({"kind": "feedforward", "u": "nu = g+(x_r)(y(x_r) - f(x_r))"});
+            let config = run_config(&controller, &sim_settings, &x0);
+            let mut cl = control::FeedforwardOnly::<_, _, 4, 2, 8>::new(
+                plant,
+                reference,
+                pp_running_cost()?,
+            )?;
+            run_loop(
+                name,
+                &mut cl,
+                &sim_settings,
+                config,
+                vec![common, "u = nu: what W0 = 0 means (no feedback)".into()],
+                start,
+                args,
+                pb,
+            )
+        }
+        "baseline-lqr" => {
+            let settings = ControllerSettings::pp();
+            let controller = json!({"kind": "fixed_critic", "weights": "projected LQR W0 of SPEC §10 [R7], never updated", "settings": settings});
+            let config = run_config(&controller, &sim_settings, &x0);
+            let mut cl = control::FixedCritic::new(ManipulatorController::paper(&settings)?);
+            run_loop(
+                name,
+                &mut cl,
+                &sim_settings,
+                config,
+                vec![
+                    common,
+                    "W fixed at the projected LQR weights (SPEC §10 [R7]); no learning".into(),
+                ],
+                start,
+                args,
+                pb,
+            )
+        }
+        "baseline-ctpd" => {
+            let controller = json!({"kind": "computed_torque_pd", "k_p": [25.0, 25.0], "k_d": [10.0, 10.0],
+                "law": "tau = M(q)(qdd_r - K_d de_q - K_p e_q) + (C + F_d) qd + F_s(qd); mu = u - nu"});
+            let config = run_config(&controller, &sim_settings, &x0);
+            let mut cl = control::ComputedTorquePd::new(plant, reference, pp_running_cost()?)?;
+            run_loop(
+                name,
+                &mut cl,
+                &sim_settings,
+                config,
+                vec![
+                    common,
+                    "computed torque + PD with K_p = 25 I, K_d = 10 I (SPEC §7)".into(),
+                ],
+                start,
+                args,
+                pb,
+            )
+        }
+        other => bail!("unknown baseline `{other}`"),
+    }
 }
 
 fn selected(args: &Args) -> Result<Vec<&'static str>> {
@@ -293,6 +405,8 @@ pub fn reproduce(args: &Args) -> Result<()> {
         .map(|(name, pb)| {
             if name == "known-lqr" {
                 crate::known::run(&args.out, &pb)
+            } else if name.starts_with("baseline-") {
+                run_baseline(name, args, &pb)
             } else {
                 let suite = manipulator_suite(name).context("unknown manipulator suite")?;
                 run_manipulator_suite(suite, args, &pb)
@@ -322,9 +436,59 @@ pub fn reproduce(args: &Args) -> Result<()> {
     if !compared.is_empty() {
         compare_figures(
             &args.out.join("compare"),
+            "",
             &compared,
             &pp_alpha(),
             "prescribed-performance cost against quadratic cost",
+        )?;
+    }
+    // Every controller, learned and baseline, on one funnel; and the cost / energy bars.
+    let all: Vec<Compared<'_>> = report::COMPARED
+        .iter()
+        .filter_map(|(n, _)| by_name.get(n))
+        .map(|o| Compared {
+            name: o.name.clone(),
+            trace: &o.trace,
+        })
+        .collect();
+    if all.len() > 1 {
+        compare_figures(
+            &args.out.join("compare"),
+            "controllers-",
+            &all,
+            &pp_alpha(),
+            "every controller",
+        )?;
+        let bars = |key: &str| -> Vec<(String, Option<f64>, plotters::style::RGBColor)> {
+            all.iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let v = by_name
+                        .get(c.name.as_str())
+                        .and_then(|o| o.metrics.get(key))
+                        .and_then(Value::as_f64);
+                    (c.name.clone(), v, crate::plot::palette::CONTROLLERS[k % 8])
+                })
+                .collect()
+        };
+        crate::plot::write_bars(
+            &args.out.join("compare"),
+            "cost",
+            "Cost and control energy per controller (same PP cost, same funnel)",
+            &[
+                crate::plot::BarPanel {
+                    title: "PP cost ∫ Θ dt of the pp suite (undefined: a barrier was crossed)"
+                        .into(),
+                    y_label: "∫ Θ dt [-]".into(),
+                    bars: bars("comparison_cost_integral"),
+                },
+                crate::plot::BarPanel {
+                    title: "control energy ∫ uᵀu dt".into(),
+                    y_label: "∫ uᵀu dt [(N·m)²·s]".into(),
+                    bars: bars("control_energy"),
+                },
+            ],
+            (1300, 900),
         )?;
     }
 
