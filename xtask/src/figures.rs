@@ -55,10 +55,35 @@ fn state_name(i: usize) -> &'static str {
     ["q1", "q2", "dq1/dt", "dq2/dt"][i.min(3)]
 }
 
-/// Writes `weights`, `states`, `errors` and `buffer` for one suite.
-pub fn suite_figures(dir: &Path, suite: &str, trace: &[TraceRow], alpha: &[f64]) -> Result<()> {
+/// Removes `stem.svg` and `stem.png` left in `dir` by an earlier run, so a figure that does not
+/// apply to this run (no weights, no buffer) is not mistaken for one of its results.
+fn remove_stale(dir: &Path, stem: &str) -> Result<()> {
+    for ext in ["svg", "png"] {
+        let p = dir.join(format!("{stem}.{ext}"));
+        if p.exists() {
+            std::fs::remove_file(&p)?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes `weights`, `states`, `errors` and `buffer` for one suite. A loop without parameters
+/// gets no `weights` figure and a loop without an experience buffer no `buffer` figure.
+pub fn suite_figures(
+    dir: &Path,
+    suite: &str,
+    trace: &[TraceRow],
+    alpha: &[f64],
+    has_buffer: bool,
+) -> Result<()> {
     let n = trace.first().map_or(0, |r| r.x.len());
     let nw = trace.first().map_or(0, |r| r.w.len());
+    if nw == 0 {
+        remove_stale(dir, "weights")?;
+    }
+    if !has_buffer {
+        remove_stale(dir, "buffer")?;
+    }
     // weights
     let weights = Panel {
         title: format!("critic weights Ŵ(t), {suite}"),
@@ -103,17 +128,19 @@ pub fn suite_figures(dir: &Path, suite: &str, trace: &[TraceRow], alpha: &[f64])
         bands: vec![],
         y_range: None,
     };
-    write_figure(
-        dir,
-        "weights",
-        &Figure {
-            title: format!("{suite}: critic weights"),
-            rows: 2,
-            cols: 1,
-            panels: vec![weights, change],
-            size: (1200, 1000),
-        },
-    )?;
+    if nw > 0 {
+        write_figure(
+            dir,
+            "weights",
+            &Figure {
+                title: format!("{suite}: critic weights"),
+                rows: 2,
+                cols: 1,
+                panels: vec![weights, change],
+                size: (1200, 1000),
+            },
+        )?;
+    }
     // states: the first STATE_WINDOW seconds, where the transient is; the rest is periodic.
     let window: Vec<&TraceRow> = trace
         .iter()
@@ -180,6 +207,9 @@ pub fn suite_figures(dir: &Path, suite: &str, trace: &[TraceRow], alpha: &[f64])
             size: (1400, 900),
         },
     )?;
+    if !has_buffer {
+        return Ok(());
+    }
     // buffer
     let rank = Panel {
         title: "experience buffer: stored points and numerical rank of B".into(),

@@ -276,7 +276,13 @@ fn run_loop<C: control::ClosedLoop<4, 2>>(
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
-    suite_figures(&dir, name, &run.trace, &pp_alpha())?;
+    suite_figures(
+        &dir,
+        name,
+        &run.trace,
+        &pp_alpha(),
+        run.metrics.buffer.is_some(),
+    )?;
     Ok(SuiteOutput {
         name: name.to_string(),
         metrics,
