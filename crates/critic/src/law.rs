@@ -94,7 +94,7 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay};
+use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay, Slot};
 use crate::error::{Error, Result};
 use crate::{Basis, BufferDiagnostics, Problem};
 
@@ -447,25 +447,41 @@ pub const SEPARABILITY_ABSOLUTE_TOLERANCE: f64 = 1e-14;
 
 /// The `W`-independent data of the stored points (`Reevaluated` reading, module docs), one
 /// entry per buffer slot plus one staging entry (index `P`) for the offered candidate:
-/// `c_l = ∇Phi(eta_l) F(eta_l, t_l)` (N), `A_l = ∇Phi(eta_l) G(eta_l, t_l)` (N × M,
-/// column-major), `q_l = r(eta_l, 0, t_l)`. Flat storage, allocated once.
+/// `c_l = ∇Phi(eta_l) F(eta_l, t_l)` (N), `A_l = ∇Phi(eta_l) G(eta_l, t_l)` (N × M),
+/// `q_l = r(eta_l, 0, t_l)`.
+///
+/// Layout: one column-major `N × (P+1)(M+1)` block, slot `l` in columns `l(M+1) ..
+/// l(M+1)+M` as `[c_l | A_l]`, so the stored slots `0..k` are the first `k(M+1)` columns and
+/// the replay sum is two matrix–vector products over them (`Bᵀ W`, then `B z`). Allocated once.
 #[derive(Debug, Clone)]
 struct SlotCache {
-    n: usize,
     m: usize,
-    c: Vec<f64>,
-    a: Vec<f64>,
+    block: DMatrix<f64>,
     q: Vec<f64>,
+    /// `blockᵀ W` over the stored columns: `[c_lᵀW, (A_lᵀW)ᵀ]` per slot.
+    z: DVector<f64>,
+    /// Coefficients of the replay sum per column: `[κ_l, κ_l mu_lᵀ]`, `κ_l = −k_e w_l Θ~_l`.
+    coef: DVector<f64>,
+    /// Scratch (N).
+    y: DVector<f64>,
+}
+
+/// Policy, cost and residual of a cached slot under the `W` of the last projection.
+#[derive(Debug, Clone, Copy)]
+struct SlotEval<const M: usize> {
+    mu: SVector<f64, M>,
+    residual: f64,
 }
 
 impl SlotCache {
     fn new(n: usize, m: usize, p: usize) -> Self {
         Self {
-            n,
             m,
-            c: vec![0.0; (p + 1) * n],
-            a: vec![0.0; (p + 1) * n * m],
+            block: DMatrix::zeros(n, (p + 1) * (m + 1)),
             q: vec![0.0; p + 1],
+            z: DVector::zeros((p + 1) * (m + 1)),
+            coef: DVector::zeros((p + 1) * (m + 1)),
+            y: DVector::zeros(n),
         }
     }
 
@@ -474,25 +490,23 @@ impl SlotCache {
         self.q.len() - 1
     }
 
-    fn c(&self, l: usize) -> &[f64] {
-        &self.c[l * self.n..(l + 1) * self.n]
-    }
-
-    fn a(&self, l: usize) -> &[f64] {
-        let nm = self.n * self.m;
-        &self.a[l * nm..(l + 1) * nm]
+    /// Width of one entry (`M + 1` columns).
+    fn width(&self) -> usize {
+        self.m + 1
     }
 
     /// Copies the staging entry into slot `l`.
     fn commit(&mut self, l: usize) {
-        let (n, nm, st) = (self.n, self.n * self.m, self.staging());
-        self.c.copy_within(st * n..(st + 1) * n, l * n);
-        self.a.copy_within(st * nm..(st + 1) * nm, l * nm);
+        let wd = self.width();
+        let st = self.staging();
+        for j in 0..wd {
+            self.block.swap_columns(l * wd + j, st * wd + j);
+        }
         self.q[l] = self.q[st];
     }
 
-    /// Writes `c`, `A`, `q` of the point `(eta, t)` into entry `l` (`tmp`: N scratch, `jac`:
-    /// scratch for a basis without sparse products). Returns `q`.
+    /// Writes `c`, `A`, `q` of the point `(eta, t)` into entry `l` (`jac`: scratch for a basis
+    /// without sparse products). Returns `q`.
     #[allow(clippy::too_many_arguments)]
     fn build<B, P, const D: usize, const M: usize>(
         &mut self,
@@ -502,28 +516,24 @@ impl SlotCache {
         eta: &SVector<f64, D>,
         t: f64,
         jac: &mut DMatrix<f64>,
-        tmp: &mut DVector<f64>,
     ) -> Result<f64>
     where
         B: Basis<D>,
         P: Problem<D, M>,
     {
-        let (n, nm) = (self.n, self.n * self.m);
+        let wd = self.width();
         let f = problem.drift(eta, t);
         let g = problem.input_matrix(eta, t);
-        basis.jacobian_mul(eta, &f, jac, tmp);
-        self.c[l * n..(l + 1) * n].copy_from_slice(tmp.as_slice());
+        basis.jacobian_mul(eta, &f, jac, &mut self.y);
+        self.block.column_mut(l * wd).copy_from(&self.y);
         for j in 0..M {
             let gj: SVector<f64, D> = g.column(j).into_owned();
-            basis.jacobian_mul(eta, &gj, jac, tmp);
-            let start = l * nm + j * n;
-            self.a[start..start + n].copy_from_slice(tmp.as_slice());
+            basis.jacobian_mul(eta, &gj, jac, &mut self.y);
+            self.block.column_mut(l * wd + 1 + j).copy_from(&self.y);
         }
         let q = problem.state_cost(eta, t)?;
         self.q[l] = q;
-        let finite = q.is_finite()
-            && self.c(l).iter().all(|v| v.is_finite())
-            && self.a(l).iter().all(|v| v.is_finite());
+        let finite = q.is_finite() && self.block.columns(l * wd, wd).iter().all(|v| v.is_finite());
         if finite {
             Ok(q)
         } else {
@@ -531,62 +541,106 @@ impl SlotCache {
         }
     }
 
-    /// `mu`, `Y` (into `y`), `Θ`, `Θ~` of entry `l` under `w` (module docs), `t` = the slot's
-    /// time (for errors only). `O(N M)`, no problem or basis call.
+    /// `z = blockᵀ W` over the first `k` slots.
+    fn project(&mut self, k: usize, w: &DVector<f64>) {
+        let cols = k * self.width();
+        self.z
+            .rows_mut(0, cols)
+            .gemv_tr(1.0, &self.block.columns(0, cols), w, 0.0);
+    }
+
+    /// `mu_l = −½ R⁻¹ A_lᵀ W`, `Θ~_l = q_l + mu_lᵀ R mu_l + c_lᵀ W + (A_lᵀ W)ᵀ mu_l` from the
+    /// last [`SlotCache::project`] (`t` = the slot's time, for errors only). `O(M²)`.
     fn eval<const M: usize>(
         &self,
         l: usize,
-        w: &[f64],
         r: &SMatrix<f64, M, M>,
         r_inv: &SMatrix<f64, M, M>,
         t: f64,
-        y: &mut [f64],
-    ) -> Result<Evaluation<M>> {
-        let n = self.n;
-        let (c, a) = (self.c(l), self.a(l));
-        let mut aw = SVector::<f64, M>::zeros();
-        for j in 0..M {
-            aw[j] = dot(&a[j * n..(j + 1) * n], w);
-        }
+    ) -> Result<SlotEval<M>> {
+        let base = l * self.width();
+        let wc = self.z[base];
+        let aw = SVector::<f64, M>::from_fn(|j, _| self.z[base + 1 + j]);
         let mu: SVector<f64, M> = -0.5 * (r_inv * aw);
         if mu.iter().any(|v| !v.is_finite()) {
             return Err(nonfinite("policy mu", t));
-        }
-        y.copy_from_slice(c);
-        for j in 0..M {
-            let mj = mu[j];
-            for (yi, ai) in y.iter_mut().zip(&a[j * n..(j + 1) * n]) {
-                *yi += ai * mj;
-            }
-        }
-        let (mut y_norm2, mut wy) = (0.0, 0.0);
-        for (yi, wi) in y.iter().zip(w) {
-            y_norm2 += yi * yi;
-            wy += wi * yi;
-        }
-        if !y_norm2.is_finite() {
-            return Err(nonfinite("regressor Y", t));
         }
         let theta = self.q[l] + mu.dot(&(r * mu));
         if !theta.is_finite() {
             return Err(nonfinite("running cost Theta", t));
         }
-        let residual = theta + wy;
+        let residual = theta + (wc + aw.dot(&mu));
         if !residual.is_finite() {
             return Err(nonfinite("Bellman residual", t));
         }
-        Ok(Evaluation {
-            mu,
-            theta,
-            residual,
-            y_norm2,
-        })
+        Ok(SlotEval { mu, residual })
     }
-}
 
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    /// `Y_l = c_l + A_l mu` into `y`; returns `|Y_l|²` (error if not finite).
+    fn regressor<const M: usize>(
+        &self,
+        l: usize,
+        mu: &SVector<f64, M>,
+        t: f64,
+        y: &mut DVector<f64>,
+    ) -> Result<f64> {
+        let base = l * self.width();
+        y.copy_from(&self.block.column(base));
+        for j in 0..M {
+            y.axpy(mu[j], &self.block.column(base + 1 + j), 1.0);
+        }
+        let y_norm2 = y.norm_squared();
+        if y_norm2.is_finite() {
+            Ok(y_norm2)
+        } else {
+            Err(nonfinite("regressor Y", t))
+        }
+    }
+
+    /// `out += Σ_l −k_e w_l Y_l Θ~_l` over the stored `slots` under `w` (module docs): `Bᵀ W`,
+    /// `O(M²)` per slot, `B z`. `Y_l` is formed only for the normalisation weight.
+    #[allow(clippy::too_many_arguments)]
+    fn replay_sum<const D: usize, const M: usize>(
+        &mut self,
+        slots: &[Slot<D>],
+        w: &DVector<f64>,
+        r: &SMatrix<f64, M, M>,
+        r_inv: &SMatrix<f64, M, M>,
+        k_e: f64,
+        law: &ValidLaw,
+        out: &mut DVector<f64>,
+    ) -> Result<()> {
+        let k = slots.len();
+        if k == 0 {
+            return Ok(());
+        }
+        self.project(k, w);
+        let wd = self.width();
+        for (l, slot) in slots.iter().enumerate() {
+            let ev = self.eval(l, r, r_inv, slot.t)?;
+            let weight = if law.settings.normalise {
+                let mut y = std::mem::take(&mut self.y);
+                let y_norm2 = self.regressor(l, &ev.mu, slot.t, &mut y);
+                self.y = y;
+                law.weight(y_norm2?)
+            } else {
+                1.0
+            };
+            let kappa = -k_e * weight * ev.residual;
+            self.coef[l * wd] = kappa;
+            for j in 0..M {
+                self.coef[l * wd + 1 + j] = kappa * ev.mu[j];
+            }
+        }
+        let cols = k * wd;
+        out.gemv(
+            1.0,
+            &self.block.columns(0, cols),
+            &self.coef.rows(0, cols),
+            1.0,
+        );
+        Ok(())
+    }
 }
 
 /// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point, with the basis' (sparse) Jacobian
@@ -857,15 +911,15 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                     out.gemv(-k_e, self.buffer.s(), w, 1.0);
                     out.axpy(-k_e, self.buffer.b(), 1.0);
                 }
-                Replay::Reevaluated => {
-                    let ws = w.as_slice();
-                    for (l, slot) in self.buffer.slots().iter().enumerate() {
-                        let y_l = self.ws.y_l.as_mut_slice();
-                        let evl = self.cache.eval(l, ws, &self.r, &self.r_inv, slot.t, y_l)?;
-                        let c = -k_e * self.law.weight(evl.y_norm2) * evl.residual;
-                        out.axpy(c, &self.ws.y_l, 1.0);
-                    }
-                }
+                Replay::Reevaluated => self.cache.replay_sum(
+                    self.buffer.slots(),
+                    w,
+                    &self.r,
+                    &self.r_inv,
+                    k_e,
+                    &self.law,
+                    out,
+                )?,
             }
         }
         self.law.apply_gamma(out, &mut self.ws.tmp);
@@ -947,14 +1001,17 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
     ) -> Result<f64> {
         let k = self.buffer.stored();
         let reevaluated = self.buffer.replay() == Replay::Reevaluated;
+        if reevaluated {
+            self.cache.project(k, w);
+        }
         let mut ss = 0.0;
         for (l, slot) in self.buffer.slots().iter().enumerate() {
-            let ev = if reevaluated {
-                let y_l = self.ws.y_l.as_mut_slice();
-                self.cache
-                    .eval(l, w.as_slice(), &self.r, &self.r_inv, slot.t, y_l)?
+            let (residual, y_norm2) = if reevaluated {
+                let ev = self.cache.eval(l, &self.r, &self.r_inv, slot.t)?;
+                let y_norm2 = self.cache.regressor(l, &ev.mu, slot.t, &mut self.ws.y_l)?;
+                (ev.residual, y_norm2)
             } else {
-                eval_point(
+                let ev = eval_point(
                     &self.basis,
                     &self.r_inv,
                     problem,
@@ -963,11 +1020,12 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                     w,
                     &mut self.ws.jac,
                     &mut self.ws.y_l,
-                )?
+                )?;
+                (ev.residual, ev.y_norm2)
             };
             self.ws.rows[k].row_mut(l).tr_copy_from(&self.ws.y_l);
-            self.ws.row_weights[l] = self.law.weight(ev.y_norm2);
-            ss += ev.residual * ev.residual;
+            self.ws.row_weights[l] = self.law.weight(y_norm2);
+            ss += residual * residual;
         }
         Ok(ss)
     }
@@ -1038,15 +1096,9 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 &mut self.ws.jac,
                 &mut self.ws.y_l,
             )?;
-            let q = self.cache.build(
-                l,
-                &self.basis,
-                problem,
-                &eta,
-                t,
-                &mut self.ws.jac,
-                &mut self.ws.tmp,
-            )?;
+            let q = self
+                .cache
+                .build(l, &self.basis, problem, &eta, t, &mut self.ws.jac)?;
             check_separable(&self.r, t, q, &ev)?;
         }
         Ok(())
@@ -1088,15 +1140,9 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 // Stage the candidate's W-independent data (and check the cost split) before
                 // the buffer changes, so that an error leaves buffer and cache consistent.
                 let st = self.cache.staging();
-                let q = self.cache.build(
-                    st,
-                    &self.basis,
-                    problem,
-                    eta,
-                    t,
-                    &mut self.ws.jac,
-                    &mut self.ws.tmp,
-                )?;
+                let q = self
+                    .cache
+                    .build(st, &self.basis, problem, eta, t, &mut self.ws.jac)?;
                 check_separable(&self.r, t, q, &ev)?;
                 self.current_rows_into(problem, w)?;
                 let outcome =
