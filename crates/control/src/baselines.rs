@@ -85,6 +85,10 @@ where
     fn learns(&self) -> bool {
         false
     }
+    /// No state besides `(t, x, w)`: the end-point rates are always reusable.
+    fn evaluation_epoch(&self) -> Option<u64> {
+        Some(0)
+    }
 }
 
 /// A [`Controller`]'s policy with its weights frozen at `W0` (no recording, no learning). The
@@ -141,6 +145,10 @@ where
     }
     fn learns(&self) -> bool {
         false
+    }
+    /// No state besides `(t, x, w)`: the end-point rates are always reusable.
+    fn evaluation_epoch(&self) -> Option<u64> {
+        Some(0)
     }
 }
 
@@ -232,5 +240,9 @@ impl<R: Reference<4>> ClosedLoop<4, 2> for ComputedTorquePd<R> {
     }
     fn learns(&self) -> bool {
         false
+    }
+    /// No state besides `(t, x, w)`: the end-point rates are always reusable.
+    fn evaluation_epoch(&self) -> Option<u64> {
+        Some(0)
     }
 }

@@ -28,6 +28,54 @@ pub struct Control<const M: usize> {
     pub nu: SVector<f64, M>,
 }
 
+/// What one evaluation of the closed loop's right-hand side gives at `(t, x, w)` (one RK4
+/// stage, [`ClosedLoop::rates`]); `wdot` goes to the caller's buffer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageRates<const N: usize, const M: usize> {
+    /// The input at the point.
+    pub control: Control<M>,
+    /// The plant rate `xdot = f(x) + g(x) u`.
+    pub xdot: SVector<f64, N>,
+    /// The running cost `r(eta, mu, t)` when it was evaluated (always for a learner, whose
+    /// undefined cost is an error of [`ClosedLoop::rates`]); `None`: not evaluated.
+    pub theta: Option<f64>,
+    /// `|Y|²` of the current point when the loop computed it (a learner's critic does), for
+    /// [`ClosedLoop::check_step_with`]; `None`: not known.
+    pub y_norm2: Option<f64>,
+    /// `x_r(t)` when the loop computed it; `None`: not computed.
+    pub reference: Option<SVector<f64, N>>,
+}
+
+/// [`ClosedLoop::rates`] from the separate methods, in the order the simulator has always
+/// called them: [`control`](ClosedLoop::control), for a learner
+/// [`running_cost`](ClosedLoop::running_cost), [`parameter_rate`](ClosedLoop::parameter_rate),
+/// [`plant_rate`](ClosedLoop::plant_rate).
+fn separate_rates<C, const N: usize, const M: usize>(
+    cl: &mut C,
+    t: f64,
+    x: &SVector<f64, N>,
+    w: &DVector<f64>,
+    wdot: &mut DVector<f64>,
+) -> Result<StageRates<N, M>>
+where
+    C: ClosedLoop<N, M> + ?Sized,
+{
+    let control = cl.control(t, x, w)?;
+    let theta = if cl.learns() {
+        Some(cl.running_cost(t, x, &control.mu)?)
+    } else {
+        None
+    };
+    cl.parameter_rate(t, x, w, wdot)?;
+    Ok(StageRates {
+        control,
+        xdot: cl.plant_rate(x, &control.u),
+        theta,
+        y_norm2: None,
+        reference: None,
+    })
+}
+
 /// `Err(NonFinite)` for a non-finite time (`what = "time"`) or state component.
 fn check_state<const N: usize>(t: f64, x: &SVector<f64, N>) -> Result<()> {
     if !t.is_finite() {
@@ -96,6 +144,36 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         out.fill(0.0);
         Ok(())
     }
+    /// The whole right-hand side at `(t, x, w)`: `wdot` into `wdot` (length
+    /// [`parameter_count`](Self::parameter_count)) and the rest in [`StageRates`]. This is what
+    /// the simulator calls at every RK4 stage and end point.
+    ///
+    /// Provided: [`control`](Self::control), for a learner
+    /// [`running_cost`](Self::running_cost) (an undefined cost is
+    /// [`Error::CostUndefined`]), [`parameter_rate`](Self::parameter_rate) and
+    /// [`plant_rate`](Self::plant_rate), in that order. Override it to share the work of one
+    /// point (as [`Controller`] does: one critic evaluation gives `mu`, `Theta`, `|Y|²` and
+    /// `wdot`); an override must give the values and the errors of the provided version.
+    ///
+    /// # Errors
+    /// The first error of the calls above.
+    fn rates(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+    ) -> Result<StageRates<N, M>> {
+        separate_rates(self, t, x, w, wdot)
+    }
+    /// A token of the state, other than `(t, x, w)`, that [`rates`](Self::rates) depends on
+    /// (e.g. the experience buffer): it must change whenever that state changes. The simulator
+    /// reuses the rates of a step's end point as the next step's first stage (same `t`, `x`,
+    /// `w`) only if the token is `Some` and unchanged across [`before_step`](Self::before_step)
+    /// and everything between. Provided: `None` (unknown: never reused).
+    fn evaluation_epoch(&self) -> Option<u64> {
+        None
+    }
     /// Called at the start of every step, before its stages (the recorder's offer, when due).
     ///
     /// # Errors
@@ -111,6 +189,23 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
     fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
         let _ = (t, x, w, dt);
         Ok(())
+    }
+    /// [`check_step`](Self::check_step) when `|Y|²` at `(t, x, w)` may already be known (from
+    /// [`StageRates::y_norm2`] of the same point). Provided: ignores `y_norm2` and calls
+    /// `check_step`.
+    ///
+    /// # Errors
+    /// As [`check_step`](Self::check_step).
+    fn check_step_with(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        dt: f64,
+        y_norm2: Option<f64>,
+    ) -> Result<()> {
+        let _ = y_norm2;
+        self.check_step(t, x, w, dt)
     }
     /// The running cost the loop is judged by.
     fn cost(&self) -> &RunningCost<N, M>;
@@ -181,6 +276,8 @@ where
     /// Index `k` of the next recording instant `k * record_period`.
     next_record: u64,
     buffer_changed: bool,
+    /// Bumped whenever the buffer may have changed ([`ClosedLoop::evaluation_epoch`]).
+    epoch: u64,
     status: Option<(f64, BufferStatus)>,
 }
 
@@ -255,6 +352,7 @@ where
             wdot: DVector::zeros(n),
             next_record: 0,
             buffer_changed: true,
+            epoch: 0,
             status: None,
         })
     }
@@ -410,14 +508,52 @@ where
         let k = ((t + 1e-6 * period) / period).floor().max(0.0) as u64;
         self.next_record = k + 1;
         let w = w.unwrap_or(&self.w);
-        let outcome = self.critic.offer(&self.problem, t, eta, w)?;
+        let outcome = match self.critic.offer(&self.problem, t, eta, w) {
+            Ok(o) => o,
+            Err(e) => {
+                // Conservatively: a failed offer may have left the buffer changed.
+                self.epoch = self.epoch.wrapping_add(1);
+                return Err(e.into());
+            }
+        };
         if matches!(
             outcome,
             critic::OfferOutcome::Appended(_) | critic::OfferOutcome::Swapped { .. }
         ) {
             self.buffer_changed = true;
+            self.epoch = self.epoch.wrapping_add(1);
         }
         Ok(())
+    }
+
+    /// [`ClosedLoop::rates`] from one point evaluation ([`TrackingProblem::point`]) and one
+    /// critic evaluation ([`Critic::wdot`], whose `mu` is the policy's): `u = mu + nu`.
+    fn shared_rates(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+    ) -> Result<StageRates<N, M>> {
+        check_state(t, x)?;
+        let point = self.problem.point(t, x)?;
+        let ev = self.critic.wdot(&point, point.eta(), t, w, wdot)?;
+        let nu = *point.nu();
+        let u = ev.mu + nu;
+        if let Some(i0) = u.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "control".into(),
+                index: i0 + 1,
+                time: t,
+            });
+        }
+        Ok(StageRates {
+            control: Control { u, mu: ev.mu, nu },
+            xdot: point.plant_rate(&u),
+            theta: Some(ev.theta),
+            y_norm2: Some(ev.y_norm2),
+            reference: Some(*point.x_r()),
+        })
     }
 }
 
@@ -460,6 +596,27 @@ where
         Ok(())
     }
 
+    /// One point evaluation and one critic evaluation (the separate methods would evaluate
+    /// the policy twice and `x_r`, `f(x_r)`, `g⁺(x_r)`, `g` several times); bit-identical to
+    /// them. Where that fails, the separate methods are run, so that the error is theirs.
+    fn rates(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+    ) -> Result<StageRates<N, M>> {
+        match self.shared_rates(t, x, w, wdot) {
+            Ok(r) => Ok(r),
+            Err(_) => separate_rates(self, t, x, w, wdot),
+        }
+    }
+
+    /// Changes whenever the recorder stores or replaces a point (or an offer fails).
+    fn evaluation_epoch(&self) -> Option<u64> {
+        Some(self.epoch)
+    }
+
     fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
         let eta = self.problem.eta(t, x);
         self.offer_if_due(t, &eta, Some(w))
@@ -470,6 +627,24 @@ where
         let ev = self.critic.evaluate(&self.problem, &eta, t, w)?;
         self.critic.check_step(dt, ev.y_norm2)?;
         Ok(())
+    }
+
+    /// With `y_norm2` known, the critic's check without re-evaluating the point.
+    fn check_step_with(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        dt: f64,
+        y_norm2: Option<f64>,
+    ) -> Result<()> {
+        match y_norm2 {
+            Some(y) => {
+                self.critic.check_step(dt, y)?;
+                Ok(())
+            }
+            None => self.check_step(t, x, w, dt),
+        }
     }
 
     fn cost(&self) -> &RunningCost<N, M> {

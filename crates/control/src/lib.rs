@@ -40,15 +40,15 @@ mod settings;
 
 pub use baselines::{ComputedTorquePd, FeedforwardOnly, FixedCritic};
 pub use controller::{
-    BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, DIAGNOSTICS_PERIOD,
-    PROJECTION_SPAN,
+    BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, StageRates,
+    DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
 };
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
 pub use initial::Linearise;
 pub use mismatch::Mismatched;
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
-pub use problem::{check_eta_dim, split, stack, TrackingProblem};
+pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};
 pub use settings::{
     ControllerSettings, CostSettings, InitialWeights, PrescribedSettings, ReferencePpf,
     ValidSettings, PAPER_L, PAPER_RHO_0, PAPER_RHO_INF,

@@ -119,8 +119,17 @@ where
     /// # Errors
     /// [`Error::Dynamics`] when `g(x_r)` has no left inverse.
     pub fn feedforward(&self, x_r: &SVector<f64, N>) -> Result<SVector<f64, M>> {
+        self.feedforward_with(x_r, &self.reference.y(x_r))
+    }
+
+    /// [`TrackingProblem::feedforward`] with `y = y(x_r)` already evaluated.
+    fn feedforward_with(
+        &self,
+        x_r: &SVector<f64, N>,
+        y: &SVector<f64, N>,
+    ) -> Result<SVector<f64, M>> {
         let g_plus = self.plant.g_plus(x_r)?;
-        Ok(g_plus * (self.reference.y(x_r) - self.plant.f(x_r)))
+        Ok(g_plus * (y - self.plant.f(x_r)))
     }
 
     /// `F(eta)` (D), with the feedforward's error reported.
@@ -131,19 +140,53 @@ where
         let (e, x_r) = split::<N, D>(eta);
         let x = e + x_r;
         let y = self.reference.y(&x_r);
-        let nu = self.feedforward(&x_r)?;
-        let de = self.plant.f(&x) - y + self.plant.g(&x) * nu;
-        Ok(stack(&de, &y))
+        let nu = self.feedforward_with(&x_r, &y)?;
+        Ok(drift_from(&self.plant.f(&x), &y, &self.plant.g(&x), &nu))
     }
 
     /// `G(eta) = [g(e + x_r); 0]` (D × M).
     #[must_use]
     pub fn input(&self, eta: &SVector<f64, D>) -> SMatrix<f64, D, M> {
         let (e, x_r) = split::<N, D>(eta);
-        let mut gm = SMatrix::<f64, D, M>::zeros();
-        gm.fixed_view_mut::<N, M>(0, 0)
-            .copy_from(&self.plant.g(&(e + x_r)));
-        gm
+        input_from(&self.plant.g(&(e + x_r)))
+    }
+
+    /// Every quantity of the closed loop at one point `(t, x)`, each plant and reference
+    /// function evaluated once: `x_r(t)`, `eta`, `y(x_r)`, `nu(x_r)` (one `f(x_r)`, one
+    /// `g⁺(x_r)`), and `f`, `g` at `x' = e + x_r` (the point `F(eta)`, `G(eta)` see), shared by
+    /// `F(eta)`, `G(eta)` and — when `x'` is `x` to the bit, as it is whenever `x − x_r` is
+    /// exact — the plant rate. The result implements [`critic::Problem`]: at its own `eta` it
+    /// returns the stored `F`, `G` (bit-identical to [`TrackingProblem::drift_checked`] and
+    /// [`TrackingProblem::input`], which compute the same expressions), elsewhere (stored
+    /// points) it delegates to the problem. No heap allocation.
+    ///
+    /// # Errors
+    /// As [`TrackingProblem::feedforward`].
+    pub fn point(&self, t: f64, x: &SVector<f64, N>) -> Result<Point<'_, S, R, N, M, D>> {
+        let x_r = self.reference.x_r(t);
+        let e = x - x_r;
+        let eta = stack::<N, D>(&e, &x_r);
+        let y = self.reference.y(&x_r);
+        let nu = self.feedforward_with(&x_r, &y)?;
+        let x_eta = e + x_r;
+        let f_x = self.plant.f(&x_eta);
+        let g_x = self.plant.g(&x_eta);
+        let x_exact = x_eta
+            .iter()
+            .zip(x.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        Ok(Point {
+            problem: self,
+            x: *x,
+            x_r,
+            eta,
+            nu,
+            drift: drift_from(&f_x, &y, &g_x, &nu),
+            input: input_from(&g_x),
+            f_x,
+            g_x,
+            x_exact,
+        })
     }
 
     /// The running cost at `eta` (split into `e`, `x_r`), time `t`.
@@ -158,6 +201,117 @@ where
     ) -> std::result::Result<f64, CostUndefined> {
         let (e, x_r) = split::<N, D>(eta);
         self.cost.evaluate(&e, &x_r, mu, t)
+    }
+}
+
+/// `F(eta) = [f(x') − y + g(x') nu; y]` from its parts (one expression for every caller, so
+/// that all of them agree to the bit).
+fn drift_from<const N: usize, const M: usize, const D: usize>(
+    f_x: &SVector<f64, N>,
+    y: &SVector<f64, N>,
+    g_x: &SMatrix<f64, N, M>,
+    nu: &SVector<f64, M>,
+) -> SVector<f64, D> {
+    let de = f_x - y + g_x * nu;
+    stack(&de, y)
+}
+
+/// `G(eta) = [g(x'); 0]` from `g(x')`.
+fn input_from<const N: usize, const M: usize, const D: usize>(
+    g_x: &SMatrix<f64, N, M>,
+) -> SMatrix<f64, D, M> {
+    let mut gm = SMatrix::<f64, D, M>::zeros();
+    gm.fixed_view_mut::<N, M>(0, 0).copy_from(g_x);
+    gm
+}
+
+/// Whether `a` and `b` are the same vector to the bit.
+fn same_bits<const D: usize>(a: &SVector<f64, D>, b: &SVector<f64, D>) -> bool {
+    a.iter()
+        .zip(b.iter())
+        .all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// The tracking problem evaluated at one point `(t, x)` ([`TrackingProblem::point`]).
+#[derive(Debug, Clone)]
+pub struct Point<'a, S, R, const N: usize, const M: usize, const D: usize> {
+    problem: &'a TrackingProblem<S, R, N, M, D>,
+    x: SVector<f64, N>,
+    x_r: SVector<f64, N>,
+    eta: SVector<f64, D>,
+    nu: SVector<f64, M>,
+    drift: SVector<f64, D>,
+    input: SMatrix<f64, D, M>,
+    f_x: SVector<f64, N>,
+    g_x: SMatrix<f64, N, M>,
+    x_exact: bool,
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> Point<'_, S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    /// `x_r(t)`.
+    #[must_use]
+    pub fn x_r(&self) -> &SVector<f64, N> {
+        &self.x_r
+    }
+
+    /// `eta = [x − x_r; x_r]`.
+    #[must_use]
+    pub fn eta(&self) -> &SVector<f64, D> {
+        &self.eta
+    }
+
+    /// The feedforward `nu(x_r)`.
+    #[must_use]
+    pub fn nu(&self) -> &SVector<f64, M> {
+        &self.nu
+    }
+
+    /// The plant rate `f(x) + g(x) u` at the point's `x`: from the shared `f`, `g` when
+    /// `x' = e + x_r` is `x` to the bit, otherwise the plant's
+    /// [`xdot`](dynamics::ControlAffine::xdot).
+    #[must_use]
+    pub fn plant_rate(&self, u: &SVector<f64, M>) -> SVector<f64, N> {
+        if self.x_exact {
+            self.f_x + self.g_x * u
+        } else {
+            self.problem.plant.xdot(&self.x, u)
+        }
+    }
+}
+
+impl<S, R, const N: usize, const M: usize, const D: usize> critic::Problem<D, M>
+    for Point<'_, S, R, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+{
+    fn drift(&self, eta: &SVector<f64, D>, t: f64) -> SVector<f64, D> {
+        if same_bits(eta, &self.eta) {
+            self.drift
+        } else {
+            critic::Problem::drift(self.problem, eta, t)
+        }
+    }
+
+    fn input_matrix(&self, eta: &SVector<f64, D>, _t: f64) -> SMatrix<f64, D, M> {
+        if same_bits(eta, &self.eta) {
+            self.input
+        } else {
+            self.problem.input(eta)
+        }
+    }
+
+    fn running_cost(
+        &self,
+        eta: &SVector<f64, D>,
+        mu: &SVector<f64, M>,
+        t: f64,
+    ) -> std::result::Result<f64, CostUndefined> {
+        self.problem.cost_at(eta, mu, t)
     }
 }
 
