@@ -1,6 +1,6 @@
 //! Fixed-step classical RK4 on `[x; W]` (SPEC §5), with recording, outcomes and metrics.
 
-use control::{ClosedLoop, Control, Preflight};
+use control::{ClosedLoop, Control, Preflight, StageRates};
 use nalgebra::{DVector, SVector};
 
 use crate::error::{Error, Result};
@@ -136,8 +136,9 @@ fn check_divergence<const N: usize>(
     Ok(())
 }
 
-/// Evaluates one RK4 stage: `xdot` and `wdot` at `(t, x, w)`. For a learning loop the running
-/// cost is evaluated too, and an undefined cost (a barrier crossed) ends the run.
+/// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the rest
+/// ([`ClosedLoop::rates`]: input, `xdot`, for a learning loop the running cost, whose being
+/// undefined — a barrier crossed — ends the run).
 fn stage<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     cl: &mut C,
     t: f64,
@@ -145,17 +146,9 @@ fn stage<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     w: &DVector<f64>,
     wdot: &mut DVector<f64>,
     limit: f64,
-) -> std::result::Result<SVector<f64, N>, Stop> {
+) -> std::result::Result<StageRates<N, M>, Stop> {
     check_divergence(t, x, w, limit)?;
-    let ctrl = cl.control(t, x, w).map_err(|e| classify(e, t))?;
-    if cl.learns() {
-        if let Err(c) = cl.running_cost(t, x, &ctrl.mu) {
-            return Err(cost_stop(c.index, c.time, c.value, c.bound));
-        }
-    }
-    cl.parameter_rate(t, x, w, wdot)
-        .map_err(|e| classify(e, t))?;
-    Ok(cl.plant_rate(x, &ctrl.u))
+    cl.rates(t, x, w, wdot).map_err(|e| classify(e, t))
 }
 
 /// `out = a + h * k` without allocation.
@@ -178,20 +171,19 @@ struct Recording<'a, const N: usize> {
 }
 
 impl<const N: usize> Recording<'_, N> {
-    /// Records the sample at `(t, x, w)`; `ctrl` and `theta` are the input and running cost
-    /// there; a trace row too when `trace_row`.
-    #[allow(clippy::too_many_arguments)]
+    /// Records the sample at `(t, x, w)`; `end` is the end-point evaluation there; a trace row
+    /// too when `trace_row`.
     fn sample<C: ClosedLoop<N, M>, const M: usize>(
         &mut self,
         cl: &mut C,
         t: f64,
         x: &SVector<f64, N>,
         w: &DVector<f64>,
-        ctrl: &Control<M>,
-        theta: Option<f64>,
+        end: &EndPoint<N, M>,
         trace_row: bool,
     ) {
-        let x_r = cl.reference(t);
+        let (ctrl, theta) = (&end.control, end.theta);
+        let x_r = end.reference.unwrap_or_else(|| cl.reference(t));
         let e = x - x_r;
         let ratios = self.settings.metrics_funnel.ratios(&e, t);
         if let Some(cc) = &self.settings.comparison_cost {
@@ -252,15 +244,45 @@ impl<const N: usize> Recording<'_, N> {
     }
 }
 
+/// The end-point evaluation at `(t, x, w)`.
+struct EndPoint<const N: usize, const M: usize> {
+    control: Control<M>,
+    /// The running cost (`None` where undefined for a fixed policy).
+    theta: Option<f64>,
+    reference: Option<SVector<f64, N>>,
+    /// `Some` when `wdot` (in the caller's buffer) and these rates are those of the next
+    /// step's first stage, valid while the loop's evaluation epoch is this one.
+    stage: Option<(u64, StageRates<N, M>)>,
+}
+
 /// The end-point evaluation: input and running cost at `(t, x, w)`. For a learning loop an
 /// undefined cost ends the run; for a fixed policy it is recorded as `None`.
+///
+/// It is computed as a full stage ([`ClosedLoop::rates`], `wdot` into `wdot`) so that the next
+/// step can start from it. Where the rates fail, the input and cost are evaluated on their own,
+/// exactly as before this reuse existed (a failure of `wdot` there is the next stage's
+/// business, not the end point's).
 fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     cl: &mut C,
     t: f64,
     x: &SVector<f64, N>,
     w: &DVector<f64>,
-) -> std::result::Result<(Control<M>, Option<f64>), Stop> {
-    let ctrl = cl.control(t, x, w).map_err(|e| classify(e, t))?;
+    wdot: &mut DVector<f64>,
+) -> std::result::Result<EndPoint<N, M>, Stop> {
+    let (ctrl, theta, reference, stage) = match cl.rates(t, x, w, wdot) {
+        Ok(r) => (
+            r.control,
+            r.theta,
+            r.reference,
+            cl.evaluation_epoch().map(|k| (k, r)),
+        ),
+        Err(_) => (
+            cl.control(t, x, w).map_err(|e| classify(e, t))?,
+            None,
+            None,
+            None,
+        ),
+    };
     if let Some((index, value)) = first_non_finite(ctrl.u.as_slice()) {
         return Err(Stop::Outcome(Outcome::Diverged {
             time: t,
@@ -269,13 +291,22 @@ fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             value,
         }));
     }
-    match cl.running_cost(t, x, &ctrl.mu) {
-        Ok(v) => Ok((ctrl, Some(v))),
-        Err(c) if cl.learns() || !c.bound.is_finite() => {
-            Err(cost_stop(c.index, c.time, c.value, c.bound))
-        }
-        Err(_) => Ok((ctrl, None)),
-    }
+    let theta = match theta {
+        Some(v) => Some(v),
+        None => match cl.running_cost(t, x, &ctrl.mu) {
+            Ok(v) => Some(v),
+            Err(c) if cl.learns() || !c.bound.is_finite() => {
+                return Err(cost_stop(c.index, c.time, c.value, c.bound))
+            }
+            Err(_) => None,
+        },
+    };
+    Ok(EndPoint {
+        control: ctrl,
+        theta,
+        reference,
+        stage,
+    })
 }
 
 /// Runs the pre-flight check of SPEC \[R2\] for `cl` from `x0`: the loop's own funnels when its
@@ -407,12 +438,19 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 /// 1. before each step at `t_i = i · dt`, the loop's [`ClosedLoop::before_step`] (the recorder
 ///    is offered the current point when a recording instant is due; the four stages then use
 ///    the buffer as updated, held constant within the step), and, for a learning loop, its
-///    step-size check ([`Outcome::StepTooLarge`] before the step is taken);
-/// 2. four stages; at each, a non-finite or too large state/weight ends the run as
-///    [`Outcome::Diverged`], and for a learning loop an undefined running cost as
-///    [`Outcome::BarrierCrossed`];
+///    step-size check ([`Outcome::StepTooLarge`] before the step is taken; it is given `|Y|²`
+///    of the first stage, [`ClosedLoop::check_step_with`], and takes precedence over an error
+///    of that stage);
+/// 2. four stages ([`ClosedLoop::rates`]); at each, a non-finite or too large state/weight
+///    ends the run as [`Outcome::Diverged`], and for a learning loop an undefined running cost
+///    as [`Outcome::BarrierCrossed`];
 /// 3. the end point is checked the same way, then sampled for the metrics (every step) and,
 ///    every `trace_period`, for the trace.
+///
+/// The end point is evaluated as a whole stage, and the next step starts from it instead of
+/// evaluating the same `(t, x, w)` again when the loop's
+/// [`evaluation_epoch`](ClosedLoop::evaluation_epoch) is unchanged across `before_step` (it
+/// changes when the recorder changes the buffer): the results are the same either way.
 ///
 /// A fixed policy (not [`ClosedLoop::learns`]) crossing the barrier goes on: the violation is
 /// in the metrics and `cost_integral` is `None`. Nothing non-finite is ever recorded.
@@ -464,13 +502,14 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     };
     let mut steps: u64 = 0;
     let mut t_end = 0.0;
+    let mut pending: Option<(u64, StageRates<N, M>)> = None;
 
     // The initial point: a learning loop whose cost is undefined here cannot start.
     let outcome = 'run: {
         if let Err(Stop::Outcome(o)) = check_divergence(0.0, &x, &w, limit) {
             break 'run o;
         }
-        let (ctrl0, theta0) = match end_point(cl, 0.0, &x, &w) {
+        let end0 = match end_point(cl, 0.0, &x, &w, &mut k1w) {
             Ok(v) => v,
             Err(Stop::Outcome(Outcome::BarrierCrossed {
                 time,
@@ -488,7 +527,10 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             Err(Stop::Outcome(o)) => break 'run o,
             Err(Stop::Hard(e)) => return Err(e),
         };
-        rec.sample(cl, 0.0, &x, &w, &ctrl0, theta0, true);
+        rec.sample(cl, 0.0, &x, &w, &end0, true);
+        // The last end point's rates (wdot in k1w), the next step's first stage while the
+        // loop's evaluation epoch is unchanged.
+        pending = end0.stage;
         let mut next_progress = 1.0;
         for i in 0..n_steps {
             #[allow(clippy::cast_precision_loss)]
@@ -497,52 +539,72 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             let t1 = (i + 1) as f64 * dt;
             // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
             let h = dt;
-            let step =
-                (|| -> std::result::Result<(SVector<f64, N>, Control<M>, Option<f64>), Stop> {
-                    cl.before_step(t, &x, &w).map_err(|e| classify(e, t))?;
-                    if learns {
-                        cl.check_step(t, &x, &w, h).map_err(|e| classify(e, t))?;
-                    }
-                    let k1x = stage(cl, t, &x, &w, &mut k1w, limit)?;
-                    rec.metrics.push_wdot(t, k1w.norm());
-                    axpy_into(&mut ws, &w, 0.5 * h, &k1w);
-                    let k2x = stage(
-                        cl,
-                        t + 0.5 * h,
-                        &(x + k1x * (0.5 * h)),
-                        &ws,
-                        &mut k2w,
-                        limit,
-                    )?;
-                    axpy_into(&mut ws, &w, 0.5 * h, &k2w);
-                    let k3x = stage(
-                        cl,
-                        t + 0.5 * h,
-                        &(x + k2x * (0.5 * h)),
-                        &ws,
-                        &mut k3w,
-                        limit,
-                    )?;
-                    axpy_into(&mut ws, &w, h, &k3w);
-                    let k4x = stage(cl, t1, &(x + k3x * h), &ws, &mut k4w, limit)?;
-                    let x_new = x + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0);
-                    // ws = w + h/6 (k1 + 2 k2 + 2 k3 + k4)
-                    ws.copy_from(&w);
-                    ws.axpy(h / 6.0, &k1w, 1.0);
-                    ws.axpy(h / 3.0, &k2w, 1.0);
-                    ws.axpy(h / 3.0, &k3w, 1.0);
-                    ws.axpy(h / 6.0, &k4w, 1.0);
-                    check_divergence(t1, &x_new, &ws, limit)?;
-                    let (ctrl, theta) = end_point(cl, t1, &x_new, &ws)?;
-                    Ok((x_new, ctrl, theta))
-                })();
+            let reusable = pending.take();
+            let step = (|| -> std::result::Result<(SVector<f64, N>, EndPoint<N, M>), Stop> {
+                cl.before_step(t, &x, &w).map_err(|e| classify(e, t))?;
+                // Stage 1 at (t, x, w) is the last end point's evaluation when nothing it
+                // depends on changed (the recorder may have changed the buffer).
+                let r1 = match reusable {
+                    Some((k, r)) if cl.evaluation_epoch() == Some(k) => r,
+                    _ => match stage(cl, t, &x, &w, &mut k1w, limit) {
+                        Ok(r) => r,
+                        Err(stop) => {
+                            // The step-size check is reported first.
+                            if learns {
+                                cl.check_step(t, &x, &w, h).map_err(|e| classify(e, t))?;
+                            }
+                            return Err(stop);
+                        }
+                    },
+                };
+                if learns {
+                    cl.check_step_with(t, &x, &w, h, r1.y_norm2)
+                        .map_err(|e| classify(e, t))?;
+                }
+                rec.metrics.push_wdot(t, k1w.norm());
+                let k1x = r1.xdot;
+                axpy_into(&mut ws, &w, 0.5 * h, &k1w);
+                let k2x = stage(
+                    cl,
+                    t + 0.5 * h,
+                    &(x + k1x * (0.5 * h)),
+                    &ws,
+                    &mut k2w,
+                    limit,
+                )?
+                .xdot;
+                axpy_into(&mut ws, &w, 0.5 * h, &k2w);
+                let k3x = stage(
+                    cl,
+                    t + 0.5 * h,
+                    &(x + k2x * (0.5 * h)),
+                    &ws,
+                    &mut k3w,
+                    limit,
+                )?
+                .xdot;
+                axpy_into(&mut ws, &w, h, &k3w);
+                let k4x = stage(cl, t1, &(x + k3x * h), &ws, &mut k4w, limit)?.xdot;
+                let x_new = x + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0);
+                // ws = w + h/6 (k1 + 2 k2 + 2 k3 + k4)
+                ws.copy_from(&w);
+                ws.axpy(h / 6.0, &k1w, 1.0);
+                ws.axpy(h / 3.0, &k2w, 1.0);
+                ws.axpy(h / 3.0, &k3w, 1.0);
+                ws.axpy(h / 6.0, &k4w, 1.0);
+                check_divergence(t1, &x_new, &ws, limit)?;
+                // k1w is free now: the end point's wdot goes there.
+                let end = end_point(cl, t1, &x_new, &ws, &mut k1w)?;
+                Ok((x_new, end))
+            })();
             match step {
-                Ok((x_new, ctrl, theta)) => {
+                Ok((x_new, end)) => {
                     x = x_new;
                     w.copy_from(&ws);
                     steps += 1;
                     t_end = t1;
-                    rec.sample(cl, t1, &x, &w, &ctrl, theta, (i + 1) % trace_every == 0);
+                    rec.sample(cl, t1, &x, &w, &end, (i + 1) % trace_every == 0);
+                    pending = end.stage;
                     if t1 + 1e-9 >= next_progress {
                         progress(t1);
                         next_progress = t1.floor() + 1.0;
@@ -563,11 +625,15 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             Outcome::Completed => t_end,
         };
     }
-    // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point.
+    // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point:
+    // the last end point's, already in k1w, unless it has to be evaluated.
     if learns && p > 0 && !rec.metrics.is_empty() && outcome.is_completed() {
         let t_last = rec.metrics.last_time().unwrap_or(t_end);
-        if cl.parameter_rate(t_last, &x, &w, &mut k1w).is_ok() && k1w.iter().all(|v| v.is_finite())
-        {
+        let have = match pending {
+            Some((k, _)) if cl.evaluation_epoch() == Some(k) => true,
+            _ => cl.parameter_rate(t_last, &x, &w, &mut k1w).is_ok(),
+        };
+        if have && k1w.iter().all(|v| v.is_finite()) {
             rec.metrics.push_wdot(t_last, k1w.norm());
         }
     }

@@ -6,14 +6,15 @@
 //! Two phases, in one test so that no other test thread of this binary allocates while a
 //! phase is counted (the allocator is process-wide):
 //! 1. the per-step path, `Schedule` recorder, buffer full (no decomposition can run), both
-//!    replay readings: exactly 0 allocations;
+//!    replay readings: exactly 0 allocations; the same for the simulator's per-stage calls
+//!    (`before_step`, `rates`, `check_step_with`);
 //! 2. the SV-max offer path (the paper's recorder, buffer full, a swap search on each novel
 //!    offer every 10 ms): the count is measured and asserted, so a change is noticed.
 
-use control::{ControllerSettings, ManipulatorController};
+use control::{ClosedLoop, ControllerSettings, ManipulatorController};
 use critic::{RecorderKind, Replay};
 use dynamics::ControlAffine;
-use nalgebra::SVector;
+use nalgebra::{DVector, SVector};
 use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
 
 #[global_allocator]
@@ -91,6 +92,28 @@ fn per_step_path_does_not_allocate_and_svmax_offers_are_counted() {
         assert_eq!(
             n, 0,
             "{replay:?}: allocations in 1,000 steps of u + update + plant RK4"
+        );
+        // The simulator's per-stage calls (ClosedLoop): the recorder's offer, the shared
+        // rates and the step-size check from the stage's |Y|².
+        let mut w = c.weights().clone();
+        let mut wdot = DVector::zeros(w.len());
+        let region = Region::new(GLOBAL);
+        for _ in 0..1000 {
+            #[allow(clippy::cast_precision_loss)]
+            let t = i as f64 * DT;
+            w.copy_from(c.weights());
+            c.before_step(t, &x, &w).expect("offer");
+            let r = c.rates(t, &x, &w, &mut wdot).expect("rates");
+            c.check_step_with(t, &x, &w, DT, r.y_norm2)
+                .expect("step check");
+            step(&mut c, t, &mut x);
+            i += 1;
+            std::hint::black_box(r);
+        }
+        assert_eq!(
+            region.change().allocations,
+            0,
+            "{replay:?}: allocations in 1,000 × (before_step + rates + check_step_with + step)"
         );
     }
 

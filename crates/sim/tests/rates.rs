@@ -1,0 +1,166 @@
+//! The simulator's shared evaluation ([`ClosedLoop::rates`] of the controller: one critic
+//! evaluation per stage, the end point reused as the next step's first stage) gives the same
+//! runs, to the bit, as the separate calls (`control`, `running_cost`, `parameter_rate`,
+//! `plant_rate`, `check_step` re-evaluating the point) without reuse — for runs that complete,
+//! stop on the step-size check, cross the barrier, and for a fixed policy.
+
+use control::{
+    ClosedLoop, Control, ControllerSettings, FixedCritic, ManipulatorController, RunningCost,
+};
+use critic::{BufferDiagnostics, CostUndefined, RecorderKind, Replay};
+use nalgebra::{DVector, SVector};
+use sim::{simulate, Run, SimSettings};
+
+/// `inner` through the separate methods only: the provided `rates`, `check_step_with` and
+/// `evaluation_epoch` (`None`: the simulator never reuses an evaluation).
+struct Separate<C>(C);
+
+impl<C: ClosedLoop<4, 2>> ClosedLoop<4, 2> for Separate<C> {
+    fn parameter_count(&self) -> usize {
+        self.0.parameter_count()
+    }
+    fn initial_parameters(&self) -> DVector<f64> {
+        self.0.initial_parameters()
+    }
+    fn reference(&self, t: f64) -> SVector<f64, 4> {
+        self.0.reference(t)
+    }
+    fn plant_rate(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
+        self.0.plant_rate(x, u)
+    }
+    fn control(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, 4>,
+        w: &DVector<f64>,
+    ) -> control::Result<Control<2>> {
+        self.0.control(t, x, w)
+    }
+    fn parameter_rate(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, 4>,
+        w: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> control::Result<()> {
+        self.0.parameter_rate(t, x, w, out)
+    }
+    fn before_step(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, 4>,
+        w: &DVector<f64>,
+    ) -> control::Result<()> {
+        self.0.before_step(t, x, w)
+    }
+    fn check_step(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, 4>,
+        w: &DVector<f64>,
+        dt: f64,
+    ) -> control::Result<()> {
+        self.0.check_step(t, x, w, dt)
+    }
+    fn cost(&self) -> &RunningCost<4, 2> {
+        self.0.cost()
+    }
+    fn running_cost(
+        &self,
+        t: f64,
+        x: &SVector<f64, 4>,
+        mu: &SVector<f64, 2>,
+    ) -> Result<f64, CostUndefined> {
+        self.0.running_cost(t, x, mu)
+    }
+    fn learns(&self) -> bool {
+        self.0.learns()
+    }
+    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<control::BufferStatus> {
+        self.0.buffer_status(t, w)
+    }
+    fn buffer_diagnostics(
+        &mut self,
+        w: &DVector<f64>,
+    ) -> Option<control::Result<BufferDiagnostics>> {
+        self.0.buffer_diagnostics(w)
+    }
+    fn buffer_swaps(&self) -> Option<usize> {
+        self.0.buffer_swaps()
+    }
+    fn buffer_capacity(&self) -> Option<usize> {
+        self.0.buffer_capacity()
+    }
+    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<control::Result<f64>> {
+        self.0.hjb_residual_rms(w)
+    }
+    fn replay(&self) -> Option<Replay> {
+        self.0.replay()
+    }
+    fn recorder(&self) -> Option<RecorderKind> {
+        self.0.recorder()
+    }
+}
+
+fn run<C: ClosedLoop<4, 2>>(cl: &mut C, horizon: f64) -> Run {
+    let s = SimSettings {
+        horizon,
+        ..SimSettings::paper()
+    };
+    simulate(
+        cl,
+        &SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0),
+        &s,
+        &mut |_| {},
+    )
+    .expect("simulate")
+}
+
+fn same_runs(name: &str, settings: &ControllerSettings, horizon: f64) -> Run {
+    let shared = run(
+        &mut ManipulatorController::paper(settings).expect("settings"),
+        horizon,
+    );
+    let separate = run(
+        &mut Separate(ManipulatorController::paper(settings).expect("settings")),
+        horizon,
+    );
+    assert_eq!(shared, separate, "{name}");
+    shared
+}
+
+#[test]
+fn shared_evaluation_and_reuse_give_the_same_runs() {
+    // The working pp suite: SV-max recorder (offers every 10 ms change the buffer while it
+    // fills), re-evaluated reading.
+    let r = same_runs("pp", &ControllerSettings::pp(), 3.0);
+    assert!(r.outcome.is_completed(), "pp: {:?}", r.outcome);
+    // Frozen reading, Schedule recorder.
+    let mut s = ControllerSettings::pp();
+    s.buffer.recorder = RecorderKind::Schedule { period: 0.1 };
+    s.buffer.replay = Replay::Frozen;
+    let r = same_runs("pp+schedule+frozen", &s, 3.0);
+    assert!(r.outcome.is_completed(), "pp+schedule: {:?}", r.outcome);
+    // The literal OTCP setting stops on the step-size check (|Y|² of the first stage).
+    let r = same_runs("otcp-paper", &ControllerSettings::paper_otcp(), 2.0);
+    assert!(
+        matches!(r.outcome, sim::Outcome::StepTooLarge { .. }),
+        "otcp-paper: {:?}",
+        r.outcome
+    );
+    // The literal PP-OTCP setting crosses the barrier at a stage.
+    let r = same_runs("pp-paper", &ControllerSettings::paper_pp(), 1.0);
+    assert!(
+        matches!(r.outcome, sim::Outcome::BarrierCrossed { .. }),
+        "pp-paper: {:?}",
+        r.outcome
+    );
+    // A fixed policy (its end points are reused every step).
+    let mk =
+        || FixedCritic::new(ManipulatorController::paper(&ControllerSettings::pp()).expect("pp"));
+    assert_eq!(
+        run(&mut mk(), 2.0),
+        run(&mut Separate(mk()), 2.0),
+        "fixed critic"
+    );
+}
