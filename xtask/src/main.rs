@@ -2,6 +2,8 @@
 //!
 //! - `cargo xtask reproduce [--out DIR] [--suite NAME]… [--dt DT] [--recorder svmax|svmax-rank|schedule]`
 //!   runs the reproduction suites of SPEC §7 and writes figures, metrics and `REPORT.md`.
+//! - `cargo xtask run SCENARIO.toml [--out DIR] [--set KEY=VALUE]…` runs one scenario file
+//!   (docs/SCENARIOS.md) and writes the same files as a suite.
 
 mod deviations;
 mod figures;
@@ -9,6 +11,7 @@ mod known;
 mod plot;
 mod report;
 mod reproduce;
+mod scenario;
 
 use clap::{Parser, Subcommand};
 
@@ -23,10 +26,13 @@ struct Cli {
 enum Command {
     /// Run the reproduction suites (SPEC §7): figures, metrics.json, trace.csv, REPORT.md.
     Reproduce(reproduce::Args),
+    /// Run one scenario file (docs/SCENARIOS.md): metrics.json, trace.csv, figures.
+    Run(scenario::RunArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Reproduce(args) => reproduce::reproduce(&args),
+        Command::Run(args) => scenario::run_command(&args),
     }
 }

@@ -1,0 +1,1020 @@
+//! Scenario files: one TOML file describes a whole run (plant, model, reference, funnel, cost,
+//! basis, critic, recorder, initial weights, step, horizon, output), so that a user can try a
+//! gain, a funnel or a model error without recompiling. `cargo xtask run FILE.toml` runs one;
+//! `cargo xtask sweep` (see [`crate::sweep`]) varies one; the reproduction suites are scenario
+//! files too (`scenarios/*.toml`, embedded with `include_str!`, see [`builtin`]).
+//!
+//! The schema is the crates' settings types: `[controller]` is a [`control::ControllerSettings`]
+//! (cost with its funnel [`ppf::PpfSpec`]s, `R`, `law` = [`critic::LawSettings`], `buffer` =
+//! [`critic::BufferSettings`], `initial_weights`), `[plant]` and `[model]` are
+//! [`dynamics::ManipulatorParams`]; the rest ([`ScenarioFile`]) is this module's. The full
+//! reference is `docs/SCENARIOS.md`.
+//!
+//! Reading a file ([`load_str`]) checks everything before anything is run or written:
+//! - TOML syntax, unknown keys (also inside tables whose type accepts defaults, found with
+//!   `serde_ignored`), missing keys and wrong types are [`ScenarioError`]s naming the dotted
+//!   key and its line (the `toml` crate's spans turned into line numbers);
+//! - every value is then passed through the crates' own constructors (plant validation,
+//!   reference, basis, `Controller::new` with its CARE and settings checks, `SimSettings`), and
+//!   their typed errors are reported as [`ScenarioError::Rejected`].
+
+pub mod error;
+pub mod reference;
+pub mod spans;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use control::{ControllerSettings, CostSettings, Mismatched};
+use critic::PolynomialBasis;
+use dynamics::{Manipulator, ManipulatorParams};
+use indicatif::ProgressBar;
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use sim::SimSettings;
+use toml::de::DeTable;
+use toml::Spanned;
+
+pub use error::{CrateError, ScenarioError};
+pub use reference::{ReferenceSpec, ScenarioReference};
+use spans::{dotted, line_of, Segment};
+
+use crate::reproduce::SuiteOutput;
+
+/// The scenario files of the reproduction suites, embedded so that a fresh clone works from
+/// any directory: `(name, file text)`.
+pub const BUILTIN: [(&str, &str); 5] = [
+    (
+        "otcp-paper",
+        include_str!("../../scenarios/otcp-paper.toml"),
+    ),
+    ("pp-paper", include_str!("../../scenarios/pp-paper.toml")),
+    ("otcp", include_str!("../../scenarios/otcp.toml")),
+    ("pp", include_str!("../../scenarios/pp.toml")),
+    (
+        "robustness-pp",
+        include_str!("../../scenarios/robustness-pp.toml"),
+    ),
+];
+
+/// The embedded scenario file of suite `name`.
+#[must_use]
+pub fn builtin(name: &str) -> Option<&'static str> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// A scenario file as written (the schema; see `docs/SCENARIOS.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Name of the run: its output folder `DIR/<name>/` and the `suite` key of `metrics.json`
+    /// (letters, digits, `-`, `_`, `.`).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The paper's literal configuration the `deviations` are listed against; default: the
+    /// PP-OTCP experiment for a prescribed cost, OTCP for a quadratic one.
+    #[serde(default)]
+    pub compare_with: Option<PaperPreset>,
+    /// The true plant, the one that is simulated (all seven parameters); default: the paper's.
+    #[serde(default)]
+    pub plant: ManipulatorParams,
+    /// The plant the controller is designed on (feedforward, LQR start, learning); default:
+    /// the same as `plant`.
+    #[serde(default)]
+    pub model: Option<ManipulatorParams>,
+    /// The reference.
+    #[serde(default)]
+    pub reference: ReferenceSpec,
+    /// The critic's basis.
+    #[serde(default)]
+    pub basis: BasisSpec,
+    /// The controller: cost (and funnel), `R`, law, buffer (recorder, replay), initial weights.
+    pub controller: ControllerSettings,
+    /// Start, integration step, horizon.
+    #[serde(default)]
+    pub run: RunSpec,
+    /// Files written.
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Spreads of `cargo xtask sweep --monte-carlo` (ignored by `cargo xtask run`).
+    #[serde(default)]
+    pub monte_carlo: Option<MonteCarloSpec>,
+}
+
+/// The paper's literal experiments (SPEC §6), as reference points for `deviations`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PaperPreset {
+    /// [`ControllerSettings::paper_otcp`].
+    PaperOtcp,
+    /// [`ControllerSettings::paper_pp`].
+    PaperPp,
+}
+
+impl PaperPreset {
+    fn settings(self) -> ControllerSettings {
+        match self {
+            PaperPreset::PaperOtcp => ControllerSettings::paper_otcp(),
+            PaperPreset::PaperPp => ControllerSettings::paper_pp(),
+        }
+    }
+}
+
+/// `[basis]`: the paper's 23 terms, or monomials by exponent lists over `eta = [e; x_r]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum BasisSpec {
+    /// SPEC §4 (N = 23). A struct variant, so that extra keys are rejected.
+    Paper {},
+    /// `Phi_k = scale_k prod_v eta_v^exponents[k][v]`; each exponent list has 8 entries.
+    Polynomial {
+        /// One list of 8 exponents per feature.
+        exponents: Vec<Vec<u32>>,
+        /// One scale per feature; default 1.
+        #[serde(default)]
+        scales: Option<Vec<f64>>,
+    },
+}
+
+impl Default for BasisSpec {
+    fn default() -> Self {
+        BasisSpec::Paper {}
+    }
+}
+
+/// `[run]`: start and integration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunSpec {
+    /// `x(0) = [q1, q2, q̇1, q̇2]` (rad, rad, rad/s, rad/s). Paper: `[0.4, 1.1, 0, 0]`.
+    pub x0: Vec<f64>,
+    /// RK4 step (s). Default 1e-3.
+    pub dt: f64,
+    /// Simulated horizon (s). Default 100.
+    pub horizon: f64,
+    /// Trace row period (s), a multiple of `dt`. Default 0.01.
+    pub trace_period: f64,
+    /// `max |W_i|` beyond which the run is diverged. Default 1e8.
+    pub divergence_limit: f64,
+}
+
+impl Default for RunSpec {
+    fn default() -> Self {
+        Self {
+            x0: vec![0.4, 1.1, 0.0, 0.0],
+            dt: sim::DEFAULT_DT,
+            horizon: 100.0,
+            trace_period: 0.01,
+            divergence_limit: 1e8,
+        }
+    }
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Output root when `--out` is not given (the run writes `<dir>/<name>/`). Default
+    /// `target/scenarios`.
+    pub dir: Option<String>,
+    /// Whether to draw the figures (`weights`, `states`, `errors`, `buffer`). Default true.
+    pub figures: bool,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            figures: true,
+        }
+    }
+}
+
+/// `[monte_carlo]`: relative spreads `s` of the TRUE plant's parameters and of `x0`; each run
+/// draws `v = v_nominal (1 + s u)`, `u` uniform in `[−1, 1]`; `x0_abs` adds `s u` (for the
+/// zero components of `x0`). The model keeps its nominal values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct MonteCarloSpec {
+    /// Relative spread of `p1`.
+    pub p1: f64,
+    /// Relative spread of `p2`.
+    pub p2: f64,
+    /// Relative spread of `p3`.
+    pub p3: f64,
+    /// Relative spread of `fd1`.
+    pub fd1: f64,
+    /// Relative spread of `fd2`.
+    pub fd2: f64,
+    /// Relative spread of `fs1`.
+    pub fs1: f64,
+    /// Relative spread of `fs2`.
+    pub fs2: f64,
+    /// Relative spreads of `x0` (4 entries; empty = none).
+    pub x0: Vec<f64>,
+    /// Absolute spreads of `x0` (4 entries, units of `x`; empty = none).
+    pub x0_abs: Vec<f64>,
+}
+
+/// The controller of a scenario: the tracking controller on the model, integrated on the true
+/// plant.
+pub type ScenarioController =
+    control::Controller<Manipulator, ScenarioReference, PolynomialBasis<8>, 4, 2, 8>;
+
+/// The closed loop a scenario simulates.
+pub type ScenarioLoop = Mismatched<ScenarioController, Manipulator>;
+
+/// A checked scenario: every value has passed the crates' constructors.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    file: ScenarioFile,
+    source: String,
+    plant: Manipulator,
+    model: Manipulator,
+    reference: ScenarioReference,
+    basis: PolynomialBasis<8>,
+    sim: SimSettings<4>,
+    x0: SVector<f64, 4>,
+}
+
+/// Path segments of a `serde_ignored` path (`Some`/newtype wrappers dropped).
+fn ignored_path(p: &serde_ignored::Path<'_>, out: &mut Vec<Segment>) {
+    match p {
+        serde_ignored::Path::Root => {}
+        serde_ignored::Path::Seq { parent, index } => {
+            ignored_path(parent, out);
+            out.push(Segment::Index(*index));
+        }
+        serde_ignored::Path::Map { parent, key } => {
+            ignored_path(parent, out);
+            out.push(Segment::Key(key.clone()));
+        }
+        serde_ignored::Path::Some { parent }
+        | serde_ignored::Path::NewtypeStruct { parent }
+        | serde_ignored::Path::NewtypeVariant { parent } => ignored_path(parent, out),
+    }
+}
+
+/// The name inside the first pair of backticks of `message` after `prefix`.
+fn backticked<'a>(message: &'a str, prefix: &str) -> Option<&'a str> {
+    let rest = message.strip_prefix(prefix)?;
+    let rest = rest.strip_prefix('`')?;
+    rest.split('`').next()
+}
+
+/// The key path of the table whose value span is exactly `span`.
+fn table_with_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -> Vec<Segment> {
+    fn walk(
+        v: &toml::de::DeValue<'_>,
+        span: &std::ops::Range<usize>,
+        path: &mut Vec<Segment>,
+    ) -> bool {
+        match v {
+            toml::de::DeValue::Table(t) => {
+                for (k, v) in t {
+                    path.push(Segment::Key(k.get_ref().to_string()));
+                    if v.span() == *span || walk(v.get_ref(), span, path) {
+                        return true;
+                    }
+                    path.pop();
+                }
+                false
+            }
+            toml::de::DeValue::Array(a) => {
+                for (i, v) in a.iter().enumerate() {
+                    path.push(Segment::Index(i));
+                    if v.span() == *span || walk(v.get_ref(), span, path) {
+                        return true;
+                    }
+                    path.pop();
+                }
+                false
+            }
+            _ => false,
+        }
+    }
+    let mut path = Vec::new();
+    if root.span() == *span {
+        return path;
+    }
+    let doc = toml::de::DeValue::Table(root.get_ref().clone());
+    if walk(&doc, span, &mut path) {
+        path
+    } else {
+        spans::path_at(root, span.start)
+    }
+}
+
+fn join(path: &[Segment], key: &str) -> String {
+    let p = dotted(path);
+    if p.is_empty() {
+        key.to_string()
+    } else {
+        format!("{p}.{key}")
+    }
+}
+
+/// Turns a deserialisation error of `toml` into a [`ScenarioError`] with the key and line.
+fn classify(
+    file: &str,
+    text: &str,
+    root: &Spanned<DeTable<'_>>,
+    e: &toml::de::Error,
+) -> ScenarioError {
+    let message = e.message().trim().to_string();
+    let span = e.span().unwrap_or(0..0);
+    let line = Some(spans::line_col(text, span.start).0);
+    if let Some(field) = backticked(&message, "missing field ") {
+        let table = table_with_span(root, &span);
+        return ScenarioError::MissingKey {
+            file: file.into(),
+            key: join(&table, field),
+            line,
+        };
+    }
+    let at = spans::path_at(root, span.start);
+    if let Some(field) = backticked(&message, "unknown field ") {
+        let path = match at.last() {
+            Some(Segment::Key(k)) if k == field => at,
+            _ => spans::find_key(root, &at, field).unwrap_or_else(|| {
+                let mut p = at.clone();
+                p.push(Segment::Key(field.to_string()));
+                p
+            }),
+        };
+        return ScenarioError::UnknownKey {
+            file: file.into(),
+            key: dotted(&path),
+            line: line_of(text, root, &path).or(line),
+        };
+    }
+    if let Some(rest) = message.strip_prefix("unexpected keys in table: ") {
+        // toml's own check of enum struct variants; the span is the first unexpected key.
+        let field = rest.split(',').next().unwrap_or(rest).trim();
+        let key = match at.last() {
+            Some(Segment::Key(k)) if k == field => dotted(&at),
+            _ => join(&at, field),
+        };
+        return ScenarioError::UnknownKey {
+            file: file.into(),
+            key,
+            line,
+        };
+    }
+    let message = if message.contains("wanted exactly 1 element")
+        || message.contains("expected map with a single key")
+    {
+        "this table names one variant, so it takes exactly one key (e.g. `{ sv_max = { eps_new = 0.1 } }`)".to_string()
+    } else {
+        message
+    };
+    ScenarioError::InvalidValue {
+        file: file.into(),
+        key: dotted(&at),
+        line,
+        message,
+    }
+}
+
+/// Parses a scenario file's text into its schema, without the crates' checks.
+///
+/// # Errors
+/// [`ScenarioError::Syntax`], [`ScenarioError::UnknownKey`], [`ScenarioError::MissingKey`],
+/// [`ScenarioError::InvalidValue`], each with the key and line.
+pub fn parse_str(text: &str, file: &str) -> std::result::Result<ScenarioFile, ScenarioError> {
+    let root = DeTable::parse(text).map_err(|e| {
+        let (line, column) = spans::line_col(text, e.span().map_or(0, |s| s.start));
+        ScenarioError::Syntax {
+            file: file.into(),
+            line,
+            column,
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    let de = toml::Deserializer::from(root.clone());
+    let mut ignored: Vec<Vec<Segment>> = Vec::new();
+    let parsed: std::result::Result<ScenarioFile, toml::de::Error> =
+        serde_ignored::deserialize(de, |p| {
+            let mut path = Vec::new();
+            ignored_path(&p, &mut path);
+            ignored.push(path);
+        });
+    let parsed = parsed.map_err(|e| classify(file, text, &root, &e))?;
+    if let Some(path) = ignored
+        .iter()
+        .min_by_key(|p| spans::span_of(&root, p).map_or(usize::MAX, |s| s.start))
+    {
+        return Err(ScenarioError::UnknownKey {
+            file: file.into(),
+            key: dotted(path),
+            line: line_of(text, &root, path),
+        });
+    }
+    Ok(parsed)
+}
+
+/// Reads and checks a scenario from its text ([`parse_str`], then [`Scenario::new`]).
+///
+/// # Errors
+/// Every [`ScenarioError`].
+pub fn load_str(text: &str, file: &str) -> std::result::Result<Scenario, ScenarioError> {
+    let parsed = parse_str(text, file)?;
+    Scenario::with_lines(parsed, file, Some(text))
+}
+
+/// The PP cost of the `pp` suite (loose reference barrier), by which every run is ranked
+/// (`comparison_cost_integral`, SPEC §7).
+fn ranking_cost() -> std::result::Result<sim::ComparisonCost<4>, control::Error> {
+    let pp = ControllerSettings::pp();
+    let penalty = match &pp.cost {
+        CostSettings::Prescribed(p) => p.penalty::<4>()?,
+        CostSettings::Quadratic { .. } => {
+            return Err(control::Error::InvalidSetting {
+                name: "pp.cost".into(),
+                value: f64::NAN,
+                reason: "the pp suite must have a prescribed-performance cost".into(),
+            })
+        }
+    };
+    Ok(sim::ComparisonCost { penalty, r: pp.r })
+}
+
+fn is_safe_name(name: &str) -> bool {
+    !name.is_empty()
+        && name != "."
+        && name != ".."
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
+impl Scenario {
+    /// Checks a scenario built in code (errors carry no line numbers).
+    #[allow(dead_code)] // the reproduction suites' overrides (--dt, --recorder) come through here
+    ///
+    /// # Errors
+    /// As [`load_str`] after parsing.
+    pub fn new(file: ScenarioFile, source: &str) -> std::result::Result<Self, ScenarioError> {
+        Self::with_lines(file, source, None)
+    }
+
+    #[allow(clippy::too_many_lines)]
+    fn with_lines(
+        file: ScenarioFile,
+        source: &str,
+        text: Option<&str>,
+    ) -> std::result::Result<Self, ScenarioError> {
+        let root = text.and_then(|t| DeTable::parse(t).ok());
+        let line = |key: &str| -> Option<usize> {
+            let (t, r) = (text?, root.as_ref()?);
+            let path: Vec<Segment> = key
+                .split('.')
+                .map(|s| match s.parse::<usize>() {
+                    Ok(i) if i >= 1 => Segment::Index(i - 1),
+                    _ => Segment::Key(s.to_string()),
+                })
+                .collect();
+            line_of(t, r, &path)
+        };
+        let invalid = |key: &str, message: String| ScenarioError::InvalidValue {
+            file: source.into(),
+            key: key.into(),
+            line: line(key),
+            message,
+        };
+        let rejected = |key: &str, e: CrateError| ScenarioError::Rejected {
+            file: source.into(),
+            key: key.into(),
+            line: line(key),
+            error: Box::new(e),
+        };
+
+        if !is_safe_name(&file.name) {
+            return Err(invalid(
+                "name",
+                format!(
+                    "`{}` is not a folder name (letters, digits, `-`, `_`, `.`)",
+                    file.name
+                ),
+            ));
+        }
+        let plant = file
+            .plant
+            .validate()
+            .map_err(|e| rejected("plant", e.into()))?;
+        let model = match &file.model {
+            Some(m) => m.validate().map_err(|e| rejected("model", e.into()))?,
+            None => plant,
+        };
+        let reference = file.reference.build().map_err(|e| match e {
+            Ok((key, message)) => invalid(&format!("reference.{key}"), message),
+            Err(d) => rejected("reference", d.into()),
+        })?;
+        let basis = match &file.basis {
+            BasisSpec::Paper {} => PolynomialBasis::<8>::paper(),
+            BasisSpec::Polynomial { exponents, scales } => {
+                let mut rows = Vec::with_capacity(exponents.len());
+                for (k, e) in exponents.iter().enumerate() {
+                    let row: [u32; 8] = e.as_slice().try_into().map_err(|_| {
+                        invalid(
+                            &format!("basis.exponents.{}", k + 1),
+                            format!(
+                                "expected 8 exponents (eta = [e1..e4, xr1..xr4]), got {}",
+                                e.len()
+                            ),
+                        )
+                    })?;
+                    rows.push(row);
+                }
+                let scales = scales.clone().unwrap_or_else(|| vec![1.0; rows.len()]);
+                PolynomialBasis::<8>::new(rows, scales).map_err(|e| rejected("basis", e.into()))?
+            }
+        };
+        let run = &file.run;
+        if run.x0.len() != 4 {
+            return Err(invalid(
+                "run.x0",
+                format!(
+                    "expected 4 entries [q1, q2, dq1, dq2], got {}",
+                    run.x0.len()
+                ),
+            ));
+        }
+        if let Some(i0) = run.x0.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(
+                &format!("run.x0.{}", i0 + 1),
+                format!("must be finite, got {}", run.x0[i0]),
+            ));
+        }
+        let x0 = SVector::<f64, 4>::from_column_slice(&run.x0);
+
+        // The metrics funnel: the cost's own error funnel when it has one, else the PP-OTCP
+        // funnel of SPEC §6 (so max_funnel_ratio means the same for every suite).
+        let valid = file
+            .controller
+            .validate::<4, 2>()
+            .map_err(|e| rejected("controller", e.into()))?;
+        let mut sim = SimSettings::<4>::paper();
+        if let Some(f) = valid.cost().error_funnel() {
+            sim.metrics_funnel = f.clone();
+        }
+        sim.dt = run.dt;
+        sim.horizon = run.horizon;
+        sim.trace_period = run.trace_period;
+        sim.divergence_limit = run.divergence_limit;
+        sim.comparison_cost = Some(ranking_cost().map_err(|e| rejected("controller", e.into()))?);
+        sim.validate().map_err(|e| rejected("run", e.into()))?;
+        if let Some(mc) = &file.monte_carlo {
+            let spreads = [
+                ("p1", mc.p1),
+                ("p2", mc.p2),
+                ("p3", mc.p3),
+                ("fd1", mc.fd1),
+                ("fd2", mc.fd2),
+                ("fs1", mc.fs1),
+                ("fs2", mc.fs2),
+            ];
+            for (k, s) in spreads {
+                if !(s.is_finite() && (0.0..1.0).contains(&s)) {
+                    return Err(invalid(
+                        &format!("monte_carlo.{k}"),
+                        format!("a relative spread must be finite and in [0, 1), got {s}"),
+                    ));
+                }
+            }
+            for (k, v) in [("x0", &mc.x0), ("x0_abs", &mc.x0_abs)] {
+                if !(v.is_empty() || v.len() == 4) {
+                    return Err(invalid(
+                        &format!("monte_carlo.{k}"),
+                        format!("expected 4 entries or none, got {}", v.len()),
+                    ));
+                }
+                if let Some(i0) = v.iter().position(|s| !(s.is_finite() && *s >= 0.0)) {
+                    return Err(invalid(
+                        &format!("monte_carlo.{k}.{}", i0 + 1),
+                        format!("a spread must be finite and >= 0, got {}", v[i0]),
+                    ));
+                }
+            }
+        }
+        let scenario = Self {
+            file,
+            source: source.into(),
+            plant,
+            model,
+            reference,
+            basis,
+            sim,
+            x0,
+        };
+        // Build the controller once: Controller::new checks the law, the buffer, the sizes
+        // (initial weights against the basis) and solves the CARE of an LQR start.
+        scenario
+            .controller()
+            .map_err(|e| rejected("controller", e.into()))?;
+        Ok(scenario)
+    }
+
+    /// The schema as read.
+    #[must_use]
+    #[allow(dead_code)] // used by the sweep and the tests
+    pub fn file(&self) -> &ScenarioFile {
+        &self.file
+    }
+
+    /// Where it came from (file name).
+    #[must_use]
+    #[allow(dead_code)] // used by the sweep and the tests
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// The run's name.
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.file.name
+    }
+
+    /// The controller settings.
+    #[must_use]
+    #[allow(dead_code)] // used by the sweep and the tests
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.file.controller
+    }
+
+    /// The integration settings (with the metrics funnel and ranking cost).
+    #[must_use]
+    #[allow(dead_code)] // used by the sweep and the tests
+    pub fn sim_settings(&self) -> &SimSettings<4> {
+        &self.sim
+    }
+
+    /// `x(0)`.
+    #[must_use]
+    #[allow(dead_code)] // used by the sweep and the tests
+    pub fn x0(&self) -> SVector<f64, 4> {
+        self.x0
+    }
+
+    /// A fresh controller on the model plant.
+    ///
+    /// # Errors
+    /// As [`control::Controller::new`].
+    pub fn controller(&self) -> control::Result<ScenarioController> {
+        control::Controller::new(
+            self.model,
+            self.reference.clone(),
+            self.basis.clone(),
+            &self.file.controller,
+        )
+    }
+
+    /// A fresh closed loop: the controller integrated on the true plant.
+    ///
+    /// # Errors
+    /// As [`control::Controller::new`].
+    pub fn closed_loop(&self) -> control::Result<ScenarioLoop> {
+        Ok(Mismatched::new(self.controller()?, self.plant))
+    }
+
+    /// Simulates the scenario; returns the run and its wall time (s).
+    ///
+    /// # Errors
+    /// Hard errors of the simulator (numerical events are outcomes in the run).
+    pub fn simulate(&self, progress: &mut dyn FnMut(f64)) -> Result<(sim::Run, f64)> {
+        let start = Instant::now();
+        let mut cl = self
+            .closed_loop()
+            .with_context(|| format!("{}: building the controller", self.source))?;
+        let run = sim::simulate(&mut cl, &self.x0, &self.sim, progress)
+            .with_context(|| format!("{}: simulation", self.source))?;
+        Ok((run, start.elapsed().as_secs_f64()))
+    }
+
+    /// The paper's literal preset the deviations are listed against.
+    #[must_use]
+    pub fn paper_preset(&self) -> PaperPreset {
+        self.file
+            .compare_with
+            .unwrap_or(match self.file.controller.cost {
+                CostSettings::Prescribed(_) => PaperPreset::PaperPp,
+                CostSettings::Quadratic { .. } => PaperPreset::PaperOtcp,
+            })
+    }
+
+    /// The `config` object of `metrics.json` (without the scenario text).
+    #[must_use]
+    pub fn config(&self) -> Value {
+        config_json(&self.file, &self.sim)
+    }
+
+    /// Every departure from the paper's literal setting, with its reason.
+    #[must_use]
+    pub fn deviations(&self) -> Vec<String> {
+        let paper = ScenarioFile {
+            name: String::new(),
+            description: String::new(),
+            compare_with: None,
+            plant: ManipulatorParams::default(),
+            model: None,
+            reference: ReferenceSpec::Paper {},
+            basis: BasisSpec::Paper {},
+            controller: self.paper_preset().settings(),
+            run: RunSpec::default(),
+            output: OutputSpec::default(),
+            monte_carlo: None,
+        };
+        let mut sim = self.sim.clone();
+        let r = RunSpec::default();
+        sim.dt = r.dt;
+        sim.horizon = r.horizon;
+        sim.trace_period = r.trace_period;
+        sim.divergence_limit = r.divergence_limit;
+        crate::deviations::deviations(&config_json(&paper, &sim), &self.config())
+    }
+
+    /// The scenario as TOML text (the resolved file: enough to rerun it).
+    ///
+    /// # Errors
+    /// Serialisation errors of `toml`.
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string(&self.file)?)
+    }
+}
+
+/// The `config` object of `metrics.json`: controller, plants, reference, basis, start and
+/// integration settings.
+fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
+    let reference = match &file.reference {
+        ReferenceSpec::Paper {} => json!("paper: x_r(t) = [0.5 cos 2t, cos t, -sin 2t, -sin t]"),
+        other => json!(other),
+    };
+    let basis = match &file.basis {
+        BasisSpec::Paper {} => json!("paper (SPEC §4, 23 terms)"),
+        other => json!(other),
+    };
+    json!({
+        "controller": file.controller,
+        "plant": file.plant,
+        "model_plant": file.model.unwrap_or(file.plant),
+        "reference": reference,
+        "basis": basis,
+        "x0": file.run.x0,
+        "dt": sim.dt,
+        "horizon_s": sim.horizon,
+        "trace_period_s": sim.trace_period,
+        "divergence_limit": sim.divergence_limit,
+        "ranking_cost": "the pp suite's PP cost (comparison_cost_integral)",
+    })
+}
+
+/// The alpha of the metrics funnel (for the `errors` figure's bands).
+fn funnel_alpha(s: &Scenario) -> Vec<f64> {
+    s.sim.metrics_funnel.alpha().to_vec()
+}
+
+/// The one harness of every scenario run: simulate, then write `DIR/<name>/metrics.json`,
+/// `trace.csv` and the figures (SPEC §7). Nothing is created before the simulation has
+/// finished; the scenario was checked whole when it was read.
+///
+/// # Errors
+/// Hard errors of the simulation; I/O errors.
+pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let (run, wall) = s.simulate(&mut |t| {
+        pb.set_position((t * 10.0).round() as u64);
+        pb.set_message(format!("{t:6.1}"));
+    })?;
+    pb.finish_with_message(format!(
+        "{:6.1} {}",
+        run.metrics.t_end_s, run.metrics.status
+    ));
+    let mut config = s.config();
+    if let Some(obj) = config.as_object_mut() {
+        obj.insert("scenario".into(), json!(s.to_toml()?));
+    }
+    let mut metrics = serde_json::to_value(&run.metrics)?;
+    let obj = metrics
+        .as_object_mut()
+        .context("metrics must serialise to a JSON object")?;
+    obj.insert("suite".into(), json!(s.name()));
+    obj.insert("config".into(), config);
+    obj.insert("deviations".into(), json!(s.deviations()));
+    obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
+    obj.insert("wall_time_s".into(), json!(wall));
+
+    let dir = out.join(s.name());
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
+    sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
+    if s.file.output.figures {
+        crate::figures::suite_figures(&dir, s.name(), &run.trace, &funnel_alpha(s))?;
+    }
+    Ok(SuiteOutput {
+        name: s.name().to_string(),
+        metrics,
+        trace: run.trace,
+        extra_markdown: None,
+    })
+}
+
+/// Options of `cargo xtask run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …).
+    pub scenario: String,
+    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
+    /// `target/scenarios`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a value before the run: `--set controller.law.k_c=5` (repeatable; dotted key,
+    /// array elements 1-based).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// The text of a scenario given by path or by embedded name, with the name used in messages.
+///
+/// # Errors
+/// [`ScenarioError::Io`] when it is neither a readable file nor an embedded name.
+pub fn scenario_text(arg: &str) -> std::result::Result<(String, String), ScenarioError> {
+    let path = Path::new(arg);
+    if path.exists() {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+            file: arg.into(),
+            message: e.to_string(),
+        })?;
+        return Ok((text, arg.into()));
+    }
+    if let Some(t) = builtin(arg) {
+        return Ok((t.to_string(), format!("scenarios/{arg}.toml (embedded)")));
+    }
+    Err(ScenarioError::Io {
+        file: arg.into(),
+        message: format!(
+            "no such file, and not an embedded scenario ({})",
+            BUILTIN
+                .iter()
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    })
+}
+
+/// A `toml` value from the text of a command-line value: a number, a boolean, an array or
+/// inline table in TOML syntax, else a string.
+#[must_use]
+pub fn cli_value(text: &str) -> toml::Value {
+    let doc = format!("v = {text}");
+    match doc.parse::<toml::Table>() {
+        Ok(mut t) => t
+            .remove("v")
+            .map_or_else(|| toml::Value::String(text.into()), integral),
+        Err(_) => toml::Value::String(text.into()),
+    }
+}
+
+/// An integral float as an integer (so that counts such as `buffer.capacity` can be set from
+/// `30.0`; a float setting accepts an integer).
+#[must_use]
+pub fn integral(v: toml::Value) -> toml::Value {
+    match v {
+        toml::Value::Float(f) if f.fract() == 0.0 && f.abs() < 9e15 =>
+        {
+            #[allow(clippy::cast_possible_truncation)]
+            toml::Value::Integer(f as i64)
+        }
+        other => other,
+    }
+}
+
+/// Sets the value at a dotted key (array elements 1-based), creating missing tables; an
+/// integral float is written as an integer ([`integral`]).
+///
+/// # Errors
+/// A message when the path goes through a value that is neither a table nor an array, or an
+/// array index is out of range.
+pub fn set_path(
+    table: &mut toml::Table,
+    key: &str,
+    value: toml::Value,
+) -> std::result::Result<(), String> {
+    fn set_in(
+        t: &mut toml::Table,
+        segs: &[&str],
+        key: &str,
+        value: toml::Value,
+    ) -> std::result::Result<(), String> {
+        let Some((first, rest)) = segs.split_first() else {
+            return Err(format!("`{key}` is not a dotted key"));
+        };
+        if rest.is_empty() {
+            t.insert((*first).to_string(), integral(value));
+            return Ok(());
+        }
+        let child = t
+            .entry((*first).to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        set_value(child, rest, key, value)
+    }
+    fn set_value(
+        v: &mut toml::Value,
+        segs: &[&str],
+        key: &str,
+        value: toml::Value,
+    ) -> std::result::Result<(), String> {
+        match v {
+            toml::Value::Table(t) => set_in(t, segs, key, value),
+            toml::Value::Array(a) => {
+                let Some((first, rest)) = segs.split_first() else {
+                    return Err(format!("`{key}` is not a dotted key"));
+                };
+                let n = a.len();
+                let i = match first.parse::<usize>() {
+                    Ok(i) if (1..=n).contains(&i) => i - 1,
+                    _ => {
+                        return Err(format!(
+                            "`{first}` in `{key}`: expected an element number 1..={n} of an array"
+                        ))
+                    }
+                };
+                if rest.is_empty() {
+                    a[i] = value;
+                    Ok(())
+                } else {
+                    set_value(&mut a[i], rest, key, value)
+                }
+            }
+            _ => Err(format!("`{key}`: goes through a value that is not a table")),
+        }
+    }
+    let segs: Vec<&str> = key.split('.').map(str::trim).collect();
+    if segs.iter().any(|s| s.is_empty()) {
+        return Err(format!("`{key}` is not a dotted key"));
+    }
+    set_in(table, &segs, key, value)
+}
+
+/// Applies `KEY=VALUE` overrides to a scenario's text; returns the new text.
+///
+/// # Errors
+/// A syntax error of the base text, a malformed assignment, or a path that cannot be set.
+pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
+    if sets.is_empty() {
+        return Ok(text.to_string());
+    }
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| anyhow::anyhow!("{file}: {}", e.message()))?;
+    for s in sets {
+        let (k, v) = s
+            .split_once('=')
+            .with_context(|| format!("`{s}`: expected KEY=VALUE"))?;
+        set_path(&mut table, k.trim(), cli_value(v.trim())).map_err(anyhow::Error::msg)?;
+    }
+    Ok(toml::to_string(&table)?)
+}
+
+/// Entry point of `cargo xtask run`.
+///
+/// # Errors
+/// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
+pub fn run_command(args: &RunArgs) -> Result<()> {
+    let (text, file) = scenario_text(&args.scenario)?;
+    let text = apply_sets(&text, &file, &args.set)?;
+    let scenario = load_str(&text, &file)?;
+    let out = args
+        .out
+        .clone()
+        .or_else(|| scenario.file.output.dir.clone().map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("target/scenarios"));
+    let pb = ProgressBar::new((scenario.sim.horizon * 10.0).round() as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:30}] t = {msg} s  ({elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(scenario.name().to_string());
+    let o = run_scenario(&scenario, &out, &pb)?;
+    let m = &o.metrics;
+    let f = |k: &str| m.get(k).and_then(Value::as_f64);
+    println!(
+        "{}: status {}, t_end {} s, max funnel ratio {:?}, first violation {:?} s, cost {:?}, wall {:.2} s",
+        o.name,
+        m.get("status").and_then(Value::as_str).unwrap_or("-"),
+        f("t_end_s").unwrap_or(f64::NAN),
+        m.get("max_funnel_ratio"),
+        f("first_violation_time_s"),
+        f("cost_integral"),
+        f("wall_time_s").unwrap_or(f64::NAN),
+    );
+    println!("wrote {}", out.join(&o.name).display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,126 @@
+//! Errors of scenario files: where (file, dotted key, 1-based line) and what, with the typed
+//! error of the crate that rejected a value.
+
+/// The typed error of the crate whose constructor rejected a value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CrateError {
+    /// `control` (controller settings, costs, funnels, CARE, …).
+    #[error(transparent)]
+    Control(#[from] control::Error),
+    /// `dynamics` (plant parameters, references).
+    #[error(transparent)]
+    Dynamics(#[from] dynamics::Error),
+    /// `critic` (bases).
+    #[error(transparent)]
+    Critic(#[from] critic::Error),
+    /// `sim` (integration settings).
+    #[error(transparent)]
+    Sim(#[from] sim::Error),
+}
+
+/// What is wrong with a scenario file. Every variant names the file and the key; `line` is
+/// the 1-based line of the key (or of the table that lacks it), `None` for a scenario built in
+/// code rather than read from text.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The text is not TOML.
+    #[error("{file}:{line}:{column}: TOML syntax error: {message}")]
+    Syntax {
+        /// File name.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A key the schema does not know.
+    #[error("{file}:{}: unknown key `{key}`", fmt_line(*.line))]
+    UnknownKey {
+        /// File name.
+        file: String,
+        /// Dotted key (array elements 1-based).
+        key: String,
+        /// 1-based line of the key.
+        line: Option<usize>,
+    },
+    /// A required key is absent.
+    #[error("{file}:{}: missing key `{key}`", fmt_line(*.line))]
+    MissingKey {
+        /// File name.
+        file: String,
+        /// Dotted key that is required.
+        key: String,
+        /// 1-based line of the table that lacks it.
+        line: Option<usize>,
+    },
+    /// A value of the wrong type or shape, or out of the scenario's own domain.
+    #[error("{file}:{}: invalid value for `{key}`: {message}", fmt_line(*.line))]
+    InvalidValue {
+        /// File name.
+        file: String,
+        /// Dotted key.
+        key: String,
+        /// 1-based line.
+        line: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value rejected by a crate's constructor, with that crate's typed error.
+    #[error("{file}:{}: `{key}`: {error}", fmt_line(*.line))]
+    Rejected {
+        /// File name.
+        file: String,
+        /// Dotted key of the section that was being built (`controller`, `plant`, `run`, …).
+        key: String,
+        /// 1-based line of that section.
+        line: Option<usize>,
+        /// The crate's error (boxed: it is large, and errors are cold).
+        error: Box<CrateError>,
+    },
+    /// The file could not be read.
+    #[error("{file}: cannot read: {message}")]
+    Io {
+        /// File name.
+        file: String,
+        /// The OS message.
+        message: String,
+    },
+}
+
+fn fmt_line(line: Option<usize>) -> String {
+    line.map_or_else(|| "-".into(), |l| l.to_string())
+}
+
+// `key` and `line` are the accessors the tests (and callers that report errors
+// structurally) use.
+#[allow(dead_code)]
+impl ScenarioError {
+    /// The dotted key the error is about (`None` for syntax and I/O errors).
+    #[must_use]
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ScenarioError::UnknownKey { key, .. }
+            | ScenarioError::MissingKey { key, .. }
+            | ScenarioError::InvalidValue { key, .. }
+            | ScenarioError::Rejected { key, .. } => Some(key),
+            ScenarioError::Syntax { .. } | ScenarioError::Io { .. } => None,
+        }
+    }
+
+    /// The 1-based line, when known.
+    #[must_use]
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            ScenarioError::Syntax { line, .. } => Some(*line),
+            ScenarioError::UnknownKey { line, .. }
+            | ScenarioError::MissingKey { line, .. }
+            | ScenarioError::InvalidValue { line, .. }
+            | ScenarioError::Rejected { line, .. } => *line,
+            ScenarioError::Io { .. } => None,
+        }
+    }
+}

@@ -1,0 +1,362 @@
+//! Tests of scenario files: the suites' files resolve to the suites' settings, errors name
+//! the key and line, and the scenario path reproduces the suite path bit for bit.
+
+use super::*;
+
+fn load(name: &str) -> Scenario {
+    let text = builtin(name).expect("embedded");
+    load_str(text, name).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn suite_files_resolve_to_the_named_settings() {
+    assert_eq!(
+        load("otcp-paper").settings(),
+        &ControllerSettings::paper_otcp()
+    );
+    assert_eq!(load("pp-paper").settings(), &ControllerSettings::paper_pp());
+    assert_eq!(load("otcp").settings(), &ControllerSettings::otcp());
+    assert_eq!(load("pp").settings(), &ControllerSettings::pp());
+    assert_eq!(load("robustness-pp").settings(), &ControllerSettings::pp());
+    let s = load("pp");
+    assert_eq!(s.file().plant, ManipulatorParams::default());
+    assert_eq!(s.x0(), crate::reproduce::paper_x0());
+    assert_eq!(s.sim_settings().dt.to_bits(), sim::DEFAULT_DT.to_bits());
+    assert!((s.sim_settings().horizon - 100.0).abs() < 1e-12);
+}
+
+#[test]
+fn suite_deviations_are_the_working_configurations_only() {
+    assert!(load("pp-paper")
+        .deviations()
+        .iter()
+        .all(|d| d.starts_with("[R")));
+    let pp = load("pp").deviations().join("\n");
+    for k in [
+        "buffer.replay",
+        "initial_weights",
+        "law.k_c",
+        "law.k_e",
+        "reference_ppf",
+    ] {
+        assert!(pp.contains(k), "pp deviations lack {k}: {pp}");
+    }
+    assert!(!pp.contains("plant"), "{pp}");
+}
+
+const MINIMAL: &str = r#"
+name = "mini"
+[controller]
+r = [1.0, 1.0]
+initial_weights = "zero"
+[controller.cost]
+kind = "quadratic"
+q = [8.0, 8.0, 8.0, 8.0]
+[controller.law]
+k_c = 10.0
+[controller.buffer]
+[run]
+horizon = 0.05
+"#;
+
+#[test]
+fn a_minimal_file_takes_the_defaults() {
+    let s = load_str(MINIMAL, "mini.toml").expect("valid");
+    assert_eq!(s.file().plant, ManipulatorParams::default());
+    assert_eq!(s.settings().buffer, critic::BufferSettings::default());
+    assert!((s.settings().law.k_e - 10.0).abs() < 1e-12);
+}
+
+fn err(text: &str) -> ScenarioError {
+    load_str(text, "t.toml").expect_err("must be rejected")
+}
+
+#[test]
+fn unknown_keys_name_the_key_and_line() {
+    // Inside a table whose type denies unknown fields.
+    let e = err(&MINIMAL.replace("[run]\n", "[run]\nhorizn = 3.0\n"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, line: Some(13), .. } if key == "run.horizn"),
+        "{e:?}"
+    );
+    // Inside a critic table with serde(default) (found by serde_ignored).
+    let e = err(&MINIMAL.replace("k_c = 10.0\n", "k_c = 10.0\nkc = 1.0\n"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, line: Some(11), .. } if key == "controller.law.kc"),
+        "{e:?}"
+    );
+    // At the top level.
+    let e = err(&format!("{MINIMAL}\nfoo = 1\n"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, .. } if key.ends_with("foo")),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("foo"), "{e}");
+}
+
+#[test]
+fn missing_and_mistyped_values_name_the_key() {
+    let e = err(&MINIMAL.replace("r = [1.0, 1.0]\n", ""));
+    assert!(
+        matches!(&e, ScenarioError::MissingKey { key, .. } if key == "controller.r"),
+        "{e:?}"
+    );
+    let e = err(&MINIMAL.replace("k_c = 10.0", "k_c = \"ten\""));
+    assert!(
+        matches!(&e, ScenarioError::InvalidValue { key, line: Some(10), .. } if key == "controller.law.k_c"),
+        "{e:?}"
+    );
+    let e = err("name = [");
+    assert!(matches!(e, ScenarioError::Syntax { line: 1, .. }), "{e:?}");
+}
+
+#[test]
+fn invalid_values_carry_the_crates_typed_errors() {
+    let e = err(&MINIMAL.replace("k_c = 10.0", "k_c = -1.0"));
+    assert!(
+        matches!(
+            &e,
+            ScenarioError::Rejected { key, error: source, .. }
+                if key == "controller" && matches!(&**source, CrateError::Control(control::Error::Critic(critic::Error::InvalidSetting { name, .. })) if name == "k_c")
+        ),
+        "{e:?}"
+    );
+    let e = err(&format!("{MINIMAL}\n[plant]\np1 = 0.1\np2 = 0.196\np3 = 0.242\nfd1 = 5.3\nfd2 = 1.1\nfs1 = 8.45\nfs2 = 2.35\n"));
+    assert!(
+        matches!(
+            &e,
+            ScenarioError::Rejected { key, line: Some(_), error: source, .. }
+                if key == "plant" && matches!(**source, CrateError::Dynamics(dynamics::Error::MassNotPositiveDefinite { .. }))
+        ),
+        "{e:?}"
+    );
+    let e = err(&MINIMAL.replace("horizon = 0.05", "horizon = 0.05\ndt = nan"));
+    assert!(
+        matches!(&e, ScenarioError::Rejected { key, error: source, .. } if key == "run" && matches!(**source, CrateError::Sim(_))),
+        "{e:?}"
+    );
+    let e = err(&MINIMAL.replace("\"zero\"", "{ given = [1.0, 2.0] }"));
+    assert!(
+        matches!(
+            &e,
+            ScenarioError::Rejected { error: source, .. }
+                if matches!(**source, CrateError::Control(control::Error::DimensionMismatch { .. }))
+        ),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn set_path_edits_nested_keys_and_array_elements() {
+    let mut t: toml::Table = MINIMAL.parse().expect("toml");
+    set_path(&mut t, "controller.law.k_e", toml::Value::Float(2.5)).expect("settable");
+    set_path(&mut t, "controller.cost.q.2", toml::Value::Float(3.0)).expect("settable");
+    set_path(
+        &mut t,
+        "controller.buffer.capacity",
+        toml::Value::Float(30.0),
+    )
+    .expect("settable");
+    assert!(set_path(&mut t, "controller.cost.q.9", toml::Value::Float(3.0)).is_err());
+    let s = load_str(&toml::to_string(&t).expect("ser"), "edited").expect("valid");
+    assert!((s.settings().law.k_e - 2.5).abs() < 1e-12);
+    assert_eq!(s.settings().buffer.capacity, 30);
+    let CostSettings::Quadratic { q } = &s.settings().cost else {
+        panic!("quadratic")
+    };
+    assert!((q[1] - 3.0).abs() < 1e-12);
+}
+
+/// The suite path of `reproduce` before scenarios: the named settings on the paper's plant,
+/// reference and basis, the paper's x0, `SimSettings::paper()` with the ranking cost.
+fn suite_path_trace(settings: &ControllerSettings, horizon: f64) -> String {
+    let mut c = control::ManipulatorController::paper(settings).expect("valid");
+    let mut s = SimSettings::<4>::paper();
+    s.horizon = horizon;
+    s.comparison_cost = Some(ranking_cost().expect("pp cost"));
+    let run = sim::simulate(&mut c, &crate::reproduce::paper_x0(), &s, &mut |_| {}).expect("runs");
+    sim::trace_csv(&run.trace).expect("csv")
+}
+
+#[test]
+fn the_pp_file_reproduces_the_pp_suite_bit_for_bit() {
+    let horizon = 2.0;
+    let text = apply_sets(
+        builtin("pp").expect("embedded"),
+        "pp",
+        &[format!("run.horizon={horizon}")],
+    )
+    .expect("settable");
+    let s = load_str(&text, "pp").expect("valid");
+    let (run, _) = s.simulate(&mut |_| {}).expect("runs");
+    let scenario_csv = sim::trace_csv(&run.trace).expect("csv");
+    let suite_csv = suite_path_trace(&ControllerSettings::pp(), horizon);
+    assert_eq!(run.trace.len(), 201);
+    assert!(scenario_csv == suite_csv, "trace.csv bytes differ");
+}
+
+#[test]
+fn an_invalid_file_writes_nothing() {
+    let out = std::env::temp_dir().join(format!("xtask-scenario-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let path = out.with_extension("toml");
+    std::fs::write(&path, MINIMAL.replace("k_c = 10.0", "k_c = -1.0")).expect("temp file");
+    let args = RunArgs {
+        scenario: path.display().to_string(),
+        out: Some(out.clone()),
+        set: Vec::new(),
+    };
+    assert!(run_command(&args).is_err());
+    assert!(
+        !out.exists(),
+        "nothing may be created for an invalid scenario"
+    );
+    let _ = std::fs::remove_file(&path);
+}
+
+/// Every dotted table key and array element of a document (array elements 1-based).
+fn paths(v: &toml::Value, prefix: &str, out: &mut Vec<(String, bool)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                out.push((p.clone(), true));
+                paths(v, &p, out);
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                let p = format!("{prefix}.{}", i + 1);
+                out.push((p.clone(), false));
+                paths(v, &p, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn remove_path(t: &mut toml::Table, key: &str) {
+    let segs: Vec<&str> = key.split('.').collect();
+    let mut cur = t;
+    for s in &segs[..segs.len() - 1] {
+        match cur.get_mut(*s) {
+            Some(toml::Value::Table(next)) => cur = next,
+            _ => return,
+        }
+    }
+    cur.remove(segs[segs.len() - 1]);
+}
+
+fn value_strategy() -> impl proptest::strategy::Strategy<Value = toml::Value> {
+    use proptest::prelude::*;
+    prop_oneof![
+        any::<i64>().prop_map(toml::Value::Integer),
+        any::<f64>().prop_map(toml::Value::Float),
+        Just(toml::Value::Float(f64::NAN)),
+        Just(toml::Value::Float(-1.0)),
+        Just(toml::Value::Float(0.0)),
+        any::<bool>().prop_map(toml::Value::Boolean),
+        "[a-z_]{0,8}".prop_map(toml::Value::String),
+        Just(toml::Value::Array(Vec::new())),
+        Just(toml::Value::Array(vec![toml::Value::Float(1.0); 3])),
+        Just(toml::Value::Table(toml::Table::new())),
+    ]
+}
+
+mod malformed {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn base() -> (toml::Table, Vec<(String, bool)>) {
+        let t: toml::Table = builtin("pp")
+            .expect("embedded")
+            .replace("horizon = 100.0", "horizon = 0.01")
+            .parse()
+            .expect("toml");
+        let mut p = Vec::new();
+        paths(&toml::Value::Table(t.clone()), "", &mut p);
+        (t, p)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 96, failure_persistence: None, ..ProptestConfig::default() })]
+
+        /// A removed key: accepted (it has a default) or a typed error naming a key; a
+        /// missing-key error names exactly the removed key.
+        #[test]
+        fn removed_keys(pick in any::<proptest::sample::Index>()) {
+            let (mut t, p) = base();
+            let keys: Vec<&String> = p.iter().filter(|(_, table_key)| *table_key).map(|(k, _)| k).collect();
+            let key = keys[pick.index(keys.len())].clone();
+            remove_path(&mut t, &key);
+            let text = toml::to_string(&t).expect("ser");
+            if let Err(e) = load_str(&text, "m.toml") {
+                prop_assert!(e.key().is_some_and(|k| !k.is_empty()), "{e:?}");
+                if let ScenarioError::MissingKey { key: k, .. } = &e {
+                    prop_assert_eq!(k, &key);
+                }
+            }
+        }
+
+        /// A value replaced by one of another type or out of its domain: accepted or a typed
+        /// error naming a key and a line.
+        #[test]
+        fn replaced_values(pick in any::<proptest::sample::Index>(), v in value_strategy()) {
+            let (mut t, p) = base();
+            let key = p[pick.index(p.len())].0.clone();
+            set_path(&mut t, &key, v).expect("settable");
+            let text = toml::to_string(&t).expect("ser");
+            if let Err(e) = load_str(&text, "m.toml") {
+                prop_assert!(e.key().is_some_and(|k| !k.is_empty()), "{e:?}");
+                prop_assert!(e.line().is_some(), "{e:?}");
+            }
+        }
+
+        /// An unknown key anywhere is reported as such, by name, with its line.
+        #[test]
+        fn unknown_keys(pick in any::<proptest::sample::Index>()) {
+            let (mut t, p) = base();
+            let mut tables: Vec<String> = vec![String::new()];
+            let doc = toml::Value::Table(t.clone());
+            for (k, _) in &p {
+                let mut cur = &doc;
+                for s in k.split('.') {
+                    cur = match cur {
+                        toml::Value::Table(t) => &t[s],
+                        toml::Value::Array(a) => &a[s.parse::<usize>().expect("index") - 1],
+                        _ => unreachable!("paths go through tables and arrays"),
+                    };
+                }
+                if cur.is_table() {
+                    tables.push(k.clone());
+                }
+            }
+            let at = tables[pick.index(tables.len())].clone();
+            let key = if at.is_empty() { "zz_unknown".to_string() } else { format!("{at}.zz_unknown") };
+            set_path(&mut t, &key, toml::Value::Integer(1)).expect("settable");
+            let text = toml::to_string(&t).expect("ser");
+            let r = load_str(&text, "m.toml");
+            prop_assert!(r.is_err(), "unknown key {key} was accepted");
+            let Err(e) = r else { unreachable!("checked") };
+            // An enum table (one key: the variant) with a second key is an invalid value of
+            // that table (or, inside a tagged table, of the tagged table: serde keeps no finer
+            // position there); everywhere else the key itself is unknown.
+            prop_assert!(
+                matches!(&e, ScenarioError::UnknownKey { key: k, line: Some(_), .. } if *k == key)
+                    || matches!(&e, ScenarioError::InvalidValue { key: k, line: Some(_), message, .. }
+                        if at.starts_with(k.as_str()) && message.contains("exactly one key")),
+                "{key}: {e:?}"
+            );
+        }
+
+        /// Arbitrary text never panics.
+        #[test]
+        fn arbitrary_text(text in "[a-z_=\\[\\]\\.\"0-9 \n{},]{0,200}") {
+            let _ = load_str(&text, "junk.toml");
+        }
+    }
+}
