@@ -811,7 +811,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
     if s.file.output.figures {
-        crate::figures::suite_figures(&dir, s.name(), &run.trace, &funnel_alpha(s))?;
+        crate::figures::suite_figures(&dir, s.name(), &run.trace, &funnel_alpha(s), true)?;
     }
     Ok(SuiteOutput {
         name: s.name().to_string(),

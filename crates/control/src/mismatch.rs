@@ -12,7 +12,7 @@ use critic::{BufferDiagnostics, CostUndefined};
 use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
 
-use crate::controller::{BufferStatus, ClosedLoop, Control};
+use crate::controller::{BufferStatus, ClosedLoop, Control, StageRates};
 use crate::cost::RunningCost;
 use crate::error::Result;
 
@@ -86,8 +86,37 @@ where
         self.inner.parameter_rate(t, x, w, out)
     }
 
+    /// The inner loop's (fused) rates with the plant rate replaced by the true plant's at the
+    /// same input: `u`, `theta`, `|Y|²` and `wdot` depend only on the controller.
+    fn rates(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+    ) -> Result<StageRates<N, M>> {
+        let mut r = self.inner.rates(t, x, w, wdot)?;
+        r.xdot = self.true_plant.xdot(x, &r.control.u);
+        Ok(r)
+    }
+
+    fn evaluation_epoch(&self) -> Option<u64> {
+        self.inner.evaluation_epoch()
+    }
+
     fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
         self.inner.before_step(t, x, w)
+    }
+
+    fn check_step_with(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        dt: f64,
+        y_norm2: Option<f64>,
+    ) -> Result<()> {
+        self.inner.check_step_with(t, x, w, dt, y_norm2)
     }
 
     fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
@@ -162,7 +191,7 @@ mod tests {
             Manipulator::paper(),
         );
         let mut off = Mismatched::new(model, heavier);
-        let x = SVector::<f64, 4>::new(0.4, 1.1, 0.3, -0.2);
+        let x = SVector::<f64, 4>::new(0.3, 0.9, -0.8, -0.45); // inside the funnel at t = 0.5
         let w = plain.initial_parameters();
         let u = plain.control(0.5, &x, &w).expect("defined").u;
         assert_eq!(
@@ -173,6 +202,16 @@ mod tests {
         assert_eq!(off.control(0.5, &x, &w).expect("defined").u, u);
         assert_eq!(off.plant_rate(&x, &u), heavier.xdot(&x, &u));
         assert_ne!(off.plant_rate(&x, &u), plain.plant_rate(&x, &u));
+        // The fused rates agree with the separate calls, with the true plant's xdot.
+        let mut wdot = DVector::zeros(w.len());
+        let mut wdot_plain = DVector::zeros(w.len());
+        let r = off.rates(0.5, &x, &w, &mut wdot).expect("defined");
+        let rp = plain.rates(0.5, &x, &w, &mut wdot_plain).expect("defined");
+        assert_eq!(r.xdot, heavier.xdot(&x, &u));
+        assert_eq!(r.control, rp.control);
+        assert_eq!(wdot, wdot_plain);
+        let rs = same.rates(0.5, &x, &w, &mut wdot).expect("defined");
+        assert_eq!(rs, rp);
         assert_eq!(off.parameter_count(), plain.parameter_count());
     }
 }
