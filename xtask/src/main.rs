@@ -4,6 +4,8 @@
 //!   runs the reproduction suites of SPEC §7 and writes figures, metrics and `REPORT.md`.
 //! - `cargo xtask run SCENARIO.toml [--out DIR] [--set KEY=VALUE]…` runs one scenario file
 //!   (docs/SCENARIOS.md) and writes the same files as a suite.
+//! - `cargo xtask sweep SCENARIO.toml [--vary KEY=START:STOP:COUNT]… [--monte-carlo N --seed S]
+//!   [--horizon H] [--emit DIR]` varies one: `sweep.csv`, figures, `SUMMARY.md`.
 
 mod deviations;
 mod figures;
@@ -12,6 +14,7 @@ mod plot;
 mod report;
 mod reproduce;
 mod scenario;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -28,11 +31,14 @@ enum Command {
     Reproduce(reproduce::Args),
     /// Run one scenario file (docs/SCENARIOS.md): metrics.json, trace.csv, figures.
     Run(scenario::RunArgs),
+    /// Sweep a scenario (--vary KEY=START:STOP:COUNT, --monte-carlo N --seed S, --emit DIR).
+    Sweep(sweep::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Run(args) => scenario::run_command(&args),
+        Command::Sweep(args) => sweep::sweep_command(&args),
     }
 }

@@ -1,0 +1,996 @@
+//! `cargo xtask sweep`: a scenario file varied over a grid of values (`--vary`) and/or Monte
+//! Carlo draws of the true plant's parameters and of `x0` (`--monte-carlo N --seed S`, spreads
+//! from the file's `[monte_carlo]` table), run in parallel with rayon.
+//!
+//! Every run is an independent scenario (its own text, checked like any file before anything
+//! runs); its random draws come from its own SplitMix64 stream seeded by `(S, run index)`, so a
+//! sweep is repeatable and a run can be rerun alone (`--emit` writes each run's file for a batch
+//! engine instead of running it).
+//!
+//! Output (`DIR`, default `target/sweep/<name>`): `sweep.csv` (one row per run), `summary.json`,
+//! `SUMMARY.md`, and the figures `funnel_keeping` (share of runs that keep the funnel against
+//! the first varied key) and `max_funnel_ratio` (histogram).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
+use crate::scenario::{self, Scenario};
+
+/// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of `xoshiro`): a 64-bit state
+/// advanced by the golden-ratio increment and mixed by two xor-shift-multiplies. Small,
+/// statistically sound for drawing a handful of uniforms per run, and fully specified here, so
+/// the draws do not depend on a crate's version.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// A stream from `seed`.
+    #[must_use]
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[-1, 1)` (53 random bits).
+    pub fn symmetric(&mut self) -> f64 {
+        #[allow(clippy::cast_precision_loss)]
+        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        2.0 * u - 1.0
+    }
+}
+
+/// The seed of run `index` of a sweep seeded with `seed`: the `index`-th output of the
+/// SplitMix64 stream of `seed` (independent streams per run, the same for any number of
+/// threads or runs).
+#[must_use]
+pub fn run_seed(seed: u64, index: usize) -> u64 {
+    let mut g = SplitMix64::new(seed);
+    let mut s = 0;
+    for _ in 0..=index {
+        s = g.next_u64();
+    }
+    s
+}
+
+/// Options of `cargo xtask sweep`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The scenario file, or the name of an embedded one.
+    pub scenario: String,
+    /// `KEY=START:STOP:COUNT` (COUNT values, ends included) or `KEY=V1,V2,…` (repeatable; the
+    /// runs are the grid of all of them). KEY is a dotted path into the scenario
+    /// (`controller.law.k_c`, `controller.cost.alpha.1`).
+    #[arg(long = "vary", value_name = "KEY=SPEC")]
+    pub vary: Vec<String>,
+    /// Monte Carlo draws per grid point (spreads from the file's `[monte_carlo]` table).
+    #[arg(long = "monte-carlo", value_name = "N")]
+    pub monte_carlo: Option<usize>,
+    /// Seed of the Monte Carlo draws (run i uses its own stream derived from S and i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Override the simulated horizon of every run (s).
+    #[arg(long)]
+    pub horizon: Option<f64>,
+    /// Fixed overrides applied before the sweep (`--set KEY=VALUE`, repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory (default `target/sweep/<name>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write one scenario file per run into this directory (and `runs.csv`) instead of
+    /// running them, for a batch engine (Slurm job arrays, GNU parallel).
+    #[arg(long)]
+    pub emit: Option<PathBuf>,
+}
+
+/// One `--vary`: a key and its values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vary {
+    /// Dotted key.
+    pub key: String,
+    /// Values, in order.
+    pub values: Vec<toml::Value>,
+}
+
+/// Parses `KEY=START:STOP:COUNT` or `KEY=V1,V2,…`.
+///
+/// # Errors
+/// A message naming the malformed part.
+pub fn parse_vary(s: &str) -> Result<Vary> {
+    let (key, spec) = s
+        .split_once('=')
+        .with_context(|| format!("--vary `{s}`: expected KEY=START:STOP:COUNT or KEY=V1,V2,..."))?;
+    let key = key.trim().to_string();
+    if key.is_empty() {
+        bail!("--vary `{s}`: empty key");
+    }
+    let parts: Vec<&str> = spec.split(':').collect();
+    let values = if parts.len() == 3 {
+        let num = |p: &str, what: &str| -> Result<f64> {
+            p.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .with_context(|| format!("--vary `{s}`: {what} `{p}` is not a finite number"))
+        };
+        let (a, b) = (num(parts[0], "START")?, num(parts[1], "STOP")?);
+        let n: usize = parts[2]
+            .trim()
+            .parse()
+            .ok()
+            .filter(|n| *n >= 1)
+            .with_context(|| format!("--vary `{s}`: COUNT `{}` must be >= 1", parts[2]))?;
+        (0..n)
+            .map(|i| {
+                #[allow(clippy::cast_precision_loss)]
+                let v = if n == 1 {
+                    a
+                } else {
+                    a + (b - a) * i as f64 / (n - 1) as f64
+                };
+                scenario::integral(toml::Value::Float(v))
+            })
+            .collect()
+    } else {
+        spec.split(',')
+            .map(|v| scenario::cli_value(v.trim()))
+            .collect()
+    };
+    Ok(Vary { key, values })
+}
+
+/// The TRUE-plant parameters drawn by the Monte Carlo, in draw order.
+const MC_PARAMS: [&str; 7] = ["p1", "p2", "p3", "fd1", "fd2", "fs1", "fs2"];
+
+/// One run of a sweep, before it is run.
+#[derive(Debug, Clone)]
+pub struct PlannedRun {
+    /// 0-based run index.
+    pub index: usize,
+    /// The run's own seed (0 without Monte Carlo).
+    pub seed: u64,
+    /// `(key, value)` of the varied keys.
+    pub varied: Vec<(String, String)>,
+    /// `(name, value)` of the drawn quantities.
+    pub drawn: Vec<(String, f64)>,
+    /// The run's scenario text.
+    pub text: String,
+    /// The checked scenario.
+    pub scenario: Scenario,
+}
+
+fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Draws the Monte Carlo perturbation of run `seed` into `table` (whose `[model]` is pinned to
+/// the nominal plant first, so the controller keeps the nominal values).
+fn perturb(
+    table: &mut toml::Table,
+    mc: &scenario::MonteCarloSpec,
+    nominal: &Scenario,
+    seed: u64,
+) -> Result<Vec<(String, f64)>> {
+    let plant = nominal.file().plant;
+    let model = nominal.file().model.unwrap_or(plant);
+    table.insert("model".into(), toml::Value::try_from(model)?);
+    let spreads = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2];
+    let nominal_values = [
+        plant.p1, plant.p2, plant.p3, plant.fd1, plant.fd2, plant.fs1, plant.fs2,
+    ];
+    let mut g = SplitMix64::new(seed);
+    let mut drawn = Vec::new();
+    // Every quantity is drawn, whatever its spread, so that adding a spread never changes the
+    // other draws of a seed.
+    for ((name, s), v0) in MC_PARAMS.iter().zip(spreads).zip(nominal_values) {
+        let v = v0 * (1.0 + s * g.symmetric());
+        scenario::set_path(table, &format!("plant.{name}"), toml::Value::Float(v))
+            .map_err(anyhow::Error::msg)?;
+        drawn.push(((*name).to_string(), v));
+    }
+    let x0 = nominal.x0();
+    let rel = |i: usize| mc.x0.get(i).copied().unwrap_or(0.0);
+    let abs = |i: usize| mc.x0_abs.get(i).copied().unwrap_or(0.0);
+    let mut x = Vec::new();
+    for i in 0..4 {
+        let (u_rel, u_abs) = (g.symmetric(), g.symmetric());
+        let v = x0[i] * (1.0 + rel(i) * u_rel) + abs(i) * u_abs;
+        x.push(toml::Value::Float(v));
+        drawn.push((format!("x0_{}", i + 1), v));
+    }
+    scenario::set_path(table, "run.x0", toml::Value::Array(x)).map_err(anyhow::Error::msg)?;
+    Ok(drawn)
+}
+
+/// Plans every run of a sweep: the grid of `varies` (× `monte_carlo` draws), each run's text
+/// checked as a scenario. Nothing is written.
+///
+/// # Errors
+/// The first invalid run, by index and with its [`scenario::ScenarioError`].
+pub fn plan(
+    base_text: &str,
+    file: &str,
+    varies: &[Vary],
+    monte_carlo: Option<usize>,
+    seed: u64,
+) -> Result<Vec<PlannedRun>> {
+    let base = scenario::load_str(base_text, file)?;
+    let base_table: toml::Table = base_text.parse()?;
+    let mc = match monte_carlo {
+        Some(0) => bail!("--monte-carlo N needs N >= 1"),
+        Some(n) => Some((
+            n,
+            base.file().monte_carlo.clone().with_context(|| {
+                format!("{file}: --monte-carlo needs a [monte_carlo] table of spreads")
+            })?,
+        )),
+        None => None,
+    };
+    let grid_len: usize = varies.iter().map(|v| v.values.len()).product();
+    let per_point = mc.as_ref().map_or(1, |(n, _)| *n);
+    let total = grid_len * per_point;
+    if total == 0 {
+        bail!("the sweep has no runs");
+    }
+    let width = total.to_string().len().max(4);
+    let mut runs = Vec::with_capacity(total);
+    for g in 0..grid_len {
+        // Grid point g: the last --vary changes fastest.
+        let mut rem = g;
+        let mut picks = vec![0; varies.len()];
+        for (k, v) in varies.iter().enumerate().rev() {
+            picks[k] = rem % v.values.len();
+            rem /= v.values.len();
+        }
+        let mut point = base_table.clone();
+        let mut varied = Vec::new();
+        for (v, &i) in varies.iter().zip(&picks) {
+            scenario::set_path(&mut point, &v.key, v.values[i].clone())
+                .map_err(|e| anyhow::anyhow!("--vary {}: {e}", v.key))?;
+            varied.push((v.key.clone(), value_text(&v.values[i])));
+        }
+        // The nominal plant of this grid point (a --vary may move it).
+        let nominal = if mc.is_some() {
+            Some(
+                scenario::load_str(&toml::to_string(&point)?, file)
+                    .with_context(|| format!("grid point {}", g + 1))?,
+            )
+        } else {
+            None
+        };
+        for m in 0..per_point {
+            let index = g * per_point + m;
+            let mut t = point.clone();
+            let (run_seed, drawn) = match (&mc, &nominal) {
+                (Some((_, spec)), Some(nom)) => {
+                    let s = run_seed(seed, index);
+                    (s, perturb(&mut t, spec, nom, s)?)
+                }
+                _ => (0, Vec::new()),
+            };
+            let name = format!("{}-{:0width$}", base.name(), index + 1);
+            t.insert("name".into(), toml::Value::String(name.clone()));
+            let text = toml::to_string(&t)?;
+            let scenario = scenario::load_str(&text, &name)
+                .with_context(|| format!("run {} of the sweep", index + 1))?;
+            runs.push(PlannedRun {
+                index,
+                seed: run_seed,
+                varied: varied.clone(),
+                drawn,
+                text,
+                scenario,
+            });
+        }
+    }
+    Ok(runs)
+}
+
+/// The result of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    /// 1-based run number.
+    pub run: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// Varied values.
+    pub varied: Vec<(String, String)>,
+    /// Drawn values.
+    pub drawn: Vec<(String, f64)>,
+    /// `status` of metrics.json.
+    pub status: String,
+    /// `t_end_s`.
+    pub t_end_s: f64,
+    /// `first_violation_time_s`.
+    pub first_violation_time_s: Option<f64>,
+    /// Largest component of `max_funnel_ratio`.
+    pub max_funnel_ratio: f64,
+    /// Its component (1-based).
+    pub max_funnel_index: usize,
+    /// `settling_time_s["1e-2"]`.
+    pub settling_1e_2_s: Option<f64>,
+    /// `settling_time_s["1e-3"]`.
+    pub settling_1e_3_s: Option<f64>,
+    /// `cost_integral` (the run's own cost).
+    pub cost_integral: Option<f64>,
+    /// `comparison_cost_integral` (the pp suite's PP cost).
+    pub comparison_cost_integral: Option<f64>,
+    /// Wall time of the run (s).
+    pub wall_time_s: f64,
+}
+
+impl RunResult {
+    /// Completed without a funnel violation.
+    #[must_use]
+    pub fn keeps_funnel(&self) -> bool {
+        self.status == "completed" && self.first_violation_time_s.is_none()
+    }
+}
+
+/// Runs one planned run.
+///
+/// # Errors
+/// Hard errors of the simulation.
+pub fn run_one(p: &PlannedRun) -> Result<RunResult> {
+    let (run, wall) = p.scenario.simulate(&mut |_| {})?;
+    let m = &run.metrics;
+    let (imax, rmax) =
+        m.max_funnel_ratio
+            .iter()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| {
+                if v > bv {
+                    (i, v)
+                } else {
+                    (bi, bv)
+                }
+            });
+    Ok(RunResult {
+        run: p.index + 1,
+        seed: p.seed,
+        varied: p.varied.clone(),
+        drawn: p.drawn.clone(),
+        status: m.status.clone(),
+        t_end_s: m.t_end_s,
+        first_violation_time_s: m.first_violation_time_s,
+        max_funnel_ratio: rmax,
+        max_funnel_index: imax + 1,
+        settling_1e_2_s: m.settling_time_s.below_1e_2,
+        settling_1e_3_s: m.settling_time_s.below_1e_3,
+        cost_integral: m.cost_integral,
+        comparison_cost_integral: m.comparison_cost_integral,
+        wall_time_s: wall,
+    })
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite())
+        .map(|x| format!("{x}"))
+        .unwrap_or_default()
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// `sweep.csv`: one row per run.
+#[must_use]
+pub fn csv(results: &[RunResult]) -> String {
+    let mut out = String::from("run,seed");
+    if let Some(r) = results.first() {
+        for (k, _) in &r.varied {
+            out.push(',');
+            out.push_str(&csv_field(k));
+        }
+        for (k, _) in &r.drawn {
+            out.push(',');
+            out.push_str(k);
+        }
+    }
+    out.push_str(",status,keeps_funnel,t_end_s,first_violation_time_s,max_funnel_ratio,max_funnel_index,settling_1e-2_s,settling_1e-3_s,cost_integral,comparison_cost_integral,wall_time_s\n");
+    for r in results {
+        out.push_str(&format!("{},{}", r.run, r.seed));
+        for (_, v) in &r.varied {
+            out.push(',');
+            out.push_str(&csv_field(v));
+        }
+        for (_, v) in &r.drawn {
+            out.push_str(&format!(",{v}"));
+        }
+        out.push_str(&format!(
+            ",{},{},{},{},{},{},{},{},{},{},{:.3}\n",
+            r.status,
+            r.keeps_funnel(),
+            r.t_end_s,
+            opt(r.first_violation_time_s),
+            opt(Some(r.max_funnel_ratio)),
+            r.max_funnel_index,
+            opt(r.settling_1e_2_s),
+            opt(r.settling_1e_3_s),
+            opt(r.cost_integral),
+            opt(r.comparison_cost_integral),
+            r.wall_time_s,
+        ));
+    }
+    out
+}
+
+/// What a sweep found, for `summary.json` and the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The base scenario's name.
+    pub scenario: String,
+    /// The command line that reproduces it.
+    pub command: String,
+    /// Runs.
+    pub runs: usize,
+    /// Runs that completed without a funnel violation.
+    pub kept_funnel: usize,
+    /// `kept_funnel / runs`.
+    pub keep_rate: f64,
+    /// Runs by status.
+    pub statuses: Vec<(String, usize)>,
+    /// The run with the largest max funnel ratio.
+    pub worst: Option<RunResult>,
+    /// Median of the max funnel ratios.
+    pub median_max_funnel_ratio: Option<f64>,
+    /// Simulated horizon of each run (s).
+    pub horizon_s: f64,
+    /// Wall time of the whole sweep (s).
+    pub wall_time_s: f64,
+    /// Sum of the runs' wall times (s).
+    pub cpu_time_s: f64,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+}
+
+/// Summarises results.
+#[must_use]
+pub fn summarise(
+    scenario: &str,
+    command: &str,
+    results: &[RunResult],
+    horizon: f64,
+    wall: f64,
+) -> Summary {
+    let kept = results.iter().filter(|r| r.keeps_funnel()).count();
+    let mut statuses: Vec<(String, usize)> = Vec::new();
+    for r in results {
+        match statuses.iter_mut().find(|(s, _)| *s == r.status) {
+            Some((_, n)) => *n += 1,
+            None => statuses.push((r.status.clone(), 1)),
+        }
+    }
+    let worst = results
+        .iter()
+        .max_by(|a, b| a.max_funnel_ratio.total_cmp(&b.max_funnel_ratio))
+        .cloned();
+    let mut ratios: Vec<f64> = results.iter().map(|r| r.max_funnel_ratio).collect();
+    ratios.sort_by(f64::total_cmp);
+    let median = (!ratios.is_empty()).then(|| ratios[ratios.len() / 2]);
+    #[allow(clippy::cast_precision_loss)]
+    let keep_rate = if results.is_empty() {
+        0.0
+    } else {
+        kept as f64 / results.len() as f64
+    };
+    Summary {
+        scenario: scenario.to_string(),
+        command: command.to_string(),
+        runs: results.len(),
+        kept_funnel: kept,
+        keep_rate,
+        statuses,
+        worst,
+        median_max_funnel_ratio: median,
+        horizon_s: horizon,
+        wall_time_s: wall,
+        cpu_time_s: results.iter().map(|r| r.wall_time_s).sum(),
+        threads: rayon::current_num_threads(),
+    }
+}
+
+/// The summary as a markdown section (what REPORT.md shows for the robustness suite).
+#[must_use]
+pub fn markdown(s: &Summary, title: &str) -> String {
+    let mut md = format!("## {title}\n\n");
+    md.push_str(&format!(
+        "`{}` — {} runs of {} s simulated, {:.1} s wall time on {} threads ({:.1} s of run time).\n\n",
+        s.command, s.runs, s.horizon_s, s.wall_time_s, s.threads, s.cpu_time_s
+    ));
+    md.push_str(&format!(
+        "- keeps the funnel (completed, no sample with |e_i| >= alpha_i rho_i): **{} of {} ({:.0} %)**\n",
+        s.kept_funnel,
+        s.runs,
+        100.0 * s.keep_rate
+    ));
+    let st: Vec<String> = s
+        .statuses
+        .iter()
+        .map(|(k, n)| format!("{k}: {n}"))
+        .collect();
+    md.push_str(&format!("- outcomes: {}\n", st.join(", ")));
+    if let Some(m) = s.median_max_funnel_ratio {
+        md.push_str(&format!("- median of the max funnel ratio: {m:.3}\n"));
+    }
+    if let Some(w) = &s.worst {
+        let drawn: Vec<String> = w
+            .drawn
+            .iter()
+            .map(|(k, v)| format!("{k} = {v:.4}"))
+            .collect();
+        let varied: Vec<String> = w.varied.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        md.push_str(&format!(
+            "- worst case: run {} (seed {}), max funnel ratio {:.3} on e{}, status {}{}; {}{}\n",
+            w.run,
+            w.seed,
+            w.max_funnel_ratio,
+            w.max_funnel_index,
+            w.status,
+            w.first_violation_time_s
+                .map(|t| format!(", first violation at t = {t:.2} s"))
+                .unwrap_or_default(),
+            varied.join(", "),
+            drawn.join(", ")
+        ));
+    }
+    md.push_str("\nPer-run rows: `sweep.csv`; figures: `funnel_keeping`, `max_funnel_ratio`.\n");
+    md
+}
+
+fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<()> {
+    // Histogram of the max funnel ratio as a step series.
+    let ratios: Vec<f64> = results
+        .iter()
+        .map(|r| r.max_funnel_ratio)
+        .filter(|v| v.is_finite())
+        .collect();
+    if !ratios.is_empty() {
+        let hi = ratios.iter().copied().fold(1.0_f64, f64::max);
+        let bins = 20usize;
+        #[allow(clippy::cast_precision_loss)]
+        let width = hi / bins as f64;
+        let mut counts = vec![0usize; bins];
+        for v in &ratios {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let b = ((v / width).floor() as usize).min(bins - 1);
+            counts[b] += 1;
+        }
+        let mut pts = vec![(0.0, 0.0)];
+        for (b, c) in counts.iter().enumerate() {
+            #[allow(clippy::cast_precision_loss)]
+            let (x0, x1, y) = (b as f64 * width, (b + 1) as f64 * width, *c as f64);
+            pts.push((x0, y));
+            pts.push((x1, y));
+        }
+        pts.push((hi, 0.0));
+        let limit = vec![
+            (1.0, 0.0),
+            (1.0, counts.iter().copied().max().unwrap_or(1) as f64),
+        ];
+        write_figure(
+            dir,
+            "max_funnel_ratio",
+            &Figure {
+                title: "Histogram of the max funnel ratio max_t |e_i| / (alpha_i rho_i(t))".into(),
+                rows: 1,
+                cols: 1,
+                panels: vec![Panel {
+                    title: format!("{} runs", ratios.len()),
+                    x_label: "max funnel ratio [-]".into(),
+                    y_label: "runs [-]".into(),
+                    series: vec![
+                        Series {
+                            name: "runs per bin".into(),
+                            color: palette::MEASURED,
+                            stroke: Stroke::Solid,
+                            points: pts,
+                            width: 2,
+                        },
+                        Series {
+                            name: "funnel bound (ratio 1)".into(),
+                            color: palette::FUNNEL,
+                            stroke: Stroke::Dashed,
+                            points: limit,
+                            width: 2,
+                        },
+                    ],
+                    bands: Vec::new(),
+                    y_range: None,
+                }],
+                size: (1000, 600),
+            },
+        )?;
+    }
+    // Funnel-keeping rate against the first varied key (numeric values only).
+    if let Some(v) = varies.first() {
+        let mut pts: Vec<(f64, f64)> = Vec::new();
+        for value in &v.values {
+            let text = value_text(value);
+            let Ok(x) = text.parse::<f64>() else { continue };
+            let group: Vec<&RunResult> = results
+                .iter()
+                .filter(|r| r.varied.first().is_some_and(|(_, s)| *s == text))
+                .collect();
+            if group.is_empty() {
+                continue;
+            }
+            #[allow(clippy::cast_precision_loss)]
+            let rate =
+                group.iter().filter(|r| r.keeps_funnel()).count() as f64 / group.len() as f64;
+            pts.push((x, rate));
+        }
+        if !pts.is_empty() {
+            write_figure(
+                dir,
+                "funnel_keeping",
+                &Figure {
+                    title: format!("Share of runs that keep the funnel against {}", v.key),
+                    rows: 1,
+                    cols: 1,
+                    panels: vec![Panel {
+                        title: format!("{} runs", results.len()),
+                        x_label: format!("{} [unit of the key]", v.key),
+                        y_label: "funnel-keeping rate [-]".into(),
+                        series: vec![Series {
+                            name: "kept the funnel".into(),
+                            color: palette::MEASURED,
+                            stroke: Stroke::Solid,
+                            points: pts,
+                            width: 2,
+                        }],
+                        bands: Vec::new(),
+                        y_range: Some((-0.05, 1.05)),
+                    }],
+                    size: (1000, 600),
+                },
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The command line of a sweep, for the summary.
+fn command_line(args: &Args) -> String {
+    let mut c = format!("cargo xtask sweep {}", args.scenario);
+    for v in &args.vary {
+        c.push_str(&format!(" --vary {v}"));
+    }
+    if let Some(n) = args.monte_carlo {
+        c.push_str(&format!(" --monte-carlo {n} --seed {}", args.seed));
+    }
+    if let Some(h) = args.horizon {
+        c.push_str(&format!(" --horizon {h}"));
+    }
+    for s in &args.set {
+        c.push_str(&format!(" --set {s}"));
+    }
+    c
+}
+
+/// Runs a sweep and writes its files into `out`; returns the summary.
+///
+/// # Errors
+/// An invalid scenario or sweep definition (before anything is written), simulation and I/O
+/// errors.
+pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
+    let (text, file) = scenario::scenario_text(&args.scenario)?;
+    let mut sets = args.set.clone();
+    if let Some(h) = args.horizon {
+        if !(h.is_finite() && h >= 0.0) {
+            bail!("--horizon must be a finite number of seconds >= 0, got {h}");
+        }
+        sets.push(format!("run.horizon={h:?}"));
+    }
+    let text = scenario::apply_sets(&text, &file, &sets)?;
+    let varies: Vec<Vary> = args
+        .vary
+        .iter()
+        .map(|v| parse_vary(v))
+        .collect::<Result<_>>()?;
+    let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed)?;
+    let base = scenario::load_str(&text, &file)?;
+    let horizon = base.sim_settings().horizon;
+
+    if let Some(dir) = &args.emit {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut manifest = String::from("run,seed,file");
+        if let Some(r) = runs.first() {
+            for (k, _) in &r.varied {
+                manifest.push_str(&format!(",{}", csv_field(k)));
+            }
+            for (k, _) in &r.drawn {
+                manifest.push_str(&format!(",{k}"));
+            }
+        }
+        manifest.push('\n');
+        for r in &runs {
+            let name = format!("{}.toml", r.scenario.name());
+            let header = format!(
+                "# Run {} of `{}` (seed {}).\n",
+                r.index + 1,
+                command_line(args),
+                r.seed
+            );
+            sim::write_bytes_atomic(dir.join(&name), format!("{header}{}", r.text).as_bytes())?;
+            manifest.push_str(&format!("{},{},{name}", r.index + 1, r.seed));
+            for (_, v) in &r.varied {
+                manifest.push_str(&format!(",{}", csv_field(v)));
+            }
+            for (_, v) in &r.drawn {
+                manifest.push_str(&format!(",{v}"));
+            }
+            manifest.push('\n');
+        }
+        sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
+        let s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
+        println!(
+            "wrote {} scenario files and runs.csv to {}",
+            runs.len(),
+            dir.display()
+        );
+        return Ok((s, dir.clone()));
+    }
+
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("target/sweep").join(base.name()));
+    let pb = ProgressBar::new(runs.len() as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>12} [{bar:30}] {pos}/{len} runs ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(base.name().to_string());
+    let started = Instant::now();
+    let results: Vec<Result<RunResult>> = runs
+        .par_iter()
+        .map(|r| {
+            let res = run_one(r);
+            pb.inc(1);
+            res
+        })
+        .collect();
+    pb.finish();
+    let results: Vec<RunResult> = results.into_iter().collect::<Result<_>>()?;
+    let wall = started.elapsed().as_secs_f64();
+    let summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
+
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    sim::write_bytes_atomic(out.join("sweep.csv"), csv(&results).as_bytes())?;
+    sim::write_json_atomic(out.join("summary.json"), &summary)?;
+    let md = markdown(&summary, &format!("Sweep of `{}`", base.name()));
+    sim::write_bytes_atomic(out.join("SUMMARY.md"), md.as_bytes())?;
+    figures(&out, &results, &varies)?;
+    Ok((summary, out))
+}
+
+/// Entry point of `cargo xtask sweep`.
+///
+/// # Errors
+/// As [`sweep`].
+pub fn sweep_command(args: &Args) -> Result<()> {
+    let (s, out) = sweep(args)?;
+    if args.emit.is_none() {
+        print!("{}", markdown(&s, &format!("Sweep of `{}`", s.scenario)));
+        println!(
+            "\nwrote {} (sweep.csv, summary.json, SUMMARY.md, figures)",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The robustness suite of the report: `scenarios/robustness-pp.toml` (the working `pp`
+/// configuration; true plant's p1..p3, fd, fs uniform in ±20 %, nominal model) over `runs`
+/// seeded Monte Carlo runs of `horizon` seconds (the file's 100 s when `None`), written to
+/// `out`. Returns the markdown section for REPORT.md (with the command and the wall time).
+///
+/// # Errors
+/// As [`sweep`].
+#[allow(dead_code)] // the lead hooks this into REPORT.md
+pub fn robustness_section(
+    out: &Path,
+    runs: usize,
+    seed: u64,
+    horizon: Option<f64>,
+) -> Result<String> {
+    let args = Args {
+        scenario: "robustness-pp".into(),
+        vary: Vec::new(),
+        monte_carlo: Some(runs),
+        seed,
+        horizon,
+        set: Vec::new(),
+        out: Some(out.to_path_buf()),
+        emit: None,
+    };
+    let (s, _) = sweep(&args)?;
+    Ok(markdown(
+        &s,
+        "Robustness: pp under ±20 % error of the true plant's p1..p3, fd, fs",
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix_matches_the_reference_values() {
+        // First outputs of SplitMix64 seeded with 0 (Vigna's reference implementation).
+        let mut g = SplitMix64::new(0);
+        assert_eq!(g.next_u64(), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(g.next_u64(), 0x6E78_9E6A_A1B9_65F4);
+        let mut g = SplitMix64::new(7);
+        for _ in 0..1000 {
+            let u = g.symmetric();
+            assert!((-1.0..1.0).contains(&u));
+        }
+        assert_ne!(run_seed(1, 0), run_seed(1, 1));
+        assert_eq!(run_seed(1, 5), run_seed(1, 5));
+    }
+
+    #[test]
+    fn vary_specs_parse() {
+        let v = parse_vary("controller.law.k_c=1:3:3").expect("valid");
+        assert_eq!(v.key, "controller.law.k_c");
+        assert_eq!(
+            v.values,
+            vec![
+                toml::Value::Integer(1),
+                toml::Value::Integer(2),
+                toml::Value::Integer(3)
+            ]
+        );
+        let v = parse_vary("controller.buffer.replay=frozen,reevaluated").expect("valid");
+        assert_eq!(v.values[1], toml::Value::String("reevaluated".into()));
+        assert!(parse_vary("k=1:2").is_ok(), "two values as a list");
+        assert!(parse_vary("k=1:2:0").is_err());
+        assert!(parse_vary("=1").is_err());
+    }
+
+    #[test]
+    fn monte_carlo_runs_are_seeded_and_keep_the_nominal_model() {
+        let text = builtin_short("pp", 0.05);
+        let a = plan(&text, "pp", &[], Some(3), 1).expect("valid");
+        let b = plan(&text, "pp", &[], Some(3), 1).expect("valid");
+        assert_eq!(a.len(), 3);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.text, y.text, "same seed, same runs");
+        }
+        let nominal = dynamics::ManipulatorParams::default();
+        for r in &a {
+            let f = r.scenario.file();
+            assert_eq!(
+                f.model,
+                Some(nominal),
+                "the controller keeps the nominal model"
+            );
+            let p1 = f.plant.p1 / nominal.p1 - 1.0;
+            assert!(p1.abs() <= 0.2 && p1.abs() > 0.0, "{p1}");
+            assert_eq!(
+                f.run.x0,
+                vec![0.4, 1.1, 0.0, 0.0],
+                "no x0 spread in pp.toml"
+            );
+        }
+        assert_ne!(a[0].text, a[1].text);
+        let c = plan(&text, "pp", &[], Some(3), 2).expect("valid");
+        assert_ne!(a[0].text, c[0].text, "another seed, other draws");
+    }
+
+    fn builtin_short(name: &str, horizon: f64) -> String {
+        scenario::apply_sets(
+            scenario::builtin(name).expect("embedded"),
+            name,
+            &[format!("run.horizon={horizon:?}")],
+        )
+        .expect("settable")
+    }
+
+    #[test]
+    fn a_small_sweep_runs_and_writes_its_files() {
+        let dir = std::env::temp_dir().join(format!("xtask-sweep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let args = Args {
+            scenario: "pp".into(),
+            vary: vec!["controller.law.k_c=5:10:2".into()],
+            monte_carlo: Some(2),
+            seed: 1,
+            horizon: Some(0.2),
+            set: Vec::new(),
+            out: Some(dir.clone()),
+            emit: None,
+        };
+        let (s, _) = sweep(&args).expect("runs");
+        assert_eq!(s.runs, 4);
+        let csv = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
+        assert_eq!(csv.lines().count(), 5);
+        assert!(csv.starts_with("run,seed,controller.law.k_c,p1,"), "{csv}");
+        assert!(dir.join("max_funnel_ratio.svg").exists());
+        assert!(dir.join("funnel_keeping.png").exists());
+        // Repeatable: the same command gives the same rows (wall time aside).
+        let (s2, _) = sweep(&args).expect("runs");
+        assert_eq!(s.kept_funnel, s2.kept_funnel);
+        let strip = |c: &str| {
+            c.lines()
+                .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+                .collect::<Vec<_>>()
+        };
+        let csv2 = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
+        assert_eq!(strip(&csv), strip(&csv2));
+
+        // --emit writes one file per run, each a valid scenario, and runs nothing.
+        let emit = dir.join("emit");
+        let e = Args {
+            emit: Some(emit.clone()),
+            out: None,
+            ..args
+        };
+        sweep(&e).expect("emits");
+        let files: Vec<_> = std::fs::read_dir(&emit)
+            .expect("written")
+            .filter_map(|f| f.ok())
+            .filter(|f| f.path().extension().is_some_and(|x| x == "toml"))
+            .collect();
+        assert_eq!(files.len(), 4);
+        for f in files {
+            let text = std::fs::read_to_string(f.path()).expect("readable");
+            scenario::load_str(&text, "emitted").expect("every emitted file is a valid scenario");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_invalid_sweep_writes_nothing() {
+        let dir = std::env::temp_dir().join(format!("xtask-sweep-bad-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let args = Args {
+            scenario: "pp".into(),
+            vary: vec!["controller.law.k_c=-1:1:3".into()],
+            monte_carlo: None,
+            seed: 1,
+            horizon: Some(0.05),
+            set: Vec::new(),
+            out: Some(dir.clone()),
+            emit: None,
+        };
+        let e = sweep(&args).expect_err("k_c = -1 is invalid");
+        assert!(format!("{e:#}").contains("k_c"), "{e:#}");
+        assert!(!dir.exists());
+        // otcp has no [monte_carlo] table.
+        let args = Args {
+            scenario: "otcp".into(),
+            vary: Vec::new(),
+            monte_carlo: Some(2),
+            ..args
+        };
+        assert!(sweep(&args).is_err());
+        assert!(!dir.exists());
+    }
+}
