@@ -384,6 +384,18 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
             }
         }
         let _ = write!(sentence, ".");
+        if let Some(q) = cost_of("otcp") {
+            let _ = write!(
+                sentence,
+                " The quadratic-cost learner (`otcp`), started from the same LQR policy, scores {} on the same PP cost: {}.",
+                sig(q),
+                if q < pp {
+                    format!("{:.1} % lower than `pp`, so the barrier terms do not pay for themselves on this run", pct(q, pp).abs())
+                } else {
+                    format!("{:.1} % higher than `pp`", pct(q, pp).abs())
+                }
+            );
+        }
         if let (Some(m), Some(l)) = (metrics.get("pp"), metrics.get("baseline-lqr")) {
             let rp = ratios(m, "max_funnel_ratio");
             let rl = ratios(l, "max_funnel_ratio");
@@ -452,12 +464,13 @@ pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option
     let _ = writeln!(out, "\n## Summary per suite\n");
     let _ = writeln!(
         out,
-        "| suite | status | t_end [s] | failure | convergence [s] | max funnel ratio e1..e4 | RMS e (last 20 s) | buffer rank (B^T B) / required | full rank at [s] | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| suite | status | t_end [s] | failure | convergence [s] | max funnel ratio e1..e4 | RMS e (last 20 s) | buffer rank B / rank B^T B / required | full rank at [s] | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for (name, m) in metrics {
         let r = ratios(m, "max_funnel_ratio");
         let buf = m.get("buffer");
         let rank = buf.and_then(|b| b.get("rank_bbt")).and_then(Value::as_u64);
+        let rank_b = buf.and_then(|b| b.get("rank_b")).and_then(Value::as_u64);
         let req = buf
             .and_then(|b| b.get("required_rank"))
             .and_then(Value::as_u64);
@@ -477,8 +490,8 @@ pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option
                 r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
             },
             fmt_opt(num(m, "rms_error_last_20s"), ""),
-            match (rank, req) {
-                (Some(a), Some(b)) => format!("{a} / {b}"),
+            match (rank_b, rank, req) {
+                (Some(rb), Some(a), Some(b)) => format!("{rb} / {a} / {b}"),
                 _ => "n/a".into(),
             },
             fmt_opt(full, ""),
