@@ -1,12 +1,13 @@
 //! `cargo xtask reproduce`: the reproduction suites of SPEC §7, run in parallel, each written to
 //! `DIR/<suite>/` (metrics.json, trace.csv, figures), then `DIR/compare/` and `DIR/REPORT.md`.
 //!
-//! Each suite is data (settings, the paper's literal settings it is compared with, the plant,
-//! the start) plus one harness ([`run_manipulator_suite`]); the report reads back exactly the
-//! JSON objects that were written.
+//! Each suite is data plus one harness ([`run_loop`]): the learning suites are the scenario
+//! files `scenarios/{otcp-paper,pp-paper,otcp,pp}.toml` (embedded; the same path as `cargo xtask
+//! run`), the baselines fixed policies built here; the report reads back exactly the JSON
+//! objects that were written.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -17,7 +18,6 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use sim::{SimSettings, TraceRow};
 
-use crate::deviations::deviations;
 use crate::figures::{compare_figures, suite_figures, Compared};
 use crate::report;
 
@@ -105,34 +105,6 @@ pub fn paper_x0() -> SVector<f64, 4> {
     SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0)
 }
 
-/// A manipulator suite as data.
-struct ManipulatorSuite {
-    name: &'static str,
-    settings: ControllerSettings,
-    paper: ControllerSettings,
-}
-
-fn manipulator_suite(name: &'static str) -> Option<ManipulatorSuite> {
-    let (settings, paper) = match name {
-        "otcp-paper" => (
-            ControllerSettings::paper_otcp(),
-            ControllerSettings::paper_otcp(),
-        ),
-        "pp-paper" => (
-            ControllerSettings::paper_pp(),
-            ControllerSettings::paper_pp(),
-        ),
-        "otcp" => (ControllerSettings::otcp(), ControllerSettings::paper_otcp()),
-        "pp" => (ControllerSettings::pp(), ControllerSettings::paper_pp()),
-        _ => return None,
-    };
-    Some(ManipulatorSuite {
-        name,
-        settings,
-        paper,
-    })
-}
-
 /// What a finished suite hands to the report.
 pub struct SuiteOutput {
     /// Suite name.
@@ -181,44 +153,25 @@ fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
     Ok(s)
 }
 
-/// Runs one manipulator suite and writes its files.
-fn run_manipulator_suite(
-    suite: ManipulatorSuite,
-    args: &Args,
-    pb: &ProgressBar,
-) -> Result<SuiteOutput> {
-    let mut settings = suite.settings.clone();
+/// Runs one learning manipulator suite: its scenario file (`scenarios/<name>.toml`, embedded),
+/// with the command line's overrides, through the scenario harness, the path of every
+/// `cargo xtask run`.
+fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let source = format!("scenarios/{name}.toml");
+    let text = crate::scenario::builtin(name)
+        .with_context(|| format!("suite {name}: no embedded scenario file"))?;
+    let mut file = crate::scenario::parse_str(text, &source)?;
     if let Some(r) = args.recorder {
-        settings.buffer.recorder = r.kind();
+        file.controller.buffer.recorder = r.kind();
     }
     if let Some(s) = args.swap_search {
-        settings.buffer.search = s.search();
+        file.controller.buffer.search = s.search();
     }
-    let sim_settings = sim_settings(args.dt)?;
-    let x0 = paper_x0();
-    // Configuration and deviations: the controller settings plus the integration settings,
-    // compared with the paper's literal ones.
-    let config = run_config(&json!(settings), &sim_settings, &x0);
-    let paper_config = run_config(&json!(suite.paper), &paper_sim_settings()?, &x0);
-    let devs = deviations(&paper_config, &config);
-    let start = Instant::now();
-    let mut controller = ManipulatorController::paper(&settings)
-        .with_context(|| format!("suite {}: building the controller", suite.name))?;
-    run_loop(
-        suite.name,
-        &mut controller,
-        &sim_settings,
-        config,
-        devs,
-        start,
-        args,
-        pb,
-    )
-}
-
-/// The SPEC defaults the paper's literal configuration is integrated with.
-fn paper_sim_settings() -> Result<SimSettings<4>> {
-    sim_settings(None)
+    if let Some(dt) = args.dt {
+        file.run.dt = dt;
+    }
+    let scenario = crate::scenario::Scenario::new(file, &source)?;
+    crate::scenario::run_scenario(&scenario, &args.out, pb)
 }
 
 /// The `config` object of `metrics.json`: the controller, the plant, reference, start and
@@ -238,20 +191,22 @@ fn run_config(controller: &Value, sim: &SimSettings<4>, x0: &SVector<f64, 4>) ->
 }
 
 /// The one harness every manipulator suite (learned or baseline) goes through: simulate, then
-/// write `metrics.json`, `trace.csv` and the figures of `DIR/<name>/`.
+/// write `metrics.json`, `trace.csv` and (given the funnel's `alpha` for the `errors` bands)
+/// the figures of `DIR/<name>/`.
 #[allow(clippy::too_many_arguments)]
-fn run_loop<C: control::ClosedLoop<4, 2>>(
+pub fn run_loop<C: control::ClosedLoop<4, 2>>(
     name: &str,
     cl: &mut C,
+    x0: &SVector<f64, 4>,
     sim_settings: &SimSettings<4>,
     config: Value,
     devs: Vec<String>,
     start: Instant,
-    args: &Args,
+    out: &Path,
+    figures: Option<&[f64]>,
     pb: &ProgressBar,
 ) -> Result<SuiteOutput> {
-    let x0 = paper_x0();
-    let run = sim::simulate(cl, &x0, sim_settings, &mut |t| {
+    let run = sim::simulate(cl, x0, sim_settings, &mut |t| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
     })
@@ -272,17 +227,13 @@ fn run_loop<C: control::ClosedLoop<4, 2>>(
     obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
     obj.insert("wall_time_s".into(), json!(wall));
 
-    let dir = args.out.join(name);
+    let dir = out.join(name);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
-    suite_figures(
-        &dir,
-        name,
-        &run.trace,
-        &pp_alpha(),
-        run.metrics.buffer.is_some(),
-    )?;
+    if let Some(alpha) = figures {
+        suite_figures(&dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
+    }
     Ok(SuiteOutput {
         name: name.to_string(),
         metrics,
@@ -316,11 +267,13 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             run_loop(
                 name,
                 &mut cl,
+                &x0,
                 &sim_settings,
                 config,
                 vec![common, "u = nu: what W0 = 0 means (no feedback)".into()],
                 start,
-                args,
+                &args.out,
+                Some(&pp_alpha()),
                 pb,
             )
         }
@@ -332,6 +285,7 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             run_loop(
                 name,
                 &mut cl,
+                &x0,
                 &sim_settings,
                 config,
                 vec![
@@ -339,7 +293,8 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
                     "W fixed at the projected LQR weights (SPEC §10 [R7]); no learning".into(),
                 ],
                 start,
-                args,
+                &args.out,
+                Some(&pp_alpha()),
                 pb,
             )
         }
@@ -351,6 +306,7 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             run_loop(
                 name,
                 &mut cl,
+                &x0,
                 &sim_settings,
                 config,
                 vec![
@@ -358,7 +314,8 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
                     "computed torque + PD with K_p = 25 I, K_d = 10 I (SPEC §7)".into(),
                 ],
                 start,
-                args,
+                &args.out,
+                Some(&pp_alpha()),
                 pb,
             )
         }
@@ -414,8 +371,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
             } else if name.starts_with("baseline-") {
                 run_baseline(name, args, &pb)
             } else {
-                let suite = manipulator_suite(name).context("unknown manipulator suite")?;
-                run_manipulator_suite(suite, args, &pb)
+                run_manipulator_suite(name, args, &pb)
             }
         })
         .collect();

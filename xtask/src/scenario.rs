@@ -197,7 +197,7 @@ impl Default for OutputSpec {
 /// `[monte_carlo]`: relative spreads `s` of the TRUE plant's parameters and of `x0`; each run
 /// draws `v = v_nominal (1 + s u)`, `u` uniform in `[−1, 1]`; `x0_abs` adds `s u` (for the
 /// zero components of `x0`). The model keeps its nominal values.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MonteCarloSpec {
     /// Relative spread of `p1`.
@@ -218,6 +218,26 @@ pub struct MonteCarloSpec {
     pub x0: Vec<f64>,
     /// Absolute spreads of `x0` (4 entries, units of `x`; empty = none).
     pub x0_abs: Vec<f64>,
+    /// A factor on every spread above (default 1), so that one key varies the error level:
+    /// `--vary monte_carlo.scale=0:1:5 --monte-carlo 20`.
+    pub scale: f64,
+}
+
+impl Default for MonteCarloSpec {
+    fn default() -> Self {
+        Self {
+            p1: 0.0,
+            p2: 0.0,
+            p3: 0.0,
+            fd1: 0.0,
+            fd2: 0.0,
+            fs1: 0.0,
+            fs2: 0.0,
+            x0: Vec::new(),
+            x0_abs: Vec::new(),
+            scale: 1.0,
+        }
+    }
 }
 
 /// The controller of a scenario: the tracking controller on the model, integrated on the true
@@ -578,11 +598,20 @@ impl Scenario {
                 ("fs1", mc.fs1),
                 ("fs2", mc.fs2),
             ];
+            if !(mc.scale.is_finite() && mc.scale >= 0.0) {
+                return Err(invalid(
+                    "monte_carlo.scale",
+                    format!("must be finite and >= 0, got {}", mc.scale),
+                ));
+            }
             for (k, s) in spreads {
+                let s = s * mc.scale;
                 if !(s.is_finite() && (0.0..1.0).contains(&s)) {
                     return Err(invalid(
                         &format!("monte_carlo.{k}"),
-                        format!("a relative spread must be finite and in [0, 1), got {s}"),
+                        format!(
+                            "a relative spread (times scale) must be finite and in [0, 1), got {s}"
+                        ),
                     ));
                 }
             }
@@ -777,48 +806,34 @@ fn funnel_alpha(s: &Scenario) -> Vec<f64> {
     s.sim.metrics_funnel.alpha().to_vec()
 }
 
-/// The one harness of every scenario run: simulate, then write `DIR/<name>/metrics.json`,
-/// `trace.csv` and the figures (SPEC §7). Nothing is created before the simulation has
-/// finished; the scenario was checked whole when it was read.
+/// Runs a scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures (SPEC
+/// §7) through the suites' harness ([`crate::reproduce::run_loop`]). Nothing is created before
+/// the simulation has finished; the scenario was checked whole when it was read.
 ///
 /// # Errors
 /// Hard errors of the simulation; I/O errors.
 pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
-    let (run, wall) = s.simulate(&mut |t| {
-        pb.set_position((t * 10.0).round() as u64);
-        pb.set_message(format!("{t:6.1}"));
-    })?;
-    pb.finish_with_message(format!(
-        "{:6.1} {}",
-        run.metrics.t_end_s, run.metrics.status
-    ));
+    let start = Instant::now();
     let mut config = s.config();
     if let Some(obj) = config.as_object_mut() {
         obj.insert("scenario".into(), json!(s.to_toml()?));
     }
-    let mut metrics = serde_json::to_value(&run.metrics)?;
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(s.name()));
-    obj.insert("config".into(), config);
-    obj.insert("deviations".into(), json!(s.deviations()));
-    obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
-    obj.insert("wall_time_s".into(), json!(wall));
-
-    let dir = out.join(s.name());
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
-    sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
-    if s.file.output.figures {
-        crate::figures::suite_figures(&dir, s.name(), &run.trace, &funnel_alpha(s), true)?;
-    }
-    Ok(SuiteOutput {
-        name: s.name().to_string(),
-        metrics,
-        trace: run.trace,
-        extra_markdown: None,
-    })
+    let mut cl = s
+        .closed_loop()
+        .with_context(|| format!("{}: building the controller", s.source))?;
+    let alpha = funnel_alpha(s);
+    crate::reproduce::run_loop(
+        s.name(),
+        &mut cl,
+        &s.x0,
+        &s.sim,
+        config,
+        s.deviations(),
+        start,
+        out,
+        s.file.output.figures.then_some(alpha.as_slice()),
+        pb,
+    )
 }
 
 /// Options of `cargo xtask run`.

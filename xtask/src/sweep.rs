@@ -191,7 +191,8 @@ fn perturb(
     let plant = nominal.file().plant;
     let model = nominal.file().model.unwrap_or(plant);
     table.insert("model".into(), toml::Value::try_from(model)?);
-    let spreads = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2];
+    let k = mc.scale;
+    let spreads = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2].map(|s| s * k);
     let nominal_values = [
         plant.p1, plant.p2, plant.p3, plant.fd1, plant.fd2, plant.fs1, plant.fs2,
     ];
@@ -206,8 +207,8 @@ fn perturb(
         drawn.push(((*name).to_string(), v));
     }
     let x0 = nominal.x0();
-    let rel = |i: usize| mc.x0.get(i).copied().unwrap_or(0.0);
-    let abs = |i: usize| mc.x0_abs.get(i).copied().unwrap_or(0.0);
+    let rel = |i: usize| k * mc.x0.get(i).copied().unwrap_or(0.0);
+    let abs = |i: usize| k * mc.x0_abs.get(i).copied().unwrap_or(0.0);
     let mut x = Vec::new();
     for i in 0..4 {
         let (u_rel, u_abs) = (g.symmetric(), g.symmetric());
@@ -342,6 +343,17 @@ impl RunResult {
     pub fn keeps_funnel(&self) -> bool {
         self.status == "completed" && self.first_violation_time_s.is_none()
     }
+
+    /// When the funnel was lost: the first violation, else the end of a run that ended early
+    /// (a learner's run ends at the barrier crossing), else infinity.
+    #[must_use]
+    pub fn failure_time(&self) -> f64 {
+        match (self.first_violation_time_s, self.status.as_str()) {
+            (Some(t), _) => t,
+            (None, "completed") => f64::INFINITY,
+            (None, _) => self.t_end_s,
+        }
+    }
 }
 
 /// Runs one planned run.
@@ -455,6 +467,8 @@ pub struct Summary {
     pub worst: Option<RunResult>,
     /// Median of the max funnel ratios.
     pub median_max_funnel_ratio: Option<f64>,
+    /// Median time of losing the funnel over the runs that lost it (s).
+    pub median_failure_time_s: Option<f64>,
     /// Simulated horizon of each run (s).
     pub horizon_s: f64,
     /// Wall time of the whole sweep (s).
@@ -482,10 +496,25 @@ pub fn summarise(
             None => statuses.push((r.status.clone(), 1)),
         }
     }
+    // The worst case: the earliest failure if any run lost the funnel, else the largest
+    // max funnel ratio.
     let worst = results
         .iter()
-        .max_by(|a, b| a.max_funnel_ratio.total_cmp(&b.max_funnel_ratio))
+        .filter(|r| !r.keeps_funnel())
+        .min_by(|a, b| a.failure_time().total_cmp(&b.failure_time()))
+        .or_else(|| {
+            results
+                .iter()
+                .max_by(|a, b| a.max_funnel_ratio.total_cmp(&b.max_funnel_ratio))
+        })
         .cloned();
+    let mut failures: Vec<f64> = results
+        .iter()
+        .filter(|r| !r.keeps_funnel())
+        .map(RunResult::failure_time)
+        .collect();
+    failures.sort_by(f64::total_cmp);
+    let median_failure = (!failures.is_empty()).then(|| failures[failures.len() / 2]);
     let mut ratios: Vec<f64> = results.iter().map(|r| r.max_funnel_ratio).collect();
     ratios.sort_by(f64::total_cmp);
     let median = (!ratios.is_empty()).then(|| ratios[ratios.len() / 2]);
@@ -504,6 +533,7 @@ pub fn summarise(
         statuses,
         worst,
         median_max_funnel_ratio: median,
+        median_failure_time_s: median_failure,
         horizon_s: horizon,
         wall_time_s: wall,
         cpu_time_s: results.iter().map(|r| r.wall_time_s).sum(),
@@ -532,7 +562,14 @@ pub fn markdown(s: &Summary, title: &str) -> String {
         .collect();
     md.push_str(&format!("- outcomes: {}\n", st.join(", ")));
     if let Some(m) = s.median_max_funnel_ratio {
-        md.push_str(&format!("- median of the max funnel ratio: {m:.3}\n"));
+        md.push_str(&format!(
+            "- median of the max funnel ratio (sampled at step ends, before a crossing): {m:.3}\n"
+        ));
+    }
+    if let Some(t) = s.median_failure_time_s {
+        md.push_str(&format!(
+            "- median time the funnel was lost, over the runs that lost it: {t:.2} s\n"
+        ));
     }
     if let Some(w) = &s.worst {
         let drawn: Vec<String> = w
@@ -542,17 +579,23 @@ pub fn markdown(s: &Summary, title: &str) -> String {
             .collect();
         let varied: Vec<String> = w.varied.iter().map(|(k, v)| format!("{k} = {v}")).collect();
         md.push_str(&format!(
-            "- worst case: run {} (seed {}), max funnel ratio {:.3} on e{}, status {}{}; {}{}\n",
+            "- worst case: run {} (seed {}), status {}{}, max funnel ratio {:.3} on e{}; {}\n",
             w.run,
             w.seed,
+            w.status,
+            if w.keeps_funnel() {
+                String::new()
+            } else {
+                format!(" at t = {:.3} s", w.failure_time())
+            },
             w.max_funnel_ratio,
             w.max_funnel_index,
-            w.status,
-            w.first_violation_time_s
-                .map(|t| format!(", first violation at t = {t:.2} s"))
-                .unwrap_or_default(),
-            varied.join(", "),
-            drawn.join(", ")
+            varied
+                .iter()
+                .chain(drawn.iter())
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
     }
     md.push_str("\nPer-run rows: `sweep.csv`; figures: `funnel_keeping`, `max_funnel_ratio`.\n");
