@@ -236,16 +236,16 @@ pub fn plan(
     let base_table: toml::Table = base_text.parse()?;
     let mc = match monte_carlo {
         Some(0) => bail!("--monte-carlo N needs N >= 1"),
-        Some(n) => Some((
-            n,
-            base.file().monte_carlo.clone().with_context(|| {
+        Some(n) => {
+            base.file().monte_carlo.as_ref().with_context(|| {
                 format!("{file}: --monte-carlo needs a [monte_carlo] table of spreads")
-            })?,
-        )),
+            })?;
+            Some(n)
+        }
         None => None,
     };
     let grid_len: usize = varies.iter().map(|v| v.values.len()).product();
-    let per_point = mc.as_ref().map_or(1, |(n, _)| *n);
+    let per_point = mc.unwrap_or(1);
     let total = grid_len * per_point;
     if total == 0 {
         bail!("the sweep has no runs");
@@ -279,12 +279,16 @@ pub fn plan(
         for m in 0..per_point {
             let index = g * per_point + m;
             let mut t = point.clone();
-            let (run_seed, drawn) = match (&mc, &nominal) {
-                (Some((_, spec)), Some(nom)) => {
+            // The spreads of this grid point (a --vary may change them, e.g. monte_carlo.scale).
+            let (run_seed, drawn) = match nominal
+                .as_ref()
+                .and_then(|n| n.file().monte_carlo.as_ref().map(|spec| (n, spec)))
+            {
+                Some((nom, spec)) => {
                     let s = run_seed(seed, index);
                     (s, perturb(&mut t, spec, nom, s)?)
                 }
-                _ => (0, Vec::new()),
+                None => (0, Vec::new()),
             };
             let name = format!("{}-{:0width$}", base.name(), index + 1);
             t.insert("name".into(), toml::Value::String(name.clone()));
@@ -945,6 +949,12 @@ mod tests {
         assert_ne!(a[0].text, a[1].text);
         let c = plan(&text, "pp", &[], Some(3), 2).expect("valid");
         assert_ne!(a[0].text, c[0].text, "another seed, other draws");
+        // A varied spread level is the grid point's: scale 0 draws the nominal plant.
+        let vary = parse_vary("monte_carlo.scale=0,1").expect("valid");
+        let d = plan(&text, "pp", &[vary], Some(2), 1).expect("valid");
+        assert_eq!(d[0].scenario.file().plant, nominal);
+        assert_eq!(d[1].scenario.file().plant, nominal);
+        assert_ne!(d[2].scenario.file().plant, nominal);
     }
 
     fn builtin_short(name: &str, horizon: f64) -> String {
