@@ -859,7 +859,6 @@ pub fn sweep_command(args: &Args) -> Result<()> {
 ///
 /// # Errors
 /// As [`sweep`].
-#[allow(dead_code)] // the lead hooks this into REPORT.md
 pub fn robustness_section(
     out: &Path,
     runs: usize,
