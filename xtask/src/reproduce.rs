@@ -39,7 +39,7 @@ pub const SUITES: [&str; 9] = [
 pub enum RecorderArg {
     /// Chowdhary–Johnson σ_min maximisation (the paper's).
     Svmax,
-    /// [R6] rank-aware: maximise the 17th singular value.
+    /// Rank-aware (SPEC R6): maximise the 17th singular value.
     SvmaxRank,
     /// Deterministic schedule every 0.1 s until full.
     Schedule,
