@@ -321,12 +321,14 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
                 .and_then(|s| s.get(k))
                 .and_then(Value::as_f64)
         };
-        let cost = ranking_cost(m);
+        let st = status(m);
+        // A run that ended early integrated its cost over a shorter horizon: not comparable.
+        let cost = ranking_cost(m).filter(|_| st == "completed");
         let rel = match (cost, lqr_cost) {
             (Some(c), Some(l)) if l > 0.0 => sig(c / l),
+            _ if st != "completed" => "n/a (ended early)".into(),
             _ => "n/a".into(),
         };
-        let st = status(m);
         let status_text = if st == "completed" {
             st.to_string()
         } else {
