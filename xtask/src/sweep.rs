@@ -644,7 +644,11 @@ fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<()> {
                 rows: 1,
                 cols: 1,
                 panels: vec![Panel {
-                    title: format!("{} runs", ratios.len()),
+                    title: format!(
+                        "{} runs, {} kept the funnel (a learner stops at a crossing, so a run that crossed sits just below 1)",
+                        ratios.len(),
+                        results.iter().filter(|r| r.keeps_funnel()).count()
+                    ),
                     x_label: "max funnel ratio [-]".into(),
                     y_label: "runs [-]".into(),
                     series: vec![
