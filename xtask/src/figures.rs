@@ -84,35 +84,15 @@ pub fn suite_figures(
     if !has_buffer {
         remove_stale(dir, "buffer")?;
     }
-    // weights
-    let weights = Panel {
-        title: format!("critic weights Ŵ(t), {suite}"),
-        x_label: T_LABEL.into(),
-        y_label: "W_i [-]".into(),
-        series: (0..nw)
-            .map(|i| {
-                series(
-                    &format!("w{}", i + 1),
-                    palette::weight(i),
-                    if i < 12 {
-                        Stroke::Solid
-                    } else {
-                        Stroke::Dashed
-                    },
-                    trace.iter().map(|r| (r.t, r.w[i])).collect(),
-                )
-            })
-            .collect(),
-        bands: vec![],
-        y_range: None,
-    };
+    // weights: W(t), and the learned change W(t) − W(0), which W0 would otherwise hide.
     let w0: Vec<f64> = trace.first().map(|r| r.w.clone()).unwrap_or_default();
-    let change = Panel {
-        title: "learned change Ŵ(t) − Ŵ(0)".into(),
+    let weight_panel = |title: String, y_label: &str, offset: bool| Panel {
+        title,
         x_label: T_LABEL.into(),
-        y_label: "W_i(t) − W_i(0) [-]".into(),
+        y_label: y_label.into(),
         series: (0..nw)
             .map(|i| {
+                let base = if offset { w0[i] } else { 0.0 };
                 series(
                     &format!("w{}", i + 1),
                     palette::weight(i),
@@ -121,13 +101,19 @@ pub fn suite_figures(
                     } else {
                         Stroke::Dashed
                     },
-                    trace.iter().map(|r| (r.t, r.w[i] - w0[i])).collect(),
+                    trace.iter().map(|r| (r.t, r.w[i] - base)).collect(),
                 )
             })
             .collect(),
         bands: vec![],
         y_range: None,
     };
+    let weights = weight_panel(format!("critic weights Ŵ(t), {suite}"), "W_i [-]", false);
+    let change = weight_panel(
+        "learned change Ŵ(t) − Ŵ(0)".into(),
+        "W_i(t) − W_i(0) [-]",
+        true,
+    );
     if nw > 0 {
         write_figure(
             dir,
