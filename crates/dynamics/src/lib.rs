@@ -84,11 +84,13 @@
 mod error;
 mod linear;
 mod manipulator;
+mod parameters;
 mod reference;
 mod system;
 
 pub use error::{Error, Result};
 pub use linear::LinearSystem;
 pub use manipulator::{Manipulator, ManipulatorParams};
+pub use parameters::{LinearInParameters, MANIPULATOR_PARAMETER_NAMES};
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
 pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};
