@@ -116,6 +116,11 @@ where
     pub fn controller(&self) -> &Controller<S, R, B, N, M, D> {
         &self.inner
     }
+
+    /// The wrapped controller, mutably (e.g. to replace its model).
+    pub fn controller_mut(&mut self) -> &mut Controller<S, R, B, N, M, D> {
+        &mut self.inner
+    }
 }
 
 impl<S, R, B, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
@@ -196,6 +201,18 @@ impl<R: Reference<4>> ComputedTorquePd<R> {
             kp,
             kd,
         })
+    }
+}
+
+impl<R: Reference<4>> ComputedTorquePd<R> {
+    /// The tracking problem (model plant, reference, cost).
+    pub fn problem(&self) -> &TrackingProblem<Manipulator, R, 4, 2, 8> {
+        &self.problem
+    }
+
+    /// The tracking problem, mutably (e.g. to replace the model).
+    pub fn problem_mut(&mut self) -> &mut TrackingProblem<Manipulator, R, 4, 2, 8> {
+        &mut self.problem
     }
 }
 

@@ -398,6 +398,27 @@ where
         Ok(())
     }
 
+    /// Replaces the plant model the controller designs with (feedforward `nu`, the critic's
+    /// `F` and `G`): the critic's cached data of the stored points are rebuilt with it under
+    /// the weights `w`, and the loop's evaluation epoch changes.
+    ///
+    /// # Errors
+    /// As [`Critic::refresh_slot_cache`] (then the previous model is kept, its cache rebuilt).
+    pub fn set_model(&mut self, plant: S, w: &DVector<f64>) -> Result<()>
+    where
+        S: Clone,
+    {
+        let old = self.problem.plant().clone();
+        self.problem.set_plant(plant);
+        self.epoch = self.epoch.wrapping_add(1);
+        if let Err(e) = self.critic.refresh_slot_cache(&self.problem, w) {
+            self.problem.set_plant(old);
+            self.critic.refresh_slot_cache(&self.problem, w)?;
+            return Err(e.into());
+        }
+        Ok(())
+    }
+
     /// The input `u = mu + nu` at `(t, x)` with weights `w`.
     ///
     /// # Errors

@@ -28,16 +28,19 @@
 
 #![deny(clippy::float_cmp)]
 
+pub mod adaptive;
 pub mod baselines;
 mod controller;
 mod cost;
 mod error;
+pub mod identification;
 pub mod initial;
 mod mismatch;
 mod preflight;
 mod problem;
 mod settings;
 
+pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Identified};
 pub use baselines::{ComputedTorquePd, FeedforwardOnly, FixedCritic};
 pub use controller::{
     BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, StageRates,
@@ -45,6 +48,7 @@ pub use controller::{
 };
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
+pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::Linearise;
 pub use mismatch::Mismatched;
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};

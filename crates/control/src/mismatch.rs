@@ -7,26 +7,88 @@
 //! learning law and its running cost keep using the model, exactly as on hardware, where the
 //! controller never sees the true parameters. With `true == model` the wrapped loop is the
 //! unwrapped one, step for step.
+//!
+//! **Measurement noise** ([`Mismatched::with_measurement_noise`], SPEC §11): before each
+//! integration step a seeded Gaussian sample `n ~ N(0, diag(σ²))` is drawn and held over the
+//! step (a sensor read once per control period); everything the controller computes — its
+//! input, learning, cost, recorder, and an identifier inside it — sees `x + n`, while the
+//! true plant is integrated at `x` and the simulator's metrics and funnel use the true state.
 
 use critic::{BufferDiagnostics, CostUndefined};
 use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::controller::{BufferStatus, ClosedLoop, Control, StageRates};
 use crate::cost::RunningCost;
-use crate::error::Result;
+use crate::error::{invalid, Result};
+
+/// Seeded Gaussian measurement noise held over each step (module docs).
+#[derive(Debug, Clone)]
+struct Noise {
+    sigma: Vec<f64>,
+    rng: ChaCha8Rng,
+    current: Vec<f64>,
+}
 
 /// A closed loop `inner` whose plant is integrated as `true_plant` (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Mismatched<C, P> {
     inner: C,
     true_plant: P,
+    noise: Option<Noise>,
 }
 
 impl<C, P> Mismatched<C, P> {
     /// Wraps `inner` so that the simulated plant is `true_plant`.
     pub fn new(inner: C, true_plant: P) -> Self {
-        Self { inner, true_plant }
+        Self {
+            inner,
+            true_plant,
+            noise: None,
+        }
+    }
+
+    /// Adds measurement noise of standard deviations `sigma` (one per state, in the state's
+    /// units; all zero: none) from the stream seeded by `seed`.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidSetting`] for a negative or non-finite `sigma_i`.
+    pub fn with_measurement_noise(mut self, sigma: &[f64], seed: u64) -> Result<Self> {
+        if let Some((i0, v)) = sigma
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+        {
+            return Err(invalid(
+                format!("run.measurement_noise[{}]", i0 + 1),
+                *v,
+                "must be finite and >= 0 (state units)",
+            ));
+        }
+        self.noise = sigma.iter().any(|v| *v > 0.0).then(|| Noise {
+            sigma: sigma.to_vec(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            current: vec![0.0; sigma.len()],
+        });
+        Ok(self)
+    }
+
+    /// Whether measurement noise is on.
+    pub fn has_noise(&self) -> bool {
+        self.noise.is_some()
+    }
+
+    /// `x` as the controller measures it (`x + n` with the current noise sample).
+    fn seen<const N: usize>(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        match &self.noise {
+            None => *x,
+            Some(n) => {
+                SVector::<f64, N>::from_fn(|i, _| x[i] + n.current.get(i).copied().unwrap_or(0.0))
+            }
+        }
     }
 
     /// The wrapped loop (controller and model).
@@ -73,7 +135,8 @@ where
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
-        self.inner.control(t, x, w)
+        let xs = self.seen(x);
+        self.inner.control(t, &xs, w)
     }
 
     fn parameter_rate(
@@ -83,7 +146,8 @@ where
         w: &DVector<f64>,
         out: &mut DVector<f64>,
     ) -> Result<()> {
-        self.inner.parameter_rate(t, x, w, out)
+        let xs = self.seen(x);
+        self.inner.parameter_rate(t, &xs, w, out)
     }
 
     /// The inner loop's (fused) rates with the plant rate replaced by the true plant's at the
@@ -95,17 +159,31 @@ where
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
     ) -> Result<StageRates<N, M>> {
-        let mut r = self.inner.rates(t, x, w, wdot)?;
+        let xs = self.seen(x);
+        let mut r = self.inner.rates(t, &xs, w, wdot)?;
         r.xdot = self.true_plant.xdot(x, &r.control.u);
         Ok(r)
     }
 
+    /// With noise the measured state changes at every step: nothing is reusable.
     fn evaluation_epoch(&self) -> Option<u64> {
-        self.inner.evaluation_epoch()
+        if self.noise.is_some() {
+            None
+        } else {
+            self.inner.evaluation_epoch()
+        }
     }
 
+    /// Draws the step's noise sample, then the inner loop's preparation at the measured state.
     fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
-        self.inner.before_step(t, x, w)
+        if let Some(n) = &mut self.noise {
+            for (c, s) in n.current.iter_mut().zip(&n.sigma) {
+                let z: f64 = StandardNormal.sample(&mut n.rng);
+                *c = s * z;
+            }
+        }
+        let xs = self.seen(x);
+        self.inner.before_step(t, &xs, w)
     }
 
     fn check_step_with(
@@ -116,11 +194,13 @@ where
         dt: f64,
         y_norm2: Option<f64>,
     ) -> Result<()> {
-        self.inner.check_step_with(t, x, w, dt, y_norm2)
+        let xs = self.seen(x);
+        self.inner.check_step_with(t, &xs, w, dt, y_norm2)
     }
 
     fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
-        self.inner.check_step(t, x, w, dt)
+        let xs = self.seen(x);
+        self.inner.check_step(t, &xs, w, dt)
     }
 
     fn cost(&self) -> &RunningCost<N, M> {
@@ -133,7 +213,7 @@ where
         x: &SVector<f64, N>,
         mu: &SVector<f64, M>,
     ) -> std::result::Result<f64, CostUndefined> {
-        self.inner.running_cost(t, x, mu)
+        self.inner.running_cost(t, &self.seen(x), mu)
     }
 
     fn learns(&self) -> bool {

@@ -95,6 +95,12 @@ where
         &self.plant
     }
 
+    /// Replaces the plant model (e.g. by an identified one); the feedforward and `F`, `G`
+    /// use it from the next evaluation on.
+    pub fn set_plant(&mut self, plant: S) {
+        self.plant = plant;
+    }
+
     /// The reference.
     pub fn reference(&self) -> &R {
         &self.reference

@@ -1,0 +1,462 @@
+//! A closed loop whose controller's model is identified online ([`Identified`]).
+//!
+//! The controller (learned or fixed) designs with a model plant. [`Identified`] feeds it,
+//! every `model_update_period`, the plant built from the estimate `θ̂` of an
+//! [`IclEstimator`]: the feedforward `nu`, `f`, `g` and, for the learned controller, the
+//! critic's `F` and `G` (its cached data of stored points are rebuilt). The estimator sees
+//! what hardware would give it: the input applied at both ends of every integration step and
+//! the state the controller was given there (with measurement noise, if the simulator adds
+//! it through [`crate::Mismatched`]); it never sees the true parameters, which are passed
+//! only to report the relative error.
+
+use critic::{BufferDiagnostics, CostUndefined};
+use dynamics::{ControlAffine, LinearInParameters};
+use nalgebra::{DVector, SVector};
+use serde::Serialize;
+
+use crate::controller::{BufferStatus, ClosedLoop, Control, StageRates};
+use crate::cost::RunningCost;
+use crate::error::Result;
+use crate::identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
+
+/// A loop whose plant model can be replaced while it runs.
+pub trait AdaptiveModel<S> {
+    /// The model it designs with now.
+    fn model(&self) -> &S;
+    /// Replaces the model; `w` are the loop's current parameters (for caches built under them).
+    ///
+    /// # Errors
+    /// When the loop cannot rebuild what depends on the model (then the old model stays).
+    fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()>;
+}
+
+/// One row of `identification.csv` (SPEC §11).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdentificationRow {
+    /// Time (s).
+    pub t: f64,
+    /// The estimate `θ̂`.
+    pub theta: Vec<f64>,
+    /// `max_i |θ̂_i − θ_i| / |θ_i|` against the true parameters (`None` when unknown).
+    pub rel_error: Option<f64>,
+    /// `λ_min` of the stack's information matrix (relative parameters).
+    pub stack_min_eig: f64,
+    /// Windows stored.
+    pub stack_stored: usize,
+}
+
+/// The identification summary of a run (`metrics.json` `identification`, SPEC §11).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdentificationSummary {
+    /// Times the controller's model was replaced by the estimate.
+    pub model_updates: u64,
+    /// Parameter names.
+    pub names: Vec<String>,
+    /// The true parameters (`None` when unknown).
+    pub theta_true: Option<Vec<f64>>,
+    /// The prior (the nominal model).
+    pub theta_initial: Vec<f64>,
+    /// The final estimate.
+    pub theta_final: Vec<f64>,
+    /// `max_i |θ̂_i − θ_i| / |θ_i|` at the end.
+    pub rel_error_final: Option<f64>,
+    /// First time after which the relative error stays below 1 % (`None`: never).
+    pub time_to_1pct_s: Option<f64>,
+    /// `λ_min` of the stack at the end.
+    pub stack_min_eig: f64,
+    /// Windows stored at the end.
+    pub stack_stored: usize,
+    /// The stack's excitation diagnostics at the end.
+    pub stack: StackDiagnostics,
+}
+
+/// `max_i |a_i − b_i| / |b_i|` (absolute where `b_i = 0`).
+fn max_rel_error<const P: usize>(a: &SVector<f64, P>, b: &SVector<f64, P>) -> f64 {
+    a.iter()
+        .zip(b.iter())
+        .map(|(x, y)| {
+            let d = (x - y).abs();
+            if y.abs() > 0.0 {
+                d / y.abs()
+            } else {
+                d
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// What the last evaluation of the inner loop saw and applied.
+#[derive(Debug, Clone, Copy)]
+struct Seen<const N: usize, const M: usize> {
+    t: f64,
+    x: SVector<f64, N>,
+    u: SVector<f64, M>,
+}
+
+/// A closed loop `C` (model `S`) whose model is identified online (module docs). `P`
+/// parameters.
+#[derive(Debug, Clone)]
+pub struct Identified<C, S, const N: usize, const M: usize, const P: usize> {
+    inner: C,
+    template: S,
+    estimator: IclEstimator<M, P>,
+    theta_true: Option<SVector<f64, P>>,
+    /// Bumped when the model changes (part of the evaluation epoch).
+    version: u64,
+    next_model_update: u64,
+    model_theta: SVector<f64, P>,
+    step_t: Option<f64>,
+    awaiting_start: bool,
+    start: Option<Seen<N, M>>,
+    last: Option<Seen<N, M>>,
+    next_row: u64,
+    row_period: f64,
+    history: Vec<IdentificationRow>,
+    below_1pct_since: Option<f64>,
+}
+
+impl<C, S, const N: usize, const M: usize, const P: usize> Identified<C, S, N, M, P>
+where
+    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
+{
+    /// Wraps `inner`; the estimator starts from `inner`'s model. `theta_true` (simulation
+    /// only) is used for the reported error, never by the loop. `row_period` (s) spaces the
+    /// history rows (`identification.csv`), `horizon` (s) sizes their storage.
+    ///
+    /// # Errors
+    /// As [`IclEstimator::new`]; [`crate::Error::InvalidSetting`] for a bad `row_period`.
+    pub fn new(
+        inner: C,
+        settings: &IdentificationSettings,
+        theta_true: Option<SVector<f64, P>>,
+        row_period: f64,
+        horizon: f64,
+    ) -> Result<Self> {
+        if !(row_period.is_finite() && row_period > 0.0) {
+            return Err(crate::error::invalid(
+                "identification row period",
+                row_period,
+                "must be finite and > 0 (s)",
+            ));
+        }
+        let template = inner.model().clone();
+        let estimator = IclEstimator::new(&template, settings)?;
+        let rows = if horizon.is_finite() && horizon > 0.0 {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let n = ((horizon / row_period).ceil() as usize).saturating_add(2);
+            n.min(10_000_000)
+        } else {
+            0
+        };
+        Ok(Self {
+            model_theta: template.parameters(),
+            inner,
+            template,
+            estimator,
+            theta_true,
+            version: 0,
+            next_model_update: 0,
+            step_t: None,
+            awaiting_start: false,
+            start: None,
+            last: None,
+            next_row: 0,
+            row_period,
+            history: Vec::with_capacity(rows),
+            below_1pct_since: None,
+        })
+    }
+
+    /// The wrapped loop.
+    pub fn inner(&self) -> &C {
+        &self.inner
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &IclEstimator<M, P> {
+        &self.estimator
+    }
+
+    /// The history rows recorded so far.
+    pub fn history(&self) -> &[IdentificationRow] {
+        &self.history
+    }
+
+    /// The summary for `metrics.json`.
+    #[must_use]
+    pub fn summary(&self) -> IdentificationSummary {
+        let theta = self.estimator.theta();
+        let rel = self.theta_true.map(|tt| max_rel_error(&theta, &tt));
+        IdentificationSummary {
+            model_updates: self.version,
+            names: self
+                .estimator
+                .names()
+                .iter()
+                .map(|s| (*s).to_string())
+                .collect(),
+            theta_true: self.theta_true.map(|v| v.iter().copied().collect()),
+            theta_initial: self.estimator.theta_initial().iter().copied().collect(),
+            theta_final: theta.iter().copied().collect(),
+            rel_error_final: rel,
+            time_to_1pct_s: self.below_1pct_since,
+            stack_min_eig: self.estimator.min_eig(),
+            stack_stored: self.estimator.stored(),
+            stack: self.estimator.diagnostics(),
+        }
+    }
+
+    fn sample(&self, s: &Seen<N, M>) -> IclSample<M, P> {
+        IclSample::of(&self.template, &s.x, &s.u)
+    }
+
+    fn record_row(&mut self, t: f64) {
+        #[allow(clippy::cast_precision_loss)]
+        let due = self.next_row as f64 * self.row_period;
+        if t < due - 1e-6 * self.row_period {
+            return;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        {
+            self.next_row = ((t + 1e-6 * self.row_period) / self.row_period).floor() as u64 + 1;
+        }
+        let theta = self.estimator.theta();
+        let rel = self.theta_true.map(|tt| max_rel_error(&theta, &tt));
+        match rel {
+            Some(r) if r < 0.01 => {
+                if self.below_1pct_since.is_none() {
+                    self.below_1pct_since = Some(t);
+                }
+            }
+            _ => self.below_1pct_since = None,
+        }
+        if self.history.len() < self.history.capacity() {
+            self.history.push(IdentificationRow {
+                t,
+                theta: theta.iter().copied().collect(),
+                rel_error: rel,
+                stack_min_eig: self.estimator.min_eig(),
+                stack_stored: self.estimator.stored(),
+            });
+        }
+    }
+}
+
+impl<C, S, const N: usize, const M: usize, const P: usize> ClosedLoop<N, M>
+    for Identified<C, S, N, M, P>
+where
+    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
+{
+    fn parameter_count(&self) -> usize {
+        self.inner.parameter_count()
+    }
+
+    fn initial_parameters(&self) -> DVector<f64> {
+        self.inner.initial_parameters()
+    }
+
+    fn reference(&self, t: f64) -> SVector<f64, N> {
+        self.inner.reference(t)
+    }
+
+    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
+        self.inner.plant_rate(x, u)
+    }
+
+    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
+        self.inner.control(t, x, w)
+    }
+
+    fn parameter_rate(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> Result<()> {
+        self.inner.parameter_rate(t, x, w, out)
+    }
+
+    /// The inner loop's rates; the input and state at the step's two ends go to the
+    /// estimator (the first evaluation at the step's start time, and the last one before the
+    /// next step: the end point).
+    fn rates(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+    ) -> Result<StageRates<N, M>> {
+        let r = self.inner.rates(t, x, w, wdot)?;
+        let seen = Seen {
+            t,
+            x: *x,
+            u: r.control.u,
+        };
+        if self.awaiting_start {
+            self.awaiting_start = false;
+            if self.step_t.is_some_and(|s| s.to_bits() == t.to_bits()) {
+                self.start = Some(seen);
+            }
+        }
+        self.last = Some(seen);
+        Ok(r)
+    }
+
+    fn evaluation_epoch(&self) -> Option<u64> {
+        self.inner
+            .evaluation_epoch()
+            .map(|e| e.wrapping_add(self.version.wrapping_mul(1 << 32)))
+    }
+
+    /// Integrates the step that just ended into the estimator, updates the model when due,
+    /// then lets the inner loop prepare the next step (the recorder sees the new model).
+    fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
+        // The end of the previous step: the last evaluation if it was at (t, x), else now.
+        let end = match self.last {
+            Some(s) if s.t.to_bits() == t.to_bits() && s.x == *x => s,
+            _ => Seen {
+                t,
+                x: *x,
+                u: self.inner.control(t, x, w)?.u,
+            },
+        };
+        if let (Some(t0), Some(start)) = (self.step_t, self.start) {
+            let (a, b) = (self.sample(&start), self.sample(&end));
+            self.estimator.advance(&self.template, t0, t, &a, &b);
+        }
+        let period = self.estimator.settings().model_update_period;
+        #[allow(clippy::cast_precision_loss)]
+        let due = self.next_model_update as f64 * period;
+        if t >= due - 1e-6 * period {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            {
+                self.next_model_update = ((t + 1e-6 * period) / period).floor() as u64 + 1;
+            }
+            let theta = self.estimator.theta();
+            let tol = self.estimator.settings().model_tolerance;
+            if max_rel_error(&theta, &self.model_theta) > tol {
+                if let Ok(model) = self.template.with_parameters(&theta) {
+                    if self.inner.set_model(model, w).is_ok() {
+                        self.model_theta = theta;
+                        self.version = self.version.wrapping_add(1);
+                    }
+                }
+            }
+        }
+        self.record_row(t);
+        self.inner.before_step(t, x, w)?;
+        // The next step starts from the end point unless the first stage re-evaluates it.
+        self.step_t = Some(t);
+        self.start = Some(end);
+        self.awaiting_start = true;
+        Ok(())
+    }
+
+    fn check_step_with(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        dt: f64,
+        y_norm2: Option<f64>,
+    ) -> Result<()> {
+        self.inner.check_step_with(t, x, w, dt, y_norm2)
+    }
+
+    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
+        self.inner.check_step(t, x, w, dt)
+    }
+
+    fn cost(&self) -> &RunningCost<N, M> {
+        self.inner.cost()
+    }
+
+    fn running_cost(
+        &self,
+        t: f64,
+        x: &SVector<f64, N>,
+        mu: &SVector<f64, M>,
+    ) -> std::result::Result<f64, CostUndefined> {
+        self.inner.running_cost(t, x, mu)
+    }
+
+    fn learns(&self) -> bool {
+        self.inner.learns()
+    }
+
+    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
+        self.inner.buffer_status(t, w)
+    }
+
+    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
+        self.inner.buffer_diagnostics(w)
+    }
+
+    fn buffer_swaps(&self) -> Option<usize> {
+        self.inner.buffer_swaps()
+    }
+
+    fn buffer_capacity(&self) -> Option<usize> {
+        self.inner.buffer_capacity()
+    }
+
+    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
+        self.inner.hjb_residual_rms(w)
+    }
+
+    fn replay(&self) -> Option<critic::Replay> {
+        self.inner.replay()
+    }
+
+    fn recorder(&self) -> Option<critic::RecorderKind> {
+        self.inner.recorder()
+    }
+}
+
+impl<S, R, B, const N: usize, const M: usize, const D: usize> AdaptiveModel<S>
+    for crate::Controller<S, R, B, N, M, D>
+where
+    S: ControlAffine<N, M> + Clone,
+    R: dynamics::Reference<N>,
+    B: critic::Basis<D>,
+{
+    fn model(&self) -> &S {
+        self.problem().plant()
+    }
+
+    fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
+        crate::Controller::set_model(self, model, w)
+    }
+}
+
+impl<S, R, B, const N: usize, const M: usize, const D: usize> AdaptiveModel<S>
+    for crate::FixedCritic<S, R, B, N, M, D>
+where
+    S: ControlAffine<N, M> + Clone,
+    R: dynamics::Reference<N>,
+    B: critic::Basis<D>,
+{
+    fn model(&self) -> &S {
+        self.controller().problem().plant()
+    }
+
+    fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
+        self.controller_mut().set_model(model, w)
+    }
+}
+
+impl<R: dynamics::Reference<4>> AdaptiveModel<dynamics::Manipulator>
+    for crate::ComputedTorquePd<R>
+{
+    fn model(&self) -> &dynamics::Manipulator {
+        self.problem().plant()
+    }
+
+    fn set_model(&mut self, model: dynamics::Manipulator, _w: &DVector<f64>) -> Result<()> {
+        self.problem_mut().set_plant(model);
+        Ok(())
+    }
+}

@@ -1,0 +1,165 @@
+//! Integral concurrent learning (SPEC §11) against known answers: on a true plant whose seven
+//! parameters are off the model's, driven along the paper's reference, the estimate reaches
+//! the TRUE parameters; with no excitation it keeps the prior and the stack says why.
+
+use control::{IclEstimator, IclSample, IdentificationSettings};
+use dynamics::{
+    ControlAffine, LinearInParameters, Manipulator, ManipulatorParams, PaperReference, Reference,
+};
+use nalgebra::{SVector, Vector2};
+
+type X = SVector<f64, 4>;
+
+fn off_plant(factors: [f64; 7]) -> Manipulator {
+    let nominal = Manipulator::paper().parameters();
+    let theta = SVector::<f64, 7>::from_fn(|i, _| nominal[i] * factors[i]);
+    ManipulatorParams::from_vector(&theta)
+        .validate()
+        .expect("physical")
+}
+
+/// Computed torque with PD on the MODEL (nominal), applied to `truth`.
+fn torque(model: &Manipulator, t: f64, x: &X) -> Vector2<f64> {
+    let xr = PaperReference.x_r(t);
+    let y = PaperReference.y(&xr);
+    let q = Vector2::new(x[0], x[1]);
+    let qd = Vector2::new(x[2], x[3]);
+    let e = q - Vector2::new(xr[0], xr[1]);
+    let ed = qd - Vector2::new(xr[2], xr[3]);
+    let v = Vector2::new(y[2], y[3]) - ed * 10.0 - e * 25.0;
+    model.inverse_dynamics(&q, &qd, &v)
+}
+
+/// RK4 with the input evaluated per stage; the estimator gets both ends of every step.
+fn run(
+    truth: &Manipulator,
+    model: &Manipulator,
+    est: &mut IclEstimator<2, 7>,
+    t_end: f64,
+    drive: bool,
+) -> f64 {
+    let h = 1e-3;
+    let mut x = if drive {
+        X::new(0.4, 1.1, 0.0, 0.0)
+    } else {
+        X::zeros()
+    };
+    let tau = |t: f64, x: &X| {
+        if drive {
+            torque(model, t, x)
+        } else {
+            Vector2::zeros()
+        }
+    };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let steps = (t_end / h).round() as usize;
+    let mut time_to_1pct = f64::NAN;
+    for k in 0..steps {
+        #[allow(clippy::cast_precision_loss)]
+        let t = k as f64 * h;
+        let f = |t: f64, x: &X| truth.xdot(x, &tau(t, x));
+        let k1 = f(t, &x);
+        let k2 = f(t + 0.5 * h, &(x + k1 * (0.5 * h)));
+        let k3 = f(t + 0.5 * h, &(x + k2 * (0.5 * h)));
+        let k4 = f(t + h, &(x + k3 * h));
+        let x1 = x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        let a = IclSample::of(model, &x, &tau(t, &x));
+        let b = IclSample::of(model, &x1, &tau(t + h, &x1));
+        est.advance(model, t, t + h, &a, &b);
+        x = x1;
+        let th = est.theta();
+        let tt = truth.parameters();
+        let rel = (0..7)
+            .map(|i| ((th[i] - tt[i]) / tt[i]).abs())
+            .fold(0.0, f64::max);
+        if rel < 0.01 && time_to_1pct.is_nan() {
+            time_to_1pct = t + h;
+        } else if rel >= 0.01 {
+            time_to_1pct = f64::NAN;
+        }
+    }
+    time_to_1pct
+}
+
+#[test]
+fn converges_to_the_true_parameters_within_five_seconds() {
+    let model = Manipulator::paper();
+    for factors in [
+        [1.2, 0.8, 1.2, 0.8, 1.2, 0.8, 1.2],
+        [0.8, 1.2, 0.8, 1.2, 0.8, 1.2, 0.8],
+        [1.5, 1.5, 0.5, 0.5, 1.5, 1.5, 0.5],
+    ] {
+        let truth = off_plant(factors);
+        let mut est = IclEstimator::new(&model, &IdentificationSettings::default()).expect("valid");
+        let t1 = run(&truth, &model, &mut est, 10.0, true);
+        let th = est.theta();
+        let tt = truth.parameters();
+        for i in 0..7 {
+            assert!(
+                ((th[i] - tt[i]) / tt[i]).abs() < 1e-4,
+                "{factors:?}: {th} vs {tt}"
+            );
+        }
+        assert!(t1 <= 5.0, "{factors:?}: 1 % reached only at {t1} s");
+        let d = est.diagnostics();
+        assert_eq!(d.rank, 7);
+        assert!(d.unexcited.is_empty(), "{:?}", d.unexcited);
+    }
+}
+
+#[test]
+fn no_excitation_keeps_the_prior_and_is_diagnosed() {
+    let model = Manipulator::paper();
+    let truth = off_plant([1.2; 7]);
+    let mut est = IclEstimator::new(&model, &IdentificationSettings::default()).expect("valid");
+    run(&truth, &model, &mut est, 2.0, false);
+    assert_eq!(
+        est.theta(),
+        model.parameters(),
+        "an unexcited stack must not move the model"
+    );
+    let d = est.diagnostics();
+    assert_eq!(d.rank, 0);
+    assert_eq!(d.unexcited.len(), 7, "{:?}", d.unexcited);
+}
+
+#[test]
+fn settings_are_validated_with_their_key() {
+    let bad = [
+        IdentificationSettings {
+            window: 0.0,
+            ..Default::default()
+        },
+        IdentificationSettings {
+            window: 0.23,
+            ..Default::default()
+        },
+        IdentificationSettings {
+            rate: f64::NAN,
+            ..Default::default()
+        },
+        IdentificationSettings {
+            stack_size: 0,
+            ..Default::default()
+        },
+        IdentificationSettings {
+            margin: 0.7,
+            ..Default::default()
+        },
+        IdentificationSettings {
+            regularisation: -1.0,
+            ..Default::default()
+        },
+    ];
+    for (s, key) in bad.iter().zip([
+        "identification.window",
+        "identification.window",
+        "identification.rate",
+        "identification.stack_size",
+        "identification.margin",
+        "identification.regularisation",
+    ]) {
+        let e = s.validate().expect_err("invalid");
+        assert!(e.to_string().contains(key), "{e}");
+    }
+}
