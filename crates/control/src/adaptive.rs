@@ -50,6 +50,8 @@ pub struct IdentificationRow {
 pub struct IdentificationSummary {
     /// Times the controller's model was replaced by the estimate.
     pub model_updates: u64,
+    /// When the critic's learning hold was released (s; `None`: never, or no hold).
+    pub learning_since_s: Option<f64>,
     /// Parameter names.
     pub names: Vec<String>,
     /// The true parameters (`None` when unknown).
@@ -113,7 +115,16 @@ pub struct Identified<C, S, const N: usize, const M: usize, const P: usize> {
     row_period: f64,
     history: Vec<IdentificationRow>,
     below_1pct_since: Option<f64>,
+    /// Estimates every `settle_time / SETTLE_SLOTS` (the learning hold's memory).
+    settle_ring: [Option<SVector<f64, P>>; SETTLE_SLOTS + 1],
+    settle_head: usize,
+    next_settle: u64,
+    /// When the learning hold was released (`None`: still held, or no hold).
+    learning_since: Option<f64>,
 }
+
+/// Snapshots of the estimate over the settle time of the learning hold.
+const SETTLE_SLOTS: usize = 10;
 
 impl<C, S, const N: usize, const M: usize, const P: usize> Identified<C, S, N, M, P>
 where
@@ -165,6 +176,14 @@ where
             row_period,
             history: Vec::with_capacity(rows),
             below_1pct_since: None,
+            settle_ring: [None; SETTLE_SLOTS + 1],
+            settle_head: 0,
+            next_settle: 0,
+            learning_since: if settings.hold_learning {
+                None
+            } else {
+                Some(0.0)
+            },
         })
     }
 
@@ -190,6 +209,9 @@ where
         let rel = self.theta_true.map(|tt| max_rel_error(&theta, &tt));
         IdentificationSummary {
             model_updates: self.version,
+            learning_since_s: self
+                .learning_since
+                .filter(|_| self.estimator.settings().hold_learning),
             names: self
                 .estimator
                 .names()
@@ -204,6 +226,48 @@ where
             stack_min_eig: self.estimator.min_eig(),
             stack_stored: self.estimator.stored(),
             stack: self.estimator.diagnostics(),
+        }
+    }
+
+    /// Whether the critic may learn (the hold of
+    /// [`IdentificationSettings::hold_learning`] released).
+    #[must_use]
+    pub fn learning(&self) -> bool {
+        self.learning_since.is_some()
+    }
+
+    /// When the learning hold was released (s).
+    #[must_use]
+    pub fn learning_since(&self) -> Option<f64> {
+        self.learning_since
+    }
+
+    /// Releases the learning hold once the stack excites every parameter and the estimate
+    /// has moved by less than the settle tolerance over the settle time.
+    fn update_hold(&mut self, t: f64) {
+        if self.learning_since.is_some() {
+            return;
+        }
+        let s = self.estimator.settings();
+        #[allow(clippy::cast_precision_loss)]
+        let period = s.settle_time / SETTLE_SLOTS as f64;
+        #[allow(clippy::cast_precision_loss)]
+        let due = self.next_settle as f64 * period;
+        if t < due - 1e-6 * period {
+            return;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        {
+            self.next_settle = ((t + 1e-6 * period) / period).floor() as u64 + 1;
+        }
+        let theta = self.estimator.theta();
+        self.settle_ring[self.settle_head] = Some(theta);
+        self.settle_head = (self.settle_head + 1) % (SETTLE_SLOTS + 1);
+        // The oldest entry is one settle time ago.
+        let settled = self.settle_ring[self.settle_head]
+            .is_some_and(|old| max_rel_error(&theta, &old) < s.settle_tolerance);
+        if settled && self.estimator.excites_all() {
+            self.learning_since = Some(t);
         }
     }
 
@@ -276,7 +340,11 @@ where
         w: &DVector<f64>,
         out: &mut DVector<f64>,
     ) -> Result<()> {
-        self.inner.parameter_rate(t, x, w, out)
+        self.inner.parameter_rate(t, x, w, out)?;
+        if !self.learning() {
+            out.fill(0.0);
+        }
+        Ok(())
     }
 
     /// The inner loop's rates; the input and state at the step's two ends go to the
@@ -290,6 +358,9 @@ where
         wdot: &mut DVector<f64>,
     ) -> Result<StageRates<N, M>> {
         let r = self.inner.rates(t, x, w, wdot)?;
+        if !self.learning() {
+            wdot.fill(0.0);
+        }
         let seen = Seen {
             t,
             x: *x,
@@ -345,6 +416,12 @@ where
                     }
                 }
             }
+        }
+        let held = !self.learning();
+        self.update_hold(t);
+        if held && self.learning() {
+            // The end point's rates were computed with the hold on: not reusable.
+            self.version = self.version.wrapping_add(1);
         }
         self.record_row(t);
         self.inner.before_step(t, x, w)?;
