@@ -2,9 +2,12 @@
 //!
 //! A suite's resolved settings are serialised and compared leaf by leaf with the paper's literal
 //! settings for the same experiment; every difference becomes a line of `deviations`, with the
-//! reason when one is recorded below and an explicit "no reason recorded" otherwise. So a
-//! departure (a `--recorder` override, a changed `--dt`, a gain edited in a suite) can never be
-//! silent.
+//! reason the scenario file gives for it in its `[deviations]` table (dotted scenario key ->
+//! reason; see [`reason_for`]) and an explicit "no reason recorded" otherwise. So a departure (a
+//! `--recorder` override, a changed `--dt`, a gain edited in a file) can never be silent, and a
+//! user's own file carries its own reasons.
+
+use std::collections::BTreeMap;
 
 use serde_json::Value;
 
@@ -16,45 +19,80 @@ pub const RESOLUTIONS: [&str; 3] = [
     "[R4] the reference generator is y(x_r) = [x_r3, x_r4, -4 x_r1, -x_r2], an autonomous function of x_r (the paper writes it as a function of t); closed form used for x_r(t)",
 ];
 
-/// Why a known departure is made, keyed by the JSON path prefix of the setting.
-fn reason(path: &str) -> Option<&'static str> {
-    const REASONS: [(&str, &str); 10] = [
-        (
-            "buffer.search",
-            "swap search overridden on the command line (--swap-search): a different computation of the same SV-max rule",
-        ),
-        (
-            "buffer.replay",
-            "[R5] re-evaluated replay (Kamalapurkar et al. 2016): each stored point is re-costed under the current policy, so the replay term is the gradient of the squared HJB residual and its fixed point is the least-squares HJB solution; the frozen reading converges to a Lyapunov solution of old policies (SPEC §8)",
-        ),
-        (
-            "initial_weights",
-            "[R7] W0 = projected LQR value of the linearisation at the origin: W0 = 0 gives u = nu (no position feedback), which is not an admissible initial policy; e1 leaves the funnel within seconds",
-        ),
-        (
-            "law.k_c",
-            "SPEC §10: the paper's k_c = 100, k_e = 10 cross the e4 barrier within a second even from the LQR start; k_c = 10, k_e = 1 keep RK4 inside its stability interval",
-        ),
-        (
-            "law.k_e",
-            "SPEC §10: see k_c",
-        ),
-        (
-            "cost.reference_ppf",
-            "[R2] the reference barrier has its own constant PPF rho_r = rho_0 (|x_ri| < beta rho_0 = 10.47): with rho_r = rho the reference itself leaves the barrier at t = 30.57 s (x_r3), whatever the controller does",
-        ),
-        (
-            "buffer.recorder",
-            "recorder overridden on the command line (--recorder); `schedule` is deterministic across machines and libraries, `svmax_rank` is the rank-aware variant of [R6]",
-        ),
-        ("dt", "integration step changed on the command line (--dt)"),
-        ("law.normalise", "Vamvoudakis-Lewis normalisation of the law"),
-        ("law.gamma", "learning-rate matrix Gamma changed"),
-    ];
-    REASONS
+/// Scenario-file key prefix -> path prefix in the `config` object of `metrics.json` (the
+/// compared settings). A scenario key outside these is not compared with the paper.
+const KEYS: [(&str, &str); 10] = [
+    ("controller", "controller"),
+    ("plant", "plant"),
+    ("model", "model_plant"),
+    ("reference", "reference"),
+    ("basis", "basis"),
+    ("run.x0", "x0"),
+    ("run.dt", "dt"),
+    ("run.horizon", "horizon_s"),
+    ("run.trace_period", "trace_period_s"),
+    ("run.divergence_limit", "divergence_limit"),
+];
+
+/// Replaces the prefix `from` of the dotted `path` by `to`, if `path` starts with it.
+fn swap_prefix(path: &str, from: &str, to: &str) -> Option<String> {
+    if path == from {
+        Some(to.to_string())
+    } else {
+        path.strip_prefix(from)
+            .and_then(|r| r.strip_prefix('.'))
+            .map(|r| format!("{to}.{r}"))
+    }
+}
+
+/// The scenario-file key of a `config` path (`horizon_s` -> `run.horizon`).
+#[must_use]
+pub fn scenario_key(config_path: &str) -> String {
+    KEYS.iter()
+        .find_map(|(k, c)| swap_prefix(config_path, c, k))
+        .unwrap_or_else(|| config_path.to_string())
+}
+
+/// The `config` path of a scenario-file key (`run.horizon` -> `horizon_s`), `None` for a key
+/// that is not compared with the paper (`name`, `output.*`, `monte_carlo.*`, ...).
+#[must_use]
+pub fn config_path(key: &str) -> Option<String> {
+    KEYS.iter().find_map(|(k, c)| swap_prefix(key, k, c))
+}
+
+/// Whether the dotted `path` (array elements 1-based) names a value inside `v`.
+#[must_use]
+pub fn has_path(v: &Value, path: &str) -> bool {
+    path.split('.')
+        .try_fold(v, |v, seg| match v {
+            Value::Object(o) => o.get(seg),
+            Value::Array(a) => seg
+                .parse::<usize>()
+                .ok()
+                .and_then(|i| i.checked_sub(1))
+                .and_then(|i| a.get(i)),
+            _ => None,
+        })
+        .is_some()
+}
+
+/// The reason given for the setting at scenario key `key`: the entry of `reasons` with the
+/// longest key that is `key`, a parent of it (`controller.law` covers `controller.law.k_c`) or a
+/// part of it (`controller.cost.alpha.1` explains a change of the whole `alpha` array, reported
+/// whole).
+#[must_use]
+pub fn reason_for<'a>(reasons: &'a BTreeMap<String, String>, key: &str) -> Option<&'a str> {
+    let within = |outer: &str, inner: &str| {
+        inner == outer
+            || inner
+                .strip_prefix(outer)
+                .is_some_and(|r| r.starts_with('.'))
+    };
+    reasons
         .iter()
-        .find(|(p, _)| path == *p || path.starts_with(&format!("{p}.")))
-        .map(|(_, r)| *r)
+        .filter(|(k, _)| within(k, key) || within(key, k))
+        .max_by_key(|(k, _)| k.len())
+        .map(|(_, r)| r.as_str())
 }
 
 fn leaf_text(v: &Value) -> String {
@@ -109,13 +147,23 @@ pub fn diff(paper: &Value, actual: &Value) -> Vec<(String, String, String)> {
 }
 
 /// The `deviations` list of a suite: the SPEC resolutions, then one line per difference from
-/// the paper's literal settings with its reason.
-pub fn deviations(paper: &Value, actual: &Value) -> Vec<String> {
+/// the paper's literal settings, named by its scenario key, with the reason `reasons` (the
+/// scenario's `[deviations]` table) gives for it.
+pub fn deviations(
+    paper: &Value,
+    actual: &Value,
+    reasons: &BTreeMap<String, String>,
+) -> Vec<String> {
     let mut out: Vec<String> = RESOLUTIONS.iter().map(|s| (*s).to_string()).collect();
     for (path, p, a) in diff(paper, actual) {
-        let why = reason(&path)
-            .unwrap_or("no reason recorded: an unexplained departure, treat it as a defect");
-        out.push(format!("`{path}`: paper {p}, here {a} — {why}"));
+        let key = scenario_key(&path);
+        let line = match reason_for(reasons, &key) {
+            Some(why) => format!("`{key}`: paper {p}, here {a} — {why}"),
+            None => format!(
+                "`{key}`: paper {p}, here {a} — no reason recorded: an unexplained departure, treat it as a defect (the scenario's `[deviations]` table gives reasons by key)"
+            ),
+        };
+        out.push(line);
     }
     out
 }
@@ -125,27 +173,77 @@ mod tests {
     use super::*;
     use serde_json::json;
 
+    fn reasons(pairs: &[(&str, &str)]) -> BTreeMap<String, String> {
+        pairs
+            .iter()
+            .map(|(k, r)| ((*k).to_string(), (*r).to_string()))
+            .collect()
+    }
+
     #[test]
-    fn every_difference_is_listed_with_its_reason() {
-        let paper = json!({"law": {"k_c": 100.0, "k_e": 10.0}, "buffer": {"replay": "frozen"}, "dt": 0.001, "x": [1, 2]});
-        let here = json!({"law": {"k_c": 10.0, "k_e": 10.0}, "buffer": {"replay": "reevaluated"}, "dt": 0.001, "x": [1, 3]});
-        let d = deviations(&paper, &here);
-        assert_eq!(d.len(), RESOLUTIONS.len() + 3);
+    fn every_difference_is_listed_with_the_reason_the_scenario_gives() {
+        let paper = json!({"controller": {"law": {"k_c": 100.0, "k_e": 10.0}, "buffer": {"replay": "frozen"}}, "dt": 0.001, "horizon_s": 100.0, "x": [1, 2]});
+        let here = json!({"controller": {"law": {"k_c": 10.0, "k_e": 10.0}, "buffer": {"replay": "reevaluated"}}, "dt": 0.002, "horizon_s": 100.0, "x": [1, 3]});
+        let why = reasons(&[
+            ("controller.law", "gains of the law"),
+            ("controller.law.k_c", "SPEC §10: k_c"),
+            ("run.dt", "a coarser step"),
+        ]);
+        let d = deviations(&paper, &here, &why);
+        assert_eq!(d.len(), RESOLUTIONS.len() + 4, "{d:?}");
+        // The most specific key wins; config paths are named by their scenario key.
         assert!(d
             .iter()
-            .any(|s| s.starts_with("`law.k_c`: paper 100.0, here 10.0") && s.contains("SPEC §10")));
+            .any(|s| s == "`controller.law.k_c`: paper 100.0, here 10.0 — SPEC §10: k_c"));
         assert!(d
             .iter()
-            .any(|s| s.starts_with("`buffer.replay`") && s.contains("[R5]")));
-        assert!(d
-            .iter()
-            .any(|s| s.starts_with("`x`") && s.contains("no reason recorded")));
+            .any(|s| s.starts_with("`run.dt`: paper 0.001, here 0.002 — a coarser step")));
+        for k in ["`controller.buffer.replay`", "`x`"] {
+            assert!(
+                d.iter()
+                    .any(|s| s.starts_with(k) && s.contains("no reason recorded")),
+                "{k}: {d:?}"
+            );
+        }
     }
 
     #[test]
     fn identical_settings_have_only_the_resolutions() {
         let v = json!({"a": {"b": [1.0, 2.0]}, "c": "d"});
-        assert_eq!(deviations(&v, &v).len(), RESOLUTIONS.len());
+        assert_eq!(
+            deviations(&v, &v, &reasons(&[("a", "unused")])).len(),
+            RESOLUTIONS.len()
+        );
+    }
+
+    #[test]
+    fn scenario_keys_and_config_paths_map_both_ways() {
+        for (key, path) in [
+            ("run.horizon", "horizon_s"),
+            ("run.x0.2", "x0.2"),
+            ("model.p1", "model_plant.p1"),
+            ("controller.law.k_c", "controller.law.k_c"),
+        ] {
+            assert_eq!(config_path(key).as_deref(), Some(path));
+            assert_eq!(scenario_key(path), key);
+        }
+        for key in ["name", "output.figures", "monte_carlo.p1", "run.x0x"] {
+            assert_eq!(config_path(key), None, "{key}");
+        }
+        let v = json!({"x0": [0.4, 1.1], "c": {"k": 1}});
+        assert!(has_path(&v, "x0.2") && has_path(&v, "c.k") && has_path(&v, "c"));
+        assert!(!has_path(&v, "x0.3") && !has_path(&v, "x0.0") && !has_path(&v, "c.j"));
+    }
+
+    #[test]
+    fn a_reason_for_a_part_explains_a_setting_reported_whole() {
+        let why = reasons(&[("controller.cost.alpha.1", "a wider e1 funnel")]);
+        assert_eq!(
+            reason_for(&why, "controller.cost.alpha"),
+            Some("a wider e1 funnel")
+        );
+        assert_eq!(reason_for(&why, "controller.cost.alphas"), None);
+        assert_eq!(reason_for(&why, "controller.cost.k"), None);
     }
 
     #[test]

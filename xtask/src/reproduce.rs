@@ -162,6 +162,21 @@ fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<Su
     let text = crate::scenario::builtin(name)
         .with_context(|| format!("suite {name}: no embedded scenario file"))?;
     let mut file = crate::scenario::parse_str(text, &source)?;
+    let mut because = |key: &str, why: &str| {
+        file.deviations.insert(key.into(), why.into());
+    };
+    if args.recorder.is_some() {
+        because("controller.buffer.recorder", "recorder overridden on the command line (--recorder); `schedule` is deterministic across machines and libraries, `svmax_rank` is the rank-aware variant of [R6]");
+    }
+    if args.swap_search.is_some() {
+        because("controller.buffer.search", "swap search overridden on the command line (--swap-search): a different computation of the same SV-max rule");
+    }
+    if args.dt.is_some() {
+        because(
+            "run.dt",
+            "integration step changed on the command line (--dt)",
+        );
+    }
     if let Some(r) = args.recorder {
         file.controller.buffer.recorder = r.kind();
     }

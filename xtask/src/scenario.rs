@@ -19,9 +19,11 @@
 //!   their typed errors are reported as [`ScenarioError::Rejected`].
 
 pub mod error;
+mod reasons;
 pub mod reference;
 pub mod spans;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -103,6 +105,17 @@ pub struct ScenarioFile {
     /// Spreads of `cargo xtask sweep --monte-carlo` (ignored by `cargo xtask run`).
     #[serde(default)]
     pub monte_carlo: Option<MonteCarloSpec>,
+    /// Why a setting departs from the paper's literal configuration: dotted scenario key (as
+    /// for `--set`) -> reason, listed with the departure in `deviations` (`metrics.json`,
+    /// `REPORT.md`). A key must name a compared setting (`controller.*`, `plant.*`, `model.*`,
+    /// `reference.*`, `basis.*`, `run.x0`, `run.dt`, `run.horizon`, `run.trace_period`,
+    /// `run.divergence_limit`); a reason for a setting equal to the paper's is not listed.
+    #[serde(
+        default,
+        deserialize_with = "reasons::deserialize",
+        skip_serializing_if = "BTreeMap::is_empty"
+    )]
+    pub deviations: BTreeMap<String, String>,
 }
 
 /// The paper's literal experiments (SPEC §6), as reference points for `deviations`.
@@ -645,6 +658,7 @@ impl Scenario {
         scenario
             .controller()
             .map_err(|e| rejected("controller", e.into()))?;
+        scenario.check_reasons(text)?;
         Ok(scenario)
     }
 
@@ -741,9 +755,9 @@ impl Scenario {
         config_json(&self.file, &self.sim)
     }
 
-    /// Every departure from the paper's literal setting, with its reason.
-    #[must_use]
-    pub fn deviations(&self) -> Vec<String> {
+    /// The `config` object of the paper's literal configuration this scenario is compared
+    /// with ([`Scenario::paper_preset`]).
+    fn paper_config(&self) -> Value {
         let paper = ScenarioFile {
             name: String::new(),
             description: String::new(),
@@ -756,6 +770,7 @@ impl Scenario {
             run: RunSpec::default(),
             output: OutputSpec::default(),
             monte_carlo: None,
+            deviations: BTreeMap::new(),
         };
         let mut sim = self.sim.clone();
         let r = RunSpec::default();
@@ -763,7 +778,59 @@ impl Scenario {
         sim.horizon = r.horizon;
         sim.trace_period = r.trace_period;
         sim.divergence_limit = r.divergence_limit;
-        crate::deviations::deviations(&config_json(&paper, &sim), &self.config())
+        config_json(&paper, &sim)
+    }
+
+    /// Every departure from the paper's literal setting, with the reason the file's
+    /// `[deviations]` table gives for it.
+    #[must_use]
+    pub fn deviations(&self) -> Vec<String> {
+        crate::deviations::deviations(&self.paper_config(), &self.config(), &self.file.deviations)
+    }
+
+    /// Checks the `[deviations]` table: every key names a compared setting of this scenario or
+    /// of the paper's configuration, every reason is text.
+    fn check_reasons(&self, text: Option<&str>) -> std::result::Result<(), ScenarioError> {
+        let (config, paper) = (self.config(), self.paper_config());
+        for (key, why) in &self.file.deviations {
+            let problem = match crate::deviations::config_path(key) {
+                None => Some(format!(
+                    "`{key}` is not a setting compared with the paper (controller.*, plant.*, model.*, reference.*, basis.*, run.x0, run.dt, run.horizon, run.trace_period, run.divergence_limit)"
+                )),
+                Some(p) if !(crate::deviations::has_path(&config, &p)
+                    || crate::deviations::has_path(&paper, &p)) =>
+                {
+                    Some(format!("`{key}` names no setting of this scenario"))
+                }
+                Some(_) if why.trim().is_empty() => Some("an empty reason".into()),
+                Some(_) => None,
+            };
+            if let Some(message) = problem {
+                let line = text.and_then(|t| {
+                    let root = DeTable::parse(t).ok()?;
+                    let flat = [Segment::Key("deviations".into()), Segment::Key(key.clone())];
+                    let nested: Vec<Segment> = std::iter::once("deviations")
+                        .chain(key.split('.'))
+                        .map(|k| Segment::Key(k.into()))
+                        .collect();
+                    // span_of falls back to the deepest existing ancestor: the form that is
+                    // written is the one found furthest into the file.
+                    [&flat[..], &nested[..]]
+                        .iter()
+                        .filter_map(|p| spans::span_of(&root, p))
+                        .map(|s| s.start)
+                        .max()
+                        .map(|start| spans::line_col(t, start).0)
+                });
+                return Err(ScenarioError::InvalidValue {
+                    file: self.source.clone(),
+                    key: format!("deviations.{key}"),
+                    line,
+                    message,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The scenario as TOML text (the resolved file: enough to rerun it).
@@ -974,6 +1041,22 @@ pub fn set_path(
     set_in(table, &segs, key, value)
 }
 
+/// Records in `table`'s `[deviations]` that the setting at `key` departs for `reason` (a
+/// command-line override, a sweep's draw): it replaces the file's own reason for that key,
+/// which explained another value. Keys that are not compared with the paper are skipped, and
+/// so is a `deviations` entry that is not a table (the check of the file reports it).
+pub fn note_reason(table: &mut toml::Table, key: &str, reason: String) {
+    if crate::deviations::config_path(key).is_none() {
+        return;
+    }
+    let entry = table
+        .entry("deviations")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(t) = entry {
+        t.insert(key.to_string(), toml::Value::String(reason));
+    }
+}
+
 /// Applies `KEY=VALUE` overrides to a scenario's text; returns the new text.
 ///
 /// # Errors
@@ -989,7 +1072,13 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
         let (k, v) = s
             .split_once('=')
             .with_context(|| format!("`{s}`: expected KEY=VALUE"))?;
-        set_path(&mut table, k.trim(), cli_value(v.trim())).map_err(anyhow::Error::msg)?;
+        let (k, v) = (k.trim(), v.trim());
+        set_path(&mut table, k, cli_value(v)).map_err(anyhow::Error::msg)?;
+        note_reason(
+            &mut table,
+            k,
+            format!("set on the command line (`--set {k}={v}`)"),
+        );
     }
     Ok(toml::to_string(&table)?)
 }

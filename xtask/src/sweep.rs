@@ -180,6 +180,11 @@ fn value_text(v: &toml::Value) -> String {
     }
 }
 
+/// The reason of a Monte Carlo draw, for the run's `[deviations]`.
+fn drawn_by(seed: u64) -> String {
+    format!("drawn by the Monte Carlo of the sweep (run seed {seed}; SPEC §11)")
+}
+
 /// Draws the Monte Carlo perturbation of run `seed` into `table` (whose `[model]` is pinned to
 /// the nominal plant first, so the controller keeps the nominal values).
 fn perturb(
@@ -202,8 +207,9 @@ fn perturb(
     // other draws of a seed.
     for ((name, s), v0) in MC_PARAMS.iter().zip(spreads).zip(nominal_values) {
         let v = v0 * (1.0 + s * g.symmetric());
-        scenario::set_path(table, &format!("plant.{name}"), toml::Value::Float(v))
-            .map_err(anyhow::Error::msg)?;
+        let key = format!("plant.{name}");
+        scenario::set_path(table, &key, toml::Value::Float(v)).map_err(anyhow::Error::msg)?;
+        scenario::note_reason(table, &key, drawn_by(seed));
         drawn.push(((*name).to_string(), v));
     }
     let x0 = nominal.x0();
@@ -217,6 +223,12 @@ fn perturb(
         drawn.push((format!("x0_{}", i + 1), v));
     }
     scenario::set_path(table, "run.x0", toml::Value::Array(x)).map_err(anyhow::Error::msg)?;
+    scenario::note_reason(table, "run.x0", drawn_by(seed));
+    scenario::note_reason(
+        table,
+        "model",
+        "pinned to the nominal plant by the Monte Carlo of the sweep: the controller keeps the nominal values".into(),
+    );
     Ok(drawn)
 }
 
@@ -265,6 +277,11 @@ pub fn plan(
         for (v, &i) in varies.iter().zip(&picks) {
             scenario::set_path(&mut point, &v.key, v.values[i].clone())
                 .map_err(|e| anyhow::anyhow!("--vary {}: {e}", v.key))?;
+            scenario::note_reason(
+                &mut point,
+                &v.key,
+                format!("varied by the sweep (`--vary {}`)", v.key),
+            );
             varied.push((v.key.clone(), value_text(&v.values[i])));
         }
         // The nominal plant of this grid point (a --vary may move it).

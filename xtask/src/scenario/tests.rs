@@ -44,6 +44,109 @@ fn suite_deviations_are_the_working_configurations_only() {
     assert!(!pp.contains("plant"), "{pp}");
 }
 
+/// Issue 14 item 16: the working suites' departures carry the reasons of SPEC §10 from their
+/// files (they read "no reason recorded" once the suites became scenario files).
+#[test]
+fn every_departure_of_a_suite_file_has_its_reason() {
+    for (name, _) in BUILTIN {
+        for d in load(name).deviations() {
+            assert!(!d.contains("no reason recorded"), "{name}: {d}");
+        }
+    }
+    let pp = load("pp").deviations().join("\n");
+    for (key, why) in [
+        ("controller.law.k_c", "SPEC §10"),
+        ("controller.buffer.replay", "[R5]"),
+        ("controller.initial_weights", "[R7]"),
+        ("controller.cost.reference_ppf", "[R2]"),
+    ] {
+        assert!(
+            pp.lines()
+                .any(|l| l.starts_with(&format!("`{key}`")) && l.contains(why)),
+            "{key}: {pp}"
+        );
+    }
+}
+
+#[test]
+fn a_users_file_carries_its_own_reasons_flat_or_nested() {
+    let edited = MINIMAL.replace("k_c = 10.0", "k_c = 5.0");
+    let flat = format!("{edited}\n[deviations]\n\"controller.law.k_c\" = \"slower learning\"\n");
+    let nested = format!("{edited}\n[deviations.controller.law]\nk_c = \"slower learning\"\n");
+    for text in [&flat, &nested] {
+        let d = load_str(text, "mine.toml").expect("valid").deviations();
+        assert!(
+            d.iter()
+                .any(|l| l
+                    .starts_with("`controller.law.k_c`: paper 100.0, here 5.0 — slower learning")),
+            "{d:?}"
+        );
+    }
+    // Without a reason the departure is still listed, as unexplained.
+    let d = load_str(&edited, "mine.toml").expect("valid").deviations();
+    assert!(
+        d.iter()
+            .any(|l| l.starts_with("`controller.law.k_c`") && l.contains("no reason recorded")),
+        "{d:?}"
+    );
+    // The resolved file written to metrics.json keeps the reasons (flat, quoted keys).
+    let s = load_str(&nested, "mine.toml").expect("valid");
+    let again = load_str(&s.to_toml().expect("ser"), "again.toml").expect("valid");
+    assert_eq!(again.file().deviations, s.file().deviations);
+}
+
+#[test]
+fn a_reason_must_name_a_compared_setting() {
+    for (entry, key, line) in [
+        (
+            "\"controller.law.kc\" = \"typo\"",
+            "deviations.controller.law.kc",
+            16,
+        ),
+        (
+            "\"output.figures\" = \"not compared\"",
+            "deviations.output.figures",
+            16,
+        ),
+        (
+            "\"run.x0.5\" = \"no such element\"",
+            "deviations.run.x0.5",
+            16,
+        ),
+        ("\"run.dt\" = \" \"", "deviations.run.dt", 16),
+    ] {
+        let e = err(&format!("{MINIMAL}\n[deviations]\n{entry}\n"));
+        assert!(
+            matches!(&e, ScenarioError::InvalidValue { key: k, line: Some(l), .. } if k == key && *l == line),
+            "{entry}: {e:?}"
+        );
+    }
+    let e = err(&format!("{MINIMAL}\n[deviations]\n\"run.dt\" = 3\n"));
+    assert!(e.to_string().contains("a reason (a string)"), "{e}");
+}
+
+#[test]
+fn a_value_set_on_the_command_line_says_so() {
+    let text = apply_sets(
+        builtin("pp").expect("embedded"),
+        "pp",
+        &[
+            "controller.law.k_c = 5".into(),
+            "output.figures=false".into(),
+        ],
+    )
+    .expect("settable");
+    let d = load_str(&text, "pp").expect("valid").deviations();
+    assert!(
+        d.iter().any(|l| l
+            == "`controller.law.k_c`: paper 100.0, here 5.0 — set on the command line (`--set controller.law.k_c=5`)"),
+        "{d:?}"
+    );
+    assert!(d
+        .iter()
+        .any(|l| l.starts_with("`controller.law.k_e`") && l.contains("SPEC §10")));
+}
+
 const MINIMAL: &str = r#"
 name = "mini"
 [controller]
@@ -277,6 +380,10 @@ mod malformed {
             .replace("horizon = 100.0", "horizon = 0.01")
             .parse()
             .expect("toml");
+        // The reasons' keys are quoted dotted keys, which these dotted-path helpers cannot
+        // address; `[deviations]` has tests of its own.
+        let mut t = t;
+        t.remove("deviations");
         let mut p = Vec::new();
         paths(&toml::Value::Table(t.clone()), "", &mut p);
         (t, p)
