@@ -3,7 +3,9 @@
 //! - [`FeedforwardOnly`]: `u = nu` (the paper's policy at `W0 = 0`);
 //! - [`FixedCritic`]: the policy of fixed weights (the projected LQR `W0` of SPEC §10), no
 //!   learning;
-//! - [`ComputedTorquePd`]: `tau = M(q)(q̈_r − K_d ė_q − K_p e_q) + (C(q, q̇) + F_d) q̇ + F_s(q̇)`.
+//! - [`ComputedTorquePd`]: `tau = M(q)(q̈_r − K_d ė_q − K_p e_q) + (C(q, q̇) + F_d) q̇ + F_s(q̇)`;
+//! - [`crate::LowComplexityPpc`] (module `ppc`): model-free prescribed performance control
+//!   (SPEC §11).
 //!
 //! Each is judged by a [`RunningCost`] (for the reproduction: the `pp` suite's PP cost), with
 //! `mu = u − nu`. None learns, so a funnel violation does not end its run.
@@ -17,7 +19,7 @@ use crate::cost::RunningCost;
 use crate::error::{Error, Result};
 use crate::problem::TrackingProblem;
 
-fn finite_control<const M: usize>(c: Control<M>, t: f64) -> Result<Control<M>> {
+pub(crate) fn finite_control<const M: usize>(c: Control<M>, t: f64) -> Result<Control<M>> {
     match c.u.iter().position(|v| !v.is_finite()) {
         None => Ok(c),
         Some(i0) => Err(Error::NonFinite {

@@ -49,6 +49,24 @@ pub enum Error {
         /// Time (s).
         time: f64,
     },
+    /// A funnel-based control law (the PPC baseline) is undefined: a normalised error left
+    /// `(−1, 1)`, i.e. `|value| >= bound`. Without clipping or saturation there is no torque to
+    /// apply.
+    #[error(
+        "control law undefined at t = {time} s: {what} {index} = {value} is outside its funnel ±{bound}"
+    )]
+    ControlUndefined {
+        /// Which funnel (`position error e_q`, `velocity error e_v`).
+        what: String,
+        /// 1-based joint.
+        index: usize,
+        /// Time (s).
+        time: f64,
+        /// Signed value of the error.
+        value: f64,
+        /// The bound it reached (> 0).
+        bound: f64,
+    },
     /// An error of the `ppf` crate (funnels, barrier penalties, feasibility checks).
     #[error(transparent)]
     Ppf(#[from] ppf::Error),

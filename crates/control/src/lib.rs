@@ -19,7 +19,8 @@
 //! [`Controller`] = tracking problem + critic (basis, buffer, law) + weights `W`, built from
 //! [`ControllerSettings`] (serde; the paper's and the working configurations as named
 //! constructors). It runs in a discrete-time loop ([`Controller::u`], [`Controller::update`])
-//! and, through the [`ClosedLoop`] trait it shares with the [`baselines`], in the simulator.
+//! and, through the [`ClosedLoop`] trait it shares with the [`baselines`] (among them the
+//! model-free prescribed performance law [`LowComplexityPpc`], SPEC §11), in the simulator.
 //!
 //! # Before a run
 //!
@@ -34,6 +35,7 @@ mod cost;
 mod error;
 pub mod initial;
 mod mismatch;
+mod ppc;
 mod preflight;
 mod problem;
 mod settings;
@@ -47,6 +49,7 @@ pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
 pub use initial::Linearise;
 pub use mismatch::Mismatched;
+pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
 pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};
 pub use settings::{

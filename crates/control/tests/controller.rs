@@ -211,6 +211,20 @@ fn every_error_variant_is_reachable_and_displays_its_data() -> Res {
         ),
         "{e}"
     );
+    // ControlUndefined: the PPC law with e2 beyond its position funnel.
+    let mut ppc = control::LowComplexityPpc::new(
+        Manipulator::paper(),
+        PaperReference,
+        pp_cost()?,
+        &control::PpcSettings::default(),
+    )?;
+    let off = PaperReference.x_r(0.0) + Vector4::new(0.0, 0.3, 0.0, 0.0);
+    let e = ppc
+        .control(0.0, &off, &DVector::zeros(0))
+        .err()
+        .ok_or("expected an error")?;
+    assert!(matches!(e, Error::ControlUndefined { index: 2, .. }), "{e}");
+    assert!(e.to_string().contains("position error e_q 2 = 0.3"), "{e}");
     Ok(())
 }
 

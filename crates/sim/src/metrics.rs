@@ -39,7 +39,7 @@ pub struct SettlingTimes {
 /// `failure` of `metrics.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Failure {
-    /// `error_barrier`, `reference_barrier`, `diverged`, `step_too_large`.
+    /// `error_barrier`, `reference_barrier`, `diverged`, `step_too_large`, `control_undefined`.
     pub kind: String,
     /// Time (s).
     pub time_s: f64,
@@ -87,7 +87,8 @@ pub struct BufferMetrics {
 /// `config`, `deviations`, `preflight`, `wall_time_s`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
-    /// `completed`, `diverged`, `barrier_crossed`, `infeasible`, `step_too_large`.
+    /// `completed`, `diverged`, `barrier_crossed`, `infeasible`, `step_too_large`,
+    /// `control_undefined`.
     pub status: String,
     /// What ended the run early.
     pub failure: Option<Failure>,

@@ -44,6 +44,21 @@ pub enum Outcome {
         /// The bound (≈ 2.785).
         bound: f64,
     },
+    /// The control law is undefined at an RK4 stage: a funnel-based law (the PPC baseline) has
+    /// an error on or outside its own funnel, where it has no torque to give (it neither clips
+    /// nor saturates).
+    ControlUndefined {
+        /// Stage time (s).
+        time: f64,
+        /// Which funnel of the law (`position error e_q`, `velocity error e_v`).
+        what: String,
+        /// 1-based joint.
+        index: usize,
+        /// Signed value of the error.
+        value: f64,
+        /// The bound it reached.
+        bound: f64,
+    },
     /// The running cost of a learning loop is undefined at the initial point (`e(0)` or
     /// `x_r(0)` outside its funnel): the method cannot start.
     Infeasible {
@@ -67,6 +82,7 @@ impl Outcome {
             Outcome::Diverged { .. } => "diverged",
             Outcome::BarrierCrossed { .. } => "barrier_crossed",
             Outcome::StepTooLarge { .. } => "step_too_large",
+            Outcome::ControlUndefined { .. } => "control_undefined",
             Outcome::Infeasible { .. } => "infeasible",
         }
     }

@@ -86,6 +86,19 @@ fn classify(err: control::Error, t: f64) -> Stop {
             index: 0,
             value: f64::NAN,
         }),
+        C::ControlUndefined {
+            what,
+            index,
+            time,
+            value,
+            bound,
+        } => Stop::Outcome(Outcome::ControlUndefined {
+            time,
+            what,
+            index,
+            value,
+            bound,
+        }),
         C::NonFinite { what, index, time } => Stop::Outcome(Outcome::Diverged {
             time,
             what,
@@ -414,6 +427,22 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
                 ),
             })
         }
+        Outcome::ControlUndefined {
+            time,
+            what,
+            index,
+            value,
+            bound,
+        } => Some(Failure {
+            kind: "control_undefined".into(),
+            time_s: *time,
+            index: Some(*index),
+            value: finite(*value),
+            bound: finite(*bound),
+            message: format!(
+                "control law undefined at t = {time:.4} s: {what} {index} = {value} is outside its funnel ±{bound}"
+            ),
+        }),
         Outcome::StepTooLarge {
             time,
             dt,
@@ -442,8 +471,9 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 ///    of the first stage, [`ClosedLoop::check_step_with`], and takes precedence over an error
 ///    of that stage);
 /// 2. four stages ([`ClosedLoop::rates`]); at each, a non-finite or too large state/weight
-///    ends the run as [`Outcome::Diverged`], and for a learning loop an undefined running cost
-///    as [`Outcome::BarrierCrossed`];
+///    ends the run as [`Outcome::Diverged`], a control law that is undefined there
+///    ([`control::Error::ControlUndefined`]) as [`Outcome::ControlUndefined`], and for a
+///    learning loop an undefined running cost as [`Outcome::BarrierCrossed`];
 /// 3. the end point is checked the same way, then sampled for the metrics (every step) and,
 ///    every `trace_period`, for the trace.
 ///
@@ -621,6 +651,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             Outcome::Diverged { time, .. }
             | Outcome::BarrierCrossed { time, .. }
             | Outcome::StepTooLarge { time, .. }
+            | Outcome::ControlUndefined { time, .. }
             | Outcome::Infeasible { time, .. } => *time,
             Outcome::Completed => t_end,
         };
