@@ -9,10 +9,12 @@
 
 mod deviations;
 mod figures;
+mod identification;
 mod known;
 mod plot;
 mod report;
 mod reproduce;
+mod robustness;
 mod scenario;
 mod sweep;
 

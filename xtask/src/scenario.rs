@@ -47,7 +47,7 @@ use crate::reproduce::SuiteOutput;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
-pub const BUILTIN: [(&str, &str); 5] = [
+pub const BUILTIN: [(&str, &str); 6] = [
     (
         "otcp-paper",
         include_str!("../../scenarios/otcp-paper.toml"),
@@ -59,6 +59,7 @@ pub const BUILTIN: [(&str, &str); 5] = [
         "robustness-pp",
         include_str!("../../scenarios/robustness-pp.toml"),
     ),
+    ("pp-robust", include_str!("../../scenarios/pp-robust.toml")),
 ];
 
 /// The embedded scenario file of suite `name`.
@@ -105,6 +106,11 @@ pub struct ScenarioFile {
     /// Spreads of `cargo xtask sweep --monte-carlo` (ignored by `cargo xtask run`).
     #[serde(default)]
     pub monte_carlo: Option<MonteCarloSpec>,
+    /// Online identification of the plant (SPEC §11): when present, the controller's model
+    /// (`[model]`) is only the prior; integral concurrent learning replaces it while the run
+    /// goes on (every field has a default: `[identification]` alone switches it on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<control::IdentificationSettings>,
     /// Why a setting departs from the paper's literal configuration: dotted scenario key (as
     /// for `--set`) -> reason, listed with the departure in `deviations` (`metrics.json`,
     /// `REPORT.md`). A key must name a compared setting (`controller.*`, `plant.*`, `model.*`,
@@ -173,6 +179,12 @@ pub struct RunSpec {
     pub trace_period: f64,
     /// `max |W_i|` beyond which the run is diverged. Default 1e8.
     pub divergence_limit: f64,
+    /// Standard deviations of Gaussian measurement noise on `[q1, q2, q̇1, q̇2]` (rad, rad,
+    /// rad/s, rad/s; SPEC §11): what the controller, the identifier and the learning see; the
+    /// metrics and the funnel use the true state. Default 0 (none).
+    pub measurement_noise: Vec<f64>,
+    /// Seed of the measurement noise (a Monte Carlo run derives its own). Default 1.
+    pub seed: u64,
 }
 
 impl Default for RunSpec {
@@ -183,6 +195,8 @@ impl Default for RunSpec {
             horizon: 100.0,
             trace_period: 0.01,
             divergence_limit: 1e8,
+            measurement_noise: vec![0.0; 4],
+            seed: 1,
         }
     }
 }
@@ -258,8 +272,30 @@ impl Default for MonteCarloSpec {
 pub type ScenarioController =
     control::Controller<Manipulator, ScenarioReference, PolynomialBasis<8>, 4, 2, 8>;
 
-/// The closed loop a scenario simulates.
-pub type ScenarioLoop = Mismatched<ScenarioController, Manipulator>;
+/// The learned controller with online identification of its model (`[identification]`).
+pub type ScenarioIdentified = control::Identified<ScenarioController, Manipulator, 4, 2, 7>;
+
+/// The closed loop a scenario simulates: its controller, integrated on the true plant (built
+/// once per run and moved into the simulator: the size difference of the variants is not
+/// worth a box).
+#[allow(clippy::large_enum_variant)]
+pub enum ScenarioLoop {
+    /// The learned controller on the fixed model `[model]`.
+    Learned(Mismatched<ScenarioController, Manipulator>),
+    /// The learned controller whose model is identified online.
+    Identified(Mismatched<ScenarioIdentified, Manipulator>),
+}
+
+/// `$body` with `$cl` bound mutably to the concrete loop of a [`ScenarioLoop`], whichever it is
+/// (the simulator is generic: one monomorphised run per kind of loop).
+macro_rules! with_loop {
+    ($loop:expr, $cl:ident => $body:expr) => {
+        match $loop {
+            ScenarioLoop::Learned(mut $cl) => $body,
+            ScenarioLoop::Identified(mut $cl) => $body,
+        }
+    };
+}
 
 /// A checked scenario: every value has passed the crates' constructors.
 #[derive(Debug, Clone)]
@@ -584,6 +620,32 @@ impl Scenario {
             ));
         }
         let x0 = SVector::<f64, 4>::from_column_slice(&run.x0);
+        if run.measurement_noise.len() != 4 {
+            return Err(invalid(
+                "run.measurement_noise",
+                format!(
+                    "expected 4 standard deviations [q1, q2, dq1, dq2], got {}",
+                    run.measurement_noise.len()
+                ),
+            ));
+        }
+        if let Some(i0) = run
+            .measurement_noise
+            .iter()
+            .position(|v| !(v.is_finite() && *v >= 0.0))
+        {
+            return Err(invalid(
+                &format!("run.measurement_noise.{}", i0 + 1),
+                format!(
+                    "a standard deviation must be finite and >= 0, got {}",
+                    run.measurement_noise[i0]
+                ),
+            ));
+        }
+        if let Some(id) = &file.identification {
+            id.validate()
+                .map_err(|e| rejected("identification", e.into()))?;
+        }
 
         // The metrics funnel: the cost's own error funnel when it has one, else the PP-OTCP
         // funnel of SPEC §6 (so max_funnel_ratio means the same for every suite).
@@ -716,12 +778,51 @@ impl Scenario {
         )
     }
 
+    /// Sets the measurement noise of `[run]` (4 standard deviations, checked finite and
+    /// `>= 0` when the loop is built).
+    pub fn set_noise(&mut self, sigma: &[f64; 4]) {
+        self.file.run.measurement_noise = sigma.to_vec();
+    }
+
     /// A fresh closed loop: the controller integrated on the true plant.
     ///
     /// # Errors
     /// As [`control::Controller::new`].
     pub fn closed_loop(&self) -> control::Result<ScenarioLoop> {
-        Ok(Mismatched::new(self.controller()?, self.plant))
+        self.closed_loop_on(&self.plant, self.file.run.seed)
+    }
+
+    /// A fresh closed loop of this scenario's controller integrated on `truth` (a Monte Carlo
+    /// draw), with the measurement noise of `[run]` seeded by `noise_seed`.
+    ///
+    /// # Errors
+    /// As [`control::Controller::new`], [`control::Identified::new`] and
+    /// [`control::Mismatched::with_measurement_noise`].
+    pub fn closed_loop_on(
+        &self,
+        truth: &Manipulator,
+        noise_seed: u64,
+    ) -> control::Result<ScenarioLoop> {
+        let noise = &self.file.run.measurement_noise;
+        let ctrl = self.controller()?;
+        Ok(match &self.file.identification {
+            None => ScenarioLoop::Learned(
+                Mismatched::new(ctrl, *truth).with_measurement_noise(noise, noise_seed)?,
+            ),
+            Some(id) => {
+                use dynamics::LinearInParameters;
+                let inner = control::Identified::new(
+                    ctrl,
+                    id,
+                    Some(truth.parameters()),
+                    self.sim.trace_period,
+                    self.sim.horizon,
+                )?;
+                ScenarioLoop::Identified(
+                    Mismatched::new(inner, *truth).with_measurement_noise(noise, noise_seed)?,
+                )
+            }
+        })
     }
 
     /// Simulates the scenario; returns the run and its wall time (s).
@@ -730,10 +831,10 @@ impl Scenario {
     /// Hard errors of the simulator (numerical events are outcomes in the run).
     pub fn simulate(&self, progress: &mut dyn FnMut(f64)) -> Result<(sim::Run, f64)> {
         let start = Instant::now();
-        let mut cl = self
+        let cl = self
             .closed_loop()
             .with_context(|| format!("{}: building the controller", self.source))?;
-        let run = sim::simulate(&mut cl, &self.x0, &self.sim, progress)
+        let run = with_loop!(cl, cl => sim::simulate(&mut cl, &self.x0, &self.sim, progress))
             .with_context(|| format!("{}: simulation", self.source))?;
         Ok((run, start.elapsed().as_secs_f64()))
     }
@@ -770,6 +871,7 @@ impl Scenario {
             run: RunSpec::default(),
             output: OutputSpec::default(),
             monte_carlo: None,
+            identification: None,
             deviations: BTreeMap::new(),
         };
         let mut sim = self.sim.clone();
@@ -864,6 +966,9 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
         "horizon_s": sim.horizon,
         "trace_period_s": sim.trace_period,
         "divergence_limit": sim.divergence_limit,
+        "identification": file.identification,
+        "measurement_noise": file.run.measurement_noise,
+        "noise_seed": if file.run.measurement_noise.iter().any(|v| *v > 0.0) { json!(file.run.seed) } else { Value::Null },
         "ranking_cost": "the pp suite's PP cost (comparison_cost_integral)",
     })
 }
@@ -885,20 +990,48 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
     if let Some(obj) = config.as_object_mut() {
         obj.insert("scenario".into(), json!(s.to_toml()?));
     }
-    let mut cl = s
+    let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source))?;
     let alpha = funnel_alpha(s);
+    let figures = s.file.output.figures.then_some(alpha.as_slice());
+    match cl {
+        ScenarioLoop::Learned(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb)
+        }
+        ScenarioLoop::Identified(mut cl) => {
+            let mut output = run_in_harness(s, &mut cl, config, start, out, figures, pb)?;
+            crate::identification::write_outputs(
+                &out.join(s.name()),
+                cl.inner(),
+                &mut output,
+                figures.is_some(),
+            )?;
+            Ok(output)
+        }
+    }
+}
+
+/// [`crate::reproduce::run_loop`] with the scenario's name, start, settings and deviations.
+fn run_in_harness<C: control::ClosedLoop<4, 2>>(
+    s: &Scenario,
+    cl: &mut C,
+    config: Value,
+    start: Instant,
+    out: &Path,
+    figures: Option<&[f64]>,
+    pb: &ProgressBar,
+) -> Result<SuiteOutput> {
     crate::reproduce::run_loop(
         s.name(),
-        &mut cl,
+        cl,
         &s.x0,
         &s.sim,
         config,
         s.deviations(),
         start,
         out,
-        s.file.output.figures.then_some(alpha.as_slice()),
+        figures,
         pb,
     )
 }

@@ -873,36 +873,6 @@ pub fn sweep_command(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The robustness suite of the report: `scenarios/robustness-pp.toml` (the working `pp`
-/// configuration; true plant's p1..p3, fd, fs uniform in ±20 %, nominal model) over `runs`
-/// seeded Monte Carlo runs of `horizon` seconds (the file's 100 s when `None`), written to
-/// `out`. Returns the markdown section for REPORT.md (with the command and the wall time).
-///
-/// # Errors
-/// As [`sweep`].
-pub fn robustness_section(
-    out: &Path,
-    runs: usize,
-    seed: u64,
-    horizon: Option<f64>,
-) -> Result<String> {
-    let args = Args {
-        scenario: "robustness-pp".into(),
-        vary: Vec::new(),
-        monte_carlo: Some(runs),
-        seed,
-        horizon,
-        set: Vec::new(),
-        out: Some(out.to_path_buf()),
-        emit: None,
-    };
-    let (s, _) = sweep(&args)?;
-    Ok(markdown(
-        &s,
-        "Robustness: pp under ±20 % error of the true plant's p1..p3, fd, fs",
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -467,3 +467,52 @@ mod malformed {
         }
     }
 }
+
+#[test]
+fn the_robust_file_identifies_its_model_and_lists_why() {
+    let s = load("pp-robust");
+    assert!(s.file().identification.is_some());
+    assert_eq!(s.file().model, Some(ManipulatorParams::default()));
+    assert!(matches!(s.closed_loop(), Ok(ScenarioLoop::Identified(_))));
+    let devs = s.deviations().join("\n");
+    for key in ["identification", "controller.law.k_e"] {
+        assert!(
+            devs.lines()
+                .any(|l| l.starts_with(&format!("`{key}`")) && l.contains("SPEC §11")),
+            "{key}: {devs}"
+        );
+    }
+    // Without [identification] the loop keeps its model.
+    assert!(matches!(
+        load("pp").closed_loop(),
+        Ok(ScenarioLoop::Learned(_))
+    ));
+}
+
+#[test]
+fn noise_and_identification_values_name_their_key() {
+    let e = err(&MINIMAL.replace(
+        "[run]\n",
+        "[run]\nmeasurement_noise = [0.0, -1.0, 0.0, 0.0]\n",
+    ));
+    assert!(
+        matches!(&e, ScenarioError::InvalidValue { key, .. } if key == "run.measurement_noise.2"),
+        "{e:?}"
+    );
+    let e = err(&MINIMAL.replace("[run]\n", "[run]\nmeasurement_noise = [0.001]\n"));
+    assert!(
+        matches!(&e, ScenarioError::InvalidValue { key, .. } if key == "run.measurement_noise"),
+        "{e:?}"
+    );
+    let e = err(&format!("{MINIMAL}\n[identification]\nwindow = 0.23\n"));
+    assert!(
+        matches!(&e, ScenarioError::Rejected { key, .. } if key == "identification"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("identification.window"), "{e}");
+    let e = err(&format!("{MINIMAL}\n[identification]\nwindw = 0.2\n"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, .. } if key == "identification.windw"),
+        "{e:?}"
+    );
+}

@@ -1,0 +1,164 @@
+//! Outputs of a run with online identification (SPEC §11): `identification.csv`, the
+//! `identification` key of `metrics.json`, and the figure `identification`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
+use crate::reproduce::SuiteOutput;
+use crate::scenario::ScenarioIdentified;
+
+/// A float for the CSV: finite as is, anything else as an empty cell (never NaN in a file).
+fn cell(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v}")
+    } else {
+        String::new()
+    }
+}
+
+/// Writes `identification.csv` and the figure into `dir`, and adds `identification` to the
+/// written `metrics.json` (rewritten atomically) and to `output.metrics`.
+///
+/// # Errors
+/// I/O and serialisation errors.
+pub fn write_outputs(
+    dir: &Path,
+    loop_: &ScenarioIdentified,
+    output: &mut SuiteOutput,
+    figures: bool,
+) -> Result<()> {
+    let summary = loop_.summary();
+    let rows = loop_.history();
+    let names = &summary.names;
+    let mut csv = String::from("t");
+    for i in 1..=names.len() {
+        let _ = write!(csv, ",theta{i}");
+    }
+    csv.push_str(",rel_error,stack_min_eig,stack_stored\n");
+    for r in rows {
+        csv.push_str(&cell(r.t));
+        for v in &r.theta {
+            csv.push(',');
+            csv.push_str(&cell(*v));
+        }
+        let _ = writeln!(
+            csv,
+            ",{},{},{}",
+            r.rel_error.map_or(String::new(), cell),
+            cell(r.stack_min_eig),
+            r.stack_stored
+        );
+    }
+    sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
+    let value = serde_json::to_value(&summary)?;
+    if let Some(obj) = output.metrics.as_object_mut() {
+        obj.insert("identification".into(), value);
+    }
+    sim::write_json_atomic(dir.join("metrics.json"), &output.metrics)
+        .with_context(|| format!("rewriting {}", dir.join("metrics.json").display()))?;
+    if figures {
+        figure(dir, &summary, rows)?;
+    }
+    Ok(())
+}
+
+/// `identification`: the relative error and `λ_min` over time, then one panel per parameter
+/// (estimate against the true value).
+fn figure(
+    dir: &Path,
+    summary: &control::IdentificationSummary,
+    rows: &[control::IdentificationRow],
+) -> Result<()> {
+    // The estimate converges within seconds: the first 10 s (or the horizon) show it.
+    let t_show = rows.last().map_or(1.0, |r| r.t).min(10.0);
+    let rows: Vec<&control::IdentificationRow> =
+        rows.iter().filter(|r| r.t <= t_show + 1e-9).collect();
+    let floor = 1e-12;
+    let rel: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|r| r.rel_error.map(|e| (r.t, e.max(floor).log10())))
+        .collect();
+    let eig: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| (r.t, r.stack_min_eig.max(floor).log10()))
+        .collect();
+    let t_end = t_show;
+    let line = |name: &str, color, stroke, points| Series {
+        name: name.into(),
+        color,
+        stroke,
+        points,
+        width: 2,
+    };
+    let mut panels = vec![
+        Panel {
+            title: format!(
+                "max relative error; below 1 % from {}",
+                summary
+                    .time_to_1pct_s
+                    .map_or("never".to_string(), |t| format!("{t:.2} s"))
+            ),
+            x_label: "t [s]".into(),
+            y_label: "log10 relative error [-]".into(),
+            series: vec![
+                line("relative error", palette::MEASURED, Stroke::Solid, rel),
+                line(
+                    "1 %",
+                    palette::FUNNEL,
+                    Stroke::Dashed,
+                    vec![(0.0, -2.0), (t_end, -2.0)],
+                ),
+            ],
+            bands: Vec::new(),
+            y_range: None,
+        },
+        Panel {
+            title: format!(
+                "stack lambda_min ({} windows at the end)",
+                summary.stack_stored
+            ),
+            x_label: "t [s]".into(),
+            y_label: "log10 lambda_min [-]".into(),
+            series: vec![line("lambda_min", palette::SECOND, Stroke::Solid, eig)],
+            bands: Vec::new(),
+            y_range: None,
+        },
+    ];
+    for (i, name) in summary.names.iter().enumerate() {
+        let est: Vec<(f64, f64)> = rows.iter().map(|r| (r.t, r.theta[i])).collect();
+        let mut series = vec![line("estimate", palette::MEASURED, Stroke::Solid, est)];
+        if let Some(tt) = &summary.theta_true {
+            series.push(line(
+                "true",
+                palette::REFERENCE,
+                Stroke::Dashed,
+                vec![(0.0, tt[i]), (t_end, tt[i])],
+            ));
+        }
+        panels.push(Panel {
+            title: format!("{name}: prior {:.4}", summary.theta_initial[i]),
+            x_label: "t [s]".into(),
+            y_label: format!("{name} [SI]"),
+            series,
+            bands: Vec::new(),
+            y_range: None,
+        });
+    }
+    write_figure(
+        dir,
+        "identification",
+        &Figure {
+            title: format!(
+                "Online identification (integral concurrent learning, SPEC §11), first {t_show:.0} s"
+            ),
+            rows: 3,
+            cols: 3,
+            panels,
+            size: (1500, 1100),
+        },
+    )?;
+    Ok(())
+}

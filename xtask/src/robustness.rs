@@ -1,0 +1,469 @@
+//! The robustness study (SPEC §11, suite `robustness`): every controller on the same seeded
+//! draws of the true plant at error levels `L`, and one row with measurement noise.
+//!
+//! Draw `k` of level `L`: each of the seven parameters uniform in `[(1 − L) θ_i, (1 + L) θ_i]`
+//! from the SplitMix64 stream of `run_seed(seed, k)` (the same `u` for every level, so levels
+//! are nested and every controller sees the same plants); a draw whose `M` is not positive
+//! definite is redrawn from the same stream (counted). The model stays nominal.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use control::{ComputedTorquePd, FixedCritic, LowComplexityPpc, Mismatched, PpcSettings};
+use dynamics::{LinearInParameters, Manipulator, ManipulatorParams, PaperReference};
+use indicatif::ProgressBar;
+use nalgebra::SVector;
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::{json, Value};
+
+use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
+use crate::scenario::{self, Scenario, ScenarioLoop};
+use crate::sweep::{run_seed, SplitMix64};
+
+/// Error levels of the study (SPEC §11).
+pub const LEVELS: [f64; 6] = [0.0, 0.05, 0.1, 0.2, 0.3, 0.5];
+/// Controllers of the study, in the order of the table.
+pub const CONTROLLERS: [&str; 5] = [
+    "pp",
+    "pp-robust",
+    "baseline-lqr",
+    "baseline-ctpd",
+    "baseline-ppc",
+];
+/// Level and noise (rad, rad/s on every state) of the extra row.
+pub const NOISE_ROW: (f64, f64) = (0.2, 1e-3);
+
+/// One closed-loop run of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyRun {
+    /// Controller.
+    pub controller: String,
+    /// Error level.
+    pub level: f64,
+    /// Measurement noise (0: none).
+    pub noise: f64,
+    /// Draw index.
+    pub draw: usize,
+    /// Status of the run.
+    pub status: String,
+    /// Whether the funnel was kept over the whole horizon.
+    pub kept: bool,
+    /// First time the funnel was left (a learner's run ends there).
+    pub first_violation_s: Option<f64>,
+    /// Largest funnel ratio over the components.
+    pub max_funnel_ratio: f64,
+    /// PP cost (`comparison_cost_integral`; `None` when the funnel was left).
+    pub cost: Option<f64>,
+    /// Wall time (s).
+    pub wall_s: f64,
+}
+
+/// The true plant of draw `k` at level `level`, and how many draws were refused.
+#[must_use]
+pub fn draw_plant(seed: u64, k: usize, level: f64) -> (Manipulator, usize) {
+    let nominal = Manipulator::paper().parameters();
+    let mut g = SplitMix64::new(run_seed(seed, k));
+    for redraws in 0..1000 {
+        let theta = SVector::<f64, 7>::from_fn(|i, _| nominal[i] * (1.0 + level * g.symmetric()));
+        if let Ok(m) = ManipulatorParams::from_vector(&theta).validate() {
+            return (m, redraws);
+        }
+    }
+    (Manipulator::paper(), 1000)
+}
+
+fn loaded(name: &str) -> Result<Scenario> {
+    let text = scenario::builtin(name).with_context(|| format!("embedded scenario {name}"))?;
+    Ok(scenario::load_str(text, &format!("{name}.toml"))?)
+}
+
+/// Runs `controller` on `truth` with noise `sigma` on every state.
+fn run_one(
+    controller: &str,
+    pp: &Scenario,
+    robust: &Scenario,
+    truth: &Manipulator,
+    sigma: f64,
+    noise_seed: u64,
+) -> Result<sim::Run> {
+    let settings = pp.sim_settings();
+    let x0 = pp.x0();
+    let noise = [sigma; 4];
+    let cost = || -> Result<control::RunningCost<4, 2>> {
+        Ok(pp.settings().validate::<4, 2>()?.cost().clone())
+    };
+    let nop = &mut |_t: f64| {};
+    Ok(match controller {
+        "pp" | "pp-robust" => {
+            let s = if controller == "pp" { pp } else { robust };
+            let mut file_noise = s.clone();
+            file_noise.set_noise(&noise);
+            match file_noise.closed_loop_on(truth, noise_seed)? {
+                ScenarioLoop::Learned(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
+                ScenarioLoop::Identified(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
+            }
+        }
+        "baseline-lqr" => {
+            let mut cl = Mismatched::new(FixedCritic::new(pp.controller()?), *truth)
+                .with_measurement_noise(&noise, noise_seed)?;
+            sim::simulate(&mut cl, &x0, settings, nop)?
+        }
+        "baseline-ctpd" => {
+            let mut cl = Mismatched::new(
+                ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?,
+                *truth,
+            )
+            .with_measurement_noise(&noise, noise_seed)?;
+            sim::simulate(&mut cl, &x0, settings, nop)?
+        }
+        "baseline-ppc" => {
+            let mut cl = Mismatched::new(
+                LowComplexityPpc::new(
+                    Manipulator::paper(),
+                    PaperReference,
+                    cost()?,
+                    &PpcSettings::default(),
+                )?,
+                *truth,
+            )
+            .with_measurement_noise(&noise, noise_seed)?;
+            sim::simulate(&mut cl, &x0, settings, nop)?
+        }
+        other => anyhow::bail!("unknown controller {other}"),
+    })
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+/// Runs the study with `draws` per level (and the noise row), writes `dir/summary.json`,
+/// `dir/runs.csv` and the figure `robustness`, and returns the REPORT.md section.
+///
+/// # Errors
+/// Hard errors of a run (numerical events are outcomes); I/O errors.
+pub fn run(
+    dir: &Path,
+    draws: usize,
+    seed: u64,
+    only: &[String],
+    pb: &ProgressBar,
+) -> Result<String> {
+    let started = std::time::Instant::now();
+    if let Some(bad) = only.iter().find(|c| !CONTROLLERS.contains(&c.as_str())) {
+        anyhow::bail!(
+            "--robustness-controller {bad}: not a controller of the study ({})",
+            CONTROLLERS.join(", ")
+        );
+    }
+    let chosen: Vec<&str> = CONTROLLERS
+        .iter()
+        .copied()
+        .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
+        .collect();
+    let pp = loaded("pp")?;
+    let robust = loaded("pp-robust")?;
+    let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)
+    for c in (0..CONTROLLERS.len()).filter(|c| chosen.contains(&CONTROLLERS[*c])) {
+        for &l in &LEVELS {
+            for k in 0..draws {
+                cases.push((c, l, 0.0, k));
+            }
+        }
+        for k in 0..draws {
+            cases.push((c, NOISE_ROW.0, NOISE_ROW.1, k));
+        }
+    }
+    pb.set_length(cases.len() as u64);
+    let redraws: usize = LEVELS
+        .iter()
+        .map(|&l| (0..draws).map(|k| draw_plant(seed, k, l).1).sum::<usize>())
+        .sum();
+    let runs: Vec<StudyRun> = cases
+        .par_iter()
+        .map(|&(c, level, noise, k)| -> Result<StudyRun> {
+            let t0 = std::time::Instant::now();
+            let (truth, _) = draw_plant(seed, k, level);
+            let name = CONTROLLERS[c];
+            let run = run_one(
+                name,
+                &pp,
+                &robust,
+                &truth,
+                noise,
+                run_seed(seed ^ 0x5EED, k),
+            )
+            .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
+            pb.inc(1);
+            let m = &run.metrics;
+            let kept = m.status == "completed" && m.first_violation_time_s.is_none();
+            Ok(StudyRun {
+                controller: name.into(),
+                level,
+                noise,
+                draw: k,
+                status: m.status.clone(),
+                kept,
+                first_violation_s: m.first_violation_time_s.or(if kept {
+                    None
+                } else {
+                    Some(m.t_end_s)
+                }),
+                max_funnel_ratio: m.max_funnel_ratio.iter().copied().fold(0.0, f64::max),
+                cost: if kept {
+                    m.comparison_cost_integral
+                } else {
+                    None
+                },
+                wall_s: t0.elapsed().as_secs_f64(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    let wall = started.elapsed().as_secs_f64();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+
+    // Per controller: one entry per level, then the noise row.
+    let rows = |c: &str, level: f64, noise: f64| -> Vec<&StudyRun> {
+        runs.iter()
+            .filter(|r| {
+                r.controller == c
+                    && r.level.to_bits() == level.to_bits()
+                    && r.noise.to_bits() == noise.to_bits()
+            })
+            .collect()
+    };
+    let mut controllers = serde_json::Map::new();
+    let mut table = "| controller | ".to_string()
+        + &LEVELS
+            .iter()
+            .map(|l| format!("±{:.0} %", l * 100.0))
+            .collect::<Vec<_>>()
+            .join(" | ")
+        + &format!(
+            " | ±{:.0} % + noise {:.0e} |\n",
+            NOISE_ROW.0 * 100.0,
+            NOISE_ROW.1
+        );
+    table.push_str(&format!("|---|{}---|\n", "---|".repeat(LEVELS.len())));
+    for &c in &chosen {
+        let mut kept = Vec::new();
+        let mut fv = Vec::new();
+        let mut ratio = Vec::new();
+        let mut cost = Vec::new();
+        let mut cells = Vec::new();
+        let levels: Vec<(f64, f64)> = LEVELS
+            .iter()
+            .map(|&l| (l, 0.0))
+            .chain([NOISE_ROW])
+            .collect();
+        for (l, n) in levels {
+            let r = rows(c, l, n);
+            let k = r.iter().filter(|x| x.kept).count();
+            let med_fv = median(r.iter().filter_map(|x| x.first_violation_s).collect());
+            let med_cost = median(r.iter().filter_map(|x| x.cost).collect());
+            kept.push(k);
+            fv.push(med_fv);
+            ratio.push(median(r.iter().map(|x| x.max_funnel_ratio).collect()));
+            cost.push(med_cost);
+            cells.push(format!(
+                "{k}/{} ({}; cost {})",
+                r.len(),
+                med_fv.map_or("never lost".to_string(), |t| format!("lost at {t:.1} s")),
+                med_cost.map_or("n/a".to_string(), |v| format!("{v:.3}"))
+            ));
+        }
+        table.push_str(&format!("| `{c}` | {} |\n", cells.join(" | ")));
+        controllers.insert(
+            c.into(),
+            json!({
+                "kept": kept[..LEVELS.len()],
+                "median_first_violation_s": fv[..LEVELS.len()],
+                "median_max_funnel_ratio": ratio[..LEVELS.len()],
+                "median_cost": cost[..LEVELS.len()],
+                "noise_row": {
+                    "level": NOISE_ROW.0, "measurement_noise": NOISE_ROW.1,
+                    "kept": kept[LEVELS.len()], "median_first_violation_s": fv[LEVELS.len()],
+                    "median_max_funnel_ratio": ratio[LEVELS.len()], "median_cost": cost[LEVELS.len()],
+                },
+            }),
+        );
+    }
+    let summary = json!({
+        "levels": LEVELS,
+        "draws": draws,
+        "seed": seed,
+        "redrawn_non_spd": redraws,
+        "wall_time_s": wall,
+        "controllers": Value::Object(controllers),
+    });
+    sim::write_json_atomic(dir.join("summary.json"), &summary)?;
+    let mut csv = String::from(
+        "controller,level,noise,draw,status,kept,first_violation_s,max_funnel_ratio,cost,wall_s\n",
+    );
+    for r in &runs {
+        let opt = |v: Option<f64>| {
+            v.filter(|x| x.is_finite())
+                .map_or(String::new(), |x| format!("{x}"))
+        };
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            r.controller,
+            r.level,
+            r.noise,
+            r.draw,
+            r.status,
+            r.kept,
+            opt(r.first_violation_s),
+            opt(Some(r.max_funnel_ratio)),
+            opt(r.cost),
+            r.wall_s
+        ));
+    }
+    sim::write_bytes_atomic(dir.join("runs.csv"), csv.as_bytes())?;
+    figure(dir, &summary, draws)?;
+    pb.finish_with_message(format!("{} runs in {wall:.0} s", runs.len()));
+    Ok(format!(
+        "## Robustness to plant error (SPEC §11)\n\n\
+         Each cell: runs that kept the full-state funnel over 100 s / draws (median time the funnel \
+         was lost among those that lost it; median PP cost `comparison_cost_integral` of those that \
+         kept it). {draws} seeded draws per level (seed {seed}; the same plants for every \
+         controller; {redraws} draws redrawn for a non-positive-definite M); the models stay \
+         nominal. Wall time {wall:.0} s.\n\n{table}\n\
+         ![robustness](robustness/robustness.png)\n"
+    ))
+}
+
+fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
+    let mut kept_series = Vec::new();
+    let mut fv_series = Vec::new();
+    for (i, c) in CONTROLLERS.iter().enumerate() {
+        let entry = &summary["controllers"][*c];
+        if entry.is_null() {
+            continue;
+        }
+        let color = palette::CONTROLLERS[i % palette::CONTROLLERS.len()];
+        let pts: Vec<(f64, f64)> = LEVELS
+            .iter()
+            .zip(entry["kept"].as_array().into_iter().flatten())
+            .map(|(l, k)| {
+                #[allow(clippy::cast_precision_loss)]
+                let f = k.as_f64().unwrap_or(0.0) / draws.max(1) as f64;
+                (l * 100.0, f)
+            })
+            .collect();
+        let fv: Vec<(f64, f64)> = LEVELS
+            .iter()
+            .zip(
+                entry["median_first_violation_s"]
+                    .as_array()
+                    .into_iter()
+                    .flatten(),
+            )
+            .filter_map(|(l, v)| v.as_f64().map(|t| (l * 100.0, t)))
+            .collect();
+        kept_series.push(Series {
+            name: (*c).into(),
+            color,
+            stroke: Stroke::Solid,
+            points: pts,
+            width: 3,
+        });
+        fv_series.push(Series {
+            name: (*c).into(),
+            color,
+            stroke: Stroke::Solid,
+            points: fv,
+            width: 3,
+        });
+    }
+    write_figure(
+        dir,
+        "robustness",
+        &Figure {
+            title: format!(
+                "Funnel keeping under plant error ({draws} draws per level, models nominal)"
+            ),
+            rows: 2,
+            cols: 1,
+            panels: vec![
+                Panel {
+                    title: "share of draws that kept the full-state funnel over 100 s".into(),
+                    x_label: "plant parameter error level L [%]".into(),
+                    y_label: "kept [-]".into(),
+                    series: kept_series,
+                    bands: Vec::new(),
+                    y_range: Some((-0.05, 1.05)),
+                },
+                Panel {
+                    title: "median time the funnel was lost (draws that lost it)".into(),
+                    x_label: "plant parameter error level L [%]".into(),
+                    y_label: "t [s]".into(),
+                    series: fv_series,
+                    bands: Vec::new(),
+                    y_range: Some((0.0, 105.0)),
+                },
+            ],
+            size: (1100, 900),
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_are_nested_bounded_and_nominal_at_level_zero() {
+        let nominal = Manipulator::paper().parameters();
+        for k in 0..50 {
+            let (p0, r0) = draw_plant(7, k, 0.0);
+            assert_eq!((p0.parameters(), r0), (nominal, 0));
+            for level in [0.05, 0.2, 0.5] {
+                let (p, _) = draw_plant(7, k, level);
+                let th = p.parameters();
+                for i in 0..7 {
+                    let rel = (th[i] / nominal[i] - 1.0).abs();
+                    assert!(rel <= level + 1e-12, "draw {k} level {level}: {rel}");
+                }
+            }
+            // Without a redraw, the same u scales with the level (nested levels).
+            let (a, ra) = draw_plant(7, k, 0.1);
+            let (b, rb) = draw_plant(7, k, 0.2);
+            if ra == 0 && rb == 0 {
+                for i in 0..7 {
+                    let (ua, ub) = (
+                        a.parameters()[i] / nominal[i] - 1.0,
+                        b.parameters()[i] / nominal[i] - 1.0,
+                    );
+                    assert!((2.0 * ua - ub).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn medians_skip_what_is_not_a_number() {
+        assert_eq!(median(vec![]), None);
+        assert_eq!(median(vec![3.0, f64::NAN, 1.0]), Some(2.0));
+        assert_eq!(median(vec![5.0, 1.0, 3.0]), Some(3.0));
+    }
+
+    #[test]
+    fn an_unknown_controller_is_refused() {
+        let dir = std::env::temp_dir().join("prescribed-robustness-refused");
+        let e = run(&dir, 1, 1, &["lqr".to_string()], &ProgressBar::hidden()).expect_err("unknown");
+        assert!(e.to_string().contains("--robustness-controller lqr"), "{e}");
+        assert!(!dir.exists());
+    }
+}
