@@ -111,6 +111,10 @@ pub struct ScenarioFile {
     /// goes on (every field has a default: `[identification]` alone switches it on).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub identification: Option<control::IdentificationSettings>,
+    /// The funnel guard (`control::guard`): feedback that is zero inside `threshold` of every
+    /// bound and grows without limit at the bound. Absent: off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guard: Option<control::GuardSettings>,
     /// Why a setting departs from the paper's literal configuration: dotted scenario key (as
     /// for `--set`) -> reason, listed with the departure in `deviations` (`metrics.json`,
     /// `REPORT.md`). A key must name a compared setting (`controller.*`, `plant.*`, `model.*`,
@@ -272,8 +276,12 @@ impl Default for MonteCarloSpec {
 pub type ScenarioController =
     control::Controller<Manipulator, ScenarioReference, PolynomialBasis<8>, 4, 2, 8>;
 
-/// The learned controller with online identification of its model (`[identification]`).
-pub type ScenarioIdentified = control::Identified<ScenarioController, Manipulator, 4, 2, 7>;
+/// The learned controller with the funnel guard of `[guard]` (gain 0, i.e. off, without it).
+pub type ScenarioGuarded = control::FunnelGuarded<ScenarioController, Manipulator>;
+
+/// The guarded controller with online identification of its model (`[identification]`); the
+/// identifier sees the applied input, guard included.
+pub type ScenarioIdentified = control::Identified<ScenarioGuarded, Manipulator, 4, 2, 7>;
 
 /// The closed loop a scenario simulates: its controller, integrated on the true plant (built
 /// once per run and moved into the simulator: the size difference of the variants is not
@@ -281,7 +289,7 @@ pub type ScenarioIdentified = control::Identified<ScenarioController, Manipulato
 #[allow(clippy::large_enum_variant)]
 pub enum ScenarioLoop {
     /// The learned controller on the fixed model `[model]`.
-    Learned(Mismatched<ScenarioController, Manipulator>),
+    Learned(Mismatched<ScenarioGuarded, Manipulator>),
     /// The learned controller whose model is identified online.
     Identified(Mismatched<ScenarioIdentified, Manipulator>),
 }
@@ -646,6 +654,9 @@ impl Scenario {
             id.validate()
                 .map_err(|e| rejected("identification", e.into()))?;
         }
+        if let Some(g) = &file.guard {
+            g.validate().map_err(|e| rejected("guard", e.into()))?;
+        }
 
         // The metrics funnel: the cost's own error funnel when it has one, else the PP-OTCP
         // funnel of SPEC §6 (so max_funnel_ratio means the same for every suite).
@@ -804,7 +815,11 @@ impl Scenario {
         noise_seed: u64,
     ) -> control::Result<ScenarioLoop> {
         let noise = &self.file.run.measurement_noise;
-        let ctrl = self.controller()?;
+        let guard = self.file.guard.unwrap_or(control::GuardSettings {
+            gain: 0.0,
+            ..control::GuardSettings::default()
+        });
+        let ctrl = control::FunnelGuarded::new(self.controller()?, &guard)?;
         Ok(match &self.file.identification {
             None => ScenarioLoop::Learned(
                 Mismatched::new(ctrl, *truth).with_measurement_noise(noise, noise_seed)?,
@@ -872,6 +887,7 @@ impl Scenario {
             output: OutputSpec::default(),
             monte_carlo: None,
             identification: None,
+            guard: None,
             deviations: BTreeMap::new(),
         };
         let mut sim = self.sim.clone();
@@ -967,6 +983,7 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
         "trace_period_s": sim.trace_period,
         "divergence_limit": sim.divergence_limit,
         "identification": file.identification,
+        "guard": file.guard,
         "measurement_noise": file.run.measurement_noise,
         "noise_seed": if file.run.measurement_noise.iter().any(|v| *v > 0.0) { json!(file.run.seed) } else { Value::Null },
         "ranking_cost": "the pp suite's PP cost (comparison_cost_integral)",

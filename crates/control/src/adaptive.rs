@@ -424,7 +424,11 @@ where
             self.version = self.version.wrapping_add(1);
         }
         self.record_row(t);
-        self.inner.before_step(t, x, w)?;
+        // While learning is held, so is the recorder (hold_recording): points recorded under
+        // the wrong model come from a region the identified loop never revisits.
+        if self.learning() || !self.estimator.settings().hold_recording {
+            self.inner.before_step(t, x, w)?;
+        }
         // The next step starts from the end point unless the first stage re-evaluates it.
         self.step_t = Some(t);
         self.start = Some(end);
@@ -535,5 +539,20 @@ impl<R: dynamics::Reference<4>> AdaptiveModel<dynamics::Manipulator>
     fn set_model(&mut self, model: dynamics::Manipulator, _w: &DVector<f64>) -> Result<()> {
         self.problem_mut().set_plant(model);
         Ok(())
+    }
+}
+
+impl<C, S, const N: usize, const M: usize, const P: usize> AdaptiveModel<S>
+    for Identified<C, S, N, M, P>
+where
+    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
+{
+    fn model(&self) -> &S {
+        self.inner.model()
+    }
+
+    fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
+        self.inner.set_model(model, w)
     }
 }

@@ -66,6 +66,13 @@ pub struct IdentificationSettings {
     /// model is wrong learns the wrong value (measured: under ±20 % plant error it drives
     /// `e2` out of the funnel within 6 s in 3 of 5 draws; held, 5 of 5 keep it).
     pub hold_learning: bool,
+    /// With `hold_learning`, also hold the critic's recorder (no point is stored) until the
+    /// model is identified. Default false. Measured on the paper's arm at ±50 % plant error
+    /// without a funnel guard: with the transient's points in the buffer, 4 of 20 draws drove
+    /// `e2` out of the funnel 4–20 s after learning began, and all 4 kept it with the recorder
+    /// held; with the guard of `control::guard` the 4 keep it either way, and holding the
+    /// recorder then costs learning (nominal PP cost 2.22 instead of 1.22 with `k_e = 1`).
+    pub hold_recording: bool,
     /// See `hold_learning`. Default 1e-2.
     pub settle_tolerance: f64,
     /// See `hold_learning` (s). Default 1 s.
@@ -84,6 +91,7 @@ impl Default for IdentificationSettings {
             model_update_period: 0.01,
             model_tolerance: 1e-4,
             hold_learning: true,
+            hold_recording: false,
             settle_tolerance: 1e-2,
             settle_time: 1.0,
         }

@@ -34,6 +34,7 @@ pub mod baselines;
 mod controller;
 mod cost;
 mod error;
+pub mod guard;
 pub mod identification;
 pub mod initial;
 mod mismatch;
@@ -50,6 +51,7 @@ pub use controller::{
 };
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
+pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::Linearise;
 pub use mismatch::Mismatched;

@@ -1,0 +1,71 @@
+//! Online identification in the closed loop (SPEC §11): the learned controller on a plant off
+//! its model by up to 20 %, with the model identified online, reaches the true parameters and
+//! keeps the funnel; measurement noise is seeded (repeatable) and seen only by the controller.
+
+use control::{
+    ControllerSettings, FunnelGuarded, GuardSettings, IdentificationSettings, Identified,
+    ManipulatorController, Mismatched,
+};
+use dynamics::{LinearInParameters, Manipulator, ManipulatorParams};
+use nalgebra::SVector;
+use sim::{simulate, SimSettings};
+
+fn truth() -> Manipulator {
+    let f = [1.2, 0.8, 1.15, 0.85, 1.2, 0.8, 1.1];
+    let n = Manipulator::paper().parameters();
+    ManipulatorParams::from_vector(&SVector::<f64, 7>::from_fn(|i, _| n[i] * f[i]))
+        .validate()
+        .expect("physical")
+}
+
+fn run(noise: f64, seed: u64, horizon: f64) -> (sim::Run, control::IdentificationSummary) {
+    let ctrl = ManipulatorController::paper(&ControllerSettings::pp()).expect("valid");
+    let guarded = FunnelGuarded::new(ctrl, &GuardSettings::default()).expect("valid");
+    let id = Identified::new(
+        guarded,
+        &IdentificationSettings::default(),
+        Some(truth().parameters()),
+        0.01,
+        horizon,
+    )
+    .expect("valid");
+    let mut cl = Mismatched::new(id, truth())
+        .with_measurement_noise(&[noise; 4], seed)
+        .expect("valid");
+    let mut s = SimSettings::<4>::paper();
+    s.horizon = horizon;
+    let run = simulate(
+        &mut cl,
+        &SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0),
+        &s,
+        &mut |_| {},
+    )
+    .expect("runs");
+    (run, cl.inner().summary())
+}
+
+#[test]
+fn identifies_the_true_plant_within_five_seconds_and_keeps_the_funnel() {
+    let (run, id) = run(0.0, 1, 8.0);
+    assert_eq!(run.metrics.status, "completed");
+    assert_eq!(run.metrics.first_violation_time_s, None);
+    let t1 = id.time_to_1pct_s.expect("reaches 1 %");
+    assert!(t1 <= 5.0, "1 % at {t1} s");
+    assert!(id.rel_error_final.expect("known truth") < 1e-4, "{id:?}");
+    assert_eq!(id.stack.rank, 7);
+    assert!(id.learning_since_s.is_some_and(|t| t > t1 - 1e-9), "{id:?}");
+    assert!(id.model_updates > 0);
+}
+
+#[test]
+fn measurement_noise_is_seeded_and_reaches_only_the_controller() {
+    let (a, _) = run(1e-3, 7, 1.0);
+    let (b, _) = run(1e-3, 7, 1.0);
+    let (c, _) = run(1e-3, 8, 1.0);
+    let (clean, _) = run(0.0, 7, 1.0);
+    assert_eq!(a.trace, b.trace, "same seed, same run");
+    assert_ne!(a.trace, c.trace, "another seed, another run");
+    assert_ne!(a.trace, clean.trace);
+    // The trace records the true state: the first row is x0 exactly, noise or not.
+    assert_eq!(a.trace[0].x, clean.trace[0].x);
+}
