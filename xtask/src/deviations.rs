@@ -21,8 +21,9 @@ pub const RESOLUTIONS: [&str; 3] = [
 
 /// Scenario-file key prefix -> path prefix in the `config` object of `metrics.json` (the
 /// compared settings). A scenario key outside these is not compared with the paper.
-const KEYS: [(&str, &str); 13] = [
+const KEYS: [(&str, &str); 14] = [
     ("controller", "controller"),
+    ("policy", "policy"),
     ("identification", "identification"),
     ("run.measurement_noise", "measurement_noise"),
     ("run.seed", "noise_seed"),

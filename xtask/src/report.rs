@@ -282,11 +282,12 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
 }
 
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 7] = [
+pub const COMPARED: [(&str, &str); 8] = [
     ("pp", "learned, PP cost (working)"),
     ("otcp", "learned, quadratic cost (working)"),
     ("baseline-lqr", "fixed projected-LQR critic"),
     ("baseline-ctpd", "computed torque + PD"),
+    ("baseline-ppc", "model-free PPC (no model)"),
     ("baseline-feedforward", "u = nu (W0 = 0)"),
     ("pp-paper", "learned, PP cost (literal)"),
     ("otcp-paper", "learned, quadratic cost (literal)"),

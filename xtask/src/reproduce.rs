@@ -3,7 +3,7 @@
 //!
 //! Each suite is data plus one harness ([`run_loop`]): the learning suites are the scenario
 //! files `scenarios/{otcp-paper,pp-paper,otcp,pp}.toml` (embedded; the same path as `cargo xtask
-//! run`), the baselines fixed policies built here; the report reads back exactly the JSON
+//! run`), the baselines fixed policies built here (`baseline-ppc` is a scenario file too); the report reads back exactly the JSON
 //! objects that were written.
 
 use std::collections::BTreeMap;
@@ -22,7 +22,7 @@ use crate::figures::{compare_figures, suite_figures, Compared};
 use crate::report;
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 10] = [
+pub const SUITES: [&str; 11] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
@@ -31,6 +31,7 @@ pub const SUITES: [&str; 10] = [
     "baseline-feedforward",
     "baseline-lqr",
     "baseline-ctpd",
+    "baseline-ppc",
     "known-lqr",
     "robustness",
 ];
@@ -163,9 +164,10 @@ fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
     Ok(s)
 }
 
-/// Runs one learning manipulator suite: its scenario file (`scenarios/<name>.toml`, embedded),
-/// with the command line's overrides, through the scenario harness, the path of every
-/// `cargo xtask run`.
+/// Runs one manipulator suite that is a scenario file (`scenarios/<name>.toml`, embedded: the
+/// learning suites and `baseline-ppc`, whose critic settings the overrides leave unused), with
+/// the command line's overrides, through the scenario harness, the path of every `cargo xtask
+/// run`.
 fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
     let source = format!("scenarios/{name}.toml");
     let text = crate::scenario::builtin(name)
@@ -347,6 +349,8 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
                 pb,
             )
         }
+        // A scenario file (embedded), the path of `cargo xtask run`.
+        "baseline-ppc" => run_manipulator_suite(name, args, pb),
         other => bail!("unknown baseline `{other}`"),
     }
 }

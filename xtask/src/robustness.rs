@@ -102,6 +102,7 @@ fn run_one(
             match file_noise.closed_loop_on(truth, noise_seed)? {
                 ScenarioLoop::Learned(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
                 ScenarioLoop::Identified(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
+                ScenarioLoop::Ppc(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
             }
         }
         "baseline-lqr" => {

@@ -47,7 +47,7 @@ use crate::reproduce::SuiteOutput;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
-pub const BUILTIN: [(&str, &str); 6] = [
+pub const BUILTIN: [(&str, &str); 7] = [
     (
         "otcp-paper",
         include_str!("../../scenarios/otcp-paper.toml"),
@@ -60,6 +60,10 @@ pub const BUILTIN: [(&str, &str); 6] = [
         include_str!("../../scenarios/robustness-pp.toml"),
     ),
     ("pp-robust", include_str!("../../scenarios/pp-robust.toml")),
+    (
+        "baseline-ppc",
+        include_str!("../../scenarios/baseline-ppc.toml"),
+    ),
 ];
 
 /// The embedded scenario file of suite `name`.
@@ -96,7 +100,12 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub basis: BasisSpec,
     /// The controller: cost (and funnel), `R`, law, buffer (recorder, replay), initial weights.
+    /// Whatever the policy, its cost and `R` are the running cost the loop is judged by.
     pub controller: ControllerSettings,
+    /// Which control law runs: the learned controller of `controller` (default) or a
+    /// model-free baseline.
+    #[serde(default, skip_serializing_if = "PolicySpec::is_learned")]
+    pub policy: PolicySpec,
     /// Start, integration step, horizon.
     #[serde(default)]
     pub run: RunSpec,
@@ -113,7 +122,7 @@ pub struct ScenarioFile {
     pub identification: Option<control::IdentificationSettings>,
     /// Why a setting departs from the paper's literal configuration: dotted scenario key (as
     /// for `--set`) -> reason, listed with the departure in `deviations` (`metrics.json`,
-    /// `REPORT.md`). A key must name a compared setting (`controller.*`, `plant.*`, `model.*`,
+    /// `REPORT.md`). A key must name a compared setting (`controller.*`, `policy.*`, `plant.*`, `model.*`,
     /// `reference.*`, `basis.*`, `run.x0`, `run.dt`, `run.horizon`, `run.trace_period`,
     /// `run.divergence_limit`); a reason for a setting equal to the paper's is not listed.
     #[serde(
@@ -140,6 +149,33 @@ impl PaperPreset {
             PaperPreset::PaperOtcp => ControllerSettings::paper_otcp(),
             PaperPreset::PaperPp => ControllerSettings::paper_pp(),
         }
+    }
+}
+
+/// `[policy]`: the control law of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PolicySpec {
+    /// The adaptive-critic controller of `[controller]` (the default). A struct variant, so
+    /// that extra keys are rejected.
+    Learned {},
+    /// The model-free PPC law of SPEC §11 ([`control::LowComplexityPpc`]; every field of
+    /// [`control::PpcSettings`] has a default). `[controller]` gives only the cost and `R` it
+    /// is judged by; its critic settings are unused.
+    Ppc(control::PpcSettings),
+}
+
+impl Default for PolicySpec {
+    fn default() -> Self {
+        PolicySpec::Learned {}
+    }
+}
+
+impl PolicySpec {
+    /// `true` for [`PolicySpec::Learned`].
+    #[must_use]
+    pub fn is_learned(&self) -> bool {
+        matches!(self, PolicySpec::Learned {})
     }
 }
 
@@ -275,15 +311,20 @@ pub type ScenarioController =
 /// The learned controller with online identification of its model (`[identification]`).
 pub type ScenarioIdentified = control::Identified<ScenarioController, Manipulator, 4, 2, 7>;
 
-/// The closed loop a scenario simulates: its controller, integrated on the true plant (built
-/// once per run and moved into the simulator: the size difference of the variants is not
-/// worth a box).
+/// The PPC baseline of a scenario (the model only for the bookkeeping `mu = u − nu`).
+pub type ScenarioPpc = control::LowComplexityPpc<Manipulator, ScenarioReference>;
+
+/// The closed loop a scenario simulates: its policy, integrated on the true plant (built once
+/// per run and moved into the simulator: the size difference of the variants is not worth a
+/// box).
 #[allow(clippy::large_enum_variant)]
 pub enum ScenarioLoop {
     /// The learned controller on the fixed model `[model]`.
     Learned(Mismatched<ScenarioController, Manipulator>),
     /// The learned controller whose model is identified online.
     Identified(Mismatched<ScenarioIdentified, Manipulator>),
+    /// `[policy] kind = "ppc"`: the model-free PPC law.
+    Ppc(Mismatched<ScenarioPpc, Manipulator>),
 }
 
 /// `$body` with `$cl` bound mutably to the concrete loop of a [`ScenarioLoop`], whichever it is
@@ -293,6 +334,7 @@ macro_rules! with_loop {
         match $loop {
             ScenarioLoop::Learned(mut $cl) => $body,
             ScenarioLoop::Identified(mut $cl) => $body,
+            ScenarioLoop::Ppc(mut $cl) => $body,
         }
     };
 }
@@ -715,11 +757,17 @@ impl Scenario {
             sim,
             x0,
         };
-        // Build the controller once: Controller::new checks the law, the buffer, the sizes
-        // (initial weights against the basis) and solves the CARE of an LQR start.
+        // Build the loop once: Controller::new checks the law, the buffer, the sizes (initial
+        // weights against the basis) and solves the CARE of an LQR start; the PPC law checks
+        // its gains and funnels.
+        let key = if scenario.file.policy.is_learned() {
+            "controller"
+        } else {
+            "policy"
+        };
         scenario
-            .controller()
-            .map_err(|e| rejected("controller", e.into()))?;
+            .closed_loop()
+            .map_err(|e| rejected(key, e.into()))?;
         scenario.check_reasons(text)?;
         Ok(scenario)
     }
@@ -784,26 +832,41 @@ impl Scenario {
         self.file.run.measurement_noise = sigma.to_vec();
     }
 
-    /// A fresh closed loop: the controller integrated on the true plant.
+    /// A fresh closed loop: the policy integrated on the true plant.
     ///
     /// # Errors
-    /// As [`control::Controller::new`].
+    /// As [`control::Controller::new`] or [`control::LowComplexityPpc::new`].
     pub fn closed_loop(&self) -> control::Result<ScenarioLoop> {
         self.closed_loop_on(&self.plant, self.file.run.seed)
     }
 
-    /// A fresh closed loop of this scenario's controller integrated on `truth` (a Monte Carlo
+    /// A fresh closed loop of this scenario's policy integrated on `truth` (a Monte Carlo
     /// draw), with the measurement noise of `[run]` seeded by `noise_seed`.
     ///
     /// # Errors
-    /// As [`control::Controller::new`], [`control::Identified::new`] and
-    /// [`control::Mismatched::with_measurement_noise`].
+    /// As [`control::Controller::new`], [`control::Identified::new`],
+    /// [`control::LowComplexityPpc::new`] and [`control::Mismatched::with_measurement_noise`];
+    /// [`control::Error::InvalidSetting`] for `[identification]` with a model-free policy.
     pub fn closed_loop_on(
         &self,
         truth: &Manipulator,
         noise_seed: u64,
     ) -> control::Result<ScenarioLoop> {
         let noise = &self.file.run.measurement_noise;
+        if let PolicySpec::Ppc(p) = &self.file.policy {
+            if self.file.identification.is_some() {
+                return Err(control::Error::InvalidSetting {
+                    name: "identification".into(),
+                    value: f64::NAN,
+                    reason: "the ppc policy reads no model: there is nothing to identify".into(),
+                });
+            }
+            let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
+            let ppc = control::LowComplexityPpc::new(self.model, self.reference.clone(), cost, p)?;
+            return Ok(ScenarioLoop::Ppc(
+                Mismatched::new(ppc, *truth).with_measurement_noise(noise, noise_seed)?,
+            ));
+        }
         let ctrl = self.controller()?;
         Ok(match &self.file.identification {
             None => ScenarioLoop::Learned(
@@ -859,6 +922,14 @@ impl Scenario {
     /// The `config` object of the paper's literal configuration this scenario is compared
     /// with ([`Scenario::paper_preset`]).
     fn paper_config(&self) -> Value {
+        let mut controller = self.paper_preset().settings();
+        if !self.file.policy.is_learned() {
+            // A baseline uses only the cost and R of `controller`: its critic settings are not
+            // departures of anything that runs.
+            controller.law = self.file.controller.law.clone();
+            controller.buffer = self.file.controller.buffer;
+            controller.initial_weights = self.file.controller.initial_weights.clone();
+        }
         let paper = ScenarioFile {
             name: String::new(),
             description: String::new(),
@@ -867,7 +938,8 @@ impl Scenario {
             model: None,
             reference: ReferenceSpec::Paper {},
             basis: BasisSpec::Paper {},
-            controller: self.paper_preset().settings(),
+            controller,
+            policy: PolicySpec::Learned {},
             run: RunSpec::default(),
             output: OutputSpec::default(),
             monte_carlo: None,
@@ -897,7 +969,7 @@ impl Scenario {
         for (key, why) in &self.file.deviations {
             let problem = match crate::deviations::config_path(key) {
                 None => Some(format!(
-                    "`{key}` is not a setting compared with the paper (controller.*, plant.*, model.*, reference.*, basis.*, run.x0, run.dt, run.horizon, run.trace_period, run.divergence_limit)"
+                    "`{key}` is not a setting compared with the paper (controller.*, policy.*, plant.*, model.*, reference.*, basis.*, run.x0, run.dt, run.horizon, run.trace_period, run.divergence_limit)"
                 )),
                 Some(p) if !(crate::deviations::has_path(&config, &p)
                     || crate::deviations::has_path(&paper, &p)) =>
@@ -955,8 +1027,17 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
         BasisSpec::Paper {} => json!("paper (SPEC §4, 23 terms)"),
         other => json!(other),
     };
+    let policy = match &file.policy {
+        PolicySpec::Learned {} => json!("learned: the adaptive critic of `controller`"),
+        PolicySpec::Ppc(p) => json!({
+            "kind": "ppc",
+            "law": "model-free PPC (SPEC §11): v = qd_r - k1 r_q eps_q / (alpha_q rho_q), tau = -k2 r_v eps_v / rho_v; judged by controller.cost and controller.r, mu = u - nu",
+            "settings": p,
+        }),
+    };
     json!({
         "controller": file.controller,
+        "policy": policy,
         "plant": file.plant,
         "model_plant": file.model.unwrap_or(file.plant),
         "reference": reference,
@@ -999,6 +1080,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         ScenarioLoop::Learned(mut cl) => {
             run_in_harness(s, &mut cl, config, start, out, figures, pb)
         }
+        ScenarioLoop::Ppc(mut cl) => run_in_harness(s, &mut cl, config, start, out, figures, pb),
         ScenarioLoop::Identified(mut cl) => {
             let mut output = run_in_harness(s, &mut cl, config, start, out, figures, pb)?;
             crate::identification::write_outputs(

@@ -147,6 +147,88 @@ fn a_value_set_on_the_command_line_says_so() {
         .any(|l| l.starts_with("`controller.law.k_e`") && l.contains("SPEC §10")));
 }
 
+#[test]
+fn the_ppc_file_runs_the_model_free_law_judged_by_the_pp_cost() {
+    let s = load("baseline-ppc");
+    // The file spells out the library's defaults, and the judge is the pp suite's cost.
+    assert_eq!(
+        s.file().policy,
+        PolicySpec::Ppc(control::PpcSettings::default())
+    );
+    assert_eq!(s.settings().cost, ControllerSettings::pp().cost);
+    assert_eq!(s.settings().r, ControllerSettings::pp().r);
+    // Deviations: the resolutions, the policy, and the loose reference barrier of the judge;
+    // the unused critic keys are not departures.
+    let d = s.deviations();
+    assert!(
+        d.iter()
+            .any(|l| l.starts_with("`policy`") && l.contains("SPEC §11")),
+        "{d:?}"
+    );
+    assert!(d.iter().any(|l| l.contains("reference_ppf")), "{d:?}");
+    assert!(
+        !d.iter()
+            .any(|l| l.contains("law.") || l.contains("buffer.") || l.contains("initial_weights")),
+        "{d:?}"
+    );
+    assert!(!d.iter().any(|l| l.contains("no reason recorded")), "{d:?}");
+    let text = apply_sets(
+        builtin("baseline-ppc").expect("embedded"),
+        "baseline-ppc",
+        &["run.horizon=2".to_string()],
+    )
+    .expect("settable");
+    let (run, _) = load_str(&text, "baseline-ppc")
+        .expect("valid")
+        .simulate(&mut |_| {})
+        .expect("runs");
+    assert_eq!(
+        run.outcome,
+        sim::Outcome::Completed,
+        "{:?}",
+        run.metrics.failure
+    );
+    assert!(run.metrics.max_funnel_ratio.iter().all(|r| *r < 1.0));
+    assert!(run.metrics.buffer.is_none() && run.metrics.comparison_cost_integral.is_some());
+    // The resolved file names the policy, so that metrics.json can rerun it.
+    let toml = s.to_toml().expect("toml");
+    assert!(
+        toml.contains("[policy]") && toml.contains("kind = \"ppc\""),
+        "{toml}"
+    );
+    assert_eq!(s.config()["policy"]["kind"], "ppc");
+    // A learned scenario does not write the default policy.
+    assert!(!load("pp").to_toml().expect("toml").contains("[policy]"));
+}
+
+#[test]
+fn ppc_keys_are_checked_like_every_other_key() {
+    let text = builtin("baseline-ppc").expect("embedded");
+    let e = err(&text.replace("k1 = [0.01, 0.01]", "k1 = [0.01, 0.01]\nk3 = 1.0"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, .. } if key == "policy.k3"),
+        "{e:?}"
+    );
+    let e = err(&text.replace("k1 = [0.01, 0.01]", "k1 = [0.0, 0.01]"));
+    assert!(
+        matches!(
+            &e,
+            ScenarioError::Rejected { key, error: source, .. }
+                if key == "policy" && matches!(&**source, CrateError::Control(control::Error::InvalidSetting { name, .. }) if name == "k1[1]")
+        ),
+        "{e:?}"
+    );
+    // A model-free law has no model to identify.
+    let e = err(&format!("{text}\n[identification]\n"));
+    assert!(
+        matches!(&e, ScenarioError::Rejected { key, .. } if key == "policy")
+            && e.to_string().contains("nothing to identify"),
+        "{e}"
+    );
+    let e = err(&text.replace("kind = \"ppc\"", "kind = \"pcc\""));
+    assert!(e.to_string().contains("policy"), "{e}");
+}
+
 const MINIMAL: &str = r#"
 name = "mini"
 [controller]
