@@ -1027,14 +1027,16 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
         BasisSpec::Paper {} => json!("paper (SPEC §4, 23 terms)"),
         other => json!(other),
     };
-    let policy = match &file.policy {
-        PolicySpec::Learned {} => json!("learned: the adaptive critic of `controller`"),
-        PolicySpec::Ppc(p) => json!({
-            "kind": "ppc",
-            "law": "model-free PPC (SPEC §11): v = qd_r - k1 r_q eps_q / (alpha_q rho_q), tau = -k2 r_v eps_v / rho_v; judged by controller.cost and controller.r, mu = u - nu",
-            "settings": p,
-        }),
-    };
+    // The policy's keys as in the file (so that `policy.k1.1` names a compared setting), and
+    // what it is.
+    let mut policy = json!(file.policy);
+    if let Some(obj) = policy.as_object_mut() {
+        let what = match &file.policy {
+            PolicySpec::Learned {} => "the adaptive critic of `controller`",
+            PolicySpec::Ppc(_) => "model-free PPC (SPEC §11): v = qd_r - k1 r_q eps_q / (alpha_q rho_q), tau = -k2 r_v eps_v / rho_v; judged by controller.cost and controller.r, mu = u - nu",
+        };
+        obj.insert("law".into(), json!(what));
+    }
     json!({
         "controller": file.controller,
         "policy": policy,

@@ -225,6 +225,19 @@ fn ppc_keys_are_checked_like_every_other_key() {
             && e.to_string().contains("nothing to identify"),
         "{e}"
     );
+    // A law key set on the command line is a compared setting with its own reason.
+    let set = apply_sets(
+        text,
+        "baseline-ppc",
+        &["policy.rho_v.2.rho=0.15".to_string()],
+    )
+    .expect("settable");
+    let d = load_str(&set, "baseline-ppc").expect("valid").deviations();
+    assert!(
+        d.iter()
+            .any(|l| l.starts_with("`policy`") && l.contains("set on the command line")),
+        "{d:?}"
+    );
     let e = err(&text.replace("kind = \"ppc\"", "kind = \"pcc\""));
     assert!(e.to_string().contains("policy"), "{e}");
 }
