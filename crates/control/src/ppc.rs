@@ -32,19 +32,21 @@
 //! - **Velocity funnel** `ρ_v`: constant, `[0.25, 0.3]` rad/s. Each end of the run bounds it.
 //!   *Early*: the arm starts at rest while the reference accelerates (`q̈_r(0) = [−2, −1]`
 //!   rad/s²), and `e3 = e_v1 + (v1 − q̇_r1)` is judged against `0.25 ρ(0) = 0.26` rad/s; a wide
-//!   `ρ_v` buys a large velocity lag with little torque, and `e3` leaves the judged funnel at
-//!   once (measured on the nominal plant with the default gains: `ρ_v1 = 0.4` keeps it at a
-//!   ratio of 0.97, `0.6` loses it at 0.14 s, `1.0` at 0.13 s; `ρ_v2 = 1.0` loses `e4` at
-//!   0.32 s). *Late*: the stiffness of the velocity loop is `λ(M⁻¹) k2 r_v² (1 + ξ_v ε_v) / ρ_v²`,
-//!   and holding a torque `τ` costs at least `3.7 λ(M⁻¹) |τ| / ρ_v` (the minimum over `ξ_v`,
-//!   near `ξ_v = 0.45`); for joint 2 (`λ(M⁻¹) ≈ 6` nominal, ≈ 16 with `p1, p3` at +50 % and
-//!   `p2` at −50 %) RK4 at `dt = 1e-3` (real-axis bound `2.785 / dt`) cannot follow once `ρ_v2`
-//!   is near 0.1 rad/s: a funnel that shrinks like `ρ` (×20, from `[0.25, 0.3]`) has the law
-//!   undefined at 17.1 s on the nominal plant (`e_v2` through its bound 0.067) and at 10.7 s
-//!   on that heavy-light plant (bound 0.112), and a constant `ρ_v2 = 0.1` from the first
-//!   millisecond (`e_v2(0) = 0.07` is at `ξ_v2 = 0.7` there). No funnel shrinking like `ρ`
-//!   satisfies both ends; a constant one between the limits does (`ρ_v2 = 0.15` completes
-//!   100 s on both plants). The defaults sit inside with a margin on both sides.
+//!   `ρ_v` buys a large velocity lag with little torque, and `e3, e4` leave the judged funnel
+//!   (measured, 100 s on the nominal plant with the default gains, the other joint at its
+//!   default: `ρ_v1 = 0.35` keeps `e3` at a ratio of 0.89, `0.4` loses it at 4.8 s, `0.6` at
+//!   0.14 s, `1.0` at 0.13 s; `ρ_v2 = 0.4` keeps `e4` at 0.83, `0.5` loses it at 3.8 s, `1.0`
+//!   at 0.32 s). *Late*: the stiffness of the velocity loop is
+//!   `λ(M⁻¹) k2 r_v² (1 + ξ_v ε_v) / ρ_v²`, and holding a torque `τ` costs at least
+//!   `3.7 λ(M⁻¹) |τ| / ρ_v` (the minimum over `ξ_v`, near `ξ_v = 0.45`); for joint 2
+//!   (`λ(M⁻¹) ≈ 6` nominal, ≈ 16 with `p1, p3` at +50 % and `p2` at −50 %) RK4 at `dt = 1e-3`
+//!   (real-axis bound `2.785 / dt`) cannot follow once `ρ_v2` is near 0.1 rad/s: a funnel that
+//!   shrinks like `ρ` (×20, from `[0.25, 0.3]`) has the law undefined at 17.1 s on the nominal
+//!   plant (`e_v2` through its bound 0.067) and at 10.7 s on that heavy-light plant (all seven
+//!   parameters off by ±50 %, bound 0.112), and a constant `ρ_v2 = 0.1` fails in the first
+//!   millisecond (`e_v2(0) = 0.07` is at `ξ_v2 = 0.7` there); `ρ_v2 = 0.15` completes 100 s on
+//!   both plants. No funnel shrinking like `ρ` satisfies both ends; a constant one between the
+//!   limits does, and the defaults sit inside them with a margin on both sides.
 //! - **Gains** `k1 = [0.01, 0.01]` rad²/s: `e_v(0) = k1 r_q ε_q / (α_q ρ_q(0)) = [−0.13, 0.07]`
 //!   rad/s at the paper's start `[0.4, 1.1, 0, 0]`, well inside `ρ_v`; the position loop's rate
 //!   `4 k1 / (α_q ρ_q)²` grows from 0.9 /s to 360 /s as the funnel closes, fast enough late
