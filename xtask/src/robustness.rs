@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use control::{ComputedTorquePd, FixedCritic, LowComplexityPpc, Mismatched, PpcSettings};
+use control::{ComputedTorquePd, FixedCritic, Mismatched};
 use dynamics::{LinearInParameters, Manipulator, ManipulatorParams, PaperReference};
 use indicatif::ProgressBar;
 use nalgebra::SVector;
@@ -73,6 +73,13 @@ pub fn draw_plant(seed: u64, k: usize, level: f64) -> (Manipulator, usize) {
     (Manipulator::paper(), 1000)
 }
 
+/// The study's scenario files (embedded): the learned controllers and the PPC baseline.
+struct Files {
+    pp: Scenario,
+    robust: Scenario,
+    ppc: Scenario,
+}
+
 fn loaded(name: &str) -> Result<Scenario> {
     let text = scenario::builtin(name).with_context(|| format!("embedded scenario {name}"))?;
     Ok(scenario::load_str(text, &format!("{name}.toml"))?)
@@ -81,12 +88,12 @@ fn loaded(name: &str) -> Result<Scenario> {
 /// Runs `controller` on `truth` with noise `sigma` on every state.
 fn run_one(
     controller: &str,
-    pp: &Scenario,
-    robust: &Scenario,
+    files: &Files,
     truth: &Manipulator,
     sigma: f64,
     noise_seed: u64,
 ) -> Result<sim::Run> {
+    let pp = &files.pp;
     let settings = pp.sim_settings();
     let x0 = pp.x0();
     let noise = [sigma; 4];
@@ -95,13 +102,18 @@ fn run_one(
     };
     let nop = &mut |_t: f64| {};
     Ok(match controller {
-        "pp" | "pp-robust" => {
-            let s = if controller == "pp" { pp } else { robust };
+        "pp" | "pp-robust" | "baseline-ppc" => {
+            let s = match controller {
+                "pp" => pp,
+                "pp-robust" => &files.robust,
+                _ => &files.ppc,
+            };
             let mut file_noise = s.clone();
             file_noise.set_noise(&noise);
             match file_noise.closed_loop_on(truth, noise_seed)? {
                 ScenarioLoop::Learned(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
                 ScenarioLoop::Identified(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
+                ScenarioLoop::Ppc(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
             }
         }
         "baseline-lqr" => {
@@ -112,19 +124,6 @@ fn run_one(
         "baseline-ctpd" => {
             let mut cl = Mismatched::new(
                 ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?,
-                *truth,
-            )
-            .with_measurement_noise(&noise, noise_seed)?;
-            sim::simulate(&mut cl, &x0, settings, nop)?
-        }
-        "baseline-ppc" => {
-            let mut cl = Mismatched::new(
-                LowComplexityPpc::new(
-                    Manipulator::paper(),
-                    PaperReference,
-                    cost()?,
-                    &PpcSettings::default(),
-                )?,
                 *truth,
             )
             .with_measurement_noise(&noise, noise_seed)?;
@@ -172,8 +171,11 @@ pub fn run(
         .copied()
         .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
         .collect();
-    let pp = loaded("pp")?;
-    let robust = loaded("pp-robust")?;
+    let files = Files {
+        pp: loaded("pp")?,
+        robust: loaded("pp-robust")?,
+        ppc: loaded("baseline-ppc")?,
+    };
     let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)
     for c in (0..CONTROLLERS.len()).filter(|c| chosen.contains(&CONTROLLERS[*c])) {
         for &l in &LEVELS {
@@ -196,15 +198,8 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let run = run_one(
-                name,
-                &pp,
-                &robust,
-                &truth,
-                noise,
-                run_seed(seed ^ 0x5EED, k),
-            )
-            .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
+            let run = run_one(name, &files, &truth, noise, run_seed(seed ^ 0x5EED, k))
+                .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             pb.inc(1);
             let m = &run.metrics;
             let kept = m.status == "completed" && m.first_violation_time_s.is_none();

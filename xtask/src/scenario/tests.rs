@@ -147,6 +147,101 @@ fn a_value_set_on_the_command_line_says_so() {
         .any(|l| l.starts_with("`controller.law.k_e`") && l.contains("SPEC §10")));
 }
 
+#[test]
+fn the_ppc_file_runs_the_model_free_law_judged_by_the_pp_cost() {
+    let s = load("baseline-ppc");
+    // The file spells out the library's defaults, and the judge is the pp suite's cost.
+    assert_eq!(
+        s.file().policy,
+        PolicySpec::Ppc(control::PpcSettings::default())
+    );
+    assert_eq!(s.settings().cost, ControllerSettings::pp().cost);
+    assert_eq!(s.settings().r, ControllerSettings::pp().r);
+    // Deviations: the resolutions, the policy, and the loose reference barrier of the judge;
+    // the unused critic keys are not departures.
+    let d = s.deviations();
+    assert!(
+        d.iter()
+            .any(|l| l.starts_with("`policy`") && l.contains("SPEC §11")),
+        "{d:?}"
+    );
+    assert!(d.iter().any(|l| l.contains("reference_ppf")), "{d:?}");
+    assert!(
+        !d.iter()
+            .any(|l| l.contains("law.") || l.contains("buffer.") || l.contains("initial_weights")),
+        "{d:?}"
+    );
+    assert!(!d.iter().any(|l| l.contains("no reason recorded")), "{d:?}");
+    let text = apply_sets(
+        builtin("baseline-ppc").expect("embedded"),
+        "baseline-ppc",
+        &["run.horizon=2".to_string()],
+    )
+    .expect("settable");
+    let (run, _) = load_str(&text, "baseline-ppc")
+        .expect("valid")
+        .simulate(&mut |_| {})
+        .expect("runs");
+    assert_eq!(
+        run.outcome,
+        sim::Outcome::Completed,
+        "{:?}",
+        run.metrics.failure
+    );
+    assert!(run.metrics.max_funnel_ratio.iter().all(|r| *r < 1.0));
+    assert!(run.metrics.buffer.is_none() && run.metrics.comparison_cost_integral.is_some());
+    // The resolved file names the policy, so that metrics.json can rerun it.
+    let toml = s.to_toml().expect("toml");
+    assert!(
+        toml.contains("[policy]") && toml.contains("kind = \"ppc\""),
+        "{toml}"
+    );
+    assert_eq!(s.config()["policy"]["kind"], "ppc");
+    // A learned scenario does not write the default policy.
+    assert!(!load("pp").to_toml().expect("toml").contains("[policy]"));
+}
+
+#[test]
+fn ppc_keys_are_checked_like_every_other_key() {
+    let text = builtin("baseline-ppc").expect("embedded");
+    let e = err(&text.replace("k1 = [0.01, 0.01]", "k1 = [0.01, 0.01]\nk3 = 1.0"));
+    assert!(
+        matches!(&e, ScenarioError::UnknownKey { key, .. } if key == "policy.k3"),
+        "{e:?}"
+    );
+    let e = err(&text.replace("k1 = [0.01, 0.01]", "k1 = [0.0, 0.01]"));
+    assert!(
+        matches!(
+            &e,
+            ScenarioError::Rejected { key, error: source, .. }
+                if key == "policy" && matches!(&**source, CrateError::Control(control::Error::InvalidSetting { name, .. }) if name == "k1[1]")
+        ),
+        "{e:?}"
+    );
+    // A model-free law has no model to identify.
+    let e = err(&format!("{text}\n[identification]\n"));
+    assert!(
+        matches!(&e, ScenarioError::Rejected { key, .. } if key == "policy")
+            && e.to_string().contains("neither identification nor a guard applies"),
+        "{e}"
+    );
+    // A law key set on the command line is a compared setting with its own reason.
+    let set = apply_sets(
+        text,
+        "baseline-ppc",
+        &["policy.rho_v.2.rho=0.15".to_string()],
+    )
+    .expect("settable");
+    let d = load_str(&set, "baseline-ppc").expect("valid").deviations();
+    assert!(
+        d.iter()
+            .any(|l| l.starts_with("`policy`") && l.contains("set on the command line")),
+        "{d:?}"
+    );
+    let e = err(&text.replace("kind = \"ppc\"", "kind = \"pcc\""));
+    assert!(e.to_string().contains("policy"), "{e}");
+}
+
 const MINIMAL: &str = r#"
 name = "mini"
 [controller]
@@ -474,8 +569,9 @@ fn the_robust_file_identifies_its_model_and_lists_why() {
     assert!(s.file().identification.is_some());
     assert_eq!(s.file().model, Some(ManipulatorParams::default()));
     assert!(matches!(s.closed_loop(), Ok(ScenarioLoop::Identified(_))));
+    assert!(s.file().guard.is_some());
     let devs = s.deviations().join("\n");
-    for key in ["identification", "controller.law.k_e"] {
+    for key in ["identification", "guard"] {
         assert!(
             devs.lines()
                 .any(|l| l.starts_with(&format!("`{key}`")) && l.contains("SPEC §11")),
