@@ -88,6 +88,9 @@ pub struct Args {
     /// `baseline-lqr`, `baseline-ctpd`, `baseline-ppc`).
     #[arg(long = "robustness-controller", value_name = "NAME")]
     pub robustness_controllers: Vec<String>,
+    /// Seed of the `robustness` suite's plant draws and noise.
+    #[arg(long, default_value_t = 1)]
+    pub robustness_seed: u64,
 }
 
 /// `--swap-search` values.
@@ -406,7 +409,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
                 let md = crate::robustness::run(
                     &args.out.join(name),
                     usize::try_from(args.robustness_draws)?,
-                    1,
+                    args.robustness_seed,
                     &args.robustness_controllers,
                     &pb,
                 )?;

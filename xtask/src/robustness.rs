@@ -239,6 +239,7 @@ pub fn run(
             .collect()
     };
     let mut controllers = serde_json::Map::new();
+    let mut sentences = String::new();
     let mut table = "| controller | ".to_string()
         + &LEVELS
             .iter()
@@ -279,6 +280,14 @@ pub fn run(
             ));
         }
         table.push_str(&format!("| `{c}` | {} |\n", cells.join(" | ")));
+        let at = |l: f64| LEVELS.iter().position(|v| (v - l).abs() < 1e-12);
+        let (i20, i50) = (at(0.2).unwrap_or(0), at(0.5).unwrap_or(0));
+        let cost_text = |v: Option<f64>| v.map_or("n/a (none kept it)".to_string(), |c| format!("{c:.3}"));
+        sentences.push_str(&format!(
+            "- `{c}` keeps the funnel in {} of {draws} draws nominally, {} at ±20 %, {} at ±50 % and {} at ±20 % with noise {:.0e}; its median PP cost among the draws that kept it is {} nominally and {} at ±20 %.\n",
+            kept[0], kept[i20], kept[i50], kept[LEVELS.len()], NOISE_ROW.1,
+            cost_text(cost[0]), cost_text(cost[i20]),
+        ));
         controllers.insert(
             c.into(),
             json!({
@@ -334,7 +343,7 @@ pub fn run(
          was lost among those that lost it; median PP cost `comparison_cost_integral` of those that \
          kept it). {draws} seeded draws per level (seed {seed}; the same plants for every \
          controller; {redraws} draws redrawn for a non-positive-definite M); the models stay \
-         nominal. Wall time {wall:.0} s.\n\n{table}\n\
+         nominal. Wall time {wall:.0} s.\n\n{table}\n{sentences}\n\
          ![robustness](robustness/robustness.png)\n"
     ))
 }
