@@ -55,6 +55,10 @@ pub struct StudyRun {
     pub max_funnel_ratio: f64,
     /// PP cost (`comparison_cost_integral`; `None` when the funnel was left).
     pub cost: Option<f64>,
+    /// For an identified loop: first time after which `θ̂` stays within 1 % of the truth.
+    pub time_to_1pct_s: Option<f64>,
+    /// For an identified loop: `max_i |θ̂_i − θ_i| / |θ_i|` at the end.
+    pub rel_error_final: Option<f64>,
     /// Wall time (s).
     pub wall_s: f64,
 }
@@ -92,7 +96,7 @@ fn run_one(
     truth: &Manipulator,
     sigma: f64,
     noise_seed: u64,
-) -> Result<sim::Run> {
+) -> Result<(sim::Run, Option<control::IdentificationSummary>)> {
     let pp = &files.pp;
     let settings = pp.sim_settings();
     let x0 = pp.x0();
@@ -111,15 +115,20 @@ fn run_one(
             let mut file_noise = s.clone();
             file_noise.set_noise(&noise);
             match file_noise.closed_loop_on(truth, noise_seed)? {
-                ScenarioLoop::Learned(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
-                ScenarioLoop::Identified(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
-                ScenarioLoop::Ppc(mut cl) => sim::simulate(&mut cl, &x0, settings, nop)?,
+                ScenarioLoop::Learned(mut cl) => {
+                    (sim::simulate(&mut cl, &x0, settings, nop)?, None)
+                }
+                ScenarioLoop::Identified(mut cl) => {
+                    let run = sim::simulate(&mut cl, &x0, settings, nop)?;
+                    (run, Some(cl.inner().summary()))
+                }
+                ScenarioLoop::Ppc(mut cl) => (sim::simulate(&mut cl, &x0, settings, nop)?, None),
             }
         }
         "baseline-lqr" => {
             let mut cl = Mismatched::new(FixedCritic::new(pp.controller()?), *truth)
                 .with_measurement_noise(&noise, noise_seed)?;
-            sim::simulate(&mut cl, &x0, settings, nop)?
+            (sim::simulate(&mut cl, &x0, settings, nop)?, None)
         }
         "baseline-ctpd" => {
             let mut cl = Mismatched::new(
@@ -127,10 +136,16 @@ fn run_one(
                 *truth,
             )
             .with_measurement_noise(&noise, noise_seed)?;
-            sim::simulate(&mut cl, &x0, settings, nop)?
+            (sim::simulate(&mut cl, &x0, settings, nop)?, None)
         }
         other => anyhow::bail!("unknown controller {other}"),
     })
+}
+
+/// Whether any run of controller `c` identified its model.
+fn r_has_id(runs: &[StudyRun], c: &str) -> bool {
+    runs.iter()
+        .any(|r| r.controller == c && r.rel_error_final.is_some())
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -198,7 +213,7 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let run = run_one(name, &files, &truth, noise, run_seed(seed ^ 0x5EED, k))
+            let (run, id) = run_one(name, &files, &truth, noise, run_seed(seed ^ 0x5EED, k))
                 .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             pb.inc(1);
             let m = &run.metrics;
@@ -221,6 +236,8 @@ pub fn run(
                 } else {
                     None
                 },
+                time_to_1pct_s: id.as_ref().and_then(|i| i.time_to_1pct_s),
+                rel_error_final: id.as_ref().and_then(|i| i.rel_error_final),
                 wall_s: t0.elapsed().as_secs_f64(),
             })
         })
@@ -258,6 +275,9 @@ pub fn run(
         let mut ratio = Vec::new();
         let mut cost = Vec::new();
         let mut cells = Vec::new();
+        let mut id_reached = Vec::new();
+        let mut id_median = Vec::new();
+        let mut id_max = Vec::new();
         let levels: Vec<(f64, f64)> = LEVELS
             .iter()
             .map(|&l| (l, 0.0))
@@ -268,6 +288,14 @@ pub fn run(
             let k = r.iter().filter(|x| x.kept).count();
             let med_fv = median(r.iter().filter_map(|x| x.first_violation_s).collect());
             let med_cost = median(r.iter().filter_map(|x| x.cost).collect());
+            let t1: Vec<f64> = r.iter().filter_map(|x| x.time_to_1pct_s).collect();
+            id_reached.push(t1.len());
+            id_max.push(
+                t1.iter()
+                    .copied()
+                    .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
+            );
+            id_median.push(median(t1));
             kept.push(k);
             fv.push(med_fv);
             ratio.push(median(r.iter().map(|x| x.max_funnel_ratio).collect()));
@@ -282,12 +310,21 @@ pub fn run(
         table.push_str(&format!("| `{c}` | {} |\n", cells.join(" | ")));
         let at = |l: f64| LEVELS.iter().position(|v| (v - l).abs() < 1e-12);
         let (i20, i50) = (at(0.2).unwrap_or(0), at(0.5).unwrap_or(0));
-        let cost_text = |v: Option<f64>| v.map_or("n/a (none kept it)".to_string(), |c| format!("{c:.3}"));
+        let cost_text =
+            |v: Option<f64>| v.map_or("n/a (none kept it)".to_string(), |c| format!("{c:.3}"));
         sentences.push_str(&format!(
             "- `{c}` keeps the funnel in {} of {draws} draws nominally, {} at ±20 %, {} at ±50 % and {} at ±20 % with noise {:.0e}; its median PP cost among the draws that kept it is {} nominally and {} at ±20 %.\n",
             kept[0], kept[i20], kept[i50], kept[LEVELS.len()], NOISE_ROW.1,
             cost_text(cost[0]), cost_text(cost[i20]),
         ));
+        if r_has_id(&runs, c) {
+            let t = |v: Option<f64>| v.map_or("n/a".to_string(), |t| format!("{t:.2} s"));
+            sentences.push_str(&format!(
+                "  Its identified parameters stay within 1 % of the true ones from a median {} (latest {}) at ±20 %, reached in {} of {draws} draws; at ±50 % from {} (latest {}), in {} of {draws}; with noise in {} of {draws}.\n",
+                t(id_median[i20]), t(id_max[i20]), id_reached[i20],
+                t(id_median[i50]), t(id_max[i50]), id_reached[i50], id_reached[LEVELS.len()],
+            ));
+        }
         controllers.insert(
             c.into(),
             json!({
@@ -295,6 +332,12 @@ pub fn run(
                 "median_first_violation_s": fv[..LEVELS.len()],
                 "median_max_funnel_ratio": ratio[..LEVELS.len()],
                 "median_cost": cost[..LEVELS.len()],
+                "identification": if r_has_id(&runs, c) { json!({
+                    "reached_1pct": id_reached,
+                    "median_time_to_1pct_s": id_median,
+                    "max_time_to_1pct_s": id_max,
+                    "rows": "the levels, then the noise row",
+                }) } else { Value::Null },
                 "noise_row": {
                     "level": NOISE_ROW.0, "measurement_noise": NOISE_ROW.1,
                     "kept": kept[LEVELS.len()], "median_first_violation_s": fv[LEVELS.len()],
@@ -321,7 +364,7 @@ pub fn run(
                 .map_or(String::new(), |x| format!("{x}"))
         };
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.controller,
             r.level,
             r.noise,
@@ -331,6 +374,8 @@ pub fn run(
             opt(r.first_violation_s),
             opt(Some(r.max_funnel_ratio)),
             opt(r.cost),
+            opt(r.time_to_1pct_s),
+            opt(r.rel_error_final),
             r.wall_s
         ));
     }

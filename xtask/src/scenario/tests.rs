@@ -222,7 +222,8 @@ fn ppc_keys_are_checked_like_every_other_key() {
     let e = err(&format!("{text}\n[identification]\n"));
     assert!(
         matches!(&e, ScenarioError::Rejected { key, .. } if key == "policy")
-            && e.to_string().contains("neither identification nor a guard applies"),
+            && e.to_string()
+                .contains("neither identification nor a guard applies"),
         "{e}"
     );
     // A law key set on the command line is a compared setting with its own reason.
