@@ -35,4 +35,4 @@ pub use metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder, SettlingTime
 pub use outcome::Outcome;
 pub use run::{failure_of, preflight_for, simulate, Run};
 pub use settings::{ComparisonCost, SimSettings, DEFAULT_DT, FINE_DT};
-pub use trace::{trace_csv, trace_header, write_trace_csv, TraceRow};
+pub use trace::{trace_csv, trace_csv_sized, trace_header, write_trace_csv, TraceRow};

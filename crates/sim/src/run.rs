@@ -20,6 +20,28 @@ pub struct Run {
     pub metrics: Metrics,
     /// The pre-flight check of SPEC \[R2\] (run before the simulation).
     pub preflight: Option<Preflight>,
+    /// `(states, inputs, parameters)` of the loop: the columns of the trace, known also when
+    /// it has no row.
+    pub sizes: (usize, usize, usize),
+}
+
+impl Run {
+    /// `trace.csv` of this run (SPEC §7), with the contract's header also for an empty trace.
+    ///
+    /// # Errors
+    /// As [`crate::trace_csv_sized`].
+    pub fn trace_csv(&self) -> Result<String> {
+        let (n, m, p) = self.sizes;
+        crate::trace::trace_csv_sized(&self.trace, n, m, p)
+    }
+
+    /// Writes [`Run::trace_csv`] to `path` atomically.
+    ///
+    /// # Errors
+    /// As [`Run::trace_csv`] and [`crate::write_bytes_atomic`].
+    pub fn write_trace_csv(&self, path: impl AsRef<std::path::Path>) -> Result<()> {
+        crate::io::write_bytes_atomic(path, self.trace_csv()?.as_bytes())
+    }
 }
 
 /// Why integration stopped early (an [`Outcome`] other than `Completed`).
@@ -744,5 +766,6 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         trace: rec.trace,
         metrics,
         preflight: Some(preflight),
+        sizes: (N, M, p),
     })
 }

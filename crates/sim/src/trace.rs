@@ -61,7 +61,9 @@ fn push_num(s: &mut String, v: f64) {
     let _ = write!(s, ",{v}");
 }
 
-/// The trace as CSV text (header line, then one line per row; `\n` line ends).
+/// The trace as CSV text (header line, then one line per row; `\n` line ends), with the sizes
+/// taken from the first row (an empty trace gets the header of no states, inputs or
+/// parameters: use [`trace_csv_sized`] or [`crate::Run::trace_csv`] when the sizes are known).
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] if rows disagree in sizes; [`Error::InvalidSetting`] (named
@@ -70,6 +72,16 @@ pub fn trace_csv(rows: &[TraceRow]) -> Result<String> {
     let (n, m, p) = rows
         .first()
         .map_or((0, 0, 0), |r| (r.x.len(), r.u.len(), r.w.len()));
+    trace_csv_sized(rows, n, m, p)
+}
+
+/// The trace as CSV text for `n` states, `m` inputs and `p` parameters: the header of SPEC §7
+/// even when there is no row (a run that ended at step 0).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] if a row disagrees with the sizes; [`Error::InvalidSetting`]
+/// (named `trace`) if a value is not finite (never produced by the simulator).
+pub fn trace_csv_sized(rows: &[TraceRow], n: usize, m: usize, p: usize) -> Result<String> {
     let mut s = trace_header(n, m, p);
     s.push('\n');
     for (k, r) in rows.iter().enumerate() {

@@ -156,6 +156,15 @@ fn a_learner_starting_outside_the_funnel_is_infeasible() -> Res {
     );
     assert_eq!(run.metrics.status, "infeasible");
     assert!(run.trace.is_empty());
+    // Issue 14 item 4: its trace.csv still has the contract's header (it had 5 columns).
+    assert_eq!(
+        run.trace_csv()?,
+        format!("{}\n", sim::trace_header(1, 1, 1))
+    );
+    assert_eq!(
+        sim::trace_header(1, 1, 1),
+        "t,x1,xr1,e1,rho1,u1,theta,w1,buffer_stored,buffer_rank,sigma_min"
+    );
     Ok(())
 }
 
