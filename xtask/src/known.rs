@@ -33,6 +33,7 @@ fn reading_name(r: Replay) -> &'static str {
 
 /// Runs the known-answer problems and writes `DIR/known-lqr/`.
 pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let staged = crate::output::Staged::begin(&out.join("known-lqr"))?;
     let start = Instant::now();
     let settings = KnownAnswerSettings::default();
     let jobs: Vec<(KnownAnswerCase, Replay)> = KnownAnswerCase::ALL
@@ -53,8 +54,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     let wall = start.elapsed().as_secs_f64();
     pb.finish_with_message("done");
 
-    let dir = out.join("known-lqr");
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = staged.path();
 
     // metrics.json: per case and reading, plus the SPEC §7 top-level keys (F-16, the first
     // example of §8) and `null` for the manipulator-only keys.
@@ -201,7 +201,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
         })
         .collect();
     write_figure(
-        &dir,
+        dir,
         "weights",
         &Figure {
             title: "known-lqr: learned weights (solid) against W* from the CARE (dashed)".into(),
@@ -243,7 +243,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
         })
         .collect();
     write_figure(
-        &dir,
+        dir,
         "convergence",
         &Figure {
             title: "known-lqr: relative weight error |W(t) − W*| / |W*| (log10)".into(),
@@ -288,6 +288,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
             sig(rep.care_residual),
         );
     }
+    staged.commit()?;
     Ok(SuiteOutput {
         name: "known-lqr".into(),
         metrics,

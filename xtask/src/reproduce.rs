@@ -231,6 +231,8 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
     figures: Option<&[f64]>,
     pb: &ProgressBar,
 ) -> Result<SuiteOutput> {
+    // Locked and staged before the simulation, so that a folder in use is refused at once.
+    let staged = crate::output::Staged::begin(&out.join(name))?;
     let run = sim::simulate(cl, x0, sim_settings, &mut |t| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
@@ -255,13 +257,13 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
     // fills it in after this harness).
     obj.insert("identification".into(), Value::Null);
 
-    let dir = out.join(name);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = staged.path();
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
-    sim::write_trace_csv(dir.join("trace.csv"), &run.trace)?;
+    run.write_trace_csv(dir.join("trace.csv"))?;
     if let Some(alpha) = figures {
-        suite_figures(&dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
+        suite_figures(dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
     }
+    staged.commit()?;
     Ok(SuiteOutput {
         name: name.to_string(),
         metrics,
@@ -360,7 +362,12 @@ fn selected(args: &Args) -> Result<Vec<&'static str>> {
         match SUITES.iter().find(|k| **k == s.as_str()) {
             Some(k) if !out.contains(k) => out.push(*k),
             Some(_) => {}
-            None => bail!("unknown suite `{s}`; known suites: {}", SUITES.join(", ")),
+            None => {
+                return Err(crate::usage(format!(
+                    "unknown suite `{s}`; known suites: {}",
+                    SUITES.join(", ")
+                )))
+            }
         }
     }
     Ok(out)
@@ -380,12 +387,15 @@ fn git_revision() -> String {
 pub fn reproduce(args: &Args) -> Result<()> {
     if let Some(dt) = args.dt {
         if !(dt.is_finite() && dt > 0.0) {
-            bail!("--dt must be a positive number of seconds, got {dt}");
+            return Err(crate::usage(format!(
+                "--dt must be a positive number of seconds, got {dt}"
+            )));
         }
     }
     let names = selected(args)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    // One reproduction per DIR at a time; each suite folder and compare/ is staged whole.
+    let _lock = crate::output::Lock::inside(&args.out)?;
+    let compare = crate::output::Staged::begin(&args.out.join("compare"))?;
     let started = Instant::now();
     let mp = MultiProgress::new();
     let horizon = sim_settings(args.dt)?.horizon;
@@ -441,7 +451,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
         .collect();
     if !compared.is_empty() {
         compare_figures(
-            &args.out.join("compare"),
+            compare.path(),
             "",
             &compared,
             &pp_alpha(),
@@ -459,7 +469,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
         .collect();
     if all.len() > 1 {
         compare_figures(
-            &args.out.join("compare"),
+            compare.path(),
             "controllers-",
             &all,
             &pp_alpha(),
@@ -478,7 +488,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
                 .collect()
         };
         crate::plot::write_bars(
-            &args.out.join("compare"),
+            compare.path(),
             "cost",
             "Cost and control energy per controller (same PP cost, same funnel)",
             &[
@@ -497,6 +507,8 @@ pub fn reproduce(args: &Args) -> Result<()> {
             (1300, 900),
         )?;
     }
+
+    compare.commit()?;
 
     let metrics: BTreeMap<String, Value> = outputs
         .iter()

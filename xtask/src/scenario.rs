@@ -1221,7 +1221,7 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     for s in sets {
         let (k, v) = s
             .split_once('=')
-            .with_context(|| format!("`{s}`: expected KEY=VALUE"))?;
+            .ok_or_else(|| crate::usage(format!("--set `{s}`: expected KEY=VALUE")))?;
         let (k, v) = (k.trim(), v.trim());
         set_path(&mut table, k, cli_value(v)).map_err(anyhow::Error::msg)?;
         note_reason(
@@ -1237,7 +1237,7 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
 ///
 /// # Errors
 /// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
-pub fn run_command(args: &RunArgs) -> Result<()> {
+pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let (text, file) = scenario_text(&args.scenario)?;
     let text = apply_sets(&text, &file, &args.set)?;
     let scenario = load_str(&text, &file)?;
@@ -1267,7 +1267,10 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         f("wall_time_s").unwrap_or(f64::NAN),
     );
     println!("wrote {}", out.join(&o.name).display());
-    Ok(())
+    Ok(crate::Finished::of([m
+        .get("status")
+        .and_then(Value::as_str)
+        .unwrap_or("unknown")]))
 }
 
 #[cfg(test)]

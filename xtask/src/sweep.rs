@@ -247,7 +247,7 @@ pub fn plan(
     let base = scenario::load_str(base_text, file)?;
     let base_table: toml::Table = base_text.parse()?;
     let mc = match monte_carlo {
-        Some(0) => bail!("--monte-carlo N needs N >= 1"),
+        Some(0) => return Err(crate::usage("--monte-carlo N needs N >= 1")),
         Some(n) => {
             base.file().monte_carlo.as_ref().with_context(|| {
                 format!("{file}: --monte-carlo needs a [monte_carlo] table of spreads")
@@ -767,7 +767,9 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     let mut sets = args.set.clone();
     if let Some(h) = args.horizon {
         if !(h.is_finite() && h >= 0.0) {
-            bail!("--horizon must be a finite number of seconds >= 0, got {h}");
+            return Err(crate::usage(format!(
+                "--horizon must be a finite number of seconds >= 0, got {h}"
+            )));
         }
         sets.push(format!("run.horizon={h:?}"));
     }
@@ -775,14 +777,16 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     let varies: Vec<Vary> = args
         .vary
         .iter()
-        .map(|v| parse_vary(v))
+        .map(|v| parse_vary(v).map_err(|e| crate::usage(format!("{e:#}"))))
         .collect::<Result<_>>()?;
     let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed)?;
     let base = scenario::load_str(&text, &file)?;
     let horizon = base.sim_settings().horizon;
 
-    if let Some(dir) = &args.emit {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    if let Some(target) = &args.emit {
+        // Staged whole: no file of an earlier --emit survives for `parallel ... ::: runs/*.toml`.
+        let staged = crate::output::Staged::begin(target)?;
+        let dir = staged.path();
         let mut manifest = String::from("run,seed,file");
         if let Some(r) = runs.first() {
             for (k, _) in &r.varied {
@@ -812,13 +816,14 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
             manifest.push('\n');
         }
         sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
+        staged.commit()?;
         let s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
         println!(
             "wrote {} scenario files and runs.csv to {}",
             runs.len(),
-            dir.display()
+            target.display()
         );
-        return Ok((s, dir.clone()));
+        return Ok((s, target.clone()));
     }
 
     let out = args
@@ -834,6 +839,8 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
         .progress_chars("=> "),
     );
     pb.set_prefix(base.name().to_string());
+    // Locked and staged before the runs, so that a folder in use is refused at once.
+    let staged = crate::output::Staged::begin(&out)?;
     let started = Instant::now();
     let results: Vec<Result<RunResult>> = runs
         .par_iter()
@@ -848,12 +855,13 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     let wall = started.elapsed().as_secs_f64();
     let summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
 
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    sim::write_bytes_atomic(out.join("sweep.csv"), csv(&results).as_bytes())?;
-    sim::write_json_atomic(out.join("summary.json"), &summary)?;
+    let dir = staged.path();
+    sim::write_bytes_atomic(dir.join("sweep.csv"), csv(&results).as_bytes())?;
+    sim::write_json_atomic(dir.join("summary.json"), &summary)?;
     let md = markdown(&summary, &format!("Sweep of `{}`", base.name()));
-    sim::write_bytes_atomic(out.join("SUMMARY.md"), md.as_bytes())?;
-    figures(&out, &results, &varies)?;
+    sim::write_bytes_atomic(dir.join("SUMMARY.md"), md.as_bytes())?;
+    figures(dir, &results, &varies)?;
+    staged.commit()?;
     Ok((summary, out))
 }
 
@@ -861,7 +869,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
 ///
 /// # Errors
 /// As [`sweep`].
-pub fn sweep_command(args: &Args) -> Result<()> {
+pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
     let (s, out) = sweep(args)?;
     if args.emit.is_none() {
         print!("{}", markdown(&s, &format!("Sweep of `{}`", s.scenario)));
@@ -870,7 +878,9 @@ pub fn sweep_command(args: &Args) -> Result<()> {
             out.display()
         );
     }
-    Ok(())
+    Ok(crate::Finished::of(
+        s.statuses.iter().map(|(k, _)| k.as_str()),
+    ))
 }
 
 #[cfg(test)]

@@ -1,0 +1,199 @@
+//! The command line as a batch engine sees it (SPEC §14): exit codes, locked and staged output
+//! folders, cleanup on SIGINT (issue 14 items 1-4 and 13).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("xtask-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch folder");
+    d
+}
+
+fn run(args: &[&str], out: &Path) -> Output {
+    xtask()
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("the binary runs")
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+const SHORT: [&str; 4] = ["--set", "run.horizon=0.05", "--set", "output.figures=false"];
+
+#[test]
+fn exit_codes_tell_completed_from_ended_otherwise_from_errors() {
+    let out = scratch("codes");
+    let ok = run(&[&["run", "pp"][..], &SHORT].concat(), &out);
+    assert_eq!(ok.status.code(), Some(0), "{ok:?}");
+    // x0 outside the funnel: infeasible at step 0; the files are written, exit 3.
+    let bad_start = run(
+        &[&["run", "pp", "--set", "run.x0.1=5"][..], &SHORT].concat(),
+        &out,
+    );
+    assert_eq!(bad_start.status.code(), Some(3), "{bad_start:?}");
+    let m = std::fs::read_to_string(out.join("pp/metrics.json")).expect("written");
+    assert!(m.contains("\"status\": \"infeasible\""), "{m}");
+    // Item 4: the trace of a run that ended at step 0 has the contract's header.
+    let trace = std::fs::read_to_string(out.join("pp/trace.csv")).expect("written");
+    assert!(
+        trace.starts_with("t,x1,x2,x3,x4,xr1,")
+            && trace
+                .trim_end()
+                .ends_with("w23,buffer_stored,buffer_rank,sigma_min"),
+        "{trace}"
+    );
+    // A bad value: an error, nothing written, exit 1.
+    let before = names(&out.join("pp"));
+    let invalid = run(
+        &[&["run", "pp", "--set", "controller.law.k_c=-1"][..], &SHORT].concat(),
+        &out,
+    );
+    assert_eq!(invalid.status.code(), Some(1), "{invalid:?}");
+    assert_eq!(names(&out.join("pp")), before);
+    // Usage errors: exit 2.
+    for args in [
+        &["run", "pp", "--set", "controller.law.k_c"][..],
+        &["run", "pp", "--no-such-flag"][..],
+        &["sweep", "pp", "--vary", "controller.law.k_c=1:2:x"][..],
+        &["sweep", "pp", "--monte-carlo", "0"][..],
+    ] {
+        let o = run(args, &out);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {o:?}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_sweep_with_a_run_that_did_not_complete_exits_3() {
+    let out = scratch("sweep-codes");
+    let o = run(
+        &[
+            "sweep",
+            "pp",
+            "--vary",
+            "run.x0.1=0.4,5",
+            "--horizon",
+            "0.05",
+        ],
+        &out.join("s"),
+    );
+    assert_eq!(o.status.code(), Some(3), "{o:?}");
+    let csv = std::fs::read_to_string(out.join("s/sweep.csv")).expect("written");
+    assert!(
+        csv.contains(",completed,") && csv.contains(",infeasible,"),
+        "{csv}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_folder_in_use_is_refused_and_left_alone() {
+    let out = scratch("busy");
+    // Hold the lock of out/pp as a running xtask would.
+    let lock = std::fs::File::create(out.join(".pp.lock")).expect("lock file");
+    lock.try_lock().expect("free");
+    let o = run(&[&["run", "pp"][..], &SHORT].concat(), &out);
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("in use by another run"), "{err}");
+    assert_eq!(names(&out), vec![".pp.lock".to_string()]);
+    drop(lock);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn set_figures_false_leaves_no_figure_of_an_earlier_run() {
+    let out = scratch("stale");
+    let with = run(&["run", "pp", "--set", "run.horizon=0.05"], &out);
+    assert_eq!(with.status.code(), Some(0), "{with:?}");
+    assert!(out.join("pp/weights.svg").exists());
+    let without = run(&[&["run", "pp"][..], &SHORT].concat(), &out);
+    assert_eq!(without.status.code(), Some(0), "{without:?}");
+    assert_eq!(
+        names(&out.join("pp")),
+        vec![".xtask-output", "metrics.json", "trace.csv"]
+    );
+    assert_eq!(names(&out), vec!["pp".to_string()]);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn an_emit_into_a_used_folder_keeps_no_run_of_the_earlier_one() {
+    let out = scratch("emit");
+    let emit = out.join("runs");
+    let e4 = xtask()
+        .args(["sweep", "pp", "--monte-carlo", "4", "--seed", "1", "--emit"])
+        .arg(&emit)
+        .output()
+        .expect("runs");
+    assert_eq!(e4.status.code(), Some(0), "{e4:?}");
+    let e2 = xtask()
+        .args(["sweep", "pp", "--monte-carlo", "2", "--seed", "2", "--emit"])
+        .arg(&emit)
+        .output()
+        .expect("runs");
+    assert_eq!(e2.status.code(), Some(0), "{e2:?}");
+    assert_eq!(
+        names(&emit),
+        vec![".xtask-output", "pp-0001.toml", "pp-0002.toml", "runs.csv"]
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[cfg(unix)]
+#[test]
+fn sigint_removes_the_unfinished_output_and_keeps_the_old() {
+    let out = scratch("sigint");
+    std::fs::create_dir_all(out.join("pp")).expect("old folder");
+    std::fs::write(out.join("pp/metrics.json"), "old").expect("old file");
+    let mut child = xtask()
+        .args(["run", "pp", "--set", "run.horizon=1000", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starts");
+    let staging = out.join(format!(".pp.staging-{}", child.id()));
+    let started = std::time::Instant::now();
+    while !staging.exists() {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "no staging folder appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let status = child.wait().expect("ends");
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert_eq!(
+        names(&out),
+        vec!["pp".to_string()],
+        "staging and lock removed"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("pp/metrics.json")).expect("old"),
+        "old"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
