@@ -2,8 +2,9 @@
 //!
 //! Rendering is pure Rust (plotters' SVG and bitmap backends, `ab_glyph` text) with the DejaVu
 //! Sans font embedded from the `dejavu` crate, so nothing depends on the system's fonts or C
-//! libraries. Each file is rendered to a temporary name in its directory and renamed, so a crash
-//! never leaves half a figure. Legends are drawn in a column beside each panel, never over data.
+//! libraries. Each file is rendered in memory and written to a temporary name in its directory
+//! and renamed, so a crash never leaves half a figure. Legends are drawn in a column beside
+//! each panel, never over data.
 
 use std::path::Path;
 use std::sync::Once;
@@ -151,13 +152,39 @@ fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     }
 }
 
+/// The largest axis magnitude drawn; data beyond it is clipped to the edge. plotters loops
+/// forever on an infinite range and misbehaves on spans near `f64::MAX` (a funnel bound of
+/// `alpha = 1e308`), so every range is brought inside `±AXIS_LIMIT` first.
+pub const AXIS_LIMIT: f64 = 1e100;
+
+/// A drawable axis range from any `(lo, hi)`: finite, inside `±AXIS_LIMIT`, increasing and
+/// not narrower than round-off of its values (a flat range is widened around its value); a
+/// NaN end gives the default `(-1, 1)`.
+#[must_use]
+pub fn bounded(lo: f64, hi: f64) -> (f64, f64) {
+    if lo.is_nan() || hi.is_nan() {
+        return (-1.0, 1.0);
+    }
+    let (lo, hi) = (
+        lo.min(hi).clamp(-AXIS_LIMIT, AXIS_LIMIT),
+        hi.max(lo).clamp(-AXIS_LIMIT, AXIS_LIMIT),
+    );
+    if hi - lo <= 1e-9 * lo.abs().max(hi.abs()) || hi - lo < 1e-200 {
+        let d = 0.5 * (1e-200_f64).max(lo.abs().max(hi.abs()).min(1.0));
+        let d = d.max(1e-9 * lo.abs());
+        return (lo - d, hi + d);
+    }
+    (lo, hi)
+}
+
 fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let (lo, hi) = bounded(lo, hi);
     let span = hi - lo;
     if span <= 1e-12 * (1.0 + lo.abs().max(hi.abs())) {
         let d = 0.5 * (1.0 + lo.abs());
-        (lo - d, hi + d)
+        bounded(lo - d, hi + d)
     } else {
-        (lo - 0.05 * span, hi + 0.05 * span)
+        bounded(lo - 0.05 * span, hi + 0.05 * span)
     }
 }
 
@@ -169,15 +196,15 @@ impl Panel {
             .flat_map(|s| s.points.iter().map(|p| p.0))
             .chain(self.bands.iter().flat_map(|b| b.points.iter().map(|p| p.0)));
         match finite_range(xs) {
-            Some((a, b)) if b > a => (a, b),
-            Some((a, _)) => (a, a + 1.0),
+            Some((a, b)) if b > a => bounded(a, b),
+            Some((a, _)) => bounded(a, a + 1.0),
             None => (0.0, 1.0),
         }
     }
 
     fn y_range(&self) -> (f64, f64) {
-        if let Some(r) = self.y_range {
-            return r;
+        if let Some((lo, hi)) = self.y_range {
+            return bounded(lo, hi);
         }
         let ys = self
             .series
@@ -211,7 +238,7 @@ where
         .x_label_area_size(38)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow::anyhow!("building chart `{}`: {e:?}", panel.title))?;
+        .map_err(|e| anyhow::anyhow!("building chart `{}`: {e}", panel.title))?;
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
@@ -220,7 +247,7 @@ where
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
-        .map_err(|e| anyhow::anyhow!("mesh of `{}`: {e:?}", panel.title))?;
+        .map_err(|e| anyhow::anyhow!("mesh of `{}`: {e}", panel.title))?;
     let clip = |v: f64| v.clamp(y0, y1);
     for band in &panel.bands {
         let fill = band.color.mix(0.12).filled();
@@ -236,7 +263,7 @@ where
             poly.extend(pts.iter().rev().map(|p| (p.0, clip(p.1))));
             chart
                 .draw_series(std::iter::once(Polygon::new(poly, fill)))
-                .map_err(|e| anyhow::anyhow!("band of `{}`: {e:?}", panel.title))?;
+                .map_err(|e| anyhow::anyhow!("band of `{}`: {e}", panel.title))?;
             let edge = ShapeStyle::from(&band.color.mix(0.8)).stroke_width(1);
             for upper in [true, false] {
                 let line = pts
@@ -244,7 +271,7 @@ where
                     .map(|p| (p.0, clip(if upper { p.2 } else { p.1 })));
                 chart
                     .draw_series(DashedLineSeries::new(line, 6, 4, edge))
-                    .map_err(|e| anyhow::anyhow!("band edge of `{}`: {e:?}", panel.title))?;
+                    .map_err(|e| anyhow::anyhow!("band edge of `{}`: {e}", panel.title))?;
             }
         }
     }
@@ -270,7 +297,7 @@ where
                     .draw_series(DashedLineSeries::new(r, 8, 5, style))
                     .map(|_| ()),
             }
-            .map_err(|e| anyhow::anyhow!("series `{}` of `{}`: {e:?}", s.name, panel.title))?;
+            .map_err(|e| anyhow::anyhow!("series `{}` of `{}`: {e}", s.name, panel.title))?;
         }
     }
     // Legend column beside the chart.
@@ -309,14 +336,14 @@ where
                     ))
                 }),
         }
-        .map_err(|e| anyhow::anyhow!("legend: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
         legend_area
             .draw(&Text::new(
                 name,
                 (28, y - 7),
                 (FONT, if step == 14 { 11 } else { 13 }),
             ))
-            .map_err(|e| anyhow::anyhow!("legend: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("legend: {e}"))?;
         y += step;
     }
     Ok(())
@@ -327,40 +354,61 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)
-        .map_err(|e| anyhow::anyhow!("fill: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("fill: {e}"))?;
     let root = root
         .titled(&fig.title, (FONT, 22))
-        .map_err(|e| anyhow::anyhow!("title: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("title: {e}"))?;
     let areas = root.split_evenly((fig.rows.max(1), fig.cols.max(1)));
     for (area, panel) in areas.iter().zip(&fig.panels) {
         draw_panel(area, panel)?;
     }
     root.present()
-        .map_err(|e| anyhow::anyhow!("present: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("present: {e}"))?;
+    Ok(())
+}
+
+/// Renders a figure with both backends and writes `stem.svg` and `stem.png` in `dir`, each
+/// atomically through [`sim::write_bytes_atomic`]: both are drawn in memory first (the PNG
+/// encoded with `image`), so a full disk is an I/O error naming the file and no temporary
+/// file is left.
+fn render(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    svg: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+    png: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
+    register_font();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut text = String::new();
+    svg(SVGBackend::with_string(&mut text, size).into_drawing_area())
+        .with_context(|| format!("drawing {stem}.svg"))?;
+    sim::write_bytes_atomic(dir.join(format!("{stem}.svg")), text.as_bytes())
+        .with_context(|| format!("writing {stem}.svg"))?;
+    let (w, h) = size;
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
+    png(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())
+        .with_context(|| format!("drawing {stem}.png"))?;
+    let image = image::RgbImage::from_raw(w, h, rgb)
+        .with_context(|| format!("{stem}.png: the pixel buffer does not match {w}x{h}"))?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write_to(&mut bytes, image::ImageOutputFormat::Png)
+        .with_context(|| format!("encoding {stem}.png"))?;
+    sim::write_bytes_atomic(dir.join(format!("{stem}.png")), bytes.get_ref())
+        .with_context(|| format!("writing {stem}.png"))?;
     Ok(())
 }
 
 /// Write `stem.svg` and `stem.png` in `dir`, each atomically.
 pub fn write_figure(dir: &Path, stem: &str, fig: &Figure) -> Result<()> {
-    register_font();
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    // SVG: render to a string, then write atomically.
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, fig.size).into_drawing_area();
-        draw_figure(root, fig).with_context(|| format!("drawing {stem}.svg"))?;
-    }
-    sim::write_bytes_atomic(dir.join(format!("{stem}.svg")), svg.as_bytes())
-        .with_context(|| format!("writing {stem}.svg"))?;
-    // PNG: the bitmap backend encodes by file extension; render to a temporary name, rename.
-    let tmp = dir.join(format!(".{stem}.tmp.png"));
-    {
-        let root = BitMapBackend::new(&tmp, fig.size).into_drawing_area();
-        draw_figure(root, fig).with_context(|| format!("drawing {stem}.png"))?;
-    }
-    std::fs::rename(&tmp, dir.join(format!("{stem}.png")))
-        .with_context(|| format!("renaming {stem}.png"))?;
-    Ok(())
+    render(
+        dir,
+        stem,
+        fig.size,
+        |root| draw_figure(root, fig),
+        |root| draw_figure(root, fig),
+    )
 }
 
 /// One bar chart: a value per labelled category (`None` = undefined, drawn as a labelled gap).
@@ -385,7 +433,7 @@ where
         .filter_map(|b| b.1)
         .filter(|v| v.is_finite())
         .fold(0.0_f64, f64::max);
-    let top = if top > 0.0 { top * 1.15 } else { 1.0 };
+    let top = bounded(0.0, if top > 0.0 { top * 1.15 } else { 1.0 }).1;
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 17))
         .margin(10)
@@ -393,7 +441,7 @@ where
         .x_label_area_size(30)
         .y_label_area_size(80)
         .build_cartesian_2d(0.0..n as f64, 0.0..top)
-        .map_err(|e| anyhow::anyhow!("bar chart `{}`: {e:?}", panel.title))?;
+        .map_err(|e| anyhow::anyhow!("bar chart `{}`: {e}", panel.title))?;
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -403,12 +451,12 @@ where
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
-        .map_err(|e| anyhow::anyhow!("bar mesh: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("bar mesh: {e}"))?;
     for (k, (label, value, color)) in panel.bars.iter().enumerate() {
         let x0 = k as f64 + 0.15;
         let x1 = k as f64 + 0.85;
         let (text, h) = match value {
-            Some(v) if v.is_finite() => (crate::report::sig(*v), *v),
+            Some(v) if v.is_finite() => (crate::report::sig(*v), v.clamp(0.0, top)),
             _ => ("undefined".to_string(), 0.0),
         };
         chart
@@ -416,21 +464,21 @@ where
                 [(x0, 0.0), (x1, h)],
                 color.mix(0.85).filled(),
             )))
-            .map_err(|e| anyhow::anyhow!("bar: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("bar: {e}"))?;
         chart
             .draw_series(std::iter::once(Text::new(
                 text,
                 (x0, h + 0.02 * top),
                 (FONT, 12),
             )))
-            .map_err(|e| anyhow::anyhow!("bar value: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("bar value: {e}"))?;
         chart
             .draw_series(std::iter::once(Text::new(
                 label.clone(),
                 (x0, -0.0),
                 (FONT, 11).into_font().color(&BLACK),
             )))
-            .map_err(|e| anyhow::anyhow!("bar label: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("bar label: {e}"))?;
     }
     Ok(())
 }
@@ -443,8 +491,6 @@ pub fn write_bars(
     panels: &[BarPanel],
     size: (u32, u32),
 ) -> Result<()> {
-    register_font();
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     fn draw<DB: DrawingBackend>(
         root: DrawingArea<DB, Shift>,
         title: &str,
@@ -454,33 +500,25 @@ pub fn write_bars(
         DB::ErrorType: 'static,
     {
         root.fill(&WHITE)
-            .map_err(|e| anyhow::anyhow!("fill: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("fill: {e}"))?;
         let root = root
             .titled(title, (FONT, 22))
-            .map_err(|e| anyhow::anyhow!("title: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("title: {e}"))?;
         let areas = root.split_evenly((panels.len().max(1), 1));
         for (area, p) in areas.iter().zip(panels) {
             draw_bars(area, p)?;
         }
         root.present()
-            .map_err(|e| anyhow::anyhow!("present: {e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("present: {e}"))?;
         Ok(())
     }
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw(root, title, panels).with_context(|| format!("drawing {stem}.svg"))?;
-    }
-    sim::write_bytes_atomic(dir.join(format!("{stem}.svg")), svg.as_bytes())
-        .with_context(|| format!("writing {stem}.svg"))?;
-    let tmp = dir.join(format!(".{stem}.tmp.png"));
-    {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        draw(root, title, panels).with_context(|| format!("drawing {stem}.png"))?;
-    }
-    std::fs::rename(&tmp, dir.join(format!("{stem}.png")))
-        .with_context(|| format!("renaming {stem}.png"))?;
-    Ok(())
+    render(
+        dir,
+        stem,
+        size,
+        |root| draw(root, title, panels),
+        |root| draw(root, title, panels),
+    )
 }
 
 #[cfg(test)]
@@ -517,6 +555,85 @@ mod tests {
         }
     }
 
+    /// Runs `f` on a thread and fails when it does not return within `secs` (a hang).
+    fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(secs))
+            .unwrap_or_else(|_| panic!("did not finish within {secs} s"))
+    }
+
+    /// Issue 14 item 5: a funnel bound near 1e308 sent the plotter into an endless loop (the
+    /// padded axis range overflowed to infinity).
+    #[test]
+    fn huge_or_infinite_ranges_do_not_hang_the_plotter() {
+        let dir = std::env::temp_dir().join(format!("xtask-plot-huge-{}", std::process::id()));
+        for (band, fixed) in [
+            (1e308, None),
+            (1.7e308, None),
+            (1.0, Some((f64::NEG_INFINITY, f64::INFINITY))),
+            (1.0, Some((f64::NAN, 1.0))),
+            (1.0, Some((2.0, 2.0))),
+            (1e-300, None),
+        ] {
+            let mut p = sine_panel();
+            for q in &mut p.bands[0].points {
+                q.1 = -band;
+                q.2 = band;
+            }
+            p.y_range = fixed;
+            let fig = Figure {
+                title: "huge".into(),
+                rows: 1,
+                cols: 1,
+                panels: vec![p],
+                size: (400, 300),
+            };
+            let d = dir.clone();
+            within(60, move || write_figure(&d, "huge", &fig))
+                .unwrap_or_else(|e| panic!("band {band:e}, range {fixed:?}: {e:#}"));
+        }
+        let bars = BarPanel {
+            title: "huge bars".into(),
+            y_label: "v".into(),
+            bars: vec![
+                ("a".into(), Some(1.7e308), palette::MEASURED),
+                ("b".into(), Some(f64::INFINITY), palette::SECOND),
+            ],
+        };
+        let d = dir.clone();
+        within(60, move || write_bars(&d, "bars", "t", &[bars], (400, 300))).expect("bars");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Issue 14 item 15: a PNG that cannot be written was reported as
+    /// `BackendError(DrawingError(ImageError(IoError(…))))`; now the file and the OS message.
+    #[test]
+    fn a_figure_that_cannot_be_written_says_which_file_and_why() {
+        let dir = std::env::temp_dir().join(format!("xtask-plot-blocked-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // Folders where the PNG (and the old temporary name) would go.
+        std::fs::create_dir_all(dir.join(".fig.tmp.png")).expect("obstacle");
+        std::fs::create_dir_all(dir.join("fig.png/full")).expect("obstacle");
+        let fig = Figure {
+            title: "t".into(),
+            rows: 1,
+            cols: 1,
+            panels: vec![sine_panel()],
+            size: (300, 200),
+        };
+        let e = write_figure(&dir, "fig", &fig).expect_err("cannot be written");
+        let msg = format!("{e:#}");
+        assert!(msg.contains("fig.png"), "{msg}");
+        assert!(
+            !msg.contains("Error("),
+            "debug output in the message: {msg}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn writes_svg_and_png_with_embedded_font() -> Result<()> {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/plot-test");
@@ -532,7 +649,8 @@ mod tests {
         assert!(svg.contains("<svg") && svg.contains("sin t"));
         let png = std::fs::read(dir.join("fig.png"))?;
         assert_eq!(&png[1..4], b"PNG");
-        assert!(!dir.join(".fig.tmp.png").exists());
+        assert!(std::fs::read_dir(&dir)?
+            .all(|e| e.is_ok_and(|e| !e.file_name().to_string_lossy().contains(".tmp"))));
         Ok(())
     }
 }

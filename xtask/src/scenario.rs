@@ -1233,6 +1233,36 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     Ok(toml::to_string(&table)?)
 }
 
+/// The one-line summary of a run on stdout: plain numbers, `none` / `n/a` where a metric does
+/// not apply (never Rust debug output).
+#[must_use]
+pub fn run_summary(name: &str, m: &Value) -> String {
+    let num = |k: &str, unit: &str, absent: &str| {
+        m.get(k).and_then(Value::as_f64).map_or_else(
+            || absent.to_string(),
+            |v| format!("{}{unit}", crate::report::sig(v)),
+        )
+    };
+    let ratios = m
+        .get("max_funnel_ratio")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::report::sig))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .map_or_else(|| "n/a".to_string(), |r| format!("[{r}]"));
+    format!(
+        "{name}: status {}, t_end {}, max funnel ratio {ratios}, first violation {}, cost {}, wall {}",
+        m.get("status").and_then(Value::as_str).unwrap_or("unknown"),
+        num("t_end_s", " s", "n/a"),
+        num("first_violation_time_s", " s", "none"),
+        num("cost_integral", "", "n/a (undefined past a barrier)"),
+        num("wall_time_s", " s", "n/a"),
+    )
+}
+
 /// Entry point of `cargo xtask run`.
 ///
 /// # Errors
@@ -1254,20 +1284,10 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     );
     pb.set_prefix(scenario.name().to_string());
     let o = run_scenario(&scenario, &out, &pb)?;
-    let m = &o.metrics;
-    let f = |k: &str| m.get(k).and_then(Value::as_f64);
-    println!(
-        "{}: status {}, t_end {} s, max funnel ratio {:?}, first violation {:?} s, cost {:?}, wall {:.2} s",
-        o.name,
-        m.get("status").and_then(Value::as_str).unwrap_or("-"),
-        f("t_end_s").unwrap_or(f64::NAN),
-        m.get("max_funnel_ratio"),
-        f("first_violation_time_s"),
-        f("cost_integral"),
-        f("wall_time_s").unwrap_or(f64::NAN),
-    );
+    println!("{}", run_summary(&o.name, &o.metrics));
     println!("wrote {}", out.join(&o.name).display());
-    Ok(crate::Finished::of([m
+    Ok(crate::Finished::of([o
+        .metrics
         .get("status")
         .and_then(Value::as_str)
         .unwrap_or("unknown")]))

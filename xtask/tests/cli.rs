@@ -197,3 +197,48 @@ fn sigint_removes_the_unfinished_output_and_keeps_the_old() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Runs xtask with `args` and fails the test (killing it) when it takes longer than `secs`.
+fn run_within(args: &[&str], secs: u64) -> std::process::ExitStatus {
+    let mut child = xtask()
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starts");
+    let started = std::time::Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("waitable") {
+            return status;
+        }
+        if started.elapsed().as_secs() >= secs {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("`xtask {}` did not finish within {secs} s", args.join(" "));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+/// Issue 14 item 5: `alpha.1 = 1e308` hung the plotter after the data files were written.
+#[test]
+fn a_huge_funnel_bound_does_not_hang_the_figures() {
+    let out = scratch("huge");
+    let o = out.display().to_string();
+    let status = run_within(
+        &[
+            "run",
+            "pp",
+            "--set",
+            "controller.cost.alpha.1=1e308",
+            "--set",
+            "run.horizon=0.05",
+            "--out",
+            &o,
+        ],
+        120,
+    );
+    assert_eq!(status.code(), Some(0), "{status:?}");
+    assert!(out.join("pp/errors.png").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -516,3 +516,20 @@ fn noise_and_identification_values_name_their_key() {
         "{e:?}"
     );
 }
+
+/// Issue 14 item 15: the summary printed `Some(Array [Number(0.48…)])` and `None s`.
+#[test]
+fn the_run_summary_has_no_debug_output() {
+    let m = serde_json::json!({
+        "status": "barrier_crossed", "t_end_s": 0.52, "max_funnel_ratio": [0.48, 0.38, 0.02, 0.99],
+        "first_violation_time_s": null, "cost_integral": null, "wall_time_s": 0.01
+    });
+    let s = run_summary("pp", &m);
+    assert_eq!(
+        s,
+        "pp: status barrier_crossed, t_end 0.5200 s, max funnel ratio [0.4800, 0.3800, 0.02000, 0.9900], first violation none, cost n/a (undefined past a barrier), wall 0.01000 s"
+    );
+    for bad in ["Some", "None", "Array", "Number", "NaN"] {
+        assert!(!s.contains(bad), "{s}");
+    }
+}
