@@ -16,6 +16,7 @@ mod deviations;
 mod figures;
 mod identification;
 mod known;
+mod limits;
 mod output;
 mod plot;
 mod report;

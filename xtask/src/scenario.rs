@@ -594,6 +594,21 @@ impl Scenario {
         let basis = match &file.basis {
             BasisSpec::Paper {} => PolynomialBasis::<8>::paper(),
             BasisSpec::Polynomial { exponents, scales } => {
+                use crate::limits::{MAX_EXPONENT, MAX_FEATURES};
+                if exponents.len() > MAX_FEATURES {
+                    return Err(invalid(
+                        "basis.exponents",
+                        format!("{} features; the limit is {MAX_FEATURES}", exponents.len()),
+                    ));
+                }
+                for (k, e) in exponents.iter().enumerate() {
+                    if let Some(v) = e.iter().position(|x| *x > MAX_EXPONENT) {
+                        return Err(invalid(
+                            &format!("basis.exponents.{}.{}", k + 1, v + 1),
+                            format!("exponent {} is above the limit {MAX_EXPONENT}", e[v]),
+                        ));
+                    }
+                }
                 let mut rows = Vec::with_capacity(exponents.len());
                 for (k, e) in exponents.iter().enumerate() {
                     let row: [u32; 8] = e.as_slice().try_into().map_err(|_| {
@@ -673,7 +688,32 @@ impl Scenario {
         sim.trace_period = run.trace_period;
         sim.divergence_limit = run.divergence_limit;
         sim.comparison_cost = Some(ranking_cost().map_err(|e| rejected("controller", e.into()))?);
-        sim.validate().map_err(|e| rejected("run", e.into()))?;
+        let (steps, every) = sim.validate().map_err(|e| rejected("run", e.into()))?;
+        let capacity = file.controller.buffer.capacity;
+        if capacity > crate::limits::MAX_BUFFER_CAPACITY {
+            return Err(invalid(
+                "controller.buffer.capacity",
+                format!(
+                    "{capacity} points; the limit is {}",
+                    crate::limits::MAX_BUFFER_CAPACITY
+                ),
+            ));
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let (steps, rows) = (steps as f64, (steps / every.max(1)) as f64 + 1.0);
+        let bytes = crate::limits::run_bytes(steps, rows, critic::Basis::len(&basis));
+        if bytes > crate::limits::MAX_RUN_BYTES {
+            return Err(invalid(
+                "run.horizon",
+                format!(
+                    "horizon {} s at dt = {} s is {steps:.3e} steps ({rows:.3e} trace rows), about {:.1} GiB of recorded data; the limit is {:.0} GiB (shorten the horizon or raise dt / trace_period)",
+                    run.horizon,
+                    run.dt,
+                    bytes / f64::from(1u32 << 30),
+                    crate::limits::MAX_RUN_BYTES / f64::from(1u32 << 30)
+                ),
+            ));
+        }
         if let Some(mc) = &file.monte_carlo {
             let spreads = [
                 ("p1", mc.p1),
@@ -1184,6 +1224,10 @@ pub fn set_path(
             _ => Err(format!("`{key}`: goes through a value that is not a table")),
         }
     }
+    crate::limits::check_key(key).map_err(|e| {
+        let shown: String = key.chars().take(60).collect();
+        format!("`{shown}…`: {e}")
+    })?;
     let segs: Vec<&str> = key.split('.').map(str::trim).collect();
     if segs.iter().any(|s| s.is_empty()) {
         return Err(format!("`{key}` is not a dotted key"));
@@ -1223,7 +1267,7 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
             .split_once('=')
             .ok_or_else(|| crate::usage(format!("--set `{s}`: expected KEY=VALUE")))?;
         let (k, v) = (k.trim(), v.trim());
-        set_path(&mut table, k, cli_value(v)).map_err(anyhow::Error::msg)?;
+        set_path(&mut table, k, cli_value(v)).map_err(|e| crate::usage(format!("--set: {e}")))?;
         note_reason(
             &mut table,
             k,

@@ -119,6 +119,7 @@ pub fn parse_vary(s: &str) -> Result<Vary> {
         bail!("--vary `{s}`: empty key");
     }
     let parts: Vec<&str> = spec.split(':').collect();
+    crate::limits::check_key(&key).map_err(|e| anyhow::anyhow!("--vary `{key:.60}`: {e}"))?;
     let values = if parts.len() == 3 {
         let num = |p: &str, what: &str| -> Result<f64> {
             p.trim()
@@ -132,8 +133,14 @@ pub fn parse_vary(s: &str) -> Result<Vary> {
             .trim()
             .parse()
             .ok()
-            .filter(|n| *n >= 1)
-            .with_context(|| format!("--vary `{s}`: COUNT `{}` must be >= 1", parts[2]))?;
+            .filter(|n| (1..=crate::limits::MAX_RUNS).contains(n))
+            .with_context(|| {
+                format!(
+                    "--vary `{s}`: COUNT `{}` must be in 1..={}",
+                    parts[2],
+                    crate::limits::MAX_RUNS
+                )
+            })?;
         (0..n)
             .map(|i| {
                 #[allow(clippy::cast_precision_loss)]
@@ -146,9 +153,18 @@ pub fn parse_vary(s: &str) -> Result<Vary> {
             })
             .collect()
     } else {
-        spec.split(',')
+        let values: Vec<toml::Value> = spec
+            .split(',')
             .map(|v| scenario::cli_value(v.trim()))
-            .collect()
+            .collect();
+        if values.len() > crate::limits::MAX_RUNS {
+            bail!(
+                "--vary `{key}`: {} values; the limit is {}",
+                values.len(),
+                crate::limits::MAX_RUNS
+            );
+        }
+        values
     };
     Ok(Vary { key, values })
 }
@@ -256,12 +272,20 @@ pub fn plan(
         }
         None => None,
     };
-    let grid_len: usize = varies.iter().map(|v| v.values.len()).product();
     let per_point = mc.unwrap_or(1);
-    let total = grid_len * per_point;
+    let counts: Vec<usize> = varies.iter().map(|v| v.values.len()).collect();
+    // Bounded before anything is allocated (a 1e9-run plan aborted the process).
+    let total = crate::limits::check_runs(&counts, per_point).map_err(crate::usage)?;
+    let grid_len = total / per_point;
     if total == 0 {
         bail!("the sweep has no runs");
     }
+    let checking = ProgressBar::new(total as u64);
+    checking.set_style(
+        ProgressStyle::with_template("checking runs [{bar:30}] {pos}/{len} ({elapsed})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
     let width = total.to_string().len().max(4);
     let mut runs = Vec::with_capacity(total);
     for g in 0..grid_len {
@@ -312,6 +336,7 @@ pub fn plan(
             let text = toml::to_string(&t)?;
             let scenario = scenario::load_str(&text, &name)
                 .with_context(|| format!("run {} of the sweep", index + 1))?;
+            checking.inc(1);
             runs.push(PlannedRun {
                 index,
                 seed: run_seed,
@@ -322,6 +347,7 @@ pub fn plan(
             });
         }
     }
+    checking.finish_and_clear();
     Ok(runs)
 }
 

@@ -242,3 +242,62 @@ fn a_huge_funnel_bound_does_not_hang_the_figures() {
     assert!(out.join("pp/errors.png").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Issue 14 item 6: sizes a user can type aborted the process (exit 134, no message).
+#[test]
+fn every_size_a_user_can_type_is_bounded_with_a_message() {
+    let out = scratch("sizes");
+    let deep = vec!["a"; 20_000].join(".");
+    let deep_set = format!("{deep}=1");
+    for (args, code, says) in [
+        (
+            vec!["run", "pp", "--set", "controller.buffer.capacity=1e12"],
+            1,
+            "the limit is 10000",
+        ),
+        (vec!["run", "pp", "--set", &deep_set], 2, "the limit is 512"),
+        (
+            vec![
+                "run",
+                "pp",
+                "--set",
+                "run.horizon=1e9",
+                "--set",
+                "run.dt=0.1",
+                "--set",
+                "run.trace_period=0.1",
+            ],
+            1,
+            "run.horizon",
+        ),
+        (
+            vec!["sweep", "pp", "--vary", "controller.law.k_c=1:2:1000000000"],
+            2,
+            "1..=100000",
+        ),
+        (
+            vec!["sweep", "pp", "--monte-carlo", "1000000000"],
+            2,
+            "the limit is 100000",
+        ),
+        (
+            vec![
+                "sweep",
+                "pp",
+                "--vary",
+                "controller.law.k_c=1:2:1000",
+                "--vary",
+                "controller.law.k_e=1:2:1000",
+            ],
+            2,
+            "the limit is 100000",
+        ),
+    ] {
+        let o = run(&args, &out);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    assert!(names(&out).is_empty(), "{:?}", names(&out));
+    let _ = std::fs::remove_dir_all(&out);
+}
