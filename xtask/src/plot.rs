@@ -177,6 +177,24 @@ pub fn bounded(lo: f64, hi: f64) -> (f64, f64) {
     (lo, hi)
 }
 
+/// A tick label: up to 6 decimals with trailing zeros trimmed inside `[1e-4, 1e6)`, else
+/// scientific. plotters' own float printer overflows an integer on labels far beyond `i64`.
+#[must_use]
+pub fn axis_label(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-4..1e6).contains(&a) {
+        let s = format!("{v:.6}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        if s == "-0" {
+            "0".into()
+        } else {
+            s.into()
+        }
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 fn padded(lo: f64, hi: f64) -> (f64, f64) {
     let (lo, hi) = bounded(lo, hi);
     let span = hi - lo;
@@ -243,12 +261,17 @@ where
         .configure_mesh()
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
+        .x_label_formatter(&|v| axis_label(*v))
+        .y_label_formatter(&|v| axis_label(*v))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(|e| anyhow::anyhow!("mesh of `{}`: {e}", panel.title))?;
+    // Every point is brought inside the axes: plotters maps a point far outside them to a
+    // pixel offset that overflows an i32.
     let clip = |v: f64| v.clamp(y0, y1);
+    let clip_x = |v: f64| v.clamp(x0, x1);
     for band in &panel.bands {
         let fill = band.color.mix(0.12).filled();
         // Upper band edge down to the lower one, as one polygon per contiguous run.
@@ -259,8 +282,8 @@ where
             .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
             .collect();
         if pts.len() >= 2 {
-            let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, clip(p.2))).collect();
-            poly.extend(pts.iter().rev().map(|p| (p.0, clip(p.1))));
+            let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (clip_x(p.0), clip(p.2))).collect();
+            poly.extend(pts.iter().rev().map(|p| (clip_x(p.0), clip(p.1))));
             chart
                 .draw_series(std::iter::once(Polygon::new(poly, fill)))
                 .map_err(|e| anyhow::anyhow!("band of `{}`: {e}", panel.title))?;
@@ -268,7 +291,7 @@ where
             for upper in [true, false] {
                 let line = pts
                     .iter()
-                    .map(|p| (p.0, clip(if upper { p.2 } else { p.1 })));
+                    .map(|p| (clip_x(p.0), clip(if upper { p.2 } else { p.1 })));
                 chart
                     .draw_series(DashedLineSeries::new(line, 6, 4, edge))
                     .map_err(|e| anyhow::anyhow!("band edge of `{}`: {e}", panel.title))?;
@@ -282,7 +305,7 @@ where
         let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
         for &(x, y) in &s.points {
             if x.is_finite() && y.is_finite() {
-                run.push((x, clip(y)));
+                run.push((clip_x(x), clip(y)));
             } else if !run.is_empty() {
                 runs.push(std::mem::take(&mut run));
             }
@@ -447,6 +470,7 @@ where
         .disable_x_mesh()
         .disable_x_axis()
         .y_desc(&panel.y_label)
+        .y_label_formatter(&|v| axis_label(*v))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
@@ -555,6 +579,17 @@ mod tests {
         }
     }
 
+    #[test]
+    fn axis_labels_are_short_and_never_overflow() {
+        assert_eq!(axis_label(0.0), "0");
+        assert_eq!(axis_label(-0.0), "0");
+        assert_eq!(axis_label(0.25), "0.25");
+        assert_eq!(axis_label(20.0), "20");
+        assert_eq!(axis_label(-1.5), "-1.5");
+        assert_eq!(axis_label(1e100), "1.00e100");
+        assert_eq!(axis_label(-3e-7), "-3.00e-7");
+    }
+
     /// Runs `f` on a thread and fails when it does not return within `secs` (a hang).
     fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
         let (tx, rx) = std::sync::mpsc::channel();
@@ -583,6 +618,8 @@ mod tests {
                 q.1 = -band;
                 q.2 = band;
             }
+            // A huge x value too (a swept x0 of 1e300 on the funnel-keeping figure).
+            p.series[0].points.push((1e300, 0.0));
             p.y_range = fixed;
             let fig = Figure {
                 title: "huge".into(),

@@ -192,6 +192,9 @@ pub struct PlannedRun {
 fn value_text(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
+        // Rust's shortest round-trip form, with an exponent for large and small values (toml's
+        // Display writes 1e300 as 301 digits).
+        toml::Value::Float(f) => format!("{f:?}"),
         other => other.to_string(),
     }
 }
@@ -368,10 +371,10 @@ pub struct RunResult {
     pub t_end_s: f64,
     /// `first_violation_time_s`.
     pub first_violation_time_s: Option<f64>,
-    /// Largest component of `max_funnel_ratio`.
-    pub max_funnel_ratio: f64,
+    /// Largest component of `max_funnel_ratio` (`None`: no sample, a run that ended at step 0).
+    pub max_funnel_ratio: Option<f64>,
     /// Its component (1-based).
-    pub max_funnel_index: usize,
+    pub max_funnel_index: Option<usize>,
     /// `settling_time_s["1e-2"]`.
     pub settling_1e_2_s: Option<f64>,
     /// `settling_time_s["1e-3"]`.
@@ -410,17 +413,12 @@ impl RunResult {
 pub fn run_one(p: &PlannedRun) -> Result<RunResult> {
     let (run, wall) = p.scenario.simulate(&mut |_| {})?;
     let m = &run.metrics;
-    let (imax, rmax) =
-        m.max_funnel_ratio
-            .iter()
-            .enumerate()
-            .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| {
-                if v > bv {
-                    (i, v)
-                } else {
-                    (bi, bv)
-                }
-            });
+    let largest = m
+        .max_funnel_ratio
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .max_by(|a, b| a.1.total_cmp(b.1));
     Ok(RunResult {
         run: p.index + 1,
         seed: p.seed,
@@ -429,8 +427,8 @@ pub fn run_one(p: &PlannedRun) -> Result<RunResult> {
         status: m.status.clone(),
         t_end_s: m.t_end_s,
         first_violation_time_s: m.first_violation_time_s,
-        max_funnel_ratio: rmax,
-        max_funnel_index: imax + 1,
+        max_funnel_ratio: largest.map(|(_, v)| *v),
+        max_funnel_index: largest.map(|(i, _)| i + 1),
         settling_1e_2_s: m.settling_time_s.below_1e_2,
         settling_1e_3_s: m.settling_time_s.below_1e_3,
         cost_integral: m.cost_integral,
@@ -475,21 +473,24 @@ pub fn csv(results: &[RunResult]) -> String {
             out.push_str(&csv_field(v));
         }
         for (_, v) in &r.drawn {
-            out.push_str(&format!(",{v}"));
+            out.push(',');
+            out.push_str(&opt(Some(*v)));
         }
         out.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{:.3}\n",
+            ",{},{},{},{},{},{},{},{},{},{},{}\n",
             r.status,
             r.keeps_funnel(),
-            r.t_end_s,
+            opt(Some(r.t_end_s)),
             opt(r.first_violation_time_s),
-            opt(Some(r.max_funnel_ratio)),
-            r.max_funnel_index,
+            opt(r.max_funnel_ratio),
+            r.max_funnel_index
+                .map(|i| i.to_string())
+                .unwrap_or_default(),
             opt(r.settling_1e_2_s),
             opt(r.settling_1e_3_s),
             opt(r.cost_integral),
             opt(r.comparison_cost_integral),
-            r.wall_time_s,
+            opt(Some((r.wall_time_s * 1e3).round() / 1e3)),
         ));
     }
     out
@@ -524,6 +525,8 @@ pub struct Summary {
     pub cpu_time_s: f64,
     /// Threads of the rayon pool.
     pub threads: usize,
+    /// The figures written (stems; each as `.svg` and `.png`).
+    pub figures: Vec<String>,
 }
 
 /// Summarises results.
@@ -552,7 +555,11 @@ pub fn summarise(
         .or_else(|| {
             results
                 .iter()
-                .max_by(|a, b| a.max_funnel_ratio.total_cmp(&b.max_funnel_ratio))
+                .filter(|r| r.max_funnel_ratio.is_some())
+                .max_by(|a, b| {
+                    let r = |x: &RunResult| x.max_funnel_ratio.unwrap_or(f64::NEG_INFINITY);
+                    r(a).total_cmp(&r(b))
+                })
         })
         .cloned();
     let mut failures: Vec<f64> = results
@@ -562,7 +569,7 @@ pub fn summarise(
         .collect();
     failures.sort_by(f64::total_cmp);
     let median_failure = (!failures.is_empty()).then(|| failures[failures.len() / 2]);
-    let mut ratios: Vec<f64> = results.iter().map(|r| r.max_funnel_ratio).collect();
+    let mut ratios: Vec<f64> = results.iter().filter_map(|r| r.max_funnel_ratio).collect();
     ratios.sort_by(f64::total_cmp);
     let median = (!ratios.is_empty()).then(|| ratios[ratios.len() / 2]);
     #[allow(clippy::cast_precision_loss)]
@@ -585,6 +592,7 @@ pub fn summarise(
         wall_time_s: wall,
         cpu_time_s: results.iter().map(|r| r.wall_time_s).sum(),
         threads: rayon::current_num_threads(),
+        figures: Vec::new(),
     }
 }
 
@@ -626,7 +634,7 @@ pub fn markdown(s: &Summary, title: &str) -> String {
             .collect();
         let varied: Vec<String> = w.varied.iter().map(|(k, v)| format!("{k} = {v}")).collect();
         md.push_str(&format!(
-            "- worst case: run {} (seed {}), status {}{}, max funnel ratio {:.3} on e{}; {}\n",
+            "- worst case: run {} (seed {}), status {}{}, {}; {}\n",
             w.run,
             w.seed,
             w.status,
@@ -635,8 +643,10 @@ pub fn markdown(s: &Summary, title: &str) -> String {
             } else {
                 format!(" at t = {:.3} s", w.failure_time())
             },
-            w.max_funnel_ratio,
-            w.max_funnel_index,
+            match (w.max_funnel_ratio, w.max_funnel_index) {
+                (Some(r), Some(i)) => format!("max funnel ratio {r:.3} on e{i}"),
+                _ => "no sample (ended at its start)".to_string(),
+            },
             varied
                 .iter()
                 .chain(drawn.iter())
@@ -645,15 +655,28 @@ pub fn markdown(s: &Summary, title: &str) -> String {
                 .join(", ")
         ));
     }
-    md.push_str("\nPer-run rows: `sweep.csv`; figures: `funnel_keeping`, `max_funnel_ratio`.\n");
+    let figures = if s.figures.is_empty() {
+        "none (no run had a sample to draw)".to_string()
+    } else {
+        s.figures
+            .iter()
+            .map(|f| format!("`{f}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    md.push_str(&format!(
+        "\nPer-run rows: `sweep.csv`; figures: {figures}.\n"
+    ));
     md
 }
 
-fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<()> {
+/// Draws the sweep's figures; returns the stems written (each as `.svg` and `.png`).
+fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec<String>> {
+    let mut written = Vec::new();
     // Histogram of the max funnel ratio as a step series.
     let ratios: Vec<f64> = results
         .iter()
-        .map(|r| r.max_funnel_ratio)
+        .filter_map(|r| r.max_funnel_ratio)
         .filter(|v| v.is_finite())
         .collect();
     if !ratios.is_empty() {
@@ -716,6 +739,7 @@ fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<()> {
                 size: (1000, 600),
             },
         )?;
+        written.push("max_funnel_ratio".to_string());
     }
     // Funnel-keeping rate against the first varied key (numeric values only).
     if let Some(v) = varies.first() {
@@ -760,9 +784,10 @@ fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<()> {
                     size: (1000, 600),
                 },
             )?;
+            written.push("funnel_keeping".to_string());
         }
     }
-    Ok(())
+    Ok(written)
 }
 
 /// The command line of a sweep, for the summary.
@@ -879,14 +904,14 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     pb.finish();
     let results: Vec<RunResult> = results.into_iter().collect::<Result<_>>()?;
     let wall = started.elapsed().as_secs_f64();
-    let summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
+    let mut summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
 
     let dir = staged.path();
+    summary.figures = figures(dir, &results, &varies)?;
     sim::write_bytes_atomic(dir.join("sweep.csv"), csv(&results).as_bytes())?;
     sim::write_json_atomic(dir.join("summary.json"), &summary)?;
     let md = markdown(&summary, &format!("Sweep of `{}`", base.name()));
     sim::write_bytes_atomic(dir.join("SUMMARY.md"), md.as_bytes())?;
-    figures(dir, &results, &varies)?;
     staged.commit()?;
     Ok((summary, out))
 }
@@ -1042,6 +1067,62 @@ mod tests {
             let text = std::fs::read_to_string(f.path()).expect("readable");
             scenario::load_str(&text, "emitted").expect("every emitted file is a valid scenario");
         }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// No `NaN` or `inf` in any file a sweep writes, whatever a run did.
+    fn assert_no_nonfinite(dir: &Path) {
+        for e in std::fs::read_dir(dir).expect("written").flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.ends_with(".png") {
+                continue;
+            }
+            let text = std::fs::read_to_string(e.path()).expect("text");
+            let bad = text
+                .split(|c: char| !c.is_ascii_alphanumeric())
+                .find(|w| matches!(w.to_ascii_lowercase().as_str(), "nan" | "inf" | "infinity"));
+            assert!(bad.is_none(), "{name} contains {bad:?}:\n{text}");
+        }
+    }
+
+    /// Issue 14 item 12: a draw with a huge x0 wrote `t_end_s = NaN` to sweep.csv and
+    /// "median -inf", "NaN s" to SUMMARY.md, and SUMMARY.md listed a figure never written.
+    #[test]
+    fn runs_that_end_at_their_start_write_no_nan_and_no_missing_figure() {
+        let dir = std::env::temp_dir().join(format!("xtask-sweep-nan-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let args = Args {
+            scenario: "pp".into(),
+            vary: vec!["run.x0.3=1e300,1e10".into()],
+            monte_carlo: None,
+            seed: 1,
+            horizon: Some(0.02),
+            set: Vec::new(),
+            out: Some(dir.clone()),
+            emit: None,
+        };
+        let (s, _) = sweep(&args).expect("runs");
+        assert_eq!(s.kept_funnel, 0);
+        // No run has a sample: no histogram; the keeping rate (0 at both values) is drawn.
+        assert_eq!(s.figures, vec!["funnel_keeping"]);
+        assert!(!dir.join("max_funnel_ratio.svg").exists());
+        assert_no_nonfinite(&dir);
+        let md = std::fs::read_to_string(dir.join("SUMMARY.md")).expect("written");
+        assert!(md.contains("figures: `funnel_keeping`."), "{md}");
+        assert!(md.contains("run.x0.3 = 1e300"), "{md}");
+        let csv = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
+        assert!(
+            csv.lines().skip(1).all(|l| l.contains(",0,")),
+            "t_end_s = 0: {csv}"
+        );
+        // With one run that completes, both figures are written and listed.
+        let args = Args {
+            vary: vec!["run.x0.3=1e300,0".into()],
+            ..args
+        };
+        let (s, _) = sweep(&args).expect("runs");
+        assert_eq!(s.figures, vec!["max_funnel_ratio", "funnel_keeping"]);
+        assert_no_nonfinite(&dir);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

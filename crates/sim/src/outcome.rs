@@ -74,6 +74,38 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// The time of the event (`None` for `Completed`).
+    #[must_use]
+    pub fn time(&self) -> Option<f64> {
+        match self {
+            Outcome::Completed => None,
+            Outcome::Diverged { time, .. }
+            | Outcome::BarrierCrossed { time, .. }
+            | Outcome::StepTooLarge { time, .. }
+            | Outcome::ControlUndefined { time, .. }
+            | Outcome::Infeasible { time, .. } => Some(*time),
+        }
+    }
+
+    /// The same outcome with its time replaced by `t` when it is not finite (an error raised
+    /// where the time is not known), so that no `NaN` time reaches a file or a message.
+    #[must_use]
+    pub fn at_finite_time(mut self, t: f64) -> Self {
+        match &mut self {
+            Outcome::Completed => {}
+            Outcome::Diverged { time, .. }
+            | Outcome::BarrierCrossed { time, .. }
+            | Outcome::StepTooLarge { time, .. }
+            | Outcome::ControlUndefined { time, .. }
+            | Outcome::Infeasible { time, .. } => {
+                if !time.is_finite() {
+                    *time = t;
+                }
+            }
+        }
+        self
+    }
+
     /// The `status` string of `metrics.json`.
     #[must_use]
     pub fn status(&self) -> &'static str {
@@ -91,5 +123,30 @@ impl Outcome {
     #[must_use]
     pub fn is_completed(&self) -> bool {
         matches!(self, Outcome::Completed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 14 item 12: an event raised where the time is unknown ("at t = NaN s").
+    #[test]
+    fn an_event_without_a_time_is_placed_at_the_step() {
+        let o = Outcome::Diverged {
+            time: f64::NAN,
+            what: "state".into(),
+            index: 3,
+            value: f64::INFINITY,
+        };
+        assert_eq!(o.at_finite_time(0.25).time(), Some(0.25));
+        let known = Outcome::Infeasible {
+            time: 0.0,
+            index: 1,
+            value: 5.0,
+            bound: 0.2,
+        };
+        assert_eq!(known.at_finite_time(0.25).time(), Some(0.0));
+        assert_eq!(Outcome::Completed.at_finite_time(1.0).time(), None);
     }
 }

@@ -76,8 +76,16 @@ fn cost_stop(index: usize, time: f64, value: f64, bound: f64) -> Stop {
     }
 }
 
-/// Maps an error of the closed loop at time `t` to an outcome where it is a numerical event.
+/// Maps an error of the closed loop at time `t` to an outcome where it is a numerical event;
+/// an event whose own time is not finite is placed at `t`.
 fn classify(err: control::Error, t: f64) -> Stop {
+    match classify_event(err, t) {
+        Stop::Outcome(o) => Stop::Outcome(o.at_finite_time(t)),
+        hard @ Stop::Hard(_) => hard,
+    }
+}
+
+fn classify_event(err: control::Error, t: f64) -> Stop {
     use control::Error as C;
     match err {
         C::CostUndefined {
@@ -668,15 +676,10 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         }
         Outcome::Completed
     };
-    if !outcome.is_completed() {
-        t_end = match &outcome {
-            Outcome::Diverged { time, .. }
-            | Outcome::BarrierCrossed { time, .. }
-            | Outcome::StepTooLarge { time, .. }
-            | Outcome::ControlUndefined { time, .. }
-            | Outcome::Infeasible { time, .. } => *time,
-            Outcome::Completed => t_end,
-        };
+    // Every event has a finite time (the last step's end when its own is unknown).
+    let outcome = outcome.at_finite_time(t_end);
+    if let Some(time) = outcome.time() {
+        t_end = time;
     }
     // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point:
     // the last end point's, already in k1w, unless it has to be evaluated.
