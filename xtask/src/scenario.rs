@@ -636,6 +636,21 @@ impl Scenario {
         let basis = match &file.basis {
             BasisSpec::Paper {} => PolynomialBasis::<8>::paper(),
             BasisSpec::Polynomial { exponents, scales } => {
+                use crate::limits::{MAX_EXPONENT, MAX_FEATURES};
+                if exponents.len() > MAX_FEATURES {
+                    return Err(invalid(
+                        "basis.exponents",
+                        format!("{} features; the limit is {MAX_FEATURES}", exponents.len()),
+                    ));
+                }
+                for (k, e) in exponents.iter().enumerate() {
+                    if let Some(v) = e.iter().position(|x| *x > MAX_EXPONENT) {
+                        return Err(invalid(
+                            &format!("basis.exponents.{}.{}", k + 1, v + 1),
+                            format!("exponent {} is above the limit {MAX_EXPONENT}", e[v]),
+                        ));
+                    }
+                }
                 let mut rows = Vec::with_capacity(exponents.len());
                 for (k, e) in exponents.iter().enumerate() {
                     let row: [u32; 8] = e.as_slice().try_into().map_err(|_| {
@@ -715,7 +730,32 @@ impl Scenario {
         sim.trace_period = run.trace_period;
         sim.divergence_limit = run.divergence_limit;
         sim.comparison_cost = Some(ranking_cost().map_err(|e| rejected("controller", e.into()))?);
-        sim.validate().map_err(|e| rejected("run", e.into()))?;
+        let (steps, every) = sim.validate().map_err(|e| rejected("run", e.into()))?;
+        let capacity = file.controller.buffer.capacity;
+        if capacity > crate::limits::MAX_BUFFER_CAPACITY {
+            return Err(invalid(
+                "controller.buffer.capacity",
+                format!(
+                    "{capacity} points; the limit is {}",
+                    crate::limits::MAX_BUFFER_CAPACITY
+                ),
+            ));
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let (steps, rows) = (steps as f64, (steps / every.max(1)) as f64 + 1.0);
+        let bytes = crate::limits::run_bytes(steps, rows, critic::Basis::len(&basis));
+        if bytes > crate::limits::MAX_RUN_BYTES {
+            return Err(invalid(
+                "run.horizon",
+                format!(
+                    "horizon {} s at dt = {} s is {steps:.3e} steps ({rows:.3e} trace rows), about {:.1} GiB of recorded data; the limit is {:.0} GiB (shorten the horizon or raise dt / trace_period)",
+                    run.horizon,
+                    run.dt,
+                    bytes / f64::from(1u32 << 30),
+                    crate::limits::MAX_RUN_BYTES / f64::from(1u32 << 30)
+                ),
+            ));
+        }
         if let Some(mc) = &file.monte_carlo {
             let spreads = [
                 ("p1", mc.p1),
@@ -1272,6 +1312,10 @@ pub fn set_path(
             _ => Err(format!("`{key}`: goes through a value that is not a table")),
         }
     }
+    crate::limits::check_key(key).map_err(|e| {
+        let shown: String = key.chars().take(60).collect();
+        format!("`{shown}…`: {e}")
+    })?;
     let segs: Vec<&str> = key.split('.').map(str::trim).collect();
     if segs.iter().any(|s| s.is_empty()) {
         return Err(format!("`{key}` is not a dotted key"));
@@ -1309,9 +1353,9 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     for s in sets {
         let (k, v) = s
             .split_once('=')
-            .with_context(|| format!("`{s}`: expected KEY=VALUE"))?;
+            .ok_or_else(|| crate::usage(format!("--set `{s}`: expected KEY=VALUE")))?;
         let (k, v) = (k.trim(), v.trim());
-        set_path(&mut table, k, cli_value(v)).map_err(anyhow::Error::msg)?;
+        set_path(&mut table, k, cli_value(v)).map_err(|e| crate::usage(format!("--set: {e}")))?;
         note_reason(
             &mut table,
             k,
@@ -1321,11 +1365,41 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     Ok(toml::to_string(&table)?)
 }
 
+/// The one-line summary of a run on stdout: plain numbers, `none` / `n/a` where a metric does
+/// not apply (never Rust debug output).
+#[must_use]
+pub fn run_summary(name: &str, m: &Value) -> String {
+    let num = |k: &str, unit: &str, absent: &str| {
+        m.get(k).and_then(Value::as_f64).map_or_else(
+            || absent.to_string(),
+            |v| format!("{}{unit}", crate::report::sig(v)),
+        )
+    };
+    let ratios = m
+        .get("max_funnel_ratio")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::report::sig))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .map_or_else(|| "n/a".to_string(), |r| format!("[{r}]"));
+    format!(
+        "{name}: status {}, t_end {}, max funnel ratio {ratios}, first violation {}, cost {}, wall {}",
+        m.get("status").and_then(Value::as_str).unwrap_or("unknown"),
+        num("t_end_s", " s", "n/a"),
+        num("first_violation_time_s", " s", "none"),
+        num("cost_integral", "", "n/a (undefined past a barrier)"),
+        num("wall_time_s", " s", "n/a"),
+    )
+}
+
 /// Entry point of `cargo xtask run`.
 ///
 /// # Errors
 /// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
-pub fn run_command(args: &RunArgs) -> Result<()> {
+pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let (text, file) = scenario_text(&args.scenario)?;
     let text = apply_sets(&text, &file, &args.set)?;
     let scenario = load_str(&text, &file)?;
@@ -1342,20 +1416,13 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     );
     pb.set_prefix(scenario.name().to_string());
     let o = run_scenario(&scenario, &out, &pb)?;
-    let m = &o.metrics;
-    let f = |k: &str| m.get(k).and_then(Value::as_f64);
-    println!(
-        "{}: status {}, t_end {} s, max funnel ratio {:?}, first violation {:?} s, cost {:?}, wall {:.2} s",
-        o.name,
-        m.get("status").and_then(Value::as_str).unwrap_or("-"),
-        f("t_end_s").unwrap_or(f64::NAN),
-        m.get("max_funnel_ratio"),
-        f("first_violation_time_s"),
-        f("cost_integral"),
-        f("wall_time_s").unwrap_or(f64::NAN),
-    );
+    println!("{}", run_summary(&o.name, &o.metrics));
     println!("wrote {}", out.join(&o.name).display());
-    Ok(())
+    Ok(crate::Finished::of([o
+        .metrics
+        .get("status")
+        .and_then(Value::as_str)
+        .unwrap_or("unknown")]))
 }
 
 #[cfg(test)]
