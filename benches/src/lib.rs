@@ -90,6 +90,15 @@ pub fn otcp_paper_schedule() -> control::ControllerSettings {
     s
 }
 
+/// The working `otcp` suite's settings (SPEC §10: re-evaluated reading, LQR start) with the
+/// `Schedule` recorder, the re-evaluated whole-run benchmark of issue 15.
+#[must_use]
+pub fn otcp_schedule() -> control::ControllerSettings {
+    let mut s = control::ControllerSettings::otcp();
+    s.buffer.recorder = critic::RecorderKind::Schedule { period: 0.1 };
+    s
+}
+
 /// A controller with `settings` run by the simulator for `horizon` seconds from `x0`, and
 /// the end point `(t, x, W)` of that run: the state of the per-evaluation benchmarks (with
 /// `horizon >= 2.5` s and [`pp_schedule`], a full buffer of 25 points).
