@@ -110,11 +110,133 @@ fn powu(x: f64, e: u32) -> f64 {
     }
 }
 
+/// The factors of a Jacobian entry other than its own variable's.
+#[derive(Debug, Clone, PartialEq)]
+enum Others {
+    /// Single-variable monomial: the entry is `s · d`.
+    None,
+    /// One other factor `eta_w^e`: the entry is `(s · d) · eta_w^e`.
+    One(usize, u32),
+    /// Two or more: `(s · d) · (((1 · p_a) · p_b) · …)`, factors `range` of `others`.
+    Many(std::ops::Range<usize>),
+}
+
+/// One structural non-zero `dPhi_row/deta_var` of the Jacobian, precomputed from the
+/// exponents: `(s · e · eta_var^(e − 1)) · prod_{other factors}` in exactly the order of
+/// operations of `Monomial::for_each_partial`, so that the values agree bit for bit.
+#[derive(Debug, Clone, PartialEq)]
+struct JacEntry {
+    row: usize,
+    var: usize,
+    exp: u32,
+    scale: f64,
+    others: Others,
+}
+
+/// The sparse structure of the Jacobian: its non-zeros in row-major order (rows ascending,
+/// variables ascending within a row), with `row_start[k]..row_start[k + 1]` the entries of
+/// row `k` (N + 1 offsets). [`Basis::prepare`] writes the values of the entries, in this
+/// order, into the first `nnz` elements of the scratch matrix.
+#[derive(Debug, Clone, PartialEq)]
+struct SparseJacobian {
+    entries: Vec<JacEntry>,
+    others: Vec<(usize, u32)>,
+    row_start: Vec<usize>,
+}
+
+impl SparseJacobian {
+    fn new(monomials: &[Monomial]) -> Self {
+        let mut entries = Vec::new();
+        let mut others = Vec::new();
+        let mut row_start = Vec::with_capacity(monomials.len() + 1);
+        for (row, m) in monomials.iter().enumerate() {
+            row_start.push(entries.len());
+            for (i, &(var, exp)) in m.factors.iter().enumerate() {
+                let rest: Vec<(usize, u32)> = m
+                    .factors
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, &f)| f)
+                    .collect();
+                let others_of = match rest.as_slice() {
+                    [] => Others::None,
+                    &[(w, e)] => Others::One(w, e),
+                    many => {
+                        let start = others.len();
+                        others.extend_from_slice(many);
+                        Others::Many(start..others.len())
+                    }
+                };
+                entries.push(JacEntry {
+                    row,
+                    var,
+                    exp,
+                    scale: m.scale,
+                    others: others_of,
+                });
+            }
+        }
+        row_start.push(entries.len());
+        Self {
+            entries,
+            others,
+            row_start,
+        }
+    }
+
+    /// The entry values at `eta` into `vals` (length >= nnz), in entry order.
+    #[inline]
+    fn values<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
+        for (e, out) in self.entries.iter().zip(vals.iter_mut()) {
+            let d = f64::from(e.exp) * powu(eta[e.var], e.exp - 1);
+            let sd = e.scale * d;
+            *out = match &e.others {
+                Others::None => sd,
+                &Others::One(w, x) => sd * powu(eta[w], x),
+                Others::Many(r) => {
+                    let mut p = 1.0;
+                    for &(w, x) in &self.others[r.clone()] {
+                        p *= powu(eta[w], x);
+                    }
+                    sd * p
+                }
+            };
+        }
+    }
+
+    /// `y = J v` from the values (rows summed in variable order, from 0.0).
+    #[inline]
+    fn mul<const D: usize>(&self, vals: &[f64], v: &SVector<f64, D>, y: &mut [f64]) {
+        for (k, yk) in y.iter_mut().enumerate() {
+            let (a, b) = (self.row_start[k], self.row_start[k + 1]);
+            let mut acc = 0.0;
+            for (e, &val) in self.entries[a..b].iter().zip(&vals[a..b]) {
+                acc += val * v[e.var];
+            }
+            *yk = acc;
+        }
+    }
+
+    /// `Jᵀ w` from the values (each component summed in row order, from 0.0).
+    #[inline]
+    fn tr_mul<const D: usize>(&self, vals: &[f64], w: &[f64]) -> SVector<f64, D> {
+        let mut grad = SVector::<f64, D>::zeros();
+        for (e, &val) in self.entries.iter().zip(vals) {
+            // Entries are in row order: a short `w` ends the sum as a zip over rows would.
+            let Some(&wk) = w.get(e.row) else { break };
+            grad[e.var] += val * wk;
+        }
+        grad
+    }
+}
+
 /// A basis of scaled monomials in `D` variables (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolynomialBasis<const D: usize> {
     exponents: Vec<[u32; D]>,
     monomials: Vec<Monomial>,
+    sparse: SparseJacobian,
     names: Vec<String>,
     variable: String,
 }
@@ -182,10 +304,17 @@ impl<const D: usize> PolynomialBasis<D> {
             .collect();
         Ok(Self {
             exponents,
+            sparse: SparseJacobian::new(&monomials),
             monomials,
             names,
             variable,
         })
+    }
+
+    /// Number of structural non-zeros of the Jacobian (the paper's basis: 44 of 184).
+    #[must_use]
+    pub fn jacobian_nonzeros(&self) -> usize {
+        self.sparse.entries.len()
     }
 
     /// The same basis with features named after `variable` instead of `eta` (e.g. `"x"` gives
@@ -307,7 +436,7 @@ impl PolynomialBasis<8> {
         // value directly rather than unwrapping, so that no panic path exists.
         let variable = "eta".to_string();
         let names = exps.iter().map(|p| monomial_name(&variable, p)).collect();
-        let monomials = exps
+        let monomials: Vec<Monomial> = exps
             .iter()
             .zip(&scales)
             .map(|(p, &scale)| Monomial {
@@ -322,6 +451,7 @@ impl PolynomialBasis<8> {
             .collect();
         Self {
             exponents: exps,
+            sparse: SparseJacobian::new(&monomials),
             monomials,
             names,
             variable,
@@ -422,5 +552,30 @@ impl<const D: usize> Basis<D> for PolynomialBasis<D> {
             m.for_each_partial(eta, |var, d| grad[var] += d * wk);
         }
         grad
+    }
+
+    /// Writes the values of the Jacobian's structural non-zeros (row-major, see
+    /// [`PolynomialBasis::jacobian_nonzeros`]) into the first elements of `jac` (resized to
+    /// N × D if needed); the rest of `jac` is not touched.
+    fn prepare(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>) {
+        let n = self.monomials.len();
+        if jac.nrows() != n || jac.ncols() != D {
+            *jac = DMatrix::zeros(n, D);
+        }
+        self.sparse.values(eta, jac.as_mut_slice());
+    }
+
+    /// `∇Phi v` from the prepared non-zeros: bit-identical to [`Basis::jacobian_mul`].
+    fn prepared_mul(&self, jac: &DMatrix<f64>, v: &SVector<f64, D>, y: &mut DVector<f64>) {
+        let n = self.monomials.len();
+        if y.len() != n {
+            *y = DVector::zeros(n);
+        }
+        self.sparse.mul(jac.as_slice(), v, y.as_mut_slice());
+    }
+
+    /// `∇Phiᵀ w` from the prepared non-zeros: bit-identical to [`Basis::jacobian_tr_mul`].
+    fn prepared_tr_mul(&self, jac: &DMatrix<f64>, w: &DVector<f64>) -> SVector<f64, D> {
+        self.sparse.tr_mul(jac.as_slice(), w.as_slice())
     }
 }

@@ -59,8 +59,9 @@
 //! implementation kept in the crate). `Frozen` is unchanged (`k_e (b + S W)`).
 //!
 //! At the current point the Jacobian enters only through `∇Phiᵀ W` and `∇Phi etadot`, which the
-//! basis computes without the dense `N × D` matrix ([`Basis::jacobian_tr_mul`],
-//! [`Basis::jacobian_mul`]).
+//! basis computes without the dense `N × D` matrix, from its non-zeros evaluated once per point
+//! ([`Basis::prepare`], [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`]; bit-identical to
+//! [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`]).
 //!
 //! **Normalisation** (Vamvoudakis–Lewis 2010, optional): each `Y Θ~` term is divided by
 //! `(1 + YᵀY)²` (the buffer applies the same weights `w_l` to `S`, `b`).
@@ -96,6 +97,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay, Slot};
 use crate::error::{Error, Result};
+use crate::kernels::{self, Simd};
 use crate::{Basis, BufferDiagnostics, Problem};
 
 /// Real-axis stability bound of classical RK4: `|R(−x)| = 1` at `x = 2.785293563405282`,
@@ -436,6 +438,56 @@ pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
     replay_lambda_max: f64,
     ws: Workspace,
     cache: SlotCache,
+    frozen: FrozenReplay,
+    simd: Simd,
+}
+
+/// The `Frozen` replay term `k_e (b + S W)` in the form the per-step kernel reads: `−k_e S`
+/// column-major with padded columns ([`kernels::padded`] rows) and `−k_e b`, rewritten from the
+/// buffer's `S`, `b` whenever the buffer changes. The products `(−k_e) S_ij` are those nalgebra's
+/// `gemv(−k_e, S, W, 1)` forms first, so the sum is bit-identical to it (module tests).
+#[derive(Debug, Clone)]
+struct FrozenReplay {
+    ld: usize,
+    s: Vec<f64>,
+    b: Vec<f64>,
+    /// Padded accumulator (ld).
+    acc: Vec<f64>,
+}
+
+impl FrozenReplay {
+    fn new(n: usize) -> Self {
+        let ld = kernels::padded(n);
+        Self {
+            ld,
+            s: vec![0.0; ld * n],
+            b: vec![0.0; n],
+            acc: vec![0.0; ld],
+        }
+    }
+
+    fn load(&mut self, k_e: f64, s: &DMatrix<f64>, b: &DVector<f64>) {
+        let neg = -k_e;
+        for (j, col) in s.column_iter().enumerate() {
+            for (dst, &v) in self.s[j * self.ld..].iter_mut().zip(col.iter()) {
+                *dst = neg * v;
+            }
+        }
+        for (dst, &v) in self.b.iter_mut().zip(b.iter()) {
+            // nalgebra's axpy(−k_e, b, 1): `(−k_e) · b_i · 1 + 1 · out_i`.
+            *dst = neg * v;
+        }
+    }
+
+    /// `out ← out + (−k_e) (S w + b)`, in nalgebra's order (`gemv`, then `axpy`).
+    fn add_to(&mut self, simd: Simd, w: &DVector<f64>, out: &mut DVector<f64>) {
+        let n = out.len();
+        self.acc[..n].copy_from_slice(out.as_slice());
+        kernels::gemv_acc(simd, &self.s, self.ld, w.as_slice(), &mut self.acc);
+        for ((o, &a), &b) in out.iter_mut().zip(&self.acc).zip(&self.b) {
+            *o = b + a;
+        }
+    }
 }
 
 /// Relative part of the cost-separability check at insertion ([`Error::CostNotSeparable`]):
@@ -450,20 +502,31 @@ pub const SEPARABILITY_ABSOLUTE_TOLERANCE: f64 = 1e-14;
 /// `c_l = ∇Phi(eta_l) F(eta_l, t_l)` (N), `A_l = ∇Phi(eta_l) G(eta_l, t_l)` (N × M),
 /// `q_l = r(eta_l, 0, t_l)`.
 ///
-/// Layout: one column-major `N × (P+1)(M+1)` block, slot `l` in columns `l(M+1) ..
-/// l(M+1)+M` as `[c_l | A_l]`, so the stored slots `0..k` are the first `k(M+1)` columns and
-/// the replay sum is two matrix–vector products over them (`Bᵀ W`, then `B z`). Allocated once.
+/// Layout: the block `C = [c_0 | A_0 | c_1 | A_1 | …]` (`N × (P+1)(M+1)`), slot `l` in columns
+/// `l(M+1) .. l(M+1)+M`, so the stored slots `0..k` are the first `k(M+1)` columns and the
+/// replay sum is two matrix–vector products over them (`Cᵀ W`, then `C κ`). `C` is kept twice,
+/// padded for the kernels ([`kernels`]): column-major (`cm`, column stride `ld_cm`), read by `C κ`
+/// with rows as SIMD lanes, and row-major (`rm`, row stride `ld_rm`), read by `Cᵀ W` with
+/// columns as lanes. Both are bit-identical to nalgebra's `gemv`/`gemv_tr` on the plain block.
+/// Allocated once.
 #[derive(Debug, Clone)]
 struct SlotCache {
     m: usize,
-    block: DMatrix<f64>,
+    n: usize,
+    ld_cm: usize,
+    ld_rm: usize,
+    cm: Vec<f64>,
+    rm: Vec<f64>,
     q: Vec<f64>,
-    /// `blockᵀ W` over the stored columns: `[c_lᵀW, (A_lᵀW)ᵀ]` per slot.
-    z: DVector<f64>,
+    /// `Cᵀ W` over the stored columns: `[c_lᵀW, (A_lᵀW)ᵀ]` per slot (padded length).
+    z: Vec<f64>,
     /// Coefficients of the replay sum per column: `[κ_l, κ_l mu_lᵀ]`, `κ_l = −k_e w_l Θ~_l`.
-    coef: DVector<f64>,
+    coef: Vec<f64>,
     /// Scratch (N).
     y: DVector<f64>,
+    /// Padded accumulator of `C κ` (`ld_cm`).
+    acc: Vec<f64>,
+    simd: Simd,
 }
 
 /// Policy, cost and residual of a cached slot under the `W` of the last projection.
@@ -474,14 +537,45 @@ struct SlotEval<const M: usize> {
 }
 
 impl SlotCache {
-    fn new(n: usize, m: usize, p: usize) -> Self {
+    fn new(n: usize, m: usize, p: usize, simd: Simd) -> Self {
+        let cols = (p + 1) * (m + 1);
+        let (ld_cm, ld_rm) = (kernels::padded(n), kernels::padded(cols));
         Self {
             m,
-            block: DMatrix::zeros(n, (p + 1) * (m + 1)),
+            n,
+            ld_cm,
+            ld_rm,
+            cm: vec![0.0; ld_cm * cols],
+            rm: vec![0.0; n * ld_rm],
             q: vec![0.0; p + 1],
-            z: DVector::zeros((p + 1) * (m + 1)),
-            coef: DVector::zeros((p + 1) * (m + 1)),
+            z: vec![0.0; ld_rm],
+            coef: vec![0.0; cols],
             y: DVector::zeros(n),
+            acc: vec![0.0; ld_cm],
+            simd,
+        }
+    }
+
+    /// Column `c` of the block (N).
+    fn column(&self, c: usize) -> &[f64] {
+        &self.cm[c * self.ld_cm..c * self.ld_cm + self.n]
+    }
+
+    /// Writes column `c` of the block (both copies).
+    fn set_column(&mut self, c: usize, v: &DVector<f64>) {
+        let (ld_cm, ld_rm) = (self.ld_cm, self.ld_rm);
+        for (i, &x) in v.iter().enumerate() {
+            self.cm[c * ld_cm + i] = x;
+            self.rm[i * ld_rm + c] = x;
+        }
+    }
+
+    /// Swaps columns `a` and `b` of the block (both copies).
+    fn swap_columns(&mut self, a: usize, b: usize) {
+        let (ld_cm, ld_rm) = (self.ld_cm, self.ld_rm);
+        for i in 0..self.n {
+            self.cm.swap(a * ld_cm + i, b * ld_cm + i);
+            self.rm.swap(i * ld_rm + a, i * ld_rm + b);
         }
     }
 
@@ -500,7 +594,7 @@ impl SlotCache {
         let wd = self.width();
         let st = self.staging();
         for j in 0..wd {
-            self.block.swap_columns(l * wd + j, st * wd + j);
+            self.swap_columns(l * wd + j, st * wd + j);
         }
         self.q[l] = self.q[st];
     }
@@ -524,16 +618,21 @@ impl SlotCache {
         let wd = self.width();
         let f = problem.drift(eta, t);
         let g = problem.input_matrix(eta, t);
-        basis.jacobian_mul(eta, &f, jac, &mut self.y);
-        self.block.column_mut(l * wd).copy_from(&self.y);
+        basis.prepare(eta, jac);
+        let mut y = std::mem::take(&mut self.y);
+        basis.prepared_mul(jac, &f, &mut y);
+        self.set_column(l * wd, &y);
+        let mut finite = y.iter().all(|v| v.is_finite());
         for j in 0..M {
             let gj: SVector<f64, D> = g.column(j).into_owned();
-            basis.jacobian_mul(eta, &gj, jac, &mut self.y);
-            self.block.column_mut(l * wd + 1 + j).copy_from(&self.y);
+            basis.prepared_mul(jac, &gj, &mut y);
+            self.set_column(l * wd + 1 + j, &y);
+            finite &= y.iter().all(|v| v.is_finite());
         }
+        self.y = y;
         let q = problem.state_cost(eta, t)?;
         self.q[l] = q;
-        let finite = q.is_finite() && self.block.columns(l * wd, wd).iter().all(|v| v.is_finite());
+        let finite = finite && q.is_finite();
         if finite {
             Ok(q)
         } else {
@@ -544,9 +643,14 @@ impl SlotCache {
     /// `z = blockᵀ W` over the first `k` slots.
     fn project(&mut self, k: usize, w: &DVector<f64>) {
         let cols = k * self.width();
-        self.z
-            .rows_mut(0, cols)
-            .gemv_tr(1.0, &self.block.columns(0, cols), w, 0.0);
+        kernels::gemv_tr_rows(
+            self.simd,
+            &self.rm,
+            self.ld_rm,
+            cols,
+            w.as_slice(),
+            &mut self.z,
+        );
     }
 
     /// `mu_l = −½ R⁻¹ A_lᵀ W`, `Θ~_l = q_l + mu_lᵀ R mu_l + c_lᵀ W + (A_lᵀ W)ᵀ mu_l` from the
@@ -585,9 +689,13 @@ impl SlotCache {
         y: &mut DVector<f64>,
     ) -> Result<f64> {
         let base = l * self.width();
-        y.copy_from(&self.block.column(base));
+        y.as_mut_slice().copy_from_slice(self.column(base));
         for j in 0..M {
-            y.axpy(mu[j], &self.block.column(base + 1 + j), 1.0);
+            // nalgebra's `axpy(mu_j, A_j, 1)`: `mu_j · a_i · 1 + 1 · y_i` (exact factors 1).
+            let mj = mu[j];
+            for (yi, &a) in y.iter_mut().zip(self.column(base + 1 + j)) {
+                *yi += mj * a;
+            }
         }
         let y_norm2 = y.norm_squared();
         if y_norm2.is_finite() {
@@ -633,18 +741,23 @@ impl SlotCache {
             }
         }
         let cols = k * wd;
-        out.gemv(
-            1.0,
-            &self.block.columns(0, cols),
-            &self.coef.rows(0, cols),
-            1.0,
+        let n = out.len();
+        self.acc[..n].copy_from_slice(out.as_slice());
+        kernels::gemv_acc(
+            self.simd,
+            &self.cm,
+            self.ld_cm,
+            &self.coef[..cols],
+            &mut self.acc,
         );
+        out.as_mut_slice().copy_from_slice(&self.acc[..n]);
         Ok(())
     }
 }
 
 /// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point, with the basis' (sparse) Jacobian
-/// products [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`] (`jac` is their scratch).
+/// evaluated once ([`Basis::prepare`] into the scratch `jac`) for both products
+/// [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`].
 #[allow(clippy::too_many_arguments)]
 fn eval_point<B, P, const D: usize, const M: usize>(
     basis: &B,
@@ -660,14 +773,15 @@ where
     B: Basis<D>,
     P: Problem<D, M>,
 {
-    let grad = basis.jacobian_tr_mul(eta, w, jac);
+    basis.prepare(eta, jac);
+    let grad = basis.prepared_tr_mul(jac, w);
     let g = problem.input_matrix(eta, t);
     let mu: SVector<f64, M> = -0.5 * (r_inv * (g.transpose() * grad));
     if mu.iter().any(|v| !v.is_finite()) {
         return Err(nonfinite("policy mu", t));
     }
     let etadot = problem.drift(eta, t) + g * mu;
-    basis.jacobian_mul(eta, &etadot, jac, y);
+    basis.prepared_mul(jac, &etadot, y);
     finish_eval(problem, eta, t, w, y, mu)
 }
 
@@ -808,15 +922,23 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let r_inv_d = crate::care::spd_inverse("R", &rd)?;
         let r_inv = SMatrix::<f64, M, M>::from_fn(|i, j| r_inv_d[(i, j)]);
         let p = buffer.capacity();
+        let k_e = law.settings.k_e;
+        let simd = Simd::detect();
         Ok(Self {
             basis,
             law,
-            buffer,
             r,
             r_inv,
             replay_lambda_max: 0.0,
             ws: Workspace::new(n, D, p),
-            cache: SlotCache::new(n, M, p),
+            cache: SlotCache::new(n, M, p, simd),
+            frozen: {
+                let mut f = FrozenReplay::new(n);
+                f.load(k_e, buffer.s(), buffer.b());
+                f
+            },
+            simd,
+            buffer,
         })
     }
 
@@ -907,10 +1029,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         *out *= -k_c * self.law.weight(ev.y_norm2) * ev.residual;
         if k_e > 0.0 {
             match self.buffer.replay() {
-                Replay::Frozen => {
-                    out.gemv(-k_e, self.buffer.s(), w, 1.0);
-                    out.axpy(-k_e, self.buffer.b(), 1.0);
-                }
+                Replay::Frozen => self.frozen.add_to(self.simd, w, out),
                 Replay::Reevaluated => self.cache.replay_sum(
                     self.buffer.slots(),
                     w,
@@ -1154,6 +1273,15 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 outcome
             }
         };
+        if self.buffer.replay() == Replay::Frozen
+            && matches!(
+                outcome,
+                OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }
+            )
+        {
+            self.frozen
+                .load(self.law.settings.k_e, self.buffer.s(), self.buffer.b());
+        }
         self.refresh_replay_lambda(outcome, k, ev.y_norm2);
         Ok(outcome)
     }

@@ -14,6 +14,7 @@ pub mod basis;
 pub mod buffer;
 pub mod care;
 pub mod error;
+mod kernels;
 pub mod known_answer;
 pub mod law;
 pub mod projection;
@@ -116,6 +117,36 @@ pub trait Basis<const D: usize> {
         jac: &mut DMatrix<f64>,
     ) -> SVector<f64, D> {
         self.jacobian(eta, jac);
+        let mut grad = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            grad[d] = jac.column(d).dot(w);
+        }
+        grad
+    }
+    /// Evaluates the Jacobian at `eta` once into the scratch `jac` for several products at
+    /// that point ([`Basis::prepared_mul`], [`Basis::prepared_tr_mul`]); `jac` is then in the
+    /// basis' own layout (opaque to the caller) and is resized to N × D if needed (allocates).
+    ///
+    /// Provided: the dense Jacobian ([`Basis::jacobian`]). A basis with a sparse Jacobian
+    /// stores only its non-zeros ([`PolynomialBasis`] does).
+    fn prepare(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>) {
+        self.jacobian(eta, jac);
+    }
+    /// `y = ∇Phi v` from a `jac` written by [`Basis::prepare`]; equal, bit for bit, to
+    /// [`Basis::jacobian_mul`] at the prepared point. `y` is resized to N if needed.
+    ///
+    /// Provided: the dense product (as the provided [`Basis::jacobian_mul`]).
+    fn prepared_mul(&self, jac: &DMatrix<f64>, v: &SVector<f64, D>, y: &mut DVector<f64>) {
+        if y.len() != jac.nrows() {
+            *y = DVector::zeros(jac.nrows());
+        }
+        y.gemv(1.0, jac, v, 0.0);
+    }
+    /// `∇Phiᵀ w` from a `jac` written by [`Basis::prepare`]; equal, bit for bit, to
+    /// [`Basis::jacobian_tr_mul`] at the prepared point.
+    ///
+    /// Provided: the dense product (as the provided [`Basis::jacobian_tr_mul`]).
+    fn prepared_tr_mul(&self, jac: &DMatrix<f64>, w: &DVector<f64>) -> SVector<f64, D> {
         let mut grad = SVector::<f64, D>::zeros();
         for d in 0..D {
             grad[d] = jac.column(d).dot(w);

@@ -94,6 +94,30 @@ fn check_products<const D: usize, B: Basis<D>>(
     );
 }
 
+/// The prepared products ([`Basis::prepare`] once, then both products) equal the one-shot
+/// products bit for bit, also from a scratch of the wrong size and after another point.
+fn check_prepared<const D: usize, B: Basis<D>>(
+    b: &B,
+    eta: &SVector<f64, D>,
+    v: &SVector<f64, D>,
+    w: &DVector<f64>,
+) {
+    let n = b.len();
+    let mut scratch = DMatrix::from_element(n, D, f64::NAN);
+    let mut y = DVector::from_element(n, f64::NAN);
+    b.jacobian_mul(eta, v, &mut scratch, &mut y);
+    let g = b.jacobian_tr_mul(eta, w, &mut scratch);
+    let mut jac = DMatrix::from_element(2, 1, f64::NAN);
+    b.prepare(&(eta * 0.5 + v), &mut jac);
+    b.prepare(eta, &mut jac);
+    let mut yp = DVector::from_element(1, f64::NAN);
+    b.prepared_mul(&jac, v, &mut yp);
+    let gp = b.prepared_tr_mul(&jac, w);
+    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(y.as_slice()), bits(yp.as_slice()), "J v prepared");
+    assert_eq!(bits(g.as_slice()), bits(gp.as_slice()), "J^T w prepared");
+}
+
 fn vec_in<const D: usize>(range: f64) -> impl Strategy<Value = SVector<f64, D>> {
     prop::collection::vec(-range..range, D).prop_map(|v| SVector::from_column_slice(&v))
 }
@@ -109,7 +133,9 @@ proptest! {
     ) {
         let b = PolynomialBasis::<8>::paper();
         check_products(&b, &eta, &v, &w);
-        check_products(&DenseOnly(b), &eta, &v, &w);
+        check_prepared(&b, &eta, &v, &w);
+        check_products(&DenseOnly(b.clone()), &eta, &v, &w);
+        check_prepared(&DenseOnly(b), &eta, &v, &w);
     }
 
     #[test]
@@ -117,6 +143,7 @@ proptest! {
         eta in vec_in::<4>(2.0), v in vec_in::<4>(3.0), w in dvec_in(10, 3.0)
     ) {
         check_products(&PolynomialBasis::<4>::quadratic().expect("basis"), &eta, &v, &w);
+        check_prepared(&PolynomialBasis::<4>::quadratic().expect("basis"), &eta, &v, &w);
     }
 
     #[test]
@@ -125,6 +152,7 @@ proptest! {
     ) {
         let b = mixed_basis();
         check_products(&b, &eta, &v, &w);
+        check_prepared(&b, &eta, &v, &w);
         check_products(&DenseOnly(b), &eta, &v, &w);
     }
 }
@@ -137,6 +165,10 @@ fn sparse_products_are_exact_at_zero_coordinates() {
     let v = SVector::<f64, 5>::new(1.0, -2.0, 0.5, 3.0, -1.0);
     let w = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5, 0.25, -3.0, 2.0]);
     check_products(&b, &eta, &v, &w);
+    check_prepared(&b, &eta, &v, &w);
+    // A short `w` ends the transposed product where the one-shot route's zip ends.
+    let short = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5]);
+    check_prepared(&b, &eta, &v, &short);
 }
 
 // ---- the law: fast = reference ----
