@@ -340,6 +340,63 @@ pub enum OfferOutcome {
     Skipped(SkipReason),
 }
 
+/// Where an offer in the `Reevaluated` reading gets the current rows of the stored slots, and
+/// what it does before storing: asked only when needed ([`ExperienceBuffer::offer_lazy`]), so
+/// that an offer that is skipped (full schedule, candidate not novel) costs nothing beyond its
+/// own checks.
+pub trait RowSource<const D: usize> {
+    /// `|Y − Y_l|²` for the current row `Y_l` of stored slot `l`, summed over the features in
+    /// order (as [`novelty_distance2`]).
+    ///
+    /// # Errors
+    /// Implementation-defined (e.g. a non-finite policy at the slot).
+    fn distance2(&mut self, slots: &[Slot<D>], l: usize, y: &DVector<f64>) -> Result<f64>;
+    /// The current rows of all stored slots (`slots.len() × N`, row l = slot l).
+    ///
+    /// # Errors
+    /// Implementation-defined.
+    fn rows(&mut self, slots: &[Slot<D>]) -> Result<&DMatrix<f64>>;
+    /// Called once before the candidate is stored (appended or swapped in); an error stores
+    /// nothing.
+    ///
+    /// # Errors
+    /// Implementation-defined.
+    fn before_store(&mut self) -> Result<()>;
+}
+
+/// `Σ_i (y_i − row(i))²` in feature order: the novelty test's distance (`|Y − Y_last|²`).
+pub fn novelty_distance2(y: &DVector<f64>, row: impl Fn(usize) -> f64) -> f64 {
+    let mut d2 = 0.0;
+    for (i, &yi) in y.iter().enumerate() {
+        let yl = row(i);
+        d2 += (yi - yl) * (yi - yl);
+    }
+    d2
+}
+
+/// The rows given up front (the recorded rows when `None`), nothing to do before storing: the
+/// plain [`ExperienceBuffer::offer`].
+struct GivenRows<'a>(Option<&'a DMatrix<f64>>);
+
+impl<const D: usize> RowSource<D> for GivenRows<'_> {
+    fn distance2(&mut self, slots: &[Slot<D>], l: usize, y: &DVector<f64>) -> Result<f64> {
+        Ok(match self.0 {
+            Some(r) => novelty_distance2(y, |i| r[(l, i)]),
+            None => novelty_distance2(y, |i| slots[l].y[i]),
+        })
+    }
+    fn rows(&mut self, slots: &[Slot<D>]) -> Result<&DMatrix<f64>> {
+        self.0.ok_or_else(|| Error::DimensionMismatch {
+            what: "current_rows (recorded rows are used instead)".into(),
+            expected: slots.len(),
+            got: 0,
+        })
+    }
+    fn before_store(&mut self) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// The criterion values of the last swap search (for logs and tests).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SwapSearchReport {
@@ -386,6 +443,26 @@ pub struct ExperienceBuffer<const D: usize> {
     modifications: usize,
     last_search: Option<SwapSearchReport>,
     work: SearchWorkspace,
+}
+
+/// The first non-finite part of an offer, named.
+fn nonfinite_offer<const D: usize>(
+    t: f64,
+    eta: &SVector<f64, D>,
+    y: &DVector<f64>,
+    theta: f64,
+) -> Option<&'static str> {
+    if !t.is_finite() {
+        Some("offered time")
+    } else if !eta.iter().all(|v| v.is_finite()) {
+        Some("offered eta")
+    } else if !y.iter().all(|v| v.is_finite()) {
+        Some("offered regressor Y")
+    } else if !theta.is_finite() {
+        Some("offered Theta")
+    } else {
+        None
+    }
 }
 
 impl<const D: usize> ExperienceBuffer<D> {
@@ -502,19 +579,10 @@ impl<const D: usize> ExperienceBuffer<D> {
             }
             _ => None,
         };
-        let nonfinite = if !t.is_finite() {
-            Some("offered time")
-        } else if !eta.iter().all(|v| v.is_finite()) {
-            Some("offered eta")
-        } else if !y.iter().all(|v| v.is_finite()) {
-            Some("offered regressor Y")
-        } else if !theta.is_finite() {
-            Some("offered Theta")
-        } else if rows.is_some_and(|r| !r.iter().all(|v| v.is_finite())) {
-            Some("current_rows")
-        } else {
-            None
-        };
+        let nonfinite = nonfinite_offer(t, eta, y, theta).or_else(|| {
+            rows.is_some_and(|r| !r.iter().all(|v| v.is_finite()))
+                .then_some("current_rows")
+        });
         if let Some(what) = nonfinite {
             self.refused_nonfinite += 1;
             return Err(Error::NonFinite {
@@ -522,6 +590,69 @@ impl<const D: usize> ExperienceBuffer<D> {
                 time: t,
             });
         }
+        self.offer_core(
+            search,
+            t,
+            eta,
+            y,
+            theta,
+            rows.is_some(),
+            &mut GivenRows(rows),
+        )
+    }
+
+    /// [`ExperienceBuffer::offer`] in the `Reevaluated` reading with the current rows asked of
+    /// `src` only when the recorder needs them (the novelty test: the last stored slot's row;
+    /// a swap search: all rows), and `src.before_store()` called before the candidate is
+    /// stored. Decisions and results equal [`ExperienceBuffer::offer`] given the same rows;
+    /// an offer that is skipped asks for no rows. In `Frozen` the recorded rows are used and
+    /// `src` is asked only `before_store`.
+    ///
+    /// # Errors
+    /// As [`ExperienceBuffer::offer`]; [`Error::NonFinite`] (counted) if the rows `src` gives
+    /// are not finite; the errors of `src`.
+    pub fn offer_lazy(
+        &mut self,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+        src: &mut dyn RowSource<D>,
+    ) -> Result<OfferOutcome> {
+        let n = self.settings.n_features;
+        if y.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "offered regressor Y (basis size N)".into(),
+                expected: n,
+                got: y.len(),
+            });
+        }
+        if let Some(what) = nonfinite_offer(t, eta, y, theta) {
+            self.refused_nonfinite += 1;
+            return Err(Error::NonFinite {
+                what: what.into(),
+                time: t,
+            });
+        }
+        let search = self.settings.settings.search;
+        let reevaluated = self.settings.settings.replay == Replay::Reevaluated;
+        self.offer_core(search, t, eta, y, theta, reevaluated, src)
+    }
+
+    /// The recorder's decision and the store, after the input checks; `current` says whether
+    /// `src` gives the current rows (else the recorded rows are used).
+    #[allow(clippy::too_many_arguments)]
+    fn offer_core(
+        &mut self,
+        search: SwapSearch,
+        t: f64,
+        eta: &SVector<f64, D>,
+        y: &DVector<f64>,
+        theta: f64,
+        current: bool,
+        src: &mut dyn RowSource<D>,
+    ) -> Result<OfferOutcome> {
+        let n = self.settings.n_features;
         let y_norm = y.norm();
         if y_norm <= MIN_REGRESSOR_NORM {
             return Ok(OfferOutcome::Skipped(SkipReason::SmallRegressor));
@@ -542,29 +673,41 @@ impl<const D: usize> ExperienceBuffer<D> {
                 if k < self.schedule_next || (t - kf * period).abs() > window {
                     return Ok(OfferOutcome::Skipped(SkipReason::OffSchedule));
                 }
+                src.before_store()?;
                 self.schedule_next = k + 1;
                 Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)))
             }
             RecorderKind::SvMax { eps_new } | RecorderKind::SvMaxRank { eps_new, .. } => {
                 if let Some(l) = self.last {
-                    let mut d2 = 0.0;
-                    for i in 0..n {
-                        let yl = match rows {
-                            Some(r) => r[(l, i)],
-                            None => self.slots[l].y[i],
-                        };
-                        d2 += (y[i] - yl) * (y[i] - yl);
-                    }
+                    let d2 = if current {
+                        src.distance2(&self.slots[..self.stored], l, y)?
+                    } else {
+                        novelty_distance2(y, |i| self.slots[l].y[i])
+                    };
                     if d2.sqrt() < eps_new * y_norm {
                         return Ok(OfferOutcome::Skipped(SkipReason::NotNovel));
                     }
                 }
                 if self.stored < p {
+                    src.before_store()?;
                     return Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)));
                 }
                 let k = match self.settings.settings.recorder {
                     RecorderKind::SvMaxRank { rank, .. } => rank,
                     _ => n,
+                };
+                let rows = if current {
+                    let r = src.rows(&self.slots[..self.stored])?;
+                    if !r.iter().all(|v| v.is_finite()) {
+                        self.refused_nonfinite += 1;
+                        return Err(Error::NonFinite {
+                            what: "current_rows".into(),
+                            time: t,
+                        });
+                    }
+                    Some(r)
+                } else {
+                    None
                 };
                 self.work.load_rows(&self.slots[..self.stored], rows);
                 let report = self.work.search(search, y, k)?;
@@ -572,6 +715,7 @@ impl<const D: usize> ExperienceBuffer<D> {
                 let accepted = report.best > report.current + margin;
                 self.last_search = Some(SwapSearchReport { accepted, ..report });
                 if accepted {
+                    src.before_store()?;
                     self.replace(report.best_slot, t, eta, y, theta);
                     Ok(OfferOutcome::Swapped {
                         slot: report.best_slot,

@@ -88,9 +88,11 @@
 //! therefore compares `stiffness = dt λ_max(Γ) (k_c c |Y|² + k_e λ_max(S))` with that bound. It is
 //! a *sufficient* condition for the linearised law (never a false "fine"), conservative by at
 //! most a factor 2 (`λ_max(A + B) ≥ max(λ_max A, λ_max B)`), and by `cond(Γ)` for a non-scalar
-//! `Γ`. `λ_max(S)` is refreshed at every offer ([`Critic::offer`]) by a warm-started power
-//! iteration (in `Reevaluated`, on `S` formed with the current rows), so the check itself is
-//! O(1). What happens when it fails is set by [`StepCheck`].
+//! `Γ`. `λ_max(S)` is refreshed whenever an offer changes the buffer ([`Critic::offer`]) by a
+//! warm-started power iteration, so the check itself is O(1). In `Frozen` `S` changes only
+//! then; in `Reevaluated` `S` is formed with the current rows under the `W` of that offer (its
+//! drift with `W` between changes is not followed). What happens when it fails is set by
+//! [`StepCheck`].
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -653,6 +655,16 @@ impl SlotCache {
         );
     }
 
+    /// `z` of slot `l`'s columns alone, the same numbers [`SlotCache::project`] gives them
+    /// (each is nalgebra's dot of the column with `W`, as `gemv_tr` takes it).
+    fn project_slot(&mut self, l: usize, w: &DVector<f64>) {
+        let wd = self.width();
+        for c in l * wd..(l + 1) * wd {
+            let col = nalgebra::DVectorView::from_slice(self.column(c), self.n);
+            self.z[c] = col.dot(w);
+        }
+    }
+
     /// `mu_l = −½ R⁻¹ A_lᵀ W`, `Θ~_l = q_l + mu_lᵀ R mu_l + c_lᵀ W + (A_lᵀ W)ᵀ mu_l` from the
     /// last [`SlotCache::project`] (`t` = the slot's time, for errors only). `O(M²)`.
     fn eval<const M: usize>(
@@ -752,6 +764,90 @@ impl SlotCache {
         );
         out.as_mut_slice().copy_from_slice(&self.acc[..n]);
         Ok(())
+    }
+}
+
+/// The rows `Y_l` of `slots` under `w` from the cache (`Reevaluated`) into `ws.rows[k]`
+/// (`k = slots.len()`) with their weights; returns the sum of squared residuals.
+#[allow(clippy::too_many_arguments)]
+fn cached_rows_into<const D: usize, const M: usize>(
+    cache: &mut SlotCache,
+    law: &ValidLaw,
+    r: &SMatrix<f64, M, M>,
+    r_inv: &SMatrix<f64, M, M>,
+    slots: &[Slot<D>],
+    w: &DVector<f64>,
+    ws: &mut Workspace,
+) -> Result<f64> {
+    let k = slots.len();
+    cache.project(k, w);
+    let mut ss = 0.0;
+    for (l, slot) in slots.iter().enumerate() {
+        let ev = cache.eval(l, r, r_inv, slot.t)?;
+        let y_norm2 = cache.regressor(l, &ev.mu, slot.t, &mut ws.y_l)?;
+        ws.rows[k].row_mut(l).tr_copy_from(&ws.y_l);
+        ws.row_weights[l] = law.weight(y_norm2);
+        ss += ev.residual * ev.residual;
+    }
+    Ok(ss)
+}
+
+/// What [`ExperienceBuffer::offer_lazy`] asks of the critic in the `Reevaluated` reading:
+/// rows from the slot cache under `w` (the last slot's alone for the novelty test), and, before
+/// the candidate is stored, its cached data staged and the cost split checked.
+struct CachedRows<'a, B, P, const D: usize, const M: usize> {
+    basis: &'a B,
+    law: &'a ValidLaw,
+    r: &'a SMatrix<f64, M, M>,
+    r_inv: &'a SMatrix<f64, M, M>,
+    problem: &'a P,
+    cache: &'a mut SlotCache,
+    ws: &'a mut Workspace,
+    w: &'a DVector<f64>,
+    t: f64,
+    eta: &'a SVector<f64, D>,
+    ev: &'a Evaluation<M>,
+    /// `Some(k)` once `ws.rows[k]` holds the current rows of the first `k` slots.
+    rows_of: Option<usize>,
+}
+
+impl<B, P, const D: usize, const M: usize> crate::buffer::RowSource<D>
+    for CachedRows<'_, B, P, D, M>
+where
+    B: Basis<D>,
+    P: Problem<D, M>,
+{
+    fn distance2(&mut self, slots: &[Slot<D>], l: usize, y: &DVector<f64>) -> Result<f64> {
+        // The same numbers as row l of `cached_rows_into`: z of slot l's columns by the same
+        // dot products, then its policy and regressor.
+        self.cache.project_slot(l, self.w);
+        let t_l = slots[l].t;
+        let ev = self.cache.eval(l, self.r, self.r_inv, t_l)?;
+        self.cache.regressor(l, &ev.mu, t_l, &mut self.ws.y_l)?;
+        let row = &self.ws.y_l;
+        Ok(crate::buffer::novelty_distance2(y, |i| row[i]))
+    }
+
+    fn rows(&mut self, slots: &[Slot<D>]) -> Result<&DMatrix<f64>> {
+        let k = slots.len();
+        cached_rows_into(
+            self.cache, self.law, self.r, self.r_inv, slots, self.w, self.ws,
+        )?;
+        self.rows_of = Some(k);
+        Ok(&self.ws.rows[k])
+    }
+
+    fn before_store(&mut self) -> Result<()> {
+        let st = self.cache.staging();
+        let q = self.cache.build(
+            st,
+            self.basis,
+            self.problem,
+            self.eta,
+            self.t,
+            &mut self.ws.jac,
+        )?;
+        check_separable(self.r, self.t, q, self.ev)
     }
 }
 
@@ -1121,15 +1217,19 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let k = self.buffer.stored();
         let reevaluated = self.buffer.replay() == Replay::Reevaluated;
         if reevaluated {
-            self.cache.project(k, w);
+            return cached_rows_into(
+                &mut self.cache,
+                &self.law,
+                &self.r,
+                &self.r_inv,
+                self.buffer.slots(),
+                w,
+                &mut self.ws,
+            );
         }
         let mut ss = 0.0;
         for (l, slot) in self.buffer.slots().iter().enumerate() {
-            let (residual, y_norm2) = if reevaluated {
-                let ev = self.cache.eval(l, &self.r, &self.r_inv, slot.t)?;
-                let y_norm2 = self.cache.regressor(l, &ev.mu, slot.t, &mut self.ws.y_l)?;
-                (ev.residual, y_norm2)
-            } else {
+            let (residual, y_norm2) = {
                 let ev = eval_point(
                     &self.basis,
                     &self.r_inv,
@@ -1224,17 +1324,104 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
     }
 
     /// Offers the point `(t, eta)` to the recorder (between integration steps): computes the
-    /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the stored rows are recomputed under `w`
-    /// for the SV test (from the cached slot data). Then refreshes `λ_max(S)` for
-    /// [`Critic::check_step`]. In `Reevaluated` the candidate's `W`-independent data (`c`, `A`,
-    /// `q`, module docs) are computed here and kept if it is stored.
+    /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the current rows are computed under `w`
+    /// from the cached slot data only as the recorder needs them
+    /// ([`ExperienceBuffer::offer_lazy`]: the last slot's row for the novelty test, all rows for
+    /// a swap search, none for a schedule), and the candidate's `W`-independent data (`c`, `A`,
+    /// `q`, module docs) only when it is stored. When the buffer changed, refreshes `λ_max(S)`
+    /// for [`Critic::check_step`]. Outcomes, buffer and cache equal [`Critic::offer_reference`]
+    /// bit for bit (tests).
     ///
     /// # Errors
-    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`]; in `Reevaluated`,
-    /// [`Error::CostNotSeparable`] if the problem's running cost at the candidate is not
-    /// `r(eta, 0, t) + muᵀ R mu` with the critic's `R`, and [`Error::NonFinite`] if its cached
-    /// data are not finite. On any error nothing is stored.
+    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`]; in `Reevaluated`, for a
+    /// candidate about to be stored, [`Error::CostNotSeparable`] if the problem's running cost
+    /// there is not `r(eta, 0, t) + muᵀ R mu` with the critic's `R`, and [`Error::NonFinite`] if
+    /// its cached data are not finite. On any error nothing is stored.
     pub fn offer<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        t: f64,
+        eta: &SVector<f64, D>,
+        w: &DVector<f64>,
+    ) -> Result<OfferOutcome> {
+        self.check_len("weights W", w.len())?;
+        let ev = eval_point(
+            &self.basis,
+            &self.r_inv,
+            problem,
+            eta,
+            t,
+            w,
+            &mut self.ws.jac,
+            &mut self.ws.cand,
+        )?;
+        let k = self.buffer.stored();
+        let outcome = match self.buffer.replay() {
+            Replay::Frozen => self.buffer.offer(t, eta, &self.ws.cand, ev.theta, None)?,
+            Replay::Reevaluated => {
+                // The rows, the candidate's cached data and the cost-split check only when the
+                // recorder needs them (RowSource); staged before the buffer changes, so that an
+                // error leaves buffer and cache consistent.
+                let cand = std::mem::take(&mut self.ws.cand);
+                let mut src = CachedRows {
+                    basis: &self.basis,
+                    law: &self.law,
+                    r: &self.r,
+                    r_inv: &self.r_inv,
+                    problem,
+                    cache: &mut self.cache,
+                    ws: &mut self.ws,
+                    w,
+                    t,
+                    eta,
+                    ev: &ev,
+                    rows_of: None,
+                };
+                let outcome = self.buffer.offer_lazy(t, eta, &cand, ev.theta, &mut src);
+                let rows_of = src.rows_of;
+                self.ws.cand = cand;
+                let outcome = outcome?;
+                if let OfferOutcome::Appended(l) | OfferOutcome::Swapped { slot: l } = outcome {
+                    self.cache.commit(l);
+                    // The power iteration below reads the rows of the slots before the change.
+                    if rows_of != Some(k) {
+                        cached_rows_into(
+                            &mut self.cache,
+                            &self.law,
+                            &self.r,
+                            &self.r_inv,
+                            &self.buffer.slots()[..k],
+                            w,
+                            &mut self.ws,
+                        )?;
+                    }
+                }
+                outcome
+            }
+        };
+        if matches!(
+            outcome,
+            OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }
+        ) {
+            if self.buffer.replay() == Replay::Frozen {
+                self.frozen
+                    .load(self.law.settings.k_e, self.buffer.s(), self.buffer.b());
+            }
+            self.refresh_replay_lambda(outcome, k, ev.y_norm2);
+        }
+        Ok(outcome)
+    }
+
+    /// [`Critic::offer`] the straightforward way: the candidate's cached data staged and the
+    /// stored rows recomputed at every offer, `λ_max(S)` refreshed after every offer. The
+    /// reference the tests compare [`Critic::offer`] against (same outcomes, same buffer and
+    /// cache, bit for bit; `λ_max(S)` to the power iteration's tolerance).
+    ///
+    /// # Errors
+    /// As [`Critic::offer`], and [`Error::CostNotSeparable`] also for a candidate that is not
+    /// stored.
+    #[doc(hidden)]
+    pub fn offer_reference<P: Problem<D, M>>(
         &mut self,
         problem: &P,
         t: f64,
@@ -1495,10 +1682,9 @@ where
     } else {
         *v /= norm;
     }
-    let mut rho = 0.0;
     for it in 0..200 {
         apply(v, u);
-        let new_rho = v.dot(u);
+        let rho = v.dot(u);
         let un = u.norm();
         if !un.is_finite() || un <= 0.0 {
             // S v = 0: restart once from the uniform vector, else S = 0 on what we can see.
@@ -1508,10 +1694,10 @@ where
             }
             return 0.0;
         }
-        let converged = (new_rho - rho).abs() <= 1e-10 * new_rho.abs();
-        rho = new_rho;
-        // residual |u − ρ v|
+        // residual |u − ρ v|: bounds |λ − ρ| for the symmetric S. Called only when the buffer
+        // changed, so the iteration can afford to converge to it (not just ρ to 1e-10).
         let res2 = (u.norm_squared() - rho * rho).max(0.0);
+        let converged = res2 <= 1e-16 * rho * rho;
         v.copy_from(u);
         *v /= un;
         if converged {

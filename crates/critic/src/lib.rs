@@ -21,7 +21,7 @@ pub mod projection;
 pub use basis::PolynomialBasis;
 pub use buffer::{
     BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection, OfferOutcome, RecorderKind,
-    Replay, SkipReason, Slot, SwapSearch, ValidBufferSettings,
+    Replay, RowSource, SkipReason, Slot, SwapSearch, ValidBufferSettings,
 };
 pub use care::{care, solve_care, CareSolution};
 pub use error::{Error, Result};

@@ -574,3 +574,112 @@ fn an_inconsistent_state_cost_override_is_refused() {
     assert!(matches!(e, Error::CostNotSeparable { .. }), "{e}");
     assert_eq!(c.buffer().stored(), 0);
 }
+
+// ---- the offer: lazy rows = rows at every offer ----
+
+/// Bits of a vector (equality tests: `==` on floats is denied by the lints).
+fn bit_pattern(v: &DVector<f64>) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// `Critic::offer` (rows and candidate data only when the recorder needs them, `λ_max(S)` only
+/// when the buffer changes) against `Critic::offer_reference` (everything at every offer), for
+/// every recorder and both readings: the same outcomes, the same stored points and regressors,
+/// the same `Ẇ` bit for bit afterwards, and `λ_max(S)` equal to the power iteration's accuracy
+/// after every change.
+fn check_offer_agrees(replay: Replay, recorder: RecorderKind, capacity: usize, h: &History) {
+    let p = Arm::new();
+    let mut fast = arm_critic(replay, recorder, capacity, false);
+    let mut reference = arm_critic(replay, recorder, capacity, false);
+    for (k, eta) in h.points.iter().enumerate() {
+        let w = &h.w_rec + &h.w_drift * (k as f64);
+        let t = 0.05 * k as f64;
+        let a = fast.offer(&p, t, eta, &w).expect("offer");
+        let b = reference
+            .offer_reference(&p, t, eta, &w)
+            .expect("offer_reference");
+        assert_eq!(a, b, "{replay:?} {recorder:?} offer {k}");
+        if matches!(a, OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }) {
+            // λ_max(S) of the buffer now (Reevaluated: rows under this offer's W), exactly.
+            let rows = match replay {
+                Replay::Frozen => fast.buffer().rows(),
+                Replay::Reevaluated => fast.current_rows(&p, &w).expect("rows").clone(),
+            };
+            let lam = (rows.transpose() * &rows)
+                .symmetric_eigen()
+                .eigenvalues
+                .max();
+            // Both are the power iteration's estimate `ρ + |Sv − ρv|` (at most 200 warm-started
+            // iterations; the reference refreshes at every offer, so its warm start differs).
+            for (what, est) in [
+                ("fast", fast.replay_lambda_max()),
+                ("reference", reference.replay_lambda_max()),
+            ] {
+                assert!(
+                    (est - lam).abs() <= 1e-3 * lam,
+                    "{what} λ {est} vs exact {lam}"
+                );
+            }
+        }
+    }
+    assert_eq!(fast.buffer().stored(), reference.buffer().stored());
+    assert_eq!(fast.buffer().swaps(), reference.buffer().swaps());
+    for (a, b) in fast.buffer().slots().iter().zip(reference.buffer().slots()) {
+        assert_eq!(bit_pattern(&a.y), bit_pattern(&b.y));
+        assert_eq!(a.t.to_bits(), b.t.to_bits());
+    }
+    let eta = SVector::<f64, 8>::from_fn(|i, _| 0.1 * (i as f64 + 1.0));
+    let w = &h.w_rec * 0.5;
+    let (mut of, mut or) = (DVector::zeros(23), DVector::zeros(23));
+    fast.wdot(&p, &eta, 1.0, &w, &mut of).expect("wdot");
+    reference.wdot(&p, &eta, 1.0, &w, &mut or).expect("wdot");
+    assert_eq!(
+        bit_pattern(&of),
+        bit_pattern(&or),
+        "{replay:?} {recorder:?} W_dot"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn lazy_offers_equal_the_reference_offers(h in history(60)) {
+        for replay in [Replay::Frozen, Replay::Reevaluated] {
+            check_offer_agrees(replay, RecorderKind::SvMax { eps_new: 0.1 }, 25, &h);
+            check_offer_agrees(replay, RecorderKind::SvMaxRank { rank: 6, eps_new: 0.1 }, 8, &h);
+            check_offer_agrees(replay, RecorderKind::Schedule { period: 0.1 }, 12, &h);
+        }
+    }
+}
+
+#[test]
+fn lazy_offers_swap_and_agree_on_a_fixed_history() {
+    let h = fixed_history(80);
+    for replay in [Replay::Frozen, Replay::Reevaluated] {
+        check_offer_agrees(
+            replay,
+            RecorderKind::SvMaxRank {
+                rank: 6,
+                eps_new: 0.1,
+            },
+            8,
+            &h,
+        );
+    }
+    // The case is meaningful: the rank-aware recorder swaps on it.
+    let p = Arm::new();
+    let mut c = arm_critic(
+        Replay::Reevaluated,
+        RecorderKind::SvMaxRank {
+            rank: 6,
+            eps_new: 0.1,
+        },
+        8,
+        false,
+    );
+    assert!(
+        replay_history(&mut c, &p, &h) > 0,
+        "no swap on the fixed history"
+    );
+}
