@@ -122,6 +122,14 @@ fn check_divergence<const N: usize>(
     w: &DVector<f64>,
     limit: f64,
 ) -> std::result::Result<(), Stop> {
+    // The common case in one branch-free pass (vectorisable); the first offender is looked for
+    // only when there is one.
+    let fine = x.iter().fold(true, |ok, v| ok & v.is_finite())
+        & w.iter()
+            .fold(true, |ok, v| ok & v.is_finite() & (v.abs() <= limit));
+    if fine {
+        return Ok(());
+    }
     if let Some((index, value)) = first_non_finite(x.as_slice()) {
         return Err(Stop::Outcome(Outcome::Diverged {
             time: t,
