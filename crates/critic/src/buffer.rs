@@ -552,13 +552,7 @@ impl<const D: usize> ExperienceBuffer<D> {
         current_rows: Option<&DMatrix<f64>>,
     ) -> Result<OfferOutcome> {
         let n = self.settings.n_features;
-        if y.len() != n {
-            return Err(Error::DimensionMismatch {
-                what: "offered regressor Y (basis size N)".into(),
-                expected: n,
-                got: y.len(),
-            });
-        }
+        self.check_offered_len(y)?;
         let rows = match (self.settings.settings.replay, current_rows) {
             (Replay::Reevaluated, Some(r)) => {
                 if r.nrows() != self.stored {
@@ -619,14 +613,7 @@ impl<const D: usize> ExperienceBuffer<D> {
         theta: f64,
         src: &mut dyn RowSource<D>,
     ) -> Result<OfferOutcome> {
-        let n = self.settings.n_features;
-        if y.len() != n {
-            return Err(Error::DimensionMismatch {
-                what: "offered regressor Y (basis size N)".into(),
-                expected: n,
-                got: y.len(),
-            });
-        }
+        self.check_offered_len(y)?;
         if let Some(what) = nonfinite_offer(t, eta, y, theta) {
             self.refused_nonfinite += 1;
             return Err(Error::NonFinite {
@@ -724,6 +711,19 @@ impl<const D: usize> ExperienceBuffer<D> {
                     Ok(OfferOutcome::Kept)
                 }
             }
+        }
+    }
+
+    fn check_offered_len(&self, y: &DVector<f64>) -> Result<()> {
+        let n = self.settings.n_features;
+        if y.len() == n {
+            Ok(())
+        } else {
+            Err(Error::DimensionMismatch {
+                what: "offered regressor Y (basis size N)".into(),
+                expected: n,
+                got: y.len(),
+            })
         }
     }
 
