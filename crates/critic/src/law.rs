@@ -59,8 +59,9 @@
 //! implementation kept in the crate). `Frozen` is unchanged (`k_e (b + S W)`).
 //!
 //! At the current point the Jacobian enters only through `∇Phiᵀ W` and `∇Phi etadot`, which the
-//! basis computes without the dense `N × D` matrix ([`Basis::jacobian_tr_mul`],
-//! [`Basis::jacobian_mul`]).
+//! basis computes without the dense `N × D` matrix, from its non-zeros evaluated once per point
+//! ([`Basis::prepare`], [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`]; bit-identical to
+//! [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`]).
 //!
 //! **Normalisation** (Vamvoudakis–Lewis 2010, optional): each `Y Θ~` term is divided by
 //! `(1 + YᵀY)²` (the buffer applies the same weights `w_l` to `S`, `b`).
@@ -87,15 +88,18 @@
 //! therefore compares `stiffness = dt λ_max(Γ) (k_c c |Y|² + k_e λ_max(S))` with that bound. It is
 //! a *sufficient* condition for the linearised law (never a false "fine"), conservative by at
 //! most a factor 2 (`λ_max(A + B) ≥ max(λ_max A, λ_max B)`), and by `cond(Γ)` for a non-scalar
-//! `Γ`. `λ_max(S)` is refreshed at every offer ([`Critic::offer`]) by a warm-started power
-//! iteration (in `Reevaluated`, on `S` formed with the current rows), so the check itself is
-//! O(1). What happens when it fails is set by [`StepCheck`].
+//! `Γ`. `λ_max(S)` is refreshed whenever an offer changes the buffer ([`Critic::offer`]) by a
+//! warm-started power iteration, so the check itself is O(1). In `Frozen` `S` changes only
+//! then; in `Reevaluated` `S` is formed with the current rows under the `W` of that offer (its
+//! drift with `W` between changes is not followed). What happens when it fails is set by
+//! [`StepCheck`].
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay, Slot};
 use crate::error::{Error, Result};
+use crate::kernels::{self, Simd};
 use crate::{Basis, BufferDiagnostics, Problem};
 
 /// Real-axis stability bound of classical RK4: `|R(−x)| = 1` at `x = 2.785293563405282`,
@@ -436,6 +440,56 @@ pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
     replay_lambda_max: f64,
     ws: Workspace,
     cache: SlotCache,
+    frozen: FrozenReplay,
+    simd: Simd,
+}
+
+/// The `Frozen` replay term `k_e (b + S W)` in the form the per-step kernel reads: `−k_e S`
+/// column-major with padded columns ([`kernels::padded`] rows) and `−k_e b`, rewritten from the
+/// buffer's `S`, `b` whenever the buffer changes. The products `(−k_e) S_ij` are those nalgebra's
+/// `gemv(−k_e, S, W, 1)` forms first, so the sum is bit-identical to it (module tests).
+#[derive(Debug, Clone)]
+struct FrozenReplay {
+    ld: usize,
+    s: Vec<f64>,
+    b: Vec<f64>,
+    /// Padded accumulator (ld).
+    acc: Vec<f64>,
+}
+
+impl FrozenReplay {
+    fn new(n: usize) -> Self {
+        let ld = kernels::padded(n);
+        Self {
+            ld,
+            s: vec![0.0; ld * n],
+            b: vec![0.0; n],
+            acc: vec![0.0; ld],
+        }
+    }
+
+    fn load(&mut self, k_e: f64, s: &DMatrix<f64>, b: &DVector<f64>) {
+        let neg = -k_e;
+        for (j, col) in s.column_iter().enumerate() {
+            for (dst, &v) in self.s[j * self.ld..].iter_mut().zip(col.iter()) {
+                *dst = neg * v;
+            }
+        }
+        for (dst, &v) in self.b.iter_mut().zip(b.iter()) {
+            // nalgebra's axpy(−k_e, b, 1): `(−k_e) · b_i · 1 + 1 · out_i`.
+            *dst = neg * v;
+        }
+    }
+
+    /// `out ← out + (−k_e) (S w + b)`, in nalgebra's order (`gemv`, then `axpy`).
+    fn add_to(&mut self, simd: Simd, w: &DVector<f64>, out: &mut DVector<f64>) {
+        let n = out.len();
+        self.acc[..n].copy_from_slice(out.as_slice());
+        kernels::gemv_acc(simd, &self.s, self.ld, w.as_slice(), &mut self.acc);
+        for ((o, &a), &b) in out.iter_mut().zip(&self.acc).zip(&self.b) {
+            *o = b + a;
+        }
+    }
 }
 
 /// Relative part of the cost-separability check at insertion ([`Error::CostNotSeparable`]):
@@ -450,20 +504,31 @@ pub const SEPARABILITY_ABSOLUTE_TOLERANCE: f64 = 1e-14;
 /// `c_l = ∇Phi(eta_l) F(eta_l, t_l)` (N), `A_l = ∇Phi(eta_l) G(eta_l, t_l)` (N × M),
 /// `q_l = r(eta_l, 0, t_l)`.
 ///
-/// Layout: one column-major `N × (P+1)(M+1)` block, slot `l` in columns `l(M+1) ..
-/// l(M+1)+M` as `[c_l | A_l]`, so the stored slots `0..k` are the first `k(M+1)` columns and
-/// the replay sum is two matrix–vector products over them (`Bᵀ W`, then `B z`). Allocated once.
+/// Layout: the block `C = [c_0 | A_0 | c_1 | A_1 | …]` (`N × (P+1)(M+1)`), slot `l` in columns
+/// `l(M+1) .. l(M+1)+M`, so the stored slots `0..k` are the first `k(M+1)` columns and the
+/// replay sum is two matrix–vector products over them (`Cᵀ W`, then `C κ`). `C` is kept twice,
+/// padded for the kernels ([`kernels`]): column-major (`cm`, column stride `ld_cm`), read by `C κ`
+/// with rows as SIMD lanes, and row-major (`rm`, row stride `ld_rm`), read by `Cᵀ W` with
+/// columns as lanes. Both are bit-identical to nalgebra's `gemv`/`gemv_tr` on the plain block.
+/// Allocated once.
 #[derive(Debug, Clone)]
 struct SlotCache {
     m: usize,
-    block: DMatrix<f64>,
+    n: usize,
+    ld_cm: usize,
+    ld_rm: usize,
+    cm: Vec<f64>,
+    rm: Vec<f64>,
     q: Vec<f64>,
-    /// `blockᵀ W` over the stored columns: `[c_lᵀW, (A_lᵀW)ᵀ]` per slot.
-    z: DVector<f64>,
+    /// `Cᵀ W` over the stored columns: `[c_lᵀW, (A_lᵀW)ᵀ]` per slot (padded length).
+    z: Vec<f64>,
     /// Coefficients of the replay sum per column: `[κ_l, κ_l mu_lᵀ]`, `κ_l = −k_e w_l Θ~_l`.
-    coef: DVector<f64>,
+    coef: Vec<f64>,
     /// Scratch (N).
     y: DVector<f64>,
+    /// Padded accumulator of `C κ` (`ld_cm`).
+    acc: Vec<f64>,
+    simd: Simd,
 }
 
 /// Policy, cost and residual of a cached slot under the `W` of the last projection.
@@ -474,14 +539,45 @@ struct SlotEval<const M: usize> {
 }
 
 impl SlotCache {
-    fn new(n: usize, m: usize, p: usize) -> Self {
+    fn new(n: usize, m: usize, p: usize, simd: Simd) -> Self {
+        let cols = (p + 1) * (m + 1);
+        let (ld_cm, ld_rm) = (kernels::padded(n), kernels::padded(cols));
         Self {
             m,
-            block: DMatrix::zeros(n, (p + 1) * (m + 1)),
+            n,
+            ld_cm,
+            ld_rm,
+            cm: vec![0.0; ld_cm * cols],
+            rm: vec![0.0; n * ld_rm],
             q: vec![0.0; p + 1],
-            z: DVector::zeros((p + 1) * (m + 1)),
-            coef: DVector::zeros((p + 1) * (m + 1)),
+            z: vec![0.0; ld_rm],
+            coef: vec![0.0; cols],
             y: DVector::zeros(n),
+            acc: vec![0.0; ld_cm],
+            simd,
+        }
+    }
+
+    /// Column `c` of the block (N).
+    fn column(&self, c: usize) -> &[f64] {
+        &self.cm[c * self.ld_cm..c * self.ld_cm + self.n]
+    }
+
+    /// Writes column `c` of the block (both copies).
+    fn set_column(&mut self, c: usize, v: &DVector<f64>) {
+        let (ld_cm, ld_rm) = (self.ld_cm, self.ld_rm);
+        for (i, &x) in v.iter().enumerate() {
+            self.cm[c * ld_cm + i] = x;
+            self.rm[i * ld_rm + c] = x;
+        }
+    }
+
+    /// Swaps columns `a` and `b` of the block (both copies).
+    fn swap_columns(&mut self, a: usize, b: usize) {
+        let (ld_cm, ld_rm) = (self.ld_cm, self.ld_rm);
+        for i in 0..self.n {
+            self.cm.swap(a * ld_cm + i, b * ld_cm + i);
+            self.rm.swap(i * ld_rm + a, i * ld_rm + b);
         }
     }
 
@@ -500,7 +596,7 @@ impl SlotCache {
         let wd = self.width();
         let st = self.staging();
         for j in 0..wd {
-            self.block.swap_columns(l * wd + j, st * wd + j);
+            self.swap_columns(l * wd + j, st * wd + j);
         }
         self.q[l] = self.q[st];
     }
@@ -524,16 +620,21 @@ impl SlotCache {
         let wd = self.width();
         let f = problem.drift(eta, t);
         let g = problem.input_matrix(eta, t);
-        basis.jacobian_mul(eta, &f, jac, &mut self.y);
-        self.block.column_mut(l * wd).copy_from(&self.y);
+        basis.prepare(eta, jac);
+        let mut y = std::mem::take(&mut self.y);
+        basis.prepared_mul(jac, &f, &mut y);
+        self.set_column(l * wd, &y);
+        let mut finite = y.iter().all(|v| v.is_finite());
         for j in 0..M {
             let gj: SVector<f64, D> = g.column(j).into_owned();
-            basis.jacobian_mul(eta, &gj, jac, &mut self.y);
-            self.block.column_mut(l * wd + 1 + j).copy_from(&self.y);
+            basis.prepared_mul(jac, &gj, &mut y);
+            self.set_column(l * wd + 1 + j, &y);
+            finite &= y.iter().all(|v| v.is_finite());
         }
+        self.y = y;
         let q = problem.state_cost(eta, t)?;
         self.q[l] = q;
-        let finite = q.is_finite() && self.block.columns(l * wd, wd).iter().all(|v| v.is_finite());
+        let finite = finite && q.is_finite();
         if finite {
             Ok(q)
         } else {
@@ -544,9 +645,24 @@ impl SlotCache {
     /// `z = blockᵀ W` over the first `k` slots.
     fn project(&mut self, k: usize, w: &DVector<f64>) {
         let cols = k * self.width();
-        self.z
-            .rows_mut(0, cols)
-            .gemv_tr(1.0, &self.block.columns(0, cols), w, 0.0);
+        kernels::gemv_tr_rows(
+            self.simd,
+            &self.rm,
+            self.ld_rm,
+            cols,
+            w.as_slice(),
+            &mut self.z,
+        );
+    }
+
+    /// `z` of slot `l`'s columns alone, the same numbers [`SlotCache::project`] gives them
+    /// (each is nalgebra's dot of the column with `W`, as `gemv_tr` takes it).
+    fn project_slot(&mut self, l: usize, w: &DVector<f64>) {
+        let wd = self.width();
+        for c in l * wd..(l + 1) * wd {
+            let col = nalgebra::DVectorView::from_slice(self.column(c), self.n);
+            self.z[c] = col.dot(w);
+        }
     }
 
     /// `mu_l = −½ R⁻¹ A_lᵀ W`, `Θ~_l = q_l + mu_lᵀ R mu_l + c_lᵀ W + (A_lᵀ W)ᵀ mu_l` from the
@@ -585,9 +701,13 @@ impl SlotCache {
         y: &mut DVector<f64>,
     ) -> Result<f64> {
         let base = l * self.width();
-        y.copy_from(&self.block.column(base));
+        y.as_mut_slice().copy_from_slice(self.column(base));
         for j in 0..M {
-            y.axpy(mu[j], &self.block.column(base + 1 + j), 1.0);
+            // nalgebra's `axpy(mu_j, A_j, 1)`: `mu_j · a_i · 1 + 1 · y_i` (exact factors 1).
+            let mj = mu[j];
+            for (yi, &a) in y.iter_mut().zip(self.column(base + 1 + j)) {
+                *yi += mj * a;
+            }
         }
         let y_norm2 = y.norm_squared();
         if y_norm2.is_finite() {
@@ -633,18 +753,107 @@ impl SlotCache {
             }
         }
         let cols = k * wd;
-        out.gemv(
-            1.0,
-            &self.block.columns(0, cols),
-            &self.coef.rows(0, cols),
-            1.0,
+        let n = out.len();
+        self.acc[..n].copy_from_slice(out.as_slice());
+        kernels::gemv_acc(
+            self.simd,
+            &self.cm,
+            self.ld_cm,
+            &self.coef[..cols],
+            &mut self.acc,
         );
+        out.as_mut_slice().copy_from_slice(&self.acc[..n]);
         Ok(())
     }
 }
 
+/// The rows `Y_l` of `slots` under `w` from the cache (`Reevaluated`) into `ws.rows[k]`
+/// (`k = slots.len()`) with their weights; returns the sum of squared residuals.
+#[allow(clippy::too_many_arguments)]
+fn cached_rows_into<const D: usize, const M: usize>(
+    cache: &mut SlotCache,
+    law: &ValidLaw,
+    r: &SMatrix<f64, M, M>,
+    r_inv: &SMatrix<f64, M, M>,
+    slots: &[Slot<D>],
+    w: &DVector<f64>,
+    ws: &mut Workspace,
+) -> Result<f64> {
+    let k = slots.len();
+    cache.project(k, w);
+    let mut ss = 0.0;
+    for (l, slot) in slots.iter().enumerate() {
+        let ev = cache.eval(l, r, r_inv, slot.t)?;
+        let y_norm2 = cache.regressor(l, &ev.mu, slot.t, &mut ws.y_l)?;
+        ws.rows[k].row_mut(l).tr_copy_from(&ws.y_l);
+        ws.row_weights[l] = law.weight(y_norm2);
+        ss += ev.residual * ev.residual;
+    }
+    Ok(ss)
+}
+
+/// What [`ExperienceBuffer::offer_lazy`] asks of the critic in the `Reevaluated` reading:
+/// rows from the slot cache under `w` (the last slot's alone for the novelty test), and, before
+/// the candidate is stored, its cached data staged and the cost split checked.
+struct CachedRows<'a, B, P, const D: usize, const M: usize> {
+    basis: &'a B,
+    law: &'a ValidLaw,
+    r: &'a SMatrix<f64, M, M>,
+    r_inv: &'a SMatrix<f64, M, M>,
+    problem: &'a P,
+    cache: &'a mut SlotCache,
+    ws: &'a mut Workspace,
+    w: &'a DVector<f64>,
+    t: f64,
+    eta: &'a SVector<f64, D>,
+    ev: &'a Evaluation<M>,
+    /// `Some(k)` once `ws.rows[k]` holds the current rows of the first `k` slots.
+    rows_of: Option<usize>,
+}
+
+impl<B, P, const D: usize, const M: usize> crate::buffer::RowSource<D>
+    for CachedRows<'_, B, P, D, M>
+where
+    B: Basis<D>,
+    P: Problem<D, M>,
+{
+    fn distance2(&mut self, slots: &[Slot<D>], l: usize, y: &DVector<f64>) -> Result<f64> {
+        // The same numbers as row l of `cached_rows_into`: z of slot l's columns by the same
+        // dot products, then its policy and regressor.
+        self.cache.project_slot(l, self.w);
+        let t_l = slots[l].t;
+        let ev = self.cache.eval(l, self.r, self.r_inv, t_l)?;
+        self.cache.regressor(l, &ev.mu, t_l, &mut self.ws.y_l)?;
+        let row = &self.ws.y_l;
+        Ok(crate::buffer::novelty_distance2(y, |i| row[i]))
+    }
+
+    fn rows(&mut self, slots: &[Slot<D>]) -> Result<&DMatrix<f64>> {
+        let k = slots.len();
+        cached_rows_into(
+            self.cache, self.law, self.r, self.r_inv, slots, self.w, self.ws,
+        )?;
+        self.rows_of = Some(k);
+        Ok(&self.ws.rows[k])
+    }
+
+    fn before_store(&mut self) -> Result<()> {
+        let st = self.cache.staging();
+        let q = self.cache.build(
+            st,
+            self.basis,
+            self.problem,
+            self.eta,
+            self.t,
+            &mut self.ws.jac,
+        )?;
+        check_separable(self.r, self.t, q, self.ev)
+    }
+}
+
 /// Evaluates `mu`, `Y` (into `y`), `Θ`, `Θ~` at one point, with the basis' (sparse) Jacobian
-/// products [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`] (`jac` is their scratch).
+/// evaluated once ([`Basis::prepare`] into the scratch `jac`) for both products
+/// [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`].
 #[allow(clippy::too_many_arguments)]
 fn eval_point<B, P, const D: usize, const M: usize>(
     basis: &B,
@@ -660,14 +869,15 @@ where
     B: Basis<D>,
     P: Problem<D, M>,
 {
-    let grad = basis.jacobian_tr_mul(eta, w, jac);
+    basis.prepare(eta, jac);
+    let grad = basis.prepared_tr_mul(jac, w);
     let g = problem.input_matrix(eta, t);
     let mu: SVector<f64, M> = -0.5 * (r_inv * (g.transpose() * grad));
     if mu.iter().any(|v| !v.is_finite()) {
         return Err(nonfinite("policy mu", t));
     }
     let etadot = problem.drift(eta, t) + g * mu;
-    basis.jacobian_mul(eta, &etadot, jac, y);
+    basis.prepared_mul(jac, &etadot, y);
     finish_eval(problem, eta, t, w, y, mu)
 }
 
@@ -808,15 +1018,23 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let r_inv_d = crate::care::spd_inverse("R", &rd)?;
         let r_inv = SMatrix::<f64, M, M>::from_fn(|i, j| r_inv_d[(i, j)]);
         let p = buffer.capacity();
+        let k_e = law.settings.k_e;
+        let simd = Simd::detect();
         Ok(Self {
             basis,
             law,
-            buffer,
             r,
             r_inv,
             replay_lambda_max: 0.0,
             ws: Workspace::new(n, D, p),
-            cache: SlotCache::new(n, M, p),
+            cache: SlotCache::new(n, M, p, simd),
+            frozen: {
+                let mut f = FrozenReplay::new(n);
+                f.load(k_e, buffer.s(), buffer.b());
+                f
+            },
+            simd,
+            buffer,
         })
     }
 
@@ -907,10 +1125,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         *out *= -k_c * self.law.weight(ev.y_norm2) * ev.residual;
         if k_e > 0.0 {
             match self.buffer.replay() {
-                Replay::Frozen => {
-                    out.gemv(-k_e, self.buffer.s(), w, 1.0);
-                    out.axpy(-k_e, self.buffer.b(), 1.0);
-                }
+                Replay::Frozen => self.frozen.add_to(self.simd, w, out),
                 Replay::Reevaluated => self.cache.replay_sum(
                     self.buffer.slots(),
                     w,
@@ -1002,15 +1217,19 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let k = self.buffer.stored();
         let reevaluated = self.buffer.replay() == Replay::Reevaluated;
         if reevaluated {
-            self.cache.project(k, w);
+            return cached_rows_into(
+                &mut self.cache,
+                &self.law,
+                &self.r,
+                &self.r_inv,
+                self.buffer.slots(),
+                w,
+                &mut self.ws,
+            );
         }
         let mut ss = 0.0;
         for (l, slot) in self.buffer.slots().iter().enumerate() {
-            let (residual, y_norm2) = if reevaluated {
-                let ev = self.cache.eval(l, &self.r, &self.r_inv, slot.t)?;
-                let y_norm2 = self.cache.regressor(l, &ev.mu, slot.t, &mut self.ws.y_l)?;
-                (ev.residual, y_norm2)
-            } else {
+            let (residual, y_norm2) = {
                 let ev = eval_point(
                     &self.basis,
                     &self.r_inv,
@@ -1105,17 +1324,104 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
     }
 
     /// Offers the point `(t, eta)` to the recorder (between integration steps): computes the
-    /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the stored rows are recomputed under `w`
-    /// for the SV test (from the cached slot data). Then refreshes `λ_max(S)` for
-    /// [`Critic::check_step`]. In `Reevaluated` the candidate's `W`-independent data (`c`, `A`,
-    /// `q`, module docs) are computed here and kept if it is stored.
+    /// candidate's `Y`, `Θ` under `w`; in `Reevaluated` the current rows are computed under `w`
+    /// from the cached slot data only as the recorder needs them
+    /// ([`ExperienceBuffer::offer_lazy`]: the last slot's row for the novelty test, all rows for
+    /// a swap search, none for a schedule), and the candidate's `W`-independent data (`c`, `A`,
+    /// `q`, module docs) only when it is stored. When the buffer changed, refreshes `λ_max(S)`
+    /// for [`Critic::check_step`]. Outcomes, buffer and cache equal [`Critic::offer_reference`]
+    /// bit for bit (tests).
     ///
     /// # Errors
-    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`]; in `Reevaluated`,
-    /// [`Error::CostNotSeparable`] if the problem's running cost at the candidate is not
-    /// `r(eta, 0, t) + muᵀ R mu` with the critic's `R`, and [`Error::NonFinite`] if its cached
-    /// data are not finite. On any error nothing is stored.
+    /// As [`Critic::evaluate`] and [`ExperienceBuffer::offer`]; in `Reevaluated`, for a
+    /// candidate about to be stored, [`Error::CostNotSeparable`] if the problem's running cost
+    /// there is not `r(eta, 0, t) + muᵀ R mu` with the critic's `R`, and [`Error::NonFinite`] if
+    /// its cached data are not finite. On any error nothing is stored.
     pub fn offer<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        t: f64,
+        eta: &SVector<f64, D>,
+        w: &DVector<f64>,
+    ) -> Result<OfferOutcome> {
+        self.check_len("weights W", w.len())?;
+        let ev = eval_point(
+            &self.basis,
+            &self.r_inv,
+            problem,
+            eta,
+            t,
+            w,
+            &mut self.ws.jac,
+            &mut self.ws.cand,
+        )?;
+        let k = self.buffer.stored();
+        let outcome = match self.buffer.replay() {
+            Replay::Frozen => self.buffer.offer(t, eta, &self.ws.cand, ev.theta, None)?,
+            Replay::Reevaluated => {
+                // The rows, the candidate's cached data and the cost-split check only when the
+                // recorder needs them (RowSource); staged before the buffer changes, so that an
+                // error leaves buffer and cache consistent.
+                let cand = std::mem::take(&mut self.ws.cand);
+                let mut src = CachedRows {
+                    basis: &self.basis,
+                    law: &self.law,
+                    r: &self.r,
+                    r_inv: &self.r_inv,
+                    problem,
+                    cache: &mut self.cache,
+                    ws: &mut self.ws,
+                    w,
+                    t,
+                    eta,
+                    ev: &ev,
+                    rows_of: None,
+                };
+                let outcome = self.buffer.offer_lazy(t, eta, &cand, ev.theta, &mut src);
+                let rows_of = src.rows_of;
+                self.ws.cand = cand;
+                let outcome = outcome?;
+                if let OfferOutcome::Appended(l) | OfferOutcome::Swapped { slot: l } = outcome {
+                    self.cache.commit(l);
+                    // The power iteration below reads the rows of the slots before the change.
+                    if rows_of != Some(k) {
+                        cached_rows_into(
+                            &mut self.cache,
+                            &self.law,
+                            &self.r,
+                            &self.r_inv,
+                            &self.buffer.slots()[..k],
+                            w,
+                            &mut self.ws,
+                        )?;
+                    }
+                }
+                outcome
+            }
+        };
+        if matches!(
+            outcome,
+            OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }
+        ) {
+            if self.buffer.replay() == Replay::Frozen {
+                self.frozen
+                    .load(self.law.settings.k_e, self.buffer.s(), self.buffer.b());
+            }
+            self.refresh_replay_lambda(outcome, k, ev.y_norm2);
+        }
+        Ok(outcome)
+    }
+
+    /// [`Critic::offer`] the straightforward way: the candidate's cached data staged and the
+    /// stored rows recomputed at every offer, `λ_max(S)` refreshed after every offer. The
+    /// reference the tests compare [`Critic::offer`] against (same outcomes, same buffer and
+    /// cache, bit for bit; `λ_max(S)` to the power iteration's tolerance).
+    ///
+    /// # Errors
+    /// As [`Critic::offer`], and [`Error::CostNotSeparable`] also for a candidate that is not
+    /// stored.
+    #[doc(hidden)]
+    pub fn offer_reference<P: Problem<D, M>>(
         &mut self,
         problem: &P,
         t: f64,
@@ -1154,6 +1460,15 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 outcome
             }
         };
+        if self.buffer.replay() == Replay::Frozen
+            && matches!(
+                outcome,
+                OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }
+            )
+        {
+            self.frozen
+                .load(self.law.settings.k_e, self.buffer.s(), self.buffer.b());
+        }
         self.refresh_replay_lambda(outcome, k, ev.y_norm2);
         Ok(outcome)
     }
@@ -1367,10 +1682,9 @@ where
     } else {
         *v /= norm;
     }
-    let mut rho = 0.0;
     for it in 0..200 {
         apply(v, u);
-        let new_rho = v.dot(u);
+        let rho = v.dot(u);
         let un = u.norm();
         if !un.is_finite() || un <= 0.0 {
             // S v = 0: restart once from the uniform vector, else S = 0 on what we can see.
@@ -1380,10 +1694,10 @@ where
             }
             return 0.0;
         }
-        let converged = (new_rho - rho).abs() <= 1e-10 * new_rho.abs();
-        rho = new_rho;
-        // residual |u − ρ v|
+        // residual |u − ρ v|: bounds |λ − ρ| for the symmetric S. Called only when the buffer
+        // changed, so the iteration can afford to converge to it (not just ρ to 1e-10).
         let res2 = (u.norm_squared() - rho * rho).max(0.0);
+        let converged = res2 <= 1e-16 * rho * rho;
         v.copy_from(u);
         *v /= un;
         if converged {

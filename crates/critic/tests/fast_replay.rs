@@ -94,6 +94,30 @@ fn check_products<const D: usize, B: Basis<D>>(
     );
 }
 
+/// The prepared products ([`Basis::prepare`] once, then both products) equal the one-shot
+/// products bit for bit, also from a scratch of the wrong size and after another point.
+fn check_prepared<const D: usize, B: Basis<D>>(
+    b: &B,
+    eta: &SVector<f64, D>,
+    v: &SVector<f64, D>,
+    w: &DVector<f64>,
+) {
+    let n = b.len();
+    let mut scratch = DMatrix::from_element(n, D, f64::NAN);
+    let mut y = DVector::from_element(n, f64::NAN);
+    b.jacobian_mul(eta, v, &mut scratch, &mut y);
+    let g = b.jacobian_tr_mul(eta, w, &mut scratch);
+    let mut jac = DMatrix::from_element(2, 1, f64::NAN);
+    b.prepare(&(eta * 0.5 + v), &mut jac);
+    b.prepare(eta, &mut jac);
+    let mut yp = DVector::from_element(1, f64::NAN);
+    b.prepared_mul(&jac, v, &mut yp);
+    let gp = b.prepared_tr_mul(&jac, w);
+    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(y.as_slice()), bits(yp.as_slice()), "J v prepared");
+    assert_eq!(bits(g.as_slice()), bits(gp.as_slice()), "J^T w prepared");
+}
+
 fn vec_in<const D: usize>(range: f64) -> impl Strategy<Value = SVector<f64, D>> {
     prop::collection::vec(-range..range, D).prop_map(|v| SVector::from_column_slice(&v))
 }
@@ -109,7 +133,9 @@ proptest! {
     ) {
         let b = PolynomialBasis::<8>::paper();
         check_products(&b, &eta, &v, &w);
-        check_products(&DenseOnly(b), &eta, &v, &w);
+        check_prepared(&b, &eta, &v, &w);
+        check_products(&DenseOnly(b.clone()), &eta, &v, &w);
+        check_prepared(&DenseOnly(b), &eta, &v, &w);
     }
 
     #[test]
@@ -117,6 +143,7 @@ proptest! {
         eta in vec_in::<4>(2.0), v in vec_in::<4>(3.0), w in dvec_in(10, 3.0)
     ) {
         check_products(&PolynomialBasis::<4>::quadratic().expect("basis"), &eta, &v, &w);
+        check_prepared(&PolynomialBasis::<4>::quadratic().expect("basis"), &eta, &v, &w);
     }
 
     #[test]
@@ -125,6 +152,7 @@ proptest! {
     ) {
         let b = mixed_basis();
         check_products(&b, &eta, &v, &w);
+        check_prepared(&b, &eta, &v, &w);
         check_products(&DenseOnly(b), &eta, &v, &w);
     }
 }
@@ -137,6 +165,10 @@ fn sparse_products_are_exact_at_zero_coordinates() {
     let v = SVector::<f64, 5>::new(1.0, -2.0, 0.5, 3.0, -1.0);
     let w = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5, 0.25, -3.0, 2.0]);
     check_products(&b, &eta, &v, &w);
+    check_prepared(&b, &eta, &v, &w);
+    // A short `w` ends the transposed product where the one-shot route's zip ends.
+    let short = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5]);
+    check_prepared(&b, &eta, &v, &short);
 }
 
 // ---- the law: fast = reference ----
@@ -541,4 +573,113 @@ fn an_inconsistent_state_cost_override_is_refused() {
         .expect_err("inconsistent state cost");
     assert!(matches!(e, Error::CostNotSeparable { .. }), "{e}");
     assert_eq!(c.buffer().stored(), 0);
+}
+
+// ---- the offer: lazy rows = rows at every offer ----
+
+/// Bits of a vector (equality tests: `==` on floats is denied by the lints).
+fn bit_pattern(v: &DVector<f64>) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// `Critic::offer` (rows and candidate data only when the recorder needs them, `λ_max(S)` only
+/// when the buffer changes) against `Critic::offer_reference` (everything at every offer), for
+/// every recorder and both readings: the same outcomes, the same stored points and regressors,
+/// the same `Ẇ` bit for bit afterwards, and `λ_max(S)` equal to the power iteration's accuracy
+/// after every change.
+fn check_offer_agrees(replay: Replay, recorder: RecorderKind, capacity: usize, h: &History) {
+    let p = Arm::new();
+    let mut fast = arm_critic(replay, recorder, capacity, false);
+    let mut reference = arm_critic(replay, recorder, capacity, false);
+    for (k, eta) in h.points.iter().enumerate() {
+        let w = &h.w_rec + &h.w_drift * (k as f64);
+        let t = 0.05 * k as f64;
+        let a = fast.offer(&p, t, eta, &w).expect("offer");
+        let b = reference
+            .offer_reference(&p, t, eta, &w)
+            .expect("offer_reference");
+        assert_eq!(a, b, "{replay:?} {recorder:?} offer {k}");
+        if matches!(a, OfferOutcome::Appended(_) | OfferOutcome::Swapped { .. }) {
+            // λ_max(S) of the buffer now (Reevaluated: rows under this offer's W), exactly.
+            let rows = match replay {
+                Replay::Frozen => fast.buffer().rows(),
+                Replay::Reevaluated => fast.current_rows(&p, &w).expect("rows").clone(),
+            };
+            let lam = (rows.transpose() * &rows)
+                .symmetric_eigen()
+                .eigenvalues
+                .max();
+            // Both are the power iteration's estimate `ρ + |Sv − ρv|` (at most 200 warm-started
+            // iterations; the reference refreshes at every offer, so its warm start differs).
+            for (what, est) in [
+                ("fast", fast.replay_lambda_max()),
+                ("reference", reference.replay_lambda_max()),
+            ] {
+                assert!(
+                    (est - lam).abs() <= 1e-3 * lam,
+                    "{what} λ {est} vs exact {lam}"
+                );
+            }
+        }
+    }
+    assert_eq!(fast.buffer().stored(), reference.buffer().stored());
+    assert_eq!(fast.buffer().swaps(), reference.buffer().swaps());
+    for (a, b) in fast.buffer().slots().iter().zip(reference.buffer().slots()) {
+        assert_eq!(bit_pattern(&a.y), bit_pattern(&b.y));
+        assert_eq!(a.t.to_bits(), b.t.to_bits());
+    }
+    let eta = SVector::<f64, 8>::from_fn(|i, _| 0.1 * (i as f64 + 1.0));
+    let w = &h.w_rec * 0.5;
+    let (mut of, mut or) = (DVector::zeros(23), DVector::zeros(23));
+    fast.wdot(&p, &eta, 1.0, &w, &mut of).expect("wdot");
+    reference.wdot(&p, &eta, 1.0, &w, &mut or).expect("wdot");
+    assert_eq!(
+        bit_pattern(&of),
+        bit_pattern(&or),
+        "{replay:?} {recorder:?} W_dot"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn lazy_offers_equal_the_reference_offers(h in history(60)) {
+        for replay in [Replay::Frozen, Replay::Reevaluated] {
+            check_offer_agrees(replay, RecorderKind::SvMax { eps_new: 0.1 }, 25, &h);
+            check_offer_agrees(replay, RecorderKind::SvMaxRank { rank: 6, eps_new: 0.1 }, 8, &h);
+            check_offer_agrees(replay, RecorderKind::Schedule { period: 0.1 }, 12, &h);
+        }
+    }
+}
+
+#[test]
+fn lazy_offers_swap_and_agree_on_a_fixed_history() {
+    let h = fixed_history(80);
+    for replay in [Replay::Frozen, Replay::Reevaluated] {
+        check_offer_agrees(
+            replay,
+            RecorderKind::SvMaxRank {
+                rank: 6,
+                eps_new: 0.1,
+            },
+            8,
+            &h,
+        );
+    }
+    // The case is meaningful: the rank-aware recorder swaps on it.
+    let p = Arm::new();
+    let mut c = arm_critic(
+        Replay::Reevaluated,
+        RecorderKind::SvMaxRank {
+            rank: 6,
+            eps_new: 0.1,
+        },
+        8,
+        false,
+    );
+    assert!(
+        replay_history(&mut c, &p, &h) > 0,
+        "no swap on the fixed history"
+    );
 }
