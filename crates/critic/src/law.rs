@@ -1682,7 +1682,7 @@ where
     } else {
         *v /= norm;
     }
-    for it in 0..200 {
+    for it in 0..1000 {
         apply(v, u);
         let rho = v.dot(u);
         let un = u.norm();
@@ -1695,7 +1695,8 @@ where
             return 0.0;
         }
         // residual |u − ρ v|: bounds |λ − ρ| for the symmetric S. Called only when the buffer
-        // changed, so the iteration can afford to converge to it (not just ρ to 1e-10).
+        // changed, so the iteration can afford to converge to it (not just ρ to 1e-10), and
+        // up to 1000 iterations (a small gap between the top eigenvalues converges slowly).
         let res2 = (u.norm_squared() - rho * rho).max(0.0);
         let converged = res2 <= 1e-16 * rho * rho;
         v.copy_from(u);

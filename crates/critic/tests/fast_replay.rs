@@ -609,8 +609,10 @@ fn check_offer_agrees(replay: Replay, recorder: RecorderKind, capacity: usize, h
                 .symmetric_eigen()
                 .eigenvalues
                 .max();
-            // Both are the power iteration's estimate `ρ + |Sv − ρv|` (at most 200 warm-started
-            // iterations; the reference refreshes at every offer, so its warm start differs).
+            // Both are the power iteration's estimate `ρ + |Sv − ρv|` (at most 1000 warm-started
+            // iterations; the reference refreshes at every offer, the fast route only at
+            // changes): within 0.1 % of the exact value on these random buffers, whose small
+            // gaps between the top eigenvalues converge slowly.
             for (what, est) in [
                 ("fast", fast.replay_lambda_max()),
                 ("reference", reference.replay_lambda_max()),
