@@ -243,6 +243,11 @@ fn perturb(
     }
     scenario::set_path(table, "run.x0", toml::Value::Array(x)).map_err(anyhow::Error::msg)?;
     scenario::note_reason(table, "run.x0", drawn_by(seed));
+    // Each run's measurement noise from its own stream (SPEC §11), so draws are independent
+    // and the sweep repeatable. The run seed fits TOML's signed integers once halved.
+    let noise_seed = i64::try_from(seed >> 1).unwrap_or(i64::MAX);
+    scenario::set_path(table, "run.seed", toml::Value::Integer(noise_seed))
+        .map_err(anyhow::Error::msg)?;
     scenario::note_reason(
         table,
         "model",
