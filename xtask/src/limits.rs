@@ -16,6 +16,9 @@ pub const MAX_BUFFER_CAPACITY: usize = 10_000;
 pub const MAX_FEATURES: usize = 1_000;
 /// Exponent of one variable in a basis monomial.
 pub const MAX_EXPONENT: u32 = 64;
+/// The largest magnitude of a physical value that is squared or multiplied on the way (funnel
+/// bounds, `R`, reference amplitudes): its square stays finite.
+pub const MAX_MAGNITUDE: f64 = 1e150;
 /// Memory the recorded metrics and trace of one run may take (bytes, estimated).
 pub const MAX_RUN_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 

@@ -499,21 +499,24 @@ fn classify(
     }
 }
 
+/// A TOML syntax error of `text` with its line and column.
+fn syntax_error(text: &str, file: &str, e: &toml::de::Error) -> ScenarioError {
+    let (line, column) = spans::line_col(text, e.span().map_or(0, |s| s.start));
+    ScenarioError::Syntax {
+        file: file.into(),
+        line,
+        column,
+        message: e.message().trim().to_string(),
+    }
+}
+
 /// Parses a scenario file's text into its schema, without the crates' checks.
 ///
 /// # Errors
 /// [`ScenarioError::Syntax`], [`ScenarioError::UnknownKey`], [`ScenarioError::MissingKey`],
 /// [`ScenarioError::InvalidValue`], each with the key and line.
 pub fn parse_str(text: &str, file: &str) -> std::result::Result<ScenarioFile, ScenarioError> {
-    let root = DeTable::parse(text).map_err(|e| {
-        let (line, column) = spans::line_col(text, e.span().map_or(0, |s| s.start));
-        ScenarioError::Syntax {
-            file: file.into(),
-            line,
-            column,
-            message: e.message().trim().to_string(),
-        }
-    })?;
+    let root = DeTable::parse(text).map_err(|e| syntax_error(text, file, &e))?;
     let de = toml::Deserializer::from(root.clone());
     let mut ignored: Vec<Vec<Segment>> = Vec::new();
     let parsed: std::result::Result<ScenarioFile, toml::de::Error> =
@@ -562,6 +565,112 @@ fn ranking_cost() -> std::result::Result<sim::ComparisonCost<4>, control::Error>
     Ok(sim::ComparisonCost { penalty, r: pp.r })
 }
 
+/// `R`'s diagonal stays where `R`, `R⁻¹` and their products are finite (issue 14 item 11:
+/// `r = 1e308` failed in the eigenvalue check as "smallest eigenvalue -inf").
+fn check_r(r: &[f64]) -> std::result::Result<(), (String, String)> {
+    use crate::limits::MAX_MAGNITUDE;
+    match r.iter().position(|v| {
+        v.is_finite() && *v > 0.0 && !(1.0 / MAX_MAGNITUDE..=MAX_MAGNITUDE).contains(v)
+    }) {
+        Some(i0) => Err((
+            format!("controller.r.{}", i0 + 1),
+            format!(
+                "{:e} is outside [1e-150, 1e150], where R, R^-1 and the cost stay finite",
+                r[i0]
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Every funnel bound `alpha_i rho_i(t)` and `beta_i rho_ri(t)` stays below `MAX_MAGNITUDE`,
+/// at the start and at the horizon (the PPFs are monotone), so that the barrier and its
+/// squares are finite (issue 14 item 11: a reference PPF of 1e308 times `beta = 10` failed in
+/// the simulation, naming no key).
+fn check_funnel_bounds(
+    cost: &control::RunningCost<4, 2>,
+    reference_ppf: &control::ReferencePpf,
+    horizon: f64,
+) -> std::result::Result<(), (String, String)> {
+    use crate::limits::MAX_MAGNITUDE;
+    for (funnel, weight, ppf) in [
+        (cost.error_funnel(), "alpha", "rho"),
+        (cost.reference_funnel(), "beta", "the reference PPF"),
+    ] {
+        let Some(f) = funnel else { continue };
+        for i0 in 0..4 {
+            for t in [0.0, horizon] {
+                let b = f.bound(i0, t);
+                if !(b.is_finite() && b.abs() <= MAX_MAGNITUDE) {
+                    // The larger factor is the one to blame.
+                    let key = if ppf::Ppf::value(f.ppf(i0), t).abs() > f.alpha()[i0].abs() {
+                        match (weight, reference_ppf) {
+                            ("beta", control::ReferencePpf::Own(_)) => {
+                                format!("controller.cost.reference_ppf.own.{}", i0 + 1)
+                            }
+                            _ => format!("controller.cost.rho.{}", i0 + 1),
+                        }
+                    } else {
+                        format!("controller.cost.{weight}.{}", i0 + 1)
+                    };
+                    return Err((
+                        key,
+                        format!(
+                            "{weight}_{i} x {ppf}_{i}(t) = {b:e} at t = {t} s; a funnel bound must stay below 1e150",
+                            i = i0 + 1
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The integration step and the trace period fit the horizon (issue 14 item 10): `dt = 1`
+/// with a horizon of 0.3 s integrated one step to t = 1 s (a crossing "at t = 0.5 s" was
+/// reported past the horizon), and a trace period longer than the horizon gave one row.
+fn check_step_against_horizon(
+    run: &RunSpec,
+    steps: u64,
+) -> std::result::Result<(), (&'static str, String)> {
+    if run.horizon <= 0.0 {
+        return Ok(());
+    }
+    if run.dt > run.horizon {
+        return Err((
+            "run.dt",
+            format!(
+                "dt = {} s is longer than the horizon {} s",
+                run.dt, run.horizon
+            ),
+        ));
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let end = steps as f64 * run.dt;
+    if (end - run.horizon).abs() > 1e-9 * run.horizon {
+        return Err((
+            "run.horizon",
+            format!(
+                "the horizon {} s is not a whole number of steps of dt = {} s ({:.4} steps): the run would end at {end} s",
+                run.horizon,
+                run.dt,
+                run.horizon / run.dt
+            ),
+        ));
+    }
+    if run.trace_period > run.horizon {
+        return Err((
+            "run.trace_period",
+            format!(
+                "the trace period {} s is longer than the horizon {} s: the trace would hold only the start",
+                run.trace_period, run.horizon
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn is_safe_name(name: &str) -> bool {
     !name.is_empty()
         && name != "."
@@ -590,14 +699,7 @@ impl Scenario {
         let root = text.and_then(|t| DeTable::parse(t).ok());
         let line = |key: &str| -> Option<usize> {
             let (t, r) = (text?, root.as_ref()?);
-            let path: Vec<Segment> = key
-                .split('.')
-                .map(|s| match s.parse::<usize>() {
-                    Ok(i) if i >= 1 => Segment::Index(i - 1),
-                    _ => Segment::Key(s.to_string()),
-                })
-                .collect();
-            line_of(t, r, &path)
+            line_of(t, r, &key_path(key))
         };
         let invalid = |key: &str, message: String| ScenarioError::InvalidValue {
             file: source.into(),
@@ -608,7 +710,10 @@ impl Scenario {
         let rejected = |key: &str, e: CrateError| ScenarioError::Rejected {
             file: source.into(),
             key: key.into(),
-            line: line(key),
+            // The line of the setting the crate names, when the file has it; else the section's.
+            line: setting_key(key, &e.to_string())
+                .and_then(|k| line(&k))
+                .or_else(|| line(key)),
             error: Box::new(e),
         };
 
@@ -717,10 +822,15 @@ impl Scenario {
 
         // The metrics funnel: the cost's own error funnel when it has one, else the PP-OTCP
         // funnel of SPEC §6 (so max_funnel_ratio means the same for every suite).
+        check_r(&file.controller.r).map_err(|(key, m)| invalid(&key, m))?;
         let valid = file
             .controller
             .validate::<4, 2>()
             .map_err(|e| rejected("controller", e.into()))?;
+        if let CostSettings::Prescribed(p) = &file.controller.cost {
+            check_funnel_bounds(valid.cost(), &p.reference_ppf, run.horizon)
+                .map_err(|(key, m)| invalid(&key, m))?;
+        }
         let mut sim = SimSettings::<4>::paper();
         if let Some(f) = valid.cost().error_funnel() {
             sim.metrics_funnel = f.clone();
@@ -731,6 +841,7 @@ impl Scenario {
         sim.divergence_limit = run.divergence_limit;
         sim.comparison_cost = Some(ranking_cost().map_err(|e| rejected("controller", e.into()))?);
         let (steps, every) = sim.validate().map_err(|e| rejected("run", e.into()))?;
+        check_step_against_horizon(run, steps).map_err(|(key, m)| invalid(key, m))?;
         let capacity = file.controller.buffer.capacity;
         if capacity > crate::limits::MAX_BUFFER_CAPACITY {
             return Err(invalid(
@@ -1339,6 +1450,136 @@ pub fn note_reason(table: &mut toml::Table, key: &str, reason: String) {
     }
 }
 
+/// The `(key, "--set KEY=VALUE")` pairs of `--set` options (malformed ones are skipped: `apply_sets`
+/// reports them).
+fn set_keys(sets: &[String]) -> Vec<(String, String)> {
+    sets.iter()
+        .filter_map(|s| {
+            let (k, v) = s.split_once('=')?;
+            Some((
+                k.trim().to_string(),
+                format!("--set {}={}", k.trim(), v.trim()),
+            ))
+        })
+        .collect()
+}
+
+/// The scenario key of the setting a crate's error names in backticks inside `section`
+/// (`k_c` -> `controller.law.k_c`, `beta[2]` -> `controller.cost.beta.2`, `trace_period` ->
+/// `run.trace_period`), for the error's line.
+fn setting_key(section: &str, message: &str) -> Option<String> {
+    const PLACES: [(&str, &str, &[&str]); 3] = [
+        (
+            "run",
+            "run",
+            &["dt", "horizon", "trace_period", "divergence_limit"],
+        ),
+        (
+            "controller",
+            "controller.law",
+            &["k_c", "k_e", "gamma", "normalise", "step_check"],
+        ),
+        (
+            "controller",
+            "controller.buffer",
+            &[
+                "capacity",
+                "eps_new",
+                "rank",
+                "period",
+                "record_period",
+                "rank_tolerance",
+            ],
+        ),
+    ];
+    let name = message.split('`').nth(1)?;
+    if let Some((base, index)) = name.strip_suffix(']').and_then(|n| n.split_once('[')) {
+        return (section == "controller" && matches!(base, "alpha" | "beta" | "k" | "h"))
+            .then(|| format!("controller.cost.{base}.{index}"));
+    }
+    PLACES
+        .iter()
+        .find(|(s, _, names)| *s == section && names.contains(&name))
+        .map(|(_, prefix, _)| format!("{prefix}.{name}"))
+}
+
+/// Whether dotted key `inner` is `outer` or below it.
+fn is_within(outer: &str, inner: &str) -> bool {
+    inner == outer
+        || inner
+            .strip_prefix(outer)
+            .is_some_and(|r| r.starts_with('.'))
+}
+
+/// The dotted key (array elements 1-based) as a path.
+fn key_path(key: &str) -> Vec<Segment> {
+    key.split('.')
+        .map(|s| match s.parse::<usize>() {
+            Ok(i) if i >= 1 => Segment::Index(i - 1),
+            _ => Segment::Key(s.to_string()),
+        })
+        .collect()
+}
+
+/// Places an error found in the text after `--set` overrides where its cause is (issue 14 item
+/// 7: lines came from the re-serialised document and were reported under the file's name): a
+/// key given by an override `(key, label)` (or a section error that names an override's
+/// setting) is reported as coming from that override (`--set KEY=VALUE`), any other key at
+/// its line in the original text.
+#[must_use]
+pub fn relocate(
+    e: ScenarioError,
+    original: &str,
+    file: &str,
+    overrides: &[(String, String)],
+) -> ScenarioError {
+    let Some(key) = e.key().map(str::to_string) else {
+        return e;
+    };
+    let text = e.to_string();
+    let leaf = |k: &str| {
+        k.rsplit('.')
+            .find(|s| s.parse::<usize>().is_err())
+            .unwrap_or(k)
+            .to_string()
+    };
+    // An override at or below the key caused it; an override inside a section that a crate
+    // rejected caused it when the crate's message names that setting.
+    let cause = overrides.iter().find(|(k, _)| {
+        is_within(k, &key)
+            || (is_within(&key, k)
+                && (!matches!(e, ScenarioError::Rejected { .. }) || {
+                    let l = leaf(k);
+                    text.contains(&format!("`{l}")) || text.contains(&format!("{l}["))
+                }))
+    });
+    if let Some((_, label)) = cause {
+        return e.relocated(label, None);
+    }
+    let refined = match &e {
+        ScenarioError::Rejected { error, .. } => setting_key(&key, &error.to_string()),
+        _ => None,
+    };
+    let line = DeTable::parse(original).ok().and_then(|root| {
+        refined
+            .and_then(|k| line_of(original, &root, &key_path(&k)))
+            .or_else(|| line_of(original, &root, &key_path(&key)))
+    });
+    e.relocated(file, line)
+}
+
+/// Applies `--set` overrides to `text` and checks the result, with every error placed in the
+/// original file or on the `--set` that caused it ([`relocate`]); returns the new text and
+/// the scenario.
+///
+/// # Errors
+/// As [`apply_sets`] and [`load_str`].
+pub fn load_with_sets(text: &str, file: &str, sets: &[String]) -> Result<(String, Scenario)> {
+    let edited = apply_sets(text, file, sets)?;
+    let scenario = load_str(&edited, file).map_err(|e| relocate(e, text, file, &set_keys(sets)))?;
+    Ok((edited, scenario))
+}
+
 /// Applies `KEY=VALUE` overrides to a scenario's text; returns the new text.
 ///
 /// # Errors
@@ -1347,6 +1588,8 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     if sets.is_empty() {
         return Ok(text.to_string());
     }
+    // A syntax error of the file is reported with its line and column, as without --set.
+    DeTable::parse(text).map_err(|e| syntax_error(text, file, &e))?;
     let mut table: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{file}: {}", e.message()))?;
@@ -1401,8 +1644,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
 /// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
 pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let (text, file) = scenario_text(&args.scenario)?;
-    let text = apply_sets(&text, &file, &args.set)?;
-    let scenario = load_str(&text, &file)?;
+    let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
     let out = args
         .out
         .clone()

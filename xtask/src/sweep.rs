@@ -338,6 +338,22 @@ pub fn plan(
             t.insert("name".into(), toml::Value::String(name.clone()));
             let text = toml::to_string(&t)?;
             let scenario = scenario::load_str(&text, &name)
+                .map_err(|e| {
+                    // Placed on the --vary or the draw that gave the value, else in the file.
+                    let overrides: Vec<(String, String)> = varied
+                        .iter()
+                        .map(|(k, v)| (k.clone(), format!("--vary {k}={v}")))
+                        .chain(drawn.iter().map(|(k, v)| {
+                            let key = match k.strip_prefix("x0_") {
+                                Some(i) => format!("run.x0.{i}"),
+                                None => format!("plant.{k}"),
+                            };
+                            let label = format!("--monte-carlo draw {key}={v:?} (seed {run_seed})");
+                            (key, label)
+                        }))
+                        .collect();
+                    scenario::relocate(e, base_text, file, &overrides)
+                })
                 .with_context(|| format!("run {} of the sweep", index + 1))?;
             checking.inc(1);
             runs.push(PlannedRun {
@@ -824,7 +840,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
         }
         sets.push(format!("run.horizon={h:?}"));
     }
-    let text = scenario::apply_sets(&text, &file, &sets)?;
+    let (text, _) = scenario::load_with_sets(&text, &file, &sets)?;
     let varies: Vec<Vary> = args
         .vary
         .iter()

@@ -296,7 +296,20 @@ impl PrescribedSettings {
             ReferencePpf::SameAsError => build_ppfs::<N>("prescribed.rho", &self.rho)?,
             ReferencePpf::Own(specs) => build_ppfs::<N>("prescribed.reference_ppf", specs)?,
         };
-        Ok(Funnel::new(beta, rho)?)
+        // The funnel names its weights `alpha[i]`; here they are `beta[i]`.
+        Funnel::new(beta, rho).map_err(|e| match e {
+            ppf::Error::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => ppf::Error::InvalidParameter {
+                name: name.replacen("alpha[", "beta[", 1),
+                value,
+                reason,
+            }
+            .into(),
+            other => other.into(),
+        })
     }
 
     /// The barrier penalty `P(eta, t)`.

@@ -38,7 +38,7 @@ pub enum ScenarioError {
         message: String,
     },
     /// A key the schema does not know.
-    #[error("{file}:{}: unknown key `{key}`", fmt_line(*.line))]
+    #[error("{}: unknown key `{key}`", at(file, *.line))]
     UnknownKey {
         /// File name.
         file: String,
@@ -48,7 +48,7 @@ pub enum ScenarioError {
         line: Option<usize>,
     },
     /// A required key is absent.
-    #[error("{file}:{}: missing key `{key}`", fmt_line(*.line))]
+    #[error("{}: missing key `{key}`", at(file, *.line))]
     MissingKey {
         /// File name.
         file: String,
@@ -58,7 +58,7 @@ pub enum ScenarioError {
         line: Option<usize>,
     },
     /// A value of the wrong type or shape, or out of the scenario's own domain.
-    #[error("{file}:{}: invalid value for `{key}`: {message}", fmt_line(*.line))]
+    #[error("{}: invalid value for `{key}`: {message}", at(file, *.line))]
     InvalidValue {
         /// File name.
         file: String,
@@ -70,7 +70,7 @@ pub enum ScenarioError {
         message: String,
     },
     /// A value rejected by a crate's constructor, with that crate's typed error.
-    #[error("{file}:{}: `{key}`: {error}", fmt_line(*.line))]
+    #[error("{}: `{key}`: {error}", at(file, *.line))]
     Rejected {
         /// File name.
         file: String,
@@ -91,8 +91,10 @@ pub enum ScenarioError {
     },
 }
 
-fn fmt_line(line: Option<usize>) -> String {
-    line.map_or_else(|| "-".into(), |l| l.to_string())
+/// `file:line`, or `file` alone where there is no line (a scenario built in code, a value
+/// given by `--set`, whose "file" is the option itself).
+fn at(file: &str, line: Option<usize>) -> String {
+    line.map_or_else(|| file.to_string(), |l| format!("{file}:{l}"))
 }
 
 // `key` and `line` are the accessors the tests (and callers that report errors
@@ -109,6 +111,23 @@ impl ScenarioError {
             | ScenarioError::Rejected { key, .. } => Some(key),
             ScenarioError::Syntax { .. } | ScenarioError::Io { .. } => None,
         }
+    }
+
+    /// Places the error at `file` and `line` (where the key really is, or the `--set` that
+    /// gave its value).
+    #[must_use]
+    pub fn relocated(mut self, to_file: &str, to_line: Option<usize>) -> Self {
+        match &mut self {
+            ScenarioError::UnknownKey { file, line, .. }
+            | ScenarioError::MissingKey { file, line, .. }
+            | ScenarioError::InvalidValue { file, line, .. }
+            | ScenarioError::Rejected { file, line, .. } => {
+                *file = to_file.to_string();
+                *line = to_line;
+            }
+            ScenarioError::Syntax { .. } | ScenarioError::Io { .. } => {}
+        }
+        self
     }
 
     /// The 1-based line, when known.

@@ -82,6 +82,26 @@ fn pair(key: &str, v: &[f64]) -> Result<[f64; 2], SpecProblem> {
     Ok([v[0], v[1]])
 }
 
+/// The reference's accelerations `amplitude_i omega_i²` (and the values themselves) stay
+/// below `MAX_MAGNITUDE` (issue 14 item 11: an amplitude of 1e308 failed in the simulation as
+/// a non-finite input naming no key).
+fn check_sinusoids(a: [f64; 2], w: [f64; 2]) -> Result<(), SpecProblem> {
+    use crate::limits::MAX_MAGNITUDE;
+    for i0 in 0..2 {
+        let scale = a[i0].abs() * w[i0].abs().max(1.0).powi(2);
+        if scale.is_nan() || scale > MAX_MAGNITUDE {
+            return Err((
+                format!("amplitude.{}", i0 + 1),
+                format!(
+                    "amplitude x max(1, omega)^2 = {scale:e} for joint {}; the reference and its acceleration must stay below 1e150",
+                    i0 + 1
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl ReferenceSpec {
     /// Checks the spec and builds the reference. Shape errors are `Err(Ok(problem))`; errors
     /// of the `dynamics` constructor are `Err(Err(error))`.
@@ -95,11 +115,18 @@ impl ReferenceSpec {
                 amplitude,
                 omega,
                 phase,
-            } => Ok(ScenarioReference::Sinusoids {
-                amplitude: pair("amplitude", amplitude).map_err(Ok)?,
-                omega: pair("omega", omega).map_err(Ok)?,
-                phase: pair("phase", phase).map_err(Ok)?,
-            }),
+            } => {
+                let (a, w) = (
+                    pair("amplitude", amplitude).map_err(Ok)?,
+                    pair("omega", omega).map_err(Ok)?,
+                );
+                check_sinusoids(a, w).map_err(Ok)?;
+                Ok(ScenarioReference::Sinusoids {
+                    amplitude: a,
+                    omega: w,
+                    phase: pair("phase", phase).map_err(Ok)?,
+                })
+            }
             ReferenceSpec::Linear { h, x0 } => {
                 if h.len() != 4 {
                     return Err(Ok((
@@ -117,6 +144,22 @@ impl ReferenceSpec {
                     return Err(Ok((
                         "x0".into(),
                         format!("expected 4 entries, got {}", x0.len()),
+                    )));
+                }
+                let big = |v: &f64| v.abs() > crate::limits::MAX_MAGNITUDE;
+                if let Some((i0, j0)) = (0..16)
+                    .map(|k| (k / 4, k % 4))
+                    .find(|&(i, j)| big(&h[i][j]))
+                {
+                    return Err(Ok((
+                        format!("h.{}.{}", i0 + 1, j0 + 1),
+                        format!("{:e} is above 1e150", h[i0][j0]),
+                    )));
+                }
+                if let Some(i0) = x0.iter().position(big) {
+                    return Err(Ok((
+                        format!("x0.{}", i0 + 1),
+                        format!("{:e} is above 1e150", x0[i0]),
                     )));
                 }
                 let hm = SMatrix::<f64, 4, 4>::from_fn(|i, j| h[i][j]);

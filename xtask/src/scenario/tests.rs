@@ -630,3 +630,117 @@ fn the_run_summary_has_no_debug_output() {
         assert!(!s.contains(bad), "{s}");
     }
 }
+
+/// Issue 14 item 10: dt and the trace period are checked against the horizon.
+#[test]
+fn dt_and_trace_period_fit_the_horizon() {
+    for (edit, key) in [
+        ("horizon = 0.3\ndt = 1.0\ntrace_period = 1.0", "run.dt"),
+        (
+            "horizon = 0.35\ndt = 0.1\ntrace_period = 0.1",
+            "run.horizon",
+        ),
+        (
+            "horizon = 0.3\ndt = 0.001\ntrace_period = 0.5",
+            "run.trace_period",
+        ),
+    ] {
+        let e = err(&MINIMAL.replace("horizon = 0.05", edit));
+        assert!(
+            matches!(&e, ScenarioError::InvalidValue { key: k, line: Some(_), .. } if k == key),
+            "{edit}: {e:?}"
+        );
+    }
+    // Whole numbers of steps up to round-off are fine (0.3 / 0.1 = 2.9999999999999996).
+    load_str(
+        &MINIMAL.replace(
+            "horizon = 0.05",
+            "horizon = 0.3\ndt = 0.1\ntrace_period = 0.1",
+        ),
+        "t.toml",
+    )
+    .expect("valid");
+}
+
+/// Issue 14 item 7: with --set, lines came from the re-serialised document under the file's
+/// name, a key set by --set was not reported as such, and syntax errors lost line:col.
+#[test]
+fn errors_after_set_are_placed_in_the_file_or_on_the_set() {
+    let bad = MINIMAL.replace("k_c = 10.0", "k_c = -10.0");
+    // k_c is on line 10 of the file; an unrelated --set must not move it.
+    let e = load_with_sets(&bad, "mine.toml", &["run.horizon=0.1".into()])
+        .expect_err("k_c = -10")
+        .downcast::<ScenarioError>()
+        .expect("a scenario error");
+    assert_eq!(
+        (e.line(), e.to_string().starts_with("mine.toml:10:")),
+        (Some(10), true),
+        "{e}"
+    );
+    // A value given by --set is reported as coming from it.
+    let e = load_with_sets(MINIMAL, "mine.toml", &["controller.law.k_c=-1".into()])
+        .expect_err("k_c = -1")
+        .downcast::<ScenarioError>()
+        .expect("a scenario error");
+    assert!(
+        e.to_string().starts_with("--set controller.law.k_c=-1: "),
+        "{e}"
+    );
+    let e = load_with_sets(MINIMAL, "mine.toml", &["run.horizn=1".into()])
+        .expect_err("unknown key")
+        .downcast::<ScenarioError>()
+        .expect("a scenario error");
+    assert_eq!(
+        e.to_string(),
+        "--set run.horizn=1: unknown key `run.horizn`"
+    );
+    // A syntax error of the file keeps its line and column.
+    let e = load_with_sets(
+        "name = \"x\"\n[controller\n",
+        "syn.toml",
+        &["run.horizon=1".into()],
+    )
+    .expect_err("syntax")
+    .downcast::<ScenarioError>()
+    .expect("a scenario error");
+    assert!(matches!(e, ScenarioError::Syntax { line: 2, .. }), "{e:?}");
+}
+
+/// Issue 14 item 8: a bad `beta` was reported as `alpha[1]`.
+#[test]
+fn a_bad_beta_is_named_beta() {
+    let text = apply_sets(
+        builtin("pp").expect("embedded"),
+        "pp",
+        &["controller.cost.beta.2=-1".into()],
+    )
+    .expect("settable");
+    let e = load_str(&text, "pp").expect_err("beta < 0");
+    let m = e.to_string();
+    assert!(m.contains("`beta[2]`") && !m.contains("alpha"), "{m}");
+}
+
+/// Issue 14 item 11: values that passed the check and failed in the simulation naming no key.
+#[test]
+fn overflowing_magnitudes_are_refused_with_their_key() {
+    for (set, key) in [
+        (
+            "controller.cost.reference_ppf.own.1.rho=1e308",
+            "controller.cost.reference_ppf.own.1",
+        ),
+        ("controller.cost.alpha.3=1e200", "controller.cost.alpha.3"),
+        ("controller.r.2=1e308", "controller.r.2"),
+        (
+            "reference={kind=\"sinusoids\",amplitude=[1e308,1.0],omega=[2.0,1.0],phase=[0.0,0.0]}",
+            "reference.amplitude.1",
+        ),
+    ] {
+        let text =
+            apply_sets(builtin("pp").expect("embedded"), "pp", &[set.into()]).expect("settable");
+        let e = load_str(&text, "pp").expect_err(set);
+        assert!(
+            matches!(&e, ScenarioError::InvalidValue { key: k, .. } if k == key),
+            "{set}: {e:?}"
+        );
+    }
+}
