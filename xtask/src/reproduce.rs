@@ -547,18 +547,30 @@ pub fn reproduce(args: &Args) -> Result<()> {
     sim::write_bytes_atomic(args.out.join("REPORT.md"), text.as_bytes())?;
 
     // Summary table on stdout.
+    print!("{}", summary_table(&outputs));
     println!(
-        "{:<12} {:<16} {:>8} {:>12} {:>30} {:>10} {:>8} {:>8}",
-        "suite",
-        "status",
-        "t_end",
-        "converge[s]",
-        "max funnel ratio e1..e4",
-        "rms e",
-        "rank",
-        "wall[s]"
+        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
+        args.out.display()
     );
-    for o in &outputs {
+    Ok(())
+}
+
+/// The summary table printed at the end of `reproduce`: one row per suite, every column as
+/// wide as its widest cell (issue 14 item 19: long suite names pushed their rows out of line).
+#[must_use]
+pub fn summary_table(outputs: &[SuiteOutput]) -> String {
+    let dash = || "-".to_string();
+    let mut rows: Vec<[String; 8]> = vec![[
+        "suite".into(),
+        "status".into(),
+        "t_end".into(),
+        "converge[s]".into(),
+        "max funnel ratio e1..e4".into(),
+        "rms e".into(),
+        "rank".into(),
+        "wall[s]".into(),
+    ]];
+    for o in outputs {
         let m = &o.metrics;
         let f = |k: &str| m.get(k).and_then(Value::as_f64);
         let ratios = m
@@ -571,34 +583,73 @@ pub fn reproduce(args: &Args) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(",")
             })
-            .unwrap_or_default();
+            .filter(|r| !r.is_empty())
+            .unwrap_or_else(dash);
         let rank = m
             .get("buffer")
             .and_then(|b| b.get("rank_bbt"))
             .and_then(Value::as_u64)
-            .map(|r| r.to_string())
-            .unwrap_or_else(|| "-".into());
-        println!(
-            "{:<12} {:<16} {:>8} {:>12} {:>30} {:>10} {:>8} {:>8}",
-            o.name,
-            m.get("status").and_then(Value::as_str).unwrap_or("-"),
-            f("t_end_s").map(report::sig).unwrap_or_else(|| "-".into()),
-            f("convergence_time_s")
-                .map(report::sig)
-                .unwrap_or_else(|| "-".into()),
+            .map_or_else(dash, |r| r.to_string());
+        rows.push([
+            o.name.clone(),
+            m.get("status")
+                .and_then(Value::as_str)
+                .unwrap_or("-")
+                .into(),
+            f("t_end_s").map_or_else(dash, report::sig),
+            f("convergence_time_s").map_or_else(dash, report::sig),
             ratios,
-            f("rms_error_last_20s")
-                .map(report::sig)
-                .unwrap_or_else(|| "-".into()),
+            f("rms_error_last_20s").map_or_else(dash, report::sig),
             rank,
-            f("wall_time_s")
-                .map(|w| format!("{w:.2}"))
-                .unwrap_or_else(|| "-".into()),
-        );
+            f("wall_time_s").map_or_else(dash, |w| format!("{w:.2}")),
+        ]);
     }
-    println!(
-        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
-        args.out.display()
-    );
-    Ok(())
+    let width = |c: usize| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..8).map(width).collect();
+    let mut out = String::new();
+    for r in &rows {
+        let cells: Vec<String> = r
+            .iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(c, (v, &w))| {
+                if c < 2 {
+                    format!("{v:<w$}")
+                } else {
+                    format!("{v:>w$}")
+                }
+            })
+            .collect();
+        out.push_str(cells.join(" ").trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod summary_tests {
+    use super::*;
+
+    /// Issue 14 item 19: every row's columns start at the same place, whatever the names.
+    #[test]
+    fn the_summary_table_aligns_long_suite_names() {
+        let out = |name: &str, status: &str| SuiteOutput {
+            name: name.into(),
+            metrics: json!({"status": status, "t_end_s": 100.0, "max_funnel_ratio": [0.5, 0.25, 0.125, 1.5e-5], "wall_time_s": 1.0}),
+            trace: Vec::new(),
+            extra_markdown: None,
+        };
+        let t = summary_table(&[
+            out("pp", "completed"),
+            out("baseline-feedforward-with-a-long-name", "barrier_crossed"),
+        ]);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines.len(), 3);
+        let col = |l: &str, word: &str| l.find(word).expect(word);
+        let status = col(lines[0], "status");
+        assert_eq!(col(lines[1], "completed"), status, "{t}");
+        assert_eq!(col(lines[2], "barrier_crossed"), status, "{t}");
+        let wall_end = lines[0].len();
+        assert!(lines.iter().all(|l| l.len() == wall_end), "{t}");
+    }
 }

@@ -1295,7 +1295,8 @@ fn run_in_harness<C: control::ClosedLoop<4, 2>>(
 /// Options of `cargo xtask run`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
-    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …).
+    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …); a
+    /// bare embedded name always means the embedded file (`./pp` names a file `pp`).
     pub scenario: String,
     /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
     /// `target/scenarios`).
@@ -1313,6 +1314,26 @@ pub struct RunArgs {
 /// [`ScenarioError::Io`] when it is neither a readable file nor an embedded name.
 pub fn scenario_text(arg: &str) -> std::result::Result<(String, String), ScenarioError> {
     let path = Path::new(arg);
+    // A bare embedded name (no `/`, no `.toml`) is the embedded scenario, whatever the working
+    // directory holds (issue 14 item 14: `xtask run pp --out .` wrote a folder `pp` that the
+    // next `xtask run pp` tried to read as the file); `./pp` names a file.
+    let bare = !arg.contains(['/', '\\']) && !arg.ends_with(".toml");
+    if bare {
+        if let Some(t) = builtin(arg) {
+            if path.is_file() {
+                eprintln!(
+                    "note: `{arg}` is the embedded scenario; write ./{arg} for the file of that name here"
+                );
+            }
+            return Ok((t.to_string(), format!("scenarios/{arg}.toml (embedded)")));
+        }
+    }
+    if path.is_dir() {
+        return Err(ScenarioError::Io {
+            file: arg.into(),
+            message: "is a folder, not a scenario file".into(),
+        });
+    }
     if path.exists() {
         let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
             file: arg.into(),

@@ -69,7 +69,8 @@ pub fn run_seed(seed: u64, index: usize) -> u64 {
 /// Options of `cargo xtask sweep`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// The scenario file, or the name of an embedded one.
+    /// The scenario file, or the name of an embedded one (a bare embedded name always means
+    /// the embedded file; `./pp` names a file `pp`).
     pub scenario: String,
     /// `KEY=START:STOP:COUNT` (COUNT values, ends included) or `KEY=V1,V2,…` (repeatable; the
     /// runs are the grid of all of them). KEY is a dotted path into the scenario
@@ -167,6 +168,32 @@ pub fn parse_vary(s: &str) -> Result<Vary> {
         values
     };
     Ok(Vary { key, values })
+}
+
+/// Refuses two `--vary` of one setting (issue 14 item 9: the first silently had no effect),
+/// also when one key lies inside the other (`controller.cost.alpha` and `…alpha.1`).
+///
+/// # Errors
+/// A message naming both.
+pub fn check_distinct(varies: &[Vary]) -> std::result::Result<(), String> {
+    let within = |outer: &str, inner: &str| {
+        inner == outer
+            || inner
+                .strip_prefix(outer)
+                .is_some_and(|r| r.starts_with('.'))
+    };
+    for (i, a) in varies.iter().enumerate() {
+        if let Some(b) = varies[i + 1..]
+            .iter()
+            .find(|b| within(&a.key, &b.key) || within(&b.key, &a.key))
+        {
+            return Err(format!(
+                "--vary `{}` and --vary `{}` set the same value; the later one would override the earlier: give each setting once (a list: KEY=V1,V2,...)",
+                a.key, b.key
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The TRUE-plant parameters drawn by the Monte Carlo, in draw order.
@@ -846,6 +873,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
         .iter()
         .map(|v| parse_vary(v).map_err(|e| crate::usage(format!("{e:#}"))))
         .collect::<Result<_>>()?;
+    check_distinct(&varies).map_err(crate::usage)?;
     let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed)?;
     let base = scenario::load_str(&text, &file)?;
     let horizon = base.sim_settings().horizon;
@@ -967,6 +995,25 @@ mod tests {
         }
         assert_ne!(run_seed(1, 0), run_seed(1, 1));
         assert_eq!(run_seed(1, 5), run_seed(1, 5));
+    }
+
+    /// Issue 14 item 9: the same key twice was accepted and the first had no effect.
+    #[test]
+    fn a_key_varied_twice_is_refused() {
+        let v = |s: &str| parse_vary(s).expect("valid");
+        let ok = [v("controller.law.k_c=1,2"), v("controller.law.k_e=1,2")];
+        assert!(check_distinct(&ok).is_ok());
+        for pair in [
+            ["controller.law.k_c=1,2", "controller.law.k_c=3,4"],
+            [
+                "controller.cost.alpha=[0.2,0.2,0.2,0.2]",
+                "controller.cost.alpha.1=0.1,0.3",
+            ],
+        ] {
+            let e = check_distinct(&[v(pair[0]), v(pair[1])]).expect_err("the same setting");
+            assert!(e.contains("set the same value"), "{e}");
+        }
+        assert!(check_distinct(&[v("controller.law.k=1"), v("controller.law.k_c=1")]).is_ok());
     }
 
     #[test]

@@ -220,25 +220,29 @@ fn run_within(args: &[&str], secs: u64) -> std::process::ExitStatus {
     }
 }
 
-/// Issue 14 item 5: `alpha.1 = 1e308` hung the plotter after the data files were written.
+/// Issue 14 item 5: `alpha.1 = 1e308` hung the plotter after the data files were written. It
+/// is now refused before anything is written (item 11); the largest bound accepted draws.
 #[test]
 fn a_huge_funnel_bound_does_not_hang_the_figures() {
     let out = scratch("huge");
     let o = out.display().to_string();
-    let status = run_within(
-        &[
-            "run",
-            "pp",
-            "--set",
-            "controller.cost.alpha.1=1e308",
-            "--set",
-            "run.horizon=0.05",
-            "--out",
-            &o,
-        ],
-        120,
-    );
-    assert_eq!(status.code(), Some(0), "{status:?}");
+    for (alpha, code) in [("1e308", 1), ("1e149", 0)] {
+        let set = format!("controller.cost.alpha.1={alpha}");
+        let status = run_within(
+            &[
+                "run",
+                "pp",
+                "--set",
+                &set,
+                "--set",
+                "run.horizon=0.05",
+                "--out",
+                &o,
+            ],
+            120,
+        );
+        assert_eq!(status.code(), Some(code), "{alpha}: {status:?}");
+    }
     assert!(out.join("pp/errors.png").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -300,4 +304,42 @@ fn every_size_a_user_can_type_is_bounded_with_a_message() {
     }
     assert!(names(&out).is_empty(), "{:?}", names(&out));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Issue 14 item 14: `xtask run pp --out .` left a folder `pp` that shadowed the embedded
+/// scenario in the next `xtask run pp`.
+#[test]
+fn a_folder_named_like_an_embedded_scenario_does_not_shadow_it() {
+    let here = scratch("shadow");
+    std::fs::create_dir_all(here.join("pp")).expect("a folder pp");
+    std::fs::write(here.join("otcp"), "not toml").expect("a file otcp");
+    for name in ["pp", "otcp"] {
+        let o = xtask()
+            .current_dir(&here)
+            .args([
+                "run",
+                name,
+                "--set",
+                "run.horizon=0.02",
+                "--set",
+                "output.figures=false",
+                "--out",
+                "out",
+            ])
+            .output()
+            .expect("runs");
+        assert_eq!(o.status.code(), Some(0), "{name}: {o:?}");
+    }
+    // The file is still reachable as a path.
+    let o = xtask()
+        .current_dir(&here)
+        .args(["run", "./otcp", "--out", "out"])
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("./otcp:1:"),
+        "{o:?}"
+    );
+    let _ = std::fs::remove_dir_all(&here);
 }
