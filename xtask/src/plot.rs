@@ -434,7 +434,8 @@ pub fn write_figure(dir: &Path, stem: &str, fig: &Figure) -> Result<()> {
     )
 }
 
-/// One bar chart: a value per labelled category (`None` = undefined, drawn as a labelled gap).
+/// One bar chart: a value per labelled category (`None` = not comparable, drawn as a gap
+/// marked n/a).
 #[derive(Debug, Clone)]
 pub struct BarPanel {
     /// Panel title.
@@ -481,7 +482,7 @@ where
         let x1 = k as f64 + 0.85;
         let (text, h) = match value {
             Some(v) if v.is_finite() => (crate::report::sig(*v), v.clamp(0.0, top)),
-            _ => ("undefined".to_string(), 0.0),
+            _ => ("n/a".to_string(), 0.0),
         };
         chart
             .draw_series(std::iter::once(Rectangle::new(

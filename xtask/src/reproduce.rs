@@ -486,11 +486,12 @@ pub fn reproduce(args: &Args) -> Result<()> {
             all.iter()
                 .enumerate()
                 .map(|(k, c)| {
-                    let v = by_name
+                    let (label, v) = by_name
                         .get(c.name.as_str())
-                        .and_then(|o| o.metrics.get(key))
-                        .and_then(Value::as_f64);
-                    (c.name.clone(), v, crate::plot::palette::CONTROLLERS[k % 8])
+                        .map_or((c.name.clone(), None), |o| {
+                            cost_bar(&c.name, &o.metrics, key)
+                        });
+                    (label, v, crate::plot::palette::CONTROLLERS[k % 8])
                 })
                 .collect()
         };
@@ -500,13 +501,13 @@ pub fn reproduce(args: &Args) -> Result<()> {
             "Cost and control energy per controller (same PP cost, same funnel)",
             &[
                 crate::plot::BarPanel {
-                    title: "PP cost ∫ Θ dt of the pp suite (undefined: a barrier was crossed)"
+                    title: "PP cost ∫ Θ dt of the pp suite (n/a: the run ended early or crossed a barrier, as in the report's table)"
                         .into(),
                     y_label: "∫ Θ dt [-]".into(),
                     bars: bars("comparison_cost_integral"),
                 },
                 crate::plot::BarPanel {
-                    title: "control energy ∫ uᵀu dt".into(),
+                    title: "control energy ∫ uᵀu dt (n/a: the run ended early)".into(),
                     y_label: "∫ uᵀu dt [(N·m)²·s]".into(),
                     bars: bars("control_energy"),
                 },
@@ -553,6 +554,23 @@ pub fn reproduce(args: &Args) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// One bar of the cost figure: the value only where the report's table can rank it (a
+/// completed run; issue 14 item 17: pp-paper's 0.26 over its 0.52 s was drawn beside 100 s
+/// runs), else `None` with the end time in the label.
+#[must_use]
+pub fn cost_bar(name: &str, m: &Value, key: &str) -> (String, Option<f64>) {
+    let status = m.get("status").and_then(Value::as_str).unwrap_or("unknown");
+    if status == "completed" {
+        (name.to_string(), m.get(key).and_then(Value::as_f64))
+    } else {
+        let t = m
+            .get("t_end_s")
+            .and_then(Value::as_f64)
+            .map_or_else(|| "?".into(), report::sig);
+        (format!("{name} (ended at {t} s)"), None)
+    }
 }
 
 /// The summary table printed at the end of `reproduce`: one row per suite, every column as
@@ -629,6 +647,22 @@ pub fn summary_table(outputs: &[SuiteOutput]) -> String {
 #[cfg(test)]
 mod summary_tests {
     use super::*;
+
+    #[test]
+    fn only_completed_runs_get_a_cost_bar() {
+        let done =
+            json!({"status": "completed", "t_end_s": 100.0, "comparison_cost_integral": 1.2});
+        let early =
+            json!({"status": "barrier_crossed", "t_end_s": 0.52, "comparison_cost_integral": 0.26});
+        assert_eq!(
+            cost_bar("pp", &done, "comparison_cost_integral"),
+            ("pp".to_string(), Some(1.2))
+        );
+        assert_eq!(
+            cost_bar("pp-paper", &early, "comparison_cost_integral"),
+            ("pp-paper (ended at 0.5200 s)".to_string(), None)
+        );
+    }
 
     /// Issue 14 item 19: every row's columns start at the same place, whatever the names.
     #[test]
