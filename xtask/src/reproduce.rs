@@ -498,7 +498,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
         crate::plot::write_bars(
             compare.path(),
             "cost",
-            "Cost and control energy per controller (same PP cost, same funnel)",
+            "Cost and feedback effort per controller (same PP cost, same funnel)",
             &[
                 crate::plot::BarPanel {
                     title: "PP cost ∫ Θ dt of the pp suite (n/a: the run ended early or crossed a barrier, as in the report's table)"
@@ -507,9 +507,9 @@ pub fn reproduce(args: &Args) -> Result<()> {
                     bars: bars("comparison_cost_integral"),
                 },
                 crate::plot::BarPanel {
-                    title: "control energy ∫ uᵀu dt (n/a: the run ended early)".into(),
-                    y_label: "∫ uᵀu dt [(N·m)²·s]".into(),
-                    bars: bars("control_energy"),
+                    title: "feedback effort ∫ μᵀμ dt, μ = u − ν (the feedforward ν is the same for all; n/a: the run ended early)".into(),
+                    y_label: "∫ μᵀμ dt [(N·m)²·s]".into(),
+                    bars: bars("feedback_energy"),
                 },
             ],
             (1300, 900),

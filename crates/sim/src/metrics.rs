@@ -15,7 +15,7 @@
 //! - `settling_time_s[thr]`: first sample time after which `|e| < thr` for every later
 //!   sample (`|e|` the Euclidean norm of the full error); `null` if the last sample is not below.
 //! - `rms_error_last_20s`: `sqrt(mean |e|²)` over the samples with `t >= T − 20`.
-//! - `control_energy = ∫ uᵀu dt`, `cost_integral = ∫ Theta dt` (`null` once Theta is undefined).
+//! - `control_energy = ∫ uᵀu dt`, `feedback_energy = ∫ μᵀμ dt` (`μ = u − ν`), `cost_integral = ∫ Theta dt` (`null` once Theta is undefined).
 
 use serde::{Deserialize, Serialize};
 
@@ -133,6 +133,9 @@ pub struct Metrics {
     pub rms_error_last_20s: f64,
     /// `∫ uᵀu dt`.
     pub control_energy: f64,
+    /// `∫ μᵀμ dt`, `μ = u − ν`: the feedback effort beyond the feedforward `ν` (which dominates
+    /// `control_energy` for every controller of the reproduction).
+    pub feedback_energy: f64,
     /// `∫ Theta dt` of the loop's own running cost; `null` when undefined somewhere.
     pub cost_integral: Option<f64>,
     /// `∫ Θ_cmp dt` of the settings' comparison cost (the PP cost of the `pp` suite in the
@@ -172,6 +175,8 @@ pub struct SampleMetrics {
     pub rms_error_last_20s: f64,
     /// See the module docs.
     pub control_energy: f64,
+    /// `∫ μᵀμ dt` (trapezoid over the samples given to [`MetricsRecorder::push_feedback`]).
+    pub feedback_energy: f64,
     /// See the module docs.
     pub cost_integral: Option<f64>,
 }
@@ -188,6 +193,8 @@ pub struct MetricsRecorder {
     first_violation: Option<f64>,
     settle: [Option<f64>; 2],
     energy: f64,
+    feedback: f64,
+    last_feedback: Option<(f64, f64)>,
     cost: Option<f64>,
     last: Option<(f64, f64, Option<f64>)>,
     wdot: Vec<(f64, f64)>,
@@ -282,6 +289,15 @@ impl MetricsRecorder {
         self.t.last().copied()
     }
 
+    /// Adds the feedback input `μ = u − ν` at time `t` (for `feedback_energy`).
+    pub fn push_feedback(&mut self, t: f64, mu: &[f64]) {
+        let mm: f64 = mu.iter().map(|v| v * v).sum();
+        if let Some((t0, m0)) = self.last_feedback {
+            self.feedback += 0.5 * (m0 + mm) * (t - t0);
+        }
+        self.last_feedback = Some((t, mm));
+    }
+
     /// Adds `|Ẇ|` at time `t` (each step's start point, and the end point).
     pub fn push_wdot(&mut self, t: f64, norm: f64) {
         self.wdot.push((t, norm));
@@ -373,6 +389,7 @@ impl MetricsRecorder {
             },
             rms_error_last_20s: rms,
             control_energy: self.energy,
+            feedback_energy: self.feedback,
             cost_integral: if n == 0 { None } else { self.cost },
         }
     }

@@ -259,6 +259,7 @@ impl<const N: usize> Recording<'_, N> {
             theta,
             w.as_slice(),
         );
+        self.metrics.push_feedback(t, ctrl.mu.as_slice());
         if trace_row {
             let status = cl.buffer_status(t, w);
             if let Some(s) = status {
@@ -768,6 +769,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         settling_time_s: sm.settling,
         rms_error_last_20s: sm.rms_error_last_20s,
         control_energy: sm.control_energy,
+        feedback_energy: sm.feedback_energy,
         cost_integral: sm.cost_integral,
         comparison_cost_integral: rec.comparison_sum,
         buffer,

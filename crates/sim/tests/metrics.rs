@@ -78,3 +78,28 @@ fn windows_undefined_costs_and_unsettled_errors() {
     let rms = ((20.0 * 1e-8 + 0.25) / 21.0f64).sqrt();
     assert!(close(m.rms_error_last_20s, rms));
 }
+
+/// Issue 14 item 18: `feedback_energy = ∫ μᵀμ dt`, trapezoid: μ = [t, 1] on [0, 2] gives
+/// ∫ (t² + 1) dt = 8/3 + 2 exactly up to the trapezoid's error (h²/12 · 2 · 2 = h²/3 for t²).
+#[test]
+fn feedback_energy_integrates_mu_squared() {
+    let mut r = MetricsRecorder::new(0, 2001);
+    let h = 1e-3;
+    for k in 0..=2000 {
+        let t = f64::from(k) * h;
+        r.push(t, &[0.0], &[0.0], &[5.0, 5.0], Some(0.0), &[]);
+        r.push_feedback(t, &[t, 1.0]);
+    }
+    let m = r.finish(false);
+    let exact = 8.0 / 3.0 + 2.0 + h * h / 3.0;
+    assert!(
+        (m.feedback_energy - exact).abs() < 1e-12,
+        "{}",
+        m.feedback_energy
+    );
+    assert!(
+        (m.control_energy - 100.0).abs() < 1e-9,
+        "{}",
+        m.control_energy
+    );
+}
