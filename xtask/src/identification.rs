@@ -4,10 +4,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
-use crate::reproduce::SuiteOutput;
 use crate::scenario::ScenarioIdentified;
 
 /// A float for the CSV: finite as is, anything else as an empty cell (never NaN in a file).
@@ -19,15 +18,15 @@ fn cell(v: f64) -> String {
     }
 }
 
-/// Writes `identification.csv` and the figure into `dir`, and adds `identification` to the
-/// written `metrics.json` (rewritten atomically) and to `output.metrics`.
+/// Writes `identification.csv` and the figure into `dir` (the run's staging folder) and adds
+/// `identification` to `metrics`.
 ///
 /// # Errors
 /// I/O and serialisation errors.
 pub fn write_outputs(
     dir: &Path,
     loop_: &ScenarioIdentified,
-    output: &mut SuiteOutput,
+    metrics: &mut serde_json::Value,
     figures: bool,
 ) -> Result<()> {
     let summary = loop_.summary();
@@ -54,11 +53,9 @@ pub fn write_outputs(
     }
     sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
     let value = serde_json::to_value(&summary)?;
-    if let Some(obj) = output.metrics.as_object_mut() {
+    if let Some(obj) = metrics.as_object_mut() {
         obj.insert("identification".into(), value);
     }
-    sim::write_json_atomic(dir.join("metrics.json"), &output.metrics)
-        .with_context(|| format!("rewriting {}", dir.join("metrics.json").display()))?;
     if figures {
         figure(dir, &summary, rows)?;
     }

@@ -236,6 +236,38 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
     figures: Option<&[f64]>,
     pb: &ProgressBar,
 ) -> Result<SuiteOutput> {
+    run_loop_with(
+        name,
+        cl,
+        x0,
+        sim_settings,
+        config,
+        devs,
+        start,
+        out,
+        figures,
+        pb,
+        |_, _, _| Ok(()),
+    )
+}
+
+/// [`run_loop`], with `extra(loop, staging folder, metrics)` run after the simulation and
+/// before anything is written, so that a wrapper's own files and metrics keys (an identified
+/// model's) are staged and committed with the rest.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
+    name: &str,
+    cl: &mut C,
+    x0: &SVector<f64, 4>,
+    sim_settings: &SimSettings<4>,
+    config: Value,
+    devs: Vec<String>,
+    start: Instant,
+    out: &Path,
+    figures: Option<&[f64]>,
+    pb: &ProgressBar,
+    extra: impl FnOnce(&C, &Path, &mut Value) -> Result<()>,
+) -> Result<SuiteOutput> {
     // Locked and staged before the simulation, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out.join(name))?;
     let run = sim::simulate(cl, x0, sim_settings, &mut |t| {
@@ -258,11 +290,12 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
     obj.insert("deviations".into(), json!(devs));
     obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
     obj.insert("wall_time_s".into(), json!(wall));
-    // SPEC §11: `identification` is null for a run without it (an identified run's wrapper
-    // fills it in after this harness).
+    // SPEC §11: `identification` is null for a run without it (`extra` of an identified run
+    // fills it in).
     obj.insert("identification".into(), Value::Null);
 
     let dir = staged.path();
+    extra(cl, dir, &mut metrics)?;
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     run.write_trace_csv(dir.join("trace.csv"))?;
     if let Some(alpha) = figures {

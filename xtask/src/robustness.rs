@@ -186,6 +186,8 @@ pub fn run(
         .copied()
         .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
         .collect();
+    // Locked and staged before the runs, so that a folder in use is refused at once.
+    let staged = crate::output::Staged::begin(dir)?;
     let files = Files {
         pp: loaded("pp")?,
         robust: loaded("pp-robust")?,
@@ -243,7 +245,7 @@ pub fn run(
         })
         .collect::<Result<_>>()?;
     let wall = started.elapsed().as_secs_f64();
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = staged.path();
 
     // Per controller: one entry per level, then the noise row.
     let rows = |c: &str, level: f64, noise: f64| -> Vec<&StudyRun> {
@@ -381,6 +383,7 @@ pub fn run(
     }
     sim::write_bytes_atomic(dir.join("runs.csv"), csv.as_bytes())?;
     figure(dir, &summary, draws)?;
+    staged.commit()?;
     pb.finish_with_message(format!("{} runs in {wall:.0} s", runs.len()));
     Ok(format!(
         "## Robustness to plant error (SPEC §11)\n\n\

@@ -1255,16 +1255,21 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             run_in_harness(s, &mut cl, config, start, out, figures, pb)
         }
         ScenarioLoop::Ppc(mut cl) => run_in_harness(s, &mut cl, config, start, out, figures, pb),
-        ScenarioLoop::Identified(mut cl) => {
-            let mut output = run_in_harness(s, &mut cl, config, start, out, figures, pb)?;
-            crate::identification::write_outputs(
-                &out.join(s.name()),
-                cl.inner(),
-                &mut output,
-                figures.is_some(),
-            )?;
-            Ok(output)
-        }
+        ScenarioLoop::Identified(mut cl) => crate::reproduce::run_loop_with(
+            s.name(),
+            &mut cl,
+            &s.x0,
+            &s.sim,
+            config,
+            s.deviations(),
+            start,
+            out,
+            figures,
+            pb,
+            |cl, dir, metrics| {
+                crate::identification::write_outputs(dir, cl.inner(), metrics, figures.is_some())
+            },
+        ),
     }
 }
 
