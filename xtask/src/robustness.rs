@@ -424,19 +424,23 @@ fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
             )
             .filter_map(|(l, v)| v.as_f64().map(|t| (l * 100.0, t)))
             .collect();
+        // Earlier controllers are drawn wider, so that coinciding lines (several at 0 or 1)
+        // all stay visible.
+        #[allow(clippy::cast_possible_truncation)]
+        let width = (2 * (CONTROLLERS.len() - i) + 1) as u32;
         kept_series.push(Series {
             name: (*c).into(),
             color,
             stroke: Stroke::Solid,
             points: pts,
-            width: 3,
+            width,
         });
         fv_series.push(Series {
             name: (*c).into(),
             color,
             stroke: Stroke::Solid,
             points: fv,
-            width: 3,
+            width,
         });
     }
     write_figure(
