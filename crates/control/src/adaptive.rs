@@ -9,12 +9,12 @@
 //! it through [`crate::Mismatched`]); it never sees the true parameters, which are passed
 //! only to report the relative error.
 
-use critic::{BufferDiagnostics, CostUndefined};
+use critic::CostUndefined;
 use dynamics::{ControlAffine, LinearInParameters};
 use nalgebra::{DVector, SVector};
 use serde::Serialize;
 
-use crate::controller::{BufferStatus, ClosedLoop, Control, StageRates};
+use crate::controller::{ClosedLoop, Control, StageRates};
 use crate::cost::RunningCost;
 use crate::error::Result;
 use crate::identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
@@ -464,37 +464,7 @@ where
         self.inner.running_cost(t, x, mu)
     }
 
-    fn learns(&self) -> bool {
-        self.inner.learns()
-    }
-
-    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
-        self.inner.buffer_status(t, w)
-    }
-
-    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
-        self.inner.buffer_diagnostics(w)
-    }
-
-    fn buffer_swaps(&self) -> Option<usize> {
-        self.inner.buffer_swaps()
-    }
-
-    fn buffer_capacity(&self) -> Option<usize> {
-        self.inner.buffer_capacity()
-    }
-
-    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
-        self.inner.hjb_residual_rms(w)
-    }
-
-    fn replay(&self) -> Option<critic::Replay> {
-        self.inner.replay()
-    }
-
-    fn recorder(&self) -> Option<critic::RecorderKind> {
-        self.inner.recorder()
-    }
+    crate::controller::forward_diagnostics!(inner);
 }
 
 impl<S, R, B, const N: usize, const M: usize, const D: usize> AdaptiveModel<S>

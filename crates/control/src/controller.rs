@@ -257,6 +257,55 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
     }
 }
 
+/// The cold-path methods of [`ClosedLoop`] (`learns` and the buffer's diagnostics) of a
+/// wrapper that only forwards them to its field `$inner`.
+macro_rules! forward_diagnostics {
+    ($inner:ident) => {
+        fn learns(&self) -> bool {
+            self.$inner.learns()
+        }
+
+        fn buffer_status(
+            &mut self,
+            t: f64,
+            w: &nalgebra::DVector<f64>,
+        ) -> Option<$crate::controller::BufferStatus> {
+            self.$inner.buffer_status(t, w)
+        }
+
+        fn buffer_diagnostics(
+            &mut self,
+            w: &nalgebra::DVector<f64>,
+        ) -> Option<$crate::error::Result<critic::BufferDiagnostics>> {
+            self.$inner.buffer_diagnostics(w)
+        }
+
+        fn buffer_swaps(&self) -> Option<usize> {
+            self.$inner.buffer_swaps()
+        }
+
+        fn buffer_capacity(&self) -> Option<usize> {
+            self.$inner.buffer_capacity()
+        }
+
+        fn hjb_residual_rms(
+            &mut self,
+            w: &nalgebra::DVector<f64>,
+        ) -> Option<$crate::error::Result<f64>> {
+            self.$inner.hjb_residual_rms(w)
+        }
+
+        fn replay(&self) -> Option<critic::Replay> {
+            self.$inner.replay()
+        }
+
+        fn recorder(&self) -> Option<critic::RecorderKind> {
+            self.$inner.recorder()
+        }
+    };
+}
+pub(crate) use forward_diagnostics;
+
 /// The prescribed-performance adaptive-critic tracking controller: plant, reference, running
 /// cost, basis, buffer and update law, and the weights `W`.
 ///

@@ -14,14 +14,14 @@
 //! input, learning, cost, recorder, and an identifier inside it — sees `x + n`, while the
 //! true plant is integrated at `x` and the simulator's metrics and funnel use the true state.
 
-use critic::{BufferDiagnostics, CostUndefined};
+use critic::CostUndefined;
 use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::controller::{BufferStatus, ClosedLoop, Control, StageRates};
+use crate::controller::{ClosedLoop, Control, StageRates};
 use crate::cost::RunningCost;
 use crate::error::{invalid, Result};
 
@@ -216,37 +216,7 @@ where
         self.inner.running_cost(t, &self.seen(x), mu)
     }
 
-    fn learns(&self) -> bool {
-        self.inner.learns()
-    }
-
-    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
-        self.inner.buffer_status(t, w)
-    }
-
-    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
-        self.inner.buffer_diagnostics(w)
-    }
-
-    fn buffer_swaps(&self) -> Option<usize> {
-        self.inner.buffer_swaps()
-    }
-
-    fn buffer_capacity(&self) -> Option<usize> {
-        self.inner.buffer_capacity()
-    }
-
-    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
-        self.inner.hjb_residual_rms(w)
-    }
-
-    fn replay(&self) -> Option<critic::Replay> {
-        self.inner.replay()
-    }
-
-    fn recorder(&self) -> Option<critic::RecorderKind> {
-        self.inner.recorder()
-    }
+    crate::controller::forward_diagnostics!(inner);
 }
 
 #[cfg(test)]
