@@ -10,8 +10,10 @@
 //! Exit codes (SPEC §14): `run` and `sweep` exit 0 when every run completed, 3 when the runs
 //! were carried out but at least one ended otherwise (barrier crossed, diverged, infeasible, step
 //! too large; the files are written), 1 on an error (nothing written), 2 on a usage error;
-//! `reproduce` exits 0 when every suite ran, whatever its outcome.
+//! `reproduce` exits 0 when every suite ran, whatever its outcome; with `--check`, 4 when a
+//! pinned result of `xtask/reproduce-expected.toml` changed.
 
+mod check;
 mod deviations;
 mod figures;
 mod identification;
@@ -29,7 +31,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written); 2 a usage error. `reproduce` exits 0 when every suite ran, whatever its outcome.";
+const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written); 2 a usage error. `reproduce` exits 0 when every suite ran, whatever its outcome; with --check, 4 when a pinned result of xtask/reproduce-expected.toml changed (the files are written).";
 
 #[derive(Parser)]
 #[command(name = "cargo xtask", about = "prescribed workspace tasks", after_help = EXIT_CODES)]
@@ -58,6 +60,9 @@ pub enum Finished {
     Completed,
     /// The runs were carried out and written, but at least one ended otherwise (exit 3).
     NotAllCompleted,
+    /// `reproduce --check`: every suite ran and was written, but a pinned result changed
+    /// (exit 4).
+    Changed,
 }
 
 impl Finished {
@@ -76,6 +81,7 @@ impl Finished {
         match self {
             Finished::Completed => 0,
             Finished::NotAllCompleted => 3,
+            Finished::Changed => 4,
         }
     }
 }
@@ -105,7 +111,7 @@ fn main() -> ExitCode {
         return ExitCode::from(1);
     }
     let result = match Cli::parse().command {
-        Command::Reproduce(args) => reproduce::reproduce(&args).map(|()| Finished::Completed),
+        Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Run(args) => scenario::run_command(&args),
         Command::Sweep(args) => sweep::sweep_command(&args),
     };

@@ -91,6 +91,11 @@ pub struct Args {
     /// Seed of the `robustness` suite's plant draws and noise.
     #[arg(long, default_value_t = 1)]
     pub robustness_seed: u64,
+    /// After the run, compare the written results with the committed pins of
+    /// `xtask/reproduce-expected.toml` (the README's headline numbers, each with its
+    /// tolerance); pins of suites not run are skipped. Exit 4 when one changed.
+    #[arg(long)]
+    pub check: bool,
 }
 
 /// `--swap-search` values.
@@ -424,7 +429,10 @@ fn git_revision() -> String {
 }
 
 /// Entry point of `cargo xtask reproduce`.
-pub fn reproduce(args: &Args) -> Result<()> {
+///
+/// # Errors
+/// Usage errors, hard errors of a suite, I/O errors.
+pub fn reproduce(args: &Args) -> Result<crate::Finished> {
     if let Some(dt) = args.dt {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(crate::usage(format!(
@@ -586,7 +594,21 @@ pub fn reproduce(args: &Args) -> Result<()> {
         "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
         args.out.display()
     );
-    Ok(())
+    if args.check {
+        let ran: std::collections::BTreeSet<&str> = names.iter().copied().collect();
+        let controllers: Vec<&str> = crate::robustness::CONTROLLERS
+            .iter()
+            .copied()
+            .filter(|c| {
+                args.robustness_controllers.is_empty()
+                    || args.robustness_controllers.iter().any(|o| o == c)
+            })
+            .collect();
+        if !crate::check::run(&args.out, &ran, &controllers)? {
+            return Ok(crate::Finished::Changed);
+        }
+    }
+    Ok(crate::Finished::Completed)
 }
 
 /// One bar of the cost figure: the value only where the report's table can rank it (a

@@ -1694,4 +1694,6 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
 }
 
 #[cfg(test)]
+mod generated;
+#[cfg(test)]
 mod tests;

@@ -343,3 +343,107 @@ fn a_folder_named_like_an_embedded_scenario_does_not_shadow_it() {
     );
     let _ = std::fs::remove_dir_all(&here);
 }
+
+/// The last time of a trace.csv.
+fn last_time(trace: &str) -> f64 {
+    trace
+        .lines()
+        .rev()
+        .find_map(|l| l.split(',').next()?.parse::<f64>().ok())
+        .expect("a data row")
+}
+
+#[test]
+fn two_runs_into_one_folder_at_once_never_mix_their_files() {
+    // Issue 14 item 1: two runs into the same --out at once mixed metrics.json of one with
+    // trace.csv or figures of the other in 4 of 30 tries. Two real processes, started together,
+    // horizons 0.05 s and 0.08 s so that every file says whose it is; figures on, because
+    // writing them is the slow part where the runs overlapped.
+    let out = scratch("race");
+    let solo = |h: &str| {
+        let dir = scratch(&format!("solo-{h}"));
+        let o = run(&["run", "pp", "--set", &format!("run.horizon={h}")], &dir);
+        assert_eq!(o.status.code(), Some(0), "{o:?}");
+        dir.join("pp")
+    };
+    let (solo_a, solo_b) = (solo("0.05"), solo("0.08"));
+    let mut refused = 0;
+    for round in 0..8 {
+        let spawn = |h: &str| {
+            xtask()
+                .args(["run", "pp", "--set", &format!("run.horizon={h}"), "--out"])
+                .arg(&out)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawn")
+        };
+        let (a, b) = (spawn("0.05"), spawn("0.08"));
+        let (a, b) = (
+            a.wait_with_output().expect("a"),
+            b.wait_with_output().expect("b"),
+        );
+        let mut winners = Vec::new();
+        for (o, h) in [(&a, 0.05), (&b, 0.08)] {
+            match o.status.code() {
+                Some(0) => winners.push(h),
+                Some(1) => {
+                    let err = String::from_utf8_lossy(&o.stderr);
+                    assert!(
+                        err.contains("in use by another run"),
+                        "round {round}: {err}"
+                    );
+                    refused += 1;
+                }
+                c => panic!("round {round}: exit {c:?}: {o:?}"),
+            }
+        }
+        assert!(!winners.is_empty(), "round {round}: neither run wrote");
+        // Whatever ran last is what the folder holds, whole: metrics, trace and figures agree.
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("pp/metrics.json")).expect("metrics"),
+        )
+        .expect("json");
+        let t_end = m["t_end_s"].as_f64().expect("t_end_s");
+        assert!(
+            winners.iter().any(|h| (t_end - h).abs() < 1e-9),
+            "round {round}: {t_end}"
+        );
+        let trace = std::fs::read_to_string(out.join("pp/trace.csv")).expect("trace");
+        assert!(
+            (last_time(&trace) - t_end).abs() < 1e-9,
+            "round {round}: trace ends at {} but metrics at {t_end}",
+            last_time(&trace)
+        );
+        // Every other file is byte for byte the one a run of that horizon writes alone.
+        let whose = if (t_end - 0.05).abs() < 1e-9 {
+            &solo_a
+        } else {
+            &solo_b
+        };
+        let files = names(&out.join("pp"));
+        assert_eq!(files, names(whose), "round {round}");
+        for f in files
+            .iter()
+            .filter(|f| *f != "metrics.json" && !f.starts_with('.'))
+        {
+            assert!(
+                std::fs::read(out.join("pp").join(f)).expect("file")
+                    == std::fs::read(whose.join(f)).expect("solo file"),
+                "round {round}: {f} is not the file of the run whose metrics.json is there"
+            );
+        }
+        // No staging or temporary file outlives the runs.
+        assert!(
+            names(&out).iter().all(|n| n == "pp" || n == ".pp.lock"),
+            "round {round}: {:?}",
+            names(&out)
+        );
+    }
+    // The runs did overlap (else this test would not test the race): at least once the
+    // second found the folder in use. Before the lock, none was ever refused.
+    assert!(refused >= 1, "the two runs never overlapped in 8 rounds");
+    for d in [out.clone(), solo_a.join(".."), solo_b.join("..")] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

@@ -1,0 +1,455 @@
+//! Generated bad inputs (issue 14): structure-aware mutations of every embedded scenario file
+//! and of `--set` overrides, each validated WITHOUT simulating. Every mutation must end in one
+//! of two ways: a scenario that loads (some mutations are legal: an optional key removed, a
+//! value that is still in its domain), or a typed [`ScenarioError`] that names a key and a
+//! location (or a usage error that names the `--set`). Never a panic. A smaller set of the
+//! mutations that load is then run over a short horizon, and no written file may hold a NaN
+//! or an infinity.
+//!
+//! The mutations, for every key at every depth of every embedded file: removed; retyped
+//! (string, boolean, table, array); set to 0, -1, 1e308, -1e308, NaN, inf, -inf, 1e-308; for an
+//! integer also to -1 and 2^62; arrays shortened, lengthened, emptied; and an unknown key
+//! inserted into every table. Every leaf is also overridden by `--set` with each of
+//! [`SET_VALUES`], and `--set` writes an unknown key below every table. Pairs of mutations are
+//! drawn by proptest on top of that.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use proptest::prelude::*;
+
+use super::*;
+
+/// A step of a path into a TOML document.
+#[derive(Debug, Clone, PartialEq)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+/// The dotted key of a path, arrays 1-based (the scenario format's own spelling).
+fn dotted_key(path: &[Step]) -> String {
+    path.iter()
+        .map(|s| match s {
+            Step::Key(k) => k.clone(),
+            Step::Index(i) => (i + 1).to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
+/// Every path in a document: tables, arrays and leaves, depth first.
+fn paths(v: &toml::Value, prefix: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, child) in t {
+                prefix.push(Step::Key(k.clone()));
+                out.push(prefix.clone());
+                paths(child, prefix, out);
+                prefix.pop();
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, child) in a.iter().enumerate() {
+                prefix.push(Step::Index(i));
+                out.push(prefix.clone());
+                paths(child, prefix, out);
+                prefix.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+fn get_mut<'a>(v: &'a mut toml::Value, path: &[Step]) -> Option<&'a mut toml::Value> {
+    path.iter().try_fold(v, |v, s| match (s, v) {
+        (Step::Key(k), toml::Value::Table(t)) => t.get_mut(k),
+        (Step::Index(i), toml::Value::Array(a)) => a.get_mut(*i),
+        _ => None,
+    })
+}
+
+/// One structural mutation.
+#[derive(Debug, Clone)]
+enum Mutation {
+    Remove,
+    Replace(toml::Value),
+    Shorten,
+    Lengthen,
+    Empty,
+    Unknown,
+}
+
+fn replacements(v: &toml::Value) -> Vec<Mutation> {
+    use toml::Value as V;
+    let mut m = vec![
+        Mutation::Remove,
+        Mutation::Replace(V::String("bogus".into())),
+        Mutation::Replace(V::Boolean(true)),
+        Mutation::Replace(V::Table(toml::Table::new())),
+        Mutation::Replace(V::Array(vec![V::Float(1.0)])),
+    ];
+    for x in [
+        0.0,
+        -1.0,
+        1e308,
+        -1e308,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        1e-308,
+    ] {
+        m.push(Mutation::Replace(V::Float(x)));
+    }
+    match v {
+        V::Integer(_) => {
+            m.push(Mutation::Replace(V::Integer(-1)));
+            m.push(Mutation::Replace(V::Integer(1 << 62)));
+        }
+        V::Array(_) => m.extend([Mutation::Shorten, Mutation::Lengthen, Mutation::Empty]),
+        V::Table(_) => m.push(Mutation::Unknown),
+        _ => {}
+    }
+    m
+}
+
+/// Applies `m` at `path`; `false` when the path no longer exists (after an earlier mutation).
+fn apply(doc: &mut toml::Value, path: &[Step], m: &Mutation) -> bool {
+    let Some((last, parent_path)) = path.split_last() else {
+        return false;
+    };
+    if let Mutation::Remove = m {
+        return match (get_mut(doc, parent_path), last) {
+            (Some(toml::Value::Table(t)), Step::Key(k)) => t.remove(k).is_some(),
+            (Some(toml::Value::Array(a)), Step::Index(i)) if *i < a.len() => {
+                a.remove(*i);
+                true
+            }
+            _ => false,
+        };
+    }
+    let Some(target) = get_mut(doc, path) else {
+        return false;
+    };
+    match (m, target) {
+        (Mutation::Replace(v), t) => *t = v.clone(),
+        (Mutation::Shorten, toml::Value::Array(a)) => {
+            a.pop();
+        }
+        (Mutation::Lengthen, toml::Value::Array(a)) => {
+            let first = a.first().cloned().unwrap_or(toml::Value::Float(1.0));
+            a.push(first);
+        }
+        (Mutation::Empty, toml::Value::Array(a)) => a.clear(),
+        (Mutation::Unknown, toml::Value::Table(t)) => {
+            t.insert("zz_not_a_key".into(), toml::Value::Integer(1));
+        }
+        _ => return false,
+    }
+    true
+}
+
+/// Values given to `--set` as a user would type them.
+const SET_VALUES: [&str; 12] = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "0",
+    "-1",
+    "abc",
+    "[1, 2]",
+    "{ a = 1 }",
+    "true",
+    "1e-400",
+];
+
+/// What became of one generated input.
+enum Verdict {
+    Loaded,
+    Refused,
+    Defect(String),
+}
+
+/// A refusal is good when it is typed and says where: a key and a line of the text, or (for a
+/// value given by `--set`) the `--set` itself; a syntax error with its line.
+fn judge_error(e: &anyhow::Error, lines: usize, via_set: bool) -> Option<String> {
+    if e.chain()
+        .any(|c| c.downcast_ref::<crate::UsageError>().is_some())
+    {
+        let text = format!("{e:#}");
+        return (!text.contains("--set")).then(|| format!("usage error names no --set: {text}"));
+    }
+    let Some(se) = e.chain().find_map(|c| c.downcast_ref::<ScenarioError>()) else {
+        return Some(format!("untyped error: {e:#}"));
+    };
+    if let ScenarioError::Syntax { line, .. } = se {
+        return (*line == 0 || *line > lines + 1).then(|| format!("syntax line {line}: {se}"));
+    }
+    let Some(key) = se.key() else {
+        return Some(format!("no key: {se}"));
+    };
+    if key.is_empty() {
+        return Some(format!("empty key: {se}"));
+    }
+    let text = se.to_string();
+    match se.line() {
+        Some(l) if l >= 1 && l <= lines + 1 => None,
+        Some(l) => Some(format!("line {l} outside the {lines}-line text: {text}")),
+        None if via_set && text.starts_with("--set") => None,
+        None => Some(format!("no line: {text}")),
+    }
+}
+
+fn verdict(text: &str, sets: &[String]) -> Verdict {
+    let lines = text.lines().count();
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        if sets.is_empty() {
+            load_str(text, "generated.toml").map_err(anyhow::Error::from)
+        } else {
+            load_with_sets(text, "generated.toml", sets).map(|(_, s)| s)
+        }
+    }));
+    match r {
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_string()))
+                .unwrap_or_default();
+            Verdict::Defect(format!("PANIC: {msg}"))
+        }
+        Ok(Ok(_)) => Verdict::Loaded,
+        Ok(Err(e)) => match judge_error(&e, lines, !sets.is_empty()) {
+            None => Verdict::Refused,
+            Some(d) => Verdict::Defect(d),
+        },
+    }
+}
+
+fn documents() -> Vec<(&'static str, toml::Value)> {
+    BUILTIN
+        .iter()
+        .map(|(n, t)| {
+            (
+                *n,
+                toml::Value::Table(t.parse().expect("embedded file parses")),
+            )
+        })
+        .collect()
+}
+
+/// Every single mutation of every embedded file: `(file, dotted key, mutation, text)`.
+fn single_mutations() -> Vec<(&'static str, String, String, String)> {
+    let mut out = Vec::new();
+    for (name, doc) in documents() {
+        let mut all = vec![Vec::new()];
+        paths(&doc, &mut Vec::new(), &mut all);
+        for path in all {
+            let Some(v) = get_mut(&mut doc.clone(), &path).cloned() else {
+                continue;
+            };
+            let mut ms = replacements(&v);
+            if path.is_empty() {
+                ms = vec![Mutation::Unknown];
+            }
+            for m in ms {
+                let mut d = doc.clone();
+                if apply(&mut d, &path, &m) {
+                    if let Ok(text) = toml::to_string(&d) {
+                        out.push((name, dotted_key(&path), format!("{m:?}"), text));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Every `--set` override of every leaf (and an unknown key below every table).
+fn set_overrides() -> Vec<(&'static str, String)> {
+    let mut out = Vec::new();
+    for (name, doc) in documents() {
+        let mut all = Vec::new();
+        paths(&doc, &mut Vec::new(), &mut all);
+        for path in all {
+            let key = dotted_key(&path);
+            match get_mut(&mut doc.clone(), &path) {
+                Some(toml::Value::Table(_)) => out.push((name, format!("{key}.zz_not_a_key=1"))),
+                Some(toml::Value::Array(_)) => {
+                    out.push((name, format!("{key}=[]")));
+                    out.push((name, format!("{key}=nan")));
+                }
+                Some(_) => out.extend(SET_VALUES.iter().map(|v| (name, format!("{key}={v}")))),
+                None => {}
+            }
+        }
+        out.push((name, "zz_not_a_key=1".into()));
+        out.push((name, "run..horizon=1".into()));
+        out.push((name, "=1".into()));
+        out.push((name, "run.horizon".into()));
+    }
+    out
+}
+
+fn report(defects: &[String], checked: usize) {
+    assert!(
+        defects.is_empty(),
+        "{} of {checked} generated inputs were defects (first 20):\n{}",
+        defects.len(),
+        defects
+            .iter()
+            .take(20)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+}
+
+#[test]
+fn ten_thousand_generated_bad_inputs_are_refused_with_key_and_place_never_a_panic() {
+    let started = std::time::Instant::now();
+    let singles = single_mutations();
+    let sets = set_overrides();
+    let mut defects = Vec::new();
+    let (mut loaded, mut refused) = (0usize, 0usize);
+    for (file, key, m, text) in &singles {
+        match verdict(text, &[]) {
+            Verdict::Loaded => loaded += 1,
+            Verdict::Refused => refused += 1,
+            Verdict::Defect(d) => defects.push(format!("{file}: {key} {m}: {d}")),
+        }
+    }
+    for (file, set) in &sets {
+        let text = builtin(file).expect("embedded");
+        match verdict(text, std::slice::from_ref(set)) {
+            Verdict::Loaded => loaded += 1,
+            Verdict::Refused => refused += 1,
+            Verdict::Defect(d) => defects.push(format!("{file}: --set {set}: {d}")),
+        }
+    }
+    let checked = singles.len() + sets.len();
+    eprintln!(
+        "generated bad inputs: {checked} ({} mutated files, {} --set), {refused} refused, {loaded} loaded, {} defects, {:.1} s",
+        singles.len(),
+        sets.len(),
+        defects.len(),
+        started.elapsed().as_secs_f64()
+    );
+    assert!(checked >= 10_000, "only {checked} generated inputs");
+    report(&defects, checked);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    /// Two mutations at once, anywhere: still a load or a located, typed refusal.
+    #[test]
+    fn pairs_of_mutations_are_refused_with_key_and_place(
+        file in 0..BUILTIN.len(), a in any::<prop::sample::Index>(), b in any::<prop::sample::Index>(),
+        ma in any::<prop::sample::Index>(), mb in any::<prop::sample::Index>(),
+    ) {
+        let (_, mut doc) = documents().swap_remove(file);
+        let mut all = Vec::new();
+        paths(&doc, &mut Vec::new(), &mut all);
+        for (p, m) in [(a, ma), (b, mb)] {
+            let path = p.get(&all).clone();
+            if let Some(v) = get_mut(&mut doc, &path).cloned() {
+                let ms = replacements(&v);
+                apply(&mut doc, &path, m.get(&ms));
+            }
+        }
+        if let Ok(text) = toml::to_string(&doc) {
+            if let Verdict::Defect(d) = verdict(&text, &[]) {
+                prop_assert!(false, "{}", d);
+            }
+        }
+    }
+}
+
+/// Words of a written text file that spell a non-finite number.
+fn non_finite_words(text: &str) -> Vec<String> {
+    text.split(|c: char| !(c.is_ascii_alphanumeric() || matches!(c, '+' | '-' | '.' | '_')))
+        .filter(|w| {
+            let l = w.trim_start_matches(['+', '-']).to_ascii_lowercase();
+            l == "nan" || l == "inf" || l == "infinity"
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn generated_inputs_that_load_run_and_write_no_nan_or_infinity() {
+    // Mutated numeric values that still load, spread over every file, run for 0.05 s.
+    let picks: Vec<(&str, String, String, String)> = single_mutations()
+        .into_iter()
+        .filter(|(_, key, m, _)| {
+            (m.contains("Float(1e308)") || m.contains("Float(1e-308)") || m.contains("Float(0.0)"))
+                && !key.starts_with("run.horizon")
+                && !key.starts_with("output")
+        })
+        .collect();
+    let root = std::env::temp_dir().join(format!("xtask-generated-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let pb = ProgressBar::hidden();
+    let (mut ran, mut defects) = (0usize, Vec::new());
+    for (file, key, m, text) in picks.iter().step_by(3) {
+        let sets = [
+            "run.horizon=0.05".to_string(),
+            format!("output.figures={}", ran % 4 == 0),
+        ];
+        let Ok((_, s)) = load_with_sets(text, "generated.toml", &sets) else {
+            continue;
+        };
+        let out = root.join(ran.to_string());
+        let r = catch_unwind(AssertUnwindSafe(|| run_scenario(&s, &out, &pb)));
+        ran += 1;
+        match r {
+            Err(_) => defects.push(format!("{file}: {key} {m}: PANIC in the run")),
+            Ok(Err(_)) => {} // a hard error writes nothing; what matters is what is written
+            Ok(Ok(_)) => {
+                for entry in walk(&out) {
+                    let Ok(t) = std::fs::read_to_string(&entry) else {
+                        continue; // PNG
+                    };
+                    let bad = non_finite_words(&t);
+                    if !bad.is_empty() {
+                        defects.push(format!(
+                            "{file}: {key} {m}: {} holds {:?}",
+                            entry.display(),
+                            &bad[..bad.len().min(3)]
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&root);
+    eprintln!("generated runs: {ran}, {} defects", defects.len());
+    assert!(ran >= 30, "only {ran} generated runs");
+    report(&defects, ran);
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_word_scan_finds_non_finite_numbers_and_nothing_else() {
+    assert_eq!(
+        non_finite_words("t,x\n0.1,NaN\n0.2,-inf\n"),
+        vec!["NaN", "-inf"]
+    );
+    assert!(non_finite_words("information, infeasible, nano, rho_inf, 1e-5").is_empty());
+}
