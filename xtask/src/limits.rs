@@ -19,6 +19,9 @@ pub const MAX_EXPONENT: u32 = 64;
 /// The largest magnitude of a physical value that is squared or multiplied on the way (funnel
 /// bounds, `R`, reference amplitudes): its square stays finite.
 pub const MAX_MAGNITUDE: f64 = 1e150;
+/// The largest magnitude of a plant (or model) parameter, in SI units: the manipulator's
+/// inertia and friction parameters of the paper are of order 0.1 to 10.
+pub const MAX_PLANT_PARAMETER: f64 = 1e6;
 /// Memory the recorded metrics and trace of one run may take (bytes, estimated).
 pub const MAX_RUN_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 

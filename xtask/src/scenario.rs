@@ -437,6 +437,20 @@ fn join(path: &[Segment], key: &str) -> String {
     }
 }
 
+/// serde writes a float in full (`1e308` as 309 digits); a backticked number of more than 24
+/// characters is written back in the shortest form that round-trips.
+fn compact_numbers(message: &str) -> String {
+    message
+        .split('`')
+        .enumerate()
+        .map(|(k, part)| match part.parse::<f64>() {
+            Ok(v) if k % 2 == 1 && part.len() > 24 => format!("{v:?}"),
+            _ => part.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("`")
+}
+
 /// Turns a deserialisation error of `toml` into a [`ScenarioError`] with the key and line.
 fn classify(
     file: &str,
@@ -444,11 +458,20 @@ fn classify(
     root: &Spanned<DeTable<'_>>,
     e: &toml::de::Error,
 ) -> ScenarioError {
-    let message = e.message().trim().to_string();
+    let message = compact_numbers(e.message().trim());
     let span = e.span().unwrap_or(0..0);
     let line = Some(spans::line_col(text, span.start).0);
     if let Some(field) = backticked(&message, "missing field ") {
         let table = table_with_span(root, &span);
+        // Inside an internally tagged table the span is the whole table's: find the element.
+        if let Some(path) = spans::refine_missing(root, &table, field) {
+            let element = &path[..path.len() - 1];
+            return ScenarioError::MissingKey {
+                file: file.into(),
+                key: dotted(&path),
+                line: line_of(text, root, element).or(line),
+            };
+        }
         return ScenarioError::MissingKey {
             file: file.into(),
             key: join(&table, field),
@@ -456,6 +479,14 @@ fn classify(
         };
     }
     let at = spans::path_at(root, span.start);
+    if let Some(path) = spans::refine_invalid_type(root, &at, &message) {
+        return ScenarioError::InvalidValue {
+            file: file.into(),
+            key: dotted(&path),
+            line: line_of(text, root, &path).or(line),
+            message,
+        };
+    }
     if let Some(field) = backticked(&message, "unknown field ") {
         let path = match at.last() {
             Some(Segment::Key(k)) if k == field => at,
@@ -484,9 +515,13 @@ fn classify(
             line,
         };
     }
-    let message = if message.contains("wanted exactly 1 element")
-        || message.contains("expected map with a single key")
-    {
+    let one_key = message.contains("wanted exactly 1 element")
+        || message.contains("expected map with a single key");
+    let at = match spans::refine_empty_table(root, &at) {
+        Some(p) if one_key => p,
+        _ => at,
+    };
+    let message = if one_key {
         "this table names one variant, so it takes exactly one key (e.g. `{ sv_max = { eps_new = 0.1 } }`)".to_string()
     } else {
         message
@@ -583,6 +618,29 @@ fn check_r(r: &[f64]) -> std::result::Result<(), (String, String)> {
     }
 }
 
+/// Every plant parameter is at most [`crate::limits::MAX_PLANT_PARAMETER`] in magnitude: the
+/// manipulator's own check accepts any finite positive inertia and friction, but 1e308 overflows
+/// the inertia determinant and the linearisation, and the CARE then failed naming only
+/// `controller` (found by the generated bad inputs).
+fn check_parameter_magnitudes(
+    section: &str,
+    p: &ManipulatorParams,
+) -> std::result::Result<(), (String, String)> {
+    let limit = crate::limits::MAX_PLANT_PARAMETER;
+    for (name, v) in dynamics::MANIPULATOR_PARAMETER_NAMES
+        .iter()
+        .zip(p.to_vector().iter())
+    {
+        if v.is_finite() && v.abs() > limit {
+            return Err((
+                format!("{section}.{name}"),
+                format!("{v:?} is beyond the limit {limit:e} (SI units; a larger value overflows the inertia determinant and the linearisation)"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Every funnel bound `alpha_i rho_i(t)` and `beta_i rho_ri(t)` stays below `MAX_MAGNITUDE`,
 /// at the start and at the horizon (the PPFs are monotone), so that the barrier and its
 /// squares are finite (issue 14 item 11: a reference PPF of 1e308 times `beta = 10` failed in
@@ -613,10 +671,15 @@ fn check_funnel_bounds(
                     } else {
                         format!("controller.cost.{weight}.{}", i0 + 1)
                     };
+                    let value = if b.is_finite() {
+                        format!("{b:e}")
+                    } else {
+                        "beyond the range of f64".to_string()
+                    };
                     return Err((
                         key,
                         format!(
-                            "{weight}_{i} x {ppf}_{i}(t) = {b:e} at t = {t} s; a funnel bound must stay below 1e150",
+                            "{weight}_{i} x {ppf}_{i}(t) = {value} at t = {t} s; a funnel bound must stay below 1e150",
                             i = i0 + 1
                         ),
                     ));
@@ -641,7 +704,7 @@ fn check_step_against_horizon(
         return Err((
             "run.dt",
             format!(
-                "dt = {} s is longer than the horizon {} s",
+                "dt = {:?} s is longer than the horizon {:?} s",
                 run.dt, run.horizon
             ),
         ));
@@ -725,6 +788,10 @@ impl Scenario {
                     file.name
                 ),
             ));
+        }
+        for (section, params) in [("plant", Some(&file.plant)), ("model", file.model.as_ref())] {
+            let Some(params) = params else { continue };
+            check_parameter_magnitudes(section, params).map_err(|(key, m)| invalid(&key, m))?;
         }
         let plant = file
             .plant
@@ -827,6 +894,16 @@ impl Scenario {
             .controller
             .validate::<4, 2>()
             .map_err(|e| rejected("controller", e.into()))?;
+        // The horizon first: the funnel check below evaluates the bounds at it.
+        if !(run.horizon.is_finite() && run.horizon > 0.0) {
+            return Err(invalid(
+                "run.horizon",
+                format!(
+                    "must be a finite number of seconds > 0, got {:?}",
+                    run.horizon
+                ),
+            ));
+        }
         if let CostSettings::Prescribed(p) = &file.controller.cost {
             check_funnel_bounds(valid.cost(), &p.reference_ppf, run.horizon)
                 .map_err(|(key, m)| invalid(&key, m))?;
@@ -927,9 +1004,26 @@ impl Scenario {
         } else {
             "policy"
         };
-        scenario
-            .closed_loop()
-            .map_err(|e| rejected(key, e.into()))?;
+        // The CARE of an LQR start fails on its Q (0, 1e-308, 1e308): name that key.
+        let lqr = matches!(
+            scenario.file.controller.initial_weights,
+            control::InitialWeights::Lqr { .. }
+        );
+        scenario.closed_loop().map_err(|e| {
+            let care = matches!(
+                e,
+                control::Error::Critic(
+                    critic::Error::NoStabilisingSolution { .. }
+                        | critic::Error::NoConvergence { .. }
+                        | critic::Error::Decomposition { .. }
+                )
+            );
+            if lqr && care && key == "controller" {
+                rejected("controller.initial_weights.lqr.q", e.into())
+            } else {
+                rejected(key, e.into())
+            }
+        })?;
         scenario.check_reasons(text)?;
         Ok(scenario)
     }
@@ -1575,8 +1669,18 @@ pub fn relocate(
         is_within(k, &key)
             || (is_within(&key, k)
                 && (!matches!(e, ScenarioError::Rejected { .. }) || {
+                    // The crate's message names the setting (`rho_0`, `k[2]`,
+                    // `buffer.record_period`): as a whole word.
+                    // Or a setting on the way to it (`own` of `reference_ppf`).
+                    let words: Vec<&str> = text
+                        .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                        .collect();
                     let l = leaf(k);
-                    text.contains(&format!("`{l}")) || text.contains(&format!("{l}["))
+                    words.contains(&l.as_str())
+                        || k[key.len()..]
+                            .split('.')
+                            .filter(|s| !s.is_empty() && s.parse::<usize>().is_err())
+                            .any(|s| words.contains(&s))
                 }))
     });
     if let Some((_, label)) = cause {

@@ -15,7 +15,7 @@ pub enum Error {
         got: usize,
     },
     /// A setting is out of its domain.
-    #[error("invalid setting `{name}` = {value}: {reason}")]
+    #[error("invalid setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
         /// Setting name, 1-based index where it applies (`r[2]`, `record_period`).
         name: String,

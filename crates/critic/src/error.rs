@@ -5,7 +5,7 @@
 #[non_exhaustive]
 pub enum Error {
     /// A setting is out of its domain.
-    #[error("invalid setting `{name}` = {value}: {reason}")]
+    #[error("invalid setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
         /// Setting name, e.g. `k_c`, `capacity`, `gamma`.
         name: String,

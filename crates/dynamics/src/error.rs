@@ -8,7 +8,7 @@
 pub enum Error {
     /// A model parameter, matrix entry or numerical argument (step size, horizon) is out of its
     /// domain.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {value:?}: {reason}")]
     InvalidParameter {
         /// Parameter name (`p1`, `fd2`, `a[1,2]`, `dt`, ...; matrix indices are 1-based).
         name: String,
@@ -39,7 +39,7 @@ pub enum Error {
         value: f64,
     },
     /// The inertia matrix is not positive definite at this configuration.
-    #[error("inertia matrix not positive definite at q2 = {q2} rad (det = {det})")]
+    #[error("inertia matrix not positive definite at q2 = {q2:?} rad (det = {det:?}): the inertia parameters p1, p2, p3 do not describe a physical arm")]
     MassNotPositiveDefinite {
         /// Joint 2 angle (rad).
         q2: f64,

@@ -9,7 +9,7 @@
 #[non_exhaustive]
 pub enum Error {
     /// A constructor parameter is out of its domain.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {value:?}: {reason}")]
     InvalidParameter {
         /// Parameter name, e.g. `rho_inf` or `alpha[2]` (1-based index).
         name: String,

@@ -6,7 +6,7 @@
 #[non_exhaustive]
 pub enum Error {
     /// A simulation setting is out of its domain.
-    #[error("invalid simulation setting `{name}` = {value}: {reason}")]
+    #[error("invalid simulation setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
         /// Setting name (`dt`, `horizon`, `trace_period`, ...).
         name: String,

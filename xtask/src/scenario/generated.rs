@@ -18,31 +18,14 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use proptest::prelude::*;
 
 use super::*;
-
-/// A step of a path into a TOML document.
-#[derive(Debug, Clone, PartialEq)]
-enum Step {
-    Key(String),
-    Index(usize),
-}
-
-/// The dotted key of a path, arrays 1-based (the scenario format's own spelling).
-fn dotted_key(path: &[Step]) -> String {
-    path.iter()
-        .map(|s| match s {
-            Step::Key(k) => k.clone(),
-            Step::Index(i) => (i + 1).to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join(".")
-}
+use crate::scenario::spans::Segment;
 
 /// Every path in a document: tables, arrays and leaves, depth first.
-fn paths(v: &toml::Value, prefix: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) {
+fn paths(v: &toml::Value, prefix: &mut Vec<Segment>, out: &mut Vec<Vec<Segment>>) {
     match v {
         toml::Value::Table(t) => {
             for (k, child) in t {
-                prefix.push(Step::Key(k.clone()));
+                prefix.push(Segment::Key(k.clone()));
                 out.push(prefix.clone());
                 paths(child, prefix, out);
                 prefix.pop();
@@ -50,7 +33,7 @@ fn paths(v: &toml::Value, prefix: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) {
         }
         toml::Value::Array(a) => {
             for (i, child) in a.iter().enumerate() {
-                prefix.push(Step::Index(i));
+                prefix.push(Segment::Index(i));
                 out.push(prefix.clone());
                 paths(child, prefix, out);
                 prefix.pop();
@@ -60,10 +43,10 @@ fn paths(v: &toml::Value, prefix: &mut Vec<Step>, out: &mut Vec<Vec<Step>>) {
     }
 }
 
-fn get_mut<'a>(v: &'a mut toml::Value, path: &[Step]) -> Option<&'a mut toml::Value> {
+fn get_mut<'a>(v: &'a mut toml::Value, path: &[Segment]) -> Option<&'a mut toml::Value> {
     path.iter().try_fold(v, |v, s| match (s, v) {
-        (Step::Key(k), toml::Value::Table(t)) => t.get_mut(k),
-        (Step::Index(i), toml::Value::Array(a)) => a.get_mut(*i),
+        (Segment::Key(k), toml::Value::Table(t)) => t.get_mut(k),
+        (Segment::Index(i), toml::Value::Array(a)) => a.get_mut(*i),
         _ => None,
     })
 }
@@ -113,14 +96,14 @@ fn replacements(v: &toml::Value) -> Vec<Mutation> {
 }
 
 /// Applies `m` at `path`; `false` when the path no longer exists (after an earlier mutation).
-fn apply(doc: &mut toml::Value, path: &[Step], m: &Mutation) -> bool {
+fn apply(doc: &mut toml::Value, path: &[Segment], m: &Mutation) -> bool {
     let Some((last, parent_path)) = path.split_last() else {
         return false;
     };
     if let Mutation::Remove = m {
         return match (get_mut(doc, parent_path), last) {
-            (Some(toml::Value::Table(t)), Step::Key(k)) => t.remove(k).is_some(),
-            (Some(toml::Value::Array(a)), Step::Index(i)) if *i < a.len() => {
+            (Some(toml::Value::Table(t)), Segment::Key(k)) => t.remove(k).is_some(),
+            (Some(toml::Value::Array(a)), Segment::Index(i)) if *i < a.len() => {
                 a.remove(*i);
                 true
             }
@@ -171,17 +154,39 @@ enum Verdict {
     Defect(String),
 }
 
+/// The name a message would use for the setting at `key`: its last segment that is not an
+/// array index (`controller.cost.rho.1.rho_0` → `rho_0`, `controller.cost.k.2` → `k`).
+fn leaf(key: &str) -> &str {
+    key.rsplit('.')
+        .find(|s| s.parse::<usize>().is_err())
+        .unwrap_or(key)
+}
+
+fn names_word(text: &str, word: &str) -> bool {
+    text.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .any(|w| w == word)
+}
+
 /// A refusal is good when it is typed and says where: a key and a line of the text, or (for a
-/// value given by `--set`) the `--set` itself; a syntax error with its line.
-fn judge_error(e: &anyhow::Error, lines: usize, via_set: bool) -> Option<String> {
+/// value given by `--set`) the `--set` itself; a syntax error with its line. And it is about
+/// what was mutated (`mutated`, a dotted key): the key itself, a key inside it, or an enclosing
+/// section whose message names the setting (a crate's constructor names `p1`, `k[2]`, `rho_0`;
+/// a check across keys names both, as `dt … longer than the horizon`).
+fn judge_error(
+    e: &anyhow::Error,
+    lines: usize,
+    mutated: &str,
+    names: &[String],
+    via_set: bool,
+) -> Option<String> {
+    let text = format!("{e:#}");
     if e.chain()
         .any(|c| c.downcast_ref::<crate::UsageError>().is_some())
     {
-        let text = format!("{e:#}");
         return (!text.contains("--set")).then(|| format!("usage error names no --set: {text}"));
     }
     let Some(se) = e.chain().find_map(|c| c.downcast_ref::<ScenarioError>()) else {
-        return Some(format!("untyped error: {e:#}"));
+        return Some(format!("untyped error: {text}"));
     };
     if let ScenarioError::Syntax { line, .. } = se {
         return (*line == 0 || *line > lines + 1).then(|| format!("syntax line {line}: {se}"));
@@ -193,15 +198,41 @@ fn judge_error(e: &anyhow::Error, lines: usize, via_set: bool) -> Option<String>
         return Some(format!("empty key: {se}"));
     }
     let text = se.to_string();
-    match se.line() {
-        Some(l) if l >= 1 && l <= lines + 1 => None,
-        Some(l) => Some(format!("line {l} outside the {lines}-line text: {text}")),
-        None if via_set && text.starts_with("--set") => None,
-        None => Some(format!("no line: {text}")),
+    // Echoing a bad input (`= NaN: must be finite`) is right; a computed NaN is not.
+    if ["t = NaN", "t = inf", "t = -inf", "= NaN at", "= inf at"]
+        .iter()
+        .any(|p| text.contains(p))
+    {
+        return Some(format!(
+            "a computed non-finite number in the message: {text}"
+        ));
     }
+    if via_set {
+        return (!text.starts_with("--set")).then(|| format!("not placed on the --set: {text}"));
+    }
+    match se.line() {
+        Some(l) if l >= 1 && l <= lines + 1 => {}
+        Some(l) => return Some(format!("line {l} outside the {lines}-line text: {text}")),
+        None => return Some(format!("no line: {text}")),
+    }
+    let within =
+        |inner: &str, outer: &str| inner == outer || inner.starts_with(&format!("{outer}."));
+    let about = mutated.is_empty()
+        || within(key, mutated)
+        || names_word(&text, leaf(mutated))
+        || names.iter().any(|n| names_word(&text, n))
+        || (within(mutated, key)
+            && mutated[key.len()..]
+                .split('.')
+                .filter(|s| !s.is_empty() && s.parse::<usize>().is_err())
+                .any(|s| names_word(&text, s)))
+        || (within(mutated, key)
+            && !matches!(se, ScenarioError::Rejected { .. })
+            && key.split('.').count() + 1 >= mutated.split('.').count());
+    (!about).then(|| format!("`{mutated}` mutated, but the error is about `{key}`: {text}"))
 }
 
-fn verdict(text: &str, sets: &[String]) -> Verdict {
+fn verdict(text: &str, sets: &[String], mutated: &str, names: &[String]) -> Verdict {
     let lines = text.lines().count();
     let r = catch_unwind(AssertUnwindSafe(|| {
         if sets.is_empty() {
@@ -220,7 +251,7 @@ fn verdict(text: &str, sets: &[String]) -> Verdict {
             Verdict::Defect(format!("PANIC: {msg}"))
         }
         Ok(Ok(_)) => Verdict::Loaded,
-        Ok(Err(e)) => match judge_error(&e, lines, !sets.is_empty()) {
+        Ok(Err(e)) => match judge_error(&e, lines, mutated, names, !sets.is_empty()) {
             None => Verdict::Refused,
             Some(d) => Verdict::Defect(d),
         },
@@ -239,8 +270,23 @@ fn documents() -> Vec<(&'static str, toml::Value)> {
         .collect()
 }
 
-/// Every single mutation of every embedded file: `(file, dotted key, mutation, text)`.
-fn single_mutations() -> Vec<(&'static str, String, String, String)> {
+/// The key names inside a value (a crate's message may name any of them).
+fn inner_names(v: &toml::Value) -> Vec<String> {
+    let mut all = Vec::new();
+    paths(v, &mut Vec::new(), &mut all);
+    all.iter()
+        .filter_map(|p| match p.last() {
+            Some(Segment::Key(k)) => Some(k.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// One generated document: `(file, dotted key, mutation, text, key names inside the key)`.
+type Generated = (&'static str, String, String, String, Vec<String>);
+
+/// Every single mutation of every embedded file.
+fn single_mutations() -> Vec<Generated> {
     let mut out = Vec::new();
     for (name, doc) in documents() {
         let mut all = vec![Vec::new()];
@@ -257,7 +303,7 @@ fn single_mutations() -> Vec<(&'static str, String, String, String)> {
                 let mut d = doc.clone();
                 if apply(&mut d, &path, &m) {
                     if let Ok(text) = toml::to_string(&d) {
-                        out.push((name, dotted_key(&path), format!("{m:?}"), text));
+                        out.push((name, dotted(&path), format!("{m:?}"), text, inner_names(&v)));
                     }
                 }
             }
@@ -273,7 +319,7 @@ fn set_overrides() -> Vec<(&'static str, String)> {
         let mut all = Vec::new();
         paths(&doc, &mut Vec::new(), &mut all);
         for path in all {
-            let key = dotted_key(&path);
+            let key = dotted(&path);
             match get_mut(&mut doc.clone(), &path) {
                 Some(toml::Value::Table(_)) => out.push((name, format!("{key}.zz_not_a_key=1"))),
                 Some(toml::Value::Array(_)) => {
@@ -291,6 +337,17 @@ fn set_overrides() -> Vec<(&'static str, String)> {
     }
     out
 }
+
+/// Refusals that are typed and placed on the right line but name an enclosing key, because the
+/// value sits inside an internally tagged table (serde buffers it and the error carries the
+/// table's span) and nothing in the message singles it out: `own = [1.0]` (a list of numbers
+/// where a list of PPF tables belongs) is reported at `controller.cost`. Listed, not hidden:
+/// each is checked to be refused with that key.
+const KNOWN_IMPRECISE: [(&str, &str, &str); 1] = [(
+    "controller.cost.reference_ppf.own",
+    "Replace(Array([Float(1.0)]))",
+    "controller.cost",
+)];
 
 fn report(defects: &[String], checked: usize) {
     assert!(
@@ -312,17 +369,24 @@ fn ten_thousand_generated_bad_inputs_are_refused_with_key_and_place_never_a_pani
     let singles = single_mutations();
     let sets = set_overrides();
     let mut defects = Vec::new();
-    let (mut loaded, mut refused) = (0usize, 0usize);
-    for (file, key, m, text) in &singles {
-        match verdict(text, &[]) {
+    let (mut loaded, mut refused, mut imprecise) = (0usize, 0usize, 0usize);
+    for (file, key, m, text, names) in &singles {
+        match verdict(text, &[], key, names) {
             Verdict::Loaded => loaded += 1,
             Verdict::Refused => refused += 1,
+            Verdict::Defect(d)
+                if KNOWN_IMPRECISE.iter().any(|(k, mm, about)| {
+                    k == key && mm == m && d.contains(&format!("the error is about `{about}`"))
+                }) =>
+            {
+                imprecise += 1;
+            }
             Verdict::Defect(d) => defects.push(format!("{file}: {key} {m}: {d}")),
         }
     }
     for (file, set) in &sets {
         let text = builtin(file).expect("embedded");
-        match verdict(text, std::slice::from_ref(set)) {
+        match verdict(text, std::slice::from_ref(set), "", &[]) {
             Verdict::Loaded => loaded += 1,
             Verdict::Refused => refused += 1,
             Verdict::Defect(d) => defects.push(format!("{file}: --set {set}: {d}")),
@@ -330,7 +394,7 @@ fn ten_thousand_generated_bad_inputs_are_refused_with_key_and_place_never_a_pani
     }
     let checked = singles.len() + sets.len();
     eprintln!(
-        "generated bad inputs: {checked} ({} mutated files, {} --set), {refused} refused, {loaded} loaded, {} defects, {:.1} s",
+        "generated bad inputs: {checked} ({} mutated files, {} --set), {refused} refused, {loaded} loaded, {imprecise} known imprecise, {} defects, {:.1} s",
         singles.len(),
         sets.len(),
         defects.len(),
@@ -360,7 +424,7 @@ proptest! {
             }
         }
         if let Ok(text) = toml::to_string(&doc) {
-            if let Verdict::Defect(d) = verdict(&text, &[]) {
+            if let Verdict::Defect(d) = verdict(&text, &[], "", &[]) {
                 prop_assert!(false, "{}", d);
             }
         }
@@ -381,9 +445,9 @@ fn non_finite_words(text: &str) -> Vec<String> {
 #[test]
 fn generated_inputs_that_load_run_and_write_no_nan_or_infinity() {
     // Mutated numeric values that still load, spread over every file, run for 0.05 s.
-    let picks: Vec<(&str, String, String, String)> = single_mutations()
+    let picks: Vec<Generated> = single_mutations()
         .into_iter()
-        .filter(|(_, key, m, _)| {
+        .filter(|(_, key, m, _, _)| {
             (m.contains("Float(1e308)") || m.contains("Float(1e-308)") || m.contains("Float(0.0)"))
                 && !key.starts_with("run.horizon")
                 && !key.starts_with("output")
@@ -393,7 +457,7 @@ fn generated_inputs_that_load_run_and_write_no_nan_or_infinity() {
     let _ = std::fs::remove_dir_all(&root);
     let pb = ProgressBar::hidden();
     let (mut ran, mut defects) = (0usize, Vec::new());
-    for (file, key, m, text) in picks.iter().step_by(3) {
+    for (file, key, m, text, _) in picks.iter().step_by(3) {
         let sets = [
             "run.horizon=0.05".to_string(),
             format!("output.figures={}", ran % 4 == 0),
