@@ -25,6 +25,10 @@
 //! Named instances:
 //! - [`PolynomialBasis::paper`]: the paper's 23-term basis (N = 23, D = 8) in the SPEC §4 order,
 //!   every term multiplied by ½ (so the "2 η_i η_j" terms have scale 1);
+//! - [`PolynomialBasis::quadratic_e`]: all `e_i e_j` of the tracking error `e = eta[..4]`
+//!   (N = 10), the linearised value exactly;
+//! - [`PolynomialBasis::extended`]: the paper's 23 terms and the 12 they lack to represent the
+//!   linearised value along the periodic reference (N = 35; why each term is there: its docs);
 //! - [`PolynomialBasis::quadratic`]: all `x_i x_j`, `i <= j`, ordered `[x1², x1x2, …, x1xD, x2²,
 //!   …]`, scale 1, so that `V = xᵀPx` has the weights `W* = [P11, 2P12, …, 2P1D, P22, …]`
 //!   (SPEC §8);
@@ -372,15 +376,7 @@ impl<const D: usize> PolynomialBasis<D> {
                 });
             }
         }
-        let mut exps = Vec::with_capacity(vars.len() * (vars.len() + 1) / 2);
-        for (a, &i) in vars.iter().enumerate() {
-            for &j in &vars[a..] {
-                let mut p = [0u32; D];
-                p[i] += 1;
-                p[j] += 1;
-                exps.push(p);
-            }
-        }
+        let exps = quadratic_exponents::<D>(vars);
         let scales = vec![1.0; exps.len()];
         Self::new(exps, scales)
     }
@@ -410,30 +406,73 @@ impl PolynomialBasis<8> {
     /// `j = 5..8` (inner). Scales are therefore ½, except 1 for the four `2ηiηj` terms.
     #[must_use]
     pub fn paper() -> Self {
-        let mut exps: Vec<[u32; 8]> = Vec::with_capacity(23);
-        let mut scales = Vec::with_capacity(23);
-        let mut push = |pairs: &[(usize, u32)], s: f64| {
-            let mut p = [0u32; 8];
-            for &(v, e) in pairs {
-                p[v] += e;
-            }
-            exps.push(p);
-            scales.push(s);
-        };
-        push(&[(0, 2)], 0.5);
-        push(&[(1, 2)], 0.5);
-        push(&[(0, 1), (2, 1)], 1.0);
-        push(&[(0, 1), (3, 1)], 1.0);
-        push(&[(1, 1), (2, 1)], 1.0);
-        push(&[(1, 1), (3, 1)], 1.0);
-        push(&[(0, 2), (1, 2)], 0.5);
+        let mut t = Terms::default();
+        t.push(&[(0, 2)], 0.5);
+        t.push(&[(1, 2)], 0.5);
+        t.push(&[(0, 1), (2, 1)], 1.0);
+        t.push(&[(0, 1), (3, 1)], 1.0);
+        t.push(&[(1, 1), (2, 1)], 1.0);
+        t.push(&[(1, 1), (3, 1)], 1.0);
+        t.push(&[(0, 2), (1, 2)], 0.5);
         for i in 0..4 {
             for j in 4..8 {
-                push(&[(i, 2), (j, 2)], 0.5);
+                t.push(&[(i, 2), (j, 2)], 0.5);
             }
         }
-        // The list above is fixed, valid and duplicate-free; `new` cannot fail on it. Build the
-        // value directly rather than unwrapping, so that no panic path exists.
+        Self::from_checked(t.exps, t.scales)
+    }
+
+    /// All quadratic monomials of the error part `e = eta[..4]` of the tracking problem's
+    /// `eta = [e; x_r]` (N = 10): `[e1², e1e2, e1e3, e1e4, e2², …, e4²]`, scale 1, so that
+    /// `V = eᵀPe` has the weights `[P11, 2P12, 2P13, 2P14, P22, …, P44]`. It represents the
+    /// value of the linearised problem exactly; it cannot represent how that value changes
+    /// along the reference.
+    #[must_use]
+    pub fn quadratic_e() -> Self {
+        let exps = quadratic_exponents::<8>(&[0, 1, 2, 3]);
+        let scales = vec![1.0; exps.len()];
+        Self::from_checked(exps, scales)
+    }
+
+    /// The paper's 23 terms followed by the 12 it lacks to represent the linearised value
+    /// along the periodic reference (N = 35), all multiplied by ½ as the paper's:
+    ///
+    /// - 24..27: `½e3², ½e4², ½·2e1e2, ½·2e3e4` (scales ½, ½, 1, 1, as the paper's) — the
+    ///   quadratic terms missing from the paper's basis. With them `eᵀPe` of the linearisation at the origin is in the span exactly
+    ///   (`W = [2P11, 2P22, 2P13, 2P14, 2P23, 2P24, 0, …, 0, 2P33, 2P44, 2P12, 2P34]`).
+    /// - 28..35: `½·2e1e2·ηj²` then `½·2e3e4·ηj²`, `j = 5..8` — the products of the two missing
+    ///   cross terms with the reference features `ηj² = x_r(j−4)²` that the paper uses for
+    ///   its `ηi²ηj²` terms. Along the reference the linearisation `A(x_r), B(x_r)` (through
+    ///   `M(q_r2)`) and hence the Riccati value `eᵀP(x_r)e` vary; to second order in `x_r`
+    ///   each entry `P_ab(x_r)` has `x_rj²` terms, and the paper keeps them for the diagonal
+    ///   (`ηi²ηj²`). These are the same corrections for the entries `P12`, `P34`.
+    ///
+    /// On the paper's reference (`4x_r1² + x_r3² = 1`, `x_r2² + x_r4² = 1`) the new terms
+    /// add relations (`e3² = e3²(x_r2² + x_r4²)`, …) that the pre-flight reports as null
+    /// directions: representable is not the same as identifiable.
+    #[must_use]
+    pub fn extended() -> Self {
+        let paper = Self::paper();
+        let mut t = Terms {
+            exps: paper.exponents.clone(),
+            scales: paper.monomials.iter().map(|m| m.scale).collect(),
+        };
+        t.push(&[(2, 2)], 0.5);
+        t.push(&[(3, 2)], 0.5);
+        t.push(&[(0, 1), (1, 1)], 1.0);
+        t.push(&[(2, 1), (3, 1)], 1.0);
+        for (a, b) in [(0, 1), (2, 3)] {
+            for j in 4..8 {
+                t.push(&[(a, 1), (b, 1), (j, 2)], 1.0);
+            }
+        }
+        Self::from_checked(t.exps, t.scales)
+    }
+
+    /// A basis from a fixed, valid, duplicate-free list (the named instances): built directly
+    /// rather than through [`PolynomialBasis::new`] and an unwrap, so that no panic path
+    /// exists.
+    fn from_checked(exps: Vec<[u32; 8]>, scales: Vec<f64>) -> Self {
         let variable = "eta".to_string();
         let names = exps.iter().map(|p| monomial_name(&variable, p)).collect();
         let monomials: Vec<Monomial> = exps
@@ -457,6 +496,40 @@ impl PolynomialBasis<8> {
             variable,
         }
     }
+}
+
+/// Exponent vectors and scales of a named basis, term by term.
+#[derive(Default)]
+struct Terms {
+    exps: Vec<[u32; 8]>,
+    scales: Vec<f64>,
+}
+
+impl Terms {
+    /// Appends the monomial `prod eta_v^e` over `(v, e)` in `pairs` (0-based) with scale `s`.
+    fn push(&mut self, pairs: &[(usize, u32)], s: f64) {
+        let mut p = [0u32; 8];
+        for &(v, e) in pairs {
+            p[v] += e;
+        }
+        self.exps.push(p);
+        self.scales.push(s);
+    }
+}
+
+/// The exponent vectors of `x_a x_b` for `a <= b` in `vars` (in the given order; indices
+/// `< D`, checked by the callers).
+fn quadratic_exponents<const D: usize>(vars: &[usize]) -> Vec<[u32; D]> {
+    let mut exps = Vec::with_capacity(vars.len() * (vars.len() + 1) / 2);
+    for (a, &i) in vars.iter().enumerate() {
+        for &j in &vars[a..] {
+            let mut p = [0u32; D];
+            p[i] += 1;
+            p[j] += 1;
+            exps.push(p);
+        }
+    }
+    exps
 }
 
 /// `"eta1^2*eta5^2"` (1-based), `"1"` for the constant monomial.

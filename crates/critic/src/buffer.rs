@@ -114,6 +114,33 @@ mod search;
 pub use diagnostics::{BufferDiagnostics, BufferSummary, NullDirection};
 use search::SearchWorkspace;
 
+/// Rank, singular values and named null space of any stack of regressor rows (`S × N`, one
+/// row `Yᵀ` per point), with the buffer's tolerance `max(S, N) · eps · σ_max` (SPEC §4): the
+/// same report as [`ExperienceBuffer::diagnostics`], for rows the caller assembled (e.g. the
+/// basis pre-flight's samples under the initial policy). `size` is the number of rows, `swaps`
+/// and `refused_nonfinite` are 0.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] if `names` does not have one name per column;
+/// [`Error::InvalidSetting`] for a non-finite entry; [`Error::Decomposition`] if the SVD fails.
+pub fn regressor_diagnostics(rows: &DMatrix<f64>, names: &[String]) -> Result<BufferDiagnostics> {
+    if names.len() != rows.ncols() {
+        return Err(Error::DimensionMismatch {
+            what: "feature names (one per regressor column)".into(),
+            expected: rows.ncols(),
+            got: names.len(),
+        });
+    }
+    if let Some(v) = rows.iter().find(|v| !v.is_finite()) {
+        return Err(Error::InvalidSetting {
+            name: "regressor rows".into(),
+            value: *v,
+            reason: "non-finite entry".into(),
+        });
+    }
+    diagnostics::diagnose(rows, rows.nrows(), names, None, 0, 0)
+}
+
 /// Regressors with `|Y| <=` this are skipped by every recorder (SPEC §4).
 pub const MIN_REGRESSOR_NORM: f64 = 1e-8;
 
@@ -197,6 +224,11 @@ pub struct BufferSettings {
     /// Recompute `S` and `b` from the slots after this many incremental modifications
     /// (0 = never automatically).
     pub recompute_every: usize,
+    /// Time (s, >= 0) of the first offer: a caller that offers every `record_period` starts
+    /// at this time (the controller does), so that the buffer holds points from `t >=
+    /// record_start` only (e.g. after the transient, where a basis represents the value).
+    /// Default 0 (the paper: from the start).
+    pub record_start: f64,
 }
 
 impl Default for BufferSettings {
@@ -210,6 +242,7 @@ impl Default for BufferSettings {
             search: SwapSearch::default(),
             record_period: 0.01,
             recompute_every: 100,
+            record_start: 0.0,
         }
     }
 }

@@ -156,6 +156,14 @@ pub struct LawSettings {
     pub normalise: bool,
     /// Step-size check behaviour.
     pub step_check: StepCheck,
+    /// Leakage `σ >= 0` (1/s) towards the anchor weights `W_a` (σ-modification, Ioannou and
+    /// Kokotović): the law gains the term `−Γ σ (W − W_a)`, so every direction the buffer does
+    /// not determine (a null direction, or one whose replay rate `k_e σ_i²` is negligible)
+    /// relaxes to `W_a` at rate `σ` instead of drifting, and the fixed point is the minimiser of
+    /// `½ Σ k_e Θ~_l² + ½ σ |W − W_a|²` (in the `Reevaluated` reading without the current
+    /// point). `W_a` = the initial weights when a [`crate::Critic`] is built by a controller
+    /// ([`Critic::set_anchor`]); 0 otherwise. Paper: 0 (no such term).
+    pub leakage: f64,
 }
 
 impl Default for LawSettings {
@@ -167,6 +175,7 @@ impl Default for LawSettings {
             gamma: GammaSpec::default(),
             normalise: false,
             step_check: StepCheck::Error,
+            leakage: 0.0,
         }
     }
 }
@@ -259,7 +268,11 @@ impl LawSettings {
         if n == 0 {
             return Err(invalid("n_features", 0.0, "the basis has no features"));
         }
-        for (name, k) in [("k_c", self.k_c), ("k_e", self.k_e)] {
+        for (name, k) in [
+            ("k_c", self.k_c),
+            ("k_e", self.k_e),
+            ("leakage", self.leakage),
+        ] {
             if !k.is_finite() || k < 0.0 {
                 return Err(invalid(name, k, "must be finite and >= 0"));
             }
@@ -442,6 +455,8 @@ pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
     cache: SlotCache,
     frozen: FrozenReplay,
     simd: Simd,
+    /// Anchor `W_a` of the leakage term.
+    anchor: DVector<f64>,
 }
 
 /// The `Frozen` replay term `k_e (b + S W)` in the form the per-step kernel reads: `−k_e S`
@@ -1035,7 +1050,28 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
             },
             simd,
             buffer,
+            anchor: DVector::zeros(n),
         })
+    }
+
+    /// Sets the anchor weights `W_a` of the leakage term ([`LawSettings::leakage`]).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `anchor` is not of length N; [`Error::InvalidSetting`]
+    /// for a non-finite entry.
+    pub fn set_anchor(&mut self, anchor: &DVector<f64>) -> Result<()> {
+        self.check_len("leakage anchor W_a", anchor.len())?;
+        if let Some(v) = anchor.iter().find(|v| !v.is_finite()) {
+            return Err(invalid("leakage anchor", *v, "must be finite"));
+        }
+        self.anchor.copy_from(anchor);
+        Ok(())
+    }
+
+    /// The anchor weights `W_a` of the leakage term.
+    #[must_use]
+    pub fn anchor(&self) -> &DVector<f64> {
+        &self.anchor
     }
 
     fn check_len(&self, what: &str, got: usize) -> Result<()> {
@@ -1137,6 +1173,11 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 )?,
             }
         }
+        let sigma = self.law.settings.leakage;
+        if sigma > 0.0 {
+            out.axpy(-sigma, w, 1.0);
+            out.axpy(sigma, &self.anchor, 1.0);
+        }
         self.law.apply_gamma(out, &mut self.ws.tmp);
         if out.iter().any(|v| !v.is_finite()) {
             return Err(nonfinite("W_dot", t));
@@ -1199,6 +1240,11 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                     }
                 }
             }
+        }
+        let sigma = self.law.settings.leakage;
+        if sigma > 0.0 {
+            out.axpy(-sigma, w, 1.0);
+            out.axpy(sigma, &self.anchor, 1.0);
         }
         self.law.apply_gamma(out, &mut self.ws.tmp);
         if out.iter().any(|v| !v.is_finite()) {
@@ -1549,7 +1595,10 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         }
         let g = self.law.gamma_lambda_max;
         let current = dt * g * s.k_c * self.law.weight(y_norm2) * y_norm2;
-        let replay = dt * g * s.k_e * self.replay_lambda_max;
+        let mut replay = dt * g * s.k_e * self.replay_lambda_max;
+        if s.leakage > 0.0 {
+            replay += dt * g * s.leakage;
+        }
         let stiffness = current + replay;
         let verdict = if stiffness <= bound {
             StepVerdict::Within

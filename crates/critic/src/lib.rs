@@ -20,8 +20,9 @@ pub mod law;
 pub mod projection;
 pub use basis::PolynomialBasis;
 pub use buffer::{
-    BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection, OfferOutcome, RecorderKind,
-    Replay, RowSource, SkipReason, Slot, SwapSearch, ValidBufferSettings,
+    regressor_diagnostics, BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection,
+    OfferOutcome, RecorderKind, Replay, RowSource, SkipReason, Slot, SwapSearch,
+    ValidBufferSettings,
 };
 pub use care::{care, solve_care, CareSolution};
 pub use error::{Error, Result};

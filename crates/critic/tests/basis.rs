@@ -88,6 +88,56 @@ proptest! {
         assert_close(&analytic(&b, &eta), &fd_jacobian(&b, &eta), 1e-7, 1e-7, "fd");
     }
 
+    /// The other named tracking bases: analytic = dual numbers and = central differences
+    /// (the extended basis has three-factor terms, the general path of the Jacobian).
+    #[test]
+    fn named_tracking_jacobians_match_dual_numbers_and_fd(eta in eta8()) {
+        for b in [PolynomialBasis::<8>::quadratic_e(), PolynomialBasis::<8>::extended()] {
+            let a = analytic(&b, &eta);
+            assert_close(&a, &dual_jacobian(&b, &eta), 1e-13, 1e-13, "dual");
+            assert_close(&a, &fd_jacobian(&b, &eta), 1e-7, 1e-7, "fd");
+            // The sparse products agree with the dense Jacobian.
+            let v = SVector::<f64, 8>::from_fn(|i, _| eta[(i + 3) % 8] - 0.5);
+            let mut y = DVector::zeros(b.len());
+            let mut scratch = DMatrix::zeros(0, 0);
+            b.jacobian_mul(&eta, &v, &mut scratch, &mut y);
+            let dense = &a * v;
+            for k in 0..b.len() {
+                prop_assert!((y[k] - dense[k]).abs() <= 1e-12 * (1.0 + dense[k].abs()));
+            }
+        }
+    }
+
+    /// `V = eᵀPe` is in the span of `quadratic_e` and of `extended` with the weights their
+    /// docs give; the paper's basis misses it off the reference manifold.
+    #[test]
+    fn representable_bases_hold_the_linearised_value(
+        p in proptest::array::uniform10(-3.0..3.0f64),
+        eta in eta8(),
+    ) {
+        let pm = nalgebra::Matrix4::new(
+            p[0], p[1], p[2], p[3], p[1], p[4], p[5], p[6], p[2], p[5], p[7], p[8], p[3], p[6],
+            p[8], p[9],
+        );
+        let e = eta.rows(0, 4).into_owned();
+        let v = (e.transpose() * pm * e)[0];
+        let value = |b: &PolynomialBasis<8>, w: &[f64]| {
+            let mut phi = DVector::zeros(b.len());
+            b.eval(&eta, &mut phi);
+            DVector::from_column_slice(w).dot(&phi)
+        };
+        let (p11, p12, p13, p14, p22, p23, p24, p33, p34, p44) =
+            (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]);
+        let wq = [p11, 2.0 * p12, 2.0 * p13, 2.0 * p14, p22, 2.0 * p23, 2.0 * p24, p33, 2.0 * p34, p44];
+        let q = PolynomialBasis::<8>::quadratic_e();
+        prop_assert!((value(&q, &wq) - v).abs() <= 1e-12 * (1.0 + v.abs()));
+        let mut we = vec![0.0; 35];
+        we[..6].copy_from_slice(&[2.0 * p11, 2.0 * p22, 2.0 * p13, 2.0 * p14, 2.0 * p23, 2.0 * p24]);
+        we[23..27].copy_from_slice(&[2.0 * p33, 2.0 * p44, 2.0 * p12, 2.0 * p34]);
+        let x = PolynomialBasis::<8>::extended();
+        prop_assert!((value(&x, &we) - v).abs() <= 1e-12 * (1.0 + v.abs()));
+    }
+
     /// Arbitrary monomials (exponents 0..=4 in 3 variables, random scales), including zeros of
     /// the variables (no division in the Jacobian).
     #[test]
@@ -249,4 +299,42 @@ fn invalid_bases_are_errors() {
     // The constant monomial is allowed and named "1".
     let c = PolynomialBasis::<2>::new(vec![[0, 0], [1, 0]], vec![1.0, 1.0]).expect("valid");
     assert_eq!(c.name(0), "1");
+}
+
+#[test]
+fn extended_basis_is_the_paper_basis_then_the_twelve_missing_terms() {
+    let paper = PolynomialBasis::<8>::paper();
+    let x = PolynomialBasis::<8>::extended();
+    assert_eq!(x.len(), 35);
+    for k in 0..23 {
+        assert_eq!(x.name(k), paper.name(k));
+        assert_eq!(x.exponents(k), paper.exponents(k));
+        assert_eq!(x.scale(k), paper.scale(k));
+    }
+    let tail: Vec<String> = (23..35).map(|k| x.name(k)).collect();
+    let mut expected = vec![
+        "eta3^2".to_string(),
+        "eta4^2".into(),
+        "eta1*eta2".into(),
+        "eta3*eta4".into(),
+    ];
+    for (a, b) in [(1, 2), (3, 4)] {
+        for j in 5..=8 {
+            expected.push(format!("eta{a}*eta{b}*eta{j}^2"));
+        }
+    }
+    assert_eq!(tail, expected);
+    let q = PolynomialBasis::<8>::quadratic_e();
+    assert_eq!(q.len(), 10);
+    assert_eq!(
+        q.names()[..4],
+        ["eta1^2", "eta1*eta2", "eta1*eta3", "eta1*eta4"]
+    );
+    // Same features as the general constructor on the error coordinates.
+    assert_eq!(
+        q.names(),
+        PolynomialBasis::<8>::quadratic_in(&[0, 1, 2, 3])
+            .expect("valid")
+            .names()
+    );
 }

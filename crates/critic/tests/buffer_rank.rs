@@ -200,3 +200,23 @@ proptest! {
         }
     }
 }
+
+/// `regressor_diagnostics` on rows of known rank: `[1, 2, 0]`, `[2, 4, 0]`, `[0, 0, 3]` span two
+/// dimensions; the null direction is `(2, −1, 0)/√5`, named by its features.
+#[test]
+fn regressor_diagnostics_names_the_null_space_of_given_rows() {
+    let rows = DMatrix::from_row_slice(3, 3, &[1.0, 2.0, 0.0, 2.0, 4.0, 0.0, 0.0, 0.0, 3.0]);
+    let names: Vec<String> = ["a", "b", "c"].iter().map(|s| (*s).to_string()).collect();
+    let d = critic::regressor_diagnostics(&rows, &names).expect("finite rows");
+    assert_eq!((d.rank_b, d.required_rank, d.null_space_dim), (2, 3, 1));
+    let v = &d.null_space[0].coefficients;
+    let s5 = 5.0_f64.sqrt();
+    for (got, want) in v.iter().zip([2.0 / s5, -1.0 / s5, 0.0]) {
+        assert!((got - want).abs() < 1e-12, "{v:?}");
+    }
+    assert_eq!(d.null_space[0].terms[0].1, "a");
+    assert!(critic::regressor_diagnostics(&rows, &names[..2]).is_err());
+    let mut bad = rows.clone();
+    bad[(1, 1)] = f64::INFINITY;
+    assert!(critic::regressor_diagnostics(&bad, &names).is_err());
+}

@@ -759,3 +759,61 @@ fn accessors() {
     assert!((c.law().gamma_lambda_max() - 1.0).abs() <= 0.0);
     let _ = SVector::<f64, 1>::zeros();
 }
+
+/// Leakage (σ-modification) adds exactly `−σ (W − W_a)` in both readings and in the reference
+/// computation; the anchor is checked; the step check counts `σ`.
+#[test]
+fn leakage_adds_minus_sigma_times_the_distance_to_the_anchor() {
+    let p = Linear::new();
+    let x = Vector2::new(0.4, -0.9);
+    let wv = w(&[1.0, -0.4, 0.7]);
+    let anchor = w(&[0.5, 0.25, -1.0]);
+    for replay in [Replay::Frozen, Replay::Reevaluated] {
+        let base = LawSettings {
+            k_c: 3.0,
+            k_e: 2.0,
+            ..LawSettings::default()
+        };
+        let leaky = LawSettings {
+            leakage: 0.7,
+            ..base.clone()
+        };
+        let mut c0 = critic(base, replay);
+        let mut c1 = critic(leaky, replay);
+        for c in [&mut c0, &mut c1] {
+            fill(c, &p, &w(&[0.3, 0.1, 0.2]));
+        }
+        c1.set_anchor(&anchor).expect("anchor of length N");
+        let (mut o0, mut o1, mut r1) = (DVector::zeros(3), DVector::zeros(3), DVector::zeros(3));
+        c0.wdot(&p, &x, 0.5, &wv, &mut o0).expect("wdot");
+        c1.wdot(&p, &x, 0.5, &wv, &mut o1).expect("wdot");
+        c1.wdot_reference(&p, &x, 0.5, &wv, &mut r1)
+            .expect("reference");
+        let expect = &o0 - 0.7 * (&wv - &anchor);
+        assert!(
+            (&o1 - &expect).norm() <= 1e-12 * expect.norm(),
+            "{o1} vs {expect}"
+        );
+        assert!(
+            (&r1 - &expect).norm() <= 1e-12 * expect.norm(),
+            "{r1} vs {expect}"
+        );
+        let s0 = c0.check_step(1e-3, 0.0).expect("check").stiffness;
+        let s1 = c1.check_step(1e-3, 0.0).expect("check").stiffness;
+        assert!((s1 - s0 - 0.7e-3).abs() <= 1e-15, "{s1} vs {s0}");
+    }
+    let mut c = critic(LawSettings::default(), Replay::Frozen);
+    assert!(matches!(
+        c.set_anchor(&w(&[1.0, 2.0])),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        c.set_anchor(&w(&[1.0, f64::NAN, 0.0])),
+        Err(Error::InvalidSetting { .. })
+    ));
+    let bad = LawSettings {
+        leakage: -1.0,
+        ..LawSettings::default()
+    };
+    assert!(matches!(bad.validate(3), Err(Error::InvalidSetting { .. })));
+}
