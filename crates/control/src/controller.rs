@@ -2,11 +2,11 @@
 
 use critic::{Basis, BufferDiagnostics, CostUndefined, Critic, Problem};
 use dynamics::{ControlAffine, Reference};
-use nalgebra::{DVector, SMatrix, SVector};
+use nalgebra::{DVector, SVector};
 
 use crate::cost::RunningCost;
 use crate::error::{Error, Result};
-use crate::initial::{lqr_value, project_value, Linearise};
+use crate::initial::{lqr_design, project_value, Linearise};
 use crate::problem::{split, TrackingProblem};
 use crate::settings::{ControllerSettings, InitialWeights};
 
@@ -375,11 +375,11 @@ where
         let w0 = match &settings.initial_weights {
             InitialWeights::Zero => DVector::zeros(basis.len()),
             InitialWeights::Given(w) => DVector::from_column_slice(w),
-            InitialWeights::Lqr { q } => {
-                let (a, b) = plant.linearisation_at_origin()?;
-                let qm = SMatrix::<f64, N, N>::from_diagonal(&SVector::from_column_slice(q));
-                let p = lqr_value(&a, &b, &qm, valid.r())?;
-                project_value(&basis, &reference, &p, PROJECTION_SPAN)?
+            InitialWeights::Lqr { .. } | InitialWeights::LqrPp { .. } => {
+                match lqr_design(&plant, &valid)? {
+                    Some((_, p)) => project_value(&basis, &reference, &p, PROJECTION_SPAN)?,
+                    None => DVector::zeros(basis.len()),
+                }
             }
         };
         if w0.len() != basis.len() {
@@ -391,7 +391,8 @@ where
         }
         let problem = TrackingProblem::new(plant, reference, valid.cost().clone())?;
         let n = basis.len();
-        let critic = Critic::new(basis, settings.law.clone(), settings.buffer, *valid.r())?;
+        let mut critic = Critic::new(basis, settings.law.clone(), settings.buffer, *valid.r())?;
+        critic.set_anchor(&w0)?;
         Ok(Self {
             problem,
             critic,
@@ -558,7 +559,7 @@ where
         let period = self.settings.buffer.record_period;
         #[allow(clippy::cast_precision_loss)]
         let next = self.next_record as f64 * period;
-        t >= next - 1e-6 * period
+        t >= next - 1e-6 * period && t >= self.settings.buffer.record_start - 1e-6 * period
     }
 
     /// Offers `eta` to the recorder if a recording instant is due (weights `w`, or the

@@ -151,6 +151,29 @@ impl<const N: usize, const M: usize> RunningCost<N, M> {
         })
     }
 
+    /// The quadratic approximation `eᵀ Q(t) e` of the state cost's error part at `e = 0`
+    /// (half its Hessian in `e`): `Q` itself for a quadratic cost; for the barrier penalty
+    /// `Σ −k_i ln(1 − e_i² / (alpha_i rho_i(t))²) + (terms in x_r only)`, whose expansion
+    /// `−ln(1 − s) = s + s²/2 + …` gives `Q(t) = diag(k_i / (alpha_i rho_i(t))²)`. The
+    /// reference terms do not depend on `e` and do not enter.
+    #[must_use]
+    pub fn quadratic_approximation(&self, t: f64) -> SMatrix<f64, N, N> {
+        match &self.state {
+            StateCost::Quadratic(q) => *q,
+            StateCost::Prescribed(p) => {
+                let f = p.error_funnel();
+                SMatrix::<f64, N, N>::from_fn(|i, j| {
+                    if i == j {
+                        let b = f.bound(i, t);
+                        p.k()[i] / (b * b)
+                    } else {
+                        0.0
+                    }
+                })
+            }
+        }
+    }
+
     /// The state cost `eᵀQe` or `P(eta, t)`.
     ///
     /// # Errors

@@ -7,12 +7,32 @@
 //! W17 = W19 = 2P33, W21 = W23 = 2P44`, using `x_r2² + x_r4² = 1` on the reference), for any
 //! other basis by least squares over sampled points near the reference
 //! ([`critic::project_quadratic`]).
+//!
+//! # The LQR start designed for the PP cost ([`InitialWeights::LqrPp`])
+//!
+//! SPEC §10's start uses `Q = 8 I`, a weight unrelated to the cost being minimised. The
+//! prescribed-performance state cost is `q(e, t) = Σ_i −k_i ln(1 − e_i² / b_i(t)²) + h(x_r, t)`
+//! with the funnel bound `b_i(t) = alpha_i rho_i(t)`. At `e = 0` it is smooth with
+//! `∂q/∂e = 0` and `½ ∂²q/∂e_i∂e_j = δ_ij k_i / b_i(t)²` (from `−ln(1 − s) = s + s²/2 + …`,
+//! `s = e_i² / b_i²`), so
+//!
+//! ```text
+//! q(e, t) = h(x_r, t) + eᵀ Q(t) e + O(|e|⁴),   Q(t) = diag(k_i / (alpha_i rho_i(t))²).
+//! ```
+//!
+//! The `e`-free term `h` changes no policy. The LQR of the linearisation at the origin with
+//! this `Q(t_d)` and the cost's own `R` is therefore the optimal policy of the PP problem to
+//! second order in `e`, near `x = x_r = 0`, with the funnel frozen at `t_d`. At `t_d = 0`
+//! (the start, where the error is largest) the paper's PPF gives `Q = diag(22.8, 4.38, 14.6,
+//! 14.6)`; as `rho` shrinks `Q` grows like `1 / rho(t)²` (at `rho_inf`: 400 times larger), so a
+//! later `t_d` gives a stiffer policy.
 
 use critic::Basis;
 use dynamics::{ControlAffine, LinearSystem, Manipulator, Reference};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use crate::error::{Error, Result};
+use crate::settings::{InitialWeights, ValidSettings};
 
 /// Finite-difference step of the default linearisation (units of `x` and `u`).
 pub const LINEARISE_STEP: f64 = 1e-5;
@@ -126,6 +146,30 @@ pub fn lqr_value<const N: usize, const M: usize>(
         });
     }
     Ok(SMatrix::<f64, N, N>::from_fn(|i, j| p[(i, j)]))
+}
+
+/// The LQR design behind an initial policy: `(Q, P)` with `P` the stabilising CARE solution
+/// of the plant's linearisation at the origin with state weight `Q` and the cost's `R`.
+/// `Q = diag(q)` for [`InitialWeights::Lqr`]; for [`InitialWeights::LqrPp`] the quadratic
+/// approximation of the running cost at `e = 0`, `t = design_time`
+/// ([`crate::RunningCost::quadratic_approximation`]). `None` for the other starts.
+///
+/// # Errors
+/// As [`lqr_value`] and [`Linearise::linearisation_at_origin`].
+pub fn lqr_design<S: Linearise<N, M>, const N: usize, const M: usize>(
+    plant: &S,
+    valid: &ValidSettings<N, M>,
+) -> Result<Option<(SMatrix<f64, N, N>, SMatrix<f64, N, N>)>> {
+    let q = match &valid.settings().initial_weights {
+        InitialWeights::Lqr { q } => {
+            SMatrix::<f64, N, N>::from_diagonal(&SVector::from_column_slice(q))
+        }
+        InitialWeights::LqrPp { design_time } => valid.cost().quadratic_approximation(*design_time),
+        InitialWeights::Zero | InitialWeights::Given(_) => return Ok(None),
+    };
+    let (a, b) = plant.linearisation_at_origin()?;
+    let p = lqr_value(&a, &b, &q, valid.r())?;
+    Ok(Some((q, p)))
 }
 
 /// Projects `V = eᵀ P e` on `basis`: the closed rule for the paper's basis, least squares over

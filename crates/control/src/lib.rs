@@ -25,12 +25,16 @@
 //! # Before a run
 //!
 //! [`preflight()`] checks the reference against its barrier over the horizon and `e(0)` against
-//! the error funnel (\[R2\]); the initial weights of SPEC §10 \[R7\] come from [`initial`].
+//! the error funnel (\[R2\]); the initial weights of SPEC §10 \[R7\] come from [`initial`]
+//! (with the LQR start designed for the PP cost, [`InitialWeights::LqrPp`]); [`basis_preflight`]
+//! reports what the basis and `W0` can do on the problem (identifiable rank, representability of
+//! the LQR value, admissibility of the initial policy; SPEC §12).
 
 #![deny(clippy::float_cmp)]
 
 pub mod adaptive;
 pub mod baselines;
+pub mod basis_check;
 mod controller;
 mod cost;
 mod error;
@@ -45,6 +49,7 @@ mod settings;
 
 pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Identified};
 pub use baselines::{ComputedTorquePd, FeedforwardOnly, FixedCritic};
+pub use basis_check::{basis_preflight, BasisPreflight, BasisPreflightSettings};
 pub use controller::{
     BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, StageRates,
     DIAGNOSTICS_PERIOD, PROJECTION_SPAN,

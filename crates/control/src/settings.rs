@@ -91,6 +91,16 @@ pub enum InitialWeights {
         /// Diagonal of the LQR state weight.
         q: Vec<f64>,
     },
+    /// The LQR start designed for the running cost itself: the projected LQR value (as
+    /// [`InitialWeights::Lqr`]) with `Q` the quadratic approximation of the state cost at
+    /// `e = 0` and `t = design_time` ([`crate::RunningCost::quadratic_approximation`]): for the
+    /// prescribed-performance cost `Q = diag(k_i / (alpha_i rho_i(t))²)`, for a quadratic cost
+    /// its own `Q`.
+    LqrPp {
+        /// Time (s) whose funnel width `rho(t)` the design uses; 0 = the start of the run.
+        #[serde(default)]
+        design_time: f64,
+    },
     /// Explicit weights (one per basis feature).
     Given(Vec<f64>),
 }
@@ -206,10 +216,27 @@ impl ControllerSettings {
                 "must be finite and > 0 (s)",
             ));
         }
+        let start = self.buffer.record_start;
+        if !(start.is_finite() && start >= 0.0) {
+            return Err(invalid(
+                "buffer.record_start",
+                start,
+                "must be finite and >= 0 (s)",
+            ));
+        }
         let cost = self.cost.build::<N, M>(r)?;
         if let InitialWeights::Lqr { q } = &self.initial_weights {
             check_len("initial_weights.lqr.q", N, q.len())?;
             check_diag_nonneg("initial_weights.lqr.q", q)?;
+        }
+        if let InitialWeights::LqrPp { design_time } = &self.initial_weights {
+            if !(design_time.is_finite() && *design_time >= 0.0) {
+                return Err(invalid(
+                    "initial_weights.lqr_pp.design_time",
+                    *design_time,
+                    "must be finite and >= 0 (s)",
+                ));
+            }
         }
         if let InitialWeights::Given(w) = &self.initial_weights {
             if let Some((i0, v)) = w.iter().enumerate().find(|(_, v)| !v.is_finite()) {
