@@ -31,7 +31,9 @@ mod trace;
 
 pub use error::{Error, Result};
 pub use io::{write_bytes_atomic, write_json_atomic};
-pub use metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder, SettlingTimes};
+pub use metrics::{
+    BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, SettlingTimes,
+};
 pub use outcome::Outcome;
 pub use run::{failure_of, preflight_for, simulate, Run};
 pub use settings::{ComparisonCost, SimSettings, DEFAULT_DT, FINE_DT};

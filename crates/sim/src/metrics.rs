@@ -83,6 +83,44 @@ pub struct BufferMetrics {
     pub max_rank_bbt: usize,
 }
 
+/// The final-policy check of a learning run (SPEC §12, `metrics.json` key
+/// `final_policy_check`): the run's final weights applied as a fixed policy (no learning) from
+/// the same `x0` over the same horizon. A fixed policy does not stop at a funnel violation, so
+/// `status` is `completed` unless the loop diverged or became undefined.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinalPolicyCheck {
+    /// `status` of the fixed-policy run (as [`Metrics::status`]).
+    pub status: String,
+    /// First sample with a funnel ratio `>= 1`, or `None`.
+    pub first_violation_time_s: Option<f64>,
+    /// `max_t |e_i| / (alpha_i rho_i(t))` per component.
+    pub max_funnel_ratio: Vec<f64>,
+    /// `∫ Θ dt` of the ranking cost (`None` past a barrier, as for every run).
+    pub comparison_cost_integral: Option<f64>,
+}
+
+impl FinalPolicyCheck {
+    /// The check's keys from the metrics of the fixed-policy run.
+    #[must_use]
+    pub fn of(m: &Metrics) -> Self {
+        Self {
+            status: m.status.clone(),
+            first_violation_time_s: m.first_violation_time_s,
+            max_funnel_ratio: m.max_funnel_ratio.clone(),
+            comparison_cost_integral: m.comparison_cost_integral,
+        }
+    }
+
+    /// Whether the fixed policy kept the funnel over the whole horizon: completed, no
+    /// violation.
+    #[must_use]
+    pub fn keeps_funnel(&self) -> bool {
+        self.status == "completed"
+            && self.first_violation_time_s.is_none()
+            && self.max_funnel_ratio.iter().all(|r| *r < 1.0)
+    }
+}
+
 /// The metrics of one run; field names are the `metrics.json` keys (the xtask adds `suite`,
 /// `config`, `deviations`, `preflight`, `wall_time_s`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
