@@ -264,6 +264,66 @@ fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
     }
 }
 
+/// Claim "the learned policy keeps the funnel on its own" (SPEC §12): the final weights as a
+/// fixed policy from the same start over the same horizon.
+fn final_policy_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
+    let c = m.get("final_policy_check").filter(|c| !c.is_null())?;
+    let st = c.get("status").and_then(Value::as_str).unwrap_or("missing");
+    let first = num(c, "first_violation_time_s");
+    let r = ratios(c, "max_funnel_ratio");
+    let keeps = st == "completed" && first.is_none() && !r.is_empty() && r.iter().all(|&x| x < 1.0);
+    let cost = num(c, "comparison_cost_integral");
+    let own = num(m, "comparison_cost_integral");
+    Some(ClaimRow {
+        claim: "the learned policy keeps the funnel on its own (final weights as a fixed policy, no learning, same x0 and horizon)".into(),
+        paper: "implied: the converged critic is the optimal policy".into(),
+        suite: suite.into(),
+        measured: format!(
+            "fixed-policy run: status {st}; first violation at {}; max funnel ratio [{}]; PP cost {} (learning run: {}) (rule: completed, no ratio >= 1)",
+            fmt_opt(first, " s"),
+            r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
+            fmt_opt(cost, ""),
+            fmt_opt(own, ""),
+        ),
+        verdict: if keeps { Verdict::Holds } else { Verdict::Fails },
+        figure: format!("[errors]({suite}/errors.png)"),
+    })
+}
+
+/// Claim "learning never makes it worse" (issue 11): the learning run's PP cost against its
+/// own initial weights as a fixed policy (`initial_policy_check`).
+fn learning_not_worse_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
+    let i = m.get("initial_policy_check").filter(|c| !c.is_null())?;
+    let fixed = num(i, "comparison_cost_integral");
+    let own = num(m, "comparison_cost_integral").filter(|_| status(m) == "completed");
+    let (verdict, rel) = match (own, fixed) {
+        (Some(a), Some(b)) if b > 0.0 => (
+            if a <= b {
+                Verdict::Holds
+            } else {
+                Verdict::Fails
+            },
+            format!("{:+.3e}", (a - b) / b),
+        ),
+        _ => (Verdict::NotApplicable, "n/a".into()),
+    };
+    Some(ClaimRow {
+        claim: "learning never makes it worse: the learning run's PP cost <= its initial weights' as a fixed policy".into(),
+        paper: "implied: policy iteration improves on an admissible start".into(),
+        suite: suite.into(),
+        measured: format!(
+            "learning run {} vs W0 fixed {} (relative difference {rel}) (rule: completed runs, <=)",
+            fmt_opt(own, ""),
+            fmt_opt(fixed, ""),
+        ),
+        verdict,
+        figure: format!("[weights]({suite}/weights.png)"),
+    })
+}
+
+/// Suites whose final policy is checked in the claims table, in order.
+pub const FINAL_POLICY_SUITES: [&str; 4] = ["otcp", "pp", "pp-robust", "pp-converged"];
+
 /// All claims, for the literal and the working pair of suites.
 pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
     let get = |s: &str| metrics.get(s);
@@ -278,14 +338,235 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
         rows.push(funnel_claim(pp, get(pp)));
         rows.push(quadratic_violates_claim(otcp, get(otcp)));
     }
+    for suite in FINAL_POLICY_SUITES {
+        if let Some(row) = get(suite).and_then(|m| final_policy_claim(suite, m)) {
+            rows.push(row);
+        }
+        if let Some(row) = get(suite).and_then(|m| learning_not_worse_claim(suite, m)) {
+            rows.push(row);
+        }
+    }
     rows
 }
 
+/// The basis pre-flight of every learning suite (SPEC §12).
+#[must_use]
+pub fn basis_preflight_section(metrics: &BTreeMap<String, Value>) -> Option<String> {
+    let mut out = String::new();
+    for (name, m) in metrics {
+        let Some(p) = m.get("basis_preflight").filter(|p| !p.is_null()) else {
+            continue;
+        };
+        let u = |k: &str| {
+            p.get(k)
+                .and_then(Value::as_u64)
+                .map_or_else(|| "?".into(), |v| v.to_string())
+        };
+        let warnings: Vec<&str> = p
+            .get("warnings")
+            .and_then(Value::as_array)
+            .map(|a| a.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "| `{name}` | {} | {} / {} | {} | {} | {} |",
+            u("samples"),
+            u("rank"),
+            u("required_rank"),
+            fmt_opt(num(p, "lqr_value_residual"), ""),
+            p.get("admissible")
+                .and_then(Value::as_bool)
+                .map_or_else(|| "?".into(), |b| b.to_string()),
+            if warnings.is_empty() {
+                "none".to_string()
+            } else {
+                // The null directions are listed in metrics.json; the table keeps the sentence.
+                escape(
+                    &warnings
+                        .iter()
+                        .map(|w| w.split(" (").next().unwrap_or(w))
+                        .collect::<Vec<_>>()
+                        .join(" / "),
+                )
+            },
+        );
+    }
+    (!out.is_empty()).then(|| {
+        format!(
+            "Before every learning run: the rank of the stacked Bellman regressors `Y = dPhi (F + G mu0)` under the initial policy at samples of the reference over the horizon with seeded `e` inside the initial funnel (the weights a buffer of such points can determine), the relative least-squares residual of the LQR value `e^T P e` projected on the basis, and whether `W0`'s policy is stabilising on the linearisation at every sampled reference point. The null directions are in each suite's `metrics.json` (`basis_preflight.null_space`).\n\n| suite | samples | rank / required | LQR value residual | W0 admissible | warnings |\n|---|---|---|---|---|---|\n{out}"
+        )
+    })
+}
+
+/// A compact text of a JSON setting (`{"lqr_pp":{"design_time":0.0}}` -> `lqr_pp design_time=0`).
+fn compact(v: Option<&Value>) -> String {
+    match v {
+        None | Some(Value::Null) => "-".into(),
+        Some(Value::String(s)) => s.split(" (").next().unwrap_or(s).to_string(),
+        Some(Value::Object(o)) => o
+            .iter()
+            .map(|(k, v)| match v {
+                Value::Object(_) => format!("{k} {}", compact(Some(v))),
+                Value::Array(a) if a.len() > 4 => format!("{k}=[{} values]", a.len()),
+                other => format!("{k}={}", compact(Some(other))),
+            })
+            .collect::<Vec<_>>()
+            .join(" "),
+        Some(Value::Array(a)) if a.len() > 4 => format!("[{} values]", a.len()),
+        Some(other) => other.to_string(),
+    }
+}
+
+/// `k_c=… k_e=…`, with the normalisation and the leakage when on.
+fn law_summary(l: &Value) -> String {
+    let text = |k: &str| l.get(k).map_or_else(|| "?".into(), ToString::to_string);
+    let mut out = format!("k_c={} k_e={}", text("k_c"), text("k_e"));
+    if l.get("normalise").and_then(Value::as_bool) == Some(true) {
+        out.push_str(" normalised");
+    }
+    if let Some(v) = l
+        .get("leakage")
+        .and_then(Value::as_f64)
+        .filter(|v| *v > 0.0)
+    {
+        out.push_str(&format!(" leakage={v}"));
+    }
+    out
+}
+
+/// The recorder of a run's buffer settings, with its first recording time when not 0.
+fn recorder_text(buffer: Option<&Value>, fallback: Option<&Value>) -> String {
+    let Some(b) = buffer else {
+        return compact(fallback);
+    };
+    let start = b
+        .get("record_start")
+        .and_then(Value::as_f64)
+        .filter(|t| *t > 0.0)
+        .map_or_else(String::new, |t| format!(", from t = {t} s"));
+    format!("{}{start}", compact(b.get("recorder")))
+}
+
+/// One row of the tried-configurations table (issue 11): what was run and what it gave.
+fn configuration_row(label: &str, m: &Value, lqr_cost: Option<f64>) -> String {
+    let cfg = m.get("config");
+    let ctl = cfg.and_then(|c| c.get("controller"));
+    let law = ctl.and_then(|c| c.get("law"));
+    let law_text = format!(
+        "{} {}",
+        m.get("replay").and_then(Value::as_str).unwrap_or("-"),
+        law.map_or_else(|| "-".into(), law_summary)
+    );
+    let r = ratios(m, "max_funnel_ratio");
+    let st = status(m);
+    let cost = num(m, "comparison_cost_integral").filter(|_| st == "completed");
+    let rel = match (cost, lqr_cost) {
+        (Some(c), Some(l)) if l > 0.0 => sig(c / l),
+        _ => "n/a".into(),
+    };
+    let check = m.get("final_policy_check").filter(|c| !c.is_null());
+    let check_text = check.map_or_else(
+        || "-".into(),
+        |c| {
+            let first = num(c, "first_violation_time_s");
+            format!(
+                "{}{}, cost {}",
+                c.get("status").and_then(Value::as_str).unwrap_or("?"),
+                first.map_or_else(
+                    || ", funnel kept".to_string(),
+                    |t| format!(", leaves the funnel at {} s", sig(t))
+                ),
+                fmt_opt(num(c, "comparison_cost_integral"), "")
+            )
+        },
+    );
+    let w0_rel = match (
+        cost,
+        m.get("initial_policy_check")
+            .and_then(|c| num(c, "comparison_cost_integral")),
+    ) {
+        (Some(c), Some(f)) if f > 0.0 => format!("{:+.2e}", (c - f) / f),
+        _ => "n/a".into(),
+    };
+    let rank = m
+        .get("basis_preflight")
+        .filter(|p| !p.is_null())
+        .map_or_else(
+            || "-".into(),
+            |p| {
+                format!(
+                    "{} / {}",
+                    p.get("rank").and_then(Value::as_u64).unwrap_or(0),
+                    p.get("required_rank").and_then(Value::as_u64).unwrap_or(0)
+                )
+            },
+        );
+    format!(
+        "| {label} | {} | {} | {} | {} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+        escape(&compact(cfg.and_then(|c| c.get("basis")))),
+        escape(&recorder_text(
+            ctl.and_then(|c| c.get("buffer")),
+            m.get("recorder")
+        )),
+        escape(&law_text),
+        escape(&compact(ctl.and_then(|c| c.get("initial_weights")))),
+        m.get("converged").and_then(Value::as_bool).unwrap_or(false),
+        if st == "completed" {
+            String::new()
+        } else {
+            format!(" ({st} at {} s)", fmt_opt(num(m, "t_end_s"), ""))
+        },
+        fmt_opt(num(m, "weight_change_norm"), ""),
+        fmt_opt(num(m, "convergence_time_s"), ""),
+        fmt_opt(num(m, "wdot_norm_last_1s"), ""),
+        fmt_opt(num(m, "hjb_residual_rms"), ""),
+        if r.is_empty() {
+            "n/a".into()
+        } else {
+            sig(r.iter().copied().fold(0.0_f64, f64::max))
+        },
+        rel,
+        w0_rel,
+        escape(&check_text),
+        rank,
+    )
+}
+
+/// The table of every tried learning configuration (issue 11): the learning suites of this
+/// reproduction and the `tried` runs (label, metrics), failures included.
+#[must_use]
+pub fn configurations_table(
+    metrics: &BTreeMap<String, Value>,
+    tried: &[(String, Value)],
+) -> Option<String> {
+    let lqr_cost = metrics.get("baseline-lqr").and_then(ranking_cost);
+    let mut rows = Vec::new();
+    for (name, m) in metrics {
+        if m.get("final_policy_check").is_some_and(|c| !c.is_null()) {
+            rows.push(configuration_row(&format!("`{name}`"), m, lqr_cost));
+        }
+    }
+    for (label, m) in tried {
+        rows.push(configuration_row(&escape(label), m, lqr_cost));
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    Some(format!(
+        "One row per tried learning configuration; failures stay in the table. *converged* is SPEC §7's rule (completed, convergence before 0.8 T, mean |Wdot| over the last second < 1e-4, HJB residual RMS < 1e-3); *PP cost / baseline-lqr* compares `comparison_cost_integral` of completed runs; *vs W0* is `(cost − cost of W0 as a fixed policy) / cost of W0` (negative: learning lowered the cost); the final-policy check applies the final weights as a fixed policy from the same `x0` over the same horizon; the pre-flight rank is the identifiable rank of the basis under the initial policy.\n\n| configuration | basis | recorder | law / gains | W0 | converged? | \\|W(T) − W(0)\\| | convergence [s] | mean \\|Wdot\\| last 1 s | HJB residual RMS | max funnel ratio | PP cost / baseline-lqr | PP cost vs W0 as a fixed policy (relative) | final-policy check (status, cost) | pre-flight rank |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}\n",
+        rows.join("\n")
+    ))
+}
+
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 8] = [
+pub const COMPARED: [(&str, &str); 9] = [
     ("pp", "learned, PP cost (working)"),
     ("otcp", "learned, quadratic cost (working)"),
     ("baseline-lqr", "fixed projected-LQR critic"),
+    (
+        "baseline-lqr-pp",
+        "fixed LQR critic designed for the PP cost",
+    ),
     ("baseline-ctpd", "computed torque + PD"),
     ("baseline-ppc", "model-free PPC (no model)"),
     ("baseline-feedforward", "u = nu (W0 = 0)"),
@@ -436,7 +717,12 @@ fn escape(s: &str) -> String {
 }
 
 /// The whole `REPORT.md`.
-pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option<&str>) -> String {
+pub fn render(
+    metrics: &BTreeMap<String, Value>,
+    header: &str,
+    known_lqr: Option<&str>,
+    tried: &[(String, Value)],
+) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "# Reproduction report\n");
     let _ = writeln!(out, "{header}\n");
@@ -463,6 +749,12 @@ pub fn render(metrics: &BTreeMap<String, Value>, header: &str, known_lqr: Option
     }
     if let Some(c) = comparison(metrics) {
         let _ = writeln!(out, "\n## Comparison with baselines\n\n{c}");
+    }
+    if let Some(t) = configurations_table(metrics, tried) {
+        let _ = writeln!(out, "\n## Tried learning configurations (issue 11)\n\n{t}");
+    }
+    if let Some(p) = basis_preflight_section(metrics) {
+        let _ = writeln!(out, "\n## Basis pre-flight (SPEC §12)\n\n{p}");
     }
     let _ = writeln!(out, "\n## Summary per suite\n");
     let _ = writeln!(
@@ -589,7 +881,7 @@ mod tests {
                 Verdict::Holds, // quadratic violates e1, e2
             ]
         );
-        let text = render(&m, "header", None);
+        let text = render(&m, "header", None, &[]);
         assert!(text.contains("| **fails** |"));
     }
 
@@ -627,5 +919,46 @@ mod tests {
         assert!(text.contains("| `pp` | learned, PP cost (working) | completed |"));
         assert!(text.contains("| 0.9000 |"));
         assert!(text.contains("| n/a |"));
+    }
+
+    /// SPEC §12: the final-policy claim follows the check's numbers; every learning run and
+    /// every tried configuration gets a row of the table, a failed one too.
+    #[test]
+    fn the_final_policy_claim_and_the_configurations_table_follow_the_numbers() {
+        let mut m = BTreeMap::new();
+        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp["comparison_cost_integral"] = json!(0.9);
+        pp["final_policy_check"] = json!({"status": "completed", "first_violation_time_s": 2.5,
+            "max_funnel_ratio": [1.2, 0.4, 0.3, 0.6], "comparison_cost_integral": null});
+        pp["basis_preflight"] = json!({"samples": 400, "rank": 17, "required_rank": 23,
+            "null_space": [], "lqr_value_residual": 0.0215, "admissible": true, "warnings": ["w"]});
+        let mut conv = pp.clone();
+        conv["final_policy_check"] = json!({"status": "completed", "first_violation_time_s": null,
+            "max_funnel_ratio": [0.5, 0.4, 0.3, 0.6], "comparison_cost_integral": 0.91});
+        let mut lqr = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
+        lqr["comparison_cost_integral"] = json!(1.0);
+        m.insert("pp".to_string(), pp);
+        m.insert("pp-converged".to_string(), conv);
+        m.insert("baseline-lqr".to_string(), lqr);
+        let rows = claims(&m);
+        let fp: Vec<(&str, Verdict)> = rows
+            .iter()
+            .filter(|r| r.claim.starts_with("the learned policy keeps the funnel"))
+            .map(|r| (r.suite.as_str(), r.verdict))
+            .collect();
+        assert_eq!(
+            fp,
+            vec![("pp", Verdict::Fails), ("pp-converged", Verdict::Holds)]
+        );
+        let crashed = json!({"status": "barrier_crossed", "t_end_s": 35.5, "converged": false,
+            "max_funnel_ratio": [0.5, 0.4, 0.2, 1.0], "config": {"basis": {"kind": "quadratic_e"}}});
+        let table = configurations_table(&m, &[("tried one".into(), crashed)]).unwrap_or_default();
+        assert_eq!(table.matches("\n| ").count(), 4, "{table}");
+        assert!(table.contains("leaves the funnel at 2.500 s"), "{table}");
+        assert!(table.contains("| 0.9000 |"), "{table}");
+        assert!(table.contains("(barrier_crossed at 35.50 s)"), "{table}");
+        assert!(table.contains("| 17 / 23 |"), "{table}");
+        let text = render(&m, "header", None, &[]);
+        assert!(text.contains("## Basis pre-flight"), "{text}");
     }
 }

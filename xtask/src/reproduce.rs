@@ -22,19 +22,111 @@ use crate::figures::{compare_figures, suite_figures, Compared};
 use crate::report;
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 11] = [
+pub const SUITES: [&str; 13] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
     "pp",
     "pp-robust",
+    "pp-converged",
     "baseline-feedforward",
     "baseline-lqr",
+    "baseline-lqr-pp",
     "baseline-ctpd",
     "baseline-ppc",
     "known-lqr",
     "robustness",
 ];
+
+/// The learning configurations tried for `pp-converged` besides its own (issue 11), run with
+/// it and listed in REPORT.md's table of tried configurations, failures included: `(label,
+/// embedded scenario, --set overrides)`. Each writes `DIR/pp-converged-tried/<label>/`.
+pub const TRIED: [(&str, &str, &[&str]); 7] = [
+    ("pp, quadratic_e basis", "pp", &["basis.kind=quadratic_e"]),
+    ("pp, extended basis", "pp", &["basis.kind=extended"]),
+    (
+        "pp, LQR-PP start (t_d = 0)",
+        "pp",
+        &["controller.initial_weights={ lqr_pp = { design_time = 0.0 } }"],
+    ),
+    (
+        "pp-converged, transient buffer (from t = 0, every 0.1 s), k_e = 10, leakage 0.1",
+        "pp-converged",
+        &[
+            "controller.buffer.record_start=0",
+            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
+            "controller.law.k_e=10",
+            "controller.law.leakage=0.1",
+        ],
+    ),
+    (
+        "pp-converged, tight fit at small e: W0 = LQR-PP (t_d = 0), every 0.1 s, k_e = 1e4, leakage 0.2",
+        "pp-converged",
+        &[
+            "controller.initial_weights={ lqr_pp = { design_time = 0.0 } }",
+            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
+            "controller.law.k_e=10000",
+            "controller.law.leakage=0.2",
+        ],
+    ),
+    (
+        "pp-converged without leakage",
+        "pp-converged",
+        &["controller.law.leakage=0"],
+    ),
+    (
+        "pp-converged, extended basis",
+        "pp-converged",
+        &["basis.kind=extended"],
+    ),
+];
+
+/// Prefix of the names of [`TRIED`] runs among the suite outputs.
+pub const TRIED_PREFIX: &str = "tried:";
+
+/// The folder name of a tried configuration's label (`pp, quadratic_e basis` ->
+/// `pp-quadratic_e-basis`).
+fn tried_folder(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// Runs the [`TRIED`] configurations (figures off) into `DIR/pp-converged-tried/`.
+fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
+    let mut out = Vec::with_capacity(TRIED.len());
+    for (label, base, sets) in TRIED {
+        let text = crate::scenario::builtin(base).with_context(|| {
+            format!("tried configuration `{label}`: no embedded scenario `{base}`")
+        })?;
+        let mut all: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+        all.push(format!("name=\"{}\"", tried_folder(label)));
+        all.push("output.figures=false".into());
+        let (_, scenario) =
+            crate::scenario::load_with_sets(text, &format!("scenarios/{base}.toml"), &all)?;
+        pb.set_message(format!("tried: {label}"));
+        let mut o = crate::scenario::run_scenario(
+            &scenario,
+            &args.out.join("pp-converged-tried"),
+            &ProgressBar::hidden(),
+        )?;
+        o.name = format!("{TRIED_PREFIX}{label}");
+        o.trace = Vec::new();
+        out.push(o);
+    }
+    Ok(out)
+}
 
 /// `--recorder` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -293,6 +385,10 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
     // SPEC §11: `identification` is null for a run without it (`extra` of an identified run
     // fills it in).
     obj.insert("identification".into(), Value::Null);
+    // SPEC §12: null for a run that does not learn (`extra` of a learning run fills them in).
+    obj.insert("basis_preflight".into(), Value::Null);
+    obj.insert("final_policy_check".into(), Value::Null);
+    obj.insert("initial_policy_check".into(), Value::Null);
 
     let dir = staged.path();
     extra(cl, dir, &mut metrics)?;
@@ -388,7 +484,7 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             )
         }
         // A scenario file (embedded), the path of `cargo xtask run`.
-        "baseline-ppc" => run_manipulator_suite(name, args, pb),
+        "baseline-ppc" | "baseline-lqr-pp" => run_manipulator_suite(name, args, pb),
         other => bail!("unknown baseline `{other}`"),
     }
 }
@@ -423,6 +519,33 @@ fn git_revision() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// Runs one suite (every suite but `pp-converged`, whose tried configurations come with it).
+fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    if name == "known-lqr" {
+        crate::known::run(&args.out, pb)
+    } else if name == "robustness" {
+        // SPEC §11: every controller on the same seeded plant draws per error level.
+        pb.set_message(format!("{} draws per level", args.robustness_draws));
+        let md = crate::robustness::run(
+            &args.out.join(name),
+            usize::try_from(args.robustness_draws)?,
+            args.robustness_seed,
+            &args.robustness_controllers,
+            pb,
+        )?;
+        Ok(SuiteOutput {
+            name: name.to_string(),
+            metrics: json!({"suite": name}),
+            trace: Vec::new(),
+            extra_markdown: Some(md),
+        })
+    } else if name.starts_with("baseline-") {
+        run_baseline(name, args, pb)
+    } else {
+        run_manipulator_suite(name, args, pb)
+    }
+}
+
 /// Entry point of `cargo xtask reproduce`.
 pub fn reproduce(args: &Args) -> Result<()> {
     if let Some(dt) = args.dt {
@@ -441,37 +564,28 @@ pub fn reproduce(args: &Args) -> Result<()> {
     let horizon = sim_settings(args.dt)?.horizon;
     let jobs: Vec<(&'static str, ProgressBar)> =
         names.iter().map(|n| (*n, bar(&mp, n, horizon))).collect();
-    let results: Vec<Result<SuiteOutput>> = jobs
+    let results: Vec<Result<Vec<SuiteOutput>>> = jobs
         .into_par_iter()
         .map(|(name, pb)| {
-            if name == "known-lqr" {
-                crate::known::run(&args.out, &pb)
-            } else if name == "robustness" {
-                // SPEC §11: every controller on the same seeded plant draws per error level.
-                pb.set_message(format!("{} draws per level", args.robustness_draws));
-                let md = crate::robustness::run(
-                    &args.out.join(name),
-                    usize::try_from(args.robustness_draws)?,
-                    args.robustness_seed,
-                    &args.robustness_controllers,
-                    &pb,
-                )?;
-                Ok(SuiteOutput {
-                    name: name.to_string(),
-                    metrics: json!({"suite": name}),
-                    trace: Vec::new(),
-                    extra_markdown: Some(md),
-                })
-            } else if name.starts_with("baseline-") {
-                run_baseline(name, args, &pb)
+            if name == "pp-converged" {
+                let mut v = vec![run_manipulator_suite(name, args, &pb)?];
+                v.extend(run_tried(args, &pb)?);
+                Ok(v)
             } else {
-                run_manipulator_suite(name, args, &pb)
+                run_one(name, args, &pb).map(|o| vec![o])
             }
         })
         .collect();
     let mut outputs = Vec::new();
+    let mut tried = Vec::new();
     for r in results {
-        outputs.push(r?);
+        for o in r? {
+            if let Some(label) = o.name.strip_prefix(TRIED_PREFIX) {
+                tried.push((label.to_string(), o.metrics));
+            } else {
+                outputs.push(o);
+            }
+        }
     }
 
     // Comparison figures: the working pair, with the literal runs up to where they ended.
@@ -572,7 +686,7 @@ pub fn reproduce(args: &Args) -> Result<()> {
         args.recorder.map(|r| format!("{r:?}")).unwrap_or_else(|| "none".into()),
         started.elapsed().as_secs_f64()
     );
-    let mut text = report::render(&metrics, &header, known_md.as_deref());
+    let mut text = report::render(&metrics, &header, known_md.as_deref(), &tried);
     if let Some(r) = robustness_md {
         text.push_str(&format!(
             "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per closed loop, the figure `robustness`).\n"

@@ -123,6 +123,7 @@ fn run_one(
                     (run, Some(cl.inner().summary()))
                 }
                 ScenarioLoop::Ppc(mut cl) => (sim::simulate(&mut cl, &x0, settings, nop)?, None),
+                ScenarioLoop::Fixed(mut cl) => (sim::simulate(&mut cl, &x0, settings, nop)?, None),
             }
         }
         "baseline-lqr" => {

@@ -47,7 +47,7 @@ use crate::reproduce::SuiteOutput;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
-pub const BUILTIN: [(&str, &str); 7] = [
+pub const BUILTIN: [(&str, &str); 9] = [
     (
         "otcp-paper",
         include_str!("../../scenarios/otcp-paper.toml"),
@@ -63,6 +63,14 @@ pub const BUILTIN: [(&str, &str); 7] = [
     (
         "baseline-ppc",
         include_str!("../../scenarios/baseline-ppc.toml"),
+    ),
+    (
+        "pp-converged",
+        include_str!("../../scenarios/pp-converged.toml"),
+    ),
+    (
+        "baseline-lqr-pp",
+        include_str!("../../scenarios/baseline-lqr-pp.toml"),
     ),
 ];
 
@@ -167,6 +175,10 @@ pub enum PolicySpec {
     /// [`control::PpcSettings`] has a default). `[controller]` gives only the cost and `R` it
     /// is judged by; its critic settings are unused.
     Ppc(control::PpcSettings),
+    /// The critic of `[controller]` with its initial weights, never updated (no recording, no
+    /// learning): e.g. an LQR start as a baseline, or a learned run's final weights given as
+    /// `initial_weights = { given = [...] }`.
+    Fixed {},
 }
 
 impl Default for PolicySpec {
@@ -183,12 +195,17 @@ impl PolicySpec {
     }
 }
 
-/// `[basis]`: the paper's 23 terms, or monomials by exponent lists over `eta = [e; x_r]`.
+/// `[basis]`: the paper's 23 terms, the named representable bases, or monomials by exponent
+/// lists over `eta = [e; x_r]` (SPEC §12).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum BasisSpec {
     /// SPEC §4 (N = 23). A struct variant, so that extra keys are rejected.
     Paper {},
+    /// All `e_i e_j` (N = 10, [`PolynomialBasis::quadratic_e`]).
+    QuadraticE {},
+    /// The paper's terms and the 12 missing ones (N = 35, [`PolynomialBasis::extended`]).
+    Extended {},
     /// `Phi_k = scale_k prod_v eta_v^exponents[k][v]`; each exponent list has 8 entries.
     Polynomial {
         /// One list of 8 exponents per feature.
@@ -319,6 +336,10 @@ pub type ScenarioGuarded = control::FunnelGuarded<ScenarioController, Manipulato
 /// identifier sees the applied input, guard included.
 pub type ScenarioIdentified = control::Identified<ScenarioGuarded, Manipulator, 4, 2, 7>;
 
+/// The fixed-critic policy of a scenario (`[policy] kind = "fixed"`, the final-policy check).
+pub type ScenarioFixed =
+    control::FixedCritic<Manipulator, ScenarioReference, PolynomialBasis<8>, 4, 2, 8>;
+
 /// The PPC baseline of a scenario (the model only for the bookkeeping `mu = u − nu`).
 pub type ScenarioPpc = control::LowComplexityPpc<Manipulator, ScenarioReference>;
 
@@ -333,6 +354,8 @@ pub enum ScenarioLoop {
     Identified(Mismatched<ScenarioIdentified, Manipulator>),
     /// `[policy] kind = "ppc"`: the model-free PPC law.
     Ppc(Mismatched<ScenarioPpc, Manipulator>),
+    /// `[policy] kind = "fixed"`: the critic's policy at its initial weights.
+    Fixed(Mismatched<ScenarioFixed, Manipulator>),
 }
 
 /// `$body` with `$cl` bound mutably to the concrete loop of a [`ScenarioLoop`], whichever it is
@@ -343,6 +366,7 @@ macro_rules! with_loop {
             ScenarioLoop::Learned(mut $cl) => $body,
             ScenarioLoop::Identified(mut $cl) => $body,
             ScenarioLoop::Ppc(mut $cl) => $body,
+            ScenarioLoop::Fixed(mut $cl) => $body,
         }
     };
 }
@@ -740,6 +764,8 @@ impl Scenario {
         })?;
         let basis = match &file.basis {
             BasisSpec::Paper {} => PolynomialBasis::<8>::paper(),
+            BasisSpec::QuadraticE {} => PolynomialBasis::<8>::quadratic_e(),
+            BasisSpec::Extended {} => PolynomialBasis::<8>::extended(),
             BasisSpec::Polynomial { exponents, scales } => {
                 use crate::limits::{MAX_EXPONENT, MAX_FEATURES};
                 if exponents.len() > MAX_FEATURES {
@@ -1002,6 +1028,23 @@ impl Scenario {
         self.closed_loop_on(&self.plant, self.file.run.seed)
     }
 
+    /// `Err` naming `[identification]` or `[guard]` when either is set, for a policy that
+    /// takes neither (`reason` says why).
+    fn without_wrappers(&self, reason: &str) -> control::Result<()> {
+        let name = if self.file.identification.is_some() {
+            "identification"
+        } else if self.file.guard.is_some() {
+            "guard"
+        } else {
+            return Ok(());
+        };
+        Err(control::Error::InvalidSetting {
+            name: name.into(),
+            value: f64::NAN,
+            reason: reason.into(),
+        })
+    }
+
     /// A fresh closed loop of this scenario's policy integrated on `truth` (a Monte Carlo
     /// draw), with the measurement noise of `[run]` seeded by `noise_seed`.
     ///
@@ -1015,18 +1058,17 @@ impl Scenario {
         noise_seed: u64,
     ) -> control::Result<ScenarioLoop> {
         let noise = &self.file.run.measurement_noise;
+        if matches!(self.file.policy, PolicySpec::Fixed {}) {
+            self.without_wrappers(
+                "the fixed policy is the critic's alone: neither identification nor a guard applies",
+            )?;
+            return Ok(ScenarioLoop::Fixed(
+                Mismatched::new(control::FixedCritic::new(self.controller()?), *truth)
+                    .with_measurement_noise(noise, noise_seed)?,
+            ));
+        }
         if let PolicySpec::Ppc(p) = &self.file.policy {
-            if self.file.identification.is_some() || self.file.guard.is_some() {
-                return Err(control::Error::InvalidSetting {
-                    name: if self.file.identification.is_some() {
-                        "identification".into()
-                    } else {
-                        "guard".into()
-                    },
-                    value: f64::NAN,
-                    reason: "the ppc policy reads no model and has its own funnel law: neither identification nor a guard applies".into(),
-                });
-            }
+            self.without_wrappers("the ppc policy reads no model and has its own funnel law: neither identification nor a guard applies")?;
             let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
             let ppc = control::LowComplexityPpc::new(self.model, self.reference.clone(), cost, p)?;
             return Ok(ScenarioLoop::Ppc(
@@ -1072,6 +1114,51 @@ impl Scenario {
         Ok((run, start.elapsed().as_secs_f64()))
     }
 
+    /// The basis pre-flight of SPEC §12 for a learning scenario (`None` for a fixed policy):
+    /// samples of the reference over the horizon with `e` seeded (`[run] seed`) uniform in
+    /// the metrics funnel at `t = 0`, on the controller's model.
+    ///
+    /// # Errors
+    /// As [`control::basis_preflight`] and [`Scenario::controller`].
+    pub fn basis_preflight(&self) -> control::Result<Option<control::BasisPreflight>> {
+        if !self.file.policy.is_learned() {
+            return Ok(None);
+        }
+        let settings = control::BasisPreflightSettings {
+            horizon: self.sim.horizon,
+            seed: self.file.run.seed,
+            ..control::BasisPreflightSettings::default()
+        };
+        let error_box = self.sim.metrics_funnel.bounds(0.0);
+        control::basis_preflight(&self.controller()?, &error_box, &settings).map(Some)
+    }
+
+    /// This scenario with its policy replaced by the critic fixed at `weights` (no learning,
+    /// no guard, no identification: the controller's own `[model]`).
+    ///
+    /// # Errors
+    /// [`control::Error`] when the weights do not fit the basis or are not finite.
+    pub fn with_fixed_policy(&self, weights: &[f64]) -> control::Result<Self> {
+        let mut fixed = self.clone();
+        fixed.file.policy = PolicySpec::Fixed {};
+        fixed.file.guard = None;
+        fixed.file.identification = None;
+        fixed.file.controller.initial_weights = control::InitialWeights::Given(weights.to_vec());
+        fixed.controller()?;
+        Ok(fixed)
+    }
+
+    /// The final-policy check of SPEC §12: `weights` (a learning run's final weights) as a
+    /// fixed policy ([`Scenario::with_fixed_policy`]) from the same `x0` over the same horizon,
+    /// on the same true plant and measurement noise.
+    ///
+    /// # Errors
+    /// As [`Scenario::with_fixed_policy`]; hard errors of the simulator.
+    pub fn final_policy_check(&self, weights: &[f64]) -> Result<sim::FinalPolicyCheck> {
+        let (run, _) = self.with_fixed_policy(weights)?.simulate(&mut |_| {})?;
+        Ok(sim::FinalPolicyCheck::of(&run.metrics))
+    }
+
     /// The paper's literal preset the deviations are listed against.
     #[must_use]
     pub fn paper_preset(&self) -> PaperPreset {
@@ -1094,11 +1181,14 @@ impl Scenario {
     fn paper_config(&self) -> Value {
         let mut controller = self.paper_preset().settings();
         if !self.file.policy.is_learned() {
-            // A baseline uses only the cost and R of `controller`: its critic settings are not
-            // departures of anything that runs.
+            // A baseline uses only the cost and R of `controller` (a fixed critic also its
+            // initial weights): its other critic settings are not departures of anything that
+            // runs.
             controller.law = self.file.controller.law.clone();
             controller.buffer = self.file.controller.buffer;
-            controller.initial_weights = self.file.controller.initial_weights.clone();
+            if !matches!(self.file.policy, PolicySpec::Fixed {}) {
+                controller.initial_weights = self.file.controller.initial_weights.clone();
+            }
         }
         let paper = ScenarioFile {
             name: String::new(),
@@ -1196,6 +1286,12 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
     };
     let basis = match &file.basis {
         BasisSpec::Paper {} => json!("paper (SPEC §4, 23 terms)"),
+        BasisSpec::QuadraticE {} => {
+            json!({"kind": "quadratic_e", "terms": "SPEC §12: all e_i e_j (10)"})
+        }
+        BasisSpec::Extended {} => {
+            json!({"kind": "extended", "terms": "SPEC §12: the paper's 23, e3^2, e4^2, e1e2, e3e4, and e1e2, e3e4 times x_rj^2 (35)"})
+        }
         other => json!(other),
     };
     // The policy's keys as in the file (so that `policy.k1.1` names a compared setting), and
@@ -1204,6 +1300,7 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
     if let Some(obj) = policy.as_object_mut() {
         let what = match &file.policy {
             PolicySpec::Learned {} => "the adaptive critic of `controller`",
+            PolicySpec::Fixed {} => "the critic of `controller` with its initial weights, never updated (no recording, no learning)",
             PolicySpec::Ppc(_) => "model-free PPC (SPEC §11): v = qd_r - k1 r_q eps_q / (alpha_q rho_q), tau = -k2 r_v eps_v / rho_v; judged by controller.cost and controller.r, mu = u - nu",
         };
         obj.insert("law".into(), json!(what));
@@ -1250,11 +1347,66 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         .with_context(|| format!("{}: building the controller", s.source))?;
     let alpha = funnel_alpha(s);
     let figures = s.file.output.figures.then_some(alpha.as_slice());
+    // A pre-flight that cannot be computed (e.g. regressors beyond the SVD's range for a
+    // funnel of 1e149) does not stop the run: it is reported and the key is null.
+    let preflight = s.basis_preflight().unwrap_or_else(|e| {
+        pb.suspend(|| eprintln!("{}: basis pre-flight not computed: {e}", s.name()));
+        None
+    });
+    if let Some(p) = &preflight {
+        for w in &p.warnings {
+            pb.suspend(|| eprintln!("{}: basis pre-flight: {w}", s.name()));
+        }
+    }
+    let checks = |metrics: &mut Value| -> Result<()> {
+        let weights = |key: &str| -> Vec<f64> {
+            metrics
+                .get(key)
+                .and_then(Value::as_array)
+                .map(|a| a.iter().filter_map(Value::as_f64).collect())
+                .unwrap_or_default()
+        };
+        let (check, initial) = if s.file.policy.is_learned() {
+            let c = s
+                .final_policy_check(&weights("final_weights"))
+                .with_context(|| format!("{}: final-policy check", s.source))?;
+            // The same check of W0: what learning is measured against.
+            let i = s
+                .final_policy_check(&weights("initial_weights"))
+                .with_context(|| format!("{}: initial-policy check", s.source))?;
+            if !c.keeps_funnel() {
+                pb.suspend(|| {
+                    eprintln!(
+                        "{}: final-policy check: the final weights as a fixed policy do not keep the funnel (status {}, first violation at {} s)",
+                        s.name(),
+                        c.status,
+                        c.first_violation_time_s
+                            .map_or_else(|| "-".into(), crate::report::sig)
+                    );
+                });
+            }
+            (Some(c), Some(i))
+        } else {
+            (None, None)
+        };
+        let obj = metrics
+            .as_object_mut()
+            .context("metrics must serialise to a JSON object")?;
+        obj.insert("basis_preflight".into(), json!(preflight));
+        obj.insert("final_policy_check".into(), json!(check));
+        obj.insert("initial_policy_check".into(), json!(initial));
+        Ok(())
+    };
     match cl {
         ScenarioLoop::Learned(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb)
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
         }
-        ScenarioLoop::Ppc(mut cl) => run_in_harness(s, &mut cl, config, start, out, figures, pb),
+        ScenarioLoop::Ppc(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
+        }
+        ScenarioLoop::Fixed(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
+        }
         ScenarioLoop::Identified(mut cl) => crate::reproduce::run_loop_with(
             s.name(),
             &mut cl,
@@ -1267,13 +1419,16 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             figures,
             pb,
             |cl, dir, metrics| {
-                crate::identification::write_outputs(dir, cl.inner(), metrics, figures.is_some())
+                crate::identification::write_outputs(dir, cl.inner(), metrics, figures.is_some())?;
+                checks(metrics)
             },
         ),
     }
 }
 
-/// [`crate::reproduce::run_loop`] with the scenario's name, start, settings and deviations.
+/// [`crate::reproduce::run_loop_with`] with the scenario's name, start, settings and
+/// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
+#[allow(clippy::too_many_arguments)]
 fn run_in_harness<C: control::ClosedLoop<4, 2>>(
     s: &Scenario,
     cl: &mut C,
@@ -1282,8 +1437,9 @@ fn run_in_harness<C: control::ClosedLoop<4, 2>>(
     out: &Path,
     figures: Option<&[f64]>,
     pb: &ProgressBar,
+    checks: impl FnOnce(&mut Value) -> Result<()>,
 ) -> Result<SuiteOutput> {
-    crate::reproduce::run_loop(
+    crate::reproduce::run_loop_with(
         s.name(),
         cl,
         &s.x0,
@@ -1294,6 +1450,7 @@ fn run_in_harness<C: control::ClosedLoop<4, 2>>(
         out,
         figures,
         pb,
+        |_, _, metrics| checks(metrics),
     )
 }
 
@@ -1514,6 +1671,7 @@ fn setting_key(section: &str, message: &str) -> Option<String> {
                 "rank",
                 "period",
                 "record_period",
+                "record_start",
                 "rank_tolerance",
             ],
         ),

@@ -744,3 +744,39 @@ fn overflowing_magnitudes_are_refused_with_their_key() {
         );
     }
 }
+
+/// SPEC §12: the named bases load from their kinds with their sizes; a fixed policy builds
+/// the critic at its initial weights; the final-policy scenario carries the given weights and
+/// drops learning, guard and identification.
+#[test]
+fn basis_kinds_and_the_fixed_policy_load() {
+    let base = builtin("pp").expect("embedded");
+    assert_eq!(critic::Basis::len(&load("pp").basis), 23);
+    for (kind, n) in [("quadratic_e", 10), ("extended", 35)] {
+        let sets = [format!("basis.kind={kind}")];
+        let (_, s) = load_with_sets(base, "pp", &sets).unwrap_or_else(|e| panic!("{kind}: {e}"));
+        assert_eq!(critic::Basis::len(&s.basis), n, "{kind}");
+        let p = s.basis_preflight().expect("pre-flight").expect("learning");
+        assert_eq!(p.required_rank, n);
+    }
+    let fixed = load("baseline-lqr-pp");
+    assert!(matches!(fixed.file().policy, PolicySpec::Fixed {}));
+    assert!(matches!(fixed.closed_loop(), Ok(ScenarioLoop::Fixed(_))));
+    assert!(fixed.basis_preflight().expect("no error").is_none());
+    let s = load("pp-robust");
+    let w = vec![0.5; 23];
+    let f = s.with_fixed_policy(&w).expect("23 finite weights");
+    assert!(f.file().guard.is_none() && f.file().identification.is_none());
+    assert_eq!(
+        f.settings().initial_weights,
+        control::InitialWeights::Given(w.clone())
+    );
+    assert!(s.with_fixed_policy(&w[..3]).is_err());
+    // A fixed policy with a guard is refused.
+    let guarded = load_with_sets(
+        builtin("baseline-lqr-pp").expect("embedded"),
+        "baseline-lqr-pp",
+        &["guard.gain=1".to_string()],
+    );
+    assert!(guarded.is_err());
+}
