@@ -103,7 +103,8 @@ fn tried_folder(label: &str) -> String {
         .join("-")
 }
 
-/// Runs the [`TRIED`] configurations (figures off) into `DIR/pp-converged-tried/`.
+/// Runs the [`TRIED`] configurations (figures off, the command line's overrides applied) into
+/// `DIR/pp-converged-tried/`.
 fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
     let mut out = Vec::with_capacity(TRIED.len());
     for (label, base, sets) in TRIED {
@@ -113,8 +114,10 @@ fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
         let mut all: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
         all.push(format!("name=\"{}\"", tried_folder(label)));
         all.push("output.figures=false".into());
-        let (_, scenario) =
-            crate::scenario::load_with_sets(text, &format!("scenarios/{base}.toml"), &all)?;
+        let source = format!("scenarios/{base}.toml");
+        let (_, scenario) = crate::scenario::load_with_sets(text, &source, &all)?;
+        let scenario =
+            crate::scenario::Scenario::new(with_overrides(scenario.file().clone(), args), &source)?;
         pb.set_message(format!("tried: {label}"));
         let mut o = crate::scenario::run_scenario(
             &scenario,
@@ -267,7 +270,17 @@ fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<Su
     let source = format!("scenarios/{name}.toml");
     let text = crate::scenario::builtin(name)
         .with_context(|| format!("suite {name}: no embedded scenario file"))?;
-    let mut file = crate::scenario::parse_str(text, &source)?;
+    let file = crate::scenario::parse_str(text, &source)?;
+    let scenario = crate::scenario::Scenario::new(with_overrides(file, args), &source)?;
+    crate::scenario::run_scenario(&scenario, &args.out, pb)
+}
+
+/// The command line's overrides (`--recorder`, `--swap-search`, `--dt`) applied to a suite's
+/// file, each with its reason.
+fn with_overrides(
+    mut file: crate::scenario::ScenarioFile,
+    args: &Args,
+) -> crate::scenario::ScenarioFile {
     let mut because = |key: &str, why: &str| {
         file.deviations.insert(key.into(), why.into());
     };
@@ -292,8 +305,7 @@ fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<Su
     if let Some(dt) = args.dt {
         file.run.dt = dt;
     }
-    let scenario = crate::scenario::Scenario::new(file, &source)?;
-    crate::scenario::run_scenario(&scenario, &args.out, pb)
+    file
 }
 
 /// The `config` object of `metrics.json`: the controller, the plant, reference, start and
