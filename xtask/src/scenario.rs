@@ -1025,10 +1025,11 @@ impl Scenario {
         // Build the loop once: Controller::new checks the law, the buffer, the sizes (initial
         // weights against the basis) and solves the CARE of an LQR start; the PPC law checks
         // its gains and funnels.
-        let key = if scenario.file.policy.is_learned() {
-            "controller"
-        } else {
+        // A fixed policy is the critic of `[controller]` too; only PPC's law is `[policy]`.
+        let key = if matches!(scenario.file.policy, PolicySpec::Ppc(_)) {
             "policy"
+        } else {
+            "controller"
         };
         // The CARE of an LQR start fails on its Q (0, 1e-308, 1e308): name that key.
         let lqr = matches!(

@@ -148,6 +148,26 @@ pub fn lqr_value<const N: usize, const M: usize>(
     Ok(SMatrix::<f64, N, N>::from_fn(|i, j| p[(i, j)]))
 }
 
+/// The weights `Q_ii = k_i / (alpha_i rho_i(t))^2` of the LQR-PP start are finite, positive and
+/// within 1e12 of each other: a zero `k_i` leaves a mode unweighted (the Hamiltonian then has an
+/// eigenvalue on the imaginary axis), a tiny `alpha_i` overflows `Q_ii`, and weights 1e300 apart
+/// have no numerically stabilising CARE solution (found by xtask's generated bad inputs).
+fn check_pp_weights<const N: usize>(q: &SMatrix<f64, N, N>) -> Result<()> {
+    let name = |i: usize| {
+        let i = i + 1;
+        format!("initial_weights.lqr_pp: Q[{i}] = k[{i}] / (alpha[{i}] rho[{i}](t))^2")
+    };
+    let reason = "the PP cost's quadratic approximation must give finite, positive LQR weights within 1e12 of each other (choose k, alpha and rho accordingly, or use the `lqr` start)";
+    if let Some(i) = (0..N).find(|&i| !q[(i, i)].is_finite()) {
+        return Err(crate::error::invalid(name(i), q[(i, i)], reason));
+    }
+    let largest = (0..N).map(|i| q[(i, i)]).fold(0.0, f64::max);
+    if let Some(i) = (0..N).find(|&i| !(q[(i, i)] > 0.0 && q[(i, i)] >= 1e-12 * largest)) {
+        return Err(crate::error::invalid(name(i), q[(i, i)], reason));
+    }
+    Ok(())
+}
+
 /// The LQR design behind an initial policy: `(Q, P)` with `P` the stabilising CARE solution
 /// of the plant's linearisation at the origin with state weight `Q` and the cost's `R`.
 /// `Q = diag(q)` for [`InitialWeights::Lqr`]; for [`InitialWeights::LqrPp`] the quadratic
@@ -164,7 +184,11 @@ pub fn lqr_design<S: Linearise<N, M>, const N: usize, const M: usize>(
         InitialWeights::Lqr { q } => {
             SMatrix::<f64, N, N>::from_diagonal(&SVector::from_column_slice(q))
         }
-        InitialWeights::LqrPp { design_time } => valid.cost().quadratic_approximation(*design_time),
+        InitialWeights::LqrPp { design_time } => {
+            let q = valid.cost().quadratic_approximation(*design_time);
+            check_pp_weights(&q)?;
+            q
+        }
         InitialWeights::Zero | InitialWeights::Given(_) => return Ok(None),
     };
     let (a, b) = plant.linearisation_at_origin()?;
