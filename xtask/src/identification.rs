@@ -52,12 +52,21 @@ pub fn write_outputs(
         );
     }
     sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
-    let value = serde_json::to_value(&summary)?;
-    if let Some(obj) = metrics.as_object_mut() {
-        obj.insert("identification".into(), value);
-    }
+    add_summary(loop_, metrics)?;
     if figures {
         figure(dir, &summary, rows)?;
+    }
+    Ok(())
+}
+
+/// Adds `identification` (the estimator's summary, SPEC §11) to `metrics`.
+///
+/// # Errors
+/// Serialisation errors.
+pub fn add_summary(loop_: &ScenarioIdentified, metrics: &mut serde_json::Value) -> Result<()> {
+    let value = serde_json::to_value(loop_.summary())?;
+    if let Some(obj) = metrics.as_object_mut() {
+        obj.insert("identification".into(), value);
     }
     Ok(())
 }

@@ -6,28 +6,18 @@
 //!   (docs/SCENARIOS.md) and writes the same files as a suite.
 //! - `cargo xtask sweep SCENARIO.toml [--vary KEY=START:STOP:COUNT]… [--monte-carlo N --seed S]
 //!   [--horizon H] [--emit DIR]` varies one: `sweep.csv`, figures, `SUMMARY.md`.
+//! - `cargo xtask gather DIR [--results R] [--out O]` reads the finished runs of an `--emit`
+//!   folder back into the same files.
 //!
 //! Exit codes (SPEC §14): `run` and `sweep` exit 0 when every run completed, 3 when the runs
 //! were carried out but at least one ended otherwise (barrier crossed, diverged, infeasible, step
 //! too large; the files are written), 1 on an error (nothing written), 2 on a usage error;
 //! `reproduce` exits 0 when every suite ran, whatever its outcome.
 
-mod deviations;
-mod figures;
-mod identification;
-mod known;
-mod limits;
-mod output;
-mod plot;
-mod report;
-mod reproduce;
-mod robustness;
-mod scenario;
-mod sweep;
-
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use xtask::{error_code, gather, output, reproduce, scenario, sweep, Finished};
 
 const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written); 2 a usage error. `reproduce` exits 0 when every suite ran, whatever its outcome.";
 
@@ -49,54 +39,10 @@ enum Command {
     /// Sweep a scenario (--vary KEY=START:STOP:COUNT, --monte-carlo N --seed S, --emit DIR).
     #[command(after_help = EXIT_CODES)]
     Sweep(sweep::Args),
-}
-
-/// How a command that did its work ended (SPEC §14).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Finished {
-    /// Every run completed (exit 0).
-    Completed,
-    /// The runs were carried out and written, but at least one ended otherwise (exit 3).
-    NotAllCompleted,
-}
-
-impl Finished {
-    /// `Completed` iff every status is `"completed"`.
-    pub fn of<'a>(statuses: impl IntoIterator<Item = &'a str>) -> Self {
-        if statuses.into_iter().all(|s| s == "completed") {
-            Finished::Completed
-        } else {
-            Finished::NotAllCompleted
-        }
-    }
-
-    /// The process exit code.
-    #[must_use]
-    pub fn code(self) -> u8 {
-        match self {
-            Finished::Completed => 0,
-            Finished::NotAllCompleted => 3,
-        }
-    }
-}
-
-/// A malformed command line (exit 2), as opposed to a bad scenario or a failed run (exit 1).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
-
-/// A [`UsageError`] as an `anyhow` error.
-pub fn usage(message: impl Into<String>) -> anyhow::Error {
-    UsageError(message.into()).into()
-}
-
-/// The exit code of an error: 2 for a usage error anywhere in its chain, else 1.
-fn error_code(e: &anyhow::Error) -> u8 {
-    if e.chain().any(|c| c.downcast_ref::<UsageError>().is_some()) {
-        2
-    } else {
-        1
-    }
+    /// Gather the finished runs of a `sweep --emit DIR` folder into sweep.csv, summary.json,
+    /// SUMMARY.md and figures, naming the runs missing or not completed.
+    #[command(after_help = EXIT_CODES)]
+    Gather(gather::Args),
 }
 
 fn main() -> ExitCode {
@@ -108,6 +54,7 @@ fn main() -> ExitCode {
         Command::Reproduce(args) => reproduce::reproduce(&args).map(|()| Finished::Completed),
         Command::Run(args) => scenario::run_command(&args),
         Command::Sweep(args) => sweep::sweep_command(&args),
+        Command::Gather(args) => gather::gather_command(&args),
     };
     match result {
         Ok(f) => ExitCode::from(f.code()),

@@ -270,6 +270,40 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
 ) -> Result<SuiteOutput> {
     // Locked and staged before the simulation, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out.join(name))?;
+    let (run, mut metrics) = simulate_loop(name, cl, x0, sim_settings, config, devs, start, pb)?;
+
+    let dir = staged.path();
+    extra(cl, dir, &mut metrics)?;
+    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
+    run.write_trace_csv(dir.join("trace.csv"))?;
+    if let Some(alpha) = figures {
+        suite_figures(dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
+    }
+    staged.commit()?;
+    Ok(SuiteOutput {
+        name: name.to_string(),
+        metrics,
+        trace: run.trace,
+        extra_markdown: None,
+    })
+}
+
+/// Simulates a loop and assembles its `metrics.json` object (SPEC §7) without writing
+/// anything: the computation of [`run_loop_with`], which the Python package calls directly.
+///
+/// # Errors
+/// Hard errors of the simulation; serialisation errors.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_loop<C: control::ClosedLoop<4, 2>>(
+    name: &str,
+    cl: &mut C,
+    x0: &SVector<f64, 4>,
+    sim_settings: &SimSettings<4>,
+    config: Value,
+    devs: Vec<String>,
+    start: Instant,
+    pb: &ProgressBar,
+) -> Result<(sim::Run, Value)> {
     let run = sim::simulate(cl, x0, sim_settings, &mut |t| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
@@ -293,21 +327,7 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
     // SPEC §11: `identification` is null for a run without it (`extra` of an identified run
     // fills it in).
     obj.insert("identification".into(), Value::Null);
-
-    let dir = staged.path();
-    extra(cl, dir, &mut metrics)?;
-    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
-    run.write_trace_csv(dir.join("trace.csv"))?;
-    if let Some(alpha) = figures {
-        suite_figures(dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
-    }
-    staged.commit()?;
-    Ok(SuiteOutput {
-        name: name.to_string(),
-        metrics,
-        trace: run.trace,
-        extra_markdown: None,
-    })
+    Ok((run, metrics))
 }
 
 /// The PP cost of the `pp` suite as a `control` running cost (what baselines are judged by).

@@ -718,8 +718,8 @@ pub fn markdown(s: &Summary, title: &str) -> String {
     md
 }
 
-/// Draws the sweep's figures; returns the stems written (each as `.svg` and `.png`).
-fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec<String>> {
+/// Draws the sweep's figures into `dir`; returns the stems written (each as `.svg` and `.png`).
+pub fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec<String>> {
     let mut written = Vec::new();
     // Histogram of the max funnel ratio as a step series.
     let ratios: Vec<f64> = results
@@ -839,7 +839,7 @@ fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec<Str
 }
 
 /// The command line of a sweep, for the summary.
-fn command_line(args: &Args) -> String {
+pub fn command_line(args: &Args) -> String {
     let mut c = format!("cargo xtask sweep {}", args.scenario);
     for v in &args.vary {
         c.push_str(&format!(" --vary {v}"));
@@ -856,12 +856,23 @@ fn command_line(args: &Args) -> String {
     c
 }
 
-/// Runs a sweep and writes its files into `out`; returns the summary.
+/// A sweep planned and checked, before anything is run or written.
+pub struct Prepared {
+    /// Every run, checked.
+    pub runs: Vec<PlannedRun>,
+    /// The base scenario (after `--set` and `--horizon`).
+    pub base: Scenario,
+    /// The parsed `--vary` options.
+    pub varies: Vec<Vary>,
+    /// The simulated horizon of each run (s).
+    pub horizon: f64,
+}
+
+/// Reads, edits (`--set`, `--horizon`) and plans a sweep; nothing is run or written.
 ///
 /// # Errors
-/// An invalid scenario or sweep definition (before anything is written), simulation and I/O
-/// errors.
-pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
+/// An invalid scenario or sweep definition.
+pub fn prepare(args: &Args) -> Result<Prepared> {
     let (text, file) = scenario::scenario_text(&args.scenario)?;
     let mut sets = args.set.clone();
     if let Some(h) = args.horizon {
@@ -882,6 +893,43 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed)?;
     let base = scenario::load_str(&text, &file)?;
     let horizon = base.sim_settings().horizon;
+    Ok(Prepared {
+        runs,
+        base,
+        varies,
+        horizon,
+    })
+}
+
+/// Runs every planned run on rayon's pool, ticking `pb` once per run.
+///
+/// # Errors
+/// The first hard error of a simulation.
+pub fn run_all(runs: &[PlannedRun], pb: &ProgressBar) -> Result<Vec<RunResult>> {
+    let results: Vec<Result<RunResult>> = runs
+        .par_iter()
+        .map(|r| {
+            let res = run_one(r);
+            pb.inc(1);
+            res
+        })
+        .collect();
+    pb.finish();
+    results.into_iter().collect()
+}
+
+/// Runs a sweep and writes its files into `out`; returns the summary.
+///
+/// # Errors
+/// An invalid scenario or sweep definition (before anything is written), simulation and I/O
+/// errors.
+pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
+    let Prepared {
+        runs,
+        base,
+        varies,
+        horizon,
+    } = prepare(args)?;
 
     if let Some(target) = &args.emit {
         // Staged whole: no file of an earlier --emit survives for `parallel ... ::: runs/*.toml`.
@@ -942,16 +990,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     // Locked and staged before the runs, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out)?;
     let started = Instant::now();
-    let results: Vec<Result<RunResult>> = runs
-        .par_iter()
-        .map(|r| {
-            let res = run_one(r);
-            pb.inc(1);
-            res
-        })
-        .collect();
-    pb.finish();
-    let results: Vec<RunResult> = results.into_iter().collect::<Result<_>>()?;
+    let results = run_all(&runs, &pb)?;
     let wall = started.elapsed().as_secs_f64();
     let mut summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
 

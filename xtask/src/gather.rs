@@ -1,0 +1,459 @@
+//! `cargo xtask gather DIR`: the second half of `cargo xtask sweep --emit DIR`. A batch engine
+//! (a Slurm job array, GNU parallel) has run the emitted scenario files with `xtask run FILE
+//! --out DIR/results`; gather reads each run's `metrics.json` back into the files a sweep
+//! writes (`sweep.csv`, `summary.json`, `SUMMARY.md`, figures), with the runs that are missing
+//! or did not complete named.
+//!
+//! It refuses, before writing anything, a folder whose `runs.csv` does not match its files (a
+//! listed file absent, a scenario file not listed, a file whose run name is not its own) and a
+//! result that is not the run of its file (its `config.scenario` differs from the emitted
+//! scenario: a stale result of an earlier `--emit`).
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+
+use crate::scenario;
+use crate::sweep::{self, RunResult, Vary};
+
+/// Options of `cargo xtask gather`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The folder written by `cargo xtask sweep … --emit DIR` (its `runs.csv` and scenario
+    /// files).
+    pub dir: PathBuf,
+    /// Where the runs wrote their folders (`xtask run FILE --out RESULTS`; default
+    /// `DIR/results`).
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Output folder of sweep.csv, summary.json, SUMMARY.md and the figures (default
+    /// `DIR/sweep`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The drawn columns of `runs.csv` when the sweep had `--monte-carlo` (in this order, last).
+const DRAWN: [&str; 11] = [
+    "p1", "p2", "p3", "fd1", "fd2", "fs1", "fs2", "x0_1", "x0_2", "x0_3", "x0_4",
+];
+
+/// One row of `runs.csv`.
+#[derive(Debug, Clone)]
+pub struct Listed {
+    /// 1-based run number.
+    pub run: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The scenario file's name (`<name>.toml`).
+    pub file: String,
+    /// `(key, value)` of the varied keys, as written.
+    pub varied: Vec<(String, String)>,
+    /// `(name, value)` of the drawn quantities.
+    pub drawn: Vec<(String, f64)>,
+}
+
+impl Listed {
+    /// The run's name (its file without `.toml`, its result folder).
+    #[must_use]
+    pub fn name(&self) -> &str {
+        self.file.strip_suffix(".toml").unwrap_or(&self.file)
+    }
+}
+
+/// What gather found.
+#[derive(Debug, Clone)]
+pub struct Gathered {
+    /// The summary of the runs that finished (as `summary.json` of a sweep).
+    pub summary: sweep::Summary,
+    /// The finished runs, in run order.
+    pub results: Vec<RunResult>,
+    /// Runs listed in `runs.csv` without a `metrics.json`: `(run, name)`.
+    pub missing: Vec<(usize, String)>,
+    /// Finished runs whose status is not `completed`: `(run, name, status)`.
+    pub failed: Vec<(usize, String, String)>,
+    /// The folder written.
+    pub out: PathBuf,
+}
+
+/// Splits one CSV line (fields quoted with `"` where they hold `,` or `"`, as `sweep` writes
+/// them).
+fn split_csv(line: &str) -> Vec<String> {
+    let mut fields = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => fields.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    fields.push(cur);
+    fields
+}
+
+/// Reads `runs.csv`.
+///
+/// # Errors
+/// A missing or malformed manifest.
+pub fn read_manifest(dir: &Path) -> Result<Vec<Listed>> {
+    let path = dir.join("runs.csv");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{}: not a folder of `cargo xtask sweep --emit` (no readable runs.csv)",
+            dir.display()
+        )
+    })?;
+    let mut lines = text.lines();
+    let header = split_csv(lines.next().unwrap_or_default());
+    if header.len() < 3 || header[..3] != ["run", "seed", "file"] {
+        bail!(
+            "{}: the header must start with run,seed,file",
+            path.display()
+        );
+    }
+    let rest = &header[3..];
+    let n_drawn = if rest.ends_with(&DRAWN.map(String::from)) {
+        DRAWN.len()
+    } else {
+        0
+    };
+    let (varied_keys, drawn_keys) = rest.split_at(rest.len() - n_drawn);
+    let mut listed = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let at = || format!("{}:{}", path.display(), i + 2);
+        let f = split_csv(line);
+        if f.len() != header.len() {
+            bail!(
+                "{}: {} fields, the header has {}",
+                at(),
+                f.len(),
+                header.len()
+            );
+        }
+        let run: usize = f[0].parse().with_context(|| format!("{}: run", at()))?;
+        if run != i + 1 {
+            bail!("{}: run {run} where run {} was expected", at(), i + 1);
+        }
+        let drawn = drawn_keys
+            .iter()
+            .zip(&f[3 + varied_keys.len()..])
+            .map(|(k, v)| {
+                v.parse::<f64>()
+                    .map(|x| (k.clone(), x))
+                    .with_context(|| format!("{}: {k} = `{v}` is not a number", at()))
+            })
+            .collect::<Result<_>>()?;
+        listed.push(Listed {
+            run,
+            seed: f[1].parse().with_context(|| format!("{}: seed", at()))?,
+            file: f[2].clone(),
+            varied: varied_keys
+                .iter()
+                .cloned()
+                .zip(f[3..].iter().cloned())
+                .collect(),
+            drawn,
+        });
+    }
+    if listed.is_empty() {
+        bail!("{}: lists no run", path.display());
+    }
+    Ok(listed)
+}
+
+/// Checks that `runs.csv` and the scenario files of `dir` agree; returns each listed run's
+/// checked scenario.
+fn check_files(dir: &Path, listed: &[Listed]) -> Result<Vec<scenario::Scenario>> {
+    let mut on_disk = BTreeSet::new();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let entry = entry?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.file_type()?.is_file() && name.ends_with(".toml") {
+            on_disk.insert(name);
+        }
+    }
+    let names: BTreeSet<String> = listed.iter().map(|l| l.file.clone()).collect();
+    let absent: Vec<&String> = names.difference(&on_disk).collect();
+    let unlisted: Vec<&String> = on_disk.difference(&names).collect();
+    if !absent.is_empty() || !unlisted.is_empty() || names.len() != listed.len() {
+        bail!(
+            "{}: runs.csv does not match the folder's files (listed but absent: {absent:?}; present but not listed: {unlisted:?}; listed twice: {}); gather refuses a folder it cannot trust, emit it again",
+            dir.display(),
+            listed.len() - names.len()
+        );
+    }
+    listed
+        .iter()
+        .map(|l| {
+            let path = dir.join(&l.file);
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let s = scenario::load_str(&text, &path.display().to_string())?;
+            if s.name() != l.name() {
+                bail!(
+                    "{}: the scenario is named `{}`, runs.csv lists it as run {} `{}`",
+                    path.display(),
+                    s.name(),
+                    l.run,
+                    l.name()
+                );
+            }
+            Ok(s)
+        })
+        .collect()
+}
+
+/// The sweep row of a finished run, from its `metrics.json` object (the numbers
+/// [`sweep::run_one`] takes from the simulator's metrics, and the run's wall time).
+///
+/// # Errors
+/// A metrics object without the keys of SPEC §7.
+pub fn result_from_metrics(
+    run: usize,
+    seed: u64,
+    varied: Vec<(String, String)>,
+    drawn: Vec<(String, f64)>,
+    m: &Value,
+) -> Result<RunResult> {
+    let num = |k: &str| m.get(k).and_then(Value::as_f64);
+    let ratios = m
+        .get("max_funnel_ratio")
+        .and_then(Value::as_array)
+        .context("metrics without max_funnel_ratio")?;
+    // Non-finite ratios are null in JSON; run_one skips them too.
+    let largest = ratios
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.as_f64().filter(|x| x.is_finite()).map(|x| (i, x)))
+        .max_by(|a, b| a.1.total_cmp(&b.1));
+    let settling = |k: &str| {
+        m.get("settling_time_s")
+            .and_then(|s| s.get(k))
+            .and_then(Value::as_f64)
+    };
+    Ok(RunResult {
+        run,
+        seed,
+        varied,
+        drawn,
+        status: m
+            .get("status")
+            .and_then(Value::as_str)
+            .context("metrics without status")?
+            .to_string(),
+        t_end_s: num("t_end_s").context("metrics without t_end_s")?,
+        first_violation_time_s: num("first_violation_time_s"),
+        max_funnel_ratio: largest.map(|(_, v)| v),
+        max_funnel_index: largest.map(|(i, _)| i + 1),
+        settling_1e_2_s: settling("1e-2"),
+        settling_1e_3_s: settling("1e-3"),
+        cost_integral: num("cost_integral"),
+        comparison_cost_integral: num("comparison_cost_integral"),
+        wall_time_s: num("wall_time_s").unwrap_or(0.0),
+    })
+}
+
+/// The `--vary` options of the listed runs (their keys, and their values in order of first
+/// appearance), for the `funnel_keeping` figure.
+fn varies_of(listed: &[Listed]) -> Vec<Vary> {
+    let Some(first) = listed.first() else {
+        return Vec::new();
+    };
+    (0..first.varied.len())
+        .map(|k| {
+            let mut values: Vec<String> = Vec::new();
+            for l in listed {
+                if !values.contains(&l.varied[k].1) {
+                    values.push(l.varied[k].1.clone());
+                }
+            }
+            Vary {
+                key: first.varied[k].0.clone(),
+                values: values.into_iter().map(toml::Value::String).collect(),
+            }
+        })
+        .collect()
+}
+
+/// The command of the sweep, from the header comment of an emitted file (`# Run 1 of
+/// `cargo xtask sweep …` (seed …).`).
+fn command_of(dir: &Path, l: &Listed) -> String {
+    std::fs::read_to_string(dir.join(&l.file))
+        .ok()
+        .and_then(|t| {
+            let first = t.lines().next()?.to_string();
+            let (_, rest) = first.split_once('`')?;
+            let (cmd, _) = rest.split_once('`')?;
+            Some(cmd.to_string())
+        })
+        .unwrap_or_else(|| format!("cargo xtask sweep … --emit {}", dir.display()))
+}
+
+/// Gathers the finished runs of an `--emit` folder into a sweep's files.
+///
+/// # Errors
+/// A folder whose `runs.csv` does not match its files, a result that is not its file's run, an
+/// unreadable `metrics.json`, I/O errors (nothing is written before every check passed).
+pub fn gather(args: &Args) -> Result<Gathered> {
+    let dir = &args.dir;
+    let listed = read_manifest(dir)?;
+    let scenarios = check_files(dir, &listed)?;
+    let results_dir = args.results.clone().unwrap_or_else(|| dir.join("results"));
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    for (l, s) in listed.iter().zip(&scenarios) {
+        let path = results_dir.join(l.name()).join("metrics.json");
+        if !path.is_file() {
+            missing.push((l.run, l.name().to_string()));
+            continue;
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let m: Value = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a metrics.json", path.display()))?;
+        let ran = m.pointer("/config/scenario").and_then(Value::as_str);
+        if ran != Some(s.to_toml()?.as_str()) {
+            bail!(
+                "{} is not the result of {} (its config.scenario differs: a result of another --emit?); remove it or rerun the file",
+                path.display(),
+                dir.join(&l.file).display()
+            );
+        }
+        results.push(result_from_metrics(
+            l.run,
+            l.seed,
+            l.varied.clone(),
+            l.drawn.clone(),
+            &m,
+        )?);
+    }
+    let failed: Vec<(usize, String, String)> = results
+        .iter()
+        .filter(|r| r.status != "completed")
+        .map(|r| {
+            let name = listed[r.run - 1].name().to_string();
+            (r.run, name, r.status.clone())
+        })
+        .collect();
+
+    let first = &scenarios[0];
+    let base = first
+        .name()
+        .rsplit_once('-')
+        .map_or(first.name(), |(b, _)| b)
+        .to_string();
+    let cpu: f64 = results.iter().map(|r| r.wall_time_s).sum();
+    // The runs ran as separate jobs: the sweep's wall time is not known here; the sum of the
+    // runs' own wall times stands in for it.
+    let summary = sweep::summarise(
+        &base,
+        &command_of(dir, &listed[0]),
+        &results,
+        first.sim_settings().horizon,
+        cpu,
+    );
+
+    let out = args.out.clone().unwrap_or_else(|| dir.join("sweep"));
+    let staged = crate::output::Staged::begin(&out)?;
+    let stage = staged.path();
+    let mut summary = summary;
+    summary.figures = sweep::figures(stage, &results, &varies_of(&listed))?;
+    sim::write_bytes_atomic(stage.join("sweep.csv"), sweep::csv(&results).as_bytes())?;
+    let mut json = serde_json::to_value(&summary)?;
+    if let Some(obj) = json.as_object_mut() {
+        obj.insert("gathered_from".into(), json!(dir.display().to_string()));
+        obj.insert("listed".into(), json!(listed.len()));
+        obj.insert(
+            "missing".into(),
+            json!(missing
+                .iter()
+                .map(|(run, name)| json!({"run": run, "name": name}))
+                .collect::<Vec<_>>()),
+        );
+        obj.insert(
+            "failed".into(),
+            json!(failed
+                .iter()
+                .map(|(run, name, status)| json!({"run": run, "name": name, "status": status}))
+                .collect::<Vec<_>>()),
+        );
+    }
+    sim::write_json_atomic(stage.join("summary.json"), &json)?;
+    let mut md = sweep::markdown(&summary, &format!("Sweep of `{base}` (gathered)"));
+    md.push_str(&format!(
+        "\nGathered from `{}`: {} of {} listed runs finished (wall time above: the sum of the runs' own). Missing: {}. Not completed: {}.\n",
+        dir.display(),
+        results.len(),
+        listed.len(),
+        list_or_none(missing.iter().map(|(r, n)| format!("{r} `{n}`"))),
+        list_or_none(failed.iter().map(|(r, n, s)| format!("{r} `{n}` ({s})"))),
+    ));
+    sim::write_bytes_atomic(stage.join("SUMMARY.md"), md.as_bytes())?;
+    staged.commit()?;
+    Ok(Gathered {
+        summary,
+        results,
+        missing,
+        failed,
+        out,
+    })
+}
+
+fn list_or_none(items: impl Iterator<Item = String>) -> String {
+    let v: Vec<String> = items.collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(", ")
+    }
+}
+
+/// Entry point of `cargo xtask gather`: exit 0 when every listed run finished and completed,
+/// 3 when a run is missing or ended otherwise (the files are written for those that finished).
+///
+/// # Errors
+/// As [`gather`].
+pub fn gather_command(args: &Args) -> Result<crate::Finished> {
+    let g = gather(args)?;
+    print!(
+        "{}",
+        sweep::markdown(&g.summary, &format!("Sweep of `{}`", g.summary.scenario))
+    );
+    for (run, name) in &g.missing {
+        eprintln!("missing: run {run} `{name}` (no metrics.json)");
+    }
+    for (run, name, status) in &g.failed {
+        eprintln!("not completed: run {run} `{name}`: {status}");
+    }
+    println!(
+        "\ngathered {} of {} runs into {} (sweep.csv, summary.json, SUMMARY.md, figures)",
+        g.results.len(),
+        g.results.len() + g.missing.len(),
+        g.out.display()
+    );
+    Ok(if g.missing.is_empty() {
+        crate::Finished::of(g.results.iter().map(|r| r.status.as_str()))
+    } else {
+        crate::Finished::NotAllCompleted
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_fields_unquote_as_sweep_quotes_them() {
+        assert_eq!(split_csv("1,2,a"), ["1", "2", "a"]);
+        assert_eq!(split_csv("1,\"x,y\",\"q\"\"t\""), ["1", "x,y", "q\"t"]);
+        assert_eq!(split_csv("a,,"), ["a", "", ""]);
+    }
+}

@@ -1,0 +1,92 @@
+//! Runs and sweeps in memory: the code path of `cargo xtask run` and `sweep` up to the point
+//! where they write files, for callers that want the results as values (the Python package).
+//! The metrics object is the one `metrics.json` holds and the trace the rows of `trace.csv`,
+//! computed by the same functions ([`crate::reproduce::simulate_loop`],
+//! [`crate::sweep::prepare`], [`crate::sweep::run_all`]), so the numbers are bit-identical to
+//! the files of the command line (only `wall_time_s` differs from run to run).
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use serde_json::{json, Value};
+
+use crate::reproduce::simulate_loop;
+use crate::scenario::{Scenario, ScenarioLoop};
+
+/// A finished run: the `metrics.json` object and the simulator's run (trace rows, sizes).
+pub struct MemoryRun {
+    /// The `metrics.json` object, as `cargo xtask run` writes it.
+    pub metrics: Value,
+    /// The run (its `trace` holds the rows of `trace.csv`).
+    pub run: sim::Run,
+}
+
+/// Runs a checked scenario without writing anything: what [`crate::scenario::run_scenario`]
+/// computes before it writes `DIR/<name>/`.
+///
+/// # Errors
+/// Hard errors of the simulation (numerical events are outcomes in the metrics).
+pub fn run(s: &Scenario) -> Result<MemoryRun> {
+    let start = Instant::now();
+    let mut config = s.config();
+    if let Some(obj) = config.as_object_mut() {
+        obj.insert("scenario".into(), json!(s.to_toml()?));
+    }
+    let cl = s
+        .closed_loop()
+        .with_context(|| format!("{}: building the controller", s.source()))?;
+    let pb = ProgressBar::hidden();
+    let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
+    let (run, metrics) = match cl {
+        ScenarioLoop::Learned(mut cl) => {
+            simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?
+        }
+        ScenarioLoop::Ppc(mut cl) => {
+            simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?
+        }
+        ScenarioLoop::Identified(mut cl) => {
+            let (run, mut metrics) =
+                simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?;
+            crate::identification::add_summary(cl.inner(), &mut metrics)?;
+            (run, metrics)
+        }
+    };
+    Ok(MemoryRun { metrics, run })
+}
+
+/// Runs a checked scenario and writes `out/<name>/` with the function of `cargo xtask run
+/// --out OUT` (without its progress bar).
+///
+/// # Errors
+/// As [`crate::scenario::run_scenario`].
+pub fn run_to(s: &Scenario, out: &std::path::Path) -> Result<crate::reproduce::SuiteOutput> {
+    crate::scenario::run_scenario(s, out, &ProgressBar::hidden())
+}
+
+/// Reads a scenario (an embedded name, a path, or TOML text) and applies `--set` overrides,
+/// exactly as `cargo xtask run SCENARIO --set …` does. Text is recognised by a line break or
+/// an `=`, which neither a name nor a sensible path holds; its messages name `<text>`.
+///
+/// # Errors
+/// [`crate::scenario::ScenarioError`] (in the chain) for a bad scenario or override.
+pub fn load(scenario: &str, sets: &[String]) -> Result<Scenario> {
+    let (text, file) = if scenario.contains(['\n', '=']) {
+        (scenario.to_string(), "<text>".to_string())
+    } else {
+        crate::scenario::scenario_text(scenario)?
+    };
+    let (_, s) = crate::scenario::load_with_sets(&text, &file, sets)?;
+    Ok(s)
+}
+
+/// The `sweep.csv` text of a sweep, run without writing anything (as `cargo xtask sweep`
+/// computes it before it writes its folder).
+///
+/// # Errors
+/// As [`crate::sweep::prepare`] and [`crate::sweep::run_all`].
+pub fn sweep_csv(args: &crate::sweep::Args) -> Result<String> {
+    let prepared = crate::sweep::prepare(args)?;
+    let results = crate::sweep::run_all(&prepared.runs, &ProgressBar::hidden())?;
+    Ok(crate::sweep::csv(&results))
+}
