@@ -1,0 +1,51 @@
+"""Type stubs of the native module ``prescribed._native`` (Rust, PyO3). The documented API is
+``prescribed`` itself; these are its building blocks."""
+
+from typing import Any, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import numpy.typing as npt
+
+def run(
+    scenario: str, set: Optional[Mapping[str, Any]] = None, out: Optional[str] = None
+) -> Tuple[str, List[str], List[npt.NDArray[np.float64]]]:
+    """(metrics JSON text, trace.csv column names, columns)."""
+
+def sweep(
+    scenario: str,
+    vary: Sequence[str],
+    monte_carlo: Optional[int] = None,
+    seed: int = 1,
+    set: Optional[Mapping[str, Any]] = None,
+) -> str:
+    """The sweep.csv text."""
+
+def plan(
+    scenario: str,
+    vary: Sequence[str],
+    monte_carlo: Optional[int] = None,
+    seed: int = 1,
+    set: Optional[Mapping[str, Any]] = None,
+) -> List[Tuple[int, int, str, List[Tuple[str, str]], List[Tuple[str, float]], str]]:
+    """(run, seed, name, varied, drawn, scenario text) per run."""
+
+def row(
+    run: int,
+    seed: int,
+    varied: Sequence[Tuple[str, str]],
+    drawn: Sequence[Tuple[str, float]],
+    metrics: str,
+) -> str:
+    """sweep.csv text: header and the run's row."""
+
+def gather(dir: str, results: Optional[str] = None, out: Optional[str] = None) -> str:
+    """The folder written."""
+
+def scenarios() -> List[str]: ...
+def care(
+    a: npt.NDArray[np.float64],
+    b: npt.NDArray[np.float64],
+    q: npt.NDArray[np.float64],
+    r: npt.NDArray[np.float64],
+) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.complex128]]:
+    """(P, K, eigenvalues of A - BK)."""

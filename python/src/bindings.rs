@@ -1,0 +1,412 @@
+//! `#[pymodule] _native`: every computation runs with the GIL released (`Python::detach`), so
+//! that Python threads run scenarios on every core; errors become `prescribed.ScenarioError`
+//! (with `key` and `line`) or `prescribed.Error`, never a panic across the boundary.
+
+use nalgebra::DMatrix;
+use numpy::ndarray::Array2;
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use xtask::scenario::ScenarioError;
+
+/// An exception of `prescribed._errors` (defined in Python, so that it pickles with its
+/// attributes).
+fn raise<'py>(py: Python<'py>, class: &str, args: impl pyo3::call::PyCallArgs<'py>) -> PyErr {
+    let made = py
+        .import("prescribed._errors")
+        .and_then(|m| m.getattr(class))
+        .and_then(|c| c.call1(args));
+    match made {
+        Ok(v) => PyErr::from_value(v),
+        Err(e) => e,
+    }
+}
+
+/// `prescribed.ScenarioError` when a [`ScenarioError`] is in the chain, else `prescribed.Error`;
+/// the message is the whole chain, as the command line prints it.
+fn to_py(py: Python<'_>, e: &anyhow::Error) -> PyErr {
+    let message = format!("{e:#}");
+    match e.chain().find_map(|c| c.downcast_ref::<ScenarioError>()) {
+        Some(se) => raise(
+            py,
+            "ScenarioError",
+            (message, se.key().map(str::to_string), se.line()),
+        ),
+        None => raise(py, "Error", (message,)),
+    }
+}
+
+/// A `prescribed.ScenarioError` about `key`, without a line (a value given from Python).
+fn bad_value(py: Python<'_>, key: &str, what: &str) -> PyErr {
+    raise(
+        py,
+        "ScenarioError",
+        (
+            format!("set: invalid value for `{key}`: {what}"),
+            Some(key.to_string()),
+            None::<usize>,
+        ),
+    )
+}
+
+/// The text of a Python value as `--set KEY=VALUE` would take it: numbers, booleans, strings,
+/// lists and dicts (TOML arrays and inline tables). A string is written bare when the command
+/// line reads it back as that string (`frozen`), quoted otherwise (`"5"`), so that
+/// `set={"controller.buffer.replay": "frozen"}` is `--set controller.buffer.replay=frozen`.
+fn toml_text(py: Python<'_>, key: &str, v: &Bound<'_, PyAny>, top: bool) -> PyResult<String> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(v.extract::<bool>()?.to_string());
+    }
+    if v.is_instance_of::<PyInt>() {
+        let i: i64 = v
+            .extract()
+            .map_err(|_| bad_value(py, key, "an integer beyond 64 bits"))?;
+        return Ok(i.to_string());
+    }
+    if v.is_instance_of::<PyFloat>() {
+        let f: f64 = v.extract()?;
+        if !f.is_finite() {
+            return Err(bad_value(py, key, &format!("{f} is not a finite number")));
+        }
+        return Ok(format!("{f:?}"));
+    }
+    if v.is_instance_of::<PyString>() {
+        let s: String = v.extract()?;
+        let s = s.as_str();
+        let plain = toml::Value::String(s.to_string());
+        return Ok(if top && xtask::scenario::cli_value(s) == plain {
+            s.to_string()
+        } else {
+            plain.to_string()
+        });
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut items = Vec::new();
+        for (k, x) in d.iter() {
+            let k: String = k
+                .extract()
+                .map_err(|_| bad_value(py, key, "a table key that is not a string"))?;
+            let inner = format!("{key}.{k}");
+            let name = toml::Value::String(k.clone()).to_string();
+            items.push(format!("{name} = {}", toml_text(py, &inner, &x, false)?));
+        }
+        return Ok(format!("{{ {} }}", items.join(", ")));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let mut items = Vec::new();
+        for (i, x) in v.try_iter()?.enumerate() {
+            items.push(toml_text(py, &format!("{key}.{}", i + 1), &x?, false)?);
+        }
+        return Ok(format!("[{}]", items.join(", ")));
+    }
+    // NumPy scalars and anything else that is a real number.
+    if let Ok(f) = v.extract::<f64>() {
+        if !f.is_finite() {
+            return Err(bad_value(py, key, &format!("{f} is not a finite number")));
+        }
+        return Ok(format!("{f:?}"));
+    }
+    Err(PyTypeError::new_err(format!(
+        "set: `{key}`: a value must be a number, a bool, a string, a list or a dict, not {}",
+        v.get_type().name()?
+    )))
+}
+
+/// `KEY=VALUE` strings from a dict of dotted keys (the `--set` options of the command line).
+fn sets(py: Python<'_>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>> {
+    let Some(set) = set.filter(|s| !s.is_none()) else {
+        return Ok(Vec::new());
+    };
+    let d = set.cast::<PyDict>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "set must be a dict of dotted keys to values, e.g. {{\"controller.law.k_c\": 5}}, not {}",
+            set.get_type().name().map_or_else(|_| "?".into(), |n| n.to_string())
+        ))
+    })?;
+    let mut out = Vec::new();
+    for (k, v) in d.iter() {
+        let k: String = k
+            .extract()
+            .map_err(|_| PyTypeError::new_err("set: every key must be a string"))?;
+        if k.trim().is_empty() || k.contains('=') {
+            return Err(bad_value(
+                py,
+                &k,
+                "a key must be a non-empty dotted path without `=`",
+            ));
+        }
+        out.push(format!("{k}={}", toml_text(py, &k, &v, true)?));
+    }
+    Ok(out)
+}
+
+/// The columns of `trace.csv` for `(states, inputs, parameters)`, in its header's order, from
+/// the run's rows (`theta` NaN where the file has an empty field).
+fn columns(sizes: (usize, usize, usize), rows: &[sim::TraceRow]) -> (Vec<String>, Vec<Vec<f64>>) {
+    let (n, m, p) = sizes;
+    let header: Vec<String> = sim::trace_header(n, m, p)
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut cols = vec![Vec::with_capacity(rows.len()); header.len()];
+    for r in rows {
+        #[allow(clippy::cast_precision_loss)]
+        let values = std::iter::once(r.t)
+            .chain(r.x.iter().copied())
+            .chain(r.xr.iter().copied())
+            .chain(r.e.iter().copied())
+            .chain(r.rho.iter().copied())
+            .chain(r.u.iter().copied())
+            .chain(std::iter::once(r.theta.unwrap_or(f64::NAN)))
+            .chain(r.w.iter().copied())
+            .chain([r.buffer_stored as f64, r.buffer_rank as f64, r.sigma_min]);
+        for (c, v) in cols.iter_mut().zip(values) {
+            c.push(v);
+        }
+    }
+    (header, cols)
+}
+
+/// `(states, inputs, parameters)` of a `trace.csv` header.
+fn sizes_of(header: &str) -> (usize, usize, usize) {
+    let count = |prefix: &str| {
+        header
+            .split(',')
+            .filter(|c| {
+                c.strip_prefix(prefix)
+                    .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+            })
+            .count()
+    };
+    (count("x"), count("u"), count("w"))
+}
+
+type RunOut = (String, Vec<String>, Vec<Vec<f64>>);
+
+/// The metrics (JSON text) and the trace columns of a run. Without `out`, computed in memory
+/// ([`xtask::memory::run`]); with `out`, by `cargo xtask run --out OUT`'s own function, which
+/// writes `OUT/<name>/` (the trace's columns are then those of the written `trace.csv`).
+fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Result<RunOut> {
+    let s = xtask::memory::load(scenario, sets)?;
+    let (metrics, sizes, rows) = match out {
+        None => {
+            let r = xtask::memory::run(&s)?;
+            (r.metrics, r.run.sizes, r.run.trace)
+        }
+        Some(out) => {
+            let out = std::path::Path::new(out);
+            let o = xtask::memory::run_to(&s, out)?;
+            let file = out.join(&o.name).join("trace.csv");
+            let text = std::fs::read_to_string(&file)?;
+            let header = text.lines().next().unwrap_or_default().to_string();
+            let sizes = sizes_of(&header);
+            if sim::trace_header(sizes.0, sizes.1, sizes.2) != header {
+                anyhow::bail!("{}: unexpected header `{header}`", file.display());
+            }
+            (o.metrics, sizes, o.trace)
+        }
+    };
+    let (header, cols) = columns(sizes, &rows);
+    Ok((serde_json::to_string(&metrics)?, header, cols))
+}
+
+/// Runs a scenario (embedded name, path or TOML text) with `KEY=VALUE` overrides; returns
+/// `(metrics JSON, column names, columns)`; writes files only when `out` is given.
+#[pyfunction]
+#[pyo3(signature = (scenario, set=None, out=None))]
+#[allow(clippy::type_complexity)]
+fn run<'py>(
+    py: Python<'py>,
+    scenario: &str,
+    set: Option<&Bound<'py, PyAny>>,
+    out: Option<&str>,
+) -> PyResult<(String, Vec<String>, Vec<Bound<'py, PyArray1<f64>>>)> {
+    let sets = sets(py, set)?;
+    let (metrics, header, cols) = py
+        .detach(|| run_native(scenario, &sets, out))
+        .map_err(|e| to_py(py, &e))?;
+    let arrays = cols.into_iter().map(|c| c.into_pyarray(py)).collect();
+    Ok((metrics, header, arrays))
+}
+
+fn sweep_args(
+    scenario: &str,
+    vary: Vec<String>,
+    monte_carlo: Option<usize>,
+    seed: u64,
+    set: Vec<String>,
+) -> xtask::sweep::Args {
+    xtask::sweep::Args {
+        scenario: scenario.to_string(),
+        vary,
+        monte_carlo,
+        seed,
+        horizon: None,
+        set,
+        out: None,
+        emit: None,
+    }
+}
+
+/// The `sweep.csv` text of a sweep (`vary` as `KEY=SPEC` strings), run in memory on rayon's
+/// pool.
+#[pyfunction]
+#[pyo3(signature = (scenario, vary, monte_carlo=None, seed=1, set=None))]
+fn sweep(
+    py: Python<'_>,
+    scenario: &str,
+    vary: Vec<String>,
+    monte_carlo: Option<usize>,
+    seed: u64,
+    set: Option<&Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
+    py.detach(|| xtask::memory::sweep_csv(&args))
+        .map_err(|e| to_py(py, &e))
+}
+
+type Planned = (
+    usize,
+    u64,
+    String,
+    Vec<(String, String)>,
+    Vec<(String, f64)>,
+    String,
+);
+
+/// The runs of a sweep without running them: `(run, seed, name, varied, drawn, scenario
+/// text)`, the files `--emit` writes.
+#[pyfunction]
+#[pyo3(signature = (scenario, vary, monte_carlo=None, seed=1, set=None))]
+fn plan(
+    py: Python<'_>,
+    scenario: &str,
+    vary: Vec<String>,
+    monte_carlo: Option<usize>,
+    seed: u64,
+    set: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Vec<Planned>> {
+    let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
+    let prepared = py
+        .detach(|| xtask::sweep::prepare(&args))
+        .map_err(|e| to_py(py, &e))?;
+    Ok(prepared
+        .runs
+        .into_iter()
+        .map(|r| {
+            (
+                r.index + 1,
+                r.seed,
+                r.scenario.name().to_string(),
+                r.varied,
+                r.drawn,
+                r.text,
+            )
+        })
+        .collect())
+}
+
+/// The `sweep.csv` text (header and one row) of a finished run, from its metrics JSON.
+#[pyfunction]
+fn row(
+    py: Python<'_>,
+    run: usize,
+    seed: u64,
+    varied: Vec<(String, String)>,
+    drawn: Vec<(String, f64)>,
+    metrics: &str,
+) -> PyResult<String> {
+    let compute = || -> anyhow::Result<String> {
+        let m: serde_json::Value = serde_json::from_str(metrics)?;
+        let r = xtask::gather::result_from_metrics(run, seed, varied, drawn, &m)?;
+        Ok(xtask::sweep::csv(&[r]))
+    };
+    compute().map_err(|e| to_py(py, &e))
+}
+
+/// `cargo xtask gather DIR [--results R] [--out O]`; returns the folder written.
+#[pyfunction]
+#[pyo3(signature = (dir, results=None, out=None))]
+fn gather(py: Python<'_>, dir: &str, results: Option<&str>, out: Option<&str>) -> PyResult<String> {
+    let args = xtask::gather::Args {
+        dir: dir.into(),
+        results: results.map(Into::into),
+        out: out.map(Into::into),
+    };
+    py.detach(|| xtask::gather::gather(&args))
+        .map(|g| g.out.display().to_string())
+        .map_err(|e| to_py(py, &e))
+}
+
+/// The names of the embedded scenarios.
+#[pyfunction]
+fn scenarios() -> Vec<&'static str> {
+    xtask::scenario::BUILTIN.iter().map(|(n, _)| *n).collect()
+}
+
+fn matrix(name: &str, a: &PyReadonlyArray2<'_, f64>) -> anyhow::Result<DMatrix<f64>> {
+    let v = a.as_array();
+    let (r, c) = v.dim();
+    if r == 0 || c == 0 {
+        anyhow::bail!("{name} is empty ({r}x{c})");
+    }
+    Ok(DMatrix::from_fn(r, c, |i, j| v[[i, j]]))
+}
+
+fn array2<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+type CareOut = (DMatrix<f64>, DMatrix<f64>, Vec<Complex64>);
+
+fn solve(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> anyhow::Result<CareOut> {
+    let s = critic::care::solve_care(a, b, q, r)?;
+    let closed = a - b * &s.k;
+    let e = closed
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| Complex64::new(z.re, z.im))
+        .collect();
+    Ok((s.p, s.k, e))
+}
+
+/// `(P, K, E)`: the stabilising CARE solution, the gain `K = R⁻¹BᵀP` and the eigenvalues of
+/// `A − BK`.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn care<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    q: PyReadonlyArray2<'py, f64>,
+    r: PyReadonlyArray2<'py, f64>,
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<Complex64>>,
+)> {
+    let m = |name: &str, x: &PyReadonlyArray2<'py, f64>| matrix(name, x).map_err(|e| to_py(py, &e));
+    let (a, b, q, r) = (m("A", &a)?, m("B", &b)?, m("Q", &q)?, m("R", &r)?);
+    let (p, k, e) = py
+        .detach(|| solve(&a, &b, &q, &r))
+        .map_err(|e| to_py(py, &e))?;
+    Ok((array2(py, &p), array2(py, &k), e.into_pyarray(py)))
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(plan, m)?)?;
+    m.add_function(wrap_pyfunction!(row, m)?)?;
+    m.add_function(wrap_pyfunction!(gather, m)?)?;
+    m.add_function(wrap_pyfunction!(scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(care, m)?)?;
+    Ok(())
+}
