@@ -10,6 +10,11 @@ parameters) by L / 0.2, so that every parameter of the true plant is drawn unifo
 prescribed.plan and run by a ThreadPoolExecutor: prescribed.run releases the GIL, so the threads
 use every core. A run keeps the funnel when it completes with no sample outside
 |e_i| < alpha_i rho_i(t).
+
+Measured (8 draws, 20 s, seed 1; 80 runs, 63 s wall on a loaded 2-core machine): pp keeps the
+funnel in 8, 5, 1, 0, 0 of 8 at L = 0, 5, 10, 20, 30 %, pp-robust in 8 of 8 at every level. The
+100-s study of docs/SCENARIOS.md has pp at 2 and 0 of 100 at 5 and 10 %: there the median draw
+loses the funnel at 27.6 s and 16.3 s, after this example's horizon.
 """
 
 import argparse
