@@ -52,7 +52,13 @@ __version__ = "0.1.0"
 # Trace columns that count things (stored in int64 arrays); every other column is float64.
 _COUNT_COLUMNS = ("buffer_stored", "buffer_rank")
 
+#: A scenario: an embedded name, a path to a .toml file, or the TOML text.
+ScenarioLike = Union[str, "_os.PathLike[str]"]
+#: A folder.
+PathLike = Union[str, "_os.PathLike[str]"]
+#: A value of ``set``: what ``--set KEY=VALUE`` takes.
 SetValue = Union[bool, int, float, str, Sequence[Any], Mapping[str, Any]]
+#: The values of one ``vary`` key: a list, or a ``"START:STOP:COUNT"`` string.
 VaryValues = Union[str, Sequence[Union[bool, int, float, str]]]
 
 
@@ -114,7 +120,7 @@ def _check_set(set: Optional[Mapping[str, SetValue]]) -> Optional[Mapping[str, S
     return None if set is None else dict(set)
 
 
-def _scenario_arg(scenario: Union[str, "_os.PathLike[str]"]) -> str:
+def _scenario_arg(scenario: ScenarioLike) -> str:
     if isinstance(scenario, _os.PathLike):
         return _os.fspath(scenario)
     if not isinstance(scenario, str):
@@ -126,9 +132,9 @@ def _scenario_arg(scenario: Union[str, "_os.PathLike[str]"]) -> str:
 
 
 def run(
-    scenario: Union[str, "_os.PathLike[str]"],
+    scenario: ScenarioLike,
     set: Optional[Mapping[str, SetValue]] = None,
-    out: Optional[Union[str, "_os.PathLike[str]"]] = None,
+    out: Optional[PathLike] = None,
 ) -> Run:
     """Run one scenario; the same computation as ``cargo xtask run SCENARIO --set KEY=VALUE…``.
 
@@ -229,7 +235,7 @@ def _rows(csv_text: str) -> List[Dict[str, Any]]:
 
 
 def sweep(
-    scenario: Union[str, "_os.PathLike[str]"],
+    scenario: ScenarioLike,
     vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]] = None,
     monte_carlo: Optional[int] = None,
     seed: int = 1,
@@ -266,7 +272,7 @@ def sweep(
 
 
 def plan(
-    scenario: Union[str, "_os.PathLike[str]"],
+    scenario: ScenarioLike,
     vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]] = None,
     monte_carlo: Optional[int] = None,
     seed: int = 1,
@@ -303,9 +309,9 @@ def row(entry: Mapping[str, Any], result: Run) -> Dict[str, Any]:
 
 
 def gather(
-    dir: Union[str, "_os.PathLike[str]"],
-    results: Optional[Union[str, "_os.PathLike[str]"]] = None,
-    out: Optional[Union[str, "_os.PathLike[str]"]] = None,
+    dir: PathLike,
+    results: Optional[PathLike] = None,
+    out: Optional[PathLike] = None,
 ) -> Dict[str, Any]:
     """``cargo xtask gather DIR``: read the finished runs of a ``cargo xtask sweep … --emit DIR``
     folder back into ``sweep.csv``, ``summary.json``, ``SUMMARY.md`` and figures.
