@@ -1425,6 +1425,72 @@ fn funnel_alpha(s: &Scenario) -> Vec<f64> {
     s.sim.metrics_funnel.alpha().to_vec()
 }
 
+/// The basis pre-flight of a learning run (SPEC §12), its warnings on stderr. A pre-flight that
+/// cannot be computed (e.g. regressors beyond the SVD's range for a funnel of 1e149) does not
+/// stop the run: it is reported and the key is null.
+pub fn basis_preflight_reported(s: &Scenario, pb: &ProgressBar) -> Option<control::BasisPreflight> {
+    let preflight = s.basis_preflight().unwrap_or_else(|e| {
+        pb.suspend(|| eprintln!("{}: basis pre-flight not computed: {e}", s.name()));
+        None
+    });
+    if let Some(p) = &preflight {
+        for w in &p.warnings {
+            pb.suspend(|| eprintln!("{}: basis pre-flight: {w}", s.name()));
+        }
+    }
+    preflight
+}
+
+/// Adds `basis_preflight`, and after a learning run the final-policy and initial-policy checks
+/// (SPEC §12), to a run's metrics: the same for `cargo xtask run` and the in-memory runs.
+///
+/// # Errors
+/// Hard errors of the checks' runs.
+pub fn add_learning_checks(
+    s: &Scenario,
+    metrics: &mut Value,
+    preflight: Option<&control::BasisPreflight>,
+    pb: &ProgressBar,
+) -> Result<()> {
+    let weights = |key: &str| -> Vec<f64> {
+        metrics
+            .get(key)
+            .and_then(Value::as_array)
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default()
+    };
+    let (check, initial) = if s.file.policy.is_learned() {
+        let c = s
+            .final_policy_check(&weights("final_weights"))
+            .with_context(|| format!("{}: final-policy check", s.source))?;
+        // The same check of W0: what learning is measured against.
+        let i = s
+            .final_policy_check(&weights("initial_weights"))
+            .with_context(|| format!("{}: initial-policy check", s.source))?;
+        if !c.keeps_funnel() {
+            pb.suspend(|| {
+                eprintln!(
+                    "{}: final-policy check: the final weights as a fixed policy do not keep the funnel (status {}, first violation at {} s)",
+                    s.name(),
+                    c.status,
+                    c.first_violation_time_s
+                        .map_or_else(|| "-".into(), crate::report::sig)
+                );
+            });
+        }
+        (Some(c), Some(i))
+    } else {
+        (None, None)
+    };
+    let obj = metrics
+        .as_object_mut()
+        .context("metrics must serialise to a JSON object")?;
+    obj.insert("basis_preflight".into(), json!(preflight));
+    obj.insert("final_policy_check".into(), json!(check));
+    obj.insert("initial_policy_check".into(), json!(initial));
+    Ok(())
+}
+
 /// Runs a scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures (SPEC
 /// §7) through the suites' harness ([`crate::reproduce::run_loop`]). Nothing is created before
 /// the simulation has finished; the scenario was checked whole when it was read.
@@ -1442,56 +1508,8 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         .with_context(|| format!("{}: building the controller", s.source))?;
     let alpha = funnel_alpha(s);
     let figures = s.file.output.figures.then_some(alpha.as_slice());
-    // A pre-flight that cannot be computed (e.g. regressors beyond the SVD's range for a
-    // funnel of 1e149) does not stop the run: it is reported and the key is null.
-    let preflight = s.basis_preflight().unwrap_or_else(|e| {
-        pb.suspend(|| eprintln!("{}: basis pre-flight not computed: {e}", s.name()));
-        None
-    });
-    if let Some(p) = &preflight {
-        for w in &p.warnings {
-            pb.suspend(|| eprintln!("{}: basis pre-flight: {w}", s.name()));
-        }
-    }
-    let checks = |metrics: &mut Value| -> Result<()> {
-        let weights = |key: &str| -> Vec<f64> {
-            metrics
-                .get(key)
-                .and_then(Value::as_array)
-                .map(|a| a.iter().filter_map(Value::as_f64).collect())
-                .unwrap_or_default()
-        };
-        let (check, initial) = if s.file.policy.is_learned() {
-            let c = s
-                .final_policy_check(&weights("final_weights"))
-                .with_context(|| format!("{}: final-policy check", s.source))?;
-            // The same check of W0: what learning is measured against.
-            let i = s
-                .final_policy_check(&weights("initial_weights"))
-                .with_context(|| format!("{}: initial-policy check", s.source))?;
-            if !c.keeps_funnel() {
-                pb.suspend(|| {
-                    eprintln!(
-                        "{}: final-policy check: the final weights as a fixed policy do not keep the funnel (status {}, first violation at {} s)",
-                        s.name(),
-                        c.status,
-                        c.first_violation_time_s
-                            .map_or_else(|| "-".into(), crate::report::sig)
-                    );
-                });
-            }
-            (Some(c), Some(i))
-        } else {
-            (None, None)
-        };
-        let obj = metrics
-            .as_object_mut()
-            .context("metrics must serialise to a JSON object")?;
-        obj.insert("basis_preflight".into(), json!(preflight));
-        obj.insert("final_policy_check".into(), json!(check));
-        obj.insert("initial_policy_check".into(), json!(initial));
-        Ok(())
-    };
+    let preflight = basis_preflight_reported(s, pb);
+    let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
     match cl {
         ScenarioLoop::Learned(mut cl) => {
             run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
