@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::reproduce::simulate_loop;
 use crate::scenario::{Scenario, ScenarioLoop};
@@ -29,10 +29,7 @@ pub struct MemoryRun {
 /// Hard errors of the simulation (numerical events are outcomes in the metrics).
 pub fn run(s: &Scenario) -> Result<MemoryRun> {
     let start = Instant::now();
-    let mut config = s.config();
-    if let Some(obj) = config.as_object_mut() {
-        obj.insert("scenario".into(), json!(s.to_toml()?));
-    }
+    let config = s.run_config()?;
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source()))?;

@@ -1055,6 +1055,19 @@ impl Scenario {
         Ok(scenario)
     }
 
+    /// The `config` object of a run's `metrics.json`: [`Scenario::config`] with the scenario's
+    /// own text (the same for `cargo xtask run` and the in-memory runs).
+    ///
+    /// # Errors
+    /// Serialising the scenario back to TOML.
+    pub fn run_config(&self) -> Result<Value> {
+        let mut config = self.config();
+        if let Some(obj) = config.as_object_mut() {
+            obj.insert("scenario".into(), json!(self.to_toml()?));
+        }
+        Ok(config)
+    }
+
     /// The schema as read.
     #[must_use]
     #[allow(dead_code)] // used by the sweep and the tests
@@ -1499,10 +1512,7 @@ pub fn add_learning_checks(
 /// Hard errors of the simulation; I/O errors.
 pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     let start = Instant::now();
-    let mut config = s.config();
-    if let Some(obj) = config.as_object_mut() {
-        obj.insert("scenario".into(), json!(s.to_toml()?));
-    }
+    let config = s.run_config()?;
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source))?;
