@@ -1,5 +1,5 @@
 //! Runs one configuration of the paper's manipulator for the whole horizon and prints the
-//! headline metrics: `cargo run --release -p sim --example suite -- pp [horizon_s]`.
+//! headline metrics: `cargo run --release -p prescribed-sim --example suite -- pp [horizon_s]`.
 //! Names: `otcp-paper`, `pp-paper`, `otcp`, `pp`, `feedforward`, `lqr`, `ctpd`.
 
 use control::{
