@@ -1,7 +1,7 @@
 //! The closed loop of the paper's manipulator (N = 23 features, P = 25 slots), per reading
 //! ([R5]):
-//! - `rhs`: one right-hand side of `[x; W]` through the `ClosedLoop` trait (`control` +
-//!   `parameter_rate` + `plant_rate`) at the end point of a 3 s run (buffer full);
+//! - `rhs`: one right-hand side of `[x; W]` through the `ControlLaw` trait (`control` +
+//!   `parameter_rate`) and the plant's `xdot` at the end point of a 3 s run (buffer full);
 //! - `rk4_step_via_1s_simulate`: `sim` has no public step function, so 1,000 RK4 steps are
 //!   timed as one `simulate()` of 1 s (throughput = 1,000 elements: criterion's element rate
 //!   is steps per second); this includes the recorder's offers, metrics and trace of that
@@ -17,9 +17,10 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use control::{ClosedLoop, ManipulatorController};
+use control::{ControlLaw, ManipulatorController};
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use critic::Replay;
+use dynamics::ControlAffine;
 use nalgebra::DVector;
 use prescribed_benches::{otcp_paper_schedule, paper_x0, pp_schedule, warmed_up};
 
@@ -42,7 +43,7 @@ fn rhs(c: &mut Criterion) {
                 cl.parameter_rate(t, &x, &w, &mut wdot)
                     .expect("parameter rate");
                 black_box(&wdot);
-                black_box(cl.plant_rate(&x, &ctrl.u))
+                black_box(cl.problem().plant().xdot(&x, &ctrl.u))
             });
         });
     }
@@ -53,7 +54,14 @@ fn simulate_for(settings: &control::ControllerSettings, horizon: f64) -> sim::Ru
     let mut sim_settings = sim::SimSettings::<4>::paper();
     sim_settings.horizon = horizon;
     let mut cl = ManipulatorController::paper(settings).expect("valid settings");
-    sim::simulate(&mut cl, &paper_x0(), &sim_settings, &mut |_| {}).expect("simulate")
+    sim::simulate(
+        &dynamics::Manipulator::paper(),
+        &mut cl,
+        &paper_x0(),
+        &sim_settings,
+        (),
+    )
+    .expect("simulate")
 }
 
 fn rk4_step(c: &mut Criterion) {
@@ -74,8 +82,14 @@ fn rk4_step(c: &mut Criterion) {
                         )
                     },
                     |(mut cl, s)| {
-                        let run =
-                            sim::simulate(&mut cl, &paper_x0(), &s, &mut |_| {}).expect("simulate");
+                        let run = sim::simulate(
+                            &dynamics::Manipulator::paper(),
+                            &mut cl,
+                            &paper_x0(),
+                            &s,
+                            (),
+                        )
+                        .expect("simulate");
                         assert_eq!(run.metrics.steps, 1000);
                         run
                     },
@@ -111,7 +125,14 @@ fn run_100s(c: &mut Criterion) {
                     )
                 },
                 |(mut cl, s)| {
-                    sim::simulate(&mut cl, &paper_x0(), &s, &mut |_| {}).expect("simulate")
+                    sim::simulate(
+                        &dynamics::Manipulator::paper(),
+                        &mut cl,
+                        &paper_x0(),
+                        &s,
+                        (),
+                    )
+                    .expect("simulate")
                 },
                 BatchSize::PerIteration,
             );

@@ -66,7 +66,14 @@ fn main() {
             let mut s = sim::SimSettings::<4>::paper();
             s.horizon = 100.0;
             let (start, cpu0) = (Instant::now(), thread_cpu_seconds());
-            let run = sim::simulate(&mut cl, &paper_x0(), &s, &mut |_| {}).expect("simulate");
+            let run = sim::simulate(
+                &dynamics::Manipulator::paper(),
+                &mut cl,
+                &paper_x0(),
+                &s,
+                (),
+            )
+            .expect("simulate");
             times.push(start.elapsed().as_secs_f64());
             cpu.push(thread_cpu_seconds() - cpu0);
             last = Some(run);

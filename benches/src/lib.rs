@@ -119,7 +119,14 @@ pub fn warmed_up(
     let mut c = control::ManipulatorController::paper(settings).expect("valid settings");
     let mut sim_settings = sim::SimSettings::<4>::paper();
     sim_settings.horizon = horizon;
-    let run = sim::simulate(&mut c, &paper_x0(), &sim_settings, &mut |_| {}).expect("simulate");
+    let run = sim::simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &paper_x0(),
+        &sim_settings,
+        (),
+    )
+    .expect("simulate");
     assert!(run.outcome.is_completed(), "warm-up run: {:?}", run.outcome);
     let last = run.trace.last().expect("a trace row");
     let x = SVector::<f64, 4>::from_column_slice(&last.x);

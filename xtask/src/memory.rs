@@ -37,19 +37,52 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
     let preflight = crate::scenario::basis_preflight_reported(s, &pb);
     let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
     let (run, mut metrics) = match cl {
-        ScenarioLoop::Learned(mut cl) => {
-            simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?
-        }
-        ScenarioLoop::Ppc(mut cl) => {
-            simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?
-        }
-        ScenarioLoop::Fixed(mut cl) => {
-            simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?
-        }
+        ScenarioLoop::Learned(mut cl) => simulate_loop(
+            s.name(),
+            s.plant(),
+            &mut cl,
+            &x0,
+            settings,
+            config,
+            devs,
+            start,
+            &pb,
+        )?,
+        ScenarioLoop::Ppc(mut cl) => simulate_loop(
+            s.name(),
+            s.plant(),
+            &mut cl,
+            &x0,
+            settings,
+            config,
+            devs,
+            start,
+            &pb,
+        )?,
+        ScenarioLoop::Fixed(mut cl) => simulate_loop(
+            s.name(),
+            s.plant(),
+            &mut cl,
+            &x0,
+            settings,
+            config,
+            devs,
+            start,
+            &pb,
+        )?,
         ScenarioLoop::Identified(mut cl) => {
-            let (run, mut metrics) =
-                simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?;
-            crate::identification::add_summary(cl.inner(), &mut metrics)?;
+            let (run, mut metrics) = simulate_loop(
+                s.name(),
+                s.plant(),
+                &mut cl,
+                &x0,
+                settings,
+                config,
+                devs,
+                start,
+                &pb,
+            )?;
+            crate::identification::add_summary(&cl, &mut metrics)?;
             (run, metrics)
         }
     };

@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use control::{ControllerSettings, ManipulatorController, PrescribedSettings};
+use dynamics::Manipulator;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use nalgebra::SVector;
 use rayon::prelude::*;
@@ -333,8 +334,9 @@ fn run_config(controller: &Value, sim: &SimSettings<4>, x0: &SVector<f64, 4>) ->
 /// write `metrics.json`, `trace.csv` and (given the funnel's `alpha` for the `errors` bands)
 /// the figures of `DIR/<name>/`.
 #[allow(clippy::too_many_arguments)]
-pub fn run_loop<C: control::ClosedLoop<4, 2>>(
+pub fn run_loop<C: control::ControlLaw<4, 2>>(
     name: &str,
+    plant: &Manipulator,
     cl: &mut C,
     x0: &SVector<f64, 4>,
     sim_settings: &SimSettings<4>,
@@ -347,6 +349,7 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
 ) -> Result<SuiteOutput> {
     run_loop_with(
         name,
+        plant,
         cl,
         x0,
         sim_settings,
@@ -364,8 +367,9 @@ pub fn run_loop<C: control::ClosedLoop<4, 2>>(
 /// before anything is written, so that a wrapper's own files and metrics keys (an identified
 /// model's) are staged and committed with the rest.
 #[allow(clippy::too_many_arguments)]
-pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
+pub fn run_loop_with<C: control::ControlLaw<4, 2>>(
     name: &str,
+    plant: &Manipulator,
     cl: &mut C,
     x0: &SVector<f64, 4>,
     sim_settings: &SimSettings<4>,
@@ -379,7 +383,8 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
 ) -> Result<SuiteOutput> {
     // Locked and staged before the simulation, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out.join(name))?;
-    let (run, mut metrics) = simulate_loop(name, cl, x0, sim_settings, config, devs, start, pb)?;
+    let (run, mut metrics) =
+        simulate_loop(name, plant, cl, x0, sim_settings, config, devs, start, pb)?;
 
     let dir = staged.path();
     extra(cl, dir, &mut metrics)?;
@@ -403,8 +408,9 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
 /// # Errors
 /// Hard errors of the simulation; serialisation errors.
 #[allow(clippy::too_many_arguments)]
-pub fn simulate_loop<C: control::ClosedLoop<4, 2>>(
+pub fn simulate_loop<C: control::ControlLaw<4, 2>>(
     name: &str,
+    plant: &Manipulator,
     cl: &mut C,
     x0: &SVector<f64, 4>,
     sim_settings: &SimSettings<4>,
@@ -413,7 +419,7 @@ pub fn simulate_loop<C: control::ClosedLoop<4, 2>>(
     start: Instant,
     pb: &ProgressBar,
 ) -> Result<(sim::Run, Value)> {
-    let run = sim::simulate(cl, x0, sim_settings, &mut |t| {
+    let run = sim::simulate(plant, cl, x0, sim_settings, |t: f64| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
     })
@@ -467,6 +473,7 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             )?;
             run_loop(
                 name,
+                &Manipulator::paper(),
                 &mut cl,
                 &x0,
                 &sim_settings,
@@ -482,9 +489,10 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             let settings = ControllerSettings::pp();
             let controller = json!({"kind": "fixed_critic", "weights": "projected LQR W0 of SPEC §10 [R7], never updated", "settings": settings});
             let config = run_config(&controller, &sim_settings, &x0);
-            let mut cl = control::FixedCritic::new(ManipulatorController::paper(&settings)?);
+            let mut cl = control::Fixed(ManipulatorController::paper(&settings)?);
             run_loop(
                 name,
+                &Manipulator::paper(),
                 &mut cl,
                 &x0,
                 &sim_settings,
@@ -506,6 +514,7 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
             let mut cl = control::ComputedTorquePd::new(plant, reference, pp_running_cost()?)?;
             run_loop(
                 name,
+                &Manipulator::paper(),
                 &mut cl,
                 &x0,
                 &sim_settings,

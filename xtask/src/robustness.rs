@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use control::{ComputedTorquePd, FixedCritic, Mismatched};
+use control::{ComputedTorquePd, Fixed};
 use dynamics::{LinearInParameters, Manipulator, ManipulatorParams, PaperReference};
 use indicatif::ProgressBar;
 use nalgebra::SVector;
@@ -98,13 +98,15 @@ fn run_one(
     noise_seed: u64,
 ) -> Result<(sim::Run, Option<control::IdentificationSummary>)> {
     let pp = &files.pp;
-    let settings = pp.sim_settings();
     let x0 = pp.x0();
-    let noise = [sigma; 4];
+    // Every controller on the pp suite's settings, with this level's noise.
+    let settings = &pp
+        .sim_settings()
+        .clone()
+        .with_measurement_noise(&[sigma; 4], noise_seed)?;
     let cost = || -> Result<control::RunningCost<4, 2>> {
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };
-    let nop = &mut |_t: f64| {};
     Ok(match controller {
         "pp" | "pp-robust" | "baseline-ppc" => {
             let s = match controller {
@@ -112,32 +114,29 @@ fn run_one(
                 "pp-robust" => &files.robust,
                 _ => &files.ppc,
             };
-            let mut file_noise = s.clone();
-            file_noise.set_noise(&noise);
-            match file_noise.closed_loop_on(truth, noise_seed)? {
+            match s.closed_loop_on(truth)? {
                 ScenarioLoop::Learned(mut cl) => {
-                    (sim::simulate(&mut cl, &x0, settings, nop)?, None)
+                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
                 }
                 ScenarioLoop::Identified(mut cl) => {
-                    let run = sim::simulate(&mut cl, &x0, settings, nop)?;
-                    (run, Some(cl.inner().summary()))
+                    let run = sim::simulate(truth, &mut cl, &x0, settings, ())?;
+                    (run, Some(cl.summary()))
                 }
-                ScenarioLoop::Ppc(mut cl) => (sim::simulate(&mut cl, &x0, settings, nop)?, None),
-                ScenarioLoop::Fixed(mut cl) => (sim::simulate(&mut cl, &x0, settings, nop)?, None),
+                ScenarioLoop::Ppc(mut cl) => {
+                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
+                }
+                ScenarioLoop::Fixed(mut cl) => {
+                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
+                }
             }
         }
         "baseline-lqr" => {
-            let mut cl = Mismatched::new(FixedCritic::new(pp.controller()?), *truth)
-                .with_measurement_noise(&noise, noise_seed)?;
-            (sim::simulate(&mut cl, &x0, settings, nop)?, None)
+            let mut cl = Fixed(pp.controller()?);
+            (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
         }
         "baseline-ctpd" => {
-            let mut cl = Mismatched::new(
-                ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?,
-                *truth,
-            )
-            .with_measurement_noise(&noise, noise_seed)?;
-            (sim::simulate(&mut cl, &x0, settings, nop)?, None)
+            let mut cl = ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?;
+            (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
         }
         other => anyhow::bail!("unknown controller {other}"),
     })

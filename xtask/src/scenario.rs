@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use control::{ControllerSettings, CostSettings, Mismatched};
+use control::{ControllerSettings, CostSettings};
 use critic::PolynomialBasis;
 use dynamics::{Manipulator, ManipulatorParams};
 use indicatif::ProgressBar;
@@ -337,25 +337,23 @@ pub type ScenarioGuarded = control::FunnelGuarded<ScenarioController, Manipulato
 pub type ScenarioIdentified = control::Identified<ScenarioGuarded, Manipulator, 4, 2, 7>;
 
 /// The fixed-critic policy of a scenario (`[policy] kind = "fixed"`, the final-policy check).
-pub type ScenarioFixed =
-    control::FixedCritic<Manipulator, ScenarioReference, PolynomialBasis<8>, 4, 2, 8>;
+pub type ScenarioFixed = control::Fixed<ScenarioController>;
 
 /// The PPC baseline of a scenario (the model only for the bookkeeping `mu = u − nu`).
 pub type ScenarioPpc = control::LowComplexityPpc<Manipulator, ScenarioReference>;
 
-/// The closed loop a scenario simulates: its policy, integrated on the true plant (built once
-/// per run and moved into the simulator: the size difference of the variants is not worth a
-/// box).
+/// The controller a scenario simulates on its true plant (built once per run and moved into
+/// the simulator: the size difference of the variants is not worth a box).
 #[allow(clippy::large_enum_variant)]
 pub enum ScenarioLoop {
     /// The learned controller on the fixed model `[model]`.
-    Learned(Mismatched<ScenarioGuarded, Manipulator>),
+    Learned(ScenarioGuarded),
     /// The learned controller whose model is identified online.
-    Identified(Mismatched<ScenarioIdentified, Manipulator>),
+    Identified(ScenarioIdentified),
     /// `[policy] kind = "ppc"`: the model-free PPC law.
-    Ppc(Mismatched<ScenarioPpc, Manipulator>),
+    Ppc(ScenarioPpc),
     /// `[policy] kind = "fixed"`: the critic's policy at its initial weights.
-    Fixed(Mismatched<ScenarioFixed, Manipulator>),
+    Fixed(ScenarioFixed),
 }
 
 /// `$body` with `$cl` bound mutably to the concrete loop of a [`ScenarioLoop`], whichever it is
@@ -936,13 +934,15 @@ impl Scenario {
         }
         let mut sim = SimSettings::<4>::paper();
         if let Some(f) = valid.cost().error_funnel() {
-            sim.metrics_funnel = f.clone();
+            sim.metrics_funnel = Some(f.clone());
         }
         sim.dt = run.dt;
         sim.horizon = run.horizon;
         sim.trace_period = run.trace_period;
         sim.divergence_limit = run.divergence_limit;
         sim.comparison_cost = Some(ranking_cost().map_err(|e| rejected("controller", e.into()))?);
+        sim.measurement_noise = sim::MeasurementNoise::new(&run.measurement_noise, run.seed)
+            .map_err(|e| rejected("run", e.into()))?;
         let (steps, every) = sim.validate().map_err(|e| rejected("run", e.into()))?;
         check_step_against_horizon(run, steps).map_err(|(key, m)| invalid(key, m))?;
         let capacity = file.controller.buffer.capacity;
@@ -1122,18 +1122,19 @@ impl Scenario {
         )
     }
 
-    /// Sets the measurement noise of `[run]` (4 standard deviations, checked finite and
-    /// `>= 0` when the loop is built).
-    pub fn set_noise(&mut self, sigma: &[f64; 4]) {
-        self.file.run.measurement_noise = sigma.to_vec();
+    /// The true plant the scenario is simulated on (`[plant]`).
+    #[must_use]
+    pub fn plant(&self) -> &Manipulator {
+        &self.plant
     }
 
-    /// A fresh closed loop: the policy integrated on the true plant.
+    /// A fresh controller of this scenario's policy (simulated on [`Scenario::plant`], with
+    /// the measurement noise of [`Scenario::sim_settings`]).
     ///
     /// # Errors
     /// As [`control::Controller::new`] or [`control::LowComplexityPpc::new`].
     pub fn closed_loop(&self) -> control::Result<ScenarioLoop> {
-        self.closed_loop_on(&self.plant, self.file.run.seed)
+        self.closed_loop_on(&self.plant)
     }
 
     /// `Err` naming `[identification]` or `[guard]` when either is set, for a policy that
@@ -1153,35 +1154,26 @@ impl Scenario {
         })
     }
 
-    /// A fresh closed loop of this scenario's policy integrated on `truth` (a Monte Carlo
-    /// draw), with the measurement noise of `[run]` seeded by `noise_seed`.
+    /// A fresh controller of this scenario's policy for a run on `truth` (a Monte Carlo
+    /// draw: an identifier reports its error against `truth`'s parameters, which it never
+    /// sees otherwise).
     ///
     /// # Errors
-    /// As [`control::Controller::new`], [`control::Identified::new`],
-    /// [`control::LowComplexityPpc::new`] and [`control::Mismatched::with_measurement_noise`];
-    /// [`control::Error::InvalidSetting`] for `[identification]` with a model-free policy.
-    pub fn closed_loop_on(
-        &self,
-        truth: &Manipulator,
-        noise_seed: u64,
-    ) -> control::Result<ScenarioLoop> {
-        let noise = &self.file.run.measurement_noise;
+    /// As [`control::Controller::new`], [`control::Identified::new`] and
+    /// [`control::LowComplexityPpc::new`]; [`control::Error::InvalidSetting`] for
+    /// `[identification]` with a model-free policy.
+    pub fn closed_loop_on(&self, truth: &Manipulator) -> control::Result<ScenarioLoop> {
         if matches!(self.file.policy, PolicySpec::Fixed {}) {
             self.without_wrappers(
                 "the fixed policy is the critic's alone: neither identification nor a guard applies",
             )?;
-            return Ok(ScenarioLoop::Fixed(
-                Mismatched::new(control::FixedCritic::new(self.controller()?), *truth)
-                    .with_measurement_noise(noise, noise_seed)?,
-            ));
+            return Ok(ScenarioLoop::Fixed(control::Fixed(self.controller()?)));
         }
         if let PolicySpec::Ppc(p) = &self.file.policy {
             self.without_wrappers("the ppc policy reads no model and has its own funnel law: neither identification nor a guard applies")?;
             let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
             let ppc = control::LowComplexityPpc::new(self.model, self.reference.clone(), cost, p)?;
-            return Ok(ScenarioLoop::Ppc(
-                Mismatched::new(ppc, *truth).with_measurement_noise(noise, noise_seed)?,
-            ));
+            return Ok(ScenarioLoop::Ppc(ppc));
         }
         let guard = self.file.guard.unwrap_or(control::GuardSettings {
             gain: 0.0,
@@ -1189,9 +1181,7 @@ impl Scenario {
         });
         let ctrl = control::FunnelGuarded::new(self.controller()?, &guard)?;
         Ok(match &self.file.identification {
-            None => ScenarioLoop::Learned(
-                Mismatched::new(ctrl, *truth).with_measurement_noise(noise, noise_seed)?,
-            ),
+            None => ScenarioLoop::Learned(ctrl),
             Some(id) => {
                 use dynamics::LinearInParameters;
                 let inner = control::Identified::new(
@@ -1201,9 +1191,7 @@ impl Scenario {
                     self.sim.trace_period,
                     self.sim.horizon,
                 )?;
-                ScenarioLoop::Identified(
-                    Mismatched::new(inner, *truth).with_measurement_noise(noise, noise_seed)?,
-                )
+                ScenarioLoop::Identified(inner)
             }
         })
     }
@@ -1212,12 +1200,12 @@ impl Scenario {
     ///
     /// # Errors
     /// Hard errors of the simulator (numerical events are outcomes in the run).
-    pub fn simulate(&self, progress: &mut dyn FnMut(f64)) -> Result<(sim::Run, f64)> {
+    pub fn simulate(&self, progress: impl sim::Observer) -> Result<(sim::Run, f64)> {
         let start = Instant::now();
         let cl = self
             .closed_loop()
             .with_context(|| format!("{}: building the controller", self.source))?;
-        let run = with_loop!(cl, cl => sim::simulate(&mut cl, &self.x0, &self.sim, progress))
+        let run = with_loop!(cl, cl => sim::simulate(&self.plant, &mut cl, &self.x0, &self.sim, progress))
             .with_context(|| format!("{}: simulation", self.source))?;
         Ok((run, start.elapsed().as_secs_f64()))
     }
@@ -1237,7 +1225,11 @@ impl Scenario {
             seed: self.file.run.seed,
             ..control::BasisPreflightSettings::default()
         };
-        let error_box = self.sim.metrics_funnel.bounds(0.0);
+        let error_box = self
+            .sim
+            .metrics_funnel
+            .as_ref()
+            .map_or_else(SVector::zeros, |f| f.bounds(0.0));
         control::basis_preflight(&self.controller()?, &error_box, &settings).map(Some)
     }
 
@@ -1435,7 +1427,11 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
 
 /// The alpha of the metrics funnel (for the `errors` figure's bands).
 fn funnel_alpha(s: &Scenario) -> Vec<f64> {
-    s.sim.metrics_funnel.alpha().to_vec()
+    s.sim
+        .metrics_funnel
+        .as_ref()
+        .map(|f| f.alpha().to_vec())
+        .unwrap_or_default()
 }
 
 /// The basis pre-flight of a learning run (SPEC §12), its warnings on stderr. A pre-flight that
@@ -1532,6 +1528,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         }
         ScenarioLoop::Identified(mut cl) => crate::reproduce::run_loop_with(
             s.name(),
+            &s.plant,
             &mut cl,
             &s.x0,
             &s.sim,
@@ -1542,7 +1539,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             figures,
             pb,
             |cl, dir, metrics| {
-                crate::identification::write_outputs(dir, cl.inner(), metrics, figures.is_some())?;
+                crate::identification::write_outputs(dir, cl, metrics, figures.is_some())?;
                 checks(metrics)
             },
         ),
@@ -1552,7 +1549,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
 /// [`crate::reproduce::run_loop_with`] with the scenario's name, start, settings and
 /// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
 #[allow(clippy::too_many_arguments)]
-fn run_in_harness<C: control::ClosedLoop<4, 2>>(
+fn run_in_harness<C: control::ControlLaw<4, 2>>(
     s: &Scenario,
     cl: &mut C,
     config: Value,
@@ -1564,6 +1561,7 @@ fn run_in_harness<C: control::ClosedLoop<4, 2>>(
 ) -> Result<SuiteOutput> {
     crate::reproduce::run_loop_with(
         s.name(),
+        &s.plant,
         cl,
         &s.x0,
         &s.sim,

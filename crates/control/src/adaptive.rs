@@ -6,7 +6,7 @@
 //! critic's `F` and `G` (its cached data of stored points are rebuilt). The estimator sees
 //! what hardware would give it: the input applied at both ends of every integration step and
 //! the state the controller was given there (with measurement noise, if the simulator adds
-//! it through [`crate::Mismatched`]); it never sees the true parameters, which are passed
+//! it through `sim::SimSettings::measurement_noise`); it never sees the true parameters, which are passed
 //! only to report the relative error.
 
 use critic::CostUndefined;
@@ -14,7 +14,7 @@ use dynamics::{ControlAffine, LinearInParameters};
 use nalgebra::{DVector, SVector};
 use serde::Serialize;
 
-use crate::controller::{ClosedLoop, Control, StageRates};
+use crate::controller::{Control, ControlLaw, StageRates};
 use crate::cost::RunningCost;
 use crate::error::Result;
 use crate::identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
@@ -128,7 +128,7 @@ const SETTLE_SLOTS: usize = 10;
 
 impl<C, S, const N: usize, const M: usize, const P: usize> Identified<C, S, N, M, P>
 where
-    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
 {
     /// Wraps `inner`; the estimator starts from `inner`'s model. `theta_true` (simulation
@@ -307,10 +307,10 @@ where
     }
 }
 
-impl<C, S, const N: usize, const M: usize, const P: usize> ClosedLoop<N, M>
+impl<C, S, const N: usize, const M: usize, const P: usize> ControlLaw<N, M>
     for Identified<C, S, N, M, P>
 where
-    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
 {
     fn parameter_count(&self) -> usize {
@@ -323,10 +323,6 @@ where
 
     fn reference(&self, t: f64) -> SVector<f64, N> {
         self.inner.reference(t)
-    }
-
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.inner.plant_rate(x, u)
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
@@ -356,7 +352,7 @@ where
         x: &SVector<f64, N>,
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
-    ) -> Result<StageRates<N, M>> {
+    ) -> Result<StageRates<M>> {
         let r = self.inner.rates(t, x, w, wdot)?;
         if !self.learning() {
             wdot.fill(0.0);
@@ -436,7 +432,7 @@ where
         Ok(())
     }
 
-    fn check_step_with(
+    fn check_step(
         &mut self,
         t: f64,
         x: &SVector<f64, N>,
@@ -444,11 +440,7 @@ where
         dt: f64,
         y_norm2: Option<f64>,
     ) -> Result<()> {
-        self.inner.check_step_with(t, x, w, dt, y_norm2)
-    }
-
-    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
-        self.inner.check_step(t, x, w, dt)
+        self.inner.check_step(t, x, w, dt, y_norm2)
     }
 
     fn cost(&self) -> &RunningCost<N, M> {
@@ -464,7 +456,13 @@ where
         self.inner.running_cost(t, x, mu)
     }
 
-    crate::controller::forward_diagnostics!(inner);
+    fn learns(&self) -> bool {
+        self.inner.learns()
+    }
+
+    fn diagnostics(&mut self) -> Option<&mut dyn crate::Diagnostics> {
+        self.inner.diagnostics()
+    }
 }
 
 impl<S, R, B, const N: usize, const M: usize, const D: usize> AdaptiveModel<S>
@@ -483,19 +481,13 @@ where
     }
 }
 
-impl<S, R, B, const N: usize, const M: usize, const D: usize> AdaptiveModel<S>
-    for crate::FixedCritic<S, R, B, N, M, D>
-where
-    S: ControlAffine<N, M> + Clone,
-    R: dynamics::Reference<N>,
-    B: critic::Basis<D>,
-{
+impl<C: AdaptiveModel<S>, S> AdaptiveModel<S> for crate::Fixed<C> {
     fn model(&self) -> &S {
-        self.controller().problem().plant()
+        self.0.model()
     }
 
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
-        self.controller_mut().set_model(model, w)
+        self.0.set_model(model, w)
     }
 }
 
@@ -515,7 +507,7 @@ impl<R: dynamics::Reference<4>> AdaptiveModel<dynamics::Manipulator>
 impl<C, S, const N: usize, const M: usize, const P: usize> AdaptiveModel<S>
     for Identified<C, S, N, M, P>
 where
-    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
 {
     fn model(&self) -> &S {

@@ -1,8 +1,8 @@
 //! Fixed-policy baselines (SPEC §7): what a control engineer would compare against.
 //!
 //! - [`FeedforwardOnly`]: `u = nu` (the paper's policy at `W0 = 0`);
-//! - [`FixedCritic`]: the policy of fixed weights (the projected LQR `W0` of SPEC §10), no
-//!   learning;
+//! - [`crate::Fixed`]`<`[`crate::Controller`]`>`: the policy of fixed weights (the projected
+//!   LQR `W0` of SPEC §10), no learning;
 //! - [`ComputedTorquePd`]: `tau = M(q)(q̈_r − K_d ė_q − K_p e_q) + (C(q, q̇) + F_d) q̇ + F_s(q̇)`;
 //! - [`crate::LowComplexityPpc`] (module `ppc`): model-free prescribed performance control
 //!   (SPEC §11).
@@ -10,11 +10,10 @@
 //! Each is judged by a [`RunningCost`] (for the reproduction: the `pp` suite's PP cost), with
 //! `mu = u − nu`. None learns, so a funnel violation does not end its run.
 
-use critic::Basis;
 use dynamics::{ControlAffine, Manipulator, Reference};
 use nalgebra::{DVector, Matrix2, SVector, Vector2};
 
-use crate::controller::{ClosedLoop, Control, Controller};
+use crate::controller::{Control, ControlLaw};
 use crate::cost::RunningCost;
 use crate::error::{Error, Result};
 use crate::problem::TrackingProblem;
@@ -52,7 +51,7 @@ where
     }
 }
 
-impl<S, R, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
+impl<S, R, const N: usize, const M: usize, const D: usize> ControlLaw<N, M>
     for FeedforwardOnly<S, R, N, M, D>
 where
     S: ControlAffine<N, M>,
@@ -67,9 +66,6 @@ where
     fn reference(&self, t: f64) -> SVector<f64, N> {
         self.problem.reference().x_r(t)
     }
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.problem.plant().xdot(x, u)
-    }
     fn control(&mut self, t: f64, _x: &SVector<f64, N>, _w: &DVector<f64>) -> Result<Control<M>> {
         let nu = self.problem.feedforward(&self.problem.reference().x_r(t))?;
         finite_control(
@@ -83,72 +79,6 @@ where
     }
     fn cost(&self) -> &RunningCost<N, M> {
         self.problem.cost()
-    }
-    fn learns(&self) -> bool {
-        false
-    }
-    /// No state besides `(t, x, w)`: the end-point rates are always reusable.
-    fn evaluation_epoch(&self) -> Option<u64> {
-        Some(0)
-    }
-}
-
-/// A [`Controller`]'s policy with its weights frozen at `W0` (no recording, no learning). The
-/// cost it is judged by is the controller's.
-pub struct FixedCritic<S, R, B, const N: usize, const M: usize, const D: usize>
-where
-    B: Basis<D>,
-{
-    inner: Controller<S, R, B, N, M, D>,
-}
-
-impl<S, R, B, const N: usize, const M: usize, const D: usize> FixedCritic<S, R, B, N, M, D>
-where
-    S: ControlAffine<N, M>,
-    R: Reference<N>,
-    B: Basis<D>,
-{
-    /// Freezes `controller` at its initial weights.
-    #[must_use]
-    pub fn new(controller: Controller<S, R, B, N, M, D>) -> Self {
-        Self { inner: controller }
-    }
-
-    /// The wrapped controller.
-    pub fn controller(&self) -> &Controller<S, R, B, N, M, D> {
-        &self.inner
-    }
-
-    /// The wrapped controller, mutably (e.g. to replace its model).
-    pub fn controller_mut(&mut self) -> &mut Controller<S, R, B, N, M, D> {
-        &mut self.inner
-    }
-}
-
-impl<S, R, B, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
-    for FixedCritic<S, R, B, N, M, D>
-where
-    S: ControlAffine<N, M>,
-    R: Reference<N>,
-    B: Basis<D>,
-{
-    fn parameter_count(&self) -> usize {
-        self.inner.parameter_count()
-    }
-    fn initial_parameters(&self) -> DVector<f64> {
-        self.inner.initial_parameters()
-    }
-    fn reference(&self, t: f64) -> SVector<f64, N> {
-        ClosedLoop::reference(&self.inner, t)
-    }
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.inner.plant_rate(x, u)
-    }
-    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
-        self.inner.control_with(t, x, w)
-    }
-    fn cost(&self) -> &RunningCost<N, M> {
-        ClosedLoop::cost(&self.inner)
     }
     fn learns(&self) -> bool {
         false
@@ -218,7 +148,7 @@ impl<R: Reference<4>> ComputedTorquePd<R> {
     }
 }
 
-impl<R: Reference<4>> ClosedLoop<4, 2> for ComputedTorquePd<R> {
+impl<R: Reference<4>> ControlLaw<4, 2> for ComputedTorquePd<R> {
     fn parameter_count(&self) -> usize {
         0
     }
@@ -227,9 +157,6 @@ impl<R: Reference<4>> ClosedLoop<4, 2> for ComputedTorquePd<R> {
     }
     fn reference(&self, t: f64) -> SVector<f64, 4> {
         self.problem.reference().x_r(t)
-    }
-    fn plant_rate(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
-        self.problem.plant().xdot(x, u)
     }
     fn control(&mut self, t: f64, x: &SVector<f64, 4>, _w: &DVector<f64>) -> Result<Control<2>> {
         let plant = self.problem.plant();

@@ -28,37 +28,34 @@ pub struct Control<const M: usize> {
     pub nu: SVector<f64, M>,
 }
 
-/// What one evaluation of the closed loop's right-hand side gives at `(t, x, w)` (one RK4
-/// stage, [`ClosedLoop::rates`]); `wdot` goes to the caller's buffer.
+/// What one evaluation of the controller at `(t, x, w)` gives (one RK4 stage,
+/// [`ControlLaw::rates`]); `wdot` goes to the caller's buffer. The plant rate is not here: the
+/// simulator integrates its own (true) plant at the input.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StageRates<const N: usize, const M: usize> {
+pub struct StageRates<const M: usize> {
     /// The input at the point.
     pub control: Control<M>,
-    /// The plant rate `xdot = f(x) + g(x) u`.
-    pub xdot: SVector<f64, N>,
     /// The running cost `r(eta, mu, t)` when it was evaluated (always for a learner, whose
-    /// undefined cost is an error of [`ClosedLoop::rates`]); `None`: not evaluated.
+    /// undefined cost is an error of [`ControlLaw::rates`]); `None`: not evaluated.
     pub theta: Option<f64>,
-    /// `|Y|²` of the current point when the loop computed it (a learner's critic does), for
-    /// [`ClosedLoop::check_step_with`]; `None`: not known.
+    /// `|Y|²` of the current point when the controller computed it (a learner's critic does),
+    /// for [`ControlLaw::check_step`]; `None`: not known.
     pub y_norm2: Option<f64>,
-    /// `x_r(t)` when the loop computed it; `None`: not computed.
-    pub reference: Option<SVector<f64, N>>,
 }
 
-/// [`ClosedLoop::rates`] from the separate methods, in the order the simulator has always
-/// called them: [`control`](ClosedLoop::control), for a learner
-/// [`running_cost`](ClosedLoop::running_cost), [`parameter_rate`](ClosedLoop::parameter_rate),
-/// [`plant_rate`](ClosedLoop::plant_rate).
+/// [`ControlLaw::rates`] from the separate methods, in the order the simulator has always
+/// called them: [`control`](ControlLaw::control), for a learner
+/// [`running_cost`](ControlLaw::running_cost), then
+/// [`parameter_rate`](ControlLaw::parameter_rate).
 fn separate_rates<C, const N: usize, const M: usize>(
     cl: &mut C,
     t: f64,
     x: &SVector<f64, N>,
     w: &DVector<f64>,
     wdot: &mut DVector<f64>,
-) -> Result<StageRates<N, M>>
+) -> Result<StageRates<M>>
 where
-    C: ClosedLoop<N, M> + ?Sized,
+    C: ControlLaw<N, M> + ?Sized,
 {
     let control = cl.control(t, x, w)?;
     let theta = if cl.learns() {
@@ -69,10 +66,8 @@ where
     cl.parameter_rate(t, x, w, wdot)?;
     Ok(StageRates {
         control,
-        xdot: cl.plant_rate(x, &control.u),
         theta,
         y_norm2: None,
-        reference: None,
     })
 }
 
@@ -110,19 +105,29 @@ pub struct BufferStatus {
     pub sigma_min: f64,
 }
 
-/// A closed loop the simulator can integrate: the plant, the reference, a (possibly learning)
-/// policy with parameters `w` (integrated by the simulator together with `x`), and the running
-/// cost it is judged by. Implemented by [`Controller`] and the baselines; users can add their
-/// own. All per-step methods take `&mut self` so that implementations can keep workspaces.
-pub trait ClosedLoop<const N: usize, const M: usize> {
-    /// Number of parameters `w` (0 for a fixed policy without parameters).
-    fn parameter_count(&self) -> usize;
-    /// `w(0)`.
-    fn initial_parameters(&self) -> DVector<f64>;
-    /// `x_r(t)`.
+/// A controller the simulator can run against a plant: a reference, a (possibly learning)
+/// policy with parameters `w` (integrated by the simulator together with the plant's state),
+/// and the running cost it is judged by. The plant is not part of it: [`sim::simulate`] is
+/// given the true plant separately, so that a model mismatch is the normal case.
+///
+/// Implemented by [`Controller`] and the baselines; users can add their own: `reference`,
+/// `control` and `cost` are required, everything else has a default for a fixed policy
+/// without parameters. All per-step methods take `&mut self` so that implementations can
+/// keep workspaces. The cold-path buffer diagnostics are on [`Diagnostics`], reached through
+/// [`ControlLaw::diagnostics`].
+///
+/// [`sim::simulate`]: https://docs.rs/prescribed-sim
+pub trait ControlLaw<const N: usize, const M: usize> {
+    /// Number of parameters `w`. Provided: 0 (a fixed policy without parameters).
+    fn parameter_count(&self) -> usize {
+        0
+    }
+    /// `w(0)`. Provided: zeros of [`parameter_count`](Self::parameter_count).
+    fn initial_parameters(&self) -> DVector<f64> {
+        DVector::zeros(self.parameter_count())
+    }
+    /// `x_r(t)`, the reference state at `t` (s).
     fn reference(&self, t: f64) -> SVector<f64, N>;
-    /// `xdot = f(x) + g(x) u`.
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N>;
     /// The input at `(t, x)` with parameters `w`.
     ///
     /// # Errors
@@ -144,16 +149,16 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         out.fill(0.0);
         Ok(())
     }
-    /// The whole right-hand side at `(t, x, w)`: `wdot` into `wdot` (length
-    /// [`parameter_count`](Self::parameter_count)) and the rest in [`StageRates`]. This is what
-    /// the simulator calls at every RK4 stage and end point.
+    /// Everything the simulator needs at one RK4 stage or end point `(t, x, w)`: `wdot` into
+    /// `wdot` (length [`parameter_count`](Self::parameter_count)) and the rest in
+    /// [`StageRates`].
     ///
     /// Provided: [`control`](Self::control), for a learner
     /// [`running_cost`](Self::running_cost) (an undefined cost is
-    /// [`Error::CostUndefined`]), [`parameter_rate`](Self::parameter_rate) and
-    /// [`plant_rate`](Self::plant_rate), in that order. Override it to share the work of one
-    /// point (as [`Controller`] does: one critic evaluation gives `mu`, `Theta`, `|Y|²` and
-    /// `wdot`); an override must give the values and the errors of the provided version.
+    /// [`Error::CostUndefined`]), then [`parameter_rate`](Self::parameter_rate). Override it to
+    /// share the work of one point (as [`Controller`] does: one critic evaluation gives `mu`,
+    /// `Theta`, `|Y|²` and `wdot`); an override must give the values and the errors of the
+    /// provided version.
     ///
     /// # Errors
     /// The first error of the calls above.
@@ -163,7 +168,7 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         x: &SVector<f64, N>,
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
-    ) -> Result<StageRates<N, M>> {
+    ) -> Result<StageRates<M>> {
         separate_rates(self, t, x, w, wdot)
     }
     /// A token of the state, other than `(t, x, w)`, that [`rates`](Self::rates) depends on
@@ -182,21 +187,13 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         let _ = (t, x, w);
         Ok(())
     }
-    /// Checks that an explicit step of `dt` (s) is stable for the parameter law.
+    /// Checks that an explicit step of `dt` (s) is stable for the parameter law; `y_norm2` is
+    /// `|Y|²` at `(t, x, w)` when already known ([`StageRates::y_norm2`] of the same point).
+    /// Provided: always stable.
     ///
     /// # Errors
     /// [`critic::Error::StepTooLarge`] (wrapped) when it is not.
-    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
-        let _ = (t, x, w, dt);
-        Ok(())
-    }
-    /// [`check_step`](Self::check_step) when `|Y|²` at `(t, x, w)` may already be known (from
-    /// [`StageRates::y_norm2`] of the same point). Provided: ignores `y_norm2` and calls
-    /// `check_step`.
-    ///
-    /// # Errors
-    /// As [`check_step`](Self::check_step).
-    fn check_step_with(
+    fn check_step(
         &mut self,
         t: f64,
         x: &SVector<f64, N>,
@@ -204,10 +201,11 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         dt: f64,
         y_norm2: Option<f64>,
     ) -> Result<()> {
-        let _ = y_norm2;
-        self.check_step(t, x, w, dt)
+        let _ = (t, x, w, dt, y_norm2);
+        Ok(())
     }
-    /// The running cost the loop is judged by.
+    /// The running cost the controller is judged by (its error funnel, when it has one, is the
+    /// funnel of the simulator's metrics and pre-flight).
     fn cost(&self) -> &RunningCost<N, M>;
     /// `r(eta, mu, t)` at `x`, with `eta = [x − x_r(t); x_r(t)]`.
     ///
@@ -222,95 +220,78 @@ pub trait ClosedLoop<const N: usize, const M: usize> {
         let x_r = self.reference(t);
         self.cost().evaluate(&(x - x_r), &x_r, mu, t)
     }
-    /// Whether `w` changes (a learner ends its run at a barrier crossing; a fixed policy goes on).
-    fn learns(&self) -> bool;
-    /// Buffer summary for the trace (cached; see the implementation). `None` without a buffer.
-    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
-        let _ = (t, w);
-        None
+    /// Whether `w` changes (a learner ends its run at a barrier crossing; a fixed policy goes
+    /// on). Provided: `false`.
+    fn learns(&self) -> bool {
+        false
     }
-    /// Full buffer diagnostics with parameters `w`. `None` without a buffer.
-    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
-        let _ = w;
-        None
-    }
-    /// Swaps made by the recorder so far. `None` without a buffer.
-    fn buffer_swaps(&self) -> Option<usize> {
-        None
-    }
-    /// Capacity of the buffer. `None` without a buffer.
-    fn buffer_capacity(&self) -> Option<usize> {
-        None
-    }
-    /// RMS of the Bellman residuals over the stored points at `w`. `None` without a buffer.
-    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
-        let _ = w;
-        None
-    }
-    /// The replay reading, if the loop learns from a buffer.
-    fn replay(&self) -> Option<critic::Replay> {
-        None
-    }
-    /// The recorder, if the loop learns from a buffer.
-    fn recorder(&self) -> Option<critic::RecorderKind> {
+    /// The cold-path diagnostics of the controller's experience buffer, if it has one.
+    /// Provided: `None`.
+    fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {
         None
     }
 }
 
-/// The cold-path methods of [`ClosedLoop`] (`learns` and the buffer's diagnostics) of a
-/// wrapper that only forwards them to its field `$inner`.
-macro_rules! forward_diagnostics {
-    ($inner:ident) => {
-        fn learns(&self) -> bool {
-            self.$inner.learns()
-        }
-
-        fn buffer_status(
-            &mut self,
-            t: f64,
-            w: &nalgebra::DVector<f64>,
-        ) -> Option<$crate::controller::BufferStatus> {
-            self.$inner.buffer_status(t, w)
-        }
-
-        fn buffer_diagnostics(
-            &mut self,
-            w: &nalgebra::DVector<f64>,
-        ) -> Option<$crate::error::Result<critic::BufferDiagnostics>> {
-            self.$inner.buffer_diagnostics(w)
-        }
-
-        fn buffer_swaps(&self) -> Option<usize> {
-            self.$inner.buffer_swaps()
-        }
-
-        fn buffer_capacity(&self) -> Option<usize> {
-            self.$inner.buffer_capacity()
-        }
-
-        fn hjb_residual_rms(
-            &mut self,
-            w: &nalgebra::DVector<f64>,
-        ) -> Option<$crate::error::Result<f64>> {
-            self.$inner.hjb_residual_rms(w)
-        }
-
-        fn replay(&self) -> Option<critic::Replay> {
-            self.$inner.replay()
-        }
-
-        fn recorder(&self) -> Option<critic::RecorderKind> {
-            self.$inner.recorder()
-        }
-    };
+/// The cold-path diagnostics of a learner's experience buffer (the trace's rank columns and
+/// the metrics' `buffer` section), reached through [`ControlLaw::diagnostics`].
+pub trait Diagnostics {
+    /// Buffer summary for the trace at `t` (s) with parameters `w` (cached; see the
+    /// implementation).
+    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus>;
+    /// Full buffer diagnostics with parameters `w`.
+    ///
+    /// # Errors
+    /// The critic's.
+    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Result<BufferDiagnostics>;
+    /// Swaps made by the recorder so far.
+    fn buffer_swaps(&self) -> usize;
+    /// Capacity of the buffer (points).
+    fn buffer_capacity(&self) -> usize;
+    /// RMS of the Bellman residuals over the stored points at `w`.
+    ///
+    /// # Errors
+    /// The critic's.
+    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Result<f64>;
+    /// The replay reading.
+    fn replay(&self) -> critic::Replay;
+    /// The recorder.
+    fn recorder(&self) -> critic::RecorderKind;
 }
-pub(crate) use forward_diagnostics;
+
+/// A fixed policy: `inner` with its parameters frozen at `w(0)` (no parameter rate, no
+/// recording, no step check, no buffer diagnostics). `Fixed<Controller>` is the critic's
+/// policy at fixed weights (the projected LQR `W0` of SPEC §10, or a learning run's final
+/// weights), judged by the controller's cost; a barrier crossing does not end its run.
+#[derive(Debug, Clone)]
+pub struct Fixed<C>(pub C);
+
+impl<C: ControlLaw<N, M>, const N: usize, const M: usize> ControlLaw<N, M> for Fixed<C> {
+    fn parameter_count(&self) -> usize {
+        self.0.parameter_count()
+    }
+    fn initial_parameters(&self) -> DVector<f64> {
+        self.0.initial_parameters()
+    }
+    fn reference(&self, t: f64) -> SVector<f64, N> {
+        self.0.reference(t)
+    }
+    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
+        self.0.control(t, x, w)
+    }
+    fn cost(&self) -> &RunningCost<N, M> {
+        self.0.cost()
+    }
+    /// Depends on nothing but `(t, x, w)`.
+    fn evaluation_epoch(&self) -> Option<u64> {
+        Some(0)
+    }
+}
 
 /// The prescribed-performance adaptive-critic tracking controller: plant, reference, running
 /// cost, basis, buffer and update law, and the weights `W`.
 ///
 /// For a discrete-time loop (hardware): [`Controller::u`] then [`Controller::update`] each
-/// period, without heap allocation. For simulation: the [`ClosedLoop`] implementation, where
+/// period, without heap allocation. For simulation: the [`ControlLaw`] implementation, where
 /// the simulator owns `W`.
 pub struct Controller<S, R, B, const N: usize, const M: usize, const D: usize>
 where
@@ -325,7 +306,7 @@ where
     /// Index `k` of the next recording instant `k * record_period`.
     next_record: u64,
     buffer_changed: bool,
-    /// Bumped whenever the buffer may have changed ([`ClosedLoop::evaluation_epoch`]).
+    /// Bumped whenever the buffer may have changed ([`ControlLaw::evaluation_epoch`]).
     epoch: u64,
     status: Option<(f64, BufferStatus)>,
 }
@@ -363,23 +344,88 @@ where
 {
     /// Validates `settings` against the sizes and builds the controller; computes `W0`.
     ///
+    /// `D = 2N` (the critic's input is `eta = [e; x_r]`) is checked at compile time: a basis
+    /// of another dimension does not build.
+    ///
+    /// ```compile_fail
+    /// // A 6-dimensional basis for the 4-state manipulator (eta has 8 components).
+    /// let settings = control::ControllerSettings::pp();
+    /// let _ = control::Controller::<_, _, _, 4, 2, 6>::new(
+    ///     dynamics::Manipulator::paper(),
+    ///     dynamics::PaperReference,
+    ///     critic::PolynomialBasis::<6>::quadratic().expect("a basis"),
+    ///     &settings,
+    /// );
+    /// ```
+    ///
     /// # Errors
-    /// [`Error::DimensionMismatch`] (`D != 2N`, a settings vector or `W0` of the wrong
-    /// length), [`Error::InvalidSetting`], and the wrapped errors of the critic (law, buffer,
-    /// CARE) and of `ppf`.
+    /// [`Error::DimensionMismatch`] (a settings vector or `W0` of the wrong length),
+    /// [`Error::InvalidSetting`], and the wrapped errors of the critic (law, buffer, CARE) and
+    /// of `ppf`.
     pub fn new(plant: S, reference: R, basis: B, settings: &ControllerSettings) -> Result<Self>
     where
         S: Linearise<N, M>,
     {
+        Self::build(
+            plant,
+            reference,
+            basis,
+            settings,
+            |problem, valid, basis| match lqr_design(problem.plant(), valid)? {
+                Some((_, p)) => project_value(basis, problem.reference(), &p, PROJECTION_SPAN),
+                None => Ok(DVector::zeros(basis.len())),
+            },
+        )
+    }
+
+    /// [`Controller::new`] for a plant without a linearisation ([`Linearise`]): the initial
+    /// weights must be [`InitialWeights::Zero`] or [`InitialWeights::Given`].
+    ///
+    /// # Errors
+    /// As [`Controller::new`]; [`Error::InvalidSetting`] (`initial_weights`) for an LQR start,
+    /// which needs the linearisation.
+    pub fn with_initial_weights(
+        plant: S,
+        reference: R,
+        basis: B,
+        settings: &ControllerSettings,
+    ) -> Result<Self> {
+        Self::build(plant, reference, basis, settings, |_, _, _| {
+            Err(crate::error::invalid(
+                "initial_weights",
+                f64::NAN,
+                "an LQR start needs the plant's linearisation (dynamics: implement \
+                 control::Linearise and use Controller::new), or give W0 as zero or given",
+            ))
+        })
+    }
+
+    /// The common part of the constructors; `lqr` computes an LQR `W0`.
+    fn build(
+        plant: S,
+        reference: R,
+        basis: B,
+        settings: &ControllerSettings,
+        lqr: impl FnOnce(
+            &TrackingProblem<S, R, N, M, D>,
+            &crate::settings::ValidSettings<N, M>,
+            &B,
+        ) -> Result<DVector<f64>>,
+    ) -> Result<Self> {
+        const {
+            assert!(
+                D == 2 * N,
+                "the basis dimension D must be 2 N (eta = [e; x_r])"
+            )
+        };
         let valid = settings.validate::<N, M>()?;
+        // The sizes first: the LQR projection below works on eta of dimension D = 2N.
+        let problem = TrackingProblem::new(plant, reference, valid.cost().clone())?;
         let w0 = match &settings.initial_weights {
             InitialWeights::Zero => DVector::zeros(basis.len()),
             InitialWeights::Given(w) => DVector::from_column_slice(w),
             InitialWeights::Lqr { .. } | InitialWeights::LqrPp { .. } => {
-                match lqr_design(&plant, &valid)? {
-                    Some((_, p)) => project_value(&basis, &reference, &p, PROJECTION_SPAN)?,
-                    None => DVector::zeros(basis.len()),
-                }
+                lqr(&problem, &valid, &basis)?
             }
         };
         if w0.len() != basis.len() {
@@ -389,7 +435,6 @@ where
                 got: w0.len(),
             });
         }
-        let problem = TrackingProblem::new(plant, reference, valid.cost().clone())?;
         let n = basis.len();
         let mut critic = Critic::new(basis, settings.law.clone(), settings.buffer, *valid.r())?;
         critic.set_anchor(&w0)?;
@@ -597,7 +642,7 @@ where
         Ok(())
     }
 
-    /// [`ClosedLoop::rates`] from one point evaluation ([`TrackingProblem::point`]) and one
+    /// [`ControlLaw::rates`] from one point evaluation ([`TrackingProblem::point`]) and one
     /// critic evaluation ([`Critic::wdot`], whose `mu` is the policy's): `u = mu + nu`.
     fn shared_rates(
         &mut self,
@@ -605,7 +650,7 @@ where
         x: &SVector<f64, N>,
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
-    ) -> Result<StageRates<N, M>> {
+    ) -> Result<StageRates<M>> {
         check_state(t, x)?;
         let point = self.problem.point(t, x)?;
         let ev = self.critic.wdot(&point, point.eta(), t, w, wdot)?;
@@ -620,15 +665,13 @@ where
         }
         Ok(StageRates {
             control: Control { u, mu: ev.mu, nu },
-            xdot: point.plant_rate(&u),
             theta: Some(ev.theta),
             y_norm2: Some(ev.y_norm2),
-            reference: Some(*point.x_r()),
         })
     }
 }
 
-impl<S, R, B, const N: usize, const M: usize, const D: usize> ClosedLoop<N, M>
+impl<S, R, B, const N: usize, const M: usize, const D: usize> ControlLaw<N, M>
     for Controller<S, R, B, N, M, D>
 where
     S: ControlAffine<N, M>,
@@ -645,10 +688,6 @@ where
 
     fn reference(&self, t: f64) -> SVector<f64, N> {
         self.problem.reference().x_r(t)
-    }
-
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.problem.plant().xdot(x, u)
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
@@ -676,7 +715,7 @@ where
         x: &SVector<f64, N>,
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
-    ) -> Result<StageRates<N, M>> {
+    ) -> Result<StageRates<M>> {
         match self.shared_rates(t, x, w, wdot) {
             Ok(r) => Ok(r),
             Err(_) => separate_rates(self, t, x, w, wdot),
@@ -693,15 +732,8 @@ where
         self.offer_if_due(t, &eta, Some(w))
     }
 
-    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
-        let eta = self.problem.eta(t, x);
-        let ev = self.critic.evaluate(&self.problem, &eta, t, w)?;
-        self.critic.check_step(dt, ev.y_norm2)?;
-        Ok(())
-    }
-
     /// With `y_norm2` known, the critic's check without re-evaluating the point.
-    fn check_step_with(
+    fn check_step(
         &mut self,
         t: f64,
         x: &SVector<f64, N>,
@@ -709,13 +741,15 @@ where
         dt: f64,
         y_norm2: Option<f64>,
     ) -> Result<()> {
-        match y_norm2 {
-            Some(y) => {
-                self.critic.check_step(dt, y)?;
-                Ok(())
+        let y = match y_norm2 {
+            Some(y) => y,
+            None => {
+                let eta = self.problem.eta(t, x);
+                self.critic.evaluate(&self.problem, &eta, t, w)?.y_norm2
             }
-            None => self.check_step(t, x, w, dt),
-        }
+        };
+        self.critic.check_step(dt, y)?;
+        Ok(())
     }
 
     fn cost(&self) -> &RunningCost<N, M> {
@@ -736,6 +770,18 @@ where
         true
     }
 
+    fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {
+        Some(self)
+    }
+}
+
+impl<S, R, B, const N: usize, const M: usize, const D: usize> Diagnostics
+    for Controller<S, R, B, N, M, D>
+where
+    S: ControlAffine<N, M>,
+    R: Reference<N>,
+    B: Basis<D>,
+{
     /// Recomputed when the buffer changed since the last call, and in the `Reevaluated`
     /// reading (rows depend on `W`) at most every [`DIAGNOSTICS_PERIOD`]; otherwise cached.
     fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<BufferStatus> {
@@ -747,7 +793,7 @@ where
             }
         };
         if stale {
-            if let Some(Ok(d)) = self.buffer_diagnostics(w) {
+            if let Ok(d) = self.buffer_diagnostics(w) {
                 self.status = Some((
                     t,
                     BufferStatus {
@@ -764,35 +810,27 @@ where
         self.status.map(|(_, s)| s)
     }
 
-    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Option<Result<BufferDiagnostics>> {
-        Some(
-            self.critic
-                .diagnostics(&self.problem, w)
-                .map_err(Error::from),
-        )
+    fn buffer_diagnostics(&mut self, w: &DVector<f64>) -> Result<BufferDiagnostics> {
+        Ok(self.critic.diagnostics(&self.problem, w)?)
     }
 
-    fn buffer_swaps(&self) -> Option<usize> {
-        Some(self.critic.buffer().swaps())
+    fn buffer_swaps(&self) -> usize {
+        self.critic.buffer().swaps()
     }
 
-    fn buffer_capacity(&self) -> Option<usize> {
-        Some(self.critic.buffer().capacity())
+    fn buffer_capacity(&self) -> usize {
+        self.critic.buffer().capacity()
     }
 
-    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<Result<f64>> {
-        Some(
-            self.critic
-                .hjb_residual_rms(&self.problem, w)
-                .map_err(Error::from),
-        )
+    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Result<f64> {
+        Ok(self.critic.hjb_residual_rms(&self.problem, w)?)
     }
 
-    fn replay(&self) -> Option<critic::Replay> {
-        Some(self.settings.buffer.replay)
+    fn replay(&self) -> critic::Replay {
+        self.settings.buffer.replay
     }
 
-    fn recorder(&self) -> Option<critic::RecorderKind> {
-        Some(self.settings.buffer.recorder)
+    fn recorder(&self) -> critic::RecorderKind {
+        self.settings.buffer.recorder
     }
 }

@@ -26,7 +26,7 @@ use nalgebra::{DVector, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::adaptive::AdaptiveModel;
-use crate::controller::{ClosedLoop, Control, StageRates};
+use crate::controller::{Control, ControlLaw, StageRates};
 use crate::cost::RunningCost;
 use crate::error::{invalid, Result};
 
@@ -150,9 +150,9 @@ impl<C, S> FunnelGuarded<C, S> {
     }
 }
 
-impl<C, S, const N: usize, const M: usize> ClosedLoop<N, M> for FunnelGuarded<C, S>
+impl<C, S, const N: usize, const M: usize> ControlLaw<N, M> for FunnelGuarded<C, S>
 where
-    C: ClosedLoop<N, M> + AdaptiveModel<S>,
+    C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: ControlAffine<N, M>,
 {
     fn parameter_count(&self) -> usize {
@@ -165,10 +165,6 @@ where
 
     fn reference(&self, t: f64) -> SVector<f64, N> {
         self.inner.reference(t)
-    }
-
-    fn plant_rate(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
-        self.inner.plant_rate(x, u)
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
@@ -190,24 +186,22 @@ where
         self.inner.parameter_rate(t, x, w, out)
     }
 
-    /// The inner rates with the guard added to the input (and the model's `xdot` at it; a
-    /// wrapper that integrates a true plant replaces it).
+    /// The inner rates with the guard added to the input.
     fn rates(
         &mut self,
         t: f64,
         x: &SVector<f64, N>,
         w: &DVector<f64>,
         wdot: &mut DVector<f64>,
-    ) -> Result<StageRates<N, M>> {
+    ) -> Result<StageRates<M>> {
         let mut r = self.inner.rates(t, x, w, wdot)?;
-        let x_r = r.reference.unwrap_or_else(|| self.inner.reference(t));
+        let x_r = self.inner.reference(t);
         let g = self.guard(self.inner.cost(), self.inner.model(), t, x, &x_r);
         // `theta` stays the critic's (its own policy's cost, what it learns from); the
         // simulator's comparison cost sees the applied `mu`, guard included.
         if g.iter().any(|v| v.abs() > 0.0) {
             r.control.u += g;
             r.control.mu += g;
-            r.xdot = self.inner.plant_rate(x, &r.control.u);
         }
         Ok(r)
     }
@@ -220,7 +214,7 @@ where
         self.inner.before_step(t, x, w)
     }
 
-    fn check_step_with(
+    fn check_step(
         &mut self,
         t: f64,
         x: &SVector<f64, N>,
@@ -228,11 +222,7 @@ where
         dt: f64,
         y_norm2: Option<f64>,
     ) -> Result<()> {
-        self.inner.check_step_with(t, x, w, dt, y_norm2)
-    }
-
-    fn check_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>, dt: f64) -> Result<()> {
-        self.inner.check_step(t, x, w, dt)
+        self.inner.check_step(t, x, w, dt, y_norm2)
     }
 
     fn cost(&self) -> &RunningCost<N, M> {
@@ -248,7 +238,13 @@ where
         self.inner.running_cost(t, x, mu)
     }
 
-    crate::controller::forward_diagnostics!(inner);
+    fn learns(&self) -> bool {
+        self.inner.learns()
+    }
+
+    fn diagnostics(&mut self) -> Option<&mut dyn crate::Diagnostics> {
+        self.inner.diagnostics()
+    }
 }
 
 impl<C, S> AdaptiveModel<S> for FunnelGuarded<C, S>

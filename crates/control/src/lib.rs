@@ -19,8 +19,9 @@
 //! [`Controller`] = tracking problem + critic (basis, buffer, law) + weights `W`, built from
 //! [`ControllerSettings`] (serde; the paper's and the working configurations as named
 //! constructors). It runs in a discrete-time loop ([`Controller::u`], [`Controller::update`])
-//! and, through the [`ClosedLoop`] trait it shares with the [`baselines`] (among them the
-//! model-free prescribed performance law [`LowComplexityPpc`], SPEC §11), in the simulator.
+//! and, through the [`ControlLaw`] trait it shares with the [`baselines`] (among them the
+//! model-free prescribed performance law [`LowComplexityPpc`], SPEC §11) and [`Fixed`] (a
+//! policy at frozen weights), in the simulator, which integrates the true plant separately.
 //!
 //! # Before a run
 //!
@@ -41,25 +42,23 @@ mod error;
 pub mod guard;
 pub mod identification;
 pub mod initial;
-mod mismatch;
 mod ppc;
 mod preflight;
 mod problem;
 mod settings;
 
 pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Identified};
-pub use baselines::{ComputedTorquePd, FeedforwardOnly, FixedCritic};
+pub use baselines::{ComputedTorquePd, FeedforwardOnly};
 pub use basis_check::{basis_preflight, BasisPreflight, BasisPreflightSettings};
 pub use controller::{
-    BufferStatus, ClosedLoop, Control, Controller, ManipulatorController, StageRates,
-    DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
+    BufferStatus, Control, ControlLaw, Controller, Diagnostics, Fixed, ManipulatorController,
+    StageRates, DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
 };
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::Linearise;
-pub use mismatch::Mismatched;
 pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
 pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};

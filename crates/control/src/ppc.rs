@@ -61,7 +61,7 @@ use nalgebra::{DVector, SVector, Vector2};
 use ppf::{AnyPpf, Ppf, PpfSpec};
 use serde::{Deserialize, Serialize};
 
-use crate::controller::{ClosedLoop, Control};
+use crate::controller::{Control, ControlLaw};
 use crate::cost::RunningCost;
 use crate::error::{invalid, Error, Result};
 use crate::problem::TrackingProblem;
@@ -236,9 +236,8 @@ fn transformed(what: &str, i0: usize, t: f64, e: f64, bound: f64) -> Result<(f64
     })
 }
 
-/// The PPC law as a closed loop on a plant `S` (4 states `[q; q̇]`, 2 torques). The law never
-/// looks at `S`: the [`TrackingProblem`] carries the reference, the plant the simulator
-/// integrates (wrap in [`crate::Mismatched`] for another true plant) and the feedforward
+/// The PPC law as a controller for a plant `S` (4 states `[q; q̇]`, 2 torques). The law never
+/// looks at `S`: the [`TrackingProblem`] carries the reference, the model plant and the feedforward
 /// `ν(x_r)` of the model, used only for the bookkeeping `μ = τ − ν` that the running cost (the
 /// suites' PP cost) is evaluated with, as for every baseline. It does not learn, so a
 /// violation of the judged funnel does not end its run; its own law's being undefined does.
@@ -280,7 +279,7 @@ where
     }
 }
 
-impl<S, R> ClosedLoop<4, 2> for LowComplexityPpc<S, R>
+impl<S, R> ControlLaw<4, 2> for LowComplexityPpc<S, R>
 where
     S: ControlAffine<4, 2>,
     R: Reference<4>,
@@ -293,9 +292,6 @@ where
     }
     fn reference(&self, t: f64) -> SVector<f64, 4> {
         self.problem.reference().x_r(t)
-    }
-    fn plant_rate(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
-        self.problem.plant().xdot(x, u)
     }
     fn control(&mut self, t: f64, x: &SVector<f64, 4>, _w: &DVector<f64>) -> Result<Control<2>> {
         let x_r = self.problem.reference().x_r(t);

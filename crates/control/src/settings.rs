@@ -78,6 +78,9 @@ pub enum ReferencePpf {
     SameAsError,
     /// Its own PPFs (N), e.g. constant `rho_0` (the loose barrier of SPEC §10).
     Own(Vec<PpfSpec>),
+    /// No reference barrier: the cost is the error barrier alone (`beta` and `h` are unused,
+    /// and the pre-flight checks no reference bound).
+    None,
 }
 
 /// Initial critic weights `W0`.
@@ -313,30 +316,33 @@ impl PrescribedSettings {
         Ok(Funnel::new(alpha, rho)?)
     }
 
-    /// The reference funnel `|x_ri| < beta_i rho_ri(t)`.
+    /// The reference funnel `|x_ri| < beta_i rho_ri(t)`; `None` for [`ReferencePpf::None`].
     ///
     /// # Errors
     /// Wrong lengths, or a PPF / `beta` out of its domain.
-    pub fn reference_funnel<const N: usize>(&self) -> Result<Funnel<N>> {
-        let beta = to_array::<N>("prescribed.beta", &self.beta)?;
+    pub fn reference_funnel<const N: usize>(&self) -> Result<Option<Funnel<N>>> {
         let rho = match &self.reference_ppf {
             ReferencePpf::SameAsError => build_ppfs::<N>("prescribed.rho", &self.rho)?,
             ReferencePpf::Own(specs) => build_ppfs::<N>("prescribed.reference_ppf", specs)?,
+            ReferencePpf::None => return Ok(None),
         };
+        let beta = to_array::<N>("prescribed.beta", &self.beta)?;
         // The funnel names its weights `alpha[i]`; here they are `beta[i]`.
-        Funnel::new(beta, rho).map_err(|e| match e {
-            ppf::Error::InvalidParameter {
-                name,
-                value,
-                reason,
-            } => ppf::Error::InvalidParameter {
-                name: name.replacen("alpha[", "beta[", 1),
-                value,
-                reason,
-            }
-            .into(),
-            other => other.into(),
-        })
+        Funnel::new(beta, rho)
+            .map_err(|e| match e {
+                ppf::Error::InvalidParameter {
+                    name,
+                    value,
+                    reason,
+                } => ppf::Error::InvalidParameter {
+                    name: name.replacen("alpha[", "beta[", 1),
+                    value,
+                    reason,
+                }
+                .into(),
+                other => other.into(),
+            })
+            .map(Some)
     }
 
     /// The barrier penalty `P(eta, t)`.
@@ -346,9 +352,14 @@ impl PrescribedSettings {
     /// negative or non-finite weights `k`, `h`.
     pub fn penalty<const N: usize>(&self) -> Result<BarrierPenalty<N>> {
         let k = to_array::<N>("prescribed.k", &self.k)?;
-        let h = to_array::<N>("prescribed.h", &self.h)?;
-        Ok(BarrierPenalty::new(self.error_funnel::<N>()?, k)?
-            .with_reference(self.reference_funnel::<N>()?, h)?)
+        let penalty = BarrierPenalty::new(self.error_funnel::<N>()?, k)?;
+        Ok(match self.reference_funnel::<N>()? {
+            Some(rf) => {
+                let h = to_array::<N>("prescribed.h", &self.h)?;
+                penalty.with_reference(rf, h)?
+            }
+            None => penalty,
+        })
     }
 }
 

@@ -1,9 +1,9 @@
-//! The controller: initial weights (SPEC §10 [R7]), the discrete-time loop, the ClosedLoop
+//! The controller: initial weights (SPEC §10 [R7]), the discrete-time loop, the ControlLaw
 //! trait, baselines, and the error variants.
 
 use control::{
-    ClosedLoop, ComputedTorquePd, Controller, ControllerSettings, Error, FeedforwardOnly,
-    FixedCritic, InitialWeights, Linearise, ManipulatorController, RunningCost,
+    ComputedTorquePd, ControlLaw, Controller, ControllerSettings, Error, FeedforwardOnly, Fixed,
+    InitialWeights, Linearise, ManipulatorController, RunningCost,
 };
 use dynamics::{LinearSystem, Manipulator, PaperReference, Reference};
 use nalgebra::{DVector, Matrix1, Matrix2, SMatrix, Vector2, Vector4};
@@ -46,7 +46,7 @@ fn zero_weights_give_the_feedforward() -> Res {
     let nu = c.problem().feedforward(&xr)?;
     assert!((u - nu).amax() < 1e-12);
     let w = DVector::zeros(23);
-    let ctrl = ClosedLoop::control(&mut c, t, &x0(), &w)?;
+    let ctrl = ControlLaw::control(&mut c, t, &x0(), &w)?;
     assert!(ctrl.mu.amax() < 1e-300 && (ctrl.u - nu).amax() < 1e-12);
     Ok(())
 }
@@ -123,7 +123,7 @@ fn feedforward_and_fixed_critic_baselines() -> Res {
     let c = f.control(1.0, &x0(), &DVector::zeros(0))?;
     assert!(c.mu.amax() < 1e-300 && !f.learns());
     let ctrl = ManipulatorController::paper(&ControllerSettings::pp())?;
-    let mut fixed = FixedCritic::new(ctrl);
+    let mut fixed = Fixed(ctrl);
     let w = fixed.initial_parameters();
     let mut out = DVector::from_element(23, 1.0);
     fixed.parameter_rate(0.0, &x0(), &w, &mut out)?;

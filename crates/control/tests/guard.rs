@@ -4,7 +4,7 @@
 
 use control::guard::guard_shape;
 use control::{
-    AdaptiveModel, ClosedLoop, ControllerSettings, FunnelGuarded, GuardSettings,
+    AdaptiveModel, ControlLaw, ControllerSettings, FunnelGuarded, GuardSettings,
     ManipulatorController,
 };
 use nalgebra::{DVector, SVector};

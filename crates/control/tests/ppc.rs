@@ -2,7 +2,7 @@
 //! evaluation of its formulas, its errors, its settings, and that it never reads the model.
 
 use control::{
-    ppc_transform, ClosedLoop, ControllerSettings, Error, LowComplexityPpc, PpcSettings,
+    ppc_transform, ControlLaw, ControllerSettings, Error, LowComplexityPpc, PpcSettings,
     RunningCost,
 };
 use dynamics::{Manipulator, ManipulatorParams, PaperReference, Reference};

@@ -10,11 +10,16 @@ fn x0() -> Vector4<f64> {
     Vector4::new(0.4, 1.1, 0.0, 0.0)
 }
 
-fn funnels(s: &ControllerSettings) -> Result<(ppf::Funnel<4>, ppf::Funnel<4>), control::Error> {
+fn funnels(
+    s: &ControllerSettings,
+) -> Result<(ppf::Funnel<4>, ppf::Funnel<4>), Box<dyn std::error::Error>> {
     let CostSettings::Prescribed(p) = &s.cost else {
         unreachable!("prescribed settings")
     };
-    Ok((p.error_funnel::<4>()?, p.reference_funnel::<4>()?))
+    Ok((
+        p.error_funnel::<4>()?,
+        p.reference_funnel::<4>()?.ok_or("a reference funnel")?,
+    ))
 }
 
 #[test]

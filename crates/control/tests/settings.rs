@@ -133,3 +133,24 @@ fn validation_names_the_offending_setting() {
     }
     assert!(matches!(s.validate::<4, 2>(), Err(Error::Ppf(_))));
 }
+
+/// A prescribed cost without a reference barrier (`reference_ppf = "none"`): the cost has the
+/// error funnel only, `beta` and `h` are not read, and the choice round-trips through JSON.
+#[test]
+fn a_prescribed_cost_can_have_no_reference_barrier() -> Res {
+    let mut s = ControllerSettings::pp();
+    let CostSettings::Prescribed(p) = &mut s.cost else {
+        return Err("pp is prescribed".into());
+    };
+    p.reference_ppf = ReferencePpf::None;
+    p.beta = vec![];
+    p.h = vec![];
+    let valid = s.validate::<4, 2>()?;
+    assert!(valid.cost().error_funnel().is_some());
+    assert!(valid.cost().reference_funnel().is_none());
+    let json = serde_json::to_string(&s)?;
+    assert!(json.contains("\"reference_ppf\":\"none\""), "{json}");
+    let back: ControllerSettings = serde_json::from_str(&json)?;
+    assert_eq!(back, s);
+    Ok(())
+}

@@ -3,21 +3,26 @@
 //! Names: `otcp-paper`, `pp-paper`, `otcp`, `pp`, `feedforward`, `lqr`, `ctpd`.
 
 use control::{
-    ClosedLoop, ComputedTorquePd, ControllerSettings, FeedforwardOnly, FixedCritic,
-    ManipulatorController,
+    ComputedTorquePd, ControlLaw, ControllerSettings, FeedforwardOnly, Fixed, ManipulatorController,
 };
 use dynamics::{Manipulator, PaperReference};
 use nalgebra::Vector4;
 use sim::{simulate, Run, SimSettings};
 
-fn run<C: ClosedLoop<4, 2>>(c: &mut C, horizon: f64) -> sim::Result<Run> {
+fn run<C: ControlLaw<4, 2>>(c: &mut C, horizon: f64) -> sim::Result<Run> {
     let s = SimSettings {
         horizon,
         ..SimSettings::paper()
     };
-    simulate(c, &Vector4::new(0.4, 1.1, 0.0, 0.0), &s, &mut |t| {
-        eprint!("\r t = {t:5.1} s");
-    })
+    simulate(
+        &Manipulator::paper(),
+        c,
+        &Vector4::new(0.4, 1.1, 0.0, 0.0),
+        &s,
+        |t: f64| {
+            eprint!("\r t = {t:5.1} s");
+        },
+    )
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -52,7 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             horizon,
         )?,
         "lqr" => run(
-            &mut FixedCritic::new(ManipulatorController::paper(&ControllerSettings::pp())?),
+            &mut Fixed(ManipulatorController::paper(&ControllerSettings::pp())?),
             horizon,
         )?,
         "ctpd" => run(

@@ -35,6 +35,6 @@ pub use metrics::{
     BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, SettlingTimes,
 };
 pub use outcome::Outcome;
-pub use run::{failure_of, preflight_for, simulate, Run};
-pub use settings::{ComparisonCost, SimSettings, DEFAULT_DT, FINE_DT};
+pub use run::{failure_of, metrics_funnel_for, preflight_for, simulate, Observer, Run};
+pub use settings::{ComparisonCost, MeasurementNoise, SimSettings, DEFAULT_DT, FINE_DT};
 pub use trace::{trace_csv, trace_csv_sized, trace_header, write_trace_csv, TraceRow};

@@ -1,13 +1,88 @@
 //! Fixed-step classical RK4 on `[x; W]` (SPEC §5), with recording, outcomes and metrics.
 
-use control::{ClosedLoop, Control, Preflight, StageRates};
+use control::{Control, ControlLaw, Preflight, StageRates};
+use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
+use ppf::Funnel;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
 use crate::metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder};
 use crate::outcome::Outcome;
-use crate::settings::SimSettings;
+use crate::settings::{MeasurementNoise, SimSettings};
 use crate::trace::TraceRow;
+
+/// What the caller of [`simulate`] is told while the run goes on (the cold path). Every method
+/// has a no-op default; `()` observes nothing, and a closure `FnMut(f64)` is a progress
+/// callback.
+pub trait Observer {
+    /// Called with the simulated time (s) about once per simulated second.
+    fn progress(&mut self, t: f64) {
+        let _ = t;
+    }
+}
+
+impl Observer for () {}
+
+impl<F: FnMut(f64)> Observer for F {
+    fn progress(&mut self, t: f64) {
+        self(t);
+    }
+}
+
+/// The controller's view of the state: the true state plus the measurement noise sample held
+/// over the current step ([`MeasurementNoise`]).
+struct Sensor<const N: usize> {
+    noise: Option<(SVector<f64, N>, ChaCha8Rng)>,
+    current: SVector<f64, N>,
+}
+
+impl<const N: usize> Sensor<N> {
+    fn new(noise: Option<&MeasurementNoise<N>>) -> Self {
+        Self {
+            noise: noise.map(|n| (*n.sigma(), ChaCha8Rng::seed_from_u64(n.seed()))),
+            current: SVector::zeros(),
+        }
+    }
+
+    fn noisy(&self) -> bool {
+        self.noise.is_some()
+    }
+
+    /// Draws the step's sample.
+    fn draw(&mut self) {
+        if let Some((sigma, rng)) = &mut self.noise {
+            for (c, s) in self.current.iter_mut().zip(sigma.iter()) {
+                let z: f64 = StandardNormal.sample(rng);
+                *c = s * z;
+            }
+        }
+    }
+
+    /// `x` as the controller measures it.
+    fn seen(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        if self.noise.is_some() {
+            SVector::<f64, N>::from_fn(|i, _| x[i] + self.current[i])
+        } else {
+            *x
+        }
+    }
+}
+
+/// The loop's evaluation epoch, `None` (nothing reusable) under measurement noise: the
+/// measured state changes at every step.
+fn epoch<C: ControlLaw<N, M>, const N: usize, const M: usize>(
+    cl: &C,
+    sensor: &Sensor<N>,
+) -> Option<u64> {
+    if sensor.noisy() {
+        None
+    } else {
+        cl.evaluation_epoch()
+    }
+}
 
 /// The result of [`simulate`].
 #[derive(Debug, Clone, PartialEq)]
@@ -187,19 +262,38 @@ fn check_divergence<const N: usize>(
     Ok(())
 }
 
-/// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the rest
-/// ([`ClosedLoop::rates`]: input, `xdot`, for a learning loop the running cost, whose being
-/// undefined — a barrier crossed — ends the run).
-fn stage<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
-    cl: &mut C,
-    t: f64,
-    x: &SVector<f64, N>,
-    w: &DVector<f64>,
-    wdot: &mut DVector<f64>,
-    limit: f64,
-) -> std::result::Result<StageRates<N, M>, Stop> {
-    check_divergence(t, x, w, limit)?;
-    cl.rates(t, x, w, wdot).map_err(|e| classify(e, t))
+/// The plant, the controller and the sensor between them: one RK4 stage at `(t, x, w)` is
+/// the controller's rates at the measured state and the true plant's `xdot` at the true state.
+struct Loop<'a, P, C, const N: usize> {
+    plant: &'a P,
+    cl: &'a mut C,
+    sensor: Sensor<N>,
+}
+
+impl<P, C, const N: usize> Loop<'_, P, C, N> {
+    /// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the controller's rates
+    /// ([`ControlLaw::rates`]: input, for a learning loop the running cost, whose being
+    /// undefined — a barrier crossed — ends the run) and the true plant's `xdot` at the input.
+    fn stage<const M: usize>(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, N>,
+        w: &DVector<f64>,
+        wdot: &mut DVector<f64>,
+        limit: f64,
+    ) -> std::result::Result<(StageRates<M>, SVector<f64, N>), Stop>
+    where
+        P: ControlAffine<N, M>,
+        C: ControlLaw<N, M>,
+    {
+        check_divergence(t, x, w, limit)?;
+        let r = self
+            .cl
+            .rates(t, &self.sensor.seen(x), w, wdot)
+            .map_err(|e| classify(e, t))?;
+        let xdot = self.plant.xdot(x, &r.control.u);
+        Ok((r, xdot))
+    }
 }
 
 /// `out = a + h * k` without allocation.
@@ -211,6 +305,8 @@ fn axpy_into(out: &mut DVector<f64>, a: &DVector<f64>, h: f64, k: &DVector<f64>)
 /// State of the integration shared by the step loop and the end-point recording.
 struct Recording<'a, const N: usize> {
     settings: &'a SimSettings<N>,
+    /// The funnel of the metrics and the trace (the controller's, else the settings').
+    funnel: Funnel<N>,
     metrics: MetricsRecorder,
     trace: Vec<TraceRow>,
     full_rank_time: Option<f64>,
@@ -224,7 +320,7 @@ struct Recording<'a, const N: usize> {
 impl<const N: usize> Recording<'_, N> {
     /// Records the sample at `(t, x, w)`; `end` is the end-point evaluation there; a trace row
     /// too when `trace_row`.
-    fn sample<C: ClosedLoop<N, M>, const M: usize>(
+    fn sample<C: ControlLaw<N, M>, const M: usize>(
         &mut self,
         cl: &mut C,
         t: f64,
@@ -234,9 +330,9 @@ impl<const N: usize> Recording<'_, N> {
         trace_row: bool,
     ) {
         let (ctrl, theta) = (&end.control, end.theta);
-        let x_r = end.reference.unwrap_or_else(|| cl.reference(t));
+        let x_r = cl.reference(t);
         let e = x - x_r;
-        let ratios = self.settings.metrics_funnel.ratios(&e, t);
+        let ratios = self.funnel.ratios(&e, t);
         if let Some(cc) = &self.settings.comparison_cost {
             match (
                 cc.evaluate(&e, &x_r, ctrl.mu.as_slice(), t),
@@ -261,7 +357,7 @@ impl<const N: usize> Recording<'_, N> {
         );
         self.metrics.push_feedback(t, ctrl.mu.as_slice());
         if trace_row {
-            let status = cl.buffer_status(t, w);
+            let status = cl.diagnostics().and_then(|d| d.buffer_status(t, w));
             if let Some(s) = status {
                 self.max_rank_bbt = self.max_rank_bbt.max(s.rank_bbt);
                 if self.full_rank_time.is_none()
@@ -271,7 +367,7 @@ impl<const N: usize> Recording<'_, N> {
                     self.full_rank_time = Some(t);
                 }
             }
-            let f = &self.settings.metrics_funnel;
+            let f = &self.funnel;
             let rho: Vec<f64> = (0..N).map(|i0| ppf::Ppf::value(f.ppf(i0), t)).collect();
             self.trace.push(TraceRow {
                 t,
@@ -301,10 +397,9 @@ struct EndPoint<const N: usize, const M: usize> {
     control: Control<M>,
     /// The running cost (`None` where undefined for a fixed policy).
     theta: Option<f64>,
-    reference: Option<SVector<f64, N>>,
     /// `Some` when `wdot` (in the caller's buffer) and these rates are those of the next
     /// step's first stage, valid while the loop's evaluation epoch is this one.
-    stage: Option<(u64, StageRates<N, M>)>,
+    stage: Option<(u64, StageRates<M>, SVector<f64, N>)>,
 }
 
 /// The end-point evaluation: input and running cost at `(t, x, w)`. For a learning loop an
@@ -314,23 +409,29 @@ struct EndPoint<const N: usize, const M: usize> {
 /// step can start from it. Where the rates fail, the input and cost are evaluated on their own,
 /// exactly as before this reuse existed (a failure of `wdot` there is the next stage's
 /// business, not the end point's).
-fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
-    cl: &mut C,
+fn end_point<P, C, const N: usize, const M: usize>(
+    lp: &mut Loop<'_, P, C, N>,
     t: f64,
     x: &SVector<f64, N>,
     w: &DVector<f64>,
     wdot: &mut DVector<f64>,
-) -> std::result::Result<EndPoint<N, M>, Stop> {
-    let (ctrl, theta, reference, stage) = match cl.rates(t, x, w, wdot) {
-        Ok(r) => (
-            r.control,
-            r.theta,
-            r.reference,
-            cl.evaluation_epoch().map(|k| (k, r)),
-        ),
+) -> std::result::Result<EndPoint<N, M>, Stop>
+where
+    P: ControlAffine<N, M>,
+    C: ControlLaw<N, M>,
+{
+    let xs = lp.sensor.seen(x);
+    let (ctrl, theta, stage) = match lp.cl.rates(t, &xs, w, wdot) {
+        Ok(r) => {
+            let xdot = lp.plant.xdot(x, &r.control.u);
+            (
+                r.control,
+                r.theta,
+                epoch(&*lp.cl, &lp.sensor).map(|k| (k, r, xdot)),
+            )
+        }
         Err(_) => (
-            cl.control(t, x, w).map_err(|e| classify(e, t))?,
-            None,
+            lp.cl.control(t, &xs, w).map_err(|e| classify(e, t))?,
             None,
             None,
         ),
@@ -345,9 +446,9 @@ fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     }
     let theta = match theta {
         Some(v) => Some(v),
-        None => match cl.running_cost(t, x, &ctrl.mu) {
+        None => match lp.cl.running_cost(t, &xs, &ctrl.mu) {
             Ok(v) => Some(v),
-            Err(c) if cl.learns() || !c.bound.is_finite() => {
+            Err(c) if lp.cl.learns() || !c.bound.is_finite() => {
                 return Err(cost_stop(c.index, c.time, c.value, c.bound))
             }
             Err(_) => None,
@@ -356,29 +457,49 @@ fn end_point<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     Ok(EndPoint {
         control: ctrl,
         theta,
-        reference,
         stage,
     })
 }
 
-/// Runs the pre-flight check of SPEC \[R2\] for `cl` from `x0`: the loop's own funnels when its
-/// cost has them (prescribed performance), otherwise the metrics funnel and the settings'
-/// fallback reference funnel.
+/// The funnel a run of `cl` is measured by: the controller's own error funnel when its cost
+/// has one (prescribed performance), otherwise [`SimSettings::metrics_funnel`].
 ///
 /// # Errors
-/// [`Error::Control`] from [`control::preflight`].
-pub fn preflight_for<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+/// [`Error::InvalidSetting`] (`metrics_funnel`) when neither has one.
+pub fn metrics_funnel_for<'a, C: ControlLaw<N, M>, const N: usize, const M: usize>(
+    cl: &'a C,
+    settings: &'a SimSettings<N>,
+) -> Result<&'a Funnel<N>> {
+    cl.cost()
+        .error_funnel()
+        .or(settings.metrics_funnel.as_ref())
+        .ok_or_else(|| {
+            crate::error::invalid(
+                "metrics_funnel",
+                f64::NAN,
+                "the controller's cost has no error funnel (a quadratic cost): give the funnel \
+                 the run is measured by in SimSettings::metrics_funnel",
+            )
+        })
+}
+
+/// Runs the pre-flight check of SPEC \[R2\] for `cl` from `x0`: the loop's own funnels when its
+/// cost has them (prescribed performance), otherwise the settings' metrics funnel and fallback
+/// reference funnel.
+///
+/// # Errors
+/// [`Error::Control`] from [`control::preflight`]; as [`metrics_funnel_for`].
+pub fn preflight_for<C: ControlLaw<N, M>, const N: usize, const M: usize>(
     cl: &C,
     x0: &SVector<f64, N>,
     settings: &SimSettings<N>,
 ) -> Result<Preflight> {
     let cost = cl.cost();
-    let (ef, rf) = match cost.error_funnel() {
-        Some(ef) => (ef, cost.reference_funnel()),
-        None => (
-            &settings.metrics_funnel,
-            settings.preflight_reference_funnel.as_ref(),
-        ),
+    let ef = metrics_funnel_for(cl, settings)?;
+    let rf = if cost.error_funnel().is_some() {
+        cost.reference_funnel()
+    } else {
+        settings.preflight_reference_funnel.as_ref()
     };
     Ok(control::preflight(
         |t| cl.reference(t),
@@ -500,16 +621,20 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
     }
 }
 
-/// Integrates the closed loop `cl` from `x0` with fixed-step classical RK4 on `[x; W]`
-/// (SPEC §5):
+/// Integrates the true plant `plant` under the controller `cl` from `x0` with fixed-step
+/// classical RK4 on `[x; W]` (SPEC §5). The controller keeps its own model (for its
+/// feedforward, its critic and its cost): a model mismatch is simply a `plant` that differs
+/// from it. With [`SimSettings::measurement_noise`] the controller sees the measured state,
+/// the plant and the metrics the true one.
 ///
-/// 1. before each step at `t_i = i · dt`, the loop's [`ClosedLoop::before_step`] (the recorder
+/// 1. before each step at `t_i = i · dt`, the measurement noise sample of the step is drawn,
+///    then the controller's [`ControlLaw::before_step`] (the recorder
 ///    is offered the current point when a recording instant is due; the four stages then use
 ///    the buffer as updated, held constant within the step), and, for a learning loop, its
 ///    step-size check ([`Outcome::StepTooLarge`] before the step is taken; it is given `|Y|²`
-///    of the first stage, [`ClosedLoop::check_step_with`], and takes precedence over an error
+///    of the first stage, [`ControlLaw::check_step`], and takes precedence over an error
 ///    of that stage);
-/// 2. four stages ([`ClosedLoop::rates`]); at each, a non-finite or too large state/weight
+/// 2. four stages ([`ControlLaw::rates`] and the plant's `xdot = f(x) + g(x) u`); at each, a non-finite or too large state/weight
 ///    ends the run as [`Outcome::Diverged`], a control law that is undefined there
 ///    ([`control::Error::ControlUndefined`]) as [`Outcome::ControlUndefined`], and for a
 ///    learning loop an undefined running cost as [`Outcome::BarrierCrossed`];
@@ -518,28 +643,46 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 ///
 /// The end point is evaluated as a whole stage, and the next step starts from it instead of
 /// evaluating the same `(t, x, w)` again when the loop's
-/// [`evaluation_epoch`](ClosedLoop::evaluation_epoch) is unchanged across `before_step` (it
+/// [`evaluation_epoch`](ControlLaw::evaluation_epoch) is unchanged across `before_step` (it
 /// changes when the recorder changes the buffer): the results are the same either way.
 ///
-/// A fixed policy (not [`ClosedLoop::learns`]) crossing the barrier goes on: the violation is
+/// A fixed policy (not [`ControlLaw::learns`]) crossing the barrier goes on: the violation is
 /// in the metrics and `cost_integral` is `None`. Nothing non-finite is ever recorded.
-/// `progress` is called with the simulated time about once per simulated second.
+/// `observer` is told the progress ([`Observer`]; `()` for none).
 ///
 /// # Errors
-/// [`Error::InvalidSetting`] for bad settings, [`Error::DimensionMismatch`] for a loop whose
-/// `initial_parameters` disagree with `parameter_count`, and hard (non-numerical) errors of
+/// [`Error::InvalidSetting`] for bad settings (also a run without a funnel to measure it by,
+/// [`metrics_funnel_for`]), [`Error::DimensionMismatch`] for a loop whose
+/// `initial_parameters` disagree with `parameter_count` or a comparison cost whose `r` has
+/// not one entry per input (`M`), and hard (non-numerical) errors of
 /// the loop. Numerical events are [`Outcome`]s, not errors.
 #[allow(clippy::too_many_lines)]
-pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
+pub fn simulate<P, C, O, const N: usize, const M: usize>(
+    plant: &P,
     cl: &mut C,
     x0: &SVector<f64, N>,
     settings: &SimSettings<N>,
-    progress: &mut dyn FnMut(f64),
-) -> Result<Run> {
+    mut observer: O,
+) -> Result<Run>
+where
+    P: ControlAffine<N, M>,
+    C: ControlLaw<N, M>,
+    O: Observer,
+{
     let (n_steps, trace_every) = settings.validate()?;
+    if let Some(cc) = &settings.comparison_cost {
+        if cc.r.len() != M {
+            return Err(Error::DimensionMismatch {
+                what: "comparison_cost.r (one input weight per input)".into(),
+                expected: M,
+                got: cc.r.len(),
+            });
+        }
+    }
     let dt = settings.dt;
     let limit = settings.divergence_limit;
     let preflight = preflight_for(cl, x0, settings)?;
+    let funnel = metrics_funnel_for(cl, settings)?.clone();
     let p = cl.parameter_count();
     let mut w = cl.initial_parameters();
     if w.len() != p {
@@ -562,6 +705,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     let capacity = (n_steps as usize).saturating_add(2);
     let mut rec = Recording {
         settings,
+        funnel,
         metrics: MetricsRecorder::new(p, capacity),
         trace: Vec::with_capacity(capacity / trace_every.max(1) as usize + 2),
         full_rank_time: None,
@@ -571,14 +715,19 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     };
     let mut steps: u64 = 0;
     let mut t_end = 0.0;
-    let mut pending: Option<(u64, StageRates<N, M>)> = None;
+    let mut pending: Option<(u64, StageRates<M>, SVector<f64, N>)> = None;
+    let mut lp = Loop {
+        plant,
+        cl,
+        sensor: Sensor::new(settings.measurement_noise.as_ref()),
+    };
 
     // The initial point: a learning loop whose cost is undefined here cannot start.
     let outcome = 'run: {
         if let Err(Stop::Outcome(o)) = check_divergence(0.0, &x, &w, limit) {
             break 'run o;
         }
-        let end0 = match end_point(cl, 0.0, &x, &w, &mut k1w) {
+        let end0 = match end_point(&mut lp, 0.0, &x, &w, &mut k1w) {
             Ok(v) => v,
             Err(Stop::Outcome(Outcome::BarrierCrossed {
                 time,
@@ -596,7 +745,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             Err(Stop::Outcome(o)) => break 'run o,
             Err(Stop::Hard(e)) => return Err(e),
         };
-        rec.sample(cl, 0.0, &x, &w, &end0, true);
+        rec.sample(lp.cl, 0.0, &x, &w, &end0, true);
         // The last end point's rates (wdot in k1w), the next step's first stage while the
         // loop's evaluation epoch is unchanged.
         pending = end0.stage;
@@ -610,50 +759,42 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             let h = dt;
             let reusable = pending.take();
             let step = (|| -> std::result::Result<(SVector<f64, N>, EndPoint<N, M>), Stop> {
-                cl.before_step(t, &x, &w).map_err(|e| classify(e, t))?;
+                lp.sensor.draw();
+                let xs = lp.sensor.seen(&x);
+                lp.cl.before_step(t, &xs, &w).map_err(|e| classify(e, t))?;
                 // Stage 1 at (t, x, w) is the last end point's evaluation when nothing it
                 // depends on changed (the recorder may have changed the buffer).
-                let r1 = match reusable {
-                    Some((k, r)) if cl.evaluation_epoch() == Some(k) => r,
-                    _ => match stage(cl, t, &x, &w, &mut k1w, limit) {
+                let (r1, k1x) = match reusable {
+                    Some((k, r, xdot)) if epoch(&*lp.cl, &lp.sensor) == Some(k) => (r, xdot),
+                    _ => match lp.stage(t, &x, &w, &mut k1w, limit) {
                         Ok(r) => r,
                         Err(stop) => {
                             // The step-size check is reported first.
                             if learns {
-                                cl.check_step(t, &x, &w, h).map_err(|e| classify(e, t))?;
+                                lp.cl
+                                    .check_step(t, &xs, &w, h, None)
+                                    .map_err(|e| classify(e, t))?;
                             }
                             return Err(stop);
                         }
                     },
                 };
                 if learns {
-                    cl.check_step_with(t, &x, &w, h, r1.y_norm2)
+                    lp.cl
+                        .check_step(t, &xs, &w, h, r1.y_norm2)
                         .map_err(|e| classify(e, t))?;
                 }
                 rec.metrics.push_wdot(t, k1w.norm());
-                let k1x = r1.xdot;
                 axpy_into(&mut ws, &w, 0.5 * h, &k1w);
-                let k2x = stage(
-                    cl,
-                    t + 0.5 * h,
-                    &(x + k1x * (0.5 * h)),
-                    &ws,
-                    &mut k2w,
-                    limit,
-                )?
-                .xdot;
+                let k2x = lp
+                    .stage(t + 0.5 * h, &(x + k1x * (0.5 * h)), &ws, &mut k2w, limit)?
+                    .1;
                 axpy_into(&mut ws, &w, 0.5 * h, &k2w);
-                let k3x = stage(
-                    cl,
-                    t + 0.5 * h,
-                    &(x + k2x * (0.5 * h)),
-                    &ws,
-                    &mut k3w,
-                    limit,
-                )?
-                .xdot;
+                let k3x = lp
+                    .stage(t + 0.5 * h, &(x + k2x * (0.5 * h)), &ws, &mut k3w, limit)?
+                    .1;
                 axpy_into(&mut ws, &w, h, &k3w);
-                let k4x = stage(cl, t1, &(x + k3x * h), &ws, &mut k4w, limit)?.xdot;
+                let k4x = lp.stage(t1, &(x + k3x * h), &ws, &mut k4w, limit)?.1;
                 let x_new = x + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0);
                 // ws = w + h/6 (k1 + 2 k2 + 2 k3 + k4)
                 ws.copy_from(&w);
@@ -663,7 +804,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
                 ws.axpy(h / 6.0, &k4w, 1.0);
                 check_divergence(t1, &x_new, &ws, limit)?;
                 // k1w is free now: the end point's wdot goes there.
-                let end = end_point(cl, t1, &x_new, &ws, &mut k1w)?;
+                let end = end_point(&mut lp, t1, &x_new, &ws, &mut k1w)?;
                 Ok((x_new, end))
             })();
             match step {
@@ -672,10 +813,10 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
                     w.copy_from(&ws);
                     steps += 1;
                     t_end = t1;
-                    rec.sample(cl, t1, &x, &w, &end, (i + 1) % trace_every == 0);
+                    rec.sample(lp.cl, t1, &x, &w, &end, (i + 1) % trace_every == 0);
                     pending = end.stage;
                     if t1 + 1e-9 >= next_progress {
-                        progress(t1);
+                        observer.progress(t1);
                         next_progress = t1.floor() + 1.0;
                     }
                 }
@@ -695,21 +836,36 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
     if learns && p > 0 && !rec.metrics.is_empty() && outcome.is_completed() {
         let t_last = rec.metrics.last_time().unwrap_or(t_end);
         let have = match pending {
-            Some((k, _)) if cl.evaluation_epoch() == Some(k) => true,
-            _ => cl.parameter_rate(t_last, &x, &w, &mut k1w).is_ok(),
+            Some((k, _, _)) if epoch(&*lp.cl, &lp.sensor) == Some(k) => true,
+            _ => lp
+                .cl
+                .parameter_rate(t_last, &lp.sensor.seen(&x), &w, &mut k1w)
+                .is_ok(),
         };
         if have && k1w.iter().all(|v| v.is_finite()) {
             rec.metrics.push_wdot(t_last, k1w.norm());
         }
     }
     let sm = rec.metrics.finish(learns);
-    let hjb = match cl.hjb_residual_rms(&w) {
+    let cl = lp.cl;
+    let (replay, recorder) = match cl.diagnostics() {
+        Some(d) => (Some(d.replay()), Some(d.recorder())),
+        None => (None, None),
+    };
+    let hjb = match cl.diagnostics().map(|d| d.hjb_residual_rms(&w)) {
         Some(Ok(v)) if v.is_finite() => Some(v),
         _ => None,
     };
-    let buffer = match cl.buffer_diagnostics(&w) {
-        Some(Ok(d)) => Some(BufferMetrics {
-            size: cl.buffer_capacity().unwrap_or(d.size),
+    let diagnostics = cl.diagnostics().map(|d| {
+        (
+            d.buffer_diagnostics(&w),
+            d.buffer_capacity(),
+            d.buffer_swaps(),
+        )
+    });
+    let buffer = match diagnostics {
+        Some((Ok(d), capacity, swaps)) => Some(BufferMetrics {
+            size: capacity,
             stored: d.stored,
             rank_b: d.rank_b,
             rank_bbt: d.rank_bbt,
@@ -726,7 +882,7 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
             },
             rank_tolerance: d.rank_tolerance,
             null_space_dim: d.null_space_dim,
-            swaps: cl.buffer_swaps().unwrap_or(d.swaps),
+            swaps,
             full_rank_time_s: rec.full_rank_time,
             max_rank_bbt: rec.max_rank_bbt.max(d.rank_bbt),
         }),
@@ -745,8 +901,8 @@ pub fn simulate<C: ClosedLoop<N, M>, const N: usize, const M: usize>(
         steps,
         dt,
         integrator: "rk4".into(),
-        replay: cl.replay().map(replay_name),
-        recorder: cl.recorder().as_ref().map(recorder_name),
+        replay: replay.map(replay_name),
+        recorder: recorder.as_ref().map(recorder_name),
         final_weights: if sm.final_weights.is_empty() {
             w.iter().copied().collect()
         } else {

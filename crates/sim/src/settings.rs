@@ -21,9 +21,12 @@ pub struct SimSettings<const N: usize> {
     pub trace_period: f64,
     /// `max |W_i|` beyond which the run is `Diverged`. Default 1e8.
     pub divergence_limit: f64,
-    /// The funnel of the tracking metrics (`max_funnel_ratio`, trace `rho`): the PP-OTCP
-    /// `alpha` and `rho` for every suite.
-    pub metrics_funnel: Funnel<N>,
+    /// The funnel of the tracking metrics (`max_funnel_ratio`, trace `rho`) and of the
+    /// pre-flight for a controller whose cost has none (a quadratic cost). A controller whose
+    /// cost has an error funnel (prescribed performance) is measured by that funnel, the one
+    /// it is designed for, and this one is unused: the funnel has one source of truth.
+    /// [`crate::simulate`] refuses a run that has neither.
+    pub metrics_funnel: Option<Funnel<N>>,
     /// The reference funnel of the pre-flight check for loops whose cost has none (quadratic
     /// costs): by default the loose barrier `beta = 10`, `rho_r = rho_0` of SPEC §10. `None`
     /// skips the reference check for such loops.
@@ -32,6 +35,69 @@ pub struct SimSettings<const N: usize> {
     /// in the metrics), so that controllers with different costs can be ranked on one cost.
     /// `None` by default.
     pub comparison_cost: Option<ComparisonCost<N>>,
+    /// Measurement noise: what the controller sees is `x + n` (module docs of
+    /// [`MeasurementNoise`]); the true state drives the plant, the metrics and the funnel.
+    /// `None` by default.
+    pub measurement_noise: Option<MeasurementNoise<N>>,
+}
+
+/// Seeded Gaussian measurement noise held over each integration step (SPEC §11).
+///
+/// Before each step a sample `n ~ N(0, diag(σ²))` is drawn from a ChaCha8 stream seeded by
+/// `seed` and held over the step (a sensor read once per control period); everything the
+/// controller computes (its input, learning, cost, recorder, an identifier inside it) sees
+/// `x + n`, while the true plant is integrated at `x` and the metrics and funnel use `x`. At
+/// `t = 0`, before the first step, `n = 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasurementNoise<const N: usize> {
+    sigma: SVector<f64, N>,
+    seed: u64,
+}
+
+impl<const N: usize> MeasurementNoise<N> {
+    /// Standard deviations `sigma` (one per state, in the state's units) from the stream
+    /// seeded by `seed`; `None` when every `sigma_i` is 0 (no noise).
+    ///
+    /// # Errors
+    /// [`crate::Error::DimensionMismatch`] unless `sigma` has `N` entries;
+    /// [`crate::Error::InvalidSetting`] (`measurement_noise[i]`, 1-based) for a negative or
+    /// non-finite `sigma_i`.
+    pub fn new(sigma: &[f64], seed: u64) -> Result<Option<Self>> {
+        if sigma.len() != N {
+            return Err(crate::Error::DimensionMismatch {
+                what: "measurement_noise (one standard deviation per state)".into(),
+                expected: N,
+                got: sigma.len(),
+            });
+        }
+        if let Some((i0, v)) = sigma
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+        {
+            return Err(invalid(
+                &format!("measurement_noise[{}]", i0 + 1),
+                *v,
+                "must be finite and >= 0 (state units)",
+            ));
+        }
+        Ok(sigma.iter().any(|v| *v > 0.0).then(|| Self {
+            sigma: SVector::from_column_slice(sigma),
+            seed,
+        }))
+    }
+
+    /// The standard deviations (state units).
+    #[must_use]
+    pub fn sigma(&self) -> &SVector<f64, N> {
+        &self.sigma
+    }
+
+    /// The seed of the stream.
+    #[must_use]
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
 }
 
 /// A prescribed-performance running cost `P(e, x_r, t) + Σ r_j mu_j²` used to rank loops whose
@@ -40,7 +106,8 @@ pub struct SimSettings<const N: usize> {
 pub struct ComparisonCost<const N: usize> {
     /// The barrier penalty (error funnel and reference barrier).
     pub penalty: BarrierPenalty<N>,
-    /// Diagonal of `R` (one entry per input).
+    /// Diagonal of `R`: one entry (finite, `>= 0`) per input; [`crate::simulate`] refuses
+    /// another length ([`crate::Error::DimensionMismatch`]) instead of truncating.
     pub r: Vec<f64>,
 }
 
@@ -77,24 +144,50 @@ impl SimSettings<4> {
         let metrics_funnel =
             Funnel::uniform([0.20, 0.25, 0.25, 0.25], ExponentialPpf::paper().into())?;
         let reference = Funnel::uniform([10.0; 4], ConstantPpf::new(control::PAPER_RHO_0)?.into())?;
-        Ok(Self::new(metrics_funnel).with_preflight_reference_funnel(Some(reference)))
+        Ok(Self::new()
+            .with_metrics_funnel(Some(metrics_funnel))
+            .with_preflight_reference_funnel(Some(reference)))
+    }
+}
+
+impl<const N: usize> Default for SimSettings<N> {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
 impl<const N: usize> SimSettings<N> {
-    /// Defaults (`dt = 1e-3`, `horizon = 100`, `trace_period = 0.01`, `divergence_limit =
-    /// 1e8`) with the given metrics funnel and no fallback reference funnel.
+    /// Defaults for any plant (`dt = 1e-3`, `horizon = 100`, `trace_period = 0.01`,
+    /// `divergence_limit = 1e8`), no fallback metrics or reference funnel (a controller with a
+    /// prescribed-performance cost brings its own), no comparison cost, no measurement noise.
     #[must_use]
-    pub fn new(metrics_funnel: Funnel<N>) -> Self {
+    pub fn new() -> Self {
         Self {
             dt: DEFAULT_DT,
             horizon: 100.0,
             trace_period: 0.01,
             divergence_limit: 1e8,
-            metrics_funnel,
+            metrics_funnel: None,
             preflight_reference_funnel: None,
             comparison_cost: None,
+            measurement_noise: None,
         }
+    }
+
+    /// Sets the fallback metrics funnel ([`SimSettings::metrics_funnel`]).
+    #[must_use]
+    pub fn with_metrics_funnel(mut self, f: Option<Funnel<N>>) -> Self {
+        self.metrics_funnel = f;
+        self
+    }
+
+    /// Sets the measurement noise ([`MeasurementNoise::new`]).
+    ///
+    /// # Errors
+    /// As [`MeasurementNoise::new`].
+    pub fn with_measurement_noise(mut self, sigma: &[f64], seed: u64) -> Result<Self> {
+        self.measurement_noise = MeasurementNoise::new(sigma, seed)?;
+        Ok(self)
     }
 
     /// Sets the fallback reference funnel of the pre-flight check.
@@ -109,7 +202,8 @@ impl<const N: usize> SimSettings<N> {
     /// # Errors
     /// [`crate::Error::InvalidSetting`] for a non-finite or non-positive `dt`, `horizon < 0`,
     /// a trace period that is not a positive multiple of `dt` (to 1e-9 relative), a
-    /// non-positive divergence limit, or more than 1e10 steps.
+    /// non-positive divergence limit, a negative or non-finite comparison weight
+    /// `comparison_cost.r[i]`, or more than 1e10 steps.
     pub fn validate(&self) -> Result<(u64, u64)> {
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(invalid("dt", self.dt, "must be finite and > 0 (s)"));
@@ -127,6 +221,19 @@ impl<const N: usize> SimSettings<N> {
                 self.divergence_limit,
                 "must be finite and > 0",
             ));
+        }
+        if let Some(cc) = &self.comparison_cost {
+            if let Some((i0, v)) =
+                cc.r.iter()
+                    .enumerate()
+                    .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+            {
+                return Err(invalid(
+                    &format!("comparison_cost.r[{}]", i0 + 1),
+                    *v,
+                    "must be finite and >= 0",
+                ));
+            }
         }
         let steps = (self.horizon / self.dt - 1e-9).ceil().max(0.0);
         if steps > 1e10 {

@@ -7,11 +7,11 @@
 //! phase is counted (the allocator is process-wide):
 //! 1. the per-step path, `Schedule` recorder, buffer full (no decomposition can run), both
 //!    replay readings: exactly 0 allocations; the same for the simulator's per-stage calls
-//!    (`before_step`, `rates`, `check_step_with`);
+//!    (`before_step`, `rates`, `check_step`);
 //! 2. the SV-max offer path (the paper's recorder, buffer full, a swap search on each novel
 //!    offer every 10 ms): the count is measured and asserted, so a change is noticed.
 
-use control::{ClosedLoop, ControllerSettings, ManipulatorController};
+use control::{ControlLaw, ControllerSettings, ManipulatorController};
 use critic::{RecorderKind, Replay};
 use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
@@ -93,7 +93,7 @@ fn per_step_path_does_not_allocate_and_svmax_offers_are_counted() {
             n, 0,
             "{replay:?}: allocations in 1,000 steps of u + update + plant RK4"
         );
-        // The simulator's per-stage calls (ClosedLoop): the recorder's offer, the shared
+        // The simulator's per-stage calls (ControlLaw): the recorder's offer, the shared
         // rates and the step-size check from the stage's |Y|².
         let mut w = c.weights().clone();
         let mut wdot = DVector::zeros(w.len());
@@ -104,8 +104,7 @@ fn per_step_path_does_not_allocate_and_svmax_offers_are_counted() {
             w.copy_from(c.weights());
             c.before_step(t, &x, &w).expect("offer");
             let r = c.rates(t, &x, &w, &mut wdot).expect("rates");
-            c.check_step_with(t, &x, &w, DT, r.y_norm2)
-                .expect("step check");
+            c.check_step(t, &x, &w, DT, r.y_norm2).expect("step check");
             step(&mut c, t, &mut x);
             i += 1;
             std::hint::black_box(r);
@@ -113,7 +112,7 @@ fn per_step_path_does_not_allocate_and_svmax_offers_are_counted() {
         assert_eq!(
             region.change().allocations,
             0,
-            "{replay:?}: allocations in 1,000 × (before_step + rates + check_step_with + step)"
+            "{replay:?}: allocations in 1,000 × (before_step + rates + check_step + step)"
         );
     }
 

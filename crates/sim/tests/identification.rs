@@ -4,7 +4,7 @@
 
 use control::{
     ControllerSettings, FunnelGuarded, GuardSettings, IdentificationSettings, Identified,
-    ManipulatorController, Mismatched,
+    ManipulatorController,
 };
 use dynamics::{LinearInParameters, Manipulator, ManipulatorParams};
 use nalgebra::SVector;
@@ -29,19 +29,20 @@ fn run(noise: f64, seed: u64, horizon: f64) -> (sim::Run, control::Identificatio
         horizon,
     )
     .expect("valid");
-    let mut cl = Mismatched::new(id, truth())
+    let mut cl = id;
+    let mut s = SimSettings::<4>::paper()
         .with_measurement_noise(&[noise; 4], seed)
         .expect("valid");
-    let mut s = SimSettings::<4>::paper();
     s.horizon = horizon;
     let run = simulate(
+        &truth(),
         &mut cl,
         &SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0),
         &s,
         &mut |_| {},
     )
     .expect("runs");
-    (run, cl.inner().summary())
+    (run, cl.summary())
 }
 
 #[test]

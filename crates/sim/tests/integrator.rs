@@ -13,7 +13,7 @@ fn settings(dt: f64, horizon: f64) -> SimSettings<1> {
         dt,
         horizon,
         trace_period: dt,
-        ..SimSettings::new(funnel(10.0))
+        ..SimSettings::new().with_metrics_funnel(Some(funnel(10.0)))
     }
 }
 
@@ -24,7 +24,13 @@ fn rk4_is_fourth_order() -> Res {
     let mut errors = Vec::new();
     for dt in [0.1, 0.05, 0.025] {
         let mut l = Scalar::decay();
-        let run = simulate(&mut l, &Vector1::new(1.0), &settings(dt, 1.0), &mut |_| {})?;
+        let run = simulate(
+            &l.plant(),
+            &mut l,
+            &Vector1::new(1.0),
+            &settings(dt, 1.0),
+            &mut |_| {},
+        )?;
         assert_eq!(run.outcome, Outcome::Completed);
         let last = run.trace.last().ok_or("rows")?;
         assert!((last.t - 1.0).abs() < 1e-12);
@@ -55,7 +61,7 @@ fn a_learner_crossing_the_error_barrier_ends_the_run_with_the_data() -> Res {
         trace_period: 0.01,
         ..settings(1e-3, 2.0)
     };
-    let run = simulate(&mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
+    let run = simulate(&l.plant(), &mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
     let Outcome::BarrierCrossed {
         time,
         index,
@@ -90,7 +96,7 @@ fn a_reference_barrier_crossing_is_numbered_n_plus_i() -> Res {
         trace_period: 0.01,
         ..settings(1e-3, 2.0)
     };
-    let run = simulate(&mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
+    let run = simulate(&l.plant(), &mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
     assert!(
         matches!(run.outcome, Outcome::BarrierCrossed { index: 2, time, .. } if (time - 0.8).abs() <= 1e-3),
         "{:?}",
@@ -117,11 +123,11 @@ fn a_fixed_policy_goes_on_through_the_barrier() -> Res {
         ..Scalar::decay()
     };
     let s = SimSettings {
-        metrics_funnel: funnel(0.5),
+        metrics_funnel: Some(funnel(0.5)),
         trace_period: 0.01,
         ..settings(1e-3, 1.0)
     };
-    let run = simulate(&mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
+    let run = simulate(&l.plant(), &mut l, &Vector1::new(0.0), &s, &mut |_| {})?;
     assert_eq!(run.outcome, Outcome::Completed);
     let tv = run.metrics.first_violation_time_s.ok_or("violation")?;
     assert!((tv - 0.5).abs() <= 1e-3 + 1e-12, "{tv}");
@@ -144,6 +150,7 @@ fn a_learner_starting_outside_the_funnel_is_infeasible() -> Res {
         ..Scalar::decay()
     };
     let run = simulate(
+        &l.plant(),
         &mut l,
         &Vector1::new(0.7),
         &settings(1e-3, 1.0),
@@ -178,7 +185,7 @@ fn weights_beyond_the_limit_diverge() -> Res {
         divergence_limit: 1e3,
         ..settings(1e-3, 10.0)
     };
-    let run = simulate(&mut l, &Vector1::new(1.0), &s, &mut |_| {})?;
+    let run = simulate(&l.plant(), &mut l, &Vector1::new(1.0), &s, &mut |_| {})?;
     let Outcome::Diverged {
         time,
         ref what,
@@ -209,7 +216,7 @@ fn a_blow_up_diverges_without_writing_nan() -> Res {
         trace_period: 0.01,
         ..settings(1e-3, 2.0)
     };
-    let run = simulate(&mut l, &Vector1::new(1.0), &s, &mut |_| {})?;
+    let run = simulate(&l.plant(), &mut l, &Vector1::new(1.0), &s, &mut |_| {})?;
     assert!(
         matches!(run.outcome, Outcome::Diverged { ref what, .. } if what == "state" || what == "running cost"),
         "{:?}",
@@ -240,7 +247,7 @@ fn bad_settings_are_errors() {
         },
     ] {
         assert!(matches!(
-            simulate(&mut l, &Vector1::new(1.0), &s, &mut |_| {}),
+            simulate(&l.plant(), &mut l, &Vector1::new(1.0), &s, &mut |_| {}),
             Err(sim::Error::InvalidSetting { .. })
         ));
     }
@@ -251,6 +258,7 @@ fn progress_is_reported_about_once_per_second() -> Res {
     let mut l = Scalar::decay();
     let mut seen = Vec::new();
     simulate(
+        &l.plant(),
         &mut l,
         &Vector1::new(1.0),
         &SimSettings {

@@ -20,7 +20,13 @@ fn short(horizon: f64) -> SimSettings<4> {
 #[test]
 fn the_pp_working_configuration_stays_inside_the_funnel() -> Res {
     let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
-    let run = simulate(&mut c, &x0(), &short(3.0), &mut |_| {})?;
+    let run = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &short(3.0),
+        &mut |_| {},
+    )?;
     assert_eq!(run.outcome, Outcome::Completed, "{:?}", run.metrics.failure);
     assert_eq!(run.metrics.steps, 3000);
     assert_eq!(run.trace.len(), 301);
@@ -83,7 +89,13 @@ fn runs_are_deterministic_to_the_byte() -> Res {
     let mut bytes = Vec::new();
     for _ in 0..2 {
         let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
-        let run = simulate(&mut c, &x0(), &short(1.5), &mut |_| {})?;
+        let run = simulate(
+            &dynamics::Manipulator::paper(),
+            &mut c,
+            &x0(),
+            &short(1.5),
+            &mut |_| {},
+        )?;
         bytes.push((trace_csv(&run.trace)?, serde_json::to_string(&run.metrics)?));
     }
     assert_eq!(bytes[0], bytes[1]);
@@ -104,7 +116,13 @@ fn paper_pp_preflight_reports_the_reference_barrier() -> Res {
 #[test]
 fn quadratic_suites_get_the_pp_preflight_for_information() -> Res {
     let mut c = ManipulatorController::paper(&ControllerSettings::otcp())?;
-    let run = simulate(&mut c, &x0(), &short(0.1), &mut |_| {})?;
+    let run = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &short(0.1),
+        &mut |_| {},
+    )?;
     let p = run.preflight.ok_or("preflight")?;
     assert!(p.feasible, "{p:?}");
     assert!(p.reference_min_margin.is_some());
@@ -116,7 +134,13 @@ fn a_step_too_large_for_the_law_is_refused_before_it_is_taken() -> Res {
     let mut s = ControllerSettings::otcp();
     s.law.k_c = 1e7;
     let mut c = ManipulatorController::paper(&s)?;
-    let run = simulate(&mut c, &x0(), &short(1.0), &mut |_| {})?;
+    let run = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &short(1.0),
+        &mut |_| {},
+    )?;
     let Outcome::StepTooLarge {
         time,
         dt,
@@ -155,7 +179,13 @@ fn the_comparison_cost_ranks_loops_on_one_cost() -> Res {
         ..short(1.0)
     };
     let mut c = ManipulatorController::paper(&pp)?;
-    let run = simulate(&mut c, &x0(), &settings, &mut |_| {})?;
+    let run = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &settings,
+        &mut |_| {},
+    )?;
     let own = run.metrics.cost_integral.ok_or("own cost")?;
     let other = run
         .metrics
@@ -163,7 +193,13 @@ fn the_comparison_cost_ranks_loops_on_one_cost() -> Res {
         .ok_or("comparison cost")?;
     assert!((own - other).abs() <= 1e-12 * own.abs(), "{own} vs {other}");
     let mut q = ManipulatorController::paper(&ControllerSettings::otcp())?;
-    let run = simulate(&mut q, &x0(), &settings, &mut |_| {})?;
+    let run = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut q,
+        &x0(),
+        &settings,
+        &mut |_| {},
+    )?;
     let own = run.metrics.cost_integral.ok_or("own cost")?;
     let other = run
         .metrics
@@ -171,9 +207,123 @@ fn the_comparison_cost_ranks_loops_on_one_cost() -> Res {
         .ok_or("comparison cost")?;
     assert!(other.is_finite() && (own - other).abs() > 1e-6 * own.abs());
     // Without a comparison cost the key is null.
-    assert!(simulate(&mut q, &x0(), &short(0.1), &mut |_| {})?
-        .metrics
-        .comparison_cost_integral
-        .is_none());
+    assert!(simulate(
+        &dynamics::Manipulator::paper(),
+        &mut q,
+        &x0(),
+        &short(0.1),
+        &mut |_| {}
+    )?
+    .metrics
+    .comparison_cost_integral
+    .is_none());
     Ok(())
+}
+
+/// A comparison cost whose `r` has not one entry per input was truncated by `zip` (issue 12):
+/// it is refused, naming the length.
+#[test]
+fn a_comparison_cost_of_the_wrong_length_is_refused() -> Res {
+    let pp = ControllerSettings::pp();
+    let control::CostSettings::Prescribed(p) = &pp.cost else {
+        return Err("pp has a prescribed cost".into());
+    };
+    let settings = SimSettings {
+        comparison_cost: Some(sim::ComparisonCost {
+            penalty: p.penalty::<4>()?,
+            r: vec![0.1],
+        }),
+        ..short(0.1)
+    };
+    let mut c = ManipulatorController::paper(&pp)?;
+    let e = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &settings,
+        (),
+    )
+    .err()
+    .ok_or("refused")?;
+    assert!(
+        matches!(&e, sim::Error::DimensionMismatch { what, expected: 2, got: 1 } if what.contains("comparison_cost.r")),
+        "{e}"
+    );
+    let settings = SimSettings {
+        comparison_cost: Some(sim::ComparisonCost {
+            penalty: p.penalty::<4>()?,
+            r: vec![0.1, f64::NAN],
+        }),
+        ..short(0.1)
+    };
+    let e = simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &x0(),
+        &settings,
+        (),
+    )
+    .err()
+    .ok_or("refused")?;
+    assert!(
+        matches!(&e, sim::Error::InvalidSetting { name, .. } if name == "comparison_cost.r[2]"),
+        "{e}"
+    );
+    Ok(())
+}
+
+/// The funnel has one source of truth: a controller with a prescribed cost is measured by its
+/// own error funnel whatever the settings say; a quadratic-cost controller needs the
+/// settings' funnel, and without one the run is refused (no panic, the setting named).
+#[test]
+fn the_metrics_funnel_is_the_controllers_own_when_it_has_one() -> Res {
+    let plant = dynamics::Manipulator::paper();
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let paper = simulate(&plant, &mut c, &x0(), &short(0.2), ())?;
+    let wide = ppf::Funnel::uniform([5.0; 4], ppf::ConstantPpf::new(1.0)?.into())?;
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let other = simulate(
+        &plant,
+        &mut c,
+        &x0(),
+        &short(0.2).with_metrics_funnel(Some(wide)),
+        (),
+    )?;
+    assert_eq!(paper.metrics, other.metrics);
+    let mut q = ManipulatorController::paper(&ControllerSettings::otcp())?;
+    let e = simulate(
+        &plant,
+        &mut q,
+        &x0(),
+        &short(0.2).with_metrics_funnel(None),
+        (),
+    )
+    .err()
+    .ok_or("refused")?;
+    assert!(
+        matches!(&e, sim::Error::InvalidSetting { name, .. } if name == "metrics_funnel"),
+        "{e}"
+    );
+    Ok(())
+}
+
+/// Measurement noise needs one standard deviation per state, each finite and `>= 0`.
+#[test]
+fn measurement_noise_is_checked() {
+    assert!(matches!(
+        sim::MeasurementNoise::<4>::new(&[0.1; 3], 1),
+        Err(sim::Error::DimensionMismatch {
+            expected: 4,
+            got: 3,
+            ..
+        })
+    ));
+    assert!(matches!(
+        sim::MeasurementNoise::<4>::new(&[0.0, -1.0, 0.0, 0.0], 1),
+        Err(sim::Error::InvalidSetting { ref name, .. }) if name == "measurement_noise[2]"
+    ));
+    assert!(matches!(
+        sim::MeasurementNoise::<4>::new(&[0.0; 4], 1),
+        Ok(None)
+    ));
 }

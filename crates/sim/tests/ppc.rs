@@ -3,7 +3,7 @@
 //! built on the nominal model (which it never reads), and a law that is undefined ends the run
 //! with its funnel, joint, time, value and bound.
 
-use control::{ControllerSettings, LowComplexityPpc, Mismatched, PpcSettings, RunningCost};
+use control::{ControllerSettings, LowComplexityPpc, PpcSettings, RunningCost};
 use dynamics::{Manipulator, ManipulatorParams, PaperReference};
 use nalgebra::Vector4;
 use sim::{simulate, Outcome, SimSettings};
@@ -41,8 +41,9 @@ fn nominal_ppc() -> Result<LowComplexityPpc<Manipulator, PaperReference>, contro
 
 /// A 100 s run of the default PPC, designed on the nominal model, on `truth`.
 fn run_on(truth: Manipulator) -> Result<sim::Run, Box<dyn std::error::Error>> {
-    let mut cl = Mismatched::new(nominal_ppc()?, truth);
+    let mut cl = nominal_ppc()?;
     Ok(simulate(
+        &truth,
         &mut cl,
         &Vector4::new(0.4, 1.1, 0.0, 0.0),
         &SimSettings::paper(),
@@ -84,6 +85,7 @@ fn a_start_outside_the_position_funnel_ends_the_run_as_control_undefined() -> Re
     let mut cl = nominal_ppc()?;
     // e1(0) = -0.25 beyond alpha1 rho(0) = 0.2094.
     let run = simulate(
+        &dynamics::Manipulator::paper(),
         &mut cl,
         &Vector4::new(0.25, 1.1, 0.0, 0.0),
         &SimSettings::paper(),

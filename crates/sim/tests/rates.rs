@@ -1,21 +1,21 @@
-//! The simulator's shared evaluation ([`ClosedLoop::rates`] of the controller: one critic
+//! The simulator's shared evaluation ([`ControlLaw::rates`] of the controller: one critic
 //! evaluation per stage, the end point reused as the next step's first stage) gives the same
 //! runs, to the bit, as the separate calls (`control`, `running_cost`, `parameter_rate`,
-//! `plant_rate`, `check_step` re-evaluating the point) without reuse — for runs that complete,
+//! `check_step` re-evaluating the point) without reuse — for runs that complete,
 //! stop on the step-size check, cross the barrier, and for a fixed policy.
 
 use control::{
-    ClosedLoop, Control, ControllerSettings, FixedCritic, ManipulatorController, RunningCost,
+    Control, ControlLaw, ControllerSettings, Diagnostics, Fixed, ManipulatorController, RunningCost,
 };
-use critic::{BufferDiagnostics, CostUndefined, RecorderKind, Replay};
+use critic::{CostUndefined, RecorderKind, Replay};
 use nalgebra::{DVector, SVector};
 use sim::{simulate, Run, SimSettings};
 
-/// `inner` through the separate methods only: the provided `rates`, `check_step_with` and
-/// `evaluation_epoch` (`None`: the simulator never reuses an evaluation).
+/// `inner` through the separate methods only: the provided `rates` and `evaluation_epoch`
+/// (`None`: the simulator never reuses an evaluation), `check_step` without `|Y|²`.
 struct Separate<C>(C);
 
-impl<C: ClosedLoop<4, 2>> ClosedLoop<4, 2> for Separate<C> {
+impl<C: ControlLaw<4, 2>> ControlLaw<4, 2> for Separate<C> {
     fn parameter_count(&self) -> usize {
         self.0.parameter_count()
     }
@@ -24,9 +24,6 @@ impl<C: ClosedLoop<4, 2>> ClosedLoop<4, 2> for Separate<C> {
     }
     fn reference(&self, t: f64) -> SVector<f64, 4> {
         self.0.reference(t)
-    }
-    fn plant_rate(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
-        self.0.plant_rate(x, u)
     }
     fn control(
         &mut self,
@@ -59,8 +56,9 @@ impl<C: ClosedLoop<4, 2>> ClosedLoop<4, 2> for Separate<C> {
         x: &SVector<f64, 4>,
         w: &DVector<f64>,
         dt: f64,
+        _y_norm2: Option<f64>,
     ) -> control::Result<()> {
-        self.0.check_step(t, x, w, dt)
+        self.0.check_step(t, x, w, dt, None)
     }
     fn cost(&self) -> &RunningCost<4, 2> {
         self.0.cost()
@@ -76,38 +74,18 @@ impl<C: ClosedLoop<4, 2>> ClosedLoop<4, 2> for Separate<C> {
     fn learns(&self) -> bool {
         self.0.learns()
     }
-    fn buffer_status(&mut self, t: f64, w: &DVector<f64>) -> Option<control::BufferStatus> {
-        self.0.buffer_status(t, w)
-    }
-    fn buffer_diagnostics(
-        &mut self,
-        w: &DVector<f64>,
-    ) -> Option<control::Result<BufferDiagnostics>> {
-        self.0.buffer_diagnostics(w)
-    }
-    fn buffer_swaps(&self) -> Option<usize> {
-        self.0.buffer_swaps()
-    }
-    fn buffer_capacity(&self) -> Option<usize> {
-        self.0.buffer_capacity()
-    }
-    fn hjb_residual_rms(&mut self, w: &DVector<f64>) -> Option<control::Result<f64>> {
-        self.0.hjb_residual_rms(w)
-    }
-    fn replay(&self) -> Option<Replay> {
-        self.0.replay()
-    }
-    fn recorder(&self) -> Option<RecorderKind> {
-        self.0.recorder()
+    fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {
+        self.0.diagnostics()
     }
 }
 
-fn run<C: ClosedLoop<4, 2>>(cl: &mut C, horizon: f64) -> Run {
+fn run<C: ControlLaw<4, 2>>(cl: &mut C, horizon: f64) -> Run {
     let s = SimSettings {
         horizon,
         ..SimSettings::paper()
     };
     simulate(
+        &dynamics::Manipulator::paper(),
         cl,
         &SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0),
         &s,
@@ -156,8 +134,7 @@ fn shared_evaluation_and_reuse_give_the_same_runs() {
         r.outcome
     );
     // A fixed policy (its end points are reused every step).
-    let mk =
-        || FixedCritic::new(ManipulatorController::paper(&ControllerSettings::pp()).expect("pp"));
+    let mk = || Fixed(ManipulatorController::paper(&ControllerSettings::pp()).expect("pp"));
     assert_eq!(
         run(&mut mk(), 2.0),
         run(&mut Separate(mk()), 2.0),

@@ -180,7 +180,7 @@ fn the_ppc_file_runs_the_model_free_law_judged_by_the_pp_cost() {
     .expect("settable");
     let (run, _) = load_str(&text, "baseline-ppc")
         .expect("valid")
-        .simulate(&mut |_| {})
+        .simulate(())
         .expect("runs");
     assert_eq!(
         run.outcome,
@@ -373,7 +373,14 @@ fn suite_path_trace(settings: &ControllerSettings, horizon: f64) -> String {
     let mut s = SimSettings::<4>::paper();
     s.horizon = horizon;
     s.comparison_cost = Some(ranking_cost().expect("pp cost"));
-    let run = sim::simulate(&mut c, &crate::reproduce::paper_x0(), &s, &mut |_| {}).expect("runs");
+    let run = sim::simulate(
+        &dynamics::Manipulator::paper(),
+        &mut c,
+        &crate::reproduce::paper_x0(),
+        &s,
+        (),
+    )
+    .expect("runs");
     sim::trace_csv(&run.trace).expect("csv")
 }
 
@@ -387,7 +394,7 @@ fn the_pp_file_reproduces_the_pp_suite_bit_for_bit() {
     )
     .expect("settable");
     let s = load_str(&text, "pp").expect("valid");
-    let (run, _) = s.simulate(&mut |_| {}).expect("runs");
+    let (run, _) = s.simulate(()).expect("runs");
     let scenario_csv = sim::trace_csv(&run.trace).expect("csv");
     let suite_csv = suite_path_trace(&ControllerSettings::pp(), horizon);
     assert_eq!(run.trace.len(), 201);

@@ -1,8 +1,9 @@
 //! A scalar closed loop with closed-form solutions, for the integrator and outcome tests.
 #![allow(dead_code, missing_docs)]
 
-use control::{ClosedLoop, Control, RunningCost};
-use nalgebra::{DVector, Matrix1, SVector, Vector1};
+use control::{Control, ControlLaw, RunningCost};
+use dynamics::ControlAffine;
+use nalgebra::{DVector, Matrix1, SMatrix, SVector, Vector1};
 
 /// Plant `xdot = a x + b x² + u`, input `u = k x + c + slope`, reference `x_r = slope · t`,
 /// one parameter with `wdot = cos(t) w` (or `w` when `w_exp`).
@@ -54,7 +55,33 @@ pub fn funnel(alpha: f64) -> ppf::Funnel<1> {
     ppf::Funnel::uniform([alpha], rho).unwrap_or_else(|e| panic!("{e}"))
 }
 
-impl ClosedLoop<1, 1> for Scalar {
+/// The plant of [`Scalar`]: `xdot = a x + b x² + u`.
+#[derive(Debug, Clone, Copy)]
+pub struct ScalarPlant {
+    pub a: f64,
+    pub b: f64,
+}
+
+impl ControlAffine<1, 1> for ScalarPlant {
+    fn f(&self, x: &SVector<f64, 1>) -> SVector<f64, 1> {
+        Vector1::new(self.a * x[0] + self.b * x[0] * x[0])
+    }
+    fn g(&self, _x: &SVector<f64, 1>) -> SMatrix<f64, 1, 1> {
+        Matrix1::new(1.0)
+    }
+}
+
+impl Scalar {
+    /// The plant this loop is simulated on.
+    pub fn plant(&self) -> ScalarPlant {
+        ScalarPlant {
+            a: self.a,
+            b: self.b,
+        }
+    }
+}
+
+impl ControlLaw<1, 1> for Scalar {
     fn parameter_count(&self) -> usize {
         1
     }
@@ -63,9 +90,6 @@ impl ClosedLoop<1, 1> for Scalar {
     }
     fn reference(&self, t: f64) -> SVector<f64, 1> {
         Vector1::new(self.slope * t)
-    }
-    fn plant_rate(&self, x: &SVector<f64, 1>, u: &SVector<f64, 1>) -> SVector<f64, 1> {
-        Vector1::new(self.a * x[0] + self.b * x[0] * x[0] + u[0])
     }
     fn control(
         &mut self,
