@@ -338,6 +338,15 @@ impl<const D: usize> PolynomialBasis<D> {
     /// …, xD²]`, scale 1 (N = D(D+1)/2). With this ordering `V = xᵀPx` has the weights
     /// `W* = [P11, 2P12, …, 2P1D, P22, 2P23, …, PDD]`.
     ///
+    /// **Rank loss on some references.** Over the tracking problem's `eta = [e; x_r]` the
+    /// features include the reference monomials `x_ri x_rj`. The critic's regressors are the
+    /// features' time derivatives, so a quadratic form of `x_r` that the reference keeps
+    /// constant has a zero regressor along every trajectory: its weight direction cannot be
+    /// identified by any buffer (a built-in rank loss). The common case is a circular
+    /// reference (`x_r1 = sin t`, `x_r2 = cos t`: `x_r1² + x_r2²` is constant, one rank lost).
+    /// Prefer [`PolynomialBasis::quadratic_in`] over the error coordinates there, or check
+    /// the basis with `control::basis_preflight` before a run.
+    ///
     /// # Errors
     /// [`Error::InvalidSetting`] if `D = 0`.
     pub fn quadratic() -> Result<Self> {

@@ -1,10 +1,12 @@
 //! The learning core (SPEC §4, §8, §10): bases with exact Jacobians, the rank-checked
 //! experience buffer, the concurrent-learning update law, the CARE and LQR initial weights.
 //!
-//! API CONTRACT (skeleton written by the lead). This crate knows nothing of robots or funnels:
-//! it sees evaluation points only through [`Problem`]. Dimensions: `D` = dim eta (const
-//! generic), `M` = inputs (const generic), `N` = number of features (run time, chosen by the
-//! basis). Per-step storage is preallocated in [`Workspace`]; the hot path never allocates.
+//! The crate knows nothing of robots or funnels: it sees evaluation points only through
+//! [`Problem`]. Dimensions: `D` = dim eta (const generic), `M` = inputs (const generic), `N` =
+//! number of features (run time, chosen by the basis). Units are the problem's: `eta` in the
+//! units of the state, `t` in seconds, the value `V` and the running cost in cost units (per
+//! second for the cost rate). Per-step storage is preallocated in [`Workspace`]; the hot path
+//! never allocates.
 
 #![deny(clippy::float_cmp)]
 

@@ -32,7 +32,8 @@ mod trace;
 pub use error::{Error, Result};
 pub use io::{write_bytes_atomic, write_json_atomic};
 pub use metrics::{
-    BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, SettlingTimes,
+    BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, MetricsSettings,
+    SettlingTimes,
 };
 pub use outcome::Outcome;
 pub use run::{failure_of, metrics_funnel_for, preflight_for, simulate, Observer, Run};

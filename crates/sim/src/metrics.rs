@@ -11,7 +11,8 @@
 //!   start point, after the recorder's offer, and at `T`).
 //! - `max_funnel_ratio[i]`: `max |e_i| / (alpha_i rho_i(t))` (metrics funnel);
 //!   `max_funnel_ratio_after_10s` over `t >= 10` (`null` if the run ended before 10 s);
-//!   `first_violation_time_s`: first sample with some ratio `>= 1`.
+//!   `first_violation_time_s`: first sample with some ratio `>= 1`, or the RK4 stage where a
+//!   learner crossed the error barrier (that stage counts in `max_funnel_ratio` too).
 //! - `settling_time_s[thr]`: first sample time after which `|e| < thr` for every later
 //!   sample (`|e|` the Euclidean norm of the full error); `null` if the last sample is not below.
 //! - `rms_error_last_20s`: `sqrt(mean |e|²)` over the samples with `t >= T − 20`.
@@ -24,6 +25,69 @@ pub const SETTLING_THRESHOLDS: [f64; 2] = [1e-2, 1e-3];
 
 /// Slack (s) on the window boundaries `T − 1`, `T − 20`, `10` (sample times are `k · dt`).
 const WINDOW_SLACK: f64 = 1e-9;
+
+/// The windows and thresholds of the metrics (SPEC §7). The defaults are the paper's suites'
+/// values; the `metrics.json` key names (`max_funnel_ratio_after_10s`, `rms_error_last_20s`)
+/// are a file contract and keep their names whatever the windows are.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsSettings {
+    /// `max_funnel_ratio_after_10s` is taken over `t >=` this (s). Default 10.
+    pub funnel_ratio_after: f64,
+    /// `rms_error_last_20s` is taken over the last this many seconds. Default 20.
+    pub rms_window: f64,
+    /// `converged` needs `convergence_time_s <` this fraction of the horizon. Default 0.8.
+    pub converged_horizon_fraction: f64,
+    /// `converged` needs `wdot_norm_last_1s <` this. Default 1e-4.
+    pub converged_wdot: f64,
+    /// `converged` needs `hjb_residual_rms <` this. Default 1e-3.
+    pub converged_hjb: f64,
+}
+
+impl Default for MetricsSettings {
+    fn default() -> Self {
+        Self {
+            funnel_ratio_after: 10.0,
+            rms_window: 20.0,
+            converged_horizon_fraction: 0.8,
+            converged_wdot: 1e-4,
+            converged_hjb: 1e-3,
+        }
+    }
+}
+
+impl MetricsSettings {
+    /// Checks every value finite, the windows `>= 0` and the thresholds `> 0`.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidSetting`] naming the field (`metrics.<field>`).
+    pub fn validate(&self) -> crate::Result<()> {
+        for (name, v, positive) in [
+            ("metrics.funnel_ratio_after", self.funnel_ratio_after, false),
+            ("metrics.rms_window", self.rms_window, false),
+            (
+                "metrics.converged_horizon_fraction",
+                self.converged_horizon_fraction,
+                true,
+            ),
+            ("metrics.converged_wdot", self.converged_wdot, true),
+            ("metrics.converged_hjb", self.converged_hjb, true),
+        ] {
+            let ok = v.is_finite() && if positive { v > 0.0 } else { v >= 0.0 };
+            if !ok {
+                return Err(crate::error::invalid(
+                    name,
+                    v,
+                    if positive {
+                        "must be finite and > 0"
+                    } else {
+                        "must be finite and >= 0 (s)"
+                    },
+                ));
+            }
+        }
+        Ok(())
+    }
+}
 
 /// `settling_time_s` = `{"1e-2": t | null, "1e-3": t | null}`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -157,7 +221,7 @@ pub struct Metrics {
     /// RMS of `Theta_l + Wᵀ Y_l` over the stored points with the final `W`.
     pub hjb_residual_rms: Option<f64>,
     /// Completed, `convergence_time_s < 0.8 T`, `wdot_norm_last_1s < 1e-4`,
-    /// `hjb_residual_rms < 1e-3`.
+    /// `hjb_residual_rms < 1e-3` (the defaults of [`MetricsSettings`]).
     pub converged: bool,
     /// `max_t |e_i| / (alpha_i rho_i(t))`, N numbers (metrics funnel).
     pub max_funnel_ratio: Vec<f64>,
@@ -236,6 +300,7 @@ pub struct MetricsRecorder {
     cost: Option<f64>,
     last: Option<(f64, f64, Option<f64>)>,
     wdot: Vec<(f64, f64)>,
+    windows: MetricsSettings,
 }
 
 impl MetricsRecorder {
@@ -250,6 +315,15 @@ impl MetricsRecorder {
             cost: Some(0.0),
             wdot: Vec::with_capacity(capacity),
             ..Self::default()
+        }
+    }
+
+    /// [`MetricsRecorder::new`] with the windows of `settings` (`new` uses the defaults).
+    #[must_use]
+    pub fn with_settings(n_w: usize, capacity: usize, settings: &MetricsSettings) -> Self {
+        Self {
+            windows: *settings,
+            ..Self::new(n_w, capacity)
         }
     }
 
@@ -278,23 +352,7 @@ impl MetricsRecorder {
     ) {
         let e2: f64 = e.iter().map(|v| v * v).sum();
         let uu: f64 = u.iter().map(|v| v * v).sum();
-        if self.max_ratio.is_empty() {
-            self.max_ratio = vec![0.0; ratios.len()];
-        }
-        for (m, r) in self.max_ratio.iter_mut().zip(ratios) {
-            *m = m.max(*r);
-        }
-        if t >= 10.0 - WINDOW_SLACK {
-            let after = self
-                .max_ratio_after
-                .get_or_insert_with(|| vec![0.0; ratios.len()]);
-            for (m, r) in after.iter_mut().zip(ratios) {
-                *m = m.max(*r);
-            }
-        }
-        if self.first_violation.is_none() && ratios.iter().any(|r| *r >= 1.0) {
-            self.first_violation = Some(t);
-        }
+        self.push_crossing(t, ratios);
         let e_norm = e2.sqrt();
         for (s, thr) in self.settle.iter_mut().zip(SETTLING_THRESHOLDS) {
             if e_norm < thr {
@@ -319,6 +377,30 @@ impl MetricsRecorder {
         self.t.push(t);
         self.e_norm2.push(e2);
         self.w.extend_from_slice(&w[..self.n_w.min(w.len())]);
+    }
+
+    /// Records a crossing of the error funnel between samples (at an RK4 stage, time `t`,
+    /// funnel ratios `ratios`): it counts in `max_funnel_ratio` (and the after-10 s window)
+    /// and `first_violation_time_s`, although no sample is taken there (the state at a stage
+    /// is not a point of the trajectory).
+    pub fn push_crossing(&mut self, t: f64, ratios: &[f64]) {
+        if self.max_ratio.is_empty() {
+            self.max_ratio = vec![0.0; ratios.len()];
+        }
+        for (m, r) in self.max_ratio.iter_mut().zip(ratios) {
+            *m = m.max(*r);
+        }
+        if t >= self.windows.funnel_ratio_after - WINDOW_SLACK {
+            let after = self
+                .max_ratio_after
+                .get_or_insert_with(|| vec![0.0; ratios.len()]);
+            for (m, r) in after.iter_mut().zip(ratios) {
+                *m = m.max(*r);
+            }
+        }
+        if self.first_violation.is_none() && ratios.iter().any(|r| *r >= 1.0) {
+            self.first_violation = Some(t);
+        }
     }
 
     /// Time of the last sample.
@@ -401,7 +483,7 @@ impl MetricsRecorder {
             .t
             .iter()
             .zip(&self.e_norm2)
-            .filter(|(t, _)| **t >= t_end - 20.0 - WINDOW_SLACK)
+            .filter(|(t, _)| **t >= t_end - self.windows.rms_window - WINDOW_SLACK)
             .map(|(_, e2)| *e2)
             .collect();
         #[allow(clippy::cast_precision_loss)]

@@ -706,7 +706,7 @@ where
     let mut rec = Recording {
         settings,
         funnel,
-        metrics: MetricsRecorder::new(p, capacity),
+        metrics: MetricsRecorder::with_settings(p, capacity, &settings.metrics),
         trace: Vec::with_capacity(capacity / trace_every.max(1) as usize + 2),
         full_rank_time: None,
         max_rank_bbt: 0,
@@ -846,6 +846,22 @@ where
             rec.metrics.push_wdot(t_last, k1w.norm());
         }
     }
+    // A crossing of the error funnel at a stage counts in the funnel metrics (issue 12: a
+    // crossed run reported a ratio below 1 and no violation).
+    if let Outcome::BarrierCrossed {
+        time,
+        index,
+        value,
+        bound,
+    } = outcome
+    {
+        if (1..=N).contains(&index) && time.is_finite() {
+            let ratio = (value.abs() / bound).max(1.0);
+            let mut ratios = [0.0; N];
+            ratios[index - 1] = if ratio.is_finite() { ratio } else { 1.0 };
+            rec.metrics.push_crossing(time, &ratios);
+        }
+    }
     let sm = rec.metrics.finish(learns);
     let cl = lp.cl;
     let (replay, recorder) = match cl.diagnostics() {
@@ -891,9 +907,13 @@ where
     #[allow(clippy::cast_precision_loss)]
     let horizon = n_steps as f64 * dt;
     let converged = outcome.is_completed()
-        && sm.convergence_time.is_some_and(|t| t < 0.8 * horizon)
-        && sm.wdot_norm_last_1s.is_some_and(|v| v < 1e-4)
-        && hjb.is_some_and(|v| v < 1e-3);
+        && sm
+            .convergence_time
+            .is_some_and(|t| t < settings.metrics.converged_horizon_fraction * horizon)
+        && sm
+            .wdot_norm_last_1s
+            .is_some_and(|v| v < settings.metrics.converged_wdot)
+        && hjb.is_some_and(|v| v < settings.metrics.converged_hjb);
     let metrics = Metrics {
         status: outcome.status().into(),
         failure: failure_of(&outcome, N, limit),

@@ -39,6 +39,8 @@ pub struct SimSettings<const N: usize> {
     /// [`MeasurementNoise`]); the true state drives the plant, the metrics and the funnel.
     /// `None` by default.
     pub measurement_noise: Option<MeasurementNoise<N>>,
+    /// The windows and thresholds of the metrics (the paper's suites' values by default).
+    pub metrics: crate::metrics::MetricsSettings,
 }
 
 /// Seeded Gaussian measurement noise held over each integration step (SPEC §11).
@@ -171,6 +173,7 @@ impl<const N: usize> SimSettings<N> {
             preflight_reference_funnel: None,
             comparison_cost: None,
             measurement_noise: None,
+            metrics: crate::metrics::MetricsSettings::default(),
         }
     }
 
@@ -235,6 +238,7 @@ impl<const N: usize> SimSettings<N> {
                 ));
             }
         }
+        self.metrics.validate()?;
         let steps = (self.horizon / self.dt - 1e-9).ceil().max(0.0);
         if steps > 1e10 {
             return Err(invalid(

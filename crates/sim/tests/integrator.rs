@@ -78,6 +78,13 @@ fn a_learner_crossing_the_error_barrier_ends_the_run_with_the_data() -> Res {
     let f = run.metrics.failure.ok_or("failure")?;
     assert_eq!((f.kind.as_str(), f.index), ("error_barrier", Some(1)));
     assert!((run.metrics.t_end_s - time).abs() < 1e-15);
+    // The crossing stage counts in the funnel metrics (it reported 0.999 and no violation).
+    assert!(
+        run.metrics.max_funnel_ratio[0] >= 1.0,
+        "{:?}",
+        run.metrics.max_funnel_ratio
+    );
+    assert_eq!(run.metrics.first_violation_time_s, Some(time));
     // Every recorded row is before the crossing and inside.
     assert!(run.trace.iter().all(|r| r.t < time && r.e[0].abs() < 0.5));
     Ok(())

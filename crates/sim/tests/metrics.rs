@@ -103,3 +103,38 @@ fn feedback_energy_integrates_mu_squared() {
         m.control_energy
     );
 }
+
+/// The metric windows are settings (issue 12: no paper constants in `sim`): the same samples
+/// as above with the funnel-ratio window from t = 2 s and an RMS window of the last 1.5 s.
+#[test]
+fn the_metric_windows_are_settings() {
+    let settings = sim::MetricsSettings {
+        funnel_ratio_after: 2.0,
+        rms_window: 1.5,
+        ..sim::MetricsSettings::default()
+    };
+    let mut r = MetricsRecorder::with_settings(1, 8, &settings);
+    for (t, e, ratio) in [
+        (0.0, 1.0, 0.2),
+        (1.0, 0.5, 1.2),
+        (2.0, 0.005, 0.5),
+        (3.0, 0.02, 0.1),
+        (4.0, 0.0005, 0.1),
+    ] {
+        r.push(t, &[e], &[ratio], &[0.0], Some(1.0), &[0.0]);
+    }
+    let m = r.finish(true);
+    // max over t >= 2 of [0.5, 0.1, 0.1].
+    assert_eq!(m.max_funnel_ratio_after_10s, Some(vec![0.5]));
+    // RMS over t >= 4 - 1.5 = 2.5: samples at 3 and 4.
+    let mean_e2 = (0.02f64.powi(2) + 0.0005f64.powi(2)) / 2.0;
+    assert!(close(m.rms_error_last_20s, mean_e2.sqrt()));
+    let bad = sim::MetricsSettings {
+        converged_wdot: 0.0,
+        ..sim::MetricsSettings::default()
+    };
+    assert!(matches!(
+        bad.validate(),
+        Err(sim::Error::InvalidSetting { ref name, .. }) if name == "metrics.converged_wdot"
+    ));
+}
