@@ -154,7 +154,6 @@ where
         let template = inner.model().clone();
         let estimator = IclEstimator::new(&template, settings)?;
         let rows = if horizon.is_finite() && horizon > 0.0 {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             let n = ((horizon / row_period).ceil() as usize).saturating_add(2);
             n.min(10_000_000)
         } else {
@@ -249,14 +248,11 @@ where
             return;
         }
         let s = self.estimator.settings();
-        #[allow(clippy::cast_precision_loss)]
         let period = s.settle_time / SETTLE_SLOTS as f64;
-        #[allow(clippy::cast_precision_loss)]
         let due = self.next_settle as f64 * period;
         if t < due - 1e-6 * period {
             return;
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         {
             self.next_settle = ((t + 1e-6 * period) / period).floor() as u64 + 1;
         }
@@ -276,12 +272,10 @@ where
     }
 
     fn record_row(&mut self, t: f64) {
-        #[allow(clippy::cast_precision_loss)]
         let due = self.next_row as f64 * self.row_period;
         if t < due - 1e-6 * self.row_period {
             return;
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         {
             self.next_row = ((t + 1e-6 * self.row_period) / self.row_period).floor() as u64 + 1;
         }
@@ -395,10 +389,8 @@ where
             self.estimator.advance(&self.template, t0, t, &a, &b);
         }
         let period = self.estimator.settings().model_update_period;
-        #[allow(clippy::cast_precision_loss)]
         let due = self.next_model_update as f64 * period;
         if t >= due - 1e-6 * period {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             {
                 self.next_model_update = ((t + 1e-6 * period) / period).floor() as u64 + 1;
             }

@@ -123,13 +123,11 @@ pub fn preflight_samples<R: Reference<N>, const N: usize, const D: usize>(
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
     let mut uniform = || {
         // 53 random bits in [0, 1), mapped to [-1, 1).
-        #[allow(clippy::cast_precision_loss)]
         let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
         2.0 * u - 1.0
     };
     Ok((0..settings.samples)
         .map(|s| {
-            #[allow(clippy::cast_precision_loss)]
             let t = if settings.samples > 1 {
                 settings.horizon * s as f64 / (settings.samples - 1) as f64
             } else {

@@ -602,7 +602,6 @@ where
     /// Whether `t` is (at or past) the next recording instant.
     fn record_due(&self, t: f64) -> bool {
         let period = self.settings.buffer.record_period;
-        #[allow(clippy::cast_precision_loss)]
         let next = self.next_record as f64 * period;
         t >= next - 1e-6 * period && t >= self.settings.buffer.record_start - 1e-6 * period
     }
@@ -620,7 +619,6 @@ where
         }
         let period = self.settings.buffer.record_period;
         // Next instant strictly after t (robust to a caller whose t skips instants).
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let k = ((t + 1e-6 * period) / period).floor().max(0.0) as u64;
         self.next_record = k + 1;
         let w = w.unwrap_or(&self.w);

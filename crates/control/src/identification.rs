@@ -159,7 +159,6 @@ impl IdentificationSettings {
             ));
         }
         if self.stack_size == 0 || self.stack_size > MAX_STACK_SIZE {
-            #[allow(clippy::cast_precision_loss)]
             return Err(invalid(
                 "identification.stack_size",
                 self.stack_size as f64,
@@ -178,7 +177,6 @@ impl IdentificationSettings {
                 ),
             ));
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         Ok(ValidIdentification {
             settings: *self,
             periods_per_window: k as usize,
@@ -377,7 +375,6 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
     /// regularisation, at least `P · eps`), i.e. no direction keeps its prior.
     #[must_use]
     pub fn excites_all(&self) -> bool {
-        #[allow(clippy::cast_precision_loss)]
         let floor = (self.settings.settings.regularisation).max(P as f64 * f64::EPSILON);
         !self.windows.is_empty() && self.min_eig > floor * self.max_eig
     }
@@ -408,7 +405,6 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             self.int_yb = SMatrix::zeros();
             self.ring.clear();
             self.ring_head = 0;
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             {
                 self.next_offer = ((t0 / period) - 1e-9).ceil().max(0.0) as u64;
             }
@@ -426,12 +422,10 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
     /// the window that ends there.
     fn snapshot_if_due(&mut self, t: f64, ya: &SMatrix<f64, M, P>) {
         let period = self.settings.settings.offer_period;
-        #[allow(clippy::cast_precision_loss)]
         let due = self.next_offer as f64 * period;
         if t < due - 1e-6 * period {
             return;
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         {
             self.next_offer = ((t + 1e-6 * period) / period).floor() as u64 + 1;
         }
@@ -534,7 +528,6 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
     pub fn diagnostics(&self) -> StackDiagnostics {
         let eig = DMatrix::from_column_slice(P, P, self.s.as_slice()).symmetric_eigen();
         let lmax = eig.eigenvalues.max().max(0.0);
-        #[allow(clippy::cast_precision_loss)]
         let tol = P as f64 * f64::EPSILON * lmax;
         let kappa = self.settings.settings.regularisation * lmax;
         let rank = eig.eigenvalues.iter().filter(|&&v| v > tol).count();

@@ -106,13 +106,11 @@ pub fn projection_samples<const N: usize, const D: usize, R: Reference<N>>(
     };
     (0..PROJECTION_SAMPLES)
         .map(|k| {
-            #[allow(clippy::cast_precision_loss)]
             let t = span * k as f64 / (PROJECTION_SAMPLES - 1) as f64;
             let x_r = reference.x_r(t);
             let mut e = SVector::<f64, N>::zeros();
             for i0 in 0..N {
                 let base = PRIMES[i0 % PRIMES.len()];
-                #[allow(clippy::cast_possible_truncation)]
                 let u = halton(k as u32 + 1, base);
                 e[i0] = PROJECTION_ERROR_SCALE * (2.0 * u - 1.0);
             }

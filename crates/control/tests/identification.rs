@@ -51,11 +51,9 @@ fn run(
             Vector2::zeros()
         }
     };
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let steps = (t_end / h).round() as usize;
     let mut time_to_1pct = f64::NAN;
     for k in 0..steps {
-        #[allow(clippy::cast_precision_loss)]
         let t = k as f64 * h;
         let f = |t: f64, x: &X| truth.xdot(x, &tau(t, x));
         let k1 = f(t, &x);

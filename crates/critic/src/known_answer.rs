@@ -387,7 +387,6 @@ fn generic_points<const D: usize>(count: usize) -> Vec<SVector<f64, D>> {
         .collect()
 }
 
-#[allow(clippy::too_many_lines)]
 fn run<const D: usize, const M: usize>(
     case: KnownAnswerCase,
     problem: LinearProblem<D, M>,

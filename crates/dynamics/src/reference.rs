@@ -146,7 +146,6 @@ pub fn rk4_reference<const N: usize, R: Reference<N>>(
         });
     }
     // `steps` is an integer-valued float in [0, 1e9]: the cast is exact.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n = steps as u64;
     if n == 0 {
         return Ok(*x0);

@@ -153,7 +153,6 @@ where
     }
     // Number of intervals; a last interval shorter than 1e-9 dt is merged into the previous.
     // In range by the guard above, so the cast is exact.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n = (span - 1e-9).ceil().max(0.0) as u64;
     let grid = |k: u64| {
         if k >= n {

@@ -469,7 +469,6 @@ impl MetricsRecorder {
                 .filter(|(t, _)| *t >= t_end - 1.0 - WINDOW_SLACK)
                 .map(|(_, v)| *v)
                 .collect();
-            #[allow(clippy::cast_precision_loss)]
             let mean = (!last.is_empty()).then(|| last.iter().sum::<f64>() / last.len() as f64);
             (
                 self.convergence(0.01 * change),
@@ -486,7 +485,6 @@ impl MetricsRecorder {
             .filter(|(t, _)| **t >= t_end - self.windows.rms_window - WINDOW_SLACK)
             .map(|(_, e2)| *e2)
             .collect();
-        #[allow(clippy::cast_precision_loss)]
         let rms = if window.is_empty() {
             0.0
         } else {

@@ -656,7 +656,6 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 /// `initial_parameters` disagree with `parameter_count` or a comparison cost whose `r` has
 /// not one entry per input (`M`), and hard (non-numerical) errors of
 /// the loop. Numerical events are [`Outcome`]s, not errors.
-#[allow(clippy::too_many_lines)]
 pub fn simulate<P, C, O, const N: usize, const M: usize>(
     plant: &P,
     cl: &mut C,
@@ -701,7 +700,6 @@ where
         DVector::zeros(p),
         DVector::zeros(p),
     );
-    #[allow(clippy::cast_possible_truncation)]
     let capacity = (n_steps as usize).saturating_add(2);
     let mut rec = Recording {
         settings,
@@ -751,9 +749,7 @@ where
         pending = end0.stage;
         let mut next_progress = 1.0;
         for i in 0..n_steps {
-            #[allow(clippy::cast_precision_loss)]
             let t = i as f64 * dt;
-            #[allow(clippy::cast_precision_loss)]
             let t1 = (i + 1) as f64 * dt;
             // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
             let h = dt;
@@ -904,7 +900,6 @@ where
         }),
         _ => None,
     };
-    #[allow(clippy::cast_precision_loss)]
     let horizon = n_steps as f64 * dt;
     let converged = outcome.is_completed()
         && sm

@@ -137,7 +137,6 @@ impl SimSettings<4> {
     /// # Panics
     /// Never: the constants are valid.
     #[must_use]
-    #[allow(clippy::missing_panics_doc)]
     pub fn paper() -> Self {
         Self::paper_funnels().unwrap_or_else(|_| unreachable!("the paper funnels are valid"))
     }
@@ -259,7 +258,6 @@ impl<const N: usize> SimSettings<N> {
                 "must be a positive multiple of dt",
             ));
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         Ok((steps as u64, every as u64))
     }
 }

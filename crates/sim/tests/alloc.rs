@@ -49,7 +49,6 @@ fn count_steps(
 ) -> usize {
     let region = Region::new(GLOBAL);
     for _ in 0..steps {
-        #[allow(clippy::cast_precision_loss)]
         let t = *i as f64 * DT;
         step(c, t, x);
         *i += 1;
@@ -99,7 +98,6 @@ fn per_step_path_does_not_allocate_and_svmax_offers_are_counted() {
         let mut wdot = DVector::zeros(w.len());
         let region = Region::new(GLOBAL);
         for _ in 0..1000 {
-            #[allow(clippy::cast_precision_loss)]
             let t = i as f64 * DT;
             w.copy_from(c.weights());
             c.before_step(t, &x, &w).expect("offer");
