@@ -192,6 +192,29 @@ impl ControllerSettings {
         s
     }
 
+    /// A prescribed-performance controller for any plant, with the working defaults of
+    /// SPEC §10's `pp` where they do not depend on the robot: the gains `k_c = 10`, `k_e = 1`,
+    /// `Reevaluated` replay, the SV-max buffer of 25 points recorded every 10 ms, and the LQR
+    /// start designed for this cost at `t = 0` ([`InitialWeights::LqrPp`]). `r` is the diagonal
+    /// of `R` (one entry per input). Change a field afterwards to depart from a default; the
+    /// sizes are checked against the plant when the controller is built.
+    #[must_use]
+    pub fn prescribed(cost: PrescribedSettings, r: Vec<f64>) -> Self {
+        let mut buffer = paper_buffer();
+        buffer.replay = critic::Replay::Reevaluated;
+        Self {
+            cost: CostSettings::Prescribed(cost),
+            r,
+            law: LawSettings {
+                k_c: 10.0,
+                k_e: 1.0,
+                ..paper_law()
+            },
+            buffer,
+            initial_weights: InitialWeights::LqrPp { design_time: 0.0 },
+        }
+    }
+
     /// Checks the settings against the sizes `N` (states) and `M` (inputs) and builds the
     /// running cost. The law and buffer settings are validated by the critic.
     ///
@@ -293,6 +316,21 @@ fn build_ppfs<const N: usize>(what: &str, specs: &[PpfSpec]) -> Result<[ppf::Any
 }
 
 impl PrescribedSettings {
+    /// The error barrier alone: `|e_i| < alpha_i rho_i(t)` with weights `k_i` (one entry of
+    /// each per state), and no reference barrier ([`ReferencePpf::None`]; its `h` and `beta`
+    /// are then not read and left empty). Checked when the controller is built.
+    #[must_use]
+    pub fn funnel(rho: Vec<PpfSpec>, alpha: Vec<f64>, k: Vec<f64>) -> Self {
+        Self {
+            rho,
+            alpha,
+            k,
+            h: Vec::new(),
+            beta: Vec::new(),
+            reference_ppf: ReferencePpf::None,
+        }
+    }
+
     /// The paper's PP-OTCP cost (SPEC §6), with `rho_r = rho`.
     #[must_use]
     pub fn paper() -> Self {

@@ -154,3 +154,42 @@ fn a_prescribed_cost_can_have_no_reference_barrier() -> Res {
     assert_eq!(back, s);
     Ok(())
 }
+
+/// The constructors for a plant of one's own (here 2 states, 1 input): the working defaults
+/// of SPEC §10's `pp` that do not depend on the robot, and a funnel without a reference
+/// barrier; sizes are checked against `N` and `M` when validated.
+#[test]
+fn a_prescribed_controller_for_any_plant_has_the_working_defaults() -> Res {
+    let rho = ppf::PpfSpec::Exponential {
+        rho_0: 1.0,
+        rho_inf: 0.05,
+        l: 0.5,
+    };
+    let cost = control::PrescribedSettings::funnel(vec![rho; 2], vec![0.6, 2.0], vec![1.0, 0.1]);
+    let s = ControllerSettings::prescribed(cost, vec![1.0]);
+    assert!((s.law.k_c - 10.0).abs() < 1e-12 && (s.law.k_e - 1.0).abs() < 1e-12);
+    assert_eq!(s.law.gamma, ControllerSettings::pp().law.gamma);
+    assert_eq!(s.buffer, ControllerSettings::pp().buffer);
+    assert_eq!(
+        s.initial_weights,
+        InitialWeights::LqrPp { design_time: 0.0 }
+    );
+    let valid = s.validate::<2, 1>()?;
+    let funnel = valid.cost().error_funnel().ok_or("an error funnel")?;
+    assert!((funnel.bound(0, 0.0) - 0.6).abs() < 1e-15);
+    assert!((funnel.bound(1, 0.0) - 2.0).abs() < 1e-15);
+    assert!(valid.cost().reference_funnel().is_none());
+    // One input weight for a plant with two inputs: refused, naming the setting.
+    match s.validate::<2, 2>() {
+        Err(Error::DimensionMismatch {
+            what,
+            expected,
+            got,
+        }) => {
+            assert!(what.contains('r'), "{what}");
+            assert_eq!((expected, got), (2, 1));
+        }
+        other => return Err(format!("expected a dimension mismatch, got {other:?}").into()),
+    }
+    Ok(())
+}

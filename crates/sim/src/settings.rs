@@ -176,6 +176,13 @@ impl<const N: usize> SimSettings<N> {
         }
     }
 
+    /// Sets the horizon (s), checked by [`simulate`](crate::simulate).
+    #[must_use]
+    pub fn with_horizon(mut self, horizon: f64) -> Self {
+        self.horizon = horizon;
+        self
+    }
+
     /// Sets the fallback metrics funnel ([`SimSettings::metrics_funnel`]).
     #[must_use]
     pub fn with_metrics_funnel(mut self, f: Option<Funnel<N>>) -> Self {
