@@ -8,7 +8,7 @@ use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
-use xtask::scenario::ScenarioError;
+use experiment::scenario::ScenarioError;
 
 /// An exception of `prescribed._errors` (defined in Python, so that it pickles with its
 /// attributes).
@@ -75,7 +75,7 @@ fn toml_text(py: Python<'_>, key: &str, v: &Bound<'_, PyAny>, top: bool) -> PyRe
         let s: String = v.extract()?;
         let s = s.as_str();
         let plain = toml::Value::String(s.to_string());
-        return Ok(if top && xtask::scenario::cli_value(s) == plain {
+        return Ok(if top && experiment::scenario::cli_value(s) == plain {
             s.to_string()
         } else {
             plain.to_string()
@@ -185,18 +185,18 @@ fn sizes_of(header: &str) -> (usize, usize, usize) {
 type RunOut = (String, Vec<String>, Vec<Vec<f64>>);
 
 /// The metrics (JSON text) and the trace columns of a run. Without `out`, computed in memory
-/// ([`xtask::memory::run`]); with `out`, by `cargo xtask run --out OUT`'s own function, which
+/// ([`experiment::memory::run`]); with `out`, by `cargo xtask run --out OUT`'s own function, which
 /// writes `OUT/<name>/` (the trace's columns are then those of the written `trace.csv`).
 fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Result<RunOut> {
-    let s = xtask::memory::load(scenario, sets)?;
+    let s = experiment::memory::load(scenario, sets)?;
     let (metrics, sizes, rows) = match out {
         None => {
-            let r = xtask::memory::run(&s)?;
+            let r = experiment::memory::run(&s)?;
             (r.metrics, r.run.sizes, r.run.trace)
         }
         Some(out) => {
             let out = std::path::Path::new(out);
-            let o = xtask::memory::run_to(&s, out)?;
+            let o = experiment::memory::run_to(&s, out)?;
             let file = out.join(&o.name).join("trace.csv");
             let text = std::fs::read_to_string(&file)?;
             let header = text.lines().next().unwrap_or_default().to_string();
@@ -236,8 +236,8 @@ fn sweep_args(
     monte_carlo: Option<usize>,
     seed: u64,
     set: Vec<String>,
-) -> xtask::sweep::Args {
-    xtask::sweep::Args {
+) -> experiment::sweep::Args {
+    experiment::sweep::Args {
         scenario: scenario.to_string(),
         vary,
         monte_carlo,
@@ -262,7 +262,7 @@ fn sweep(
     set: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<String> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
-    py.detach(|| xtask::memory::sweep_csv(&args))
+    py.detach(|| experiment::memory::sweep_csv(&args))
         .map_err(|e| to_py(py, &e))
 }
 
@@ -289,7 +289,7 @@ fn plan(
 ) -> PyResult<Vec<Planned>> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
     let prepared = py
-        .detach(|| xtask::sweep::prepare(&args))
+        .detach(|| experiment::sweep::prepare(&args, &experiment::progress::ProgressBar::hidden()))
         .map_err(|e| to_py(py, &e))?;
     Ok(prepared
         .runs
@@ -319,8 +319,8 @@ fn row(
 ) -> PyResult<String> {
     let compute = || -> anyhow::Result<String> {
         let m: serde_json::Value = serde_json::from_str(metrics)?;
-        let r = xtask::gather::result_from_metrics(run, seed, varied, drawn, &m)?;
-        Ok(xtask::sweep::csv(&[r]))
+        let r = experiment::gather::result_from_metrics(run, seed, varied, drawn, &m)?;
+        Ok(experiment::sweep::csv(&[r]))
     };
     compute().map_err(|e| to_py(py, &e))
 }
@@ -329,12 +329,12 @@ fn row(
 #[pyfunction]
 #[pyo3(signature = (dir, results=None, out=None))]
 fn gather(py: Python<'_>, dir: &str, results: Option<&str>, out: Option<&str>) -> PyResult<String> {
-    let args = xtask::gather::Args {
+    let args = experiment::gather::Args {
         dir: dir.into(),
         results: results.map(Into::into),
         out: out.map(Into::into),
     };
-    py.detach(|| xtask::gather::gather(&args))
+    py.detach(|| experiment::gather::gather(&args))
         .map(|g| g.out.display().to_string())
         .map_err(|e| to_py(py, &e))
 }
@@ -342,7 +342,7 @@ fn gather(py: Python<'_>, dir: &str, results: Option<&str>, out: Option<&str>) -
 /// The names of the embedded scenarios.
 #[pyfunction]
 fn scenarios() -> Vec<&'static str> {
-    xtask::scenario::BUILTIN.iter().map(|(n, _)| *n).collect()
+    experiment::scenario::BUILTIN.iter().map(|(n, _)| *n).collect()
 }
 
 fn matrix(name: &str, a: &PyReadonlyArray2<'_, f64>) -> anyhow::Result<DMatrix<f64>> {

@@ -8,6 +8,11 @@ use sim::TraceRow;
 
 use crate::plot::{palette, write_figure, Band, Figure, Panel, Series, Stroke};
 
+mod identification;
+mod known;
+mod robustness;
+pub mod sweep;
+
 const T_LABEL: &str = "t [s]";
 
 /// Seconds shown in the `states` figure.
@@ -328,4 +333,56 @@ pub fn compare_figures(
         )?;
     }
     Ok(())
+}
+
+/// The figures of every library output, drawn with plotters: what `xtask` installs with
+/// [`experiment::figures::install`].
+pub struct Plotters;
+
+impl experiment::figures::Figures for Plotters {
+    fn suite_figures(
+        &self,
+        dir: &Path,
+        suite: &str,
+        trace: &[TraceRow],
+        alpha: &[f64],
+        has_buffer: bool,
+    ) -> Result<()> {
+        suite_figures(dir, suite, trace, alpha, has_buffer)
+    }
+
+    fn identification(
+        &self,
+        dir: &Path,
+        summary: &control::IdentificationSummary,
+        rows: &[control::IdentificationRow],
+    ) -> Result<()> {
+        identification::figure(dir, summary, rows)
+    }
+
+    fn sweep(
+        &self,
+        dir: &Path,
+        results: &[experiment::sweep::RunResult],
+        varies: &[experiment::sweep::Vary],
+    ) -> Result<Vec<String>> {
+        sweep::figures(dir, results, varies)
+    }
+
+    fn robustness(&self, dir: &Path, summary: &serde_json::Value, draws: usize) -> Result<()> {
+        robustness::figure(dir, summary, draws)
+    }
+
+    fn known(
+        &self,
+        dir: &Path,
+        reports: &[critic::known_answer::KnownAnswerReport],
+    ) -> Result<()> {
+        known::figures(dir, reports)
+    }
+}
+
+/// Installs [`Plotters`] as the library's renderer (once; later calls change nothing).
+pub fn install() {
+    experiment::figures::install(Box::new(Plotters));
 }

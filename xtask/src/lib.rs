@@ -1,6 +1,8 @@
-//! The library behind `cargo xtask` (scenario files, sweeps, the reproduction suites, their
-//! files and figures), so that the Python package (`python/`) calls the same code path as the
-//! command line; `main.rs` only parses arguments and maps results to exit codes.
+//! `cargo xtask`: the command line over the [`experiment`] library (scenario files, sweeps,
+//! the reproduction suites), with what only a command line has: argument parsing (clap),
+//! progress bars (indicatif), the figures (plotters, [`figures::Plotters`]), the report's
+//! rendering (`REPORT.md`) and the signal handler that removes unfinished output. `main.rs`
+//! only parses arguments and maps results to exit codes.
 //!
 //! Exit codes (SPEC §14): `run` and `sweep` exit 0 when every run completed, 3 when the runs
 //! were carried out but at least one ended otherwise (barrier crossed, diverged, infeasible, step
@@ -8,64 +10,13 @@
 //! `reproduce` exits 0 when every suite ran, whatever its outcome; with `--check`, 4 when a
 //! pinned result of `xtask/reproduce-expected.toml` changed.
 
-pub mod check;
-mod deviations;
-mod figures;
-pub mod gather;
-pub mod identification;
-mod known;
-mod limits;
-pub mod memory;
-pub mod output;
+pub mod command;
+pub mod figures;
 mod plot;
 mod report;
-pub mod reproduce;
-mod robustness;
-pub mod scenario;
-pub mod sweep;
 
-/// How a command that did its work ended (SPEC §14).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Finished {
-    /// Every run completed (exit 0).
-    Completed,
-    /// The runs were carried out and written, but at least one ended otherwise (exit 3).
-    NotAllCompleted,
-    /// `reproduce --check`: every suite ran and was written, but a pinned result changed
-    /// (exit 4).
-    Changed,
-}
-
-impl Finished {
-    /// `Completed` iff every status is `"completed"`.
-    pub fn of<'a>(statuses: impl IntoIterator<Item = &'a str>) -> Self {
-        if statuses.into_iter().all(|s| s == "completed") {
-            Finished::Completed
-        } else {
-            Finished::NotAllCompleted
-        }
-    }
-
-    /// The process exit code.
-    #[must_use]
-    pub fn code(self) -> u8 {
-        match self {
-            Finished::Completed => 0,
-            Finished::NotAllCompleted => 3,
-            Finished::Changed => 4,
-        }
-    }
-}
-
-/// A malformed command line (exit 2), as opposed to a bad scenario or a failed run (exit 1).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
-
-/// A [`UsageError`] as an `anyhow` error.
-pub fn usage(message: impl Into<String>) -> anyhow::Error {
-    UsageError(message.into()).into()
-}
+use anyhow::{Context, Result};
+pub use experiment::{usage, Finished, UsageError};
 
 /// The exit code of an error: 2 for a usage error anywhere in its chain, else 1.
 pub fn error_code(e: &anyhow::Error) -> u8 {
@@ -75,3 +26,35 @@ pub fn error_code(e: &anyhow::Error) -> u8 {
         1
     }
 }
+
+/// Installs a SIGINT / SIGTERM handler that removes this process's staging folders and lock
+/// files and exits with `128 + signal`. The handler only wakes a thread (`signal-hook`'s
+/// self-pipe), so the cleanup runs as ordinary code, not in a signal context.
+///
+/// # Errors
+/// When the handler cannot be registered or the thread cannot be started.
+#[cfg(unix)]
+pub fn install_signal_cleanup() -> Result<()> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])
+        .context("registering the SIGINT/SIGTERM cleanup")?;
+    std::thread::Builder::new()
+        .name("signal-cleanup".into())
+        .spawn(move || {
+            if let Some(sig) = signals.forever().next() {
+                experiment::output::remove_live();
+                eprintln!("\ninterrupted (signal {sig}): removed this run's unfinished output");
+                std::process::exit(128 + sig);
+            }
+        })
+        .context("starting the signal-cleanup thread")?;
+    Ok(())
+}
+
+/// On other platforms the default signal behaviour stands (the next run into the same folder
+/// removes what an interrupted one left).
+#[cfg(not(unix))]
+pub fn install_signal_cleanup() -> Result<()> {
+    Ok(())
+}
+

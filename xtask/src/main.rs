@@ -18,7 +18,8 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use xtask::{error_code, gather, output, reproduce, scenario, sweep};
+use xtask::command::{gather, reproduce, run, sweep};
+use xtask::{error_code, install_signal_cleanup};
 
 const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written); 2 a usage error. `reproduce` exits 0 when every suite ran, whatever its outcome; with --check, 4 when a pinned result of xtask/reproduce-expected.toml changed (the files are written).";
 
@@ -36,7 +37,7 @@ enum Command {
     Reproduce(reproduce::Args),
     /// Run one scenario file (docs/SCENARIOS.md): metrics.json, trace.csv, figures.
     #[command(after_help = EXIT_CODES)]
-    Run(scenario::RunArgs),
+    Run(run::RunArgs),
     /// Sweep a scenario (--vary KEY=START:STOP:COUNT, --monte-carlo N --seed S, --emit DIR).
     #[command(after_help = EXIT_CODES)]
     Sweep(sweep::Args),
@@ -47,13 +48,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    if let Err(e) = output::install_signal_cleanup() {
+    if let Err(e) = install_signal_cleanup() {
         eprintln!("Error: {e:#}");
         return ExitCode::from(1);
     }
+    xtask::figures::install();
     let result = match Cli::parse().command {
         Command::Reproduce(args) => reproduce::reproduce(&args),
-        Command::Run(args) => scenario::run_command(&args),
+        Command::Run(args) => run::run_command(&args),
         Command::Sweep(args) => sweep::sweep_command(&args),
         Command::Gather(args) => gather::gather_command(&args),
     };

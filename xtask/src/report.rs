@@ -58,23 +58,7 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
     }
 }
 
-/// A number with 4 significant digits, plain or scientific as fits.
-pub fn sig(x: f64) -> String {
-    if !x.is_finite() {
-        return format!("{x}");
-    }
-    let a = x.abs();
-    if a != 0.0 && !(1e-3..1e5).contains(&a) {
-        format!("{x:.3e}")
-    } else {
-        let digits = if a == 0.0 {
-            3
-        } else {
-            (3 - a.log10().floor() as i32).clamp(0, 6) as usize
-        };
-        format!("{x:.digits$}")
-    }
-}
+pub use experiment::sig;
 
 fn status(m: &Value) -> &str {
     m.get("status").and_then(Value::as_str).unwrap_or("missing")

@@ -16,8 +16,8 @@ use anyhow::{Context, Result};
 use serde::Deserialize;
 use serde_json::Value;
 
-/// The committed pins.
-pub const EXPECTED: &str = include_str!("../reproduce-expected.toml");
+#[cfg(test)]
+const EXPECTED: &str = include_str!("../../../xtask/reproduce-expected.toml");
 
 /// A number elsewhere in the output that a pinned number is divided by.
 #[derive(Debug, Clone, Deserialize)]
@@ -195,8 +195,13 @@ pub fn check(pin: &Pin, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) 
 ///
 /// # Errors
 /// A malformed expected file; failure to write `check.json`.
-pub fn run(out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) -> Result<bool> {
-    let pins = parse(EXPECTED)?;
+pub fn run(
+    expected: &str,
+    out: &Path,
+    ran: &BTreeSet<&str>,
+    controllers: &[&str],
+) -> Result<bool> {
+    let pins = parse(expected)?;
     let mut rows = Vec::new();
     let (mut held, mut changed, mut skipped) = (0, 0, 0);
     println!("\npinned results (xtask/reproduce-expected.toml):");

@@ -1,79 +1,17 @@
-//! Outputs of a run with online identification (SPEC §11): `identification.csv`, the
-//! `identification` key of `metrics.json`, and the figure `identification`.
+//! The figure `identification` of a run with online identification (SPEC §11).
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
 
 use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
-use crate::scenario::ScenarioIdentified;
-
-/// A float for the CSV: finite as is, anything else as an empty cell (never NaN in a file).
-fn cell(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v}")
-    } else {
-        String::new()
-    }
-}
-
-/// Writes `identification.csv` and the figure into `dir` (the run's staging folder) and adds
-/// `identification` to `metrics`.
-///
-/// # Errors
-/// I/O and serialisation errors.
-pub fn write_outputs(
-    dir: &Path,
-    loop_: &ScenarioIdentified,
-    metrics: &mut serde_json::Value,
-    figures: bool,
-) -> Result<()> {
-    let summary = loop_.summary();
-    let rows = loop_.history();
-    let names = &summary.names;
-    let mut csv = String::from("t");
-    for i in 1..=names.len() {
-        let _ = write!(csv, ",theta{i}");
-    }
-    csv.push_str(",rel_error,stack_min_eig,stack_stored\n");
-    for r in rows {
-        csv.push_str(&cell(r.t));
-        for v in &r.theta {
-            csv.push(',');
-            csv.push_str(&cell(*v));
-        }
-        let _ = writeln!(
-            csv,
-            ",{},{},{}",
-            r.rel_error.map_or(String::new(), cell),
-            cell(r.stack_min_eig),
-            r.stack_stored
-        );
-    }
-    sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
-    add_summary(loop_, metrics)?;
-    if figures {
-        figure(dir, &summary, rows)?;
-    }
-    Ok(())
-}
-
-/// Adds `identification` (the estimator's summary, SPEC §11) to `metrics`.
-///
-/// # Errors
-/// Serialisation errors.
-pub fn add_summary(loop_: &ScenarioIdentified, metrics: &mut serde_json::Value) -> Result<()> {
-    let value = serde_json::to_value(loop_.summary())?;
-    if let Some(obj) = metrics.as_object_mut() {
-        obj.insert("identification".into(), value);
-    }
-    Ok(())
-}
 
 /// `identification`: the relative error and `λ_min` over time, then one panel per parameter
 /// (estimate against the true value).
-fn figure(
+///
+/// # Errors
+/// Rendering and I/O errors.
+pub fn figure(
     dir: &Path,
     summary: &control::IdentificationSummary,
     rows: &[control::IdentificationRow],

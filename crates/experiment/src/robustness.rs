@@ -11,13 +11,12 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use control::{ComputedTorquePd, FixedCritic, Mismatched};
 use dynamics::{LinearInParameters, Manipulator, ManipulatorParams, PaperReference};
-use indicatif::ProgressBar;
 use nalgebra::SVector;
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
+use crate::progress::ProgressBar;
 use crate::scenario::{self, Scenario, ScenarioLoop};
 use crate::sweep::{run_seed, SplitMix64};
 
@@ -383,7 +382,7 @@ pub fn run(
         ));
     }
     sim::write_bytes_atomic(dir.join("runs.csv"), csv.as_bytes())?;
-    figure(dir, &summary, draws)?;
+    crate::figures::renderer().robustness(dir, &summary, draws)?;
     staged.commit()?;
     pb.finish_with_message(format!("{} runs in {wall:.0} s", runs.len()));
     Ok(format!(
@@ -395,85 +394,6 @@ pub fn run(
          nominal. Wall time {wall:.0} s.\n\n{table}\n{sentences}\n\
          ![robustness](robustness/robustness.png)\n"
     ))
-}
-
-fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
-    let mut kept_series = Vec::new();
-    let mut fv_series = Vec::new();
-    for (i, c) in CONTROLLERS.iter().enumerate() {
-        let entry = &summary["controllers"][*c];
-        if entry.is_null() {
-            continue;
-        }
-        let color = palette::CONTROLLERS[i % palette::CONTROLLERS.len()];
-        let pts: Vec<(f64, f64)> = LEVELS
-            .iter()
-            .zip(entry["kept"].as_array().into_iter().flatten())
-            .map(|(l, k)| {
-                #[allow(clippy::cast_precision_loss)]
-                let f = k.as_f64().unwrap_or(0.0) / draws.max(1) as f64;
-                (l * 100.0, f)
-            })
-            .collect();
-        let fv: Vec<(f64, f64)> = LEVELS
-            .iter()
-            .zip(
-                entry["median_first_violation_s"]
-                    .as_array()
-                    .into_iter()
-                    .flatten(),
-            )
-            .filter_map(|(l, v)| v.as_f64().map(|t| (l * 100.0, t)))
-            .collect();
-        // Earlier controllers are drawn wider, so that coinciding lines (several at 0 or 1)
-        // all stay visible.
-        #[allow(clippy::cast_possible_truncation)]
-        let width = (2 * (CONTROLLERS.len() - i) + 1) as u32;
-        kept_series.push(Series {
-            name: (*c).into(),
-            color,
-            stroke: Stroke::Solid,
-            points: pts,
-            width,
-        });
-        fv_series.push(Series {
-            name: (*c).into(),
-            color,
-            stroke: Stroke::Solid,
-            points: fv,
-            width,
-        });
-    }
-    write_figure(
-        dir,
-        "robustness",
-        &Figure {
-            title: format!(
-                "Funnel keeping under plant error ({draws} draws per level, models nominal)"
-            ),
-            rows: 2,
-            cols: 1,
-            panels: vec![
-                Panel {
-                    title: "share of draws that kept the full-state funnel over 100 s".into(),
-                    x_label: "plant parameter error level L [%]".into(),
-                    y_label: "kept [-]".into(),
-                    series: kept_series,
-                    bands: Vec::new(),
-                    y_range: Some((-0.05, 1.05)),
-                },
-                Panel {
-                    title: "median time the funnel was lost (draws that lost it)".into(),
-                    x_label: "plant parameter error level L [%]".into(),
-                    y_label: "t [s]".into(),
-                    series: fv_series,
-                    bands: Vec::new(),
-                    y_range: Some((0.0, 105.0)),
-                },
-            ],
-            size: (1100, 900),
-        },
-    )
 }
 
 #[cfg(test)]

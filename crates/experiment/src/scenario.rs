@@ -24,14 +24,13 @@ pub mod reference;
 pub mod spans;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use control::{ControllerSettings, CostSettings, Mismatched};
 use critic::PolynomialBasis;
 use dynamics::{Manipulator, ManipulatorParams};
-use indicatif::ProgressBar;
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -43,6 +42,7 @@ pub use error::{CrateError, ScenarioError};
 pub use reference::{ReferenceSpec, ScenarioReference};
 use spans::{dotted, line_of, Segment};
 
+use crate::progress::ProgressBar;
 use crate::reproduce::SuiteOutput;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
@@ -50,27 +50,27 @@ use crate::reproduce::SuiteOutput;
 pub const BUILTIN: [(&str, &str); 9] = [
     (
         "otcp-paper",
-        include_str!("../../scenarios/otcp-paper.toml"),
+        include_str!("../../../scenarios/otcp-paper.toml"),
     ),
-    ("pp-paper", include_str!("../../scenarios/pp-paper.toml")),
-    ("otcp", include_str!("../../scenarios/otcp.toml")),
-    ("pp", include_str!("../../scenarios/pp.toml")),
+    ("pp-paper", include_str!("../../../scenarios/pp-paper.toml")),
+    ("otcp", include_str!("../../../scenarios/otcp.toml")),
+    ("pp", include_str!("../../../scenarios/pp.toml")),
     (
         "robustness-pp",
-        include_str!("../../scenarios/robustness-pp.toml"),
+        include_str!("../../../scenarios/robustness-pp.toml"),
     ),
-    ("pp-robust", include_str!("../../scenarios/pp-robust.toml")),
+    ("pp-robust", include_str!("../../../scenarios/pp-robust.toml")),
     (
         "baseline-ppc",
-        include_str!("../../scenarios/baseline-ppc.toml"),
+        include_str!("../../../scenarios/baseline-ppc.toml"),
     ),
     (
         "pp-converged",
-        include_str!("../../scenarios/pp-converged.toml"),
+        include_str!("../../../scenarios/pp-converged.toml"),
     ),
     (
         "baseline-lqr-pp",
-        include_str!("../../scenarios/baseline-lqr-pp.toml"),
+        include_str!("../../../scenarios/baseline-lqr-pp.toml"),
     ),
 ];
 
@@ -1443,12 +1443,12 @@ fn funnel_alpha(s: &Scenario) -> Vec<f64> {
 /// stop the run: it is reported and the key is null.
 pub fn basis_preflight_reported(s: &Scenario, pb: &ProgressBar) -> Option<control::BasisPreflight> {
     let preflight = s.basis_preflight().unwrap_or_else(|e| {
-        pb.suspend(|| eprintln!("{}: basis pre-flight not computed: {e}", s.name()));
+        pb.note(&format!("{}: basis pre-flight not computed: {e}", s.name()));
         None
     });
     if let Some(p) = &preflight {
         for w in &p.warnings {
-            pb.suspend(|| eprintln!("{}: basis pre-flight: {w}", s.name()));
+            pb.note(&format!("{}: basis pre-flight: {w}", s.name()));
         }
     }
     preflight
@@ -1481,15 +1481,13 @@ pub fn add_learning_checks(
             .final_policy_check(&weights("initial_weights"))
             .with_context(|| format!("{}: initial-policy check", s.source))?;
         if !c.keeps_funnel() {
-            pb.suspend(|| {
-                eprintln!(
+            pb.note(&format!(
                     "{}: final-policy check: the final weights as a fixed policy do not keep the funnel (status {}, first violation at {} s)",
                     s.name(),
                     c.status,
                     c.first_violation_time_s
-                        .map_or_else(|| "-".into(), crate::report::sig)
-                );
-            });
+                        .map_or_else(|| "-".into(), crate::sig)
+                ));
         }
         (Some(c), Some(i))
     } else {
@@ -1575,22 +1573,6 @@ fn run_in_harness<C: control::ClosedLoop<4, 2>>(
         pb,
         |_, _, metrics| checks(metrics),
     )
-}
-
-/// Options of `cargo xtask run`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct RunArgs {
-    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …); a
-    /// bare embedded name always means the embedded file (`./pp` names a file `pp`).
-    pub scenario: String,
-    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
-    /// `target/scenarios`).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override a value before the run: `--set controller.law.k_c=5` (repeatable; dotted key,
-    /// array elements 1-based).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
 }
 
 /// The text of a scenario given by path or by embedded name, with the name used in messages.
@@ -1932,7 +1914,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
     let num = |k: &str, unit: &str, absent: &str| {
         m.get(k).and_then(Value::as_f64).map_or_else(
             || absent.to_string(),
-            |v| format!("{}{unit}", crate::report::sig(v)),
+            |v| format!("{}{unit}", crate::sig(v)),
         )
     };
     let ratios = m
@@ -1940,7 +1922,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
         .and_then(Value::as_array)
         .map(|a| {
             a.iter()
-                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::report::sig))
+                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::sig))
                 .collect::<Vec<_>>()
                 .join(", ")
         })
@@ -1953,35 +1935,6 @@ pub fn run_summary(name: &str, m: &Value) -> String {
         num("cost_integral", "", "n/a (undefined past a barrier)"),
         num("wall_time_s", " s", "n/a"),
     )
-}
-
-/// Entry point of `cargo xtask run`.
-///
-/// # Errors
-/// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
-pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
-    let (text, file) = scenario_text(&args.scenario)?;
-    let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
-    let out = args
-        .out
-        .clone()
-        .or_else(|| scenario.file.output.dir.clone().map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from("target/scenarios"));
-    let pb = ProgressBar::new((scenario.sim.horizon * 10.0).round() as u64);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:30}] t = {msg} s  ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(scenario.name().to_string());
-    let o = run_scenario(&scenario, &out, &pb)?;
-    println!("{}", run_summary(&o.name, &o.metrics));
-    println!("wrote {}", out.join(&o.name).display());
-    Ok(crate::Finished::of([o
-        .metrics
-        .get("status")
-        .and_then(Value::as_str)
-        .unwrap_or("unknown")]))
 }
 
 #[cfg(test)]

@@ -8,9 +8,9 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::ProgressBar;
 use serde_json::Value;
 
+use crate::progress::ProgressBar;
 use crate::reproduce::simulate_loop;
 use crate::scenario::{Scenario, ScenarioLoop};
 
@@ -88,7 +88,7 @@ pub fn load(scenario: &str, sets: &[String]) -> Result<Scenario> {
 /// # Errors
 /// As [`crate::sweep::prepare`] and [`crate::sweep::run_all`].
 pub fn sweep_csv(args: &crate::sweep::Args) -> Result<String> {
-    let prepared = crate::sweep::prepare(args)?;
+    let prepared = crate::sweep::prepare(args, &ProgressBar::hidden())?;
     let results = crate::sweep::run_all(&prepared.runs, &ProgressBar::hidden())?;
     Ok(crate::sweep::csv(&results))
 }

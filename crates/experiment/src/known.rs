@@ -14,17 +14,19 @@ use critic::known_answer::{
     run_known_answer, KnownAnswerCase, KnownAnswerReport, KnownAnswerSettings,
 };
 use critic::Replay;
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
-use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
-use crate::report::sig;
+use crate::progress::ProgressBar;
 use crate::reproduce::SuiteOutput;
+use crate::sig;
 
-const READINGS: [Replay; 2] = [Replay::Reevaluated, Replay::Frozen];
+/// The two replay readings every case is learned in.
+pub const READINGS: [Replay; 2] = [Replay::Reevaluated, Replay::Frozen];
 
-fn reading_name(r: Replay) -> &'static str {
+/// The name of a replay reading in `metrics.json` and `trace.csv`.
+#[must_use]
+pub fn reading_name(r: Replay) -> &'static str {
     match r {
         Replay::Frozen => "frozen",
         Replay::Reevaluated => "reevaluated",
@@ -164,102 +166,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     sim::write_bytes_atomic(dir.join("trace.csv"), csv.as_bytes())?;
 
     // Figures: weights against W* per case and reading; relative error over time.
-    let panels: Vec<Panel> = reports
-        .iter()
-        .map(|rep| Panel {
-            title: format!(
-                "{} ({}), rel. error {}",
-                rep.case.name(),
-                reading_name(rep.replay),
-                sig(rep.rel_error)
-            ),
-            x_label: "t [s]".into(),
-            y_label: "W_i [-]".into(),
-            series: (0..rep.w_star.len())
-                .flat_map(|i| {
-                    let t_end = rep.horizon;
-                    [
-                        Series {
-                            name: format!("w{}", i + 1),
-                            color: palette::weight(i),
-                            stroke: Stroke::Solid,
-                            points: rep.samples.iter().map(|(t, w)| (*t, w[i])).collect(),
-                            width: 2,
-                        },
-                        Series {
-                            name: format!("w{}*", i + 1),
-                            color: palette::weight(i),
-                            stroke: Stroke::Dashed,
-                            points: vec![(0.0, rep.w_star[i]), (t_end, rep.w_star[i])],
-                            width: 1,
-                        },
-                    ]
-                })
-                .collect(),
-            bands: vec![],
-            y_range: None,
-        })
-        .collect();
-    write_figure(
-        dir,
-        "weights",
-        &Figure {
-            title: "known-lqr: learned weights (solid) against W* from the CARE (dashed)".into(),
-            rows: KnownAnswerCase::ALL.len(),
-            cols: READINGS.len(),
-            panels,
-            size: (1500, 1300),
-        },
-    )?;
-    let err_series: Vec<Series> = reports
-        .iter()
-        .enumerate()
-        .map(|(k, rep)| {
-            let norm = rep.w_star.iter().map(|x| x * x).sum::<f64>().sqrt();
-            Series {
-                name: format!("{} {}", rep.case.name(), reading_name(rep.replay)),
-                color: palette::CONTROLLERS[(k / 2) % palette::CONTROLLERS.len()],
-                stroke: if rep.replay == Replay::Reevaluated {
-                    Stroke::Solid
-                } else {
-                    Stroke::Dashed
-                },
-                points: rep
-                    .samples
-                    .iter()
-                    .map(|(t, w)| {
-                        let e = w
-                            .iter()
-                            .zip(&rep.w_star)
-                            .map(|(a, b)| (a - b) * (a - b))
-                            .sum::<f64>()
-                            .sqrt()
-                            / norm;
-                        (*t, if e > 0.0 { e.log10() } else { f64::NAN })
-                    })
-                    .collect(),
-                width: 2,
-            }
-        })
-        .collect();
-    write_figure(
-        dir,
-        "convergence",
-        &Figure {
-            title: "known-lqr: relative weight error |W(t) − W*| / |W*| (log10)".into(),
-            rows: 1,
-            cols: 1,
-            panels: vec![Panel {
-                title: "solid: re-evaluated replay; dashed: frozen replay".into(),
-                x_label: "t [s]".into(),
-                y_label: "log10 relative error [-]".into(),
-                series: err_series,
-                bands: vec![],
-                y_range: None,
-            }],
-            size: (1200, 650),
-        },
-    )?;
+    crate::figures::renderer().known(dir, &reports)?;
 
     // Report section.
     let mut md = String::new();

@@ -19,18 +19,16 @@ use crate::scenario;
 use crate::sweep::{self, RunResult, Vary};
 
 /// Options of `cargo xtask gather`.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
 pub struct Args {
     /// The folder written by `cargo xtask sweep … --emit DIR` (its `runs.csv` and scenario
     /// files).
     pub dir: PathBuf,
     /// Where the runs wrote their folders (`xtask run FILE --out RESULTS`; default
     /// `DIR/results`).
-    #[arg(long)]
     pub results: Option<PathBuf>,
     /// Output folder of sweep.csv, summary.json, SUMMARY.md and the figures (default
     /// `DIR/sweep`).
-    #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
@@ -365,7 +363,7 @@ pub fn gather(args: &Args) -> Result<Gathered> {
     let staged = crate::output::Staged::begin(&out)?;
     let stage = staged.path();
     let mut summary = summary;
-    summary.figures = sweep::figures(stage, &results, &varies_of(&listed))?;
+    summary.figures = crate::figures::renderer().sweep(stage, &results, &varies_of(&listed))?;
     sim::write_bytes_atomic(stage.join("sweep.csv"), sweep::csv(&results).as_bytes())?;
     let mut json = serde_json::to_value(&summary)?;
     if let Some(obj) = json.as_object_mut() {
@@ -414,36 +412,6 @@ fn list_or_none(items: impl Iterator<Item = String>) -> String {
     } else {
         v.join(", ")
     }
-}
-
-/// Entry point of `cargo xtask gather`: exit 0 when every listed run finished and completed,
-/// 3 when a run is missing or ended otherwise (the files are written for those that finished).
-///
-/// # Errors
-/// As [`gather`].
-pub fn gather_command(args: &Args) -> Result<crate::Finished> {
-    let g = gather(args)?;
-    print!(
-        "{}",
-        sweep::markdown(&g.summary, &format!("Sweep of `{}`", g.summary.scenario))
-    );
-    for (run, name) in &g.missing {
-        eprintln!("missing: run {run} `{name}` (no metrics.json)");
-    }
-    for (run, name, status) in &g.failed {
-        eprintln!("not completed: run {run} `{name}`: {status}");
-    }
-    println!(
-        "\ngathered {} of {} runs into {} (sweep.csv, summary.json, SUMMARY.md, figures)",
-        g.results.len(),
-        g.results.len() + g.missing.len(),
-        g.out.display()
-    );
-    Ok(if g.missing.is_empty() {
-        crate::Finished::of(g.results.iter().map(|r| r.status.as_str()))
-    } else {
-        crate::Finished::NotAllCompleted
-    })
 }
 
 #[cfg(test)]

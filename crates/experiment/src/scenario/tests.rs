@@ -400,12 +400,8 @@ fn an_invalid_file_writes_nothing() {
     let _ = std::fs::remove_dir_all(&out);
     let path = out.with_extension("toml");
     std::fs::write(&path, MINIMAL.replace("k_c = 10.0", "k_c = -1.0")).expect("temp file");
-    let args = RunArgs {
-        scenario: path.display().to_string(),
-        out: Some(out.clone()),
-        set: Vec::new(),
-    };
-    assert!(run_command(&args).is_err());
+    let (text, file) = scenario_text(&path.display().to_string()).expect("readable");
+    assert!(load_with_sets(&text, &file, &[]).is_err());
     assert!(
         !out.exists(),
         "nothing may be created for an invalid scenario"

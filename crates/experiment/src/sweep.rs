@@ -11,15 +11,14 @@
 //! `SUMMARY.md`, and the figures `funnel_keeping` (share of runs that keep the funnel against
 //! the first varied key) and `max_funnel_ratio` (histogram).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
+use crate::progress::ProgressBar;
 use crate::scenario::{self, Scenario};
 
 /// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of `xoshiro`): a 64-bit state
@@ -67,7 +66,7 @@ pub fn run_seed(seed: u64, index: usize) -> u64 {
 }
 
 /// Options of `cargo xtask sweep`.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
 pub struct Args {
     /// The scenario file, or the name of an embedded one (a bare embedded name always means
     /// the embedded file; `./pp` names a file `pp`).
@@ -75,26 +74,19 @@ pub struct Args {
     /// `KEY=START:STOP:COUNT` (COUNT values, ends included) or `KEY=V1,V2,…` (repeatable; the
     /// runs are the grid of all of them). KEY is a dotted path into the scenario
     /// (`controller.law.k_c`, `controller.cost.alpha.1`).
-    #[arg(long = "vary", value_name = "KEY=SPEC")]
     pub vary: Vec<String>,
     /// Monte Carlo draws per grid point (spreads from the file's `[monte_carlo]` table).
-    #[arg(long = "monte-carlo", value_name = "N")]
     pub monte_carlo: Option<usize>,
     /// Seed of the Monte Carlo draws (run i uses its own stream derived from S and i).
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Override the simulated horizon of every run (s).
-    #[arg(long)]
     pub horizon: Option<f64>,
     /// Fixed overrides applied before the sweep (`--set KEY=VALUE`, repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Output directory (default `target/sweep/<name>`).
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write one scenario file per run into this directory (and `runs.csv`) instead of
     /// running them, for a batch engine (Slurm job arrays, GNU parallel).
-    #[arg(long)]
     pub emit: Option<PathBuf>,
 }
 
@@ -216,7 +208,10 @@ pub struct PlannedRun {
     pub scenario: Scenario,
 }
 
-fn value_text(v: &toml::Value) -> String {
+/// A value of a varied key as `sweep.csv` and the figures write it: a string as is, a float in
+/// its shortest round-trip form.
+#[must_use]
+pub fn value_text(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
         // Rust's shortest round-trip form, with an exponent for large and small values (toml's
@@ -294,6 +289,7 @@ pub fn plan(
     varies: &[Vary],
     monte_carlo: Option<usize>,
     seed: u64,
+    checking: &ProgressBar,
 ) -> Result<Vec<PlannedRun>> {
     let base = scenario::load_str(base_text, file)?;
     let base_table: toml::Table = base_text.parse()?;
@@ -315,12 +311,7 @@ pub fn plan(
     if total == 0 {
         bail!("the sweep has no runs");
     }
-    let checking = ProgressBar::new(total as u64);
-    checking.set_style(
-        ProgressStyle::with_template("checking runs [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    checking.set_length(total as u64);
     let width = total.to_string().len().max(4);
     let mut runs = Vec::with_capacity(total);
     for g in 0..grid_len {
@@ -718,126 +709,6 @@ pub fn markdown(s: &Summary, title: &str) -> String {
     md
 }
 
-/// Draws the sweep's figures into `dir`; returns the stems written (each as `.svg` and `.png`).
-pub fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec<String>> {
-    let mut written = Vec::new();
-    // Histogram of the max funnel ratio as a step series.
-    let ratios: Vec<f64> = results
-        .iter()
-        .filter_map(|r| r.max_funnel_ratio)
-        .filter(|v| v.is_finite())
-        .collect();
-    if !ratios.is_empty() {
-        let hi = ratios.iter().copied().fold(1.0_f64, f64::max);
-        let bins = 20usize;
-        #[allow(clippy::cast_precision_loss)]
-        let width = hi / bins as f64;
-        let mut counts = vec![0usize; bins];
-        for v in &ratios {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-            let b = ((v / width).floor() as usize).min(bins - 1);
-            counts[b] += 1;
-        }
-        let mut pts = vec![(0.0, 0.0)];
-        for (b, c) in counts.iter().enumerate() {
-            #[allow(clippy::cast_precision_loss)]
-            let (x0, x1, y) = (b as f64 * width, (b + 1) as f64 * width, *c as f64);
-            pts.push((x0, y));
-            pts.push((x1, y));
-        }
-        pts.push((hi, 0.0));
-        let limit = vec![
-            (1.0, 0.0),
-            (1.0, counts.iter().copied().max().unwrap_or(1) as f64),
-        ];
-        write_figure(
-            dir,
-            "max_funnel_ratio",
-            &Figure {
-                title: "Histogram of the max funnel ratio max_t |e_i| / (alpha_i rho_i(t))".into(),
-                rows: 1,
-                cols: 1,
-                panels: vec![Panel {
-                    title: format!(
-                        "{} runs, {} kept the funnel (a learner stops at a crossing, so a run that crossed sits just below 1)",
-                        ratios.len(),
-                        results.iter().filter(|r| r.keeps_funnel()).count()
-                    ),
-                    x_label: "max funnel ratio [-]".into(),
-                    y_label: "runs [-]".into(),
-                    series: vec![
-                        Series {
-                            name: "runs per bin".into(),
-                            color: palette::MEASURED,
-                            stroke: Stroke::Solid,
-                            points: pts,
-                            width: 2,
-                        },
-                        Series {
-                            name: "funnel bound (ratio 1)".into(),
-                            color: palette::FUNNEL,
-                            stroke: Stroke::Dashed,
-                            points: limit,
-                            width: 2,
-                        },
-                    ],
-                    bands: Vec::new(),
-                    y_range: None,
-                }],
-                size: (1000, 600),
-            },
-        )?;
-        written.push("max_funnel_ratio".to_string());
-    }
-    // Funnel-keeping rate against the first varied key (numeric values only).
-    if let Some(v) = varies.first() {
-        let mut pts: Vec<(f64, f64)> = Vec::new();
-        for value in &v.values {
-            let text = value_text(value);
-            let Ok(x) = text.parse::<f64>() else { continue };
-            let group: Vec<&RunResult> = results
-                .iter()
-                .filter(|r| r.varied.first().is_some_and(|(_, s)| *s == text))
-                .collect();
-            if group.is_empty() {
-                continue;
-            }
-            #[allow(clippy::cast_precision_loss)]
-            let rate =
-                group.iter().filter(|r| r.keeps_funnel()).count() as f64 / group.len() as f64;
-            pts.push((x, rate));
-        }
-        if !pts.is_empty() {
-            write_figure(
-                dir,
-                "funnel_keeping",
-                &Figure {
-                    title: format!("Share of runs that keep the funnel against {}", v.key),
-                    rows: 1,
-                    cols: 1,
-                    panels: vec![Panel {
-                        title: format!("{} runs", results.len()),
-                        x_label: format!("{} [unit of the key]", v.key),
-                        y_label: "funnel-keeping rate [-]".into(),
-                        series: vec![Series {
-                            name: "kept the funnel".into(),
-                            color: palette::MEASURED,
-                            stroke: Stroke::Solid,
-                            points: pts,
-                            width: 2,
-                        }],
-                        bands: Vec::new(),
-                        y_range: Some((-0.05, 1.05)),
-                    }],
-                    size: (1000, 600),
-                },
-            )?;
-            written.push("funnel_keeping".to_string());
-        }
-    }
-    Ok(written)
-}
-
 /// The command line of a sweep, for the summary.
 pub fn command_line(args: &Args) -> String {
     let mut c = format!("cargo xtask sweep {}", args.scenario);
@@ -872,7 +743,7 @@ pub struct Prepared {
 ///
 /// # Errors
 /// An invalid scenario or sweep definition.
-pub fn prepare(args: &Args) -> Result<Prepared> {
+pub fn prepare(args: &Args, checking: &ProgressBar) -> Result<Prepared> {
     let (text, file) = scenario::scenario_text(&args.scenario)?;
     let mut sets = args.set.clone();
     if let Some(h) = args.horizon {
@@ -890,7 +761,7 @@ pub fn prepare(args: &Args) -> Result<Prepared> {
         .map(|v| parse_vary(v).map_err(|e| crate::usage(format!("{e:#}"))))
         .collect::<Result<_>>()?;
     check_distinct(&varies).map_err(crate::usage)?;
-    let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed)?;
+    let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed, checking)?;
     let base = scenario::load_str(&text, &file)?;
     let horizon = base.sim_settings().horizon;
     Ok(Prepared {
@@ -923,13 +794,17 @@ pub fn run_all(runs: &[PlannedRun], pb: &ProgressBar) -> Result<Vec<RunResult>> 
 /// # Errors
 /// An invalid scenario or sweep definition (before anything is written), simulation and I/O
 /// errors.
-pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
+pub fn sweep(
+    args: &Args,
+    checking: &ProgressBar,
+    pb: &ProgressBar,
+) -> Result<(Summary, PathBuf)> {
     let Prepared {
         runs,
         base,
         varies,
         horizon,
-    } = prepare(args)?;
+    } = prepare(args, checking)?;
 
     if let Some(target) = &args.emit {
         // Staged whole: no file of an earlier --emit survives for `parallel ... ::: runs/*.toml`.
@@ -965,12 +840,9 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
         }
         sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
         staged.commit()?;
-        let s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
-        println!(
-            "wrote {} scenario files and runs.csv to {}",
-            runs.len(),
-            target.display()
-        );
+        // Nothing ran: the summary only counts the runs emitted.
+        let mut s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
+        s.runs = runs.len();
         return Ok((s, target.clone()));
     }
 
@@ -978,14 +850,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("target/sweep").join(base.name()));
-    let pb = ProgressBar::new(runs.len() as u64);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{prefix:>12} [{bar:30}] {pos}/{len} runs ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    pb.set_length(runs.len() as u64);
     pb.set_prefix(base.name().to_string());
     // Locked and staged before the runs, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out)?;
@@ -995,7 +860,7 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     let mut summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
 
     let dir = staged.path();
-    summary.figures = figures(dir, &results, &varies)?;
+    summary.figures = crate::figures::renderer().sweep(dir, &results, &varies)?;
     sim::write_bytes_atomic(dir.join("sweep.csv"), csv(&results).as_bytes())?;
     sim::write_json_atomic(dir.join("summary.json"), &summary)?;
     let md = markdown(&summary, &format!("Sweep of `{}`", base.name()));
@@ -1004,27 +869,14 @@ pub fn sweep(args: &Args) -> Result<(Summary, PathBuf)> {
     Ok((summary, out))
 }
 
-/// Entry point of `cargo xtask sweep`.
-///
-/// # Errors
-/// As [`sweep`].
-pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
-    let (s, out) = sweep(args)?;
-    if args.emit.is_none() {
-        print!("{}", markdown(&s, &format!("Sweep of `{}`", s.scenario)));
-        println!(
-            "\nwrote {} (sweep.csv, summary.json, SUMMARY.md, figures)",
-            out.display()
-        );
-    }
-    Ok(crate::Finished::of(
-        s.statuses.iter().map(|(k, _)| k.as_str()),
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A sweep with hidden progress.
+    fn run_sweep(args: &Args) -> Result<(Summary, PathBuf)> {
+        sweep(args, &ProgressBar::hidden(), &ProgressBar::hidden())
+    }
 
     #[test]
     fn splitmix_matches_the_reference_values() {
@@ -1082,8 +934,8 @@ mod tests {
     #[test]
     fn monte_carlo_runs_are_seeded_and_keep_the_nominal_model() {
         let text = builtin_short("pp", 0.05);
-        let a = plan(&text, "pp", &[], Some(3), 1).expect("valid");
-        let b = plan(&text, "pp", &[], Some(3), 1).expect("valid");
+        let a = plan(&text, "pp", &[], Some(3), 1, &ProgressBar::hidden()).expect("valid");
+        let b = plan(&text, "pp", &[], Some(3), 1, &ProgressBar::hidden()).expect("valid");
         assert_eq!(a.len(), 3);
         for (x, y) in a.iter().zip(&b) {
             assert_eq!(x.text, y.text, "same seed, same runs");
@@ -1105,11 +957,11 @@ mod tests {
             );
         }
         assert_ne!(a[0].text, a[1].text);
-        let c = plan(&text, "pp", &[], Some(3), 2).expect("valid");
+        let c = plan(&text, "pp", &[], Some(3), 2, &ProgressBar::hidden()).expect("valid");
         assert_ne!(a[0].text, c[0].text, "another seed, other draws");
         // A varied spread level is the grid point's: scale 0 draws the nominal plant.
         let vary = parse_vary("monte_carlo.scale=0,1").expect("valid");
-        let d = plan(&text, "pp", &[vary], Some(2), 1).expect("valid");
+        let d = plan(&text, "pp", &[vary], Some(2), 1, &ProgressBar::hidden()).expect("valid");
         assert_eq!(d[0].scenario.file().plant, nominal);
         assert_eq!(d[1].scenario.file().plant, nominal);
         assert_ne!(d[2].scenario.file().plant, nominal);
@@ -1138,15 +990,13 @@ mod tests {
             out: Some(dir.clone()),
             emit: None,
         };
-        let (s, _) = sweep(&args).expect("runs");
+        let (s, _) = run_sweep(&args).expect("runs");
         assert_eq!(s.runs, 4);
         let csv = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
         assert_eq!(csv.lines().count(), 5);
         assert!(csv.starts_with("run,seed,controller.law.k_c,p1,"), "{csv}");
-        assert!(dir.join("max_funnel_ratio.svg").exists());
-        assert!(dir.join("funnel_keeping.png").exists());
         // Repeatable: the same command gives the same rows (wall time aside).
-        let (s2, _) = sweep(&args).expect("runs");
+        let (s2, _) = run_sweep(&args).expect("runs");
         assert_eq!(s.kept_funnel, s2.kept_funnel);
         let strip = |c: &str| {
             c.lines()
@@ -1163,7 +1013,7 @@ mod tests {
             out: None,
             ..args
         };
-        sweep(&e).expect("emits");
+        run_sweep(&e).expect("emits");
         let files: Vec<_> = std::fs::read_dir(&emit)
             .expect("written")
             .filter_map(|f| f.ok())
@@ -1174,62 +1024,6 @@ mod tests {
             let text = std::fs::read_to_string(f.path()).expect("readable");
             scenario::load_str(&text, "emitted").expect("every emitted file is a valid scenario");
         }
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    /// No `NaN` or `inf` in any file a sweep writes, whatever a run did.
-    fn assert_no_nonfinite(dir: &Path) {
-        for e in std::fs::read_dir(dir).expect("written").flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name.ends_with(".png") {
-                continue;
-            }
-            let text = std::fs::read_to_string(e.path()).expect("text");
-            let bad = text
-                .split(|c: char| !c.is_ascii_alphanumeric())
-                .find(|w| matches!(w.to_ascii_lowercase().as_str(), "nan" | "inf" | "infinity"));
-            assert!(bad.is_none(), "{name} contains {bad:?}:\n{text}");
-        }
-    }
-
-    /// Issue 14 item 12: a draw with a huge x0 wrote `t_end_s = NaN` to sweep.csv and
-    /// "median -inf", "NaN s" to SUMMARY.md, and SUMMARY.md listed a figure never written.
-    #[test]
-    fn runs_that_end_at_their_start_write_no_nan_and_no_missing_figure() {
-        let dir = std::env::temp_dir().join(format!("xtask-sweep-nan-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let args = Args {
-            scenario: "pp".into(),
-            vary: vec!["run.x0.3=1e300,1e10".into()],
-            monte_carlo: None,
-            seed: 1,
-            horizon: Some(0.02),
-            set: Vec::new(),
-            out: Some(dir.clone()),
-            emit: None,
-        };
-        let (s, _) = sweep(&args).expect("runs");
-        assert_eq!(s.kept_funnel, 0);
-        // No run has a sample: no histogram; the keeping rate (0 at both values) is drawn.
-        assert_eq!(s.figures, vec!["funnel_keeping"]);
-        assert!(!dir.join("max_funnel_ratio.svg").exists());
-        assert_no_nonfinite(&dir);
-        let md = std::fs::read_to_string(dir.join("SUMMARY.md")).expect("written");
-        assert!(md.contains("figures: `funnel_keeping`."), "{md}");
-        assert!(md.contains("run.x0.3 = 1e300"), "{md}");
-        let csv = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
-        assert!(
-            csv.lines().skip(1).all(|l| l.contains(",0,")),
-            "t_end_s = 0: {csv}"
-        );
-        // With one run that completes, both figures are written and listed.
-        let args = Args {
-            vary: vec!["run.x0.3=1e300,0".into()],
-            ..args
-        };
-        let (s, _) = sweep(&args).expect("runs");
-        assert_eq!(s.figures, vec!["max_funnel_ratio", "funnel_keeping"]);
-        assert_no_nonfinite(&dir);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -1247,7 +1041,7 @@ mod tests {
             out: Some(dir.clone()),
             emit: None,
         };
-        let e = sweep(&args).expect_err("k_c = -1 is invalid");
+        let e = run_sweep(&args).expect_err("k_c = -1 is invalid");
         assert!(format!("{e:#}").contains("k_c"), "{e:#}");
         assert!(!dir.exists());
         // otcp has no [monte_carlo] table.
@@ -1257,7 +1051,7 @@ mod tests {
             monte_carlo: Some(2),
             ..args
         };
-        assert!(sweep(&args).is_err());
+        assert!(run_sweep(&args).is_err());
         assert!(!dir.exists());
     }
 }

@@ -7,7 +7,7 @@
 //! [`Staged::commit`] moves the old `T` aside, renames the staging folder to `T` and removes the
 //! old one: `T` is the old complete folder or the new complete one, never a mix, and holds no
 //! file of an earlier run. Dropping a [`Staged`] without committing (an error, a panic) removes
-//! the staging folder and the lock file; SIGINT and SIGTERM do the same ([`install_signal_cleanup`])
+//! the staging folder and the lock file; SIGINT and SIGTERM do the same (the program's handler calls [`remove_live`])
 //! and exit with 130 / 143.
 //!
 //! A second run into the same `T` while the first holds the lock is refused with the first
@@ -40,8 +40,9 @@ fn unregister(p: &Path) {
     }
 }
 
-/// Removes the folders and lock files registered by live [`Staged`]s and [`Lock`]s.
-fn remove_live() {
+/// Removes the folders and lock files registered by live [`Staged`]s and [`Lock`]s (what a
+/// signal handler calls before the process exits).
+pub fn remove_live() {
     // A panicking holder poisons the mutex; the paths are still right.
     let v = LIVE
         .lock()
@@ -53,37 +54,6 @@ fn remove_live() {
             let _ = std::fs::remove_file(p);
         }
     }
-}
-
-/// Installs a SIGINT / SIGTERM handler that removes this process's staging folders and lock
-/// files and exits with `128 + signal`. The handler only wakes a thread (`signal-hook`'s
-/// self-pipe), so the cleanup runs as ordinary code, not in a signal context.
-///
-/// # Errors
-/// When the handler cannot be registered or the thread cannot be started.
-#[cfg(unix)]
-pub fn install_signal_cleanup() -> Result<()> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])
-        .context("registering the SIGINT/SIGTERM cleanup")?;
-    std::thread::Builder::new()
-        .name("signal-cleanup".into())
-        .spawn(move || {
-            if let Some(sig) = signals.forever().next() {
-                remove_live();
-                eprintln!("\ninterrupted (signal {sig}): removed this run's unfinished output");
-                std::process::exit(128 + sig);
-            }
-        })
-        .context("starting the signal-cleanup thread")?;
-    Ok(())
-}
-
-/// On other platforms the default signal behaviour stands (the next run into the same folder
-/// removes what an interrupted one left).
-#[cfg(not(unix))]
-pub fn install_signal_cleanup() -> Result<()> {
-    Ok(())
 }
 
 /// `path` made absolute, with `.` and `..` resolved lexically.

@@ -6,20 +6,16 @@
 //! run`), the baselines fixed policies built here (`baseline-ppc` is a scenario file too); the report reads back exactly the JSON
 //! objects that were written.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use control::{ControllerSettings, ManipulatorController, PrescribedSettings};
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use nalgebra::SVector;
-use rayon::prelude::*;
 use serde_json::{json, Value};
 use sim::{SimSettings, TraceRow};
 
-use crate::figures::{compare_figures, suite_figures, Compared};
-use crate::report;
+use crate::progress::ProgressBar;
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
 pub const SUITES: [&str; 13] = [
@@ -105,7 +101,7 @@ fn tried_folder(label: &str) -> String {
 
 /// Runs the [`TRIED`] configurations (figures off, the command line's overrides applied) into
 /// `DIR/pp-converged-tried/`.
-fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
+pub fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
     let mut out = Vec::with_capacity(TRIED.len());
     for (label, base, sets) in TRIED {
         let text = crate::scenario::builtin(base).with_context(|| {
@@ -132,7 +128,7 @@ fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
 }
 
 /// `--recorder` values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RecorderArg {
     /// Chowdhary–Johnson σ_min maximisation (the paper's).
     Svmax,
@@ -143,7 +139,9 @@ pub enum RecorderArg {
 }
 
 impl RecorderArg {
-    fn kind(self) -> critic::RecorderKind {
+    /// The recorder this value names.
+    #[must_use]
+    pub fn kind(self) -> critic::RecorderKind {
         match self {
             RecorderArg::Svmax => critic::RecorderKind::SvMax { eps_new: 0.1 },
             RecorderArg::SvmaxRank => critic::RecorderKind::SvMaxRank {
@@ -156,45 +154,36 @@ impl RecorderArg {
 }
 
 /// Options of `cargo xtask reproduce`.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
 pub struct Args {
     /// Output directory.
-    #[arg(long, default_value = "target/reproduce")]
     pub out: PathBuf,
     /// Suites to run (repeatable); all when absent.
-    #[arg(long = "suite", value_name = "NAME")]
     pub suites: Vec<String>,
     /// Integration step in seconds (default 1e-3).
-    #[arg(long)]
     pub dt: Option<f64>,
     /// Override the recorder of every learning suite.
-    #[arg(long, value_enum)]
     pub recorder: Option<RecorderArg>,
     /// Override how the SV-max swap search computes trial singular values (`plain`: one SVD
     /// per trial, exact down to round-off of B; `gram`/`rank-one`: eigenvalues of BᵀB, fast but
     /// blind below sqrt(eps)·|B|).
-    #[arg(long, value_enum)]
     pub swap_search: Option<SwapSearchArg>,
     /// Draws per error level of the `robustness` suite (SPEC §11: 100; every controller runs
     /// on the same draws, so the study is 5 controllers x 7 rows x this many closed loops).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pub robustness_draws: u64,
     /// Controllers of the `robustness` suite (repeatable; default: all of `pp`, `pp-robust`,
     /// `baseline-lqr`, `baseline-ctpd`, `baseline-ppc`).
-    #[arg(long = "robustness-controller", value_name = "NAME")]
     pub robustness_controllers: Vec<String>,
     /// Seed of the `robustness` suite's plant draws and noise.
-    #[arg(long, default_value_t = 1)]
     pub robustness_seed: u64,
     /// After the run, compare the written results with the committed pins of
     /// `xtask/reproduce-expected.toml` (the README's headline numbers, each with its
     /// tolerance); pins of suites not run are skipped. Exit 4 when one changed.
-    #[arg(long)]
     pub check: bool,
 }
 
 /// `--swap-search` values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SwapSearchArg {
     /// P SVDs per offer.
     Plain,
@@ -205,7 +194,9 @@ pub enum SwapSearchArg {
 }
 
 impl SwapSearchArg {
-    fn search(self) -> critic::SwapSearch {
+    /// The swap search this value names.
+    #[must_use]
+    pub fn search(self) -> critic::SwapSearch {
         match self {
             SwapSearchArg::Plain => critic::SwapSearch::Plain,
             SwapSearchArg::Gram => critic::SwapSearch::Gram,
@@ -231,19 +222,9 @@ pub struct SuiteOutput {
     pub extra_markdown: Option<String>,
 }
 
-fn pp_alpha() -> Vec<f64> {
+/// The `alpha` of the paper's PP funnel (the comparison figures' bands).
+pub fn pp_alpha() -> Vec<f64> {
     PrescribedSettings::paper().alpha
-}
-
-fn bar(mp: &MultiProgress, name: &str, horizon: f64) -> ProgressBar {
-    let pb = mp.add(ProgressBar::new((horizon * 10.0).round() as u64));
-    pb.set_style(
-        ProgressStyle::with_template("{prefix:>12} [{bar:30}] t = {msg} s  ({elapsed})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(name.to_string());
-    pb
 }
 
 /// The PP cost of the `pp` suite (loose reference barrier), by which every suite is ranked.
@@ -258,7 +239,12 @@ fn ranking_cost() -> Result<sim::ComparisonCost<4>> {
     })
 }
 
-fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
+/// The paper's integration settings with the ranking cost (the baselines'; `dt` overrides
+/// the step).
+///
+/// # Errors
+/// The ranking cost cannot be built.
+pub fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
     let mut s = SimSettings::<4>::paper();
     if let Some(dt) = dt {
         s.dt = dt;
@@ -271,7 +257,7 @@ fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
 /// learning suites and `baseline-ppc`, whose critic settings the overrides leave unused), with
 /// the command line's overrides, through the scenario harness, the path of every `cargo xtask
 /// run`.
-fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+pub fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
     let source = format!("scenarios/{name}.toml");
     let text = crate::scenario::builtin(name)
         .with_context(|| format!("suite {name}: no embedded scenario file"))?;
@@ -386,7 +372,13 @@ pub fn run_loop_with<C: control::ClosedLoop<4, 2>>(
     sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     run.write_trace_csv(dir.join("trace.csv"))?;
     if let Some(alpha) = figures {
-        suite_figures(dir, name, &run.trace, alpha, run.metrics.buffer.is_some())?;
+        crate::figures::renderer().suite_figures(
+            dir,
+            name,
+            &run.trace,
+            alpha,
+            run.metrics.buffer.is_some(),
+        )?;
     }
     staged.commit()?;
     Ok(SuiteOutput {
@@ -526,7 +518,11 @@ fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput
     }
 }
 
-fn selected(args: &Args) -> Result<Vec<&'static str>> {
+/// The suites `args.suites` names, in report order (all when empty).
+///
+/// # Errors
+/// A [`crate::UsageError`] for an unknown suite.
+pub fn selected(args: &Args) -> Result<Vec<&'static str>> {
     if args.suites.is_empty() {
         return Ok(SUITES.to_vec());
     }
@@ -546,18 +542,8 @@ fn selected(args: &Args) -> Result<Vec<&'static str>> {
     Ok(out)
 }
 
-fn git_revision() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
-}
-
 /// Runs one suite (every suite but `pp-converged`, whose tried configurations come with it).
-fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
     if name == "known-lqr" {
         crate::known::run(&args.out, pb)
     } else if name == "robustness" {
@@ -583,308 +569,3 @@ fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOut
     }
 }
 
-/// Entry point of `cargo xtask reproduce`.
-///
-/// # Errors
-/// Usage errors, hard errors of a suite, I/O errors.
-pub fn reproduce(args: &Args) -> Result<crate::Finished> {
-    if let Some(dt) = args.dt {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(crate::usage(format!(
-                "--dt must be a positive number of seconds, got {dt}"
-            )));
-        }
-    }
-    let names = selected(args)?;
-    // One reproduction per DIR at a time; each suite folder and compare/ is staged whole.
-    let _lock = crate::output::Lock::inside(&args.out)?;
-    let compare = crate::output::Staged::begin(&args.out.join("compare"))?;
-    let started = Instant::now();
-    let mp = MultiProgress::new();
-    let horizon = sim_settings(args.dt)?.horizon;
-    let jobs: Vec<(&'static str, ProgressBar)> =
-        names.iter().map(|n| (*n, bar(&mp, n, horizon))).collect();
-    let results: Vec<Result<Vec<SuiteOutput>>> = jobs
-        .into_par_iter()
-        .map(|(name, pb)| {
-            if name == "pp-converged" {
-                let mut v = vec![run_manipulator_suite(name, args, &pb)?];
-                v.extend(run_tried(args, &pb)?);
-                Ok(v)
-            } else {
-                run_one(name, args, &pb).map(|o| vec![o])
-            }
-        })
-        .collect();
-    let mut outputs = Vec::new();
-    let mut tried = Vec::new();
-    for r in results {
-        for o in r? {
-            if let Some(label) = o.name.strip_prefix(TRIED_PREFIX) {
-                tried.push((label.to_string(), o.metrics));
-            } else {
-                outputs.push(o);
-            }
-        }
-    }
-
-    // Comparison figures: the working pair, with the literal runs up to where they ended.
-    let by_name: BTreeMap<&str, &SuiteOutput> =
-        outputs.iter().map(|o| (o.name.as_str(), o)).collect();
-    let compared: Vec<Compared<'_>> = ["pp", "otcp", "pp-paper", "otcp-paper"]
-        .iter()
-        .filter_map(|n| by_name.get(n))
-        .map(|o| Compared {
-            name: match o.name.as_str() {
-                "pp" => "PP cost (pp)".to_string(),
-                "otcp" => "quadratic cost (otcp)".to_string(),
-                other => format!("{other} (literal)"),
-            },
-            trace: &o.trace,
-        })
-        .collect();
-    if !compared.is_empty() {
-        compare_figures(
-            compare.path(),
-            "",
-            &compared,
-            &pp_alpha(),
-            "prescribed-performance cost against quadratic cost",
-        )?;
-    }
-    // Every controller, learned and baseline, on one funnel; and the cost / energy bars.
-    let all: Vec<Compared<'_>> = report::COMPARED
-        .iter()
-        .filter_map(|(n, _)| by_name.get(n))
-        .map(|o| Compared {
-            name: o.name.clone(),
-            trace: &o.trace,
-        })
-        .collect();
-    if all.len() > 1 {
-        compare_figures(
-            compare.path(),
-            "controllers-",
-            &all,
-            &pp_alpha(),
-            "every controller",
-        )?;
-        let bars = |key: &str| -> Vec<(String, Option<f64>, plotters::style::RGBColor)> {
-            all.iter()
-                .enumerate()
-                .map(|(k, c)| {
-                    let (label, v) = by_name
-                        .get(c.name.as_str())
-                        .map_or((c.name.clone(), None), |o| {
-                            cost_bar(&c.name, &o.metrics, key)
-                        });
-                    (label, v, crate::plot::palette::CONTROLLERS[k % 8])
-                })
-                .collect()
-        };
-        crate::plot::write_bars(
-            compare.path(),
-            "cost",
-            "Cost and feedback effort per controller (same PP cost, same funnel)",
-            &[
-                crate::plot::BarPanel {
-                    title: "PP cost ∫ Θ dt of the pp suite (n/a: the run ended early or crossed a barrier, as in the report's table)"
-                        .into(),
-                    y_label: "∫ Θ dt [-]".into(),
-                    bars: bars("comparison_cost_integral"),
-                },
-                crate::plot::BarPanel {
-                    title: "feedback effort ∫ μᵀμ dt, μ = u − ν (the feedforward ν is the same for all; n/a: the run ended early)".into(),
-                    y_label: "∫ μᵀμ dt [(N·m)²·s]".into(),
-                    bars: bars("feedback_energy"),
-                },
-            ],
-            (1300, 900),
-        )?;
-    }
-
-    compare.commit()?;
-
-    let metrics: BTreeMap<String, Value> = outputs
-        .iter()
-        .filter(|o| o.name != "known-lqr" && o.name != "robustness")
-        .map(|o| (o.name.clone(), o.metrics.clone()))
-        .collect();
-    let known_md = outputs
-        .iter()
-        .find(|o| o.name == "known-lqr")
-        .and_then(|o| o.extra_markdown.clone());
-    let robustness_md = outputs
-        .iter()
-        .find(|o| o.name == "robustness")
-        .and_then(|o| o.extra_markdown.clone());
-    let header = format!(
-        "Generated by `cargo xtask reproduce` at git revision `{}` on a machine with {} cores; dt = {} s; recorder override: {}; total wall time {:.1} s.",
-        git_revision(),
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        args.dt.unwrap_or(sim::DEFAULT_DT),
-        args.recorder.map(|r| format!("{r:?}")).unwrap_or_else(|| "none".into()),
-        started.elapsed().as_secs_f64()
-    );
-    let mut text = report::render(&metrics, &header, known_md.as_deref(), &tried);
-    if let Some(r) = robustness_md {
-        text.push_str(&format!(
-            "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per closed loop, the figure `robustness`).\n"
-        ));
-    }
-    sim::write_bytes_atomic(args.out.join("REPORT.md"), text.as_bytes())?;
-
-    // Summary table on stdout.
-    print!("{}", summary_table(&outputs));
-    println!(
-        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
-        args.out.display()
-    );
-    if args.check {
-        let ran: std::collections::BTreeSet<&str> = names.iter().copied().collect();
-        let controllers: Vec<&str> = crate::robustness::CONTROLLERS
-            .iter()
-            .copied()
-            .filter(|c| {
-                args.robustness_controllers.is_empty()
-                    || args.robustness_controllers.iter().any(|o| o == c)
-            })
-            .collect();
-        if !crate::check::run(&args.out, &ran, &controllers)? {
-            return Ok(crate::Finished::Changed);
-        }
-    }
-    Ok(crate::Finished::Completed)
-}
-
-/// One bar of the cost figure: the value only where the report's table can rank it (a
-/// completed run; issue 14 item 17: pp-paper's 0.26 over its 0.52 s was drawn beside 100 s
-/// runs), else `None` with the end time in the label.
-#[must_use]
-pub fn cost_bar(name: &str, m: &Value, key: &str) -> (String, Option<f64>) {
-    let status = m.get("status").and_then(Value::as_str).unwrap_or("unknown");
-    if status == "completed" {
-        (name.to_string(), m.get(key).and_then(Value::as_f64))
-    } else {
-        let t = m
-            .get("t_end_s")
-            .and_then(Value::as_f64)
-            .map_or_else(|| "?".into(), report::sig);
-        (format!("{name} (ended at {t} s)"), None)
-    }
-}
-
-/// The summary table printed at the end of `reproduce`: one row per suite, every column as
-/// wide as its widest cell (issue 14 item 19: long suite names pushed their rows out of line).
-#[must_use]
-pub fn summary_table(outputs: &[SuiteOutput]) -> String {
-    let dash = || "-".to_string();
-    let mut rows: Vec<[String; 8]> = vec![[
-        "suite".into(),
-        "status".into(),
-        "t_end".into(),
-        "converge[s]".into(),
-        "max funnel ratio e1..e4".into(),
-        "rms e".into(),
-        "rank".into(),
-        "wall[s]".into(),
-    ]];
-    for o in outputs {
-        let m = &o.metrics;
-        let f = |k: &str| m.get(k).and_then(Value::as_f64);
-        let ratios = m
-            .get("max_funnel_ratio")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(Value::as_f64)
-                    .map(report::sig)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .filter(|r| !r.is_empty())
-            .unwrap_or_else(dash);
-        let rank = m
-            .get("buffer")
-            .and_then(|b| b.get("rank_bbt"))
-            .and_then(Value::as_u64)
-            .map_or_else(dash, |r| r.to_string());
-        rows.push([
-            o.name.clone(),
-            m.get("status")
-                .and_then(Value::as_str)
-                .unwrap_or("-")
-                .into(),
-            f("t_end_s").map_or_else(dash, report::sig),
-            f("convergence_time_s").map_or_else(dash, report::sig),
-            ratios,
-            f("rms_error_last_20s").map_or_else(dash, report::sig),
-            rank,
-            f("wall_time_s").map_or_else(dash, |w| format!("{w:.2}")),
-        ]);
-    }
-    let width = |c: usize| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0);
-    let widths: Vec<usize> = (0..8).map(width).collect();
-    let mut out = String::new();
-    for r in &rows {
-        let cells: Vec<String> = r
-            .iter()
-            .zip(&widths)
-            .enumerate()
-            .map(|(c, (v, &w))| {
-                if c < 2 {
-                    format!("{v:<w$}")
-                } else {
-                    format!("{v:>w$}")
-                }
-            })
-            .collect();
-        out.push_str(cells.join(" ").trim_end());
-        out.push('\n');
-    }
-    out
-}
-
-#[cfg(test)]
-mod summary_tests {
-    use super::*;
-
-    #[test]
-    fn only_completed_runs_get_a_cost_bar() {
-        let done =
-            json!({"status": "completed", "t_end_s": 100.0, "comparison_cost_integral": 1.2});
-        let early =
-            json!({"status": "barrier_crossed", "t_end_s": 0.52, "comparison_cost_integral": 0.26});
-        assert_eq!(
-            cost_bar("pp", &done, "comparison_cost_integral"),
-            ("pp".to_string(), Some(1.2))
-        );
-        assert_eq!(
-            cost_bar("pp-paper", &early, "comparison_cost_integral"),
-            ("pp-paper (ended at 0.5200 s)".to_string(), None)
-        );
-    }
-
-    /// Issue 14 item 19: every row's columns start at the same place, whatever the names.
-    #[test]
-    fn the_summary_table_aligns_long_suite_names() {
-        let out = |name: &str, status: &str| SuiteOutput {
-            name: name.into(),
-            metrics: json!({"status": status, "t_end_s": 100.0, "max_funnel_ratio": [0.5, 0.25, 0.125, 1.5e-5], "wall_time_s": 1.0}),
-            trace: Vec::new(),
-            extra_markdown: None,
-        };
-        let t = summary_table(&[
-            out("pp", "completed"),
-            out("baseline-feedforward-with-a-long-name", "barrier_crossed"),
-        ]);
-        let lines: Vec<&str> = t.lines().collect();
-        assert_eq!(lines.len(), 3);
-        let col = |l: &str, word: &str| l.find(word).expect(word);
-        let status = col(lines[0], "status");
-        assert_eq!(col(lines[1], "completed"), status, "{t}");
-        assert_eq!(col(lines[2], "barrier_crossed"), status, "{t}");
-        let wall_end = lines[0].len();
-        assert!(lines.iter().all(|l| l.len() == wall_end), "{t}");
-    }
-}

@@ -1,0 +1,67 @@
+//! `cargo xtask gather DIR`: the runs of a `sweep --emit DIR` folder read back
+//! ([`experiment::gather`]), `SUMMARY.md` on stdout, the missing and failed runs on stderr.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use experiment::gather::gather;
+use experiment::sweep;
+
+/// Options of `cargo xtask gather`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The folder written by `cargo xtask sweep … --emit DIR` (its `runs.csv` and scenario
+    /// files).
+    pub dir: PathBuf,
+    /// Where the runs wrote their folders (`xtask run FILE --out RESULTS`; default
+    /// `DIR/results`).
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Output folder of sweep.csv, summary.json, SUMMARY.md and the figures (default
+    /// `DIR/sweep`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+impl Args {
+    /// The library's options of this gather.
+    #[must_use]
+    pub fn options(&self) -> experiment::gather::Args {
+        experiment::gather::Args {
+            dir: self.dir.clone(),
+            results: self.results.clone(),
+            out: self.out.clone(),
+        }
+    }
+}
+
+/// Entry point of `cargo xtask gather`: exit 0 when every listed run finished and completed,
+/// 3 when a run is missing or ended otherwise (the files are written for those that finished).
+///
+/// # Errors
+/// As [`experiment::gather::gather`].
+pub fn gather_command(args: &Args) -> Result<crate::Finished> {
+    let g = gather(&args.options())?;
+    print!(
+        "{}",
+        sweep::markdown(&g.summary, &format!("Sweep of `{}`", g.summary.scenario))
+    );
+    for (run, name) in &g.missing {
+        eprintln!("missing: run {run} `{name}` (no metrics.json)");
+    }
+    for (run, name, status) in &g.failed {
+        eprintln!("not completed: run {run} `{name}`: {status}");
+    }
+    println!(
+        "\ngathered {} of {} runs into {} (sweep.csv, summary.json, SUMMARY.md, figures)",
+        g.results.len(),
+        g.results.len() + g.missing.len(),
+        g.out.display()
+    );
+    Ok(if g.missing.is_empty() {
+        crate::Finished::of(g.results.iter().map(|r| r.status.as_str()))
+    } else {
+        crate::Finished::NotAllCompleted
+    })
+}
+

@@ -1,0 +1,51 @@
+//! `cargo xtask run SCENARIO`: one scenario file ([`experiment::scenario`]) run with a progress
+//! bar, its one-line summary on stdout and its exit code.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use experiment::scenario::{load_with_sets, run_scenario, run_summary, scenario_text};
+use indicatif::ProgressBar;
+use serde_json::Value;
+
+/// Options of `cargo xtask run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …); a
+    /// bare embedded name always means the embedded file (`./pp` names a file `pp`).
+    pub scenario: String,
+    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
+    /// `target/scenarios`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a value before the run: `--set controller.law.k_c=5` (repeatable; dotted key,
+    /// array elements 1-based).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// Entry point of `cargo xtask run`.
+///
+/// # Errors
+/// Any [`experiment::scenario::ScenarioError`] (before anything is written), simulation and I/O errors.
+pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
+    let (text, file) = scenario_text(&args.scenario)?;
+    let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
+    let out = args
+        .out
+        .clone()
+        .or_else(|| scenario.file().output.dir.clone().map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("target/scenarios"));
+    let pb = ProgressBar::new((scenario.sim_settings().horizon * 10.0).round() as u64);
+    let pb = super::Bar::new(pb, super::SIMULATION).handle();
+    pb.set_prefix(scenario.name().to_string());
+    let o = run_scenario(&scenario, &out, &pb)?;
+    println!("{}", run_summary(&o.name, &o.metrics));
+    println!("wrote {}", out.join(&o.name).display());
+    Ok(crate::Finished::of([o
+        .metrics
+        .get("status")
+        .and_then(Value::as_str)
+        .unwrap_or("unknown")]))
+}
+
