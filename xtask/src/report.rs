@@ -60,6 +60,25 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
 
 pub use experiment::sig;
 
+/// The first of `keys` that `m` lacks (a key present with `null` is there: `null` is a value,
+/// e.g. "no violation"). A claim whose inputs are not all there is not applicable, never read
+/// as `false` or as "none".
+fn lacking<'a>(m: &Value, keys: &[&'a str]) -> Option<&'a str> {
+    keys.iter().copied().find(|k| m.get(*k).is_none())
+}
+
+/// The row of a claim whose suite's metrics lack `key`.
+fn lacks(claim: String, paper: String, suite: &str, key: &str, figure: String) -> ClaimRow {
+    ClaimRow {
+        claim,
+        paper,
+        suite: suite.into(),
+        measured: format!("metrics.json lacks `{key}`: not evaluated"),
+        verdict: Verdict::NotApplicable,
+        figure,
+    }
+}
+
 fn status(m: &Value) -> &str {
     m.get("status").and_then(Value::as_str).unwrap_or("missing")
 }
@@ -100,6 +119,19 @@ fn convergence_claim(paper_case: &str, t_paper: f64, suite: &str, m: Option<&Val
             figure,
         };
     };
+    if let Some(k) = lacking(
+        m,
+        &[
+            "status",
+            "converged",
+            "convergence_time_s",
+            "convergence_time_paper_s",
+            "wdot_norm_last_1s",
+            "hjb_residual_rms",
+        ],
+    ) {
+        return lacks(claim, format!("{t_paper} s"), suite, k, figure);
+    }
     let converged = m.get("converged").and_then(Value::as_bool).unwrap_or(false);
     let tc = num(m, "convergence_time_s");
     let tp = num(m, "convergence_time_paper_s");
@@ -144,6 +176,9 @@ fn precise_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
             figure,
         };
     };
+    if let Some(k) = lacking(m, &["status", "rms_error_last_20s", "settling_time_s"]) {
+        return lacks(claim, "qualitative (Figs. 3-4)".into(), suite, k, figure);
+    }
     let rms = num(m, "rms_error_last_20s");
     let settle = m
         .get("settling_time_s")
@@ -184,6 +219,17 @@ fn funnel_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
             figure,
         };
     };
+    if let Some(k) = lacking(
+        m,
+        &[
+            "status",
+            "max_funnel_ratio",
+            "first_violation_time_s",
+            "t_end_s",
+        ],
+    ) {
+        return lacks(claim, "all t in [0, 100] s".into(), suite, k, figure);
+    }
     let st = status(m);
     let r = ratios(m, "max_funnel_ratio");
     let first = num(m, "first_violation_time_s");
@@ -224,6 +270,15 @@ fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
             figure,
         };
     };
+    if let Some(k) = lacking(m, &["status", "max_funnel_ratio", "t_end_s"]) {
+        return lacks(
+            claim,
+            "e1, e2 leave the funnel (Figs. 7-8)".into(),
+            quad_suite,
+            k,
+            figure,
+        );
+    }
     let r = ratios(m, "max_funnel_ratio");
     let st = status(m);
     let (r1, r2) = (r.first().copied(), r.get(1).copied());
@@ -252,6 +307,26 @@ fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
 /// fixed policy from the same start over the same horizon.
 fn final_policy_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
     let c = m.get("final_policy_check").filter(|c| !c.is_null())?;
+    let claim = "the learned policy keeps the funnel on its own (final weights as a fixed policy, no learning, same x0 and horizon)";
+    let paper = "implied: the converged critic is the optimal policy";
+    let figure = format!("[errors]({suite}/errors.png)");
+    if let Some(k) = lacking(
+        c,
+        &[
+            "status",
+            "first_violation_time_s",
+            "max_funnel_ratio",
+            "comparison_cost_integral",
+        ],
+    ) {
+        return Some(lacks(
+            claim.into(),
+            paper.into(),
+            suite,
+            &format!("final_policy_check.{k}"),
+            figure,
+        ));
+    }
     let st = c.get("status").and_then(Value::as_str).unwrap_or("missing");
     let first = num(c, "first_violation_time_s");
     let r = ratios(c, "max_funnel_ratio");
@@ -259,8 +334,8 @@ fn final_policy_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
     let cost = num(c, "comparison_cost_integral");
     let own = num(m, "comparison_cost_integral");
     Some(ClaimRow {
-        claim: "the learned policy keeps the funnel on its own (final weights as a fixed policy, no learning, same x0 and horizon)".into(),
-        paper: "implied: the converged critic is the optimal policy".into(),
+        claim: claim.into(),
+        paper: paper.into(),
         suite: suite.into(),
         measured: format!(
             "fixed-policy run: status {st}; first violation at {}; max funnel ratio [{}]; PP cost {} (learning run: {}) (rule: completed, no ratio >= 1)",
@@ -270,7 +345,7 @@ fn final_policy_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
             fmt_opt(own, ""),
         ),
         verdict: if keeps { Verdict::Holds } else { Verdict::Fails },
-        figure: format!("[errors]({suite}/errors.png)"),
+        figure,
     })
 }
 
@@ -840,6 +915,27 @@ mod tests {
             "rms_error_last_20s": 1e-3, "settling_time_s": {"1e-2": 5.0, "1e-3": null},
             "t_end_s": 100.0, "failure": null, "deviations": ["x"], "preflight": {"feasible": true, "failure": null},
         })
+    }
+
+    #[test]
+    fn a_missing_key_is_not_applicable_never_false() {
+        let mut pp = suite("completed", true, 30.0, [0.5; 4]);
+        pp.as_object_mut()
+            .expect("an object")
+            .remove("first_violation_time_s");
+        let mut m = BTreeMap::new();
+        m.insert("pp".to_string(), pp);
+        let rows = claims(&m);
+        let funnel = rows
+            .iter()
+            .find(|r| r.claim.contains("stays inside"))
+            .expect("the funnel claim");
+        assert_eq!(funnel.verdict, Verdict::NotApplicable);
+        assert!(
+            funnel.measured.contains("first_violation_time_s"),
+            "{}",
+            funnel.measured
+        );
     }
 
     #[test]
