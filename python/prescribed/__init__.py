@@ -146,9 +146,10 @@ def run(
             ``{"controller.law.k_c": 5, "run.horizon": 20.0}`` (``run.horizon`` and
             ``run.dt`` in s; array elements 1-based: ``"controller.cost.alpha.1": 0.15``).
             Values are numbers, bools, strings, lists or dicts; NaN and infinities are refused.
-        out: when given, the run's files (``metrics.json``, ``trace.csv``, figures) are written
-            to ``out/<name>/`` exactly as ``cargo xtask run --out OUT`` writes them; without it
-            nothing is written.
+        out: when given, the run's files (``metrics.json``, ``trace.csv``, and
+            ``identification.csv`` for an identified run) are written to ``out/<name>/`` exactly
+            as ``cargo xtask run --out OUT`` writes them, without figures (the package draws
+            none: ``cargo xtask run`` does); without it nothing is written.
 
     Returns:
         a :class:`Run` with ``metrics`` (the ``metrics.json`` dict) and ``trace`` (numpy arrays
@@ -314,7 +315,8 @@ def gather(
     out: Optional[PathLike] = None,
 ) -> Dict[str, Any]:
     """``cargo xtask gather DIR``: read the finished runs of a ``cargo xtask sweep … --emit DIR``
-    folder back into ``sweep.csv``, ``summary.json``, ``SUMMARY.md`` and figures.
+    folder back into ``sweep.csv``, ``summary.json`` and ``SUMMARY.md`` (no figures: ``cargo
+    xtask gather`` draws them).
 
     Args:
         dir: the ``--emit`` folder (its ``runs.csv`` and scenario files).

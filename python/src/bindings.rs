@@ -2,13 +2,13 @@
 //! that Python threads run scenarios on every core; errors become `prescribed.ScenarioError`
 //! (with `key` and `line`) or `prescribed.Error`, never a panic across the boundary.
 
+use experiment::scenario::ScenarioError;
 use nalgebra::DMatrix;
 use numpy::ndarray::Array2;
 use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
-use experiment::scenario::ScenarioError;
 
 /// An exception of `prescribed._errors` (defined in Python, so that it pickles with its
 /// attributes).
@@ -342,7 +342,10 @@ fn gather(py: Python<'_>, dir: &str, results: Option<&str>, out: Option<&str>) -
 /// The names of the embedded scenarios.
 #[pyfunction]
 fn scenarios() -> Vec<&'static str> {
-    experiment::scenario::BUILTIN.iter().map(|(n, _)| *n).collect()
+    experiment::scenario::BUILTIN
+        .iter()
+        .map(|(n, _)| *n)
+        .collect()
 }
 
 fn matrix(name: &str, a: &PyReadonlyArray2<'_, f64>) -> anyhow::Result<DMatrix<f64>> {

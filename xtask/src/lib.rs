@@ -57,4 +57,3 @@ pub fn install_signal_cleanup() -> Result<()> {
 pub fn install_signal_cleanup() -> Result<()> {
     Ok(())
 }
-

@@ -82,11 +82,11 @@ pub fn parse(text: &str) -> Result<Vec<Pin>> {
     for (k, p) in pins.pin.iter().enumerate() {
         let at = || format!("pin {} (`{}`)", k + 1, p.claim);
         anyhow::ensure!(
-            crate::reproduce::SUITES.contains(&p.suite()),
+            crate::suites::SUITES.contains(&p.suite()),
             "{}: `{}` is not in a suite folder ({})",
             at(),
             p.file,
-            crate::reproduce::SUITES.join(", ")
+            crate::suites::SUITES.join(", ")
         );
         let pointers = std::iter::once(&p.pointer).chain(p.divided_by.iter().map(|r| &r.pointer));
         for ptr in pointers {
@@ -190,17 +190,13 @@ pub fn check(pin: &Pin, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) 
     }
 }
 
-/// Checks every committed pin, prints one line per pin and writes `out/check.json`; returns
-/// whether every checked pin held.
+/// Checks every pin of `expected` (the text of a pins file, `xtask/reproduce-expected.toml` for
+/// the command line), prints one line per pin and writes `out/check.json`; returns whether
+/// every checked pin held.
 ///
 /// # Errors
 /// A malformed expected file; failure to write `check.json`.
-pub fn run(
-    expected: &str,
-    out: &Path,
-    ran: &BTreeSet<&str>,
-    controllers: &[&str],
-) -> Result<bool> {
+pub fn run(expected: &str, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) -> Result<bool> {
     let pins = parse(expected)?;
     let mut rows = Vec::new();
     let (mut held, mut changed, mut skipped) = (0, 0, 0);

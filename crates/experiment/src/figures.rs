@@ -12,7 +12,7 @@ use critic::known_answer::KnownAnswerReport;
 use serde_json::Value;
 use sim::TraceRow;
 
-use crate::sweep::{RunResult, Vary};
+use crate::runs::{RunResult, Vary};
 
 /// The figures of the library's outputs, each written into a staging folder `dir` (as `.svg`
 /// and `.png`). Every method's default draws nothing.

@@ -6,8 +6,6 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use crate::scenario::ScenarioIdentified;
-
 /// A float for the CSV: finite as is, anything else as an empty cell (never NaN in a file).
 fn cell(v: f64) -> String {
     if v.is_finite() {
@@ -24,12 +22,11 @@ fn cell(v: f64) -> String {
 /// I/O and serialisation errors.
 pub fn write_outputs(
     dir: &Path,
-    loop_: &ScenarioIdentified,
+    summary: &control::IdentificationSummary,
+    rows: &[control::IdentificationRow],
     metrics: &mut serde_json::Value,
     figures: bool,
 ) -> Result<()> {
-    let summary = loop_.summary();
-    let rows = loop_.history();
     let names = &summary.names;
     let mut csv = String::from("t");
     for i in 1..=names.len() {
@@ -51,9 +48,9 @@ pub fn write_outputs(
         );
     }
     sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
-    add_summary(loop_, metrics)?;
+    add_summary(summary, metrics)?;
     if figures {
-        crate::figures::renderer().identification(dir, &summary, rows)?;
+        crate::figures::renderer().identification(dir, summary, rows)?;
     }
     Ok(())
 }
@@ -62,8 +59,11 @@ pub fn write_outputs(
 ///
 /// # Errors
 /// Serialisation errors.
-pub fn add_summary(loop_: &ScenarioIdentified, metrics: &mut serde_json::Value) -> Result<()> {
-    let value = serde_json::to_value(loop_.summary())?;
+pub fn add_summary(
+    summary: &control::IdentificationSummary,
+    metrics: &mut serde_json::Value,
+) -> Result<()> {
+    let value = serde_json::to_value(summary)?;
     if let Some(obj) = metrics.as_object_mut() {
         obj.insert("identification".into(), value);
     }

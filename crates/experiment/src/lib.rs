@@ -4,13 +4,15 @@
 //! - [`scenario`]: the scenario format (one TOML file describes a whole run), checked whole
 //!   into a [`scenario::Scenario`], its errors ([`scenario::ScenarioError`]) naming the dotted
 //!   key and the line; [`limits`] bounds what a file may ask for.
-//! - [`reproduce`]: the suites of SPEC §7 and the one harness every manipulator suite runs
-//!   through ([`reproduce::simulate_loop`], [`reproduce::run_loop`]); [`deviations`] compares a
+//! - [`suites`]: the suites of SPEC §7 and what runs each; [`reproduce`]: the one harness every
+//!   manipulator suite runs through ([`reproduce::simulate_loop`], [`reproduce::run_loop`]) and
+//!   the baselines built in code; [`deviations`] compares a
 //!   suite with the paper's configuration and carries each departure's reason; [`known`] the
 //!   known-answer suite, [`robustness`] the robustness study (SPEC §11), [`identification`] the
 //!   files of an identified model.
-//! - [`sweep`]: sweep planning (`--vary` grids) and Monte Carlo draws, run on rayon's pool;
-//!   [`gather`] reads the runs of a batch back into a sweep's rows.
+//! - [`sweep`]: sweep planning (`--vary` grids) and Monte Carlo draws on the typed scenario,
+//!   run on rayon's pool, its rows in [`runs`]; [`gather`] reads the runs of a batch back into a
+//!   sweep's rows.
 //! - [`memory`]: a scenario run without writing anything (the Python package's path).
 //! - [`check`]: the pinned results of `reproduce --check`.
 //! - [`output`]: staged, locked output folders (SPEC §14).
@@ -31,7 +33,9 @@ pub mod output;
 pub mod progress;
 pub mod reproduce;
 pub mod robustness;
+pub mod runs;
 pub mod scenario;
+pub mod suites;
 pub mod sweep;
 
 /// How a command that did its work ended (SPEC §14).

@@ -49,7 +49,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
         ScenarioLoop::Identified(mut cl) => {
             let (run, mut metrics) =
                 simulate_loop(s.name(), &mut cl, &x0, settings, config, devs, start, &pb)?;
-            crate::identification::add_summary(cl.inner(), &mut metrics)?;
+            crate::identification::add_summary(&cl.inner().summary(), &mut metrics)?;
             (run, metrics)
         }
     };

@@ -59,7 +59,10 @@ pub const BUILTIN: [(&str, &str); 9] = [
         "robustness-pp",
         include_str!("../../../scenarios/robustness-pp.toml"),
     ),
-    ("pp-robust", include_str!("../../../scenarios/pp-robust.toml")),
+    (
+        "pp-robust",
+        include_str!("../../../scenarios/pp-robust.toml"),
+    ),
     (
         "baseline-ppc",
         include_str!("../../../scenarios/baseline-ppc.toml"),
@@ -143,6 +146,43 @@ pub struct ScenarioFile {
         skip_serializing_if = "BTreeMap::is_empty"
     )]
     pub deviations: BTreeMap<String, String>,
+}
+
+impl ScenarioFile {
+    /// Sets the setting at a dotted key (as `--set` and `--vary` name it: `controller.law.k_c`,
+    /// array elements 1-based: `run.x0.3`) on the typed file. The value is converted into the
+    /// type of the field it lands in (the file as a `toml` value tree, the key set, read back
+    /// into this type): a key that names no setting and a value of the wrong type are refused,
+    /// and the file is unchanged then. Nothing else is checked here ([`Scenario::new`] checks
+    /// the whole).
+    ///
+    /// # Errors
+    /// A message naming the key: not a dotted key, not a setting, a value of the wrong type.
+    pub fn set(&mut self, key: &str, value: toml::Value) -> std::result::Result<(), String> {
+        let toml::Value::Table(mut table) =
+            toml::Value::try_from(&*self).map_err(|e| format!("`{key}`: {e}"))?
+        else {
+            return Err(format!("`{key}`: a scenario file is not a table"));
+        };
+        set_path(&mut table, key, value)?;
+        let mut ignored: Vec<String> = Vec::new();
+        let file: ScenarioFile =
+            serde_ignored::deserialize(toml::Value::Table(table), |p| ignored.push(p.to_string()))
+                .map_err(|e| format!("`{key}`: {}", e.message()))?;
+        if let Some(p) = ignored.first() {
+            return Err(format!("`{p}`: unknown key"));
+        }
+        *self = file;
+        Ok(())
+    }
+
+    /// Records why a setting departs from the paper (an entry of `[deviations]`); a key that
+    /// is not a compared setting is not recorded (as [`note_reason`] on a file's table).
+    pub fn note_reason(&mut self, key: &str, reason: String) {
+        if crate::deviations::config_path(key).is_some() {
+            self.deviations.insert(key.to_string(), reason);
+        }
+    }
 }
 
 /// The paper's literal experiments (SPEC §6), as reference points for `deviations`.
@@ -1540,7 +1580,14 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             figures,
             pb,
             |cl, dir, metrics| {
-                crate::identification::write_outputs(dir, cl.inner(), metrics, figures.is_some())?;
+                let id = cl.inner();
+                crate::identification::write_outputs(
+                    dir,
+                    &id.summary(),
+                    id.history(),
+                    metrics,
+                    figures.is_some(),
+                )?;
                 checks(metrics)
             },
         ),

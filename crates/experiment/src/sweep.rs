@@ -2,10 +2,13 @@
 //! Carlo draws of the true plant's parameters and of `x0` (`--monte-carlo N --seed S`, spreads
 //! from the file's `[monte_carlo]` table), run in parallel with rayon.
 //!
-//! Every run is an independent scenario (its own text, checked like any file before anything
-//! runs); its random draws come from its own SplitMix64 stream seeded by `(S, run index)`, so a
-//! sweep is repeatable and a run can be rerun alone (`--emit` writes each run's file for a batch
-//! engine instead of running it).
+//! Every run is an independent scenario, checked like any file before anything runs: the base
+//! file is read once into its typed [`scenario::ScenarioFile`], each `--vary` value is set on a
+//! copy with [`scenario::ScenarioFile::set`] and each Monte Carlo draw on its typed field (plant
+//! parameters, `run.x0`, `run.seed`), then [`Scenario::new`] checks the run. Its random draws come
+//! from its own SplitMix64 stream seeded by `(S, run index)`, so a sweep is repeatable and a run
+//! can be rerun alone (`--emit` writes each run's file, [`Scenario::to_toml`], for a batch engine
+//! instead of running it).
 //!
 //! Output (`DIR`, default `target/sweep/<name>`): `sweep.csv` (one row per run), `summary.json`,
 //! `SUMMARY.md`, and the figures `funnel_keeping` (share of runs that keep the funnel against
@@ -19,6 +22,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::progress::ProgressBar;
+pub use crate::runs::{RunResult, Vary};
 use crate::scenario::{self, Scenario};
 
 /// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of `xoshiro`): a 64-bit state
@@ -88,15 +92,6 @@ pub struct Args {
     /// Write one scenario file per run into this directory (and `runs.csv`) instead of
     /// running them, for a batch engine (Slurm job arrays, GNU parallel).
     pub emit: Option<PathBuf>,
-}
-
-/// One `--vary`: a key and its values.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Vary {
-    /// Dotted key.
-    pub key: String,
-    /// Values, in order.
-    pub values: Vec<toml::Value>,
 }
 
 /// Parses `KEY=START:STOP:COUNT` or `KEY=V1,V2,…`.
@@ -188,8 +183,19 @@ pub fn check_distinct(varies: &[Vary]) -> std::result::Result<(), String> {
     Ok(())
 }
 
-/// The TRUE-plant parameters drawn by the Monte Carlo, in draw order.
-const MC_PARAMS: [&str; 7] = ["p1", "p2", "p3", "fd1", "fd2", "fs1", "fs2"];
+/// A parameter of the plant, as a typed field.
+type PlantField = fn(&mut dynamics::ManipulatorParams) -> &mut f64;
+
+/// The TRUE-plant parameters drawn by the Monte Carlo, in draw order, with their fields.
+const MC_PARAMS: [(&str, PlantField); 7] = [
+    ("p1", |p| &mut p.p1),
+    ("p2", |p| &mut p.p2),
+    ("p3", |p| &mut p.p3),
+    ("fd1", |p| &mut p.fd1),
+    ("fd2", |p| &mut p.fd2),
+    ("fs1", |p| &mut p.fs1),
+    ("fs2", |p| &mut p.fs2),
+];
 
 /// One run of a sweep, before it is run.
 #[derive(Debug, Clone)]
@@ -202,7 +208,8 @@ pub struct PlannedRun {
     pub varied: Vec<(String, String)>,
     /// `(name, value)` of the drawn quantities.
     pub drawn: Vec<(String, f64)>,
-    /// The run's scenario text.
+    /// The run's scenario text (the checked scenario's file, [`Scenario::to_toml`]: what
+    /// `--emit` writes).
     pub text: String,
     /// The checked scenario.
     pub scenario: Scenario,
@@ -226,31 +233,28 @@ fn drawn_by(seed: u64) -> String {
     format!("drawn by the Monte Carlo of the sweep (run seed {seed}; SPEC §11)")
 }
 
-/// Draws the Monte Carlo perturbation of run `seed` into `table` (whose `[model]` is pinned to
-/// the nominal plant first, so the controller keeps the nominal values).
+/// Draws the Monte Carlo perturbation of run `seed` into `file`, on its typed fields (whose
+/// `model` is pinned to the nominal plant first, so the controller keeps the nominal values).
 fn perturb(
-    table: &mut toml::Table,
+    file: &mut scenario::ScenarioFile,
     mc: &scenario::MonteCarloSpec,
     nominal: &Scenario,
     seed: u64,
-) -> Result<Vec<(String, f64)>> {
+) -> Vec<(String, f64)> {
     let plant = nominal.file().plant;
     let model = nominal.file().model.unwrap_or(plant);
-    table.insert("model".into(), toml::Value::try_from(model)?);
+    file.model = Some(model);
     let k = mc.scale;
     let spreads = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2].map(|s| s * k);
-    let nominal_values = [
-        plant.p1, plant.p2, plant.p3, plant.fd1, plant.fd2, plant.fs1, plant.fs2,
-    ];
+    let mut nominal_plant = plant;
     let mut g = SplitMix64::new(seed);
     let mut drawn = Vec::new();
     // Every quantity is drawn, whatever its spread, so that adding a spread never changes the
     // other draws of a seed.
-    for ((name, s), v0) in MC_PARAMS.iter().zip(spreads).zip(nominal_values) {
-        let v = v0 * (1.0 + s * g.symmetric());
-        let key = format!("plant.{name}");
-        scenario::set_path(table, &key, toml::Value::Float(v)).map_err(anyhow::Error::msg)?;
-        scenario::note_reason(table, &key, drawn_by(seed));
+    for ((name, field), s) in MC_PARAMS.iter().zip(spreads) {
+        let v = *field(&mut nominal_plant) * (1.0 + s * g.symmetric());
+        *field(&mut file.plant) = v;
+        file.note_reason(&format!("plant.{name}"), drawn_by(seed));
         drawn.push(((*name).to_string(), v));
     }
     let x0 = nominal.x0();
@@ -260,22 +264,19 @@ fn perturb(
     for i in 0..4 {
         let (u_rel, u_abs) = (g.symmetric(), g.symmetric());
         let v = x0[i] * (1.0 + rel(i) * u_rel) + abs(i) * u_abs;
-        x.push(toml::Value::Float(v));
+        x.push(v);
         drawn.push((format!("x0_{}", i + 1), v));
     }
-    scenario::set_path(table, "run.x0", toml::Value::Array(x)).map_err(anyhow::Error::msg)?;
-    scenario::note_reason(table, "run.x0", drawn_by(seed));
+    file.run.x0 = x;
+    file.note_reason("run.x0", drawn_by(seed));
     // Each run's measurement noise from its own stream (SPEC §11), so draws are independent
-    // and the sweep repeatable. The run seed fits TOML's signed integers once halved.
-    let noise_seed = i64::try_from(seed >> 1).unwrap_or(i64::MAX);
-    scenario::set_path(table, "run.seed", toml::Value::Integer(noise_seed))
-        .map_err(anyhow::Error::msg)?;
-    scenario::note_reason(
-        table,
+    // and the sweep repeatable; halved, the run seed is also a valid TOML integer.
+    file.run.seed = seed >> 1;
+    file.note_reason(
         "model",
         "pinned to the nominal plant by the Monte Carlo of the sweep: the controller keeps the nominal values".into(),
     );
-    Ok(drawn)
+    drawn
 }
 
 /// Plans every run of a sweep: the grid of `varies` (× `monte_carlo` draws), each run's text
@@ -292,7 +293,6 @@ pub fn plan(
     checking: &ProgressBar,
 ) -> Result<Vec<PlannedRun>> {
     let base = scenario::load_str(base_text, file)?;
-    let base_table: toml::Table = base_text.parse()?;
     let mc = match monte_carlo {
         Some(0) => return Err(crate::usage("--monte-carlo N needs N >= 1")),
         Some(n) => {
@@ -322,22 +322,19 @@ pub fn plan(
             picks[k] = rem % v.values.len();
             rem /= v.values.len();
         }
-        let mut point = base_table.clone();
+        let mut point = base.file().clone();
         let mut varied = Vec::new();
         for (v, &i) in varies.iter().zip(&picks) {
-            scenario::set_path(&mut point, &v.key, v.values[i].clone())
+            point
+                .set(&v.key, v.values[i].clone())
                 .map_err(|e| anyhow::anyhow!("--vary {}: {e}", v.key))?;
-            scenario::note_reason(
-                &mut point,
-                &v.key,
-                format!("varied by the sweep (`--vary {}`)", v.key),
-            );
+            point.note_reason(&v.key, format!("varied by the sweep (`--vary {}`)", v.key));
             varied.push((v.key.clone(), value_text(&v.values[i])));
         }
         // The nominal plant of this grid point (a --vary may move it).
         let nominal = if mc.is_some() {
             Some(
-                scenario::load_str(&toml::to_string(&point)?, file)
+                Scenario::new(point.clone(), file)
                     .with_context(|| format!("grid point {}", g + 1))?,
             )
         } else {
@@ -353,14 +350,13 @@ pub fn plan(
             {
                 Some((nom, spec)) => {
                     let s = run_seed(seed, index);
-                    (s, perturb(&mut t, spec, nom, s)?)
+                    (s, perturb(&mut t, spec, nom, s))
                 }
                 None => (0, Vec::new()),
             };
             let name = format!("{}-{:0width$}", base.name(), index + 1);
-            t.insert("name".into(), toml::Value::String(name.clone()));
-            let text = toml::to_string(&t)?;
-            let scenario = scenario::load_str(&text, &name)
+            t.name.clone_from(&name);
+            let scenario = Scenario::new(t, &name)
                 .map_err(|e| {
                     // Placed on the --vary or the draw that gave the value, else in the file.
                     let overrides: Vec<(String, String)> = varied
@@ -378,6 +374,7 @@ pub fn plan(
                     scenario::relocate(e, base_text, file, &overrides)
                 })
                 .with_context(|| format!("run {} of the sweep", index + 1))?;
+            let text = scenario.to_toml()?;
             checking.inc(1);
             runs.push(PlannedRun {
                 index,
@@ -391,58 +388,6 @@ pub fn plan(
     }
     checking.finish_and_clear();
     Ok(runs)
-}
-
-/// The result of one run.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunResult {
-    /// 1-based run number.
-    pub run: usize,
-    /// The run's seed.
-    pub seed: u64,
-    /// Varied values.
-    pub varied: Vec<(String, String)>,
-    /// Drawn values.
-    pub drawn: Vec<(String, f64)>,
-    /// `status` of metrics.json.
-    pub status: String,
-    /// `t_end_s`.
-    pub t_end_s: f64,
-    /// `first_violation_time_s`.
-    pub first_violation_time_s: Option<f64>,
-    /// Largest component of `max_funnel_ratio` (`None`: no sample, a run that ended at step 0).
-    pub max_funnel_ratio: Option<f64>,
-    /// Its component (1-based).
-    pub max_funnel_index: Option<usize>,
-    /// `settling_time_s["1e-2"]`.
-    pub settling_1e_2_s: Option<f64>,
-    /// `settling_time_s["1e-3"]`.
-    pub settling_1e_3_s: Option<f64>,
-    /// `cost_integral` (the run's own cost).
-    pub cost_integral: Option<f64>,
-    /// `comparison_cost_integral` (the pp suite's PP cost).
-    pub comparison_cost_integral: Option<f64>,
-    /// Wall time of the run (s).
-    pub wall_time_s: f64,
-}
-
-impl RunResult {
-    /// Completed without a funnel violation.
-    #[must_use]
-    pub fn keeps_funnel(&self) -> bool {
-        self.status == "completed" && self.first_violation_time_s.is_none()
-    }
-
-    /// When the funnel was lost: the first violation, else the end of a run that ended early
-    /// (a learner's run ends at the barrier crossing), else infinity.
-    #[must_use]
-    pub fn failure_time(&self) -> f64 {
-        match (self.first_violation_time_s, self.status.as_str()) {
-            (Some(t), _) => t,
-            (None, "completed") => f64::INFINITY,
-            (None, _) => self.t_end_s,
-        }
-    }
 }
 
 /// Runs one planned run.
@@ -789,16 +734,15 @@ pub fn run_all(runs: &[PlannedRun], pb: &ProgressBar) -> Result<Vec<RunResult>> 
     results.into_iter().collect()
 }
 
-/// Runs a sweep and writes its files into `out`; returns the summary.
+/// Runs a sweep and writes its files into `out` (with `emit`: writes one scenario file per run
+/// and `runs.csv` there, runs nothing, and the summary only counts the runs); the checking of
+/// the runs reports to `checking`, the runs to `pb`. Returns the summary and the folder
+/// written.
 ///
 /// # Errors
 /// An invalid scenario or sweep definition (before anything is written), simulation and I/O
 /// errors.
-pub fn sweep(
-    args: &Args,
-    checking: &ProgressBar,
-    pb: &ProgressBar,
-) -> Result<(Summary, PathBuf)> {
+pub fn sweep(args: &Args, checking: &ProgressBar, pb: &ProgressBar) -> Result<(Summary, PathBuf)> {
     let Prepared {
         runs,
         base,
@@ -855,7 +799,7 @@ pub fn sweep(
     // Locked and staged before the runs, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out)?;
     let started = Instant::now();
-    let results = run_all(&runs, &pb)?;
+    let results = run_all(&runs, pb)?;
     let wall = started.elapsed().as_secs_f64();
     let mut summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
 

@@ -64,4 +64,3 @@ pub fn gather_command(args: &Args) -> Result<crate::Finished> {
         crate::Finished::NotAllCompleted
     })
 }
-

@@ -48,4 +48,3 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
         .and_then(Value::as_str)
         .unwrap_or("unknown")]))
 }
-

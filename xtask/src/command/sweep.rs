@@ -83,4 +83,3 @@ pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
         s.statuses.iter().map(|(k, _)| k.as_str()),
     ))
 }
-

@@ -91,4 +91,3 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
         },
     )
 }
-

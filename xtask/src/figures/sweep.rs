@@ -128,7 +128,6 @@ pub fn figures(dir: &Path, results: &[RunResult], varies: &[Vary]) -> Result<Vec
     Ok(written)
 }
 
-
 #[cfg(test)]
 mod tests {
     use std::path::{Path, PathBuf};
@@ -218,5 +217,4 @@ mod tests {
         assert_no_nonfinite(&dir);
         let _ = std::fs::remove_dir_all(&dir);
     }
-
 }

@@ -776,3 +776,41 @@ fn basis_kinds_and_the_fixed_policy_load() {
     );
     assert!(guarded.is_err());
 }
+
+/// The typed setter of the sweep gives the file that editing the text gives (where the text
+/// edit gives a file), and refuses a key that names no setting, leaving the file unchanged.
+#[test]
+fn a_typed_setting_is_the_text_edit() {
+    let mut compared = 0;
+    for (name, text) in BUILTIN {
+        let base = parse_str(text, name).expect("parses");
+        for (key, value) in [
+            ("controller.law.k_c", toml::Value::Float(7.5)),
+            ("controller.law.k_e", toml::Value::Integer(3)),
+            ("run.horizon", toml::Value::Float(3.25)),
+            ("run.x0.2", toml::Value::Float(0.9)),
+            ("plant.p1", toml::Value::Float(3.5)),
+            ("monte_carlo.scale", toml::Value::Float(0.5)),
+        ] {
+            let mut typed = base.clone();
+            typed.set(key, value.clone()).expect("a setting");
+            let mut table: toml::Table = text.parse().expect("toml");
+            set_path(&mut table, key, value).expect("settable");
+            let edited = toml::to_string(&table).expect("serialises");
+            if let Ok(edited) = parse_str(&edited, name) {
+                assert_eq!(typed, edited, "{name}: {key}");
+                compared += 1;
+            }
+        }
+        let mut typed = base.clone();
+        let e = typed
+            .set("controller.law.kc", toml::Value::Float(1.0))
+            .expect_err("not a setting");
+        assert!(e.contains("controller.law.kc"), "{e}");
+        assert!(typed
+            .set("controller.law.k_c", toml::Value::String("x".into()))
+            .is_err());
+        assert_eq!(typed, base);
+    }
+    assert!(compared >= 2 * BUILTIN.len(), "{compared}");
+}
