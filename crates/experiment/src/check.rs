@@ -82,11 +82,11 @@ pub fn parse(text: &str) -> Result<Vec<Pin>> {
     for (k, p) in pins.pin.iter().enumerate() {
         let at = || format!("pin {} (`{}`)", k + 1, p.claim);
         anyhow::ensure!(
-            crate::suites::SUITES.contains(&p.suite()),
+            crate::reproduce::SUITES.contains(&p.suite()),
             "{}: `{}` is not in a suite folder ({})",
             at(),
             p.file,
-            crate::suites::SUITES.join(", ")
+            crate::reproduce::SUITES.join(", ")
         );
         let pointers = std::iter::once(&p.pointer).chain(p.divided_by.iter().map(|r| &r.pointer));
         for ptr in pointers {

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use crate::progress::ProgressBar;
-use crate::reproduce::SuiteOutput;
+use crate::runs::SuiteOutput;
 use crate::sig;
 
 /// The two replay readings every case is learned in.

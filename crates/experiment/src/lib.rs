@@ -4,9 +4,9 @@
 //! - [`scenario`]: the scenario format (one TOML file describes a whole run), checked whole
 //!   into a [`scenario::Scenario`], its errors ([`scenario::ScenarioError`]) naming the dotted
 //!   key and the line; [`limits`] bounds what a file may ask for.
-//! - [`suites`]: the suites of SPEC §7 and what runs each; [`reproduce`]: the one harness every
-//!   manipulator suite runs through ([`reproduce::simulate_loop`], [`reproduce::run_loop`]) and
-//!   the baselines built in code; [`deviations`] compares a
+//! - [`reproduce`]: the suites of SPEC §7 and the one harness every manipulator suite runs
+//!   through ([`reproduce::simulate_loop`], [`reproduce::run_loop`], [`reproduce::run_scenario`]);
+//!   [`deviations`] compares a
 //!   suite with the paper's configuration and carries each departure's reason; [`known`] the
 //!   known-answer suite, [`robustness`] the robustness study (SPEC §11), [`identification`] the
 //!   files of an identified model.
@@ -35,7 +35,6 @@ pub mod reproduce;
 pub mod robustness;
 pub mod runs;
 pub mod scenario;
-pub mod suites;
 pub mod sweep;
 
 /// How a command that did its work ended (SPEC §14).

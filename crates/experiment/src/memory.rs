@@ -22,7 +22,7 @@ pub struct MemoryRun {
     pub run: sim::Run,
 }
 
-/// Runs a checked scenario without writing anything: what [`crate::scenario::run_scenario`]
+/// Runs a checked scenario without writing anything: what [`crate::reproduce::run_scenario`]
 /// computes before it writes `DIR/<name>/`.
 ///
 /// # Errors
@@ -61,9 +61,9 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
 /// --out OUT` (without its progress bar).
 ///
 /// # Errors
-/// As [`crate::scenario::run_scenario`].
+/// As [`crate::reproduce::run_scenario`].
 pub fn run_to(s: &Scenario, out: &std::path::Path) -> Result<crate::reproduce::SuiteOutput> {
-    crate::scenario::run_scenario(s, out, &ProgressBar::hidden())
+    crate::reproduce::run_scenario(s, out, &ProgressBar::hidden())
 }
 
 /// Reads a scenario (an embedded name, a path, or TOML text) and applies `--set` overrides,

@@ -1,8 +1,9 @@
-//! The harness every manipulator suite runs through ([`simulate_loop`] computes the
-//! `metrics.json` object of a loop, [`run_loop`] writes it with `trace.csv` and the figures into
-//! `DIR/<suite>/`), the options of a reproduction ([`Args`]), the paper's start and integration
-//! settings, and the baselines built in code ([`run_baseline`]). Which suite runs which code is
-//! [`crate::suites`]; `cargo xtask reproduce` writes `DIR/compare/` and `DIR/REPORT.md`.
+//! The reproduction suites of SPEC §7 and the one harness every manipulator suite runs through
+//! ([`simulate_loop`] computes the `metrics.json` object of a loop, [`run_loop`] writes it with
+//! `trace.csv` and the figures into `DIR/<suite>/`; [`run_scenario`] runs a scenario file through
+//! it). The learning suites and `baseline-ppc` are the embedded scenario files (the same path as
+//! `cargo xtask run`), the other baselines fixed policies built here; `cargo xtask reproduce`
+//! writes `DIR/compare/` and `DIR/REPORT.md` from what the suites return.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -11,9 +12,121 @@ use anyhow::{bail, Context, Result};
 use control::{ControllerSettings, ManipulatorController, PrescribedSettings};
 use nalgebra::SVector;
 use serde_json::{json, Value};
-use sim::{SimSettings, TraceRow};
+use sim::SimSettings;
 
 use crate::progress::ProgressBar;
+pub use crate::runs::SuiteOutput;
+use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
+
+/// Names of the suites, in report order (part of the contract of SPEC §7).
+pub const SUITES: [&str; 13] = [
+    "otcp-paper",
+    "pp-paper",
+    "otcp",
+    "pp",
+    "pp-robust",
+    "pp-converged",
+    "baseline-feedforward",
+    "baseline-lqr",
+    "baseline-lqr-pp",
+    "baseline-ctpd",
+    "baseline-ppc",
+    "known-lqr",
+    "robustness",
+];
+
+/// The learning configurations tried for `pp-converged` besides its own (issue 11), run with
+/// it and listed in REPORT.md's table of tried configurations, failures included: `(label,
+/// embedded scenario, --set overrides)`. Each writes `DIR/pp-converged-tried/<label>/`.
+pub const TRIED: [(&str, &str, &[&str]); 7] = [
+    ("pp, quadratic_e basis", "pp", &["basis.kind=quadratic_e"]),
+    ("pp, extended basis", "pp", &["basis.kind=extended"]),
+    (
+        "pp, LQR-PP start (t_d = 0)",
+        "pp",
+        &["controller.initial_weights={ lqr_pp = { design_time = 0.0 } }"],
+    ),
+    (
+        "pp-converged, transient buffer (from t = 0, every 0.1 s), k_e = 10, leakage 0.1",
+        "pp-converged",
+        &[
+            "controller.buffer.record_start=0",
+            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
+            "controller.law.k_e=10",
+            "controller.law.leakage=0.1",
+        ],
+    ),
+    (
+        "pp-converged, tight fit at small e: W0 = LQR-PP (t_d = 0), every 0.1 s, k_e = 1e4, leakage 0.2",
+        "pp-converged",
+        &[
+            "controller.initial_weights={ lqr_pp = { design_time = 0.0 } }",
+            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
+            "controller.law.k_e=10000",
+            "controller.law.leakage=0.2",
+        ],
+    ),
+    (
+        "pp-converged without leakage",
+        "pp-converged",
+        &["controller.law.leakage=0"],
+    ),
+    (
+        "pp-converged, extended basis",
+        "pp-converged",
+        &["basis.kind=extended"],
+    ),
+];
+
+/// Prefix of the names of [`TRIED`] runs among the suite outputs.
+pub const TRIED_PREFIX: &str = "tried:";
+
+/// The folder name of a tried configuration's label (`pp, quadratic_e basis` ->
+/// `pp-quadratic_e-basis`).
+fn tried_folder(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// Runs the [`TRIED`] configurations (figures off, the command line's overrides applied) into
+/// `DIR/pp-converged-tried/`.
+pub fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
+    let mut out = Vec::with_capacity(TRIED.len());
+    for (label, base, sets) in TRIED {
+        let text = crate::scenario::builtin(base).with_context(|| {
+            format!("tried configuration `{label}`: no embedded scenario `{base}`")
+        })?;
+        let mut all: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+        all.push(format!("name=\"{}\"", tried_folder(label)));
+        all.push("output.figures=false".into());
+        let source = format!("scenarios/{base}.toml");
+        let (_, scenario) = crate::scenario::load_with_sets(text, &source, &all)?;
+        let scenario =
+            crate::scenario::Scenario::new(with_overrides(scenario.file().clone(), args), &source)?;
+        pb.set_message(format!("tried: {label}"));
+        let mut o = run_scenario(
+            &scenario,
+            &args.out.join("pp-converged-tried"),
+            &ProgressBar::hidden(),
+        )?;
+        o.name = format!("{TRIED_PREFIX}{label}");
+        o.trace = Vec::new();
+        out.push(o);
+    }
+    Ok(out)
+}
 
 /// `--recorder` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,18 +211,6 @@ pub fn paper_x0() -> SVector<f64, 4> {
     SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0)
 }
 
-/// What a finished suite hands to the report.
-pub struct SuiteOutput {
-    /// Suite name.
-    pub name: String,
-    /// The `metrics.json` object as written.
-    pub metrics: Value,
-    /// The trace (for comparison figures).
-    pub trace: Vec<TraceRow>,
-    /// Markdown section for the report (known answers).
-    pub extra_markdown: Option<String>,
-}
-
 /// The `alpha` of the paper's PP funnel (the comparison figures' bands).
 pub fn pp_alpha() -> Vec<f64> {
     PrescribedSettings::paper().alpha
@@ -139,6 +240,52 @@ pub fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
     }
     s.comparison_cost = Some(ranking_cost()?);
     Ok(s)
+}
+
+/// Runs one manipulator suite that is a scenario file (`scenarios/<name>.toml`, embedded: the
+/// learning suites and `baseline-ppc`, whose critic settings the overrides leave unused), with
+/// the command line's overrides, through the scenario harness, the path of every `cargo xtask
+/// run`.
+pub fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let source = format!("scenarios/{name}.toml");
+    let text = crate::scenario::builtin(name)
+        .with_context(|| format!("suite {name}: no embedded scenario file"))?;
+    let file = crate::scenario::parse_str(text, &source)?;
+    let scenario = crate::scenario::Scenario::new(with_overrides(file, args), &source)?;
+    run_scenario(&scenario, &args.out, pb)
+}
+
+/// The command line's overrides (`--recorder`, `--swap-search`, `--dt`) applied to a suite's
+/// file, each with its reason.
+fn with_overrides(
+    mut file: crate::scenario::ScenarioFile,
+    args: &Args,
+) -> crate::scenario::ScenarioFile {
+    let mut because = |key: &str, why: &str| {
+        file.deviations.insert(key.into(), why.into());
+    };
+    if args.recorder.is_some() {
+        because("controller.buffer.recorder", "recorder overridden on the command line (--recorder); `schedule` is deterministic across machines and libraries, `svmax_rank` is the rank-aware variant of [R6]");
+    }
+    if args.swap_search.is_some() {
+        because("controller.buffer.search", "swap search overridden on the command line (--swap-search): a different computation of the same SV-max rule");
+    }
+    if args.dt.is_some() {
+        because(
+            "run.dt",
+            "integration step changed on the command line (--dt)",
+        );
+    }
+    if let Some(r) = args.recorder {
+        file.controller.buffer.recorder = r.kind();
+    }
+    if let Some(s) = args.swap_search {
+        file.controller.buffer.search = s.search();
+    }
+    if let Some(dt) = args.dt {
+        file.run.dt = dt;
+    }
+    file
 }
 
 /// The `config` object of `metrics.json`: the controller, the plant, reference, start and
@@ -283,11 +430,6 @@ fn pp_running_cost() -> Result<control::RunningCost<4, 2>> {
 }
 
 /// The baseline suites of SPEC §7 (issue 6): fixed policies judged by the `pp` suite's PP cost.
-/// The baseline suites built in code (`baseline-feedforward`, `baseline-lqr`, `baseline-ctpd`;
-/// the other baselines are scenario files).
-///
-/// # Errors
-/// An unknown baseline; hard errors of the run; I/O errors.
 pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
     let sim_settings = sim_settings(args.dt)?;
     let x0 = paper_x0();
@@ -360,8 +502,143 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
             )
         }
         // A scenario file (embedded), the path of `cargo xtask run`.
-        other => bail!(
-            "unknown baseline `{other}` (baseline-ppc and baseline-lqr-pp are scenario files)"
+        "baseline-ppc" | "baseline-lqr-pp" => run_manipulator_suite(name, args, pb),
+        other => bail!("unknown baseline `{other}`"),
+    }
+}
+
+/// The suites `args.suites` names, in report order (all when empty).
+///
+/// # Errors
+/// A [`crate::UsageError`] for an unknown suite.
+pub fn selected(args: &Args) -> Result<Vec<&'static str>> {
+    if args.suites.is_empty() {
+        return Ok(SUITES.to_vec());
+    }
+    let mut out = Vec::new();
+    for s in &args.suites {
+        match SUITES.iter().find(|k| **k == s.as_str()) {
+            Some(k) if !out.contains(k) => out.push(*k),
+            Some(_) => {}
+            None => {
+                return Err(crate::usage(format!(
+                    "unknown suite `{s}`; known suites: {}",
+                    SUITES.join(", ")
+                )))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Runs one suite (every suite but `pp-converged`, whose tried configurations come with it).
+pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    if name == "known-lqr" {
+        crate::known::run(&args.out, pb)
+    } else if name == "robustness" {
+        // SPEC §11: every controller on the same seeded plant draws per error level.
+        pb.set_message(format!("{} draws per level", args.robustness_draws));
+        let md = crate::robustness::run(
+            &args.out.join(name),
+            usize::try_from(args.robustness_draws)?,
+            args.robustness_seed,
+            &args.robustness_controllers,
+            pb,
+        )?;
+        Ok(SuiteOutput {
+            name: name.to_string(),
+            metrics: json!({"suite": name}),
+            trace: Vec::new(),
+            extra_markdown: Some(md),
+        })
+    } else if name.starts_with("baseline-") {
+        run_baseline(name, args, pb)
+    } else {
+        run_manipulator_suite(name, args, pb)
+    }
+}
+
+/// The alpha of the metrics funnel (for the `errors` figure's bands).
+fn funnel_alpha(s: &Scenario) -> Vec<f64> {
+    s.sim_settings().metrics_funnel.alpha().to_vec()
+}
+
+/// Runs a scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures (SPEC
+/// §7) through the suites' harness ([`run_loop`]). Nothing is created before
+/// the simulation has finished; the scenario was checked whole when it was read.
+///
+/// # Errors
+/// Hard errors of the simulation; I/O errors.
+pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let start = Instant::now();
+    let config = s.run_config()?;
+    let cl = s
+        .closed_loop()
+        .with_context(|| format!("{}: building the controller", s.source()))?;
+    let alpha = funnel_alpha(s);
+    let figures = s.file().output.figures.then_some(alpha.as_slice());
+    let preflight = basis_preflight_reported(s, pb);
+    let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
+    match cl {
+        ScenarioLoop::Learned(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
+        }
+        ScenarioLoop::Ppc(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
+        }
+        ScenarioLoop::Fixed(mut cl) => {
+            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
+        }
+        ScenarioLoop::Identified(mut cl) => run_loop_with(
+            s.name(),
+            &mut cl,
+            &s.x0(),
+            s.sim_settings(),
+            config,
+            s.deviations(),
+            start,
+            out,
+            figures,
+            pb,
+            |cl, dir, metrics| {
+                let id = cl.inner();
+                crate::identification::write_outputs(
+                    dir,
+                    &id.summary(),
+                    id.history(),
+                    metrics,
+                    figures.is_some(),
+                )?;
+                checks(metrics)
+            },
         ),
     }
+}
+
+/// [`run_loop_with`] with the scenario's name, start, settings and
+/// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
+#[allow(clippy::too_many_arguments)]
+fn run_in_harness<C: control::ClosedLoop<4, 2>>(
+    s: &Scenario,
+    cl: &mut C,
+    config: Value,
+    start: Instant,
+    out: &Path,
+    figures: Option<&[f64]>,
+    pb: &ProgressBar,
+    checks: impl FnOnce(&mut Value) -> Result<()>,
+) -> Result<SuiteOutput> {
+    run_loop_with(
+        s.name(),
+        cl,
+        &s.x0(),
+        s.sim_settings(),
+        config,
+        s.deviations(),
+        start,
+        out,
+        figures,
+        pb,
+        |_, _, metrics| checks(metrics),
+    )
 }

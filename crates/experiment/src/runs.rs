@@ -3,6 +3,8 @@
 //! that draw them.
 
 use serde::Serialize;
+use serde_json::Value;
+use sim::TraceRow;
 
 /// One `--vary`: a key and its values.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,4 +65,16 @@ impl RunResult {
             (None, _) => self.t_end_s,
         }
     }
+}
+
+/// What a finished suite hands to the report.
+pub struct SuiteOutput {
+    /// Suite name.
+    pub name: String,
+    /// The `metrics.json` object as written.
+    pub metrics: Value,
+    /// The trace (for comparison figures).
+    pub trace: Vec<TraceRow>,
+    /// Markdown section for the report (known answers).
+    pub extra_markdown: Option<String>,
 }

@@ -43,7 +43,6 @@ pub use reference::{ReferenceSpec, ScenarioReference};
 use spans::{dotted, line_of, Segment};
 
 use crate::progress::ProgressBar;
-use crate::reproduce::SuiteOutput;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
@@ -1473,11 +1472,6 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
     })
 }
 
-/// The alpha of the metrics funnel (for the `errors` figure's bands).
-fn funnel_alpha(s: &Scenario) -> Vec<f64> {
-    s.sim.metrics_funnel.alpha().to_vec()
-}
-
 /// The basis pre-flight of a learning run (SPEC §12), its warnings on stderr. A pre-flight that
 /// cannot be computed (e.g. regressors beyond the SVD's range for a funnel of 1e149) does not
 /// stop the run: it is reported and the key is null.
@@ -1540,86 +1534,6 @@ pub fn add_learning_checks(
     obj.insert("final_policy_check".into(), json!(check));
     obj.insert("initial_policy_check".into(), json!(initial));
     Ok(())
-}
-
-/// Runs a scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures (SPEC
-/// §7) through the suites' harness ([`crate::reproduce::run_loop`]). Nothing is created before
-/// the simulation has finished; the scenario was checked whole when it was read.
-///
-/// # Errors
-/// Hard errors of the simulation; I/O errors.
-pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
-    let start = Instant::now();
-    let config = s.run_config()?;
-    let cl = s
-        .closed_loop()
-        .with_context(|| format!("{}: building the controller", s.source))?;
-    let alpha = funnel_alpha(s);
-    let figures = s.file.output.figures.then_some(alpha.as_slice());
-    let preflight = basis_preflight_reported(s, pb);
-    let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
-    match cl {
-        ScenarioLoop::Learned(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Ppc(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Fixed(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Identified(mut cl) => crate::reproduce::run_loop_with(
-            s.name(),
-            &mut cl,
-            &s.x0,
-            &s.sim,
-            config,
-            s.deviations(),
-            start,
-            out,
-            figures,
-            pb,
-            |cl, dir, metrics| {
-                let id = cl.inner();
-                crate::identification::write_outputs(
-                    dir,
-                    &id.summary(),
-                    id.history(),
-                    metrics,
-                    figures.is_some(),
-                )?;
-                checks(metrics)
-            },
-        ),
-    }
-}
-
-/// [`crate::reproduce::run_loop_with`] with the scenario's name, start, settings and
-/// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
-#[allow(clippy::too_many_arguments)]
-fn run_in_harness<C: control::ClosedLoop<4, 2>>(
-    s: &Scenario,
-    cl: &mut C,
-    config: Value,
-    start: Instant,
-    out: &Path,
-    figures: Option<&[f64]>,
-    pb: &ProgressBar,
-    checks: impl FnOnce(&mut Value) -> Result<()>,
-) -> Result<SuiteOutput> {
-    crate::reproduce::run_loop_with(
-        s.name(),
-        cl,
-        &s.x0,
-        &s.sim,
-        config,
-        s.deviations(),
-        start,
-        out,
-        figures,
-        pb,
-        |_, _, metrics| checks(metrics),
-    )
 }
 
 /// The text of a scenario given by path or by embedded name, with the name used in messages.

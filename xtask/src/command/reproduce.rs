@@ -7,8 +7,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use experiment::reproduce::{self, pp_alpha, sim_settings, SuiteOutput};
-use experiment::suites::{run_manipulator_suite, run_one, run_tried, selected, TRIED_PREFIX};
+use experiment::reproduce::{
+    self, pp_alpha, run_manipulator_suite, run_one, run_tried, selected, sim_settings, SuiteOutput,
+    TRIED_PREFIX,
+};
 use indicatif::{MultiProgress, ProgressBar};
 use rayon::prelude::*;
 use serde_json::Value;

@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use experiment::scenario::{load_with_sets, run_scenario, run_summary, scenario_text};
+use experiment::reproduce::run_scenario;
+use experiment::scenario::{load_with_sets, run_summary, scenario_text};
 use indicatif::ProgressBar;
 use serde_json::Value;
 

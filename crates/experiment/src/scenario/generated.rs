@@ -18,6 +18,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use proptest::prelude::*;
 
 use super::*;
+use crate::reproduce::run_scenario;
 use crate::scenario::spans::Segment;
 
 /// Every path in a document: tables, arrays and leaves, depth first.
