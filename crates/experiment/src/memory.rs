@@ -8,9 +8,9 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::ProgressBar;
 use serde_json::Value;
 
+use crate::progress::ProgressBar;
 use crate::reproduce::simulate_loop;
 use crate::scenario::{Scenario, ScenarioLoop};
 
@@ -22,7 +22,7 @@ pub struct MemoryRun {
     pub run: sim::Run,
 }
 
-/// Runs a checked scenario without writing anything: what [`crate::scenario::run_scenario`]
+/// Runs a checked scenario without writing anything: what [`crate::reproduce::run_scenario`]
 /// computes before it writes `DIR/<name>/`.
 ///
 /// # Errors
@@ -82,7 +82,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
                 start,
                 &pb,
             )?;
-            crate::identification::add_summary(&cl, &mut metrics)?;
+            crate::identification::add_summary(&cl.summary(), &mut metrics)?;
             (run, metrics)
         }
     };
@@ -94,9 +94,9 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
 /// --out OUT` (without its progress bar).
 ///
 /// # Errors
-/// As [`crate::scenario::run_scenario`].
+/// As [`crate::reproduce::run_scenario`].
 pub fn run_to(s: &Scenario, out: &std::path::Path) -> Result<crate::reproduce::SuiteOutput> {
-    crate::scenario::run_scenario(s, out, &ProgressBar::hidden())
+    crate::reproduce::run_scenario(s, out, &ProgressBar::hidden())
 }
 
 /// Reads a scenario (an embedded name, a path, or TOML text) and applies `--set` overrides,
@@ -121,7 +121,7 @@ pub fn load(scenario: &str, sets: &[String]) -> Result<Scenario> {
 /// # Errors
 /// As [`crate::sweep::prepare`] and [`crate::sweep::run_all`].
 pub fn sweep_csv(args: &crate::sweep::Args) -> Result<String> {
-    let prepared = crate::sweep::prepare(args)?;
+    let prepared = crate::sweep::prepare(args, &ProgressBar::hidden())?;
     let results = crate::sweep::run_all(&prepared.runs, &ProgressBar::hidden())?;
     Ok(crate::sweep::csv(&results))
 }

@@ -16,8 +16,8 @@ use anyhow::{Context, Result};
 use serde::Deserialize;
 use serde_json::Value;
 
-/// The committed pins.
-pub const EXPECTED: &str = include_str!("../reproduce-expected.toml");
+#[cfg(test)]
+const EXPECTED: &str = include_str!("../../../xtask/reproduce-expected.toml");
 
 /// A number elsewhere in the output that a pinned number is divided by.
 #[derive(Debug, Clone, Deserialize)]
@@ -190,13 +190,14 @@ pub fn check(pin: &Pin, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) 
     }
 }
 
-/// Checks every committed pin, prints one line per pin and writes `out/check.json`; returns
-/// whether every checked pin held.
+/// Checks every pin of `expected` (the text of a pins file, `xtask/reproduce-expected.toml` for
+/// the command line), prints one line per pin and writes `out/check.json`; returns whether
+/// every checked pin held.
 ///
 /// # Errors
 /// A malformed expected file; failure to write `check.json`.
-pub fn run(out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) -> Result<bool> {
-    let pins = parse(EXPECTED)?;
+pub fn run(expected: &str, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) -> Result<bool> {
+    let pins = parse(expected)?;
     let mut rows = Vec::new();
     let (mut held, mut changed, mut skipped) = (0, 0, 0);
     println!("\npinned results (xtask/reproduce-expected.toml):");

@@ -24,14 +24,13 @@ pub mod reference;
 pub mod spans;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use control::{ControllerSettings, CostSettings};
 use critic::PolynomialBasis;
 use dynamics::{Manipulator, ManipulatorParams};
-use indicatif::ProgressBar;
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -43,34 +42,37 @@ pub use error::{CrateError, ScenarioError};
 pub use reference::{ReferenceSpec, ScenarioReference};
 use spans::{dotted, line_of, Segment};
 
-use crate::reproduce::SuiteOutput;
+use crate::progress::ProgressBar;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
 pub const BUILTIN: [(&str, &str); 9] = [
     (
         "otcp-paper",
-        include_str!("../../scenarios/otcp-paper.toml"),
+        include_str!("../../../scenarios/otcp-paper.toml"),
     ),
-    ("pp-paper", include_str!("../../scenarios/pp-paper.toml")),
-    ("otcp", include_str!("../../scenarios/otcp.toml")),
-    ("pp", include_str!("../../scenarios/pp.toml")),
+    ("pp-paper", include_str!("../../../scenarios/pp-paper.toml")),
+    ("otcp", include_str!("../../../scenarios/otcp.toml")),
+    ("pp", include_str!("../../../scenarios/pp.toml")),
     (
         "robustness-pp",
-        include_str!("../../scenarios/robustness-pp.toml"),
+        include_str!("../../../scenarios/robustness-pp.toml"),
     ),
-    ("pp-robust", include_str!("../../scenarios/pp-robust.toml")),
+    (
+        "pp-robust",
+        include_str!("../../../scenarios/pp-robust.toml"),
+    ),
     (
         "baseline-ppc",
-        include_str!("../../scenarios/baseline-ppc.toml"),
+        include_str!("../../../scenarios/baseline-ppc.toml"),
     ),
     (
         "pp-converged",
-        include_str!("../../scenarios/pp-converged.toml"),
+        include_str!("../../../scenarios/pp-converged.toml"),
     ),
     (
         "baseline-lqr-pp",
-        include_str!("../../scenarios/baseline-lqr-pp.toml"),
+        include_str!("../../../scenarios/baseline-lqr-pp.toml"),
     ),
 ];
 
@@ -143,6 +145,43 @@ pub struct ScenarioFile {
         skip_serializing_if = "BTreeMap::is_empty"
     )]
     pub deviations: BTreeMap<String, String>,
+}
+
+impl ScenarioFile {
+    /// Sets the setting at a dotted key (as `--set` and `--vary` name it: `controller.law.k_c`,
+    /// array elements 1-based: `run.x0.3`) on the typed file. The value is converted into the
+    /// type of the field it lands in (the file as a `toml` value tree, the key set, read back
+    /// into this type): a key that names no setting and a value of the wrong type are refused,
+    /// and the file is unchanged then. Nothing else is checked here ([`Scenario::new`] checks
+    /// the whole).
+    ///
+    /// # Errors
+    /// A message naming the key: not a dotted key, not a setting, a value of the wrong type.
+    pub fn set(&mut self, key: &str, value: toml::Value) -> std::result::Result<(), String> {
+        let toml::Value::Table(mut table) =
+            toml::Value::try_from(&*self).map_err(|e| format!("`{key}`: {e}"))?
+        else {
+            return Err(format!("`{key}`: a scenario file is not a table"));
+        };
+        set_path(&mut table, key, value)?;
+        let mut ignored: Vec<String> = Vec::new();
+        let file: ScenarioFile =
+            serde_ignored::deserialize(toml::Value::Table(table), |p| ignored.push(p.to_string()))
+                .map_err(|e| format!("`{key}`: {}", e.message()))?;
+        if let Some(p) = ignored.first() {
+            return Err(format!("`{p}`: unknown key"));
+        }
+        *self = file;
+        Ok(())
+    }
+
+    /// Records why a setting departs from the paper (an entry of `[deviations]`); a key that
+    /// is not a compared setting is not recorded (as [`note_reason`] on a file's table).
+    pub fn note_reason(&mut self, key: &str, reason: String) {
+        if crate::deviations::config_path(key).is_some() {
+            self.deviations.insert(key.to_string(), reason);
+        }
+    }
 }
 
 /// The paper's literal experiments (SPEC §6), as reference points for `deviations`.
@@ -1425,26 +1464,17 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
     })
 }
 
-/// The alpha of the metrics funnel (for the `errors` figure's bands).
-fn funnel_alpha(s: &Scenario) -> Vec<f64> {
-    s.sim
-        .metrics_funnel
-        .as_ref()
-        .map(|f| f.alpha().to_vec())
-        .unwrap_or_default()
-}
-
 /// The basis pre-flight of a learning run (SPEC §12), its warnings on stderr. A pre-flight that
 /// cannot be computed (e.g. regressors beyond the SVD's range for a funnel of 1e149) does not
 /// stop the run: it is reported and the key is null.
 pub fn basis_preflight_reported(s: &Scenario, pb: &ProgressBar) -> Option<control::BasisPreflight> {
     let preflight = s.basis_preflight().unwrap_or_else(|e| {
-        pb.suspend(|| eprintln!("{}: basis pre-flight not computed: {e}", s.name()));
+        pb.note(&format!("{}: basis pre-flight not computed: {e}", s.name()));
         None
     });
     if let Some(p) = &preflight {
         for w in &p.warnings {
-            pb.suspend(|| eprintln!("{}: basis pre-flight: {w}", s.name()));
+            pb.note(&format!("{}: basis pre-flight: {w}", s.name()));
         }
     }
     preflight
@@ -1477,15 +1507,13 @@ pub fn add_learning_checks(
             .final_policy_check(&weights("initial_weights"))
             .with_context(|| format!("{}: initial-policy check", s.source))?;
         if !c.keeps_funnel() {
-            pb.suspend(|| {
-                eprintln!(
+            pb.note(&format!(
                     "{}: final-policy check: the final weights as a fixed policy do not keep the funnel (status {}, first violation at {} s)",
                     s.name(),
                     c.status,
                     c.first_violation_time_s
-                        .map_or_else(|| "-".into(), crate::report::sig)
-                );
-            });
+                        .map_or_else(|| "-".into(), crate::sig)
+                ));
         }
         (Some(c), Some(i))
     } else {
@@ -1498,97 +1526,6 @@ pub fn add_learning_checks(
     obj.insert("final_policy_check".into(), json!(check));
     obj.insert("initial_policy_check".into(), json!(initial));
     Ok(())
-}
-
-/// Runs a scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures (SPEC
-/// §7) through the suites' harness ([`crate::reproduce::run_loop`]). Nothing is created before
-/// the simulation has finished; the scenario was checked whole when it was read.
-///
-/// # Errors
-/// Hard errors of the simulation; I/O errors.
-pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
-    let start = Instant::now();
-    let config = s.run_config()?;
-    let cl = s
-        .closed_loop()
-        .with_context(|| format!("{}: building the controller", s.source))?;
-    let alpha = funnel_alpha(s);
-    let figures = s.file.output.figures.then_some(alpha.as_slice());
-    let preflight = basis_preflight_reported(s, pb);
-    let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
-    match cl {
-        ScenarioLoop::Learned(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Ppc(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Fixed(mut cl) => {
-            run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
-        }
-        ScenarioLoop::Identified(mut cl) => crate::reproduce::run_loop_with(
-            s.name(),
-            &s.plant,
-            &mut cl,
-            &s.x0,
-            &s.sim,
-            config,
-            s.deviations(),
-            start,
-            out,
-            figures,
-            pb,
-            |cl, dir, metrics| {
-                crate::identification::write_outputs(dir, cl, metrics, figures.is_some())?;
-                checks(metrics)
-            },
-        ),
-    }
-}
-
-/// [`crate::reproduce::run_loop_with`] with the scenario's name, start, settings and
-/// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
-#[allow(clippy::too_many_arguments)]
-fn run_in_harness<C: control::ControlLaw<4, 2>>(
-    s: &Scenario,
-    cl: &mut C,
-    config: Value,
-    start: Instant,
-    out: &Path,
-    figures: Option<&[f64]>,
-    pb: &ProgressBar,
-    checks: impl FnOnce(&mut Value) -> Result<()>,
-) -> Result<SuiteOutput> {
-    crate::reproduce::run_loop_with(
-        s.name(),
-        &s.plant,
-        cl,
-        &s.x0,
-        &s.sim,
-        config,
-        s.deviations(),
-        start,
-        out,
-        figures,
-        pb,
-        |_, _, metrics| checks(metrics),
-    )
-}
-
-/// Options of `cargo xtask run`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct RunArgs {
-    /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …); a
-    /// bare embedded name always means the embedded file (`./pp` names a file `pp`).
-    pub scenario: String,
-    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
-    /// `target/scenarios`).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override a value before the run: `--set controller.law.k_c=5` (repeatable; dotted key,
-    /// array elements 1-based).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
 }
 
 /// The text of a scenario given by path or by embedded name, with the name used in messages.
@@ -1930,7 +1867,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
     let num = |k: &str, unit: &str, absent: &str| {
         m.get(k).and_then(Value::as_f64).map_or_else(
             || absent.to_string(),
-            |v| format!("{}{unit}", crate::report::sig(v)),
+            |v| format!("{}{unit}", crate::sig(v)),
         )
     };
     let ratios = m
@@ -1938,7 +1875,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
         .and_then(Value::as_array)
         .map(|a| {
             a.iter()
-                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::report::sig))
+                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::sig))
                 .collect::<Vec<_>>()
                 .join(", ")
         })
@@ -1951,35 +1888,6 @@ pub fn run_summary(name: &str, m: &Value) -> String {
         num("cost_integral", "", "n/a (undefined past a barrier)"),
         num("wall_time_s", " s", "n/a"),
     )
-}
-
-/// Entry point of `cargo xtask run`.
-///
-/// # Errors
-/// Any [`ScenarioError`] (before anything is written), simulation and I/O errors.
-pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
-    let (text, file) = scenario_text(&args.scenario)?;
-    let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
-    let out = args
-        .out
-        .clone()
-        .or_else(|| scenario.file.output.dir.clone().map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from("target/scenarios"));
-    let pb = ProgressBar::new((scenario.sim.horizon * 10.0).round() as u64);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:30}] t = {msg} s  ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(scenario.name().to_string());
-    let o = run_scenario(&scenario, &out, &pb)?;
-    println!("{}", run_summary(&o.name, &o.metrics));
-    println!("wrote {}", out.join(&o.name).display());
-    Ok(crate::Finished::of([o
-        .metrics
-        .get("status")
-        .and_then(Value::as_str)
-        .unwrap_or("unknown")]))
 }
 
 #[cfg(test)]
