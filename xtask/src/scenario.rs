@@ -1393,7 +1393,9 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
         other => json!(other),
     };
     let basis = match &file.basis {
-        BasisSpec::Paper {} => json!("paper (SPEC §4, 23 terms)"),
+        // An object like every other kind, so that `basis.kind` names a setting of every
+        // scenario (`--set basis.kind=paper` records its reason under that key).
+        BasisSpec::Paper {} => json!({"kind": "paper", "terms": "SPEC §4: the paper's 23 terms"}),
         BasisSpec::QuadraticE {} => {
             json!({"kind": "quadratic_e", "terms": "SPEC §12: all e_i e_j (10)"})
         }

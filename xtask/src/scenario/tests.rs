@@ -147,6 +147,36 @@ fn a_value_set_on_the_command_line_says_so() {
         .any(|l| l.starts_with("`controller.law.k_e`") && l.contains("SPEC §10")));
 }
 
+/// `--set basis.kind=paper` loads on every embedded scenario: the paper's basis appears in the
+/// config as `{kind, terms}` like every other kind, so the command line's reason, recorded under
+/// `basis.kind`, names a setting (it used to be a bare string, and the key was refused).
+#[test]
+fn the_paper_basis_can_be_set_on_every_embedded_scenario() {
+    for (name, text) in BUILTIN {
+        let (_, s) = load_with_sets(text, name, &["basis.kind=paper".into()])
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(critic::Basis::len(&s.basis), 23, "{name}");
+        assert_eq!(s.config()["basis"]["kind"], "paper", "{name}");
+    }
+    let (_, s) = load_with_sets(
+        builtin("pp-converged").expect("embedded"),
+        "pp-converged",
+        &["basis.kind=paper".into()],
+    )
+    .expect("loads");
+    let d = s.deviations();
+    assert!(!d.iter().any(|l| l.starts_with("`basis")), "{d:?}");
+    // Unset, pp-converged's basis departs from the paper's, with the file's reason for `basis`.
+    let d = load("pp-converged").deviations();
+    assert!(
+        d.iter().any(
+            |l| l.starts_with("`basis.kind`: paper \"paper\", here \"quadratic_e\"")
+                && l.contains("SPEC §12: all e_i e_j")
+        ),
+        "{d:?}"
+    );
+}
+
 #[test]
 fn the_ppc_file_runs_the_model_free_law_judged_by_the_pp_cost() {
     let s = load("baseline-ppc");
