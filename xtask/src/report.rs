@@ -444,7 +444,12 @@ fn recorder_text(buffer: Option<&Value>, fallback: Option<&Value>) -> String {
         .and_then(Value::as_f64)
         .filter(|t| *t > 0.0)
         .map_or_else(String::new, |t| format!(", from t = {t} s"));
-    format!("{}{start}", compact(b.get("recorder")))
+    let sliding = if b.get("sliding").and_then(Value::as_bool) == Some(true) {
+        ", sliding window"
+    } else {
+        ""
+    };
+    format!("{}{sliding}{start}", compact(b.get("recorder")))
 }
 
 /// One row of the tried-configurations table (issue 11): what was run and what it gave.

@@ -36,7 +36,8 @@
 //!   `|t − kΔ| <= ½ min(record_period, Δ)`; then `k_next = k + 1`. Offers arrive every
 //!   `record_period` (10 ms), so exactly the offer nearest to each instant `kΔ` is taken, for any
 //!   round-off in `t`. An instant whose offer was skipped (`|Y| <= 1e-8`) is lost, not taken
-//!   later.
+//!   later. With `BufferSettings::sliding`, a full buffer takes each scheduled point in place
+//!   of the oldest one (slots in turn): a sliding window of the last `P` points.
 //!
 //! # The swap search ([`SwapSearch`]) and \[R6\]
 //!
@@ -229,6 +230,12 @@ pub struct BufferSettings {
     /// record_start` only (e.g. after the transient, where a basis represents the value).
     /// Default 0 (the paper: from the start).
     pub record_start: f64,
+    /// `Schedule` only: once the buffer is full, each scheduled point replaces the oldest
+    /// stored one (slots in turn, counted as swaps), so that the buffer is a sliding window of
+    /// the last `P` scheduled points (`P Δ` seconds) and forgets the transient; otherwise a
+    /// full schedule skips every offer. Ignored by the SV-max recorders. Default false (SPEC
+    /// §4's schedule: never replaced).
+    pub sliding: bool,
 }
 
 impl Default for BufferSettings {
@@ -243,6 +250,7 @@ impl Default for BufferSettings {
             record_period: 0.01,
             recompute_every: 100,
             record_start: 0.0,
+            sliding: false,
         }
     }
 }
@@ -680,7 +688,8 @@ impl<const D: usize> ExperienceBuffer<D> {
         let p = self.settings.settings.capacity;
         match self.settings.settings.recorder {
             RecorderKind::Schedule { period } => {
-                if self.stored >= p {
+                let full = self.stored >= p;
+                if full && !self.settings.settings.sliding {
                     return Ok(OfferOutcome::Skipped(SkipReason::Full));
                 }
                 let window = 0.5 * self.settings.settings.record_period.min(period);
@@ -695,7 +704,15 @@ impl<const D: usize> ExperienceBuffer<D> {
                 }
                 src.before_store()?;
                 self.schedule_next = k + 1;
-                Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)))
+                if full {
+                    // Slots were filled in time order and are replaced in turn: slot
+                    // `swaps mod P` holds the oldest point.
+                    let slot = self.swaps % p;
+                    self.replace(slot, t, eta, y, theta);
+                    Ok(OfferOutcome::Swapped { slot })
+                } else {
+                    Ok(OfferOutcome::Appended(self.append(t, eta, y, theta)))
+                }
             }
             RecorderKind::SvMax { eps_new } | RecorderKind::SvMaxRank { eps_new, .. } => {
                 if let Some(l) = self.last {

@@ -276,6 +276,69 @@ fn svmax_with_fewer_slots_than_features_never_swaps() {
 }
 
 #[test]
+fn sliding_schedule_keeps_the_last_capacity_points_and_their_sums() {
+    let sliding = BufferSettings {
+        sliding: true,
+        ..settings(4, RecorderKind::Schedule { period: 0.1 })
+    };
+    let mut buf = ExperienceBuffer::<2>::new(&sliding, 2).expect("valid");
+    let y_of = |k: usize| DVector::from_vec(vec![1.0 + k as f64, (k as f64).sin() + 2.0]);
+    let theta_of = |k: usize| 0.5 * k as f64;
+    let mut outcomes = Vec::new();
+    for k in 0..10 {
+        // One offer per scheduled instant k * 0.1 s.
+        outcomes.push(
+            buf.offer(0.1 * k as f64, &ETA, &y_of(k), theta_of(k), None)
+                .expect("finite"),
+        );
+    }
+    assert_eq!(outcomes[3], OfferOutcome::Appended(3));
+    // Full: instant 4 replaces slot 0 (the oldest), instant 5 slot 1, …, instant 8 slot 0 again.
+    assert_eq!(outcomes[4], OfferOutcome::Swapped { slot: 0 });
+    assert_eq!(outcomes[5], OfferOutcome::Swapped { slot: 1 });
+    assert_eq!(outcomes[8], OfferOutcome::Swapped { slot: 0 });
+    assert_eq!(buf.swaps(), 6);
+    let mut times: Vec<f64> = buf.slots().iter().map(|s| s.t).collect();
+    times.sort_by(f64::total_cmp);
+    for (i, &t) in times.iter().enumerate() {
+        assert!(
+            (t - 0.1 * (6 + i) as f64).abs() < 1e-12,
+            "slot times {times:?}"
+        );
+    }
+    // S and b, kept incrementally through the replacements, against the sums formed directly
+    // over instants 6..10 (relative 1e-12: a few dozen roundings of numbers of order 100).
+    let mut s = DMatrix::<f64>::zeros(2, 2);
+    let mut b = DVector::<f64>::zeros(2);
+    for k in 6..10 {
+        s += y_of(k) * y_of(k).transpose();
+        b += y_of(k) * theta_of(k);
+    }
+    assert!(
+        (buf.s() - &s).norm() <= 1e-12 * s.norm(),
+        "S {} vs {s}",
+        buf.s()
+    );
+    assert!(
+        (buf.b() - &b).norm() <= 1e-12 * b.norm(),
+        "b {} vs {b}",
+        buf.b()
+    );
+
+    // Without `sliding` the same offers stop at the first four points.
+    let mut fixed =
+        ExperienceBuffer::<2>::new(&settings(4, RecorderKind::Schedule { period: 0.1 }), 2)
+            .expect("valid");
+    for k in 0..10 {
+        fixed
+            .offer(0.1 * k as f64, &ETA, &y_of(k), theta_of(k), None)
+            .expect("finite");
+    }
+    assert_eq!(fixed.swaps(), 0);
+    assert!((fixed.slots()[3].t - 0.3).abs() < 1e-12);
+}
+
+#[test]
 fn schedule_takes_the_offer_nearest_each_multiple_of_the_period() {
     let mut buf =
         ExperienceBuffer::<2>::new(&settings(6, RecorderKind::Schedule { period: 0.1 }), 2)

@@ -685,3 +685,55 @@ fn lazy_offers_swap_and_agree_on_a_fixed_history() {
         "no swap on the fixed history"
     );
 }
+
+/// The sliding schedule (`BufferSettings::sliding`) replaces slots in turn: the cached slot data
+/// of the `Reevaluated` reading must follow every replacement. Checked against the reference
+/// implementation (every stored point re-evaluated through the problem), both readings, after
+/// a dozen replacements.
+#[test]
+fn a_sliding_schedule_agrees_with_the_reference_after_replacements() {
+    let h = fixed_history(80);
+    let p = Arm::new();
+    let w = &h.w_rec * 0.7;
+    let eta = SVector::<f64, 8>::from_fn(|i, _| 0.1 * (i as f64 + 1.0));
+    for replay in [Replay::Frozen, Replay::Reevaluated] {
+        let mut c = Critic::new(
+            PolynomialBasis::<8>::paper(),
+            LawSettings {
+                k_c: 100.0,
+                k_e: 10.0,
+                step_check: StepCheck::Off,
+                ..LawSettings::default()
+            },
+            BufferSettings {
+                capacity: 4,
+                recorder: RecorderKind::Schedule { period: 0.05 },
+                replay,
+                sliding: true,
+                ..BufferSettings::default()
+            },
+            p.r,
+        )
+        .expect("valid critic");
+        // Offers every 10 ms over 0.8 s: 16 scheduled instants, 4 slots, 12 replacements.
+        let swaps = replay_history(&mut c, &p, &h);
+        assert_eq!(swaps, 12, "{replay:?}");
+        let mut times: Vec<f64> = c.buffer().slots().iter().map(|s| s.t).collect();
+        times.sort_by(f64::total_cmp);
+        for (i, &t) in times.iter().enumerate() {
+            assert!((t - 0.05 * (12 + i) as f64).abs() < 1e-9, "{replay:?} {times:?}");
+        }
+        let (mut fast, mut reference) = (DVector::zeros(23), DVector::zeros(23));
+        c.wdot(&p, &eta, 0.9, &w, &mut fast).expect("wdot");
+        c.wdot_reference(&p, &eta, 0.9, &w, &mut reference)
+            .expect("wdot_reference");
+        assert!(
+            rel(&fast, &reference) <= EQ_TOL,
+            "{replay:?} W_dot: rel {:e}",
+            rel(&fast, &reference)
+        );
+        let rows = c.current_rows(&p, &w).expect("rows").clone();
+        let (rows_ref, _) = c.current_rows_reference(&p, &w).expect("rows reference");
+        assert!((&rows - rows_ref).norm() <= EQ_TOL * rows_ref.norm(), "{replay:?} rows");
+    }
+}
