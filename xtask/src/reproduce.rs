@@ -41,7 +41,7 @@ pub const SUITES: [&str; 13] = [
 /// The learning configurations tried for `pp-converged` besides its own (issue 11), run with
 /// it and listed in REPORT.md's table of tried configurations, failures included: `(label,
 /// embedded scenario, --set overrides)`. Each writes `DIR/pp-converged-tried/<label>/`.
-pub const TRIED: [(&str, &str, &[&str]); 7] = [
+pub const TRIED: [(&str, &str, &[&str]); 20] = [
     ("pp, quadratic_e basis", "pp", &["basis.kind=quadratic_e"]),
     ("pp, extended basis", "pp", &["basis.kind=extended"]),
     (
@@ -50,35 +50,137 @@ pub const TRIED: [(&str, &str, &[&str]); 7] = [
         &["controller.initial_weights={ lqr_pp = { design_time = 0.0 } }"],
     ),
     (
-        "pp-converged, transient buffer (from t = 0, every 0.1 s), k_e = 10, leakage 0.1",
+        "fixed schedule from t = 8 s every 0.25 s, k_e = 300 (pp-converged before the window): inert",
+        "pp-converged",
+        &FIXED_AFTER_8S,
+    ),
+    (
+        "fixed schedule from t = 8 s, without leakage",
         "pp-converged",
         &[
+            "controller.buffer.sliding=false",
+            "controller.buffer.record_start=8",
+            "controller.buffer.recorder={ schedule = { period = 0.25 } }",
+            "controller.law.k_e=300",
+            "controller.law.leakage=0",
+        ],
+    ),
+    (
+        "fixed schedule from t = 8 s, extended basis",
+        "pp-converged",
+        &[
+            "controller.buffer.sliding=false",
+            "controller.buffer.record_start=8",
+            "controller.buffer.recorder={ schedule = { period = 0.25 } }",
+            "controller.law.k_e=300",
+            "basis.kind=extended",
+        ],
+    ),
+    (
+        "fixed schedule from t = 8 s, k_e = 3e4, no leakage: the small-e fit as a fixed policy",
+        "pp-converged",
+        &[
+            "controller.buffer.sliding=false",
+            "controller.buffer.record_start=8",
+            "controller.buffer.recorder={ schedule = { period = 0.25 } }",
+            "controller.law.k_e=30000",
+            "controller.law.leakage=0",
+        ],
+    ),
+    (
+        "fixed transient buffer (from t = 0, every 0.1 s), k_e = 10, leakage 0.1",
+        "pp-converged",
+        &[
+            "controller.buffer.sliding=false",
             "controller.buffer.record_start=0",
-            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
             "controller.law.k_e=10",
             "controller.law.leakage=0.1",
         ],
     ),
     (
-        "pp-converged, tight fit at small e: W0 = LQR-PP (t_d = 0), every 0.1 s, k_e = 1e4, leakage 0.2",
+        "fixed schedule from t = 8 s, tight fit at small e: W0 = LQR-PP (t_d = 0), every 0.1 s, k_e = 1e4, leakage 0.2",
         "pp-converged",
         &[
+            "controller.buffer.sliding=false",
+            "controller.buffer.record_start=8",
             "controller.initial_weights={ lqr_pp = { design_time = 0.0 } }",
-            "controller.buffer.recorder={ schedule = { period = 0.1 } }",
             "controller.law.k_e=10000",
             "controller.law.leakage=0.2",
         ],
     ),
     (
-        "pp-converged without leakage",
+        "fixed buffer from t = 2 s, over-aggressive W0 = LQR-PP (t_d = 10), k_e = 300, leakage 0.1",
+        "pp-converged",
+        &[
+            "controller.buffer.sliding=false",
+            "controller.initial_weights={ lqr_pp = { design_time = 10.0 } }",
+            "controller.law.k_e=300",
+            "controller.law.leakage=0.1",
+        ],
+    ),
+    (
+        "window: fixed buffer instead (no sliding)",
+        "pp-converged",
+        &["controller.buffer.sliding=false"],
+    ),
+    (
+        "window from t = 0.5 s",
+        "pp-converged",
+        &["controller.buffer.record_start=0.5"],
+    ),
+    (
+        "window from t = 1 s",
+        "pp-converged",
+        &["controller.buffer.record_start=1"],
+    ),
+    (
+        "window from t = 3 s",
+        "pp-converged",
+        &["controller.buffer.record_start=3"],
+    ),
+    (
+        "window, k_e = 1e4",
+        "pp-converged",
+        &["controller.law.k_e=10000"],
+    ),
+    (
+        "window, k_e = 1e4, W0 = LQR-PP (t_d = 2)",
+        "pp-converged",
+        &[
+            "controller.law.k_e=10000",
+            "controller.initial_weights={ lqr_pp = { design_time = 2.0 } }",
+        ],
+    ),
+    (
+        "window, leakage 0.5",
+        "pp-converged",
+        &["controller.law.leakage=0.5"],
+    ),
+    (
+        "window without leakage",
         "pp-converged",
         &["controller.law.leakage=0"],
     ),
     (
-        "pp-converged, extended basis",
+        "window, W0 = LQR-PP (t_d = 0)",
         "pp-converged",
-        &["basis.kind=extended"],
+        &["controller.initial_weights={ lqr_pp = { design_time = 0.0 } }"],
     ),
+    (
+        "window, paper basis",
+        "pp-converged",
+        &["basis.kind=paper"],
+    ),
+];
+
+/// pp-converged's buffer and gain before the sliding window: a schedule every 0.25 s from
+/// t = 8 s, never replaced, k_e = 300 (learning inert: the run 2.8e-9 above W0 as a fixed
+/// policy).
+const FIXED_AFTER_8S: [&str; 4] = [
+    "controller.buffer.sliding=false",
+    "controller.buffer.record_start=8",
+    "controller.buffer.recorder={ schedule = { period = 0.25 } }",
+    "controller.law.k_e=300",
 ];
 
 /// Prefix of the names of [`TRIED`] runs among the suite outputs.
