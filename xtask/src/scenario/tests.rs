@@ -170,7 +170,7 @@ fn the_paper_basis_can_be_set_on_every_embedded_scenario() {
     let d = load("pp-converged").deviations();
     assert!(
         d.iter().any(
-            |l| l.starts_with("`basis.kind`: paper \"paper\", here \"quadratic_e\"")
+            |l| l.starts_with("`basis.kind`: paper paper, here quadratic_e")
                 && l.contains("SPEC §12: all e_i e_j")
         ),
         "{d:?}"
