@@ -721,7 +721,10 @@ fn a_sliding_schedule_agrees_with_the_reference_after_replacements() {
         let mut times: Vec<f64> = c.buffer().slots().iter().map(|s| s.t).collect();
         times.sort_by(f64::total_cmp);
         for (i, &t) in times.iter().enumerate() {
-            assert!((t - 0.05 * (12 + i) as f64).abs() < 1e-9, "{replay:?} {times:?}");
+            assert!(
+                (t - 0.05 * (12 + i) as f64).abs() < 1e-9,
+                "{replay:?} {times:?}"
+            );
         }
         let (mut fast, mut reference) = (DVector::zeros(23), DVector::zeros(23));
         c.wdot(&p, &eta, 0.9, &w, &mut fast).expect("wdot");
@@ -734,6 +737,9 @@ fn a_sliding_schedule_agrees_with_the_reference_after_replacements() {
         );
         let rows = c.current_rows(&p, &w).expect("rows").clone();
         let (rows_ref, _) = c.current_rows_reference(&p, &w).expect("rows reference");
-        assert!((&rows - rows_ref).norm() <= EQ_TOL * rows_ref.norm(), "{replay:?} rows");
+        assert!(
+            (&rows - rows_ref).norm() <= EQ_TOL * rows_ref.norm(),
+            "{replay:?} rows"
+        );
     }
 }
