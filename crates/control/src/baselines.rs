@@ -67,7 +67,9 @@ where
         self.problem.reference().x_r(t)
     }
     fn control(&mut self, t: f64, _x: &SVector<f64, N>, _w: &DVector<f64>) -> Result<Control<M>> {
-        let nu = self.problem.feedforward(&self.problem.reference().x_r(t))?;
+        let nu = self
+            .problem
+            .feedforward(t, &self.problem.reference().x_r(t))?;
         finite_control(
             Control {
                 u: nu,
@@ -161,7 +163,7 @@ impl<R: Reference<4>> ControlLaw<4, 2> for ComputedTorquePd<R> {
     fn control(&mut self, t: f64, x: &SVector<f64, 4>, _w: &DVector<f64>) -> Result<Control<2>> {
         let plant = self.problem.plant();
         let x_r = self.problem.reference().x_r(t);
-        let y = self.problem.reference().y(&x_r);
+        let y = self.problem.reference().rate(t, &x_r);
         let q = Vector2::new(x[0], x[1]);
         let qd = Vector2::new(x[2], x[3]);
         let e_q = q - Vector2::new(x_r[0], x_r[1]);
@@ -171,7 +173,7 @@ impl<R: Reference<4>> ControlLaw<4, 2> for ComputedTorquePd<R> {
         let tau = plant.mass_matrix(q[1]) * v
             + (plant.coriolis(&q, &qd) + plant.viscous_friction()) * qd
             + plant.static_friction(&qd);
-        let nu = self.problem.feedforward(&x_r)?;
+        let nu = self.problem.feedforward(t, &x_r)?;
         finite_control(
             Control {
                 u: tau,

@@ -179,7 +179,7 @@ where
     let mut etas = Vec::with_capacity(settings.samples);
     let mut times = Vec::with_capacity(settings.samples);
     for (s, &(t, eta)) in points.iter().enumerate() {
-        let f = problem.drift_checked(&eta)?;
+        let f = problem.drift_checked(&eta, t)?;
         let g = problem.input(&eta);
         let grad = basis.jacobian_tr_mul(&eta, w0, &mut jac);
         let mu = -0.5 * (r_inv * (g.transpose() * grad));

@@ -530,7 +530,7 @@ where
         let g = self.problem.input(&eta);
         let mu = self.critic.policy(&eta, &g, w)?;
         let (_, x_r) = split::<N, D>(&eta);
-        let nu = self.problem.feedforward(&x_r)?;
+        let nu = self.problem.feedforward(t, &x_r)?;
         let u = mu + nu;
         if let Some(i0) = u.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite {
@@ -552,7 +552,7 @@ where
         let g = self.problem.input(&eta);
         let mu = self.critic.policy(&eta, &g, &self.w)?;
         let (_, x_r) = split::<N, D>(&eta);
-        let u = mu + self.problem.feedforward(&x_r)?;
+        let u = mu + self.problem.feedforward(t, &x_r)?;
         match u.iter().position(|v| !v.is_finite()) {
             Some(i0) => Err(Error::NonFinite {
                 what: "control".into(),

@@ -296,7 +296,7 @@ where
     fn control(&mut self, t: f64, x: &SVector<f64, 4>, _w: &DVector<f64>) -> Result<Control<2>> {
         let x_r = self.problem.reference().x_r(t);
         let tau = self.law.torque(t, x, &x_r)?;
-        let nu = self.problem.feedforward(&x_r)?;
+        let nu = self.problem.feedforward(t, &x_r)?;
         crate::baselines::finite_control(
             Control {
                 u: tau,

@@ -7,6 +7,11 @@
 //! G(eta) = [ g(e + x_r) ; 0 ]
 //! ```
 //!
+//! `y(x_r)` is the reference's [`Reference::rate`]`(t, x_r)` at the time `t` of the point
+//! (for a replayed buffer point, its recording time): `y(x_r)` itself for an autonomous
+//! reference, the closed-form `xdot_r(t)` for one that is not ([`dynamics::SumOfSines`]); then
+//! `F` depends on `t` as well as `eta`.
+//!
 //! `g⁺` is the plant's [`dynamics::ControlAffine::g_plus`]: the closed form where the plant
 //! gives one (the manipulator: `[0, M(q)]`), the generic left inverse otherwise. `2N` cannot
 //! be a const expression on stable Rust, so `D` is its own const generic and every constructor
@@ -86,7 +91,7 @@ where
             reference,
             cost,
         };
-        p.feedforward(&p.reference.x_r(0.0))?;
+        p.feedforward(0.0, &p.reference.x_r(0.0))?;
         Ok(p)
     }
 
@@ -118,14 +123,14 @@ where
         stack(&(x - x_r), &x_r)
     }
 
-    /// The feedforward `nu(x_r) = g⁺(x_r)(y(x_r) − f(x_r))` (M), which keeps the plant on the
-    /// reference: `f(x_r) + g(x_r) nu = y(x_r)` whenever `y(x_r) − f(x_r)` is in the range of
-    /// `g(x_r)`.
+    /// The feedforward `nu(x_r) = g⁺(x_r)(y − f(x_r))` (M) at time `t` (s), `y` the
+    /// reference's [`Reference::rate`]`(t, x_r)`, which keeps the plant on the reference:
+    /// `f(x_r) + g(x_r) nu = y` whenever `y − f(x_r)` is in the range of `g(x_r)`.
     ///
     /// # Errors
     /// [`Error::Dynamics`] when `g(x_r)` has no left inverse.
-    pub fn feedforward(&self, x_r: &SVector<f64, N>) -> Result<SVector<f64, M>> {
-        self.feedforward_with(x_r, &self.reference.y(x_r))
+    pub fn feedforward(&self, t: f64, x_r: &SVector<f64, N>) -> Result<SVector<f64, M>> {
+        self.feedforward_with(x_r, &self.reference.rate(t, x_r))
     }
 
     /// [`TrackingProblem::feedforward`] with `y = y(x_r)` already evaluated.
@@ -138,14 +143,14 @@ where
         Ok(g_plus * (y - self.plant.f(x_r)))
     }
 
-    /// `F(eta)` (D), with the feedforward's error reported.
+    /// `F(eta)` (D) at time `t` (s), with the feedforward's error reported.
     ///
     /// # Errors
     /// As [`TrackingProblem::feedforward`].
-    pub fn drift_checked(&self, eta: &SVector<f64, D>) -> Result<SVector<f64, D>> {
+    pub fn drift_checked(&self, eta: &SVector<f64, D>, t: f64) -> Result<SVector<f64, D>> {
         let (e, x_r) = split::<N, D>(eta);
         let x = e + x_r;
-        let y = self.reference.y(&x_r);
+        let y = self.reference.rate(t, &x_r);
         let nu = self.feedforward_with(&x_r, &y)?;
         Ok(drift_from(&self.plant.f(&x), &y, &self.plant.g(&x), &nu))
     }
@@ -158,7 +163,7 @@ where
     }
 
     /// Every quantity of the closed loop at one point `(t, x)`, each plant and reference
-    /// function evaluated once: `x_r(t)`, `eta`, `y(x_r)`, `nu(x_r)` (one `f(x_r)`, one
+    /// function evaluated once: `x_r(t)`, `eta`, `y = rate(t, x_r)`, `nu(x_r)` (one `f(x_r)`, one
     /// `g⁺(x_r)`), and `f`, `g` at `x' = e + x_r` (the point `F(eta)`, `G(eta)` see), shared by
     /// `F(eta)`, `G(eta)` and — when `x'` is `x` to the bit, as it is whenever `x − x_r` is
     /// exact — the plant rate. The result implements [`critic::Problem`]: at its own `eta` it
@@ -172,7 +177,7 @@ where
         let x_r = self.reference.x_r(t);
         let e = x - x_r;
         let eta = stack::<N, D>(&e, &x_r);
-        let y = self.reference.y(&x_r);
+        let y = self.reference.rate(t, &x_r);
         let nu = self.feedforward_with(&x_r, &y)?;
         let x_eta = e + x_r;
         let f_x = self.plant.f(&x_eta);
@@ -329,8 +334,8 @@ where
 {
     /// `F(eta)`. The trait cannot return an error: where the feedforward is undefined (no left
     /// inverse of `g(x_r)`), every component is NaN, which the critic reports as non-finite.
-    fn drift(&self, eta: &SVector<f64, D>, _t: f64) -> SVector<f64, D> {
-        self.drift_checked(eta)
+    fn drift(&self, eta: &SVector<f64, D>, t: f64) -> SVector<f64, D> {
+        self.drift_checked(eta, t)
             .unwrap_or_else(|_| SVector::from_element(f64::NAN))
     }
 

@@ -43,7 +43,7 @@ fn zero_weights_give_the_feedforward() -> Res {
     let t = 0.7;
     let u = c.u(t, &x0())?;
     let xr = PaperReference.x_r(t);
-    let nu = c.problem().feedforward(&xr)?;
+    let nu = c.problem().feedforward(t, &xr)?;
     assert!((u - nu).amax() < 1e-12);
     let w = DVector::zeros(23);
     let ctrl = ControlLaw::control(&mut c, t, &x0(), &w)?;

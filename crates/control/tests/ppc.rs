@@ -142,7 +142,7 @@ fn the_control_does_not_depend_on_the_model() -> Res {
         assert_eq!(ca.u.as_slice(), cb.u.as_slice(), "t = {t}");
         assert!((ca.nu - cb.nu).amax() > 1e-3, "the two models differ in nu");
         assert!((ca.mu - (ca.u - ca.nu)).amax() < 1e-12);
-        assert!((ca.nu - a.problem().feedforward(&x_r)?).amax() < 1e-15);
+        assert!((ca.nu - a.problem().feedforward(t, &x_r)?).amax() < 1e-15);
     }
     assert!(!a.learns() && a.parameter_count() == 0 && a.evaluation_epoch().is_some());
     Ok(())

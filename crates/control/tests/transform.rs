@@ -54,7 +54,7 @@ fn feedforward_keeps_the_plant_on_the_reference() {
     for k in 0..200 {
         let t = 0.05 * f64::from(k);
         let xr = PaperReference.x_r(t);
-        let nu = p.feedforward(&xr).unwrap_or_else(|e| panic!("{e}"));
+        let nu = p.feedforward(t, &xr).unwrap_or_else(|e| panic!("{e}"));
         let lhs = Manipulator::paper().xdot(&xr, &nu);
         let rhs = PaperReference.y(&xr);
         assert!((lhs - rhs).amax() <= 1e-12 * (1.0 + rhs.amax()), "t = {t}");
@@ -87,7 +87,7 @@ proptest! {
         let mu = Vector2::from(mu);
         let eta: SVector<f64, 8> = stack(&e, &xr);
         let lhs = p.drift(&eta, t) + p.input_matrix(&eta, t) * mu;
-        let nu = p.feedforward(&xr).unwrap_or_else(|e| panic!("{e}"));
+        let nu = p.feedforward(t, &xr).unwrap_or_else(|e| panic!("{e}"));
         let x = e + xr;
         let xdot = Manipulator::paper().xdot(&x, &(mu + nu));
         let y = PaperReference.y(&xr);

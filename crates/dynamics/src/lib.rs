@@ -71,13 +71,14 @@
 //! [`LinearSystem`] (`f = A x`, `g = B`) and [`LinearReference`] (`x_r(t) = expm(H t) x0`,
 //! `y = H x_r`).
 //!
-//! # Not provided yet
+//! # Sums of sinusoids
 //!
-//! A sum-of-sinusoids joint reference `q_ri(t) = Σ a_k sin(ω_k t + φ_k)` (velocity reference
-//! its derivative). Its autonomous generator needs a state augmentation (one harmonic
-//! oscillator per component), after which `x_r = [q_r; q̇_r]` is a linear *output* of the
-//! oscillator state rather than the state itself, which [`Reference`] does not express; for a
-//! single frequency per joint it is a [`LinearReference`] (as [`PaperReference`] is).
+//! [`SumOfSines`]: `q_rj(t) = Σ_k a_jk sin(ω_jk t + φ_jk)` per joint, `x_r = [q_r; q̇_r]`, in
+//! closed form. With two or more frequencies on a joint, `xdot_r` is not a function of `x_r`
+//! alone; the reference overrides [`Reference::rate`] (`rate(t, x_r)`, default `y(x_r)`) with
+//! the time, and the tracking transform and the feedforward call `rate` with the time of the
+//! point they evaluate. See [`Reference`] for what a non-autonomous reference means for the
+//! learned value `V(eta)`.
 
 #![deny(clippy::float_cmp)]
 
@@ -86,6 +87,7 @@ mod linear;
 mod manipulator;
 mod parameters;
 mod reference;
+mod sines;
 mod system;
 
 pub use error::{Error, Result};
@@ -93,4 +95,5 @@ pub use linear::LinearSystem;
 pub use manipulator::{Manipulator, ManipulatorParams};
 pub use parameters::{LinearInParameters, MANIPULATOR_PARAMETER_NAMES};
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
+pub use sines::{Sine, SumOfSines};
 pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};

@@ -108,8 +108,8 @@ where
 /// Largest number of steps [`rk4_reference`] accepts (`ceil(|t_end| / dt)`).
 pub const RK4_MAX_STEPS: f64 = 1e9;
 
-/// Integrates the generator `xdot_r = y(x_r)` of `r` from `x0` at `t = 0` to `t_end` (s) with
-/// classical fixed-step RK4 and returns `x_r(t_end)`.
+/// Integrates `xdot_r = r.rate(t, x_r)` (the generator `y(x_r)` for an autonomous reference)
+/// from `x0` at `t = 0` to `t_end` (s) with classical fixed-step RK4 and returns `x_r(t_end)`.
 ///
 /// Uses `n = ceil(|t_end| / dt)` equal steps of `t_end / n` (so the end point is hit exactly
 /// and no step exceeds `dt`); a negative `t_end` integrates backwards; `t_end = 0` returns `x0`.
@@ -152,11 +152,12 @@ pub fn rk4_reference<const N: usize, R: Reference<N>>(
     }
     let h = t_end / steps;
     let mut x = *x0;
-    for _ in 0..n {
-        let k1 = r.y(&x);
-        let k2 = r.y(&(x + k1 * (0.5 * h)));
-        let k3 = r.y(&(x + k2 * (0.5 * h)));
-        let k4 = r.y(&(x + k3 * h));
+    for i in 0..n {
+        let t = i as f64 * h;
+        let k1 = r.rate(t, &x);
+        let k2 = r.rate(t + 0.5 * h, &(x + k1 * (0.5 * h)));
+        let k3 = r.rate(t + 0.5 * h, &(x + k2 * (0.5 * h)));
+        let k4 = r.rate(t + h, &(x + k3 * h));
         x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
     }
     Ok(x)
