@@ -347,6 +347,14 @@ where
     /// `D = 2N` (the critic's input is `eta = [e; x_r]`) is checked at compile time: a basis
     /// of another dimension does not build.
     ///
+    /// The critic's value is a function of `eta` alone. With an autonomous reference
+    /// (`xdot_r = y(x_r)`, e.g. [`dynamics::PaperReference`], [`dynamics::LinearReference`])
+    /// `eta` determines its own future; with one that is not ([`dynamics::SumOfSines`] with two
+    /// or more frequencies on a joint), as with the time-varying funnel of the
+    /// prescribed-performance cost, the exact value depends on `t` too and the critic learns a
+    /// time-independent approximation of it (the HJB residual need not vanish). The transform
+    /// and the replayed buffer points use the reference's rate at each point's own time.
+    ///
     /// ```compile_fail
     /// // A 6-dimensional basis for the 4-state manipulator (eta has 8 components).
     /// let settings = control::ControllerSettings::pp();

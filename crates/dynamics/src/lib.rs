@@ -11,9 +11,10 @@
 //! ```
 //!
 //! provided generically by [`left_inverse`] (with a relative conditioning test,
-//! [`LEFT_INVERSE_RCOND_TOL`]) and overridable by a closed form. A [`Reference<N>`] is an
-//! autonomous generator `xdot_r = y(x_r)` with a trajectory `x_r(t)`; the feedforward is
-//! `nu = g⁺(x_r)(y(x_r) − f(x_r))`.
+//! [`LEFT_INVERSE_RCOND_TOL`]) and overridable by a closed form. A [`Reference<N>`] is a
+//! trajectory `x_r(t)` with its rate [`Reference::rate`]`(t, x_r)`, which is the autonomous
+//! generator `y(x_r)` unless the reference overrides it; the feedforward is
+//! `nu = g⁺(x_r)(rate(t, x_r) − f(x_r))`.
 //!
 //! ```
 //! use dynamics::{ControlAffine, Manipulator, PaperReference, Reference};
