@@ -347,6 +347,14 @@ where
     /// `D = 2N` (the critic's input is `eta = [e; x_r]`) is checked at compile time: a basis
     /// of another dimension does not build.
     ///
+    /// The critic's value is a function of `eta` alone. With an autonomous reference
+    /// (`xdot_r = y(x_r)`, e.g. [`dynamics::PaperReference`], [`dynamics::LinearReference`])
+    /// `eta` determines its own future; with one that is not ([`dynamics::SumOfSines`] with two
+    /// or more frequencies on a joint), as with the time-varying funnel of the
+    /// prescribed-performance cost, the exact value depends on `t` too and the critic learns a
+    /// time-independent approximation of it (the HJB residual need not vanish). The transform
+    /// and the replayed buffer points use the reference's rate at each point's own time.
+    ///
     /// ```compile_fail
     /// // A 6-dimensional basis for the 4-state manipulator (eta has 8 components).
     /// let settings = control::ControllerSettings::pp();
@@ -530,7 +538,7 @@ where
         let g = self.problem.input(&eta);
         let mu = self.critic.policy(&eta, &g, w)?;
         let (_, x_r) = split::<N, D>(&eta);
-        let nu = self.problem.feedforward(&x_r)?;
+        let nu = self.problem.feedforward(t, &x_r)?;
         let u = mu + nu;
         if let Some(i0) = u.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite {
@@ -552,7 +560,7 @@ where
         let g = self.problem.input(&eta);
         let mu = self.critic.policy(&eta, &g, &self.w)?;
         let (_, x_r) = split::<N, D>(&eta);
-        let u = mu + self.problem.feedforward(&x_r)?;
+        let u = mu + self.problem.feedforward(t, &x_r)?;
         match u.iter().position(|v| !v.is_finite()) {
             Some(i0) => Err(Error::NonFinite {
                 what: "control".into(),
