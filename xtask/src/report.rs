@@ -1,51 +1,13 @@
-//! `REPORT.md`: one row per claim of the paper with the measured value and a verdict, the
-//! pre-flight results, the deviations per suite, and a summary table.
-//!
-//! Every verdict is computed from the `metrics.json` values written beside it (the report reads
-//! the same JSON objects), and every rule is printed in the table, so a reader can check it.
+//! `REPORT.md`, rendered: the claims of the paper with the measured value and a verdict each
+//! (computed by [`experiment::claims`] on the typed metrics), the comparison with the
+//! baselines, the tried configurations, the pre-flight results, the deviations per suite, and
+//! a summary table. Every cell is read from the `metrics.json` objects written beside it.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use experiment::claims::claims;
 use serde_json::Value;
-
-/// Verdict of a claim.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
-    /// The measurement supports the claim.
-    Holds,
-    /// The measurement contradicts the claim.
-    Fails,
-    /// The claim cannot be evaluated on this suite (not run, or ended before it applies).
-    NotApplicable,
-}
-
-impl Verdict {
-    fn as_str(self) -> &'static str {
-        match self {
-            Verdict::Holds => "holds",
-            Verdict::Fails => "fails",
-            Verdict::NotApplicable => "not applicable",
-        }
-    }
-}
-
-/// One row of the claims table.
-#[derive(Debug, Clone)]
-pub struct ClaimRow {
-    /// The claim, in the paper's words.
-    pub claim: String,
-    /// The paper's value.
-    pub paper: String,
-    /// Suite the claim is measured on.
-    pub suite: String,
-    /// The measured value, with the rule that decides the verdict.
-    pub measured: String,
-    /// Verdict.
-    pub verdict: Verdict,
-    /// Relative link to the figure.
-    pub figure: String,
-}
 
 fn num(v: &Value, key: &str) -> Option<f64> {
     v.get(key).and_then(Value::as_f64)
@@ -59,25 +21,6 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
 }
 
 pub use experiment::sig;
-
-/// The first of `keys` that `m` lacks (a key present with `null` is there: `null` is a value,
-/// e.g. "no violation"). A claim whose inputs are not all there is not applicable, never read
-/// as `false` or as "none".
-fn lacking<'a>(m: &Value, keys: &[&'a str]) -> Option<&'a str> {
-    keys.iter().copied().find(|k| m.get(*k).is_none())
-}
-
-/// The row of a claim whose suite's metrics lack `key`.
-fn lacks(claim: String, paper: String, suite: &str, key: &str, figure: String) -> ClaimRow {
-    ClaimRow {
-        claim,
-        paper,
-        suite: suite.into(),
-        measured: format!("metrics.json lacks `{key}`: not evaluated"),
-        verdict: Verdict::NotApplicable,
-        figure,
-    }
-}
 
 fn status(m: &Value) -> &str {
     m.get("status").and_then(Value::as_str).unwrap_or("missing")
@@ -103,309 +46,6 @@ fn failure_text(m: &Value) -> String {
         }
         _ => String::new(),
     }
-}
-
-/// Claim "W converges after T s".
-fn convergence_claim(paper_case: &str, t_paper: f64, suite: &str, m: Option<&Value>) -> ClaimRow {
-    let claim = format!("{paper_case}: W converges after {t_paper} s (no probing noise)");
-    let figure = format!("[weights]({suite}/weights.png)");
-    let Some(m) = m else {
-        return ClaimRow {
-            claim,
-            paper: format!("{t_paper} s"),
-            suite: suite.into(),
-            measured: "suite not run".into(),
-            verdict: Verdict::NotApplicable,
-            figure,
-        };
-    };
-    if let Some(k) = lacking(
-        m,
-        &[
-            "status",
-            "converged",
-            "convergence_time_s",
-            "convergence_time_paper_s",
-            "wdot_norm_last_1s",
-            "hjb_residual_rms",
-        ],
-    ) {
-        return lacks(claim, format!("{t_paper} s"), suite, k, figure);
-    }
-    let converged = m.get("converged").and_then(Value::as_bool).unwrap_or(false);
-    let tc = num(m, "convergence_time_s");
-    let tp = num(m, "convergence_time_paper_s");
-    let wdot = num(m, "wdot_norm_last_1s");
-    let hjb = num(m, "hjb_residual_rms");
-    let st = status(m);
-    let measured = format!(
-        "status {st}; convergence_time_s = {}, paper reading {}; mean |Wdot| last 1 s = {}; HJB residual RMS = {}; `converged` = {converged} (rule: converged and convergence_time_s <= {t_paper} s)",
-        fmt_opt(tc, " s"),
-        fmt_opt(tp, " s"),
-        fmt_opt(wdot, ""),
-        fmt_opt(hjb, ""),
-    );
-    let verdict = if st != "completed" {
-        Verdict::Fails
-    } else if converged && tc.is_some_and(|t| t <= t_paper) {
-        Verdict::Holds
-    } else {
-        Verdict::Fails
-    };
-    ClaimRow {
-        claim,
-        paper: format!("{t_paper} s"),
-        suite: suite.into(),
-        measured,
-        verdict,
-        figure,
-    }
-}
-
-/// Claim "tracking is precise" (OTCP).
-fn precise_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
-    let claim = "OTCP: the manipulator tracks the reference precisely".to_string();
-    let figure = format!("[states]({suite}/states.png), [errors]({suite}/errors.png)");
-    let Some(m) = m else {
-        return ClaimRow {
-            claim,
-            paper: "qualitative (Figs. 3-4)".into(),
-            suite: suite.into(),
-            measured: "suite not run".into(),
-            verdict: Verdict::NotApplicable,
-            figure,
-        };
-    };
-    if let Some(k) = lacking(m, &["status", "rms_error_last_20s", "settling_time_s"]) {
-        return lacks(claim, "qualitative (Figs. 3-4)".into(), suite, k, figure);
-    }
-    let rms = num(m, "rms_error_last_20s");
-    let settle = m
-        .get("settling_time_s")
-        .and_then(|s| s.get("1e-2"))
-        .and_then(Value::as_f64);
-    let st = status(m);
-    let verdict = if st == "completed" && rms.is_some_and(|r| r < 1e-2) && settle.is_some() {
-        Verdict::Holds
-    } else {
-        Verdict::Fails
-    };
-    ClaimRow {
-        claim,
-        paper: "qualitative (Figs. 3-4)".into(),
-        suite: suite.into(),
-        measured: format!(
-            "status {st}{}; RMS |e| over the last 20 s = {}; settles below |e| < 1e-2 at {} (rule: completed, RMS < 1e-2 and settling below 1e-2)",
-            if st == "completed" { String::new() } else { format!(" ({})", failure_text(m)) },
-            fmt_opt(rms, ""),
-            fmt_opt(settle, " s"),
-        ),
-        verdict,
-        figure,
-    }
-}
-
-/// Claim "e stays inside the funnel".
-fn funnel_claim(suite: &str, m: Option<&Value>) -> ClaimRow {
-    let claim = "PP-OTCP: e stays inside ±alpha_i rho_i(t) for all t".to_string();
-    let figure = format!("[errors]({suite}/errors.png)");
-    let Some(m) = m else {
-        return ClaimRow {
-            claim,
-            paper: "all t in [0, 100] s".into(),
-            suite: suite.into(),
-            measured: "suite not run".into(),
-            verdict: Verdict::NotApplicable,
-            figure,
-        };
-    };
-    if let Some(k) = lacking(
-        m,
-        &[
-            "status",
-            "max_funnel_ratio",
-            "first_violation_time_s",
-            "t_end_s",
-        ],
-    ) {
-        return lacks(claim, "all t in [0, 100] s".into(), suite, k, figure);
-    }
-    let st = status(m);
-    let r = ratios(m, "max_funnel_ratio");
-    let first = num(m, "first_violation_time_s");
-    let t_end = num(m, "t_end_s");
-    let verdict = if st == "completed" && first.is_none() && r.iter().all(|&x| x < 1.0) {
-        Verdict::Holds
-    } else {
-        Verdict::Fails
-    };
-    ClaimRow {
-        claim,
-        paper: "all t in [0, 100] s".into(),
-        suite: suite.into(),
-        measured: format!(
-            "status {st}{}; run ends at t = {}; max_t |e_i|/(alpha_i rho_i) = [{}]; first violation at {} (rule: completed, no ratio >= 1)",
-            if st == "completed" { String::new() } else { format!(" ({})", failure_text(m)) },
-            fmt_opt(t_end, " s"),
-            r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
-            fmt_opt(first, " s"),
-        ),
-        verdict,
-        figure,
-    }
-}
-
-/// Claim "the quadratic-cost controller violates the e1 and e2 bounds".
-fn quadratic_violates_claim(quad_suite: &str, m: Option<&Value>) -> ClaimRow {
-    let claim =
-        "PP-OTCP vs OTCP: the quadratic-cost controller violates the e1 and e2 bounds".to_string();
-    let figure = "[compare/e1](compare/e1.png), [compare/e2](compare/e2.png)".to_string();
-    let Some(m) = m else {
-        return ClaimRow {
-            claim,
-            paper: "e1, e2 leave the funnel (Figs. 7-8)".into(),
-            suite: quad_suite.into(),
-            measured: "suite not run".into(),
-            verdict: Verdict::NotApplicable,
-            figure,
-        };
-    };
-    if let Some(k) = lacking(m, &["status", "max_funnel_ratio", "t_end_s"]) {
-        return lacks(
-            claim,
-            "e1, e2 leave the funnel (Figs. 7-8)".into(),
-            quad_suite,
-            k,
-            figure,
-        );
-    }
-    let r = ratios(m, "max_funnel_ratio");
-    let st = status(m);
-    let (r1, r2) = (r.first().copied(), r.get(1).copied());
-    // A run that ended early without crossing can neither confirm nor refute the claim.
-    let verdict = match (r1, r2) {
-        (Some(a), Some(b)) if a >= 1.0 && b >= 1.0 => Verdict::Holds,
-        (Some(_), Some(_)) if st == "completed" => Verdict::Fails,
-        _ => Verdict::NotApplicable,
-    };
-    ClaimRow {
-        claim,
-        paper: "e1, e2 leave the funnel (Figs. 7-8)".into(),
-        suite: quad_suite.into(),
-        measured: format!(
-            "status {st}, run ends at t = {}; max funnel ratio of the quadratic-cost run: e1 = {}, e2 = {} (rule: holds if both >= 1; fails if a completed run keeps either below 1; not applicable if the run ended early below 1)",
-            fmt_opt(num(m, "t_end_s"), " s"),
-            fmt_opt(r1, ""),
-            fmt_opt(r2, ""),
-        ),
-        verdict,
-        figure,
-    }
-}
-
-/// Claim "the learned policy keeps the funnel on its own" (SPEC §12): the final weights as a
-/// fixed policy from the same start over the same horizon.
-fn final_policy_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
-    let c = m.get("final_policy_check").filter(|c| !c.is_null())?;
-    let claim = "the learned policy keeps the funnel on its own (final weights as a fixed policy, no learning, same x0 and horizon)";
-    let paper = "implied: the converged critic is the optimal policy";
-    let figure = format!("[errors]({suite}/errors.png)");
-    if let Some(k) = lacking(
-        c,
-        &[
-            "status",
-            "first_violation_time_s",
-            "max_funnel_ratio",
-            "comparison_cost_integral",
-        ],
-    ) {
-        return Some(lacks(
-            claim.into(),
-            paper.into(),
-            suite,
-            &format!("final_policy_check.{k}"),
-            figure,
-        ));
-    }
-    let st = c.get("status").and_then(Value::as_str).unwrap_or("missing");
-    let first = num(c, "first_violation_time_s");
-    let r = ratios(c, "max_funnel_ratio");
-    let keeps = st == "completed" && first.is_none() && !r.is_empty() && r.iter().all(|&x| x < 1.0);
-    let cost = num(c, "comparison_cost_integral");
-    let own = num(m, "comparison_cost_integral");
-    Some(ClaimRow {
-        claim: claim.into(),
-        paper: paper.into(),
-        suite: suite.into(),
-        measured: format!(
-            "fixed-policy run: status {st}; first violation at {}; max funnel ratio [{}]; PP cost {} (learning run: {}) (rule: completed, no ratio >= 1)",
-            fmt_opt(first, " s"),
-            r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
-            fmt_opt(cost, ""),
-            fmt_opt(own, ""),
-        ),
-        verdict: if keeps { Verdict::Holds } else { Verdict::Fails },
-        figure,
-    })
-}
-
-/// Claim "learning never makes it worse" (issue 11): the learning run's PP cost against its
-/// own initial weights as a fixed policy (`initial_policy_check`).
-fn learning_not_worse_claim(suite: &str, m: &Value) -> Option<ClaimRow> {
-    let i = m.get("initial_policy_check").filter(|c| !c.is_null())?;
-    let fixed = num(i, "comparison_cost_integral");
-    let own = num(m, "comparison_cost_integral").filter(|_| status(m) == "completed");
-    let (verdict, rel) = match (own, fixed) {
-        (Some(a), Some(b)) if b > 0.0 => (
-            if a <= b {
-                Verdict::Holds
-            } else {
-                Verdict::Fails
-            },
-            format!("{:+.3e}", (a - b) / b),
-        ),
-        _ => (Verdict::NotApplicable, "n/a".into()),
-    };
-    Some(ClaimRow {
-        claim: "learning never makes it worse: the learning run's PP cost <= its initial weights' as a fixed policy".into(),
-        paper: "implied: policy iteration improves on an admissible start".into(),
-        suite: suite.into(),
-        measured: format!(
-            "learning run {} vs W0 fixed {} (relative difference {rel}) (rule: completed runs, <=)",
-            fmt_opt(own, ""),
-            fmt_opt(fixed, ""),
-        ),
-        verdict,
-        figure: format!("[weights]({suite}/weights.png)"),
-    })
-}
-
-/// Suites whose final policy is checked in the claims table, in order.
-pub const FINAL_POLICY_SUITES: [&str; 4] = ["otcp", "pp", "pp-robust", "pp-converged"];
-
-/// All claims, for the literal and the working pair of suites.
-pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
-    let get = |s: &str| metrics.get(s);
-    let mut rows = Vec::new();
-    for (otcp, pp) in [("otcp-paper", "pp-paper"), ("otcp", "pp")] {
-        if get(otcp).is_none() && get(pp).is_none() {
-            continue;
-        }
-        rows.push(convergence_claim("OTCP", 40.0, otcp, get(otcp)));
-        rows.push(precise_claim(otcp, get(otcp)));
-        rows.push(convergence_claim("PP-OTCP", 50.0, pp, get(pp)));
-        rows.push(funnel_claim(pp, get(pp)));
-        rows.push(quadratic_violates_claim(otcp, get(otcp)));
-    }
-    for suite in FINAL_POLICY_SUITES {
-        if let Some(row) = get(suite).and_then(|m| final_policy_claim(suite, m)) {
-            rows.push(row);
-        }
-        if let Some(row) = get(suite).and_then(|m| learning_not_worse_claim(suite, m)) {
-            rows.push(row);
-        }
-    }
-    rows
 }
 
 /// The basis pre-flight of every learning suite (SPEC §12).
@@ -923,71 +563,6 @@ mod tests {
     }
 
     #[test]
-    fn a_missing_key_is_not_applicable_never_false() {
-        let mut pp = suite("completed", true, 30.0, [0.5; 4]);
-        pp.as_object_mut()
-            .expect("an object")
-            .remove("first_violation_time_s");
-        let mut m = BTreeMap::new();
-        m.insert("pp".to_string(), pp);
-        let rows = claims(&m);
-        let funnel = rows
-            .iter()
-            .find(|r| r.claim.contains("stays inside"))
-            .expect("the funnel claim");
-        assert_eq!(funnel.verdict, Verdict::NotApplicable);
-        assert!(
-            funnel.measured.contains("first_violation_time_s"),
-            "{}",
-            funnel.measured
-        );
-    }
-
-    #[test]
-    fn verdicts_follow_the_numbers() {
-        let mut m = BTreeMap::new();
-        m.insert(
-            "otcp".to_string(),
-            suite("completed", true, 30.0, [1.5, 1.2, 0.5, 0.5]),
-        );
-        m.insert(
-            "pp".to_string(),
-            suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]),
-        );
-        let rows = claims(&m);
-        let v: Vec<Verdict> = rows.iter().map(|r| r.verdict).collect();
-        assert_eq!(
-            v,
-            vec![
-                Verdict::Holds, // OTCP converges by 40 s
-                Verdict::Holds, // precise
-                Verdict::Fails, // PP does not converge
-                Verdict::Holds, // funnel kept
-                Verdict::Holds, // quadratic violates e1, e2
-            ]
-        );
-        let text = render(&m, "header", None, &[]);
-        assert!(text.contains("| **fails** |"));
-    }
-
-    #[test]
-    fn a_failed_run_fails_its_claims() {
-        let mut m = BTreeMap::new();
-        let mut pp = suite("barrier_crossed", false, 1.0, [0.9, 0.4, 0.3, 1.0]);
-        pp["failure"] = json!({"kind": "barrier_crossed", "time_s": 0.8, "message": "e4"});
-        m.insert("pp-paper".to_string(), pp);
-        let rows = claims(&m);
-        assert!(rows
-            .iter()
-            .filter(|r| r.suite == "pp-paper")
-            .all(|r| r.verdict == Verdict::Fails));
-        assert!(rows
-            .iter()
-            .filter(|r| r.suite == "otcp-paper")
-            .all(|r| r.verdict == Verdict::NotApplicable));
-    }
-
-    #[test]
     fn the_comparison_ranks_on_the_shared_cost() {
         let mut m = BTreeMap::new();
         let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
@@ -1006,10 +581,10 @@ mod tests {
         assert!(text.contains("| n/a |"));
     }
 
-    /// SPEC §12: the final-policy claim follows the check's numbers; every learning run and
-    /// every tried configuration gets a row of the table, a failed one too.
+    /// SPEC §12: every learning run and every tried configuration gets a row of the table, a
+    /// failed one too (the claims' verdicts are `experiment::claims`' tests).
     #[test]
-    fn the_final_policy_claim_and_the_configurations_table_follow_the_numbers() {
+    fn the_configurations_table_has_every_configuration() {
         let mut m = BTreeMap::new();
         let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
         pp["comparison_cost_integral"] = json!(0.9);
@@ -1025,16 +600,6 @@ mod tests {
         m.insert("pp".to_string(), pp);
         m.insert("pp-converged".to_string(), conv);
         m.insert("baseline-lqr".to_string(), lqr);
-        let rows = claims(&m);
-        let fp: Vec<(&str, Verdict)> = rows
-            .iter()
-            .filter(|r| r.claim.starts_with("the learned policy keeps the funnel"))
-            .map(|r| (r.suite.as_str(), r.verdict))
-            .collect();
-        assert_eq!(
-            fp,
-            vec![("pp", Verdict::Fails), ("pp-converged", Verdict::Holds)]
-        );
         let crashed = json!({"status": "barrier_crossed", "t_end_s": 35.5, "converged": false,
             "max_funnel_ratio": [0.5, 0.4, 0.2, 1.0], "config": {"basis": {"kind": "quadratic_e"}}});
         let table = configurations_table(&m, &[("tried one".into(), crashed)]).unwrap_or_default();

@@ -14,7 +14,8 @@
 //!   run on rayon's pool, its rows in [`runs`]; [`gather`] reads the runs of a batch back into a
 //!   sweep's rows.
 //! - [`memory`]: a scenario run without writing anything (the Python package's path).
-//! - [`check`]: the pinned results of `reproduce --check`.
+//! - [`check`]: the pinned results of `reproduce --check`; [`claims`] the paper's claims with
+//!   a verdict each, computed on the typed metrics.
 //! - [`output`]: staged, locked output folders (SPEC §14).
 //!
 //! Nothing here parses a command line, draws a progress bar or a figure: progress goes through
@@ -22,6 +23,7 @@
 //! caller (`xtask` draws bars and figures; the Python package neither).
 
 pub mod check;
+pub mod claims;
 pub mod deviations;
 pub mod figures;
 pub mod gather;

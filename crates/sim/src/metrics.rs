@@ -94,9 +94,11 @@ impl MetricsSettings {
 pub struct SettlingTimes {
     /// Threshold `|e| < 1e-2`.
     #[serde(rename = "1e-2")]
+    #[serde(deserialize_with = "Option::deserialize")]
     pub below_1e_2: Option<f64>,
     /// Threshold `|e| < 1e-3`.
     #[serde(rename = "1e-3")]
+    #[serde(deserialize_with = "Option::deserialize")]
     pub below_1e_3: Option<f64>,
 }
 
@@ -109,10 +111,13 @@ pub struct Failure {
     pub time_s: f64,
     /// 1-based component (`e_i` → `i` for `error_barrier`, `x_ri` → `i` for
     /// `reference_barrier`, `W_i` / `x_i` for `diverged`); `null` where none applies.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub index: Option<usize>,
     /// Offending value (`null` if not finite).
+    #[serde(deserialize_with = "Option::deserialize")]
     pub value: Option<f64>,
     /// The bound it reached (`null` where none applies).
+    #[serde(deserialize_with = "Option::deserialize")]
     pub bound: Option<f64>,
     /// Human-readable statement.
     pub message: String,
@@ -142,6 +147,7 @@ pub struct BufferMetrics {
     /// Swaps made by the recorder.
     pub swaps: usize,
     /// First trace time at which `rank_bbt >= required_rank`, if ever.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub full_rank_time_s: Option<f64>,
     /// Largest `rank_bbt` seen at the trace instants.
     pub max_rank_bbt: usize,
@@ -156,10 +162,12 @@ pub struct FinalPolicyCheck {
     /// `status` of the fixed-policy run (as [`Metrics::status`]).
     pub status: String,
     /// First sample with a funnel ratio `>= 1`, or `None`.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub first_violation_time_s: Option<f64>,
     /// `max_t |e_i| / (alpha_i rho_i(t))` per component.
     pub max_funnel_ratio: Vec<f64>,
     /// `∫ Θ dt` of the ranking cost (`None` past a barrier, as for every run).
+    #[serde(deserialize_with = "Option::deserialize")]
     pub comparison_cost_integral: Option<f64>,
 }
 
@@ -187,12 +195,17 @@ impl FinalPolicyCheck {
 
 /// The metrics of one run; field names are the `metrics.json` keys (the xtask adds `suite`,
 /// `config`, `deviations`, `preflight`, `wall_time_s`).
+///
+/// Reading it back requires every key, also those whose value may be `null` (as in every
+/// struct of this module): `first_violation_time_s: null` means "no violation", an absent key
+/// "not measured", and the two must not be confused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// `completed`, `diverged`, `barrier_crossed`, `infeasible`, `step_too_large`,
     /// `control_undefined`.
     pub status: String,
     /// What ended the run early.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub failure: Option<Failure>,
     /// Time (s) the run ended (the horizon when completed, the failure time otherwise).
     pub t_end_s: f64,
@@ -213,12 +226,16 @@ pub struct Metrics {
     /// `|W(T) − W(0)|`.
     pub weight_change_norm: f64,
     /// See the module docs.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub convergence_time_s: Option<f64>,
     /// See the module docs.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub convergence_time_paper_s: Option<f64>,
     /// See the module docs.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub wdot_norm_last_1s: Option<f64>,
     /// RMS of `Theta_l + Wᵀ Y_l` over the stored points with the final `W`.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub hjb_residual_rms: Option<f64>,
     /// Completed, `convergence_time_s < 0.8 T`, `wdot_norm_last_1s < 1e-4`,
     /// `hjb_residual_rms < 1e-3` (the defaults of [`MetricsSettings`]).
@@ -226,8 +243,10 @@ pub struct Metrics {
     /// `max_t |e_i| / (alpha_i rho_i(t))`, N numbers (metrics funnel).
     pub max_funnel_ratio: Vec<f64>,
     /// The same over `t >= 10 s`.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub max_funnel_ratio_after_10s: Option<Vec<f64>>,
     /// First sample with a ratio `>= 1`.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub first_violation_time_s: Option<f64>,
     /// See the module docs.
     pub settling_time_s: SettlingTimes,
@@ -239,12 +258,15 @@ pub struct Metrics {
     /// `control_energy` for every controller of the reproduction).
     pub feedback_energy: f64,
     /// `∫ Theta dt` of the loop's own running cost; `null` when undefined somewhere.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub cost_integral: Option<f64>,
     /// `∫ Θ_cmp dt` of the settings' comparison cost (the PP cost of the `pp` suite in the
     /// reproduction), trapezoid on every step; `null` when no comparison cost is set or it is
     /// undefined somewhere on the run (a barrier crossed).
+    #[serde(deserialize_with = "Option::deserialize")]
     pub comparison_cost_integral: Option<f64>,
     /// Buffer diagnostics, `null` without a buffer.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub buffer: Option<BufferMetrics>,
 }
 
