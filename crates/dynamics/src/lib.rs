@@ -64,7 +64,8 @@
 //! **\[R4\]** The paper writes `y` as a function of `t`; the method needs the autonomous
 //! generator `y(x_r)` (the auxiliary state `eta = [e; x_r]` evolves without explicit time).
 //! [`PaperReference`] returns the closed form from [`Reference::x_r`] (the default) and the
-//! linear oscillator from [`Reference::y`]; integrating `y` with [`rk4_reference`] reproduces
+//! linear oscillator from [`PaperReference::y`] (its [`Reference::rate`] at any time);
+//! integrating `y` with [`rk4_reference`] reproduces
 //! the closed form.
 //!
 //! # Linear known-answer problems (SPEC §8)

@@ -41,9 +41,8 @@ impl Sine {
 ///
 /// all in closed form (no matrix exponential, no integration). With two or more distinct
 /// frequencies on a joint, `ẋ_r` is not a function of `x_r` alone (the generator would need
-/// one oscillator per term), so this reference overrides [`Reference::rate`] with the closed
-/// form at the time `t` and is **not autonomous**: [`Reference::y`] has no meaning here and
-/// returns NaN (every evaluation in the workspace goes through `rate`).
+/// one oscillator per term), so its [`Reference::rate`] is the closed form at the time `t`
+/// and it is **not autonomous**: it has no time-free generator `y(x_r)`.
 ///
 /// What that means for the learned controller: the critic approximates `V(eta)` on
 /// `eta = [e; x_r]`, but with this reference the future of `eta` is not determined by `eta`
@@ -163,12 +162,6 @@ impl<const N: usize> Reference<N> for SumOfSines<N> {
             x[n + j] = qd;
         }
         x
-    }
-
-    /// Not defined: the reference is not autonomous. NaN, so that a caller that forgets the
-    /// time gets a non-finite result rather than a wrong one.
-    fn y(&self, _x_r: &SVector<f64, N>) -> SVector<f64, N> {
-        SVector::from_element(f64::NAN)
     }
 
     /// `ẋ_r(t) = [q̇_r(t); q̈_r(t)]` in closed form (`x_r` unused).

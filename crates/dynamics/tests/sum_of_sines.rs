@@ -62,12 +62,6 @@ fn rk4_of_the_rate_reproduces_the_closed_form() -> Result<(), Error> {
     Ok(())
 }
 
-#[test]
-fn the_generator_is_not_defined() {
-    let r = two_by_two();
-    assert!(r.y(&r.x_r(1.0)).iter().all(|v| v.is_nan()));
-}
-
 fn err_of(joints: Vec<Vec<Sine>>) -> (String, f64) {
     match SumOfSines::<4>::new(joints) {
         Err(Error::InvalidParameter { name, value, .. }) => (name, value),

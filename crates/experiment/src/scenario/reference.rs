@@ -188,7 +188,7 @@ impl Reference<4> for ScenarioReference {
         }
     }
 
-    fn y(&self, x_r: &SVector<f64, 4>) -> SVector<f64, 4> {
+    fn rate(&self, _t: f64, x_r: &SVector<f64, 4>) -> SVector<f64, 4> {
         match self {
             ScenarioReference::Paper(p) => p.y(x_r),
             ScenarioReference::Sinusoids { omega: w, .. } => {
