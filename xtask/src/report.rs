@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 
 use experiment::claims::claims;
 use serde_json::Value;
+use sim::Status;
 
 fn num(v: &Value, key: &str) -> Option<f64> {
     v.get(key).and_then(Value::as_f64)
@@ -22,8 +23,17 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
 
 pub use experiment::sig;
 
-fn status(m: &Value) -> &str {
+/// `status` as written, for the report's text (`missing` when absent).
+fn status_str(m: &Value) -> &str {
     m.get("status").and_then(Value::as_str).unwrap_or("missing")
+}
+
+/// Whether the run completed: its `status` is [`Status::Completed`] (an absent status, or one
+/// that is none of [`Status`]'s values, is not).
+fn completed(m: &Value) -> bool {
+    m.get("status")
+        .and_then(|s| serde_json::from_value::<Status>(s.clone()).ok())
+        == Some(Status::Completed)
 }
 
 fn ratios(m: &Value, key: &str) -> Vec<f64> {
@@ -162,8 +172,8 @@ fn configuration_row(label: &str, m: &Value, lqr_cost: Option<f64>) -> String {
         law.map_or_else(|| "-".into(), law_summary)
     );
     let r = ratios(m, "max_funnel_ratio");
-    let st = status(m);
-    let cost = num(m, "comparison_cost_integral").filter(|_| st == "completed");
+    let st = status_str(m);
+    let cost = num(m, "comparison_cost_integral").filter(|_| completed(m));
     let rel = match (cost, lqr_cost) {
         (Some(c), Some(l)) if l > 0.0 => sig(c / l),
         _ => "n/a".into(),
@@ -215,7 +225,7 @@ fn configuration_row(label: &str, m: &Value, lqr_cost: Option<f64>) -> String {
         escape(&law_text),
         escape(&compact(ctl.and_then(|c| c.get("initial_weights")))),
         m.get("converged").and_then(Value::as_bool).unwrap_or(false),
-        if st == "completed" {
+        if completed(m) {
             String::new()
         } else {
             format!(" ({st} at {} s)", fmt_opt(num(m, "t_end_s"), ""))
@@ -307,15 +317,15 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
                 .and_then(|s| s.get(k))
                 .and_then(Value::as_f64)
         };
-        let st = status(m);
+        let st = status_str(m);
         // A run that ended early integrated its cost over a shorter horizon: not comparable.
-        let cost = ranking_cost(m).filter(|_| st == "completed");
+        let cost = ranking_cost(m).filter(|_| completed(m));
         let rel = match (cost, lqr_cost) {
             (Some(c), Some(l)) if l > 0.0 => sig(c / l),
-            _ if st != "completed" => "n/a (ended early)".into(),
+            _ if !completed(m) => "n/a (ended early)".into(),
             _ => "n/a".into(),
         };
-        let status_text = if st == "completed" {
+        let status_text = if completed(m) {
             st.to_string()
         } else {
             format!("{st} at {} s", fmt_opt(num(m, "t_end_s"), ""))
@@ -479,7 +489,7 @@ pub fn render(
         let _ = writeln!(
             out,
             "| `{name}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            status(m),
+            status_str(m),
             fmt_opt(num(m, "t_end_s"), ""),
             escape(&failure_text(m)),
             fmt_opt(num(m, "convergence_time_s"), ""),

@@ -93,7 +93,7 @@ enum Input<'a> {
 }
 
 fn completed(m: &sim::Metrics) -> bool {
-    m.status == "completed"
+    m.status.is_completed()
 }
 
 fn fmt_opt(x: Option<f64>, unit: &str) -> String {
@@ -408,19 +408,20 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
 mod tests {
     use super::*;
     use serde_json::json;
+    use sim::Status;
 
     /// A whole `metrics.json` object of a suite (every key of [`SuiteMetrics`]).
-    fn suite(status: &str, converged: bool, tc: f64, ratios: [f64; 4]) -> Value {
+    fn suite(status: Status, converged: bool, tc: f64, ratios: [f64; 4]) -> Value {
         let violated = ratios.iter().any(|r| *r >= 1.0);
         let m = sim::Metrics {
-            status: status.into(),
+            status,
             failure: None,
             t_end_s: 100.0,
             steps: 100_000,
             dt: 1e-3,
-            integrator: "rk4".into(),
-            replay: Some("reevaluated".into()),
-            recorder: Some("svmax".into()),
+            integrator: sim::Integrator::Rk4,
+            replay: Some(critic::Replay::Reevaluated),
+            recorder: Some(sim::Recorder::SvMax),
             final_weights: vec![1.0, 2.0],
             initial_weights: vec![0.0, 0.0],
             weight_change_norm: 5f64.sqrt(),
@@ -456,7 +457,7 @@ mod tests {
 
     #[test]
     fn a_whole_metrics_object_reads_back_as_written() {
-        let v = suite("completed", true, 30.0, [0.5; 4]);
+        let v = suite(Status::Completed, true, 30.0, [0.5; 4]);
         let m = SuiteMetrics::from_json(&v).expect("reads");
         assert_eq!(
             serde_json::to_value(&m.run)
@@ -480,7 +481,7 @@ mod tests {
             "initial_policy_check",
             "settling_time_s",
         ] {
-            let mut pp = suite("completed", true, 30.0, [0.5; 4]);
+            let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
             pp.as_object_mut().expect("an object").remove(key);
             let rows = claims(&one("pp", pp));
             assert!(!rows.is_empty());
@@ -490,7 +491,7 @@ mod tests {
             }
         }
         // Nested keys too: a failure without `time_s`.
-        let mut pp = suite("barrier_crossed", false, 1.0, [0.9, 0.4, 0.3, 1.0]);
+        let mut pp = suite(Status::BarrierCrossed, false, 1.0, [0.9, 0.4, 0.3, 1.0]);
         pp["failure"] = json!({"kind": "error_barrier", "index": 4, "value": 1.0, "bound": 1.0, "message": "e4"});
         let rows = claims(&one("pp", pp));
         let funnel = rows
@@ -501,9 +502,29 @@ mod tests {
         assert!(funnel.measured.contains("time_s"), "{}", funnel.measured);
     }
 
+    /// A status that is none of `sim::Status`'s values (not written by this program) makes
+    /// the suite unreadable, with serde's message naming it: no claim reads it as completed or
+    /// not.
+    #[test]
+    fn an_unknown_status_is_not_applicable_and_named() {
+        let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
+        pp["status"] = json!("finished");
+        let rows = claims(&one("pp", pp));
+        let on_pp: Vec<_> = rows.iter().filter(|r| r.suite == "pp").collect();
+        assert!(!on_pp.is_empty());
+        for r in on_pp {
+            assert_eq!(r.verdict, Verdict::NotApplicable, "{r:?}");
+            assert!(
+                r.measured.contains("unknown variant `finished`"),
+                "{}",
+                r.measured
+            );
+        }
+    }
+
     #[test]
     fn a_value_of_the_wrong_type_is_not_applicable() {
-        let mut pp = suite("completed", true, 30.0, [0.5; 4]);
+        let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
         pp["converged"] = json!("yes");
         let rows = claims(&one("pp", pp));
         let conv = rows
@@ -516,10 +537,13 @@ mod tests {
 
     #[test]
     fn verdicts_follow_the_numbers() {
-        let mut m = one("otcp", suite("completed", true, 30.0, [1.5, 1.2, 0.5, 0.5]));
+        let mut m = one(
+            "otcp",
+            suite(Status::Completed, true, 30.0, [1.5, 1.2, 0.5, 0.5]),
+        );
         m.insert(
             "pp".into(),
-            suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]),
+            suite(Status::Completed, false, 90.0, [0.5, 0.4, 0.3, 0.6]),
         );
         let v: Vec<Verdict> = claims(&m).iter().map(|r| r.verdict).collect();
         assert_eq!(
@@ -533,10 +557,13 @@ mod tests {
             ]
         );
         // Converged after the paper's time fails; a ratio at 1 breaks the funnel.
-        let mut m = one("otcp", suite("completed", true, 45.0, [0.9, 1.2, 0.5, 0.5]));
+        let mut m = one(
+            "otcp",
+            suite(Status::Completed, true, 45.0, [0.9, 1.2, 0.5, 0.5]),
+        );
         m.insert(
             "pp".into(),
-            suite("completed", true, 20.0, [0.5, 0.4, 0.3, 1.0]),
+            suite(Status::Completed, true, 20.0, [0.5, 0.4, 0.3, 1.0]),
         );
         let v: Vec<Verdict> = claims(&m).iter().map(|r| r.verdict).collect();
         assert_eq!(
@@ -553,7 +580,7 @@ mod tests {
 
     #[test]
     fn a_failed_run_fails_its_claims() {
-        let mut pp = suite("barrier_crossed", false, 1.0, [0.9, 0.4, 0.3, 1.0]);
+        let mut pp = suite(Status::BarrierCrossed, false, 1.0, [0.9, 0.4, 0.3, 1.0]);
         pp["failure"] = json!({"kind": "error_barrier", "time_s": 0.8, "index": 4,
             "value": 0.2, "bound": 0.2, "message": "e4"});
         let rows = claims(&one("pp-paper", pp));
@@ -577,7 +604,7 @@ mod tests {
     /// that the quadratic cost leaves it.
     #[test]
     fn an_early_end_below_the_funnel_decides_nothing() {
-        let otcp = suite("step_too_large", false, 1.0, [0.9, 0.4, 0.3, 0.1]);
+        let otcp = suite(Status::StepTooLarge, false, 1.0, [0.9, 0.4, 0.3, 0.1]);
         let rows = claims(&one("otcp", otcp));
         let q = rows
             .iter()
@@ -594,17 +621,17 @@ mod tests {
             json!({"status": "completed", "first_violation_time_s": first,
                 "max_funnel_ratio": [r0, 0.4, 0.3, 0.6], "comparison_cost_integral": cost})
         };
-        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        let mut pp = suite(Status::Completed, false, 90.0, [0.5, 0.4, 0.3, 0.6]);
         pp["final_policy_check"] = check(Some(2.5), 1.2, None);
         pp["initial_policy_check"] = check(None, 0.5, Some(0.8));
-        let mut conv = suite("completed", true, 20.0, [0.5, 0.4, 0.3, 0.6]);
+        let mut conv = suite(Status::Completed, true, 20.0, [0.5, 0.4, 0.3, 0.6]);
         conv["final_policy_check"] = check(None, 0.5, Some(0.91));
         conv["initial_policy_check"] = check(None, 0.5, Some(0.95));
         let mut m = one("pp", pp);
         m.insert("pp-converged".into(), conv);
         m.insert(
             "otcp".into(),
-            suite("completed", true, 30.0, [1.5, 1.2, 0.5, 0.5]),
+            suite(Status::Completed, true, 30.0, [1.5, 1.2, 0.5, 0.5]),
         );
         let rows = claims(&m);
         let policy: Vec<(&str, bool, Verdict)> = rows

@@ -70,7 +70,7 @@ pub struct Gathered {
     /// Runs listed in `runs.csv` without a `metrics.json`: `(run, name)`.
     pub missing: Vec<(usize, String)>,
     /// Finished runs whose status is not `completed`: `(run, name, status)`.
-    pub failed: Vec<(usize, String, String)>,
+    pub failed: Vec<(usize, String, sim::Status)>,
     /// The folder written.
     pub out: PathBuf,
 }
@@ -242,11 +242,8 @@ pub fn result_from_metrics(
         seed,
         varied,
         drawn,
-        status: m
-            .get("status")
-            .and_then(Value::as_str)
-            .context("metrics without status")?
-            .to_string(),
+        status: serde_json::from_value(m.get("status").context("metrics without status")?.clone())
+            .context("metrics.json: status")?,
         t_end_s: num("t_end_s").context("metrics without t_end_s")?,
         first_violation_time_s: num("first_violation_time_s"),
         max_funnel_ratio: largest.map(|(_, v)| v),
@@ -333,12 +330,12 @@ pub fn gather(args: &Args) -> Result<Gathered> {
             &m,
         )?);
     }
-    let failed: Vec<(usize, String, String)> = results
+    let failed: Vec<(usize, String, sim::Status)> = results
         .iter()
-        .filter(|r| r.status != "completed")
+        .filter(|r| !r.status.is_completed())
         .map(|r| {
             let name = listed[r.run - 1].name().to_string();
-            (r.run, name, r.status.clone())
+            (r.run, name, r.status)
         })
         .collect();
 

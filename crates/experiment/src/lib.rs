@@ -52,9 +52,9 @@ pub enum Finished {
 }
 
 impl Finished {
-    /// `Completed` iff every status is `"completed"`.
-    pub fn of<'a>(statuses: impl IntoIterator<Item = &'a str>) -> Self {
-        if statuses.into_iter().all(|s| s == "completed") {
+    /// `Completed` iff every status is [`sim::Status::Completed`].
+    pub fn of(statuses: impl IntoIterator<Item = sim::Status>) -> Self {
+        if statuses.into_iter().all(sim::Status::is_completed) {
             Finished::Completed
         } else {
             Finished::NotAllCompleted

@@ -45,7 +45,7 @@ pub struct StudyRun {
     /// Draw index.
     pub draw: usize,
     /// Status of the run.
-    pub status: String,
+    pub status: sim::Status,
     /// Whether the funnel was kept over the whole horizon.
     pub kept: bool,
     /// First time the funnel was left (a learner's run ends there).
@@ -218,13 +218,13 @@ pub fn run(
                 .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             pb.inc(1);
             let m = &run.metrics;
-            let kept = m.status == "completed" && m.first_violation_time_s.is_none();
+            let kept = m.status.is_completed() && m.first_violation_time_s.is_none();
             Ok(StudyRun {
                 controller: name.into(),
                 level,
                 noise,
                 draw: k,
-                status: m.status.clone(),
+                status: m.status,
                 kept,
                 first_violation_s: m.first_violation_time_s.or(if kept {
                     None

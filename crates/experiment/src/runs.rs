@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 use serde_json::Value;
-use sim::TraceRow;
+use sim::{Status, TraceRow};
 
 /// One `--vary`: a key and its values.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,7 +27,7 @@ pub struct RunResult {
     /// Drawn values.
     pub drawn: Vec<(String, f64)>,
     /// `status` of metrics.json.
-    pub status: String,
+    pub status: Status,
     /// `t_end_s`.
     pub t_end_s: f64,
     /// `first_violation_time_s`.
@@ -52,16 +52,16 @@ impl RunResult {
     /// Completed without a funnel violation.
     #[must_use]
     pub fn keeps_funnel(&self) -> bool {
-        self.status == "completed" && self.first_violation_time_s.is_none()
+        self.status.is_completed() && self.first_violation_time_s.is_none()
     }
 
     /// When the funnel was lost: the first violation, else the end of a run that ended early
     /// (a learner's run ends at the barrier crossing), else infinity.
     #[must_use]
     pub fn failure_time(&self) -> f64 {
-        match (self.first_violation_time_s, self.status.as_str()) {
+        match (self.first_violation_time_s, self.status) {
             (Some(t), _) => t,
-            (None, "completed") => f64::INFINITY,
+            (None, Status::Completed) => f64::INFINITY,
             (None, _) => self.t_end_s,
         }
     }

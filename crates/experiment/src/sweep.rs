@@ -408,7 +408,7 @@ pub fn run_one(p: &PlannedRun) -> Result<RunResult> {
         seed: p.seed,
         varied: p.varied.clone(),
         drawn: p.drawn.clone(),
-        status: m.status.clone(),
+        status: m.status,
         t_end_s: m.t_end_s,
         first_violation_time_s: m.first_violation_time_s,
         max_funnel_ratio: largest.map(|(_, v)| *v),
@@ -494,7 +494,7 @@ pub struct Summary {
     /// `kept_funnel / runs`.
     pub keep_rate: f64,
     /// Runs by status.
-    pub statuses: Vec<(String, usize)>,
+    pub statuses: Vec<(sim::Status, usize)>,
     /// The run with the largest max funnel ratio.
     pub worst: Option<RunResult>,
     /// Median of the max funnel ratios.
@@ -523,11 +523,11 @@ pub fn summarise(
     wall: f64,
 ) -> Summary {
     let kept = results.iter().filter(|r| r.keeps_funnel()).count();
-    let mut statuses: Vec<(String, usize)> = Vec::new();
+    let mut statuses: Vec<(sim::Status, usize)> = Vec::new();
     for r in results {
         match statuses.iter_mut().find(|(s, _)| *s == r.status) {
             Some((_, n)) => *n += 1,
-            None => statuses.push((r.status.clone(), 1)),
+            None => statuses.push((r.status, 1)),
         }
     }
     // The worst case: the earliest failure if any run lost the funnel, else the largest

@@ -32,10 +32,10 @@ mod trace;
 pub use error::{Error, Result};
 pub use io::{write_bytes_atomic, write_json_atomic};
 pub use metrics::{
-    BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, MetricsSettings,
-    SettlingTimes,
+    BufferMetrics, Failure, FailureKind, FinalPolicyCheck, Integrator, Metrics, MetricsRecorder,
+    MetricsSettings, Recorder, SettlingTimes,
 };
-pub use outcome::Outcome;
+pub use outcome::{Outcome, Status};
 pub use run::{failure_of, metrics_funnel_for, preflight_for, simulate, Observer, Run};
 pub use settings::{ComparisonCost, MeasurementNoise, SimSettings, DEFAULT_DT, FINE_DT};
 pub use trace::{trace_csv, trace_csv_sized, trace_header, write_trace_csv, TraceRow};

@@ -18,7 +18,11 @@
 //! - `rms_error_last_20s`: `sqrt(mean |e|²)` over the samples with `t >= T − 20`.
 //! - `control_energy = ∫ uᵀu dt`, `feedback_energy = ∫ μᵀμ dt` (`μ = u − ν`), `cost_integral = ∫ Theta dt` (`null` once Theta is undefined).
 
+use std::fmt;
+
 use serde::{Deserialize, Serialize};
+
+use crate::outcome::Status;
 
 /// Thresholds of `settling_time_s`.
 pub const SETTLING_THRESHOLDS: [f64; 2] = [1e-2, 1e-3];
@@ -102,11 +106,126 @@ pub struct SettlingTimes {
     pub below_1e_3: Option<f64>,
 }
 
+/// `failure.kind` of `metrics.json`: what ended the run early. Serialised as the strings of
+/// [`FailureKind::as_str`]; an unknown string is refused on reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureKind {
+    /// `error_barrier`: a tracking error reached its funnel (crossed, or at the start).
+    ErrorBarrier,
+    /// `reference_barrier`: the reference reached its barrier (crossed, or at the start).
+    ReferenceBarrier,
+    /// `diverged`: a state, weight or input became non-finite or too large.
+    Diverged,
+    /// `step_too_large`: the critic law is too stiff for the step.
+    StepTooLarge,
+    /// `control_undefined`: the control law is undefined (outside its own funnel).
+    ControlUndefined,
+}
+
+impl FailureKind {
+    /// Every kind, in the order of the enum.
+    pub const ALL: [FailureKind; 5] = [
+        FailureKind::ErrorBarrier,
+        FailureKind::ReferenceBarrier,
+        FailureKind::Diverged,
+        FailureKind::StepTooLarge,
+        FailureKind::ControlUndefined,
+    ];
+
+    /// The string written to `metrics.json` (its serde form).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FailureKind::ErrorBarrier => "error_barrier",
+            FailureKind::ReferenceBarrier => "reference_barrier",
+            FailureKind::Diverged => "diverged",
+            FailureKind::StepTooLarge => "step_too_large",
+            FailureKind::ControlUndefined => "control_undefined",
+        }
+    }
+}
+
+/// `integrator` of `metrics.json`: the integration scheme ([`crate::simulate`] has one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// `rk4`: fixed-step classical Runge–Kutta of order 4 on `[x; W]` (SPEC §5).
+    Rk4,
+}
+
+impl Integrator {
+    /// Every integrator.
+    pub const ALL: [Integrator; 1] = [Integrator::Rk4];
+
+    /// The string written to `metrics.json` (its serde form).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Integrator::Rk4 => "rk4",
+        }
+    }
+}
+
+/// `recorder` of `metrics.json`: the buffer's recording rule by kind, without its parameters
+/// (those are in the run's `config`). Not [`critic::RecorderKind`], whose serde form carries
+/// the parameters (`{"sv_max": {"eps_new": 0.1}}`); `From<&critic::RecorderKind>` maps one to
+/// the other. Serialised as the strings of [`Recorder::as_str`]; an unknown string is refused
+/// on reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Recorder {
+    /// `svmax`: [`critic::RecorderKind::SvMax`].
+    #[serde(rename = "svmax")]
+    SvMax,
+    /// `svmax-rank`: [`critic::RecorderKind::SvMaxRank`].
+    #[serde(rename = "svmax-rank")]
+    SvMaxRank,
+    /// `schedule`: [`critic::RecorderKind::Schedule`].
+    #[serde(rename = "schedule")]
+    Schedule,
+}
+
+impl Recorder {
+    /// Every recorder, in the order of the enum.
+    pub const ALL: [Recorder; 3] = [Recorder::SvMax, Recorder::SvMaxRank, Recorder::Schedule];
+
+    /// The string written to `metrics.json` (its serde form).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Recorder::SvMax => "svmax",
+            Recorder::SvMaxRank => "svmax-rank",
+            Recorder::Schedule => "schedule",
+        }
+    }
+}
+
+impl From<&critic::RecorderKind> for Recorder {
+    fn from(r: &critic::RecorderKind) -> Self {
+        match r {
+            critic::RecorderKind::SvMax { .. } => Recorder::SvMax,
+            critic::RecorderKind::SvMaxRank { .. } => Recorder::SvMaxRank,
+            critic::RecorderKind::Schedule { .. } => Recorder::Schedule,
+        }
+    }
+}
+
+macro_rules! display_as_str {
+    ($($t:ty),*) => {$(
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    )*};
+}
+display_as_str!(FailureKind, Integrator, Recorder);
+
 /// `failure` of `metrics.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Failure {
     /// `error_barrier`, `reference_barrier`, `diverged`, `step_too_large`, `control_undefined`.
-    pub kind: String,
+    pub kind: FailureKind,
     /// Time (s).
     pub time_s: f64,
     /// 1-based component (`e_i` → `i` for `error_barrier`, `x_ri` → `i` for
@@ -160,7 +279,7 @@ pub struct BufferMetrics {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinalPolicyCheck {
     /// `status` of the fixed-policy run (as [`Metrics::status`]).
-    pub status: String,
+    pub status: Status,
     /// First sample with a funnel ratio `>= 1`, or `None`.
     #[serde(deserialize_with = "Option::deserialize")]
     pub first_violation_time_s: Option<f64>,
@@ -176,7 +295,7 @@ impl FinalPolicyCheck {
     #[must_use]
     pub fn of(m: &Metrics) -> Self {
         Self {
-            status: m.status.clone(),
+            status: m.status,
             first_violation_time_s: m.first_violation_time_s,
             max_funnel_ratio: m.max_funnel_ratio.clone(),
             comparison_cost_integral: m.comparison_cost_integral,
@@ -187,7 +306,7 @@ impl FinalPolicyCheck {
     /// violation.
     #[must_use]
     pub fn keeps_funnel(&self) -> bool {
-        self.status == "completed"
+        self.status.is_completed()
             && self.first_violation_time_s.is_none()
             && self.max_funnel_ratio.iter().all(|r| *r < 1.0)
     }
@@ -203,7 +322,7 @@ impl FinalPolicyCheck {
 pub struct Metrics {
     /// `completed`, `diverged`, `barrier_crossed`, `infeasible`, `step_too_large`,
     /// `control_undefined`.
-    pub status: String,
+    pub status: Status,
     /// What ended the run early.
     #[serde(deserialize_with = "Option::deserialize")]
     pub failure: Option<Failure>,
@@ -214,11 +333,12 @@ pub struct Metrics {
     /// Step (s).
     pub dt: f64,
     /// `rk4`.
-    pub integrator: String,
-    /// `frozen` / `reevaluated`, `null` without a buffer.
-    pub replay: Option<String>,
+    pub integrator: Integrator,
+    /// `frozen` / `reevaluated` (the serde form of [`critic::Replay`]), `null` without a
+    /// buffer.
+    pub replay: Option<critic::Replay>,
     /// `svmax` / `svmax-rank` / `schedule`, `null` without a buffer.
-    pub recorder: Option<String>,
+    pub recorder: Option<Recorder>,
     /// `W(T)`.
     pub final_weights: Vec<f64>,
     /// `W(0)`.
@@ -532,5 +652,173 @@ impl MetricsRecorder {
             feedback_energy: self.feedback,
             cost_integral: if n == 0 { None } else { self.cost },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The serde form of `value` as a JSON string literal, and `value` read back from it.
+    fn round_trip<T: Serialize + for<'de> Deserialize<'de>>(value: &T) -> (String, T) {
+        let json = serde_json::to_string(value).expect("serialises");
+        let back: T = serde_json::from_str(&json).expect("reads back");
+        (json, back)
+    }
+
+    /// The error of reading `"{text}"` as a `T`.
+    fn refused<T: for<'de> Deserialize<'de> + fmt::Debug>(text: &str) -> String {
+        serde_json::from_str::<T>(&format!("\"{text}\""))
+            .expect_err("an unknown value is refused")
+            .to_string()
+    }
+
+    /// `table` lists every variant (`all`, in order) with its string: each is written as that
+    /// JSON string, displays as it, and reads back as itself.
+    fn check_table<T>(table: &[(T, &str)], all: &[T])
+    where
+        T: Serialize + for<'de> Deserialize<'de> + fmt::Display + fmt::Debug + PartialEq + Copy,
+    {
+        assert_eq!(table.iter().map(|(v, _)| *v).collect::<Vec<_>>(), all);
+        for (v, s) in table {
+            assert_eq!(round_trip(v), (format!("\"{s}\""), *v));
+            assert_eq!(v.to_string(), *s);
+        }
+    }
+
+    /// Every enum of `metrics.json` is written as the string it was written as when the fields
+    /// were `String`s (metrics.json stays byte-identical), and reads back as itself.
+    #[test]
+    fn every_variant_is_written_as_todays_string() {
+        check_table(
+            &[
+                (Status::Completed, "completed"),
+                (Status::Diverged, "diverged"),
+                (Status::BarrierCrossed, "barrier_crossed"),
+                (Status::StepTooLarge, "step_too_large"),
+                (Status::ControlUndefined, "control_undefined"),
+                (Status::Infeasible, "infeasible"),
+            ],
+            &Status::ALL,
+        );
+        check_table(
+            &[
+                (FailureKind::ErrorBarrier, "error_barrier"),
+                (FailureKind::ReferenceBarrier, "reference_barrier"),
+                (FailureKind::Diverged, "diverged"),
+                (FailureKind::StepTooLarge, "step_too_large"),
+                (FailureKind::ControlUndefined, "control_undefined"),
+            ],
+            &FailureKind::ALL,
+        );
+        check_table(&[(Integrator::Rk4, "rk4")], &Integrator::ALL);
+        check_table(
+            &[
+                (Recorder::SvMax, "svmax"),
+                (Recorder::SvMaxRank, "svmax-rank"),
+                (Recorder::Schedule, "schedule"),
+            ],
+            &Recorder::ALL,
+        );
+        for (kind, v) in [
+            (
+                critic::RecorderKind::SvMax { eps_new: 0.1 },
+                Recorder::SvMax,
+            ),
+            (
+                critic::RecorderKind::SvMaxRank {
+                    rank: 17,
+                    eps_new: 0.1,
+                },
+                Recorder::SvMaxRank,
+            ),
+            (
+                critic::RecorderKind::Schedule { period: 0.1 },
+                Recorder::Schedule,
+            ),
+        ] {
+            assert_eq!(Recorder::from(&kind), v);
+        }
+        // `replay` is critic's own enum, whose serde form is the string written before.
+        for (v, s) in [
+            (critic::Replay::Frozen, "frozen"),
+            (critic::Replay::Reevaluated, "reevaluated"),
+        ] {
+            assert_eq!(round_trip(&v), (format!("\"{s}\""), v));
+        }
+    }
+
+    /// Reading back (experiment's `gather`, the report) refuses a value that is none of the
+    /// enum's, with a message that names it.
+    #[test]
+    fn an_unknown_string_is_refused_by_name() {
+        for e in [
+            refused::<Status>("finished"),
+            refused::<FailureKind>("finished"),
+            refused::<Integrator>("finished"),
+            refused::<Recorder>("finished"),
+            refused::<critic::Replay>("finished"),
+        ] {
+            assert!(e.contains("unknown variant `finished`"), "{e}");
+        }
+        // A near miss (the recorder's other spelling) is not accepted either.
+        let e = refused::<Recorder>("svmax_rank");
+        assert!(
+            e.contains("`svmax_rank`") && e.contains("`svmax-rank`"),
+            "{e}"
+        );
+    }
+
+    /// A whole `Metrics` object reads back from its JSON unchanged (the enums included).
+    #[test]
+    fn metrics_read_back_from_their_json() {
+        let m = Metrics {
+            status: Status::BarrierCrossed,
+            failure: Some(Failure {
+                kind: FailureKind::ErrorBarrier,
+                time_s: 0.52,
+                index: Some(4),
+                value: Some(0.1),
+                bound: Some(0.1),
+                message: "crossed".into(),
+            }),
+            t_end_s: 0.52,
+            steps: 520,
+            dt: 1e-3,
+            integrator: Integrator::Rk4,
+            replay: Some(critic::Replay::Frozen),
+            recorder: Some(Recorder::SvMaxRank),
+            final_weights: vec![1.0],
+            initial_weights: vec![0.0],
+            weight_change_norm: 1.0,
+            convergence_time_s: None,
+            convergence_time_paper_s: None,
+            wdot_norm_last_1s: None,
+            hjb_residual_rms: None,
+            converged: false,
+            max_funnel_ratio: vec![1.0],
+            max_funnel_ratio_after_10s: None,
+            first_violation_time_s: Some(0.52),
+            settling_time_s: SettlingTimes::default(),
+            rms_error_last_20s: 0.1,
+            control_energy: 1.0,
+            feedback_energy: 0.5,
+            cost_integral: None,
+            comparison_cost_integral: None,
+            buffer: None,
+        };
+        let json = serde_json::to_value(&m).expect("serialises");
+        assert_eq!(json["status"], "barrier_crossed");
+        assert_eq!(json["failure"]["kind"], "error_barrier");
+        assert_eq!(
+            (&json["integrator"], &json["replay"], &json["recorder"]),
+            (
+                &serde_json::json!("rk4"),
+                &serde_json::json!("frozen"),
+                &serde_json::json!("svmax-rank")
+            )
+        );
+        let back: Metrics = serde_json::from_value(json).expect("reads back");
+        assert_eq!(back, m);
     }
 }

@@ -1,6 +1,65 @@
 //! How a run ended.
 
+use std::fmt;
+
 use serde::{Deserialize, Serialize};
+
+/// The `status` of `metrics.json` (and of its `final_policy_check`): how a run ended, without
+/// the event's data ([`Outcome::status`]). Serialised as the strings of [`Status::as_str`]; an
+/// unknown string is refused on reading (serde's error names it and lists these).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// `completed`: the horizon was reached.
+    Completed,
+    /// `diverged`: [`Outcome::Diverged`].
+    Diverged,
+    /// `barrier_crossed`: [`Outcome::BarrierCrossed`].
+    BarrierCrossed,
+    /// `step_too_large`: [`Outcome::StepTooLarge`].
+    StepTooLarge,
+    /// `control_undefined`: [`Outcome::ControlUndefined`].
+    ControlUndefined,
+    /// `infeasible`: [`Outcome::Infeasible`].
+    Infeasible,
+}
+
+impl Status {
+    /// Every status, in the order of the enum.
+    pub const ALL: [Status; 6] = [
+        Status::Completed,
+        Status::Diverged,
+        Status::BarrierCrossed,
+        Status::StepTooLarge,
+        Status::ControlUndefined,
+        Status::Infeasible,
+    ];
+
+    /// The string written to `metrics.json` (its serde form).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Completed => "completed",
+            Status::Diverged => "diverged",
+            Status::BarrierCrossed => "barrier_crossed",
+            Status::StepTooLarge => "step_too_large",
+            Status::ControlUndefined => "control_undefined",
+            Status::Infeasible => "infeasible",
+        }
+    }
+
+    /// `true` for [`Status::Completed`].
+    #[must_use]
+    pub fn is_completed(self) -> bool {
+        self == Status::Completed
+    }
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
 
 /// The end of a run. Times in seconds; indices 1-based.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,16 +165,16 @@ impl Outcome {
         self
     }
 
-    /// The `status` string of `metrics.json`.
+    /// The `status` of `metrics.json`.
     #[must_use]
-    pub fn status(&self) -> &'static str {
+    pub fn status(&self) -> Status {
         match self {
-            Outcome::Completed => "completed",
-            Outcome::Diverged { .. } => "diverged",
-            Outcome::BarrierCrossed { .. } => "barrier_crossed",
-            Outcome::StepTooLarge { .. } => "step_too_large",
-            Outcome::ControlUndefined { .. } => "control_undefined",
-            Outcome::Infeasible { .. } => "infeasible",
+            Outcome::Completed => Status::Completed,
+            Outcome::Diverged { .. } => Status::Diverged,
+            Outcome::BarrierCrossed { .. } => Status::BarrierCrossed,
+            Outcome::StepTooLarge { .. } => Status::StepTooLarge,
+            Outcome::ControlUndefined { .. } => Status::ControlUndefined,
+            Outcome::Infeasible { .. } => Status::Infeasible,
         }
     }
 

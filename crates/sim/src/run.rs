@@ -9,7 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
-use crate::metrics::{BufferMetrics, Failure, Metrics, MetricsRecorder};
+use crate::metrics::{
+    BufferMetrics, Failure, FailureKind, Integrator, Metrics, MetricsRecorder, Recorder,
+};
 use crate::outcome::Outcome;
 use crate::settings::{MeasurementNoise, SimSettings};
 use crate::trace::TraceRow;
@@ -510,23 +512,6 @@ pub fn preflight_for<C: ControlLaw<N, M>, const N: usize, const M: usize>(
     )?)
 }
 
-fn replay_name(r: critic::Replay) -> String {
-    match r {
-        critic::Replay::Frozen => "frozen",
-        critic::Replay::Reevaluated => "reevaluated",
-    }
-    .into()
-}
-
-fn recorder_name(r: &critic::RecorderKind) -> String {
-    match r {
-        critic::RecorderKind::SvMax { .. } => "svmax",
-        critic::RecorderKind::SvMaxRank { .. } => "svmax-rank",
-        critic::RecorderKind::Schedule { .. } => "schedule",
-    }
-    .into()
-}
-
 fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
@@ -543,7 +528,7 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
             index,
             value,
         } => Some(Failure {
-            kind: "diverged".into(),
+            kind: FailureKind::Diverged,
             time_s: *time,
             index: (*index > 0).then_some(*index),
             value: finite(*value),
@@ -568,12 +553,12 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
         } => {
             let start = matches!(outcome, Outcome::Infeasible { .. });
             let (kind, i, name) = if *index > n {
-                ("reference_barrier", index - n, format!("xr{}", index - n))
+                (FailureKind::ReferenceBarrier, index - n, format!("xr{}", index - n))
             } else {
-                ("error_barrier", *index, format!("e{index}"))
+                (FailureKind::ErrorBarrier, *index, format!("e{index}"))
             };
             Some(Failure {
-                kind: kind.into(),
+                kind,
                 time_s: *time,
                 index: Some(i),
                 value: finite(*value),
@@ -594,7 +579,7 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
             value,
             bound,
         } => Some(Failure {
-            kind: "control_undefined".into(),
+            kind: FailureKind::ControlUndefined,
             time_s: *time,
             index: Some(*index),
             value: finite(*value),
@@ -609,7 +594,7 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
             stiffness,
             bound,
         } => Some(Failure {
-            kind: "step_too_large".into(),
+            kind: FailureKind::StepTooLarge,
             time_s: *time,
             index: None,
             value: finite(*stiffness),
@@ -910,14 +895,14 @@ where
             .is_some_and(|v| v < settings.metrics.converged_wdot)
         && hjb.is_some_and(|v| v < settings.metrics.converged_hjb);
     let metrics = Metrics {
-        status: outcome.status().into(),
+        status: outcome.status(),
         failure: failure_of(&outcome, N, limit),
         t_end_s: t_end,
         steps,
         dt,
-        integrator: "rk4".into(),
-        replay: replay.map(replay_name),
-        recorder: recorder.as_ref().map(recorder_name),
+        integrator: Integrator::Rk4,
+        replay,
+        recorder: recorder.as_ref().map(Recorder::from),
         final_weights: if sm.final_weights.is_empty() {
             w.iter().copied().collect()
         } else {

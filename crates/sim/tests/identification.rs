@@ -48,7 +48,7 @@ fn run(noise: f64, seed: u64, horizon: f64) -> (sim::Run, control::Identificatio
 #[test]
 fn identifies_the_true_plant_within_five_seconds_and_keeps_the_funnel() {
     let (run, id) = run(0.0, 1, 8.0);
-    assert_eq!(run.metrics.status, "completed");
+    assert_eq!(run.metrics.status, sim::Status::Completed);
     assert_eq!(run.metrics.first_violation_time_s, None);
     let t1 = id.time_to_1pct_s.expect("reaches 1 %");
     assert!(t1 <= 5.0, "1 % at {t1} s");

@@ -3,7 +3,7 @@
 mod support;
 
 use nalgebra::Vector1;
-use sim::{simulate, Outcome, SimSettings};
+use sim::{simulate, FailureKind, Outcome, SimSettings, Status};
 use support::{barrier, funnel, Scalar};
 
 type Res = Result<(), Box<dyn std::error::Error>>;
@@ -74,9 +74,9 @@ fn a_learner_crossing_the_error_barrier_ends_the_run_with_the_data() -> Res {
     assert_eq!(index, 1);
     assert!((time - 0.5).abs() <= 1e-3, "{time}");
     assert!(value >= bound && (bound - 0.5).abs() < 1e-12 && value < 0.5 + 1e-3);
-    assert_eq!(run.metrics.status, "barrier_crossed");
+    assert_eq!(run.metrics.status, Status::BarrierCrossed);
     let f = run.metrics.failure.ok_or("failure")?;
-    assert_eq!((f.kind.as_str(), f.index), ("error_barrier", Some(1)));
+    assert_eq!((f.kind, f.index), (FailureKind::ErrorBarrier, Some(1)));
     assert!((run.metrics.t_end_s - time).abs() < 1e-15);
     // The crossing stage counts in the funnel metrics (it reported 0.999 and no violation).
     assert!(
@@ -110,7 +110,7 @@ fn a_reference_barrier_crossing_is_numbered_n_plus_i() -> Res {
         run.outcome
     );
     let f = run.metrics.failure.ok_or("failure")?;
-    assert_eq!((f.kind.as_str(), f.index), ("reference_barrier", Some(1)));
+    assert_eq!((f.kind, f.index), (FailureKind::ReferenceBarrier, Some(1)));
     // The pre-flight check saw it coming.
     let p = run.preflight.ok_or("preflight")?;
     assert!(!p.feasible);
@@ -168,7 +168,7 @@ fn a_learner_starting_outside_the_funnel_is_infeasible() -> Res {
         "{:?}",
         run.outcome
     );
-    assert_eq!(run.metrics.status, "infeasible");
+    assert_eq!(run.metrics.status, Status::Infeasible);
     assert!(run.trace.is_empty());
     // Issue 14 item 4: its trace.csv still has the contract's header (it had 5 columns).
     assert_eq!(

@@ -41,8 +41,8 @@ fn the_pp_working_configuration_stays_inside_the_funnel() -> Res {
     assert!(!csv.contains("NaN") && !csv.contains("inf"));
     let p = run.preflight.ok_or("preflight")?;
     assert!(p.feasible);
-    assert_eq!(run.metrics.replay.as_deref(), Some("reevaluated"));
-    assert_eq!(run.metrics.recorder.as_deref(), Some("svmax"));
+    assert_eq!(run.metrics.replay, Some(critic::Replay::Reevaluated));
+    assert_eq!(run.metrics.recorder, Some(sim::Recorder::SvMax));
     let b = run.metrics.buffer.as_ref().ok_or("buffer")?;
     assert_eq!(b.size, 25);
     assert!(b.stored > 0 && b.rank_b > 0);
@@ -152,9 +152,9 @@ fn a_step_too_large_for_the_law_is_refused_before_it_is_taken() -> Res {
     };
     assert!(time.abs() < 1e-12 && (dt - 1e-3).abs() < 1e-15);
     assert!(stiffness > bound && (bound - 2.785).abs() < 1e-3);
-    assert_eq!(run.metrics.status, "step_too_large");
+    assert_eq!(run.metrics.status, sim::Status::StepTooLarge);
     let f = run.metrics.failure.ok_or("failure")?;
-    assert_eq!(f.kind, "step_too_large");
+    assert_eq!(f.kind, sim::FailureKind::StepTooLarge);
     assert_eq!(run.metrics.steps, 0);
     // The initial point is recorded, nothing after it.
     assert_eq!(run.trace.len(), 1);

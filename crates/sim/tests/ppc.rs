@@ -6,7 +6,7 @@
 use control::{ControllerSettings, LowComplexityPpc, PpcSettings, RunningCost};
 use dynamics::{Manipulator, ManipulatorParams, PaperReference};
 use nalgebra::Vector4;
-use sim::{simulate, Outcome, SimSettings};
+use sim::{simulate, FailureKind, Outcome, SimSettings, Status};
 
 type Res = Result<(), Box<dyn std::error::Error>>;
 
@@ -105,9 +105,9 @@ fn a_start_outside_the_position_funnel_ends_the_run_as_control_undefined() -> Re
         }
         other => panic!("expected ControlUndefined, got {other:?}"),
     }
-    assert_eq!(run.metrics.status, "control_undefined");
+    assert_eq!(run.metrics.status, Status::ControlUndefined);
     let f = run.metrics.failure.as_ref().ok_or("failure")?;
-    assert_eq!(f.kind, "control_undefined");
+    assert_eq!(f.kind, FailureKind::ControlUndefined);
     assert_eq!(f.index, Some(1));
     assert!(f.message.contains("position error e_q 1"), "{}", f.message);
     // Nothing non-finite reaches the metrics.

@@ -59,7 +59,7 @@ pub fn gather_command(args: &Args) -> Result<crate::Finished> {
         g.out.display()
     );
     Ok(if g.missing.is_empty() {
-        crate::Finished::of(g.results.iter().map(|r| r.status.as_str()))
+        crate::Finished::of(g.results.iter().map(|r| r.status))
     } else {
         crate::Finished::NotAllCompleted
     })

@@ -316,8 +316,11 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
 /// runs), else `None` with the end time in the label.
 #[must_use]
 pub fn cost_bar(name: &str, m: &Value, key: &str) -> (String, Option<f64>) {
-    let status = m.get("status").and_then(Value::as_str).unwrap_or("unknown");
-    if status == "completed" {
+    let completed = m
+        .get("status")
+        .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
+        .is_some_and(sim::Status::is_completed);
+    if completed {
         (name.to_string(), m.get(key).and_then(Value::as_f64))
     } else {
         let t = m

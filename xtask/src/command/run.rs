@@ -7,7 +7,6 @@ use anyhow::Result;
 use experiment::reproduce::run_scenario;
 use experiment::scenario::{load_with_sets, run_summary, scenario_text};
 use indicatif::ProgressBar;
-use serde_json::Value;
 
 /// Options of `cargo xtask run`.
 #[derive(Debug, Clone, clap::Args)]
@@ -43,9 +42,16 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let o = run_scenario(&scenario, &out, &pb)?;
     println!("{}", run_summary(&o.name, &o.metrics));
     println!("wrote {}", out.join(&o.name).display());
-    Ok(crate::Finished::of([o
-        .metrics
-        .get("status")
-        .and_then(Value::as_str)
-        .unwrap_or("unknown")]))
+    // A status that is missing or none of sim::Status's (not written by this program) counts
+    // as not completed.
+    Ok(
+        match o
+            .metrics
+            .get("status")
+            .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
+        {
+            Some(s) => crate::Finished::of([s]),
+            None => crate::Finished::NotAllCompleted,
+        },
+    )
 }

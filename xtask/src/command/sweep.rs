@@ -79,7 +79,5 @@ pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
             out.display()
         );
     }
-    Ok(crate::Finished::of(
-        s.statuses.iter().map(|(k, _)| k.as_str()),
-    ))
+    Ok(crate::Finished::of(s.statuses.iter().map(|(k, _)| *k)))
 }
