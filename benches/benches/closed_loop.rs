@@ -51,7 +51,7 @@ fn rhs(c: &mut Criterion) {
 }
 
 fn simulate_for(settings: &control::ControllerSettings, horizon: f64) -> sim::Run {
-    let mut sim_settings = sim::SimSettings::<4>::paper();
+    let mut sim_settings = experiment::paper::sim_settings();
     sim_settings.horizon = horizon;
     let mut cl = ManipulatorController::paper(settings).expect("valid settings");
     sim::simulate(
@@ -74,7 +74,7 @@ fn rk4_step(c: &mut Criterion) {
             |b| {
                 b.iter_batched(
                     || {
-                        let mut s = sim::SimSettings::<4>::paper();
+                        let mut s = experiment::paper::sim_settings();
                         s.horizon = 1.0;
                         (
                             ManipulatorController::paper(&settings).expect("valid settings"),
@@ -117,7 +117,7 @@ fn run_100s(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new(name, "dt=1e-3/T=100s"), |b| {
             b.iter_batched(
                 || {
-                    let mut s = sim::SimSettings::<4>::paper();
+                    let mut s = experiment::paper::sim_settings();
                     s.horizon = 100.0;
                     (
                         ManipulatorController::paper(&settings).expect("valid settings"),

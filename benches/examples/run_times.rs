@@ -63,7 +63,7 @@ fn main() {
         let mut last = None;
         for _ in 0..repeats.max(1) {
             let mut cl = ManipulatorController::paper(&settings).expect("valid settings");
-            let mut s = sim::SimSettings::<4>::paper();
+            let mut s = experiment::paper::sim_settings();
             s.horizon = 100.0;
             let (start, cpu0) = (Instant::now(), thread_cpu_seconds());
             let run = sim::simulate(

@@ -117,7 +117,7 @@ pub fn warmed_up(
     DVector<f64>,
 ) {
     let mut c = control::ManipulatorController::paper(settings).expect("valid settings");
-    let mut sim_settings = sim::SimSettings::<4>::paper();
+    let mut sim_settings = experiment::paper::sim_settings();
     sim_settings.horizon = horizon;
     let run = sim::simulate(
         &dynamics::Manipulator::paper(),

@@ -6,6 +6,7 @@
 //!   key and the line; [`limits`] bounds what a file may ask for.
 //! - [`reproduce`]: the suites of SPEC §7 and the one harness every manipulator suite runs
 //!   through ([`reproduce::simulate_loop`], [`reproduce::run_loop`], [`reproduce::run_scenario`]);
+//!   [`paper`] holds the paper's simulation settings the suites start from;
 //!   [`deviations`] compares a
 //!   suite with the paper's configuration and carries each departure's reason; [`known`] the
 //!   known-answer suite, [`robustness`] the robustness study (SPEC §11), [`identification`] the
@@ -32,6 +33,7 @@ pub mod known;
 pub mod limits;
 pub mod memory;
 pub mod output;
+pub mod paper;
 pub mod progress;
 pub mod reproduce;
 pub mod robustness;

@@ -337,7 +337,7 @@ fn ranking_cost() -> Result<sim::ComparisonCost<4>> {
 /// # Errors
 /// The ranking cost cannot be built.
 pub fn sim_settings(dt: Option<f64>) -> Result<SimSettings<4>> {
-    let mut s = SimSettings::<4>::paper();
+    let mut s = crate::paper::sim_settings();
     if let Some(dt) = dt {
         s.dt = dt;
     }

@@ -971,7 +971,7 @@ impl Scenario {
             check_funnel_bounds(valid.cost(), &p.reference_ppf, run.horizon)
                 .map_err(|(key, m)| invalid(&key, m))?;
         }
-        let mut sim = SimSettings::<4>::paper();
+        let mut sim = crate::paper::sim_settings();
         if let Some(f) = valid.cost().error_funnel() {
             sim.metrics_funnel = Some(f.clone());
         }

@@ -2,18 +2,18 @@
 //! headline metrics: `cargo run --release -p prescribed-sim --example suite -- pp [horizon_s]`.
 //! Names: `otcp-paper`, `pp-paper`, `otcp`, `pp`, `feedforward`, `lqr`, `ctpd`.
 
+#[path = "../tests/paper_settings/mod.rs"]
+mod paper_settings;
+
 use control::{
     ComputedTorquePd, ControlLaw, ControllerSettings, FeedforwardOnly, Fixed, ManipulatorController,
 };
 use dynamics::{Manipulator, PaperReference};
 use nalgebra::Vector4;
-use sim::{simulate, Run, SimSettings};
+use sim::{simulate, Run};
 
 fn run<C: ControlLaw<4, 2>>(c: &mut C, horizon: f64) -> sim::Result<Run> {
-    let s = SimSettings {
-        horizon,
-        ..SimSettings::paper()
-    };
+    let s = paper_settings::manipulator(horizon);
     simulate(
         &Manipulator::paper(),
         c,

@@ -1,7 +1,7 @@
 //! Simulation settings.
 
 use nalgebra::SVector;
-use ppf::{BarrierPenalty, ConstantPpf, ExponentialPpf, Funnel};
+use ppf::{BarrierPenalty, Funnel};
 
 use crate::error::{invalid, Result};
 
@@ -127,27 +127,6 @@ impl<const N: usize> ComparisonCost<N> {
         let q: f64 = self.r.iter().zip(mu).map(|(r, m)| r * m * m).sum();
         let v = p + q;
         v.is_finite().then_some(v)
-    }
-}
-
-impl SimSettings<4> {
-    /// SPEC defaults with the PP-OTCP funnel of SPEC §6 (`alpha = [0.2, 0.25, 0.25, 0.25]`,
-    /// `rho = (60π/180 − 3π/180) e^{−0.1t} + 3π/180`) and the loose reference barrier.
-    ///
-    /// # Panics
-    /// Never: the constants are valid.
-    #[must_use]
-    pub fn paper() -> Self {
-        Self::paper_funnels().unwrap_or_else(|_| unreachable!("the paper funnels are valid"))
-    }
-
-    fn paper_funnels() -> Result<Self> {
-        let metrics_funnel =
-            Funnel::uniform([0.20, 0.25, 0.25, 0.25], ExponentialPpf::paper().into())?;
-        let reference = Funnel::uniform([10.0; 4], ConstantPpf::new(control::PAPER_RHO_0)?.into())?;
-        Ok(Self::new()
-            .with_metrics_funnel(Some(metrics_funnel))
-            .with_preflight_reference_funnel(Some(reference)))
     }
 }
 

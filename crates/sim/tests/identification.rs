@@ -2,13 +2,15 @@
 //! its model by up to 20 %, with the model identified online, reaches the true parameters and
 //! keeps the funnel; measurement noise is seeded (repeatable) and seen only by the controller.
 
+mod paper_settings;
+
 use control::{
     ControllerSettings, FunnelGuarded, GuardSettings, IdentificationSettings, Identified,
     ManipulatorController,
 };
 use dynamics::{LinearInParameters, Manipulator, ManipulatorParams};
 use nalgebra::SVector;
-use sim::{simulate, SimSettings};
+use sim::simulate;
 
 fn truth() -> Manipulator {
     let f = [1.2, 0.8, 1.15, 0.85, 1.2, 0.8, 1.1];
@@ -30,10 +32,9 @@ fn run(noise: f64, seed: u64, horizon: f64) -> (sim::Run, control::Identificatio
     )
     .expect("valid");
     let mut cl = id;
-    let mut s = SimSettings::<4>::paper()
+    let s = paper_settings::manipulator(horizon)
         .with_measurement_noise(&[noise; 4], seed)
         .expect("valid");
-    s.horizon = horizon;
     let run = simulate(
         &truth(),
         &mut cl,

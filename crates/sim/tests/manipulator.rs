@@ -1,5 +1,7 @@
 //! Closed-loop runs of the paper's manipulator.
 
+mod paper_settings;
+
 use control::{ControllerSettings, ManipulatorController};
 use nalgebra::Vector4;
 use sim::{simulate, trace_csv, Outcome, SimSettings};
@@ -11,10 +13,7 @@ fn x0() -> Vector4<f64> {
 }
 
 fn short(horizon: f64) -> SimSettings<4> {
-    SimSettings {
-        horizon,
-        ..SimSettings::paper()
-    }
+    paper_settings::manipulator(horizon)
 }
 
 #[test]
@@ -106,7 +105,7 @@ fn runs_are_deterministic_to_the_byte() -> Res {
 fn paper_pp_preflight_reports_the_reference_barrier() -> Res {
     // Over the 100 s horizon (a shorter run checks only its own horizon).
     let c = ManipulatorController::paper(&ControllerSettings::paper_pp())?;
-    let p = sim::preflight_for(&c, &x0(), &SimSettings::paper())?;
+    let p = sim::preflight_for(&c, &x0(), &paper_settings::manipulator(100.0))?;
     let f = p.failure.ok_or("failure")?;
     assert_eq!(f.index, 3);
     assert!((f.time_s - 30.566).abs() < 1e-3, "{}", f.time_s);

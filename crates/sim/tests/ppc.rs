@@ -3,10 +3,12 @@
 //! built on the nominal model (which it never reads), and a law that is undefined ends the run
 //! with its funnel, joint, time, value and bound.
 
+mod paper_settings;
+
 use control::{ControllerSettings, LowComplexityPpc, PpcSettings, RunningCost};
 use dynamics::{Manipulator, ManipulatorParams, PaperReference};
 use nalgebra::Vector4;
-use sim::{simulate, FailureKind, Outcome, SimSettings, Status};
+use sim::{simulate, FailureKind, Outcome, Status};
 
 type Res = Result<(), Box<dyn std::error::Error>>;
 
@@ -46,7 +48,7 @@ fn run_on(truth: Manipulator) -> Result<sim::Run, Box<dyn std::error::Error>> {
         &truth,
         &mut cl,
         &Vector4::new(0.4, 1.1, 0.0, 0.0),
-        &SimSettings::paper(),
+        &paper_settings::manipulator(100.0),
         &mut |_| {},
     )?)
 }
@@ -88,7 +90,7 @@ fn a_start_outside_the_position_funnel_ends_the_run_as_control_undefined() -> Re
         &dynamics::Manipulator::paper(),
         &mut cl,
         &Vector4::new(0.25, 1.1, 0.0, 0.0),
-        &SimSettings::paper(),
+        &paper_settings::manipulator(100.0),
         &mut |_| {},
     )?;
     match &run.outcome {

@@ -4,12 +4,14 @@
 //! `check_step` re-evaluating the point) without reuse — for runs that complete,
 //! stop on the step-size check, cross the barrier, and for a fixed policy.
 
+mod paper_settings;
+
 use control::{
     Control, ControlLaw, ControllerSettings, Diagnostics, Fixed, ManipulatorController, RunningCost,
 };
 use critic::{CostUndefined, RecorderKind, Replay};
 use nalgebra::{DVector, SVector};
-use sim::{simulate, Run, SimSettings};
+use sim::{simulate, Run};
 
 /// `inner` through the separate methods only: the provided `rates` and `evaluation_epoch`
 /// (`None`: the simulator never reuses an evaluation), `check_step` without `|Y|²`.
@@ -80,10 +82,7 @@ impl<C: ControlLaw<4, 2>> ControlLaw<4, 2> for Separate<C> {
 }
 
 fn run<C: ControlLaw<4, 2>>(cl: &mut C, horizon: f64) -> Run {
-    let s = SimSettings {
-        horizon,
-        ..SimSettings::paper()
-    };
+    let s = paper_settings::manipulator(horizon);
     simulate(
         &dynamics::Manipulator::paper(),
         cl,

@@ -397,10 +397,10 @@ fn set_path_edits_nested_keys_and_array_elements() {
 }
 
 /// The suite path of `reproduce` before scenarios: the named settings on the paper's plant,
-/// reference and basis, the paper's x0, `SimSettings::paper()` with the ranking cost.
+/// reference and basis, the paper's x0, ``crate::paper::sim_settings()` with the ranking cost.
 fn suite_path_trace(settings: &ControllerSettings, horizon: f64) -> String {
     let mut c = control::ManipulatorController::paper(settings).expect("valid");
-    let mut s = SimSettings::<4>::paper();
+    let mut s = crate::paper::sim_settings();
     s.horizon = horizon;
     s.comparison_cost = Some(ranking_cost().expect("pp cost"));
     let run = sim::simulate(
