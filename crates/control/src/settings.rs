@@ -1,8 +1,11 @@
 //! Controller settings (serde, validated once into [`ValidSettings`]).
 //!
 //! The named constructors are the paper's experiments (SPEC §6) and the working configurations
-//! of SPEC §10: [`ControllerSettings::paper_otcp`] (= `Default`), [`ControllerSettings::paper_pp`],
-//! [`ControllerSettings::otcp`], [`ControllerSettings::pp`].
+//! of SPEC §10 for its 4-state, 2-input manipulator: [`ControllerSettings::paper_otcp`],
+//! [`ControllerSettings::paper_pp`], [`ControllerSettings::otcp`], [`ControllerSettings::pp`].
+//! There is no `Default`: every setting depends on the plant (its sizes, its funnel), and the
+//! paper's are asked for by name; [`ControllerSettings::prescribed`] is the starting point for
+//! another plant.
 
 use std::f64::consts::PI;
 
@@ -106,13 +109,6 @@ pub enum InitialWeights {
     },
     /// Explicit weights (one per basis feature).
     Given(Vec<f64>),
-}
-
-impl Default for ControllerSettings {
-    /// The paper's OTCP experiment (SPEC §6).
-    fn default() -> Self {
-        Self::paper_otcp()
-    }
 }
 
 fn paper_ppf() -> PpfSpec {

@@ -6,8 +6,7 @@ type Res = Result<(), Box<dyn std::error::Error>>;
 
 #[test]
 fn named_configurations_are_what_the_spec_says() {
-    let d = ControllerSettings::default();
-    assert_eq!(d, ControllerSettings::paper_otcp());
+    let d = ControllerSettings::paper_otcp();
     assert!(matches!(d.cost, CostSettings::Quadratic { ref q } if q == &vec![8.0; 4]));
     assert_eq!(d.r, vec![1.0; 2]);
     assert!((d.law.k_c - 100.0).abs() < 1e-12 && (d.law.k_e - 10.0).abs() < 1e-12);
