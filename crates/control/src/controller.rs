@@ -6,11 +6,12 @@ use nalgebra::{DVector, SVector};
 
 use crate::cost::RunningCost;
 use crate::error::{Error, Result};
-use crate::initial::{lqr_design, project_value, Linearise};
+use crate::initial::{lqr_design, project_value, Linearise, LqrProjection};
 use crate::problem::{split, TrackingProblem};
 use crate::settings::{ControllerSettings, InitialWeights};
 
-/// Span (s) of the reference sampled by the least-squares LQR projection (non-paper bases).
+/// Span (s) of the reference sampled by the least-squares LQR projection
+/// ([`LqrProjection::LeastSquares`]).
 pub const PROJECTION_SPAN: f64 = 20.0;
 
 /// Buffer diagnostics are recomputed at most this often (s) in the `Reevaluated` reading,
@@ -322,16 +323,19 @@ pub type ManipulatorController = Controller<
 >;
 
 impl ManipulatorController {
-    /// The paper's plant, reference and basis with `settings`.
+    /// The paper's plant, reference and basis with `settings`; an LQR `W0` is projected by
+    /// the paper's rule ([`LqrProjection::PaperRule`], SPEC §10), which this basis and
+    /// reference are what it is made for.
     ///
     /// # Errors
     /// As [`Controller::new`].
     pub fn paper(settings: &ControllerSettings) -> Result<Self> {
-        Controller::new(
+        Controller::with_lqr_projection(
             dynamics::Manipulator::paper(),
             dynamics::PaperReference,
             critic::PolynomialBasis::<8>::paper(),
             settings,
+            LqrProjection::PaperRule,
         )
     }
 }
@@ -355,6 +359,10 @@ where
     /// time-independent approximation of it (the HJB residual need not vanish). The transform
     /// and the replayed buffer points use the reference's rate at each point's own time.
     ///
+    /// An LQR start ([`InitialWeights::Lqr`], [`InitialWeights::LqrPp`]) is projected on the
+    /// basis by least squares ([`LqrProjection::LeastSquares`]);
+    /// [`Controller::with_lqr_projection`] chooses another rule.
+    ///
     /// ```compile_fail
     /// // A 6-dimensional basis for the 4-state manipulator (eta has 8 components).
     /// let settings = control::ControllerSettings::pp();
@@ -374,13 +382,41 @@ where
     where
         S: Linearise<N, M>,
     {
+        Self::with_lqr_projection(
+            plant,
+            reference,
+            basis,
+            settings,
+            LqrProjection::LeastSquares,
+        )
+    }
+
+    /// [`Controller::new`] with the rule `projection` for an LQR start's `W0` (the paper's
+    /// rule for the paper's basis and reference: [`LqrProjection::PaperRule`]).
+    ///
+    /// # Errors
+    /// As [`Controller::new`]; [`Error::DimensionMismatch`] for
+    /// [`LqrProjection::PaperRule`] with an LQR start unless the plant has 4 states and the
+    /// basis 23 features.
+    pub fn with_lqr_projection(
+        plant: S,
+        reference: R,
+        basis: B,
+        settings: &ControllerSettings,
+        projection: LqrProjection,
+    ) -> Result<Self>
+    where
+        S: Linearise<N, M>,
+    {
         Self::build(
             plant,
             reference,
             basis,
             settings,
             |problem, valid, basis| match lqr_design(problem.plant(), valid)? {
-                Some((_, p)) => project_value(basis, problem.reference(), &p, PROJECTION_SPAN),
+                Some((_, p)) => {
+                    project_value(basis, problem.reference(), &p, PROJECTION_SPAN, projection)
+                }
                 None => Ok(DVector::zeros(basis.len())),
             },
         )

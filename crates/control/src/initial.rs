@@ -2,11 +2,13 @@
 //!
 //! Linearise the error dynamics at `x = x_r = 0` (`A = ∂f/∂x(0)`, `B = g(0)`), solve the CARE
 //! `AᵀP + PA − PBR⁻¹BᵀP + Q = 0` for the stabilising `P` ([`critic::care()`]), and project
-//! `V = eᵀPe` on the basis: for the paper's basis by the closed rule of SPEC §10
+//! `V = eᵀPe` on the basis by the rule the builder of the controller chose
+//! ([`LqrProjection`]): by default least squares over sampled points near the reference
+//! ([`critic::project_quadratic`]), the general method for any basis and reference; for the
+//! paper's basis on the paper's reference, the closed rule of SPEC §10 it names
 //! ([`critic::paper_projection`]: `W1 = 2P11, W2 = 2P22, W3..W6 = 2P13, 2P14, 2P23, 2P24,
-//! W17 = W19 = 2P33, W21 = W23 = 2P44`, using `x_r2² + x_r4² = 1` on the reference), for any
-//! other basis by least squares over sampled points near the reference
-//! ([`critic::project_quadratic`]).
+//! W17 = W19 = 2P33, W21 = W23 = 2P44`, using `x_r2² + x_r4² = 1` on the reference), which
+//! [`crate::ManipulatorController::paper`] and the paper's suites choose.
 //!
 //! # The LQR start designed for the PP cost ([`InitialWeights::LqrPp`])
 //!
@@ -72,14 +74,25 @@ impl<const N: usize, const M: usize> Linearise<N, M> for LinearSystem<N, M> {
     }
 }
 
-/// Whether `basis` is the paper's basis (SPEC §4: same dimension, same features in the same
-/// order), for which the closed projection rule applies.
-pub fn is_paper_basis<B: Basis<D>, const D: usize>(basis: &B) -> bool {
-    if D != 8 {
-        return false;
-    }
-    let paper = critic::PolynomialBasis::<8>::paper();
-    basis.len() == paper.len() && (0..paper.len()).all(|i| basis.name(i) == paper.name(i))
+/// How the LQR value `V = eᵀPe` is projected on the basis to give `W0` (SPEC §10 \[R7\]),
+/// chosen by whoever builds the controller ([`crate::Controller::with_lqr_projection`];
+/// [`crate::Controller::new`] takes the default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LqrProjection {
+    /// The general method, for any basis and reference: the minimum-norm least-squares fit
+    /// of `V` over [`projection_samples`] near the reference ([`critic::project_quadratic`]).
+    #[default]
+    LeastSquares,
+    /// The paper's closed rule ([`critic::paper_projection`], SPEC §10): `W1 = 2P11`,
+    /// `W2 = 2P22`, `W3..W6 = 2P13, 2P14, 2P23, 2P24`, `W17 = W19 = 2P33`, `W21 = W23 = 2P44`,
+    /// all others 0. It reads the weights as the paper's 23 features in the paper's order
+    /// ([`critic::PolynomialBasis::paper`]) and uses `x_r2² + x_r4² = 1`, which holds on the
+    /// paper's reference ([`dynamics::PaperReference`]): with that basis and reference it is
+    /// exact on the reference for the representable part of `V`, and gives the same values
+    /// there as least squares with other weights (the basis is rank deficient on the
+    /// reference; module docs of [`critic::projection`]). Only 4 states and 23 features are
+    /// accepted; that the features are the paper's is the caller's choice, not checked.
+    PaperRule,
 }
 
 /// Number of sample points of the least-squares projection.
@@ -194,22 +207,43 @@ pub fn lqr_design<S: Linearise<N, M>, const N: usize, const M: usize>(
     Ok(Some((q, p)))
 }
 
-/// Projects `V = eᵀ P e` on `basis`: the closed rule for the paper's basis, least squares over
-/// [`projection_samples`] (reference on `[0, span]` s) otherwise.
+/// Projects `V = eᵀ P e` on `basis` by `rule`: least squares over [`projection_samples`]
+/// (reference on `[0, span]` s), or the paper's closed rule.
 ///
 /// # Errors
-/// [`Error::Critic`] from the least-squares projection.
+/// [`Error::Critic`] from the least-squares projection; [`Error::DimensionMismatch`] for
+/// [`LqrProjection::PaperRule`] unless `N = 4` and the basis has the paper's 23 features.
 pub fn project_value<B: Basis<D>, R: Reference<N>, const N: usize, const D: usize>(
     basis: &B,
     reference: &R,
     p: &SMatrix<f64, N, N>,
     span: f64,
+    rule: LqrProjection,
 ) -> Result<DVector<f64>> {
-    if N == 4 && is_paper_basis(basis) {
-        let p4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| p[(i, j)]);
-        return Ok(critic::paper_projection(&p4));
+    match rule {
+        LqrProjection::PaperRule => {
+            let mismatch = |what: &str, expected, got| Error::DimensionMismatch {
+                what: format!("{what} of the paper's projection rule (LqrProjection::PaperRule)"),
+                expected,
+                got,
+            };
+            if N != 4 {
+                return Err(mismatch("states", 4, N));
+            }
+            if basis.len() != critic::projection::PAPER_N {
+                return Err(mismatch(
+                    "basis features",
+                    critic::projection::PAPER_N,
+                    basis.len(),
+                ));
+            }
+            let p4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| p[(i, j)]);
+            Ok(critic::paper_projection(&p4))
+        }
+        LqrProjection::LeastSquares => {
+            let samples = projection_samples::<N, D, R>(reference, span);
+            let pd = DMatrix::from_column_slice(N, N, p.as_slice());
+            Ok(critic::project_quadratic(basis, &pd, &samples)?)
+        }
     }
-    let samples = projection_samples::<N, D, R>(reference, span);
-    let pd = DMatrix::from_column_slice(N, N, p.as_slice());
-    Ok(critic::project_quadratic(basis, &pd, &samples)?)
 }

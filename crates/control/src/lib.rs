@@ -58,7 +58,7 @@ pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
-pub use initial::Linearise;
+pub use initial::{Linearise, LqrProjection};
 pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
 pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
 pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};

@@ -3,8 +3,9 @@
 
 use control::{
     ComputedTorquePd, ControlLaw, Controller, ControllerSettings, Error, FeedforwardOnly, Fixed,
-    InitialWeights, Linearise, ManipulatorController, RunningCost,
+    InitialWeights, Linearise, LqrProjection, ManipulatorController, RunningCost,
 };
+use critic::{Basis, PolynomialBasis};
 use dynamics::{LinearSystem, Manipulator, PaperReference, Reference};
 use nalgebra::{DVector, Matrix1, Matrix2, SMatrix, Vector2, Vector4};
 
@@ -21,6 +22,91 @@ fn analytic_linearisation_matches_finite_differences() -> Res {
     let (af, bf) = dynamics::linearise(&m, &Vector4::zeros(), &Vector2::zeros(), 1e-5)?;
     assert!((a - af).amax() < 1e-8, "{a} {af}");
     assert!((b - bf).amax() < 1e-8);
+    Ok(())
+}
+
+/// The LQR value `P` of SPEC §10 (`Q = 8 I₄`, `R = I₂`) on the paper's plant.
+fn spec_lqr_value() -> Result<SMatrix<f64, 4, 4>, control::Error> {
+    let (a, b) = Manipulator::paper().linearisation_at_origin()?;
+    control::initial::lqr_value(
+        &a,
+        &b,
+        &(SMatrix::<f64, 4, 4>::identity() * 8.0),
+        &SMatrix::<f64, 2, 2>::identity(),
+    )
+}
+
+/// SPEC §10's LQR value projected on `basis` by least squares over the paper's reference.
+fn least_squares_w0(
+    basis: &PolynomialBasis<8>,
+) -> Result<DVector<f64>, Box<dyn std::error::Error>> {
+    let samples =
+        control::initial::projection_samples::<4, 8, _>(&PaperReference, control::PROJECTION_SPAN);
+    let p = spec_lqr_value()?;
+    let p_d = nalgebra::DMatrix::from_column_slice(4, 4, p.as_slice());
+    Ok(critic::project_quadratic(basis, &p_d, &samples)?)
+}
+
+/// Issue 12: the paper's projection rule is chosen, not recognised by the basis's feature
+/// names. Chosen, it gives the weights of SPEC §10's closed rule bit for bit (what the paper's
+/// basis got before, by name); `Controller::new` projects by least squares whatever the basis.
+#[test]
+fn the_paper_rule_is_chosen_explicitly_and_gives_the_closed_rules_weights() -> Res {
+    let rule = critic::paper_projection(&spec_lqr_value()?);
+    let settings = ControllerSettings::pp();
+    let chosen = Controller::with_lqr_projection(
+        Manipulator::paper(),
+        PaperReference,
+        PolynomialBasis::<8>::paper(),
+        &settings,
+        LqrProjection::PaperRule,
+    )?;
+    assert_eq!(chosen.initial_weights(), &rule);
+    // The paper's controller chooses it.
+    let paper = ManipulatorController::paper(&settings)?;
+    assert_eq!(paper.initial_weights(), &rule);
+    // The default is the general rule, for the paper's basis too.
+    let general = Controller::new(
+        Manipulator::paper(),
+        PaperReference,
+        PolynomialBasis::<8>::paper(),
+        &settings,
+    )?;
+    let least_squares = least_squares_w0(&PolynomialBasis::<8>::paper())?;
+    assert_eq!(general.initial_weights(), &least_squares);
+    assert!((general.initial_weights() - &rule).amax() > 1e-3);
+    Ok(())
+}
+
+/// A basis other than the paper's gets the general rule from `Controller::new`, and the
+/// paper's rule, which needs 23 features, is refused for it (no panic, no silent fallback).
+#[test]
+fn another_basis_gets_least_squares_and_the_paper_rule_is_refused_for_it() -> Res {
+    let settings = ControllerSettings::pp();
+    let basis = PolynomialBasis::<8>::quadratic_e();
+    let c = Controller::new(
+        Manipulator::paper(),
+        PaperReference,
+        basis.clone(),
+        &settings,
+    )?;
+    assert_eq!(c.initial_weights(), &least_squares_w0(&basis)?);
+    let refused = Controller::with_lqr_projection(
+        Manipulator::paper(),
+        PaperReference,
+        basis.clone(),
+        &settings,
+        LqrProjection::PaperRule,
+    )
+    .err()
+    .ok_or("the paper's rule on a 10-feature basis must be refused")?;
+    assert!(
+        matches!(
+            &refused,
+            Error::DimensionMismatch { expected: 23, got, .. } if *got == basis.len()
+        ),
+        "{refused}"
+    );
     Ok(())
 }
 

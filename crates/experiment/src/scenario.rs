@@ -1148,17 +1148,30 @@ impl Scenario {
         self.x0
     }
 
-    /// A fresh controller on the model plant.
+    /// A fresh controller on the model plant. An LQR `W0` is projected on the basis by the
+    /// paper's rule ([`control::LqrProjection::PaperRule`], SPEC §10) when the basis is the
+    /// paper's (`basis.kind = "paper"`), by least squares otherwise.
     ///
     /// # Errors
-    /// As [`control::Controller::new`].
+    /// As [`control::Controller::with_lqr_projection`].
     pub fn controller(&self) -> control::Result<ScenarioController> {
-        control::Controller::new(
+        control::Controller::with_lqr_projection(
             self.model,
             self.reference.clone(),
             self.basis.clone(),
             &self.file.controller,
+            self.lqr_projection(),
         )
+    }
+
+    /// The projection rule of an LQR `W0`: the paper's for the paper's basis (the rule it
+    /// names, SPEC §10), least squares for every other basis.
+    #[must_use]
+    pub fn lqr_projection(&self) -> control::LqrProjection {
+        match self.file.basis {
+            BasisSpec::Paper {} => control::LqrProjection::PaperRule,
+            _ => control::LqrProjection::LeastSquares,
+        }
     }
 
     /// The true plant the scenario is simulated on (`[plant]`).
