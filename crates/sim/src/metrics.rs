@@ -336,8 +336,10 @@ pub struct Metrics {
     pub integrator: Integrator,
     /// `frozen` / `reevaluated` (the serde form of [`critic::Replay`]), `null` without a
     /// buffer.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub replay: Option<critic::Replay>,
     /// `svmax` / `svmax-rank` / `schedule`, `null` without a buffer.
+    #[serde(deserialize_with = "Option::deserialize")]
     pub recorder: Option<Recorder>,
     /// `W(T)`.
     pub final_weights: Vec<f64>,
