@@ -857,6 +857,38 @@ impl<const D: usize> ExperienceBuffer<D> {
         &self.b
     }
 
+    /// The fixed point `W_f = −S⁺ b` of the `Frozen` replayed law `Ẇ = −Γ k_e (b + S W)`
+    /// (the law once the current-point term has vanished), and the rank of `S` used: the
+    /// minimum-norm least-squares solution of the recorded Bellman equations
+    /// `Θ_l + Wᵀ Y_l = 0` (module docs of [`crate::law`]). `S⁺` from the symmetric
+    /// eigen-decomposition with the rank tolerance `N · eps · λ_max(S)`.
+    ///
+    /// # Errors
+    /// [`Error::Decomposition`] if the eigen-decomposition fails.
+    pub fn frozen_fixed_point(&self) -> Result<(DVector<f64>, usize)> {
+        let (s, b) = (&self.s, &self.b);
+        let n = s.nrows();
+        let evd = crate::care::to_faer(s)
+            .self_adjoint_eigen(faer::Side::Lower)
+            .map_err(|e| Error::Decomposition {
+                what: format!("eigen-decomposition of S: {e:?}"),
+            })?;
+        let u = crate::care::to_na(evd.U());
+        let lam: Vec<f64> = (0..n).map(|i| evd.S().column_vector()[i]).collect();
+        let lmax = lam.iter().copied().fold(0.0, f64::max);
+        let tol = n as f64 * f64::EPSILON * lmax;
+        let mut x = DVector::zeros(n);
+        let mut rank = 0;
+        for (i, &l) in lam.iter().enumerate() {
+            if l > tol {
+                rank += 1;
+                let ui = u.column(i);
+                x -= ui * (ui.dot(b) / l);
+            }
+        }
+        Ok((x, rank))
+    }
+
     /// The stored slots (`stored()` of them, slot l at index l).
     #[must_use]
     pub fn slots(&self) -> &[Slot<D>] {

@@ -114,6 +114,22 @@ pub enum Error {
         /// Which.
         what: String,
     },
+    /// A quadratic value `eᵀ P e` is not exactly representable on a basis
+    /// ([`crate::projection::project_quadratic_exact`]): the basis cannot express it (residual)
+    /// or expresses it in more than one way (rank).
+    #[error(
+        "the value e^T P e is not exactly representable on the basis: rank {rank} of {features}          features, RMS fit residual {residual_rms:e} of RMS value {value_rms:e} (choose a basis          that contains every quadratic monomial of e with P_ij != 0, without duplicate features)"
+    )]
+    NotRepresentable {
+        /// Numerical rank of the fit over generic points.
+        rank: usize,
+        /// Number of features.
+        features: usize,
+        /// RMS of the fit residual.
+        residual_rms: f64,
+        /// RMS of the values fitted.
+        value_rms: f64,
+    },
 }
 
 impl From<crate::CostUndefined> for Error {

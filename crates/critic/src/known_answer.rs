@@ -69,14 +69,14 @@ mod cases;
 
 pub use cases::{error_part, f16, tracking, LinearProblem};
 
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{DVector, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::buffer::{BufferSettings, RecorderKind, Replay};
-use crate::care::{solve_care, to_faer, to_na};
+use crate::care::solve_care;
 use crate::error::{Error, Result};
 use crate::law::{Critic, LawSettings};
-use crate::projection::project_quadratic_detailed;
+use crate::projection::project_quadratic_exact;
 use crate::{Basis, PolynomialBasis};
 
 /// Which known-answer problem.
@@ -374,19 +374,6 @@ fn invalid(name: &str, value: f64, reason: &str) -> Error {
     }
 }
 
-/// Generic points for the exact projection of `W*` (deterministic, full rank).
-fn generic_points<const D: usize>(count: usize) -> Vec<SVector<f64, D>> {
-    (0..count)
-        .map(|k| {
-            SVector::<f64, D>::from_fn(|i, _| {
-                let f =
-                    ((k * (2 * i + 3)) as f64 * 0.618_033_988_749_894_9 + 0.1 * i as f64).fract();
-                2.0 * f - 1.0
-            })
-        })
-        .collect()
-}
-
 fn run<const D: usize, const M: usize>(
     case: KnownAnswerCase,
     problem: LinearProblem<D, M>,
@@ -452,17 +439,7 @@ fn run<const D: usize, const M: usize>(
     // Known answer: CARE on the error part, projected exactly onto the basis.
     let (a, b, q, r) = error_part(&problem, n_err);
     let care = solve_care(&a, &b, &q, &r)?;
-    let proj = project_quadratic_detailed(&basis, &care.p, &generic_points::<D>(4 * basis.len()))?;
-    if proj.rank != basis.len() || proj.residual_rms > 1e-10 * proj.value_rms {
-        return Err(Error::Decomposition {
-            what: format!(
-                "W* projection not exact (rank {} of {}, residual {:e})",
-                proj.rank,
-                basis.len(),
-                proj.residual_rms
-            ),
-        });
-    }
+    let proj = project_quadratic_exact(&basis, &care.p)?;
     let w_star = proj.weights;
     let n = basis.len();
     let feature_names: Vec<String> = (0..n).map(|i| basis.name(i)).collect();
@@ -563,7 +540,7 @@ fn run<const D: usize, const M: usize>(
     let hjb_residual_rms = critic.hjb_residual_rms(&problem, &w)?;
     let diag = critic.diagnostics(&problem, &w)?;
     let (fp, gap, fp_err, s_rank) = if replay == Replay::Frozen {
-        let (wf, rank) = min_norm_solve(critic.buffer().s(), critic.buffer().b())?;
+        let (wf, rank) = critic.buffer().frozen_fixed_point()?;
         let gap = (&w - &wf).norm() / wf.norm();
         let err = (&wf - &w_star).norm() / w_star.norm();
         (
@@ -610,29 +587,4 @@ fn run<const D: usize, const M: usize>(
         frozen_fixed_point_rel_error: fp_err,
         frozen_s_rank: s_rank,
     })
-}
-
-/// `x = −S⁺ b` (minimum norm, symmetric eigen-decomposition with the buffer's rank tolerance
-/// `N · eps · λ_max`), and the rank used.
-fn min_norm_solve(s: &DMatrix<f64>, b: &DVector<f64>) -> Result<(DVector<f64>, usize)> {
-    let n = s.nrows();
-    let evd = to_faer(s)
-        .self_adjoint_eigen(faer::Side::Lower)
-        .map_err(|e| Error::Decomposition {
-            what: format!("eigen-decomposition of S: {e:?}"),
-        })?;
-    let u = to_na(evd.U());
-    let lam: Vec<f64> = (0..n).map(|i| evd.S().column_vector()[i]).collect();
-    let lmax = lam.iter().copied().fold(0.0, f64::max);
-    let tol = n as f64 * f64::EPSILON * lmax;
-    let mut x = DVector::zeros(n);
-    let mut rank = 0;
-    for (i, &l) in lam.iter().enumerate() {
-        if l > tol {
-            rank += 1;
-            let ui = u.column(i);
-            x -= ui * (ui.dot(b) / l);
-        }
-    }
-    Ok((x, rank))
 }

@@ -222,6 +222,54 @@ pub fn project_values<B: Basis<D>, const D: usize>(
     })
 }
 
+/// `count` deterministic generic points of `[−1, 1]^D` (a low-discrepancy golden-ratio
+/// sequence, the same on every machine): no polynomial relation of low degree holds on them,
+/// so a projection over them is full rank when the basis is linearly independent as functions.
+#[must_use]
+pub fn generic_points<const D: usize>(count: usize) -> Vec<SVector<f64, D>> {
+    (0..count)
+        .map(|k| {
+            SVector::<f64, D>::from_fn(|i, _| {
+                let f =
+                    ((k * (2 * i + 3)) as f64 * 0.618_033_988_749_894_9 + 0.1 * i as f64).fract();
+                2.0 * f - 1.0
+            })
+        })
+        .collect()
+}
+
+/// Relative fit residual below which [`project_quadratic_exact`] calls a projection exact.
+pub const EXACT_PROJECTION_TOLERANCE: f64 = 1e-10;
+
+/// The weights `W*` with `W*ᵀ Phi(eta) = eᵀ P e` for every `eta` (`e = eta[..n]`,
+/// `n = dim P`): the least-squares projection ([`project_quadratic_detailed`]) over
+/// `4 · len(basis)` [`generic_points`] of the whole space (not of a reference manifold), which
+/// is exact and unique exactly when the basis expresses `eᵀ P e` and its features are linearly
+/// independent. This is the known answer of a linear-quadratic problem (SPEC §8).
+///
+/// # Errors
+/// As [`project_quadratic_detailed`]; [`Error::NotRepresentable`] when the fit is not of full
+/// rank (the weights are not unique) or its RMS residual exceeds
+/// [`EXACT_PROJECTION_TOLERANCE`] times the RMS value (the basis cannot express `eᵀ P e`).
+pub fn project_quadratic_exact<B: Basis<D>, const D: usize>(
+    basis: &B,
+    p: &DMatrix<f64>,
+) -> Result<Projection> {
+    let proj = project_quadratic_detailed(basis, p, &generic_points::<D>(4 * basis.len()))?;
+    if proj.rank != proj.n_features
+        || proj.residual_rms.is_nan()
+        || proj.residual_rms > EXACT_PROJECTION_TOLERANCE * proj.value_rms
+    {
+        return Err(Error::NotRepresentable {
+            rank: proj.rank,
+            features: proj.n_features,
+            residual_rms: proj.residual_rms,
+            value_rms: proj.value_rms,
+        });
+    }
+    Ok(proj)
+}
+
 /// The named projection rule of SPEC §10 for the paper's basis (module docs): 23 weights,
 /// `W1 = 2P11`, `W2 = 2P22`, `W3..W6 = 2P13, 2P14, 2P23, 2P24`, `W17 = W19 = 2P33`,
 /// `W21 = W23 = 2P44` (1-based), all others 0. Only the symmetric part of `P` is used
