@@ -60,7 +60,9 @@ pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::Linearise;
 pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
-pub use preflight::{preflight, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT};
+pub use preflight::{
+    preflight, preflight_from, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT,
+};
 pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};
 pub use settings::{
     ControllerSettings, CostSettings, InitialWeights, PrescribedSettings, ReferencePpf,

@@ -74,11 +74,30 @@ pub fn preflight<const N: usize, F: Fn(f64) -> SVector<f64, N>>(
     reference_funnel: Option<&Funnel<N>>,
     horizon: f64,
 ) -> Result<Preflight> {
+    preflight_from(x_r, 0.0, x0, error_funnel, reference_funnel, horizon)
+}
+
+/// [`preflight`] of a run that starts at `t0` (s) from `x0`: the reference on
+/// `[t0, t0 + horizon]` and `e(t0) = x0 − x_r(t0)` against the error funnel at `t0`.
+///
+/// # Errors
+/// As [`preflight`]; [`crate::Error::InvalidSetting`] for a non-finite `t0`.
+pub fn preflight_from<const N: usize, F: Fn(f64) -> SVector<f64, N>>(
+    x_r: F,
+    t0: f64,
+    x0: &SVector<f64, N>,
+    error_funnel: &Funnel<N>,
+    reference_funnel: Option<&Funnel<N>>,
+    horizon: f64,
+) -> Result<Preflight> {
     if !(horizon.is_finite() && horizon >= 0.0) {
         return Err(invalid("horizon", horizon, "must be finite and >= 0 (s)"));
     }
-    let e0 = x0 - x_r(0.0);
-    let ratios = error_funnel.ratios(&e0, 0.0);
+    if !t0.is_finite() {
+        return Err(invalid("t0", t0, "must be finite (s)"));
+    }
+    let e0 = x0 - x_r(t0);
+    let ratios = error_funnel.ratios(&e0, t0);
     let mut failure = None;
     if let Some((i0, &ratio)) = ratios
         .iter()
@@ -88,20 +107,20 @@ pub fn preflight<const N: usize, F: Fn(f64) -> SVector<f64, N>>(
         failure = Some(PreflightFailure {
             kind: PreflightKind::InitialError,
             index: i0 + 1,
-            time_s: 0.0,
+            time_s: t0,
             ratio,
             message: format!(
-                "initial error outside the funnel: |e{}(0)| = {} >= alpha rho(0) = {}",
+                "initial error outside the funnel: |e{}({t0})| = {} >= alpha rho({t0}) = {}",
                 i0 + 1,
                 e0[i0].abs(),
-                error_funnel.bound(i0, 0.0)
+                error_funnel.bound(i0, t0)
             ),
         });
     }
     let mut reference_min_margin = None;
     let mut reference_min_margin_at = None;
     if let Some(rf) = reference_funnel {
-        match check_signal(rf, &x_r, 0.0, horizon, PREFLIGHT_DT)? {
+        match check_signal(rf, &x_r, t0, t0 + horizon, PREFLIGHT_DT)? {
             Feasibility::Feasible {
                 min_margin,
                 index,

@@ -39,6 +39,18 @@ pub enum Error {
         /// serde_json's message.
         message: String,
     },
+    /// A run that had to complete stopped early (a known-answer segment,
+    /// [`crate::known_answer::run_known_answer`]): its status (`metrics.json`'s, e.g.
+    /// `step_too_large`), time and the failure's message.
+    #[error("the run stopped at t = {time} s ({status}): {message}")]
+    RunStopped {
+        /// The status (`step_too_large`, `diverged`, …).
+        status: String,
+        /// When (s).
+        time: f64,
+        /// What happened, naming the quantity and the setting.
+        message: String,
+    },
     /// An error of the closed loop that is not a numerical outcome of the run.
     #[error(transparent)]
     Control(#[from] control::Error),

@@ -3,7 +3,7 @@
 //! result files.
 //!
 //! ```text
-//! for each step i (t = i dt):
+//! for each step i (t = t0 + i dt, t0 = 0 by default):
 //!   before_step(t, x, W)          // recorder offer when t is a recording instant
 //!   check_step(dt)                // StepTooLarge before the step, for a learner
 //!   k1..k4 at (t, x, W), (t + dt/2, …), (t + dt/2, …), (t + dt, …)
@@ -23,6 +23,7 @@
 
 mod error;
 mod io;
+pub mod known_answer;
 pub mod metrics;
 mod outcome;
 mod run;
@@ -31,6 +32,7 @@ mod trace;
 
 pub use error::{Error, Result};
 pub use io::{write_bytes_atomic, write_json_atomic};
+pub use known_answer::{run_known_answer, KnownAnswerReport, KnownAnswerSettings, LinearQuadratic};
 pub use metrics::{
     BufferMetrics, Failure, FinalPolicyCheck, Metrics, MetricsRecorder, MetricsSettings,
     SettlingTimes,

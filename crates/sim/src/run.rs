@@ -98,6 +98,9 @@ pub struct Run {
     /// `(states, inputs, parameters)` of the loop: the columns of the trace, known also when
     /// it has no row.
     pub sizes: (usize, usize, usize),
+    /// The true state `x` at `metrics.t_end_s`'s last finite step (`x0` when no step was
+    /// taken), with `metrics.final_weights` what a continuation of the run starts from.
+    pub final_state: Vec<f64>,
 }
 
 impl Run {
@@ -501,8 +504,9 @@ pub fn preflight_for<C: ControlLaw<N, M>, const N: usize, const M: usize>(
     } else {
         settings.preflight_reference_funnel.as_ref()
     };
-    Ok(control::preflight(
+    Ok(control::preflight_from(
         |t| cl.reference(t),
+        settings.t0,
         x0,
         ef,
         rf,
@@ -627,8 +631,9 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 /// from it. With [`SimSettings::measurement_noise`] the controller sees the measured state,
 /// the plant and the metrics the true one.
 ///
-/// 1. before each step at `t_i = i · dt`, the measurement noise sample of the step is drawn,
-///    then the controller's [`ControlLaw::before_step`] (the recorder
+/// 1. before each step at `t_i = t0 + i · dt` ([`SimSettings::t0`], default 0), the
+///    measurement noise sample of the step is drawn, then the controller's
+///    [`ControlLaw::before_step`] (the recorder
 ///    is offered the current point when a recording instant is due; the four stages then use
 ///    the buffer as updated, held constant within the step), and, for a learning loop, its
 ///    step-size check ([`Outcome::StepTooLarge`] before the step is taken; it is given `|Y|²`
@@ -679,6 +684,7 @@ where
         }
     }
     let dt = settings.dt;
+    let t0 = settings.t0;
     let limit = settings.divergence_limit;
     let preflight = preflight_for(cl, x0, settings)?;
     let funnel = metrics_funnel_for(cl, settings)?.clone();
@@ -712,7 +718,7 @@ where
         comparison_sum: settings.comparison_cost.as_ref().map(|_| 0.0),
     };
     let mut steps: u64 = 0;
-    let mut t_end = 0.0;
+    let mut t_end = t0;
     let mut pending: Option<(u64, StageRates<M>, SVector<f64, N>)> = None;
     let mut lp = Loop {
         plant,
@@ -722,10 +728,10 @@ where
 
     // The initial point: a learning loop whose cost is undefined here cannot start.
     let outcome = 'run: {
-        if let Err(Stop::Outcome(o)) = check_divergence(0.0, &x, &w, limit) {
+        if let Err(Stop::Outcome(o)) = check_divergence(t0, &x, &w, limit) {
             break 'run o;
         }
-        let end0 = match end_point(&mut lp, 0.0, &x, &w, &mut k1w) {
+        let end0 = match end_point(&mut lp, t0, &x, &w, &mut k1w) {
             Ok(v) => v,
             Err(Stop::Outcome(Outcome::BarrierCrossed {
                 time,
@@ -743,14 +749,15 @@ where
             Err(Stop::Outcome(o)) => break 'run o,
             Err(Stop::Hard(e)) => return Err(e),
         };
-        rec.sample(lp.cl, 0.0, &x, &w, &end0, true);
+        rec.sample(lp.cl, t0, &x, &w, &end0, true);
         // The last end point's rates (wdot in k1w), the next step's first stage while the
         // loop's evaluation epoch is unchanged.
         pending = end0.stage;
-        let mut next_progress = 1.0;
+        let mut next_progress = t0 + 1.0;
         for i in 0..n_steps {
-            let t = i as f64 * dt;
-            let t1 = (i + 1) as f64 * dt;
+            // With t0 = 0 (the default) these are i dt and (i + 1) dt bit for bit.
+            let t = t0 + i as f64 * dt;
+            let t1 = t0 + (i + 1) as f64 * dt;
             // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
             let h = dt;
             let reusable = pending.take();
@@ -904,7 +911,7 @@ where
     let converged = outcome.is_completed()
         && sm
             .convergence_time
-            .is_some_and(|t| t < settings.metrics.converged_horizon_fraction * horizon)
+            .is_some_and(|t| t - t0 < settings.metrics.converged_horizon_fraction * horizon)
         && sm
             .wdot_norm_last_1s
             .is_some_and(|v| v < settings.metrics.converged_wdot)
@@ -951,5 +958,6 @@ where
         metrics,
         preflight: Some(preflight),
         sizes: (N, M, p),
+        final_state: x.iter().copied().collect(),
     })
 }

@@ -15,7 +15,12 @@ pub const FINE_DT: f64 = 5e-4;
 pub struct SimSettings<const N: usize> {
     /// Fixed RK4 step (s). Default 1e-3; 5e-4 offered.
     pub dt: f64,
-    /// Simulated horizon (s). Default 100.
+    /// Start time `t0` (s): the steps are at `t0 + i dt` and the run ends at `t0 + horizon`.
+    /// Default 0. A later `t0` continues a run in time (the same controller, whose recorder
+    /// schedule and reference go on from `t0`, started from a new state: a segment of a run
+    /// with state resets, as `crate::known_answer` does). The metrics' times are absolute.
+    pub t0: f64,
+    /// Simulated horizon (s), the length of the run from `t0`. Default 100.
     pub horizon: f64,
     /// Trace row period (s), a multiple of `dt`. Default 0.01.
     pub trace_period: f64,
@@ -165,6 +170,7 @@ impl<const N: usize> SimSettings<N> {
     pub fn new() -> Self {
         Self {
             dt: DEFAULT_DT,
+            t0: 0.0,
             horizon: 100.0,
             trace_period: 0.01,
             divergence_limit: 1e8,
@@ -180,6 +186,14 @@ impl<const N: usize> SimSettings<N> {
     #[must_use]
     pub fn with_horizon(mut self, horizon: f64) -> Self {
         self.horizon = horizon;
+        self
+    }
+
+    /// Sets the start time `t0` (s) ([`SimSettings::t0`]), checked by
+    /// [`simulate`](crate::simulate).
+    #[must_use]
+    pub fn with_start_time(mut self, t0: f64) -> Self {
+        self.t0 = t0;
         self
     }
 
@@ -209,13 +223,17 @@ impl<const N: usize> SimSettings<N> {
     /// Checks the settings; returns `(steps, trace_every)`.
     ///
     /// # Errors
-    /// [`crate::Error::InvalidSetting`] for a non-finite or non-positive `dt`, `horizon < 0`,
+    /// [`crate::Error::InvalidSetting`] for a non-finite or non-positive `dt`, a non-finite
+    /// `t0`, `horizon < 0`,
     /// a trace period that is not a positive multiple of `dt` (to 1e-9 relative), a
     /// non-positive divergence limit, a negative or non-finite comparison weight
     /// `comparison_cost.r[i]`, or more than 1e10 steps.
     pub fn validate(&self) -> Result<(u64, u64)> {
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(invalid("dt", self.dt, "must be finite and > 0 (s)"));
+        }
+        if !self.t0.is_finite() {
+            return Err(invalid("t0", self.t0, "must be finite (s)"));
         }
         if !(self.horizon.is_finite() && self.horizon >= 0.0) {
             return Err(invalid(
