@@ -373,7 +373,7 @@ impl experiment::figures::Figures for Plotters {
         robustness::figure(dir, summary, draws)
     }
 
-    fn known(&self, dir: &Path, reports: &[critic::known_answer::KnownAnswerReport]) -> Result<()> {
+    fn known(&self, dir: &Path, reports: &[experiment::known::CaseReport]) -> Result<()> {
         known::figures(dir, reports)
     }
 }

@@ -21,8 +21,8 @@
 //!   incrementally by the buffer: one `N × N` gemv per evaluation. Its fixed point (once `Y → 0`
 //!   along the trajectory) is `W_f = −S⁻¹ b`, the least-squares solution of the *Bellman
 //!   equations of the recorded policies* `Θ_l + Wᵀ Y_l = 0` — the values of the old policies
-//!   at the recorded points, not the optimal value (see [`crate::known_answer`], which measures
-//!   it).
+//!   at the recorded points, not the optimal value
+//!   ([`crate::ExperienceBuffer::frozen_fixed_point`]; `sim::known_answer` measures it).
 //! - `Reevaluated` (Kamalapurkar et al. 2016): `Y_l`, `Θ_l` are recomputed at `(eta_l, t_l)`
 //!   under the current policy at every evaluation (cost at the recording time `t_l`). Then
 //!   `Y_l Θ~_l` is the gradient of `½ Θ~_l²` (next paragraph) and the fixed point is the

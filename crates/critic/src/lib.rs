@@ -17,7 +17,6 @@ pub mod buffer;
 pub mod care;
 pub mod error;
 mod kernels;
-pub mod known_answer;
 pub mod law;
 pub mod projection;
 pub use basis::PolynomialBasis;

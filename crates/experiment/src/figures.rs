@@ -7,8 +7,8 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use crate::known::CaseReport;
 use anyhow::Result;
-use critic::known_answer::KnownAnswerReport;
 use serde_json::Value;
 use sim::TraceRow;
 
@@ -66,7 +66,7 @@ pub trait Figures: Send + Sync {
     ///
     /// # Errors
     /// Rendering and I/O errors.
-    fn known(&self, _dir: &Path, _reports: &[KnownAnswerReport]) -> Result<()> {
+    fn known(&self, _dir: &Path, _reports: &[CaseReport]) -> Result<()> {
         Ok(())
     }
 }

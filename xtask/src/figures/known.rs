@@ -3,9 +3,8 @@
 use std::path::Path;
 
 use anyhow::Result;
-use critic::known_answer::{KnownAnswerCase, KnownAnswerReport};
 use critic::Replay;
-use experiment::known::{reading_name, READINGS};
+use experiment::known::{reading_name, CaseReport, KnownAnswerCase, READINGS};
 use experiment::sig;
 
 use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
@@ -15,14 +14,14 @@ use crate::plot::{palette, write_figure, Figure, Panel, Series, Stroke};
 ///
 /// # Errors
 /// Rendering and I/O errors.
-pub fn figures(dir: &Path, reports: &[KnownAnswerReport]) -> Result<()> {
+pub fn figures(dir: &Path, reports: &[CaseReport]) -> Result<()> {
     // Figures: weights against W* per case and reading; relative error over time.
     let panels: Vec<Panel> = reports
         .iter()
-        .map(|rep| Panel {
+        .map(|CaseReport { case, report: rep }| Panel {
             title: format!(
                 "{} ({}), rel. error {}",
-                rep.case.name(),
+                case.name(),
                 reading_name(rep.replay),
                 sig(rep.rel_error)
             ),
@@ -67,10 +66,10 @@ pub fn figures(dir: &Path, reports: &[KnownAnswerReport]) -> Result<()> {
     let err_series: Vec<Series> = reports
         .iter()
         .enumerate()
-        .map(|(k, rep)| {
+        .map(|(k, CaseReport { case, report: rep })| {
             let norm = rep.w_star.iter().map(|x| x * x).sum::<f64>().sqrt();
             Series {
-                name: format!("{} {}", rep.case.name(), reading_name(rep.replay)),
+                name: format!("{} {}", case.name(), reading_name(rep.replay)),
                 color: palette::CONTROLLERS[(k / 2) % palette::CONTROLLERS.len()],
                 stroke: if rep.replay == Replay::Reevaluated {
                     Stroke::Solid

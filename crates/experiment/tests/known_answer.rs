@@ -1,20 +1,22 @@
-//! Known answers (SPEC §8): the law integrated with the plant learns the CARE value in the
-//! Reevaluated reading, and the Frozen reading converges to the least-squares solution of the
-//! recorded (old-policy) Bellman equations instead — both measured here.
+//! Known answers (SPEC §8), the three cases of the `known-lqr` suite through the public
+//! harness (`sim::known_answer`: the learned controller under `sim::simulate`): the law
+//! learns the CARE value in the Reevaluated reading, and the Frozen reading converges to the
+//! least-squares solution of the recorded (old-policy) Bellman equations instead — both
+//! measured here.
 
-use critic::known_answer::{
-    run_known_answer, KnownAnswerCase, KnownAnswerReport, KnownAnswerSettings,
-};
 use critic::law::RK4_REAL_STABILITY_BOUND;
-use critic::{Error, Replay};
+use critic::Replay;
+use experiment::known::KnownAnswerCase;
 use nalgebra::{DMatrix, DVector};
+use sim::known_answer::{KnownAnswerReport, KnownAnswerSettings};
+use sim::Error;
 
 fn run(case: KnownAnswerCase, replay: Replay, horizon: Option<f64>) -> KnownAnswerReport {
-    let settings = KnownAnswerSettings {
-        horizon,
-        ..KnownAnswerSettings::default()
-    };
-    run_known_answer(case, replay, &settings).expect("run")
+    let mut settings = case.settings(replay);
+    if let Some(h) = horizon {
+        settings.horizon = h;
+    }
+    case.run(&settings).expect("run")
 }
 
 fn common_checks(r: &KnownAnswerReport, n: usize) {
@@ -166,26 +168,34 @@ fn tracking_full_frozen_stays_away_from_both() {
 
 #[test]
 fn known_answer_settings_are_checked() {
+    let f16 = |replay| KnownAnswerCase::F16.settings(replay);
     let bad_dt = KnownAnswerSettings {
         dt: 0.0,
-        ..KnownAnswerSettings::default()
+        ..f16(Replay::Frozen)
     };
-    let e = run_known_answer(KnownAnswerCase::F16, Replay::Frozen, &bad_dt).expect_err("dt");
+    let e = KnownAnswerCase::F16.run(&bad_dt).expect_err("dt");
     assert!(
         matches!(e, Error::InvalidSetting { ref name, .. } if name == "dt"),
         "{e}"
     );
-    let bad_eta = KnownAnswerSettings {
-        eta0: Some(vec![1.0, 2.0]),
-        ..KnownAnswerSettings::default()
+    let bad_e0 = KnownAnswerSettings {
+        e0: Some(vec![1.0, 2.0]),
+        ..f16(Replay::Frozen)
     };
-    let e = run_known_answer(KnownAnswerCase::F16, Replay::Frozen, &bad_eta).expect_err("eta0");
-    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e}");
+    let e = KnownAnswerCase::F16.run(&bad_e0).expect_err("e0");
+    assert!(
+        matches!(e, Error::DimensionMismatch { ref what, expected: 3, got: 2 } if what.contains("e0")),
+        "{e}"
+    );
     // The paper's k_c = 100 with dt = 10 ms: the step check stops the run at once.
     let big = KnownAnswerSettings {
         dt: 1e-2,
-        ..KnownAnswerSettings::default()
+        ..f16(Replay::Reevaluated)
     };
-    let e = run_known_answer(KnownAnswerCase::F16, Replay::Reevaluated, &big).expect_err("dt");
-    assert!(matches!(e, Error::StepTooLarge { .. }), "{e}");
+    let e = KnownAnswerCase::F16.run(&big).expect_err("dt");
+    assert!(
+        matches!(e, Error::RunStopped { ref status, time, ref message }
+            if status == "step_too_large" && time <= 0.0 && message.contains("dt = 0.01")),
+        "{e}"
+    );
 }
