@@ -36,9 +36,12 @@
 //! stabilise the plant), the law can converge to a non-stabilising root: on `xdot = x + u`,
 //! `Q = R = 1`, the roots are `P = 1 ± √2`, and from `W0 = 0` the law converges to
 //! `1 − √2` (tested in `tests/known_answer.rs`). That is correct behaviour of the solver, not a
-//! failure of the learning: give a `W0` whose policy stabilises the plant (`W0 = 0` when `A` is
-//! Hurwitz; otherwise e.g. the value of a stabilising gain), and the run converges to the
-//! stabilising `W*`.
+//! failure of the learning: give a `W0` whose policy stabilises the plant, and the run
+//! converges to the stabilising `W*`. [`LinearQuadratic::admissible_weights`] gives one: the
+//! value of a stabilising gain `mu = −K e` on the basis (with `K = 0` when `A` is Hurwitz, the
+//! value of the open loop). `W0 = 0` has an admissible policy when `A` is Hurwitz, but it is the
+//! value 0, far from any value: on a strongly coupled plant the first updates, along one
+//! regressor direction, can leave the admissible set (tested too), so prefer a value.
 //!
 //! # Resets (excitation) on the simulator's loop
 //!
@@ -61,11 +64,13 @@
 //! only; the critic's regressors are formed with its own policy at every point (off-policy
 //! learning), so it moves where the points are, not what is learned.
 //!
-//! # What the two readings converge to (measured by the tests, default settings, dt = 1 ms)
+//! # What the two readings converge to (measured, the suite's settings, dt = 1 ms)
 //!
-//! The three built-in cases of `experiment::known` (SPEC §8): the F-16 short period
-//! (regulation, 6 features), linear tracking with a basis in `e` (3 features), and the same
-//! with the full quadratic basis in `eta = [e; x_r]` (10 features).
+//! The three built-in cases of `experiment::known` (SPEC §8; its tests check these): the F-16
+//! short period (regulation, 6 features), linear tracking with a basis in `e` (3 features),
+//! and the same with the full quadratic basis in `eta = [e; x_r]` (10 features). Measured on
+//! this loop; critic's former loop of its own gave the same values at the digits shown (the
+//! same points stored, the same swaps; the last digits differ at round-off).
 //!
 //! | case | Reevaluated `rel_error` | Frozen `rel_error` | Frozen `‖W(T) − W_f‖/‖W_f‖` | `‖W_f − W*‖/‖W*‖` |
 //! |---|---|---|---|---|
