@@ -69,8 +69,13 @@
 //! The three built-in cases of `experiment::known` (SPEC §8; its tests check these): the F-16
 //! short period (regulation, 6 features), linear tracking with a basis in `e` (3 features),
 //! and the same with the full quadratic basis in `eta = [e; x_r]` (10 features). Measured on
-//! this loop; critic's former loop of its own gave the same values at the digits shown (the
-//! same points stored, the same swaps; the last digits differ at round-off).
+//! this loop; critic's former loop of its own gave the same values at the digits shown, with
+//! the same points stored and the same swaps. The F-16 (`x_r ≡ 0`) agrees with it to
+//! round-off (`W(t)` to 2e-12). For tracking, this loop integrates the plant state `x` with
+//! `x_r(t)` in closed form where the former one integrated `[e; x_r]` together: two consistent
+//! RK4 discretisations of the same closed loop, whose intermediate stages differ by `O(dt²)`,
+//! so `W(t)` differs during the transient by their truncation error (1e-8 at dt = 1 ms, about
+//! 20 times less at dt/2), and the converged values do not.
 //!
 //! | case | Reevaluated `rel_error` | Frozen `rel_error` | Frozen `‖W(T) − W_f‖/‖W_f‖` | `‖W_f − W*‖/‖W*‖` |
 //! |---|---|---|---|---|
