@@ -15,8 +15,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let reference = LinearReference::new(matrix![0.0, 1.0; -1.0, 0.0], vector![0.0, 0.5])?;
     // Running cost eᵀ diag(10, 1) e + u², e = x − x_r.
     let problem = LinearQuadratic::tracking(plant, reference, vec![10.0, 1.0], vec![1.0])?;
-    let basis = PolynomialBasis::<4>::quadratic_in(&[0, 1])?; // e1², e1e2, e2²
-                                                              // W0 must be admissible: here the value of the open loop (K = 0; A is Hurwitz).
+    // The basis e1², e1e2, e2² over eta = [e; x_r].
+    let basis = PolynomialBasis::<4>::quadratic_in(&[0, 1])?;
+    // W0 must be admissible: here the value of the open loop (K = 0; A is Hurwitz).
     let w0 = problem.admissible_weights(&basis, &SMatrix::zeros())?;
     let settings = KnownAnswerSettings {
         initial_weights: Some(w0),
