@@ -26,6 +26,7 @@ import csv as _csv
 import io as _io
 import json as _json
 import os as _os
+import warnings as _warnings
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as _np
@@ -35,6 +36,7 @@ from ._errors import Error, ScenarioError
 
 __all__ = [
     "Error",
+    "PrescribedWarning",
     "Run",
     "ScenarioError",
     "care",
@@ -48,6 +50,20 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+
+
+class PrescribedWarning(UserWarning):
+    """A note of a run that is a result, not an error: the basis pre-flight's findings (a rank
+    short of the basis, an LQR value outside its span, …), which ``cargo xtask run`` prints on
+    stderr. Each is also in the run's metrics (``metrics["basis_preflight"]["warnings"]``);
+    silence them with ``warnings.simplefilter("ignore", prescribed.PrescribedWarning)``."""
+
+
+def _warn(notes: Sequence[str]) -> None:
+    for note in notes:
+        _warnings.warn(note, PrescribedWarning, stacklevel=3)
+
 
 # Trace columns that count things (stored in int64 arrays); every other column is float64.
 _COUNT_COLUMNS = ("buffer_stored", "buffer_rank")
@@ -161,11 +177,16 @@ def run(
         Error: I/O errors, a folder in use, a hard failure of the simulation.
         TypeError: ``set`` is not a dict, or a value of an unsupported type.
 
+    Warns:
+        PrescribedWarning: once per note of the run (the basis pre-flight's findings), instead
+        of printing them.
+
     The GIL is released while the run computes.
     """
     set = _check_set(set)
     out_arg = None if out is None else _os.fspath(out)
-    metrics, header, columns = _native.run(_scenario_arg(scenario), set, out_arg)
+    metrics, header, columns, notes = _native.run(_scenario_arg(scenario), set, out_arg)
+    _warn(notes)
     trace = {
         name: (col.astype(_np.int64) if name in _COUNT_COLUMNS else col)
         for name, col in zip(header, columns)
@@ -266,9 +287,10 @@ def sweep(
 
     Runs go in parallel on rayon's pool (``RAYON_NUM_THREADS``), with the GIL released.
     """
-    text = _native.sweep(
+    text, notes = _native.sweep(
         _scenario_arg(scenario), _vary_specs(vary), monte_carlo, seed, _check_set(set)
     )
+    _warn(notes)
     return _rows(text)
 
 

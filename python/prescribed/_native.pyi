@@ -8,8 +8,8 @@ import numpy.typing as npt
 
 def run(
     scenario: str, set: Optional[Mapping[str, Any]] = None, out: Optional[str] = None
-) -> Tuple[str, List[str], List[npt.NDArray[np.float64]]]:
-    """(metrics JSON text, trace.csv column names, columns)."""
+) -> Tuple[str, List[str], List[npt.NDArray[np.float64]], List[str]]:
+    """(metrics JSON text, trace.csv column names, columns, notes)."""
 
 def sweep(
     scenario: str,
@@ -17,8 +17,8 @@ def sweep(
     monte_carlo: Optional[int] = None,
     seed: int = 1,
     set: Optional[Mapping[str, Any]] = None,
-) -> str:
-    """The sweep.csv text."""
+) -> Tuple[str, List[str]]:
+    """(the sweep.csv text, notes)."""
 
 def plan(
     scenario: str,

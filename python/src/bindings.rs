@@ -182,21 +182,21 @@ fn sizes_of(header: &str) -> (usize, usize, usize) {
     (count("x"), count("u"), count("w"))
 }
 
-type RunOut = (String, Vec<String>, Vec<Vec<f64>>);
+type RunOut = (String, Vec<String>, Vec<Vec<f64>>, Vec<String>);
 
-/// The metrics (JSON text) and the trace columns of a run. Without `out`, computed in memory
+/// The metrics (JSON text), the trace columns and the notes of a run. Without `out`, computed in memory
 /// ([`experiment::memory::run`]); with `out`, by `cargo xtask run --out OUT`'s own function, which
 /// writes `OUT/<name>/` (the trace's columns are then those of the written `trace.csv`).
 fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Result<RunOut> {
     let s = experiment::memory::load(scenario, sets)?;
-    let (metrics, sizes, rows) = match out {
+    let (metrics, sizes, rows, notes) = match out {
         None => {
             let r = experiment::memory::run(&s)?;
-            (r.metrics, r.run.sizes, r.run.trace)
+            (r.metrics, r.run.sizes, r.run.trace, r.notes)
         }
         Some(out) => {
             let out = std::path::Path::new(out);
-            let o = experiment::memory::run_to(&s, out)?;
+            let (o, notes) = experiment::memory::run_to(&s, out)?;
             let file = out.join(&o.name).join("trace.csv");
             let text = std::fs::read_to_string(&file)?;
             let header = text.lines().next().unwrap_or_default().to_string();
@@ -204,15 +204,15 @@ fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Res
             if sim::trace_header(sizes.0, sizes.1, sizes.2) != header {
                 anyhow::bail!("{}: unexpected header `{header}`", file.display());
             }
-            (o.metrics, sizes, o.trace)
+            (o.metrics, sizes, o.trace, notes)
         }
     };
     let (header, cols) = columns(sizes, &rows);
-    Ok((serde_json::to_string(&metrics)?, header, cols))
+    Ok((serde_json::to_string(&metrics)?, header, cols, notes))
 }
 
 /// Runs a scenario (embedded name, path or TOML text) with `KEY=VALUE` overrides; returns
-/// `(metrics JSON, column names, columns)`; writes files only when `out` is given.
+/// `(metrics JSON, column names, columns, notes)`; writes files only when `out` is given.
 #[pyfunction]
 #[pyo3(signature = (scenario, set=None, out=None))]
 #[allow(clippy::type_complexity)]
@@ -221,13 +221,18 @@ fn run<'py>(
     scenario: &str,
     set: Option<&Bound<'py, PyAny>>,
     out: Option<&str>,
-) -> PyResult<(String, Vec<String>, Vec<Bound<'py, PyArray1<f64>>>)> {
+) -> PyResult<(
+    String,
+    Vec<String>,
+    Vec<Bound<'py, PyArray1<f64>>>,
+    Vec<String>,
+)> {
     let sets = sets(py, set)?;
-    let (metrics, header, cols) = py
+    let (metrics, header, cols, notes) = py
         .detach(|| run_native(scenario, &sets, out))
         .map_err(|e| to_py(py, &e))?;
     let arrays = cols.into_iter().map(|c| c.into_pyarray(py)).collect();
-    Ok((metrics, header, arrays))
+    Ok((metrics, header, arrays, notes))
 }
 
 fn sweep_args(
@@ -250,7 +255,7 @@ fn sweep_args(
 }
 
 /// The `sweep.csv` text of a sweep (`vary` as `KEY=SPEC` strings), run in memory on rayon's
-/// pool.
+/// pool, and its notes.
 #[pyfunction]
 #[pyo3(signature = (scenario, vary, monte_carlo=None, seed=1, set=None))]
 fn sweep(
@@ -260,7 +265,7 @@ fn sweep(
     monte_carlo: Option<usize>,
     seed: u64,
     set: Option<&Bound<'_, PyAny>>,
-) -> PyResult<String> {
+) -> PyResult<(String, Vec<String>)> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
     py.detach(|| experiment::memory::sweep_csv(&args))
         .map_err(|e| to_py(py, &e))

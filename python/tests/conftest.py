@@ -57,3 +57,9 @@ def without_wall(m):
 
 def rows_without_wall(rows):
     return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def pytest_configure(config):
+    """The basis pre-flight's findings of every learning run are `PrescribedWarning`s
+    (`test_warnings.py` checks them); in the other tests they are expected, not findings."""
+    config.addinivalue_line("filterwarnings", "ignore::prescribed.PrescribedWarning")

@@ -20,6 +20,8 @@ pub struct MemoryRun {
     pub metrics: Value,
     /// The run (its `trace` holds the rows of `trace.csv`).
     pub run: sim::Run,
+    /// The notes of the run (the basis pre-flight's warnings, …), each once, not printed.
+    pub notes: Vec<String>,
 }
 
 /// Runs a checked scenario without writing anything: what [`crate::reproduce::run_scenario`]
@@ -33,7 +35,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source()))?;
-    let pb = ProgressBar::hidden();
+    let (pb, notes) = ProgressBar::collecting();
     let preflight = crate::scenario::basis_preflight_reported(s, &pb);
     let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
     let (run, mut metrics) = match cl {
@@ -87,16 +89,25 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
         }
     };
     crate::scenario::add_learning_checks(s, &mut metrics, preflight.as_ref(), &pb)?;
-    Ok(MemoryRun { metrics, run })
+    Ok(MemoryRun {
+        metrics,
+        run,
+        notes: notes.take(),
+    })
 }
 
 /// Runs a checked scenario and writes `out/<name>/` with the function of `cargo xtask run
-/// --out OUT` (without its progress bar).
+/// --out OUT` (without its progress bar), with its notes (each once, not printed).
 ///
 /// # Errors
 /// As [`crate::reproduce::run_scenario`].
-pub fn run_to(s: &Scenario, out: &std::path::Path) -> Result<crate::reproduce::SuiteOutput> {
-    crate::reproduce::run_scenario(s, out, &ProgressBar::hidden())
+pub fn run_to(
+    s: &Scenario,
+    out: &std::path::Path,
+) -> Result<(crate::reproduce::SuiteOutput, Vec<String>)> {
+    let (pb, notes) = ProgressBar::collecting();
+    let o = crate::reproduce::run_scenario(s, out, &pb)?;
+    Ok((o, notes.take()))
 }
 
 /// Reads a scenario (an embedded name, a path, or TOML text) and applies `--set` overrides,
@@ -116,12 +127,14 @@ pub fn load(scenario: &str, sets: &[String]) -> Result<Scenario> {
 }
 
 /// The `sweep.csv` text of a sweep, run without writing anything (as `cargo xtask sweep`
-/// computes it before it writes its folder).
+/// computes it before it writes its folder), with the notes of its runs (each text once, not
+/// printed).
 ///
 /// # Errors
 /// As [`crate::sweep::prepare`] and [`crate::sweep::run_all`].
-pub fn sweep_csv(args: &crate::sweep::Args) -> Result<String> {
-    let prepared = crate::sweep::prepare(args, &ProgressBar::hidden())?;
-    let results = crate::sweep::run_all(&prepared.runs, &ProgressBar::hidden())?;
-    Ok(crate::sweep::csv(&results))
+pub fn sweep_csv(args: &crate::sweep::Args) -> Result<(String, Vec<String>)> {
+    let (pb, notes) = ProgressBar::collecting();
+    let prepared = crate::sweep::prepare(args, &pb)?;
+    let results = crate::sweep::run_all(&prepared.runs, &pb)?;
+    Ok((crate::sweep::csv(&results), notes.take()))
 }

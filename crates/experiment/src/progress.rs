@@ -57,6 +57,15 @@ impl ProgressBar {
         ProgressBar(None)
     }
 
+    /// Progress reported to no one, and the notes kept in the returned [`Notes`] instead of
+    /// printed (for a caller that reports them its own way: the Python package raises each as
+    /// a warning).
+    #[must_use]
+    pub fn collecting() -> (Self, Arc<Notes>) {
+        let notes = Arc::new(Notes::default());
+        (ProgressBar(Some(notes.clone())), notes)
+    }
+
     /// See [`Progress::set_length`].
     pub fn set_length(&self, len: u64) {
         if let Some(p) = &self.0 {
@@ -119,5 +128,56 @@ impl ProgressBar {
             Some(p) => p.note(message),
             None => eprintln!("{message}"),
         }
+    }
+}
+
+/// The notes of a computation, kept instead of printed ([`ProgressBar::collecting`]).
+#[derive(Debug, Default)]
+pub struct Notes(std::sync::Mutex<Vec<String>>);
+
+impl Notes {
+    /// The notes so far, in the order they came, each text once (the runs of a sweep repeat
+    /// the same note), and the store emptied.
+    #[must_use]
+    pub fn take(&self) -> Vec<String> {
+        let all = match self.0.lock() {
+            Ok(mut v) => std::mem::take(&mut *v),
+            // A thread that panicked while pushing leaves the notes it had pushed.
+            Err(poisoned) => std::mem::take(&mut *poisoned.into_inner()),
+        };
+        let mut seen = std::collections::HashSet::new();
+        all.into_iter().filter(|n| seen.insert(n.clone())).collect()
+    }
+}
+
+impl Progress for Notes {
+    fn note(&self, message: &str) {
+        let mut v = match self.0.lock() {
+            Ok(v) => v,
+            Err(poisoned) => poisoned.into_inner(),
+        };
+        v.push(message.to_string());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn collected_notes_are_kept_in_order_once_each_and_not_printed() {
+        let (pb, notes) = ProgressBar::collecting();
+        for m in ["b", "a", "b", "c", "a"] {
+            pb.note(m);
+        }
+        pb.set_length(3);
+        pb.inc(1);
+        assert_eq!(notes.take(), vec!["b", "a", "c"]);
+        assert!(notes.take().is_empty());
+        let clone = pb.clone();
+        std::thread::spawn(move || clone.note("from a thread"))
+            .join()
+            .expect("the thread");
+        assert_eq!(notes.take(), vec!["from a thread"]);
     }
 }
