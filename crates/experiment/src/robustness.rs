@@ -161,6 +161,53 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     })
 }
 
+/// The columns of `runs.csv`, one per field of [`StudyRun`], in order.
+pub const RUNS_CSV_COLUMNS: [&str; 12] = [
+    "controller",
+    "level",
+    "noise",
+    "draw",
+    "status",
+    "kept",
+    "first_violation_s",
+    "max_funnel_ratio",
+    "cost",
+    "time_to_1pct_s",
+    "rel_error_final",
+    "wall_s",
+];
+
+/// `runs.csv`: a header of [`RUNS_CSV_COLUMNS`] and one row per run (empty fields where a
+/// value is `None` or not finite).
+#[must_use]
+pub fn runs_csv(runs: &[StudyRun]) -> String {
+    let opt = |v: Option<f64>| {
+        v.filter(|x| x.is_finite())
+            .map_or(String::new(), |x| format!("{x}"))
+    };
+    let mut csv = RUNS_CSV_COLUMNS.join(",");
+    csv.push('\n');
+    for r in runs {
+        let fields: [String; RUNS_CSV_COLUMNS.len()] = [
+            r.controller.clone(),
+            r.level.to_string(),
+            r.noise.to_string(),
+            r.draw.to_string(),
+            r.status.to_string(),
+            r.kept.to_string(),
+            opt(r.first_violation_s),
+            opt(Some(r.max_funnel_ratio)),
+            opt(r.cost),
+            opt(r.time_to_1pct_s),
+            opt(r.rel_error_final),
+            opt(Some(r.wall_s)),
+        ];
+        csv.push_str(&fields.join(","));
+        csv.push('\n');
+    }
+    csv
+}
+
 /// Runs the study with `draws` per level (and the noise row), writes `dir/summary.json`,
 /// `dir/runs.csv` and the figure `robustness`, and returns the REPORT.md section.
 ///
@@ -356,31 +403,7 @@ pub fn run(
         "controllers": Value::Object(controllers),
     });
     sim::write_json_atomic(dir.join("summary.json"), &summary)?;
-    let mut csv = String::from(
-        "controller,level,noise,draw,status,kept,first_violation_s,max_funnel_ratio,cost,wall_s\n",
-    );
-    for r in &runs {
-        let opt = |v: Option<f64>| {
-            v.filter(|x| x.is_finite())
-                .map_or(String::new(), |x| format!("{x}"))
-        };
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.controller,
-            r.level,
-            r.noise,
-            r.draw,
-            r.status,
-            r.kept,
-            opt(r.first_violation_s),
-            opt(Some(r.max_funnel_ratio)),
-            opt(r.cost),
-            opt(r.time_to_1pct_s),
-            opt(r.rel_error_final),
-            r.wall_s
-        ));
-    }
-    sim::write_bytes_atomic(dir.join("runs.csv"), csv.as_bytes())?;
+    sim::write_bytes_atomic(dir.join("runs.csv"), runs_csv(&runs).as_bytes())?;
     crate::figures::renderer().robustness(dir, &summary, draws)?;
     staged.commit()?;
     pb.finish_with_message(format!("{} runs in {wall:.0} s", runs.len()));
@@ -398,6 +421,55 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The header names every field of a run, and each row has one field per column (the
+    /// header once lacked `time_to_1pct_s` and `rel_error_final`, so every reader took the
+    /// identification time for `wall_s`).
+    #[test]
+    fn runs_csv_has_one_column_per_field_and_every_row_fits_the_header() {
+        let run = |id: bool| StudyRun {
+            controller: if id { "pp-robust" } else { "pp" }.into(),
+            level: 0.2,
+            noise: 0.0,
+            draw: 3,
+            status: sim::Status::Completed,
+            kept: true,
+            first_violation_s: None,
+            max_funnel_ratio: 0.5,
+            cost: Some(1.25),
+            time_to_1pct_s: id.then_some(1.5),
+            rel_error_final: id.then_some(2e-4),
+            wall_s: 0.75,
+        };
+        let fields: std::collections::BTreeSet<String> = serde_json::to_value(run(true))
+            .expect("serialises")
+            .as_object()
+            .expect("an object")
+            .keys()
+            .cloned()
+            .collect();
+        let columns: std::collections::BTreeSet<String> =
+            RUNS_CSV_COLUMNS.iter().map(|c| c.to_string()).collect();
+        assert_eq!(fields, columns);
+        let text = runs_csv(&[run(false), run(true)]);
+        let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        assert_eq!(lines[0], RUNS_CSV_COLUMNS.to_vec());
+        assert!(
+            lines.iter().all(|l| l.len() == RUNS_CSV_COLUMNS.len()),
+            "{text}"
+        );
+        let col = |name: &str| {
+            RUNS_CSV_COLUMNS
+                .iter()
+                .position(|c| *c == name)
+                .expect(name)
+        };
+        assert_eq!(lines[1][col("time_to_1pct_s")], "");
+        assert_eq!(lines[2][col("time_to_1pct_s")], "1.5");
+        assert_eq!(lines[2][col("rel_error_final")], "0.0002");
+        assert_eq!(lines[2][col("wall_s")], "0.75");
+        assert_eq!(lines[2][col("status")], "completed");
+    }
 
     #[test]
     fn draws_are_nested_bounded_and_nominal_at_level_zero() {
