@@ -19,16 +19,7 @@ use std::fmt::Write as _;
 use std::time::Instant;
 
 use control::ManipulatorController;
-use prescribed_benches::{otcp_paper_schedule, otcp_schedule, paper_x0};
-
-/// CPU time of this thread in seconds (`/proc/thread-self/schedstat`, ns on the CPU; Linux), or
-/// `NaN` where unavailable. Steadier than wall time on a shared machine.
-fn thread_cpu_seconds() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .map_or(f64::NAN, |ns| ns * 1e-9)
-}
+use prescribed_benches::{otcp_paper_schedule, otcp_schedule, paper_x0, thread_cpu_seconds};
 
 fn fnv(hash: &mut u64, v: f64) {
     for b in v.to_bits().to_le_bytes() {

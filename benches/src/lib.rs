@@ -133,3 +133,15 @@ pub fn warmed_up(
     let w = DVector::from_column_slice(&run.metrics.final_weights);
     (c, last.t, x, w)
 }
+
+/// CPU time of this thread in seconds (`/proc/thread-self/schedstat`, ns on the CPU; Linux),
+/// or `NaN` where unavailable. Steadier than wall time on a shared machine, for the whole-run
+/// timings of the examples; it advances in scheduler ticks (about 4 ms here), so it is no
+/// clock for anything shorter.
+#[must_use]
+pub fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
+}

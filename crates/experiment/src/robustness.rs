@@ -98,11 +98,14 @@ fn run_one(
 ) -> Result<(sim::Run, Option<control::IdentificationSummary>)> {
     let pp = &files.pp;
     let x0 = pp.x0();
-    // Every controller on the pp suite's settings, with this level's noise.
+    // Every controller on the pp suite's settings, with this level's noise. No trace: the
+    // study reads the metrics alone, which are bit-identical without it (sim's tests), and
+    // the trace rows' buffer diagnostics were a tenth of a learning run.
     let settings = &pp
         .sim_settings()
         .clone()
-        .with_measurement_noise(&[sigma; 4], noise_seed)?;
+        .with_measurement_noise(&[sigma; 4], noise_seed)?
+        .without_trace();
     let cost = || -> Result<control::RunningCost<4, 2>> {
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };

@@ -696,7 +696,11 @@ where
         settings,
         funnel,
         metrics: MetricsRecorder::with_settings(p, capacity, &settings.metrics),
-        trace: Vec::with_capacity(capacity / trace_every.max(1) as usize + 2),
+        trace: if settings.record_trace {
+            Vec::with_capacity(capacity / trace_every.max(1) as usize + 2)
+        } else {
+            Vec::new()
+        },
         full_rank_time: None,
         max_rank_bbt: 0,
         comparison_last: None,
@@ -734,7 +738,7 @@ where
             Err(Stop::Outcome(o)) => break 'run o,
             Err(Stop::Hard(e)) => return Err(e),
         };
-        rec.sample(lp.cl, t0, &x, &w, &end0, true);
+        rec.sample(lp.cl, t0, &x, &w, &end0, settings.record_trace);
         // The last end point's rates (wdot in k1w), the next step's first stage while the
         // loop's evaluation epoch is unchanged.
         pending = end0.stage;
@@ -801,7 +805,14 @@ where
                     w.copy_from(&ws);
                     steps += 1;
                     t_end = t1;
-                    rec.sample(lp.cl, t1, &x, &w, &end, (i + 1) % trace_every == 0);
+                    rec.sample(
+                        lp.cl,
+                        t1,
+                        &x,
+                        &w,
+                        &end,
+                        settings.record_trace && (i + 1) % trace_every == 0,
+                    );
                     pending = end.stage;
                     if t1 + 1e-9 >= next_progress {
                         observer.progress(t1);

@@ -24,6 +24,15 @@ pub struct SimSettings<const N: usize> {
     pub horizon: f64,
     /// Trace row period (s), a multiple of `dt`. Default 0.01.
     pub trace_period: f64,
+    /// Whether the run keeps its trace ([`crate::Run::trace`], one row per `trace_period`)
+    /// and samples the buffer status at the trace instants. Default `true`. A Monte Carlo
+    /// study that reads only the metrics sets it to `false` ([`SimSettings::without_trace`]):
+    /// the trace is then empty, the buffer status is not sampled during the run, and the two
+    /// metrics that come from those samples say so: `buffer.full_rank_time_s` is `None` and
+    /// `buffer.max_rank_bbt` is the end point's `rank_bbt` alone. Every other metric is
+    /// bit-identical to the traced run's (tested): the metrics are sampled at every step,
+    /// whatever this says.
+    pub record_trace: bool,
     /// `max |W_i|` beyond which the run is `Diverged`. Default 1e8.
     pub divergence_limit: f64,
     /// The funnel of the tracking metrics (`max_funnel_ratio`, trace `rho`) and of the
@@ -152,6 +161,7 @@ impl<const N: usize> SimSettings<N> {
             t0: 0.0,
             horizon: 100.0,
             trace_period: 0.01,
+            record_trace: true,
             divergence_limit: 1e8,
             metrics_funnel: None,
             preflight_reference_funnel: None,
@@ -165,6 +175,14 @@ impl<const N: usize> SimSettings<N> {
     #[must_use]
     pub fn with_horizon(mut self, horizon: f64) -> Self {
         self.horizon = horizon;
+        self
+    }
+
+    /// Keeps no trace and samples no buffer status during the run
+    /// ([`SimSettings::record_trace`]): for studies that read only the metrics.
+    #[must_use]
+    pub fn without_trace(mut self) -> Self {
+        self.record_trace = false;
         self
     }
 
