@@ -32,10 +32,20 @@ pub(crate) struct SearchWorkspace {
     zs: Vec<f64>,
     /// The bisection of every trial, `RankOne` route.
     trials: Vec<Bisection>,
+    /// `z_l ⊙ z_l` of the [`TRIAL_LANES`] trials of a lockstep group, lane-interleaved
+    /// (`z2g[i · TRIAL_LANES + lane]`), `RankOne` route.
+    z2g: Vec<f64>,
+    /// The `RankOne` trials still in the race (capacity P).
+    race: Vec<usize>,
+    /// Run-time SIMD selection of the lockstep bisection.
+    arch: pulp::Arch,
 }
 
 /// Bisection steps every `RankOne` trial gets before the trials that cannot win are dropped.
 const TRIAL_ROUND: usize = 12;
+
+/// Trials bisected together in lockstep, one per SIMD lane ([`bisect_lockstep`]).
+const TRIAL_LANES: usize = 4;
 
 impl Clone for SearchWorkspace {
     fn clone(&self) -> Self {
@@ -100,6 +110,9 @@ impl SearchWorkspace {
                 };
                 p
             ],
+            z2g: vec![0.0; n * TRIAL_LANES],
+            race: Vec::with_capacity(p),
+            arch: pulp::Arch::new(),
         }
     }
 
@@ -258,38 +271,71 @@ impl SearchWorkspace {
     /// with less bisection: every trial's bisection is run [`TRIAL_ROUND`] steps, then a trial
     /// whose bracket's top maps below the largest bracket bottom cannot be (or tie) the best
     /// (its final value lies in its bracket) and is dropped; the others are bisected to the end.
+    /// The bisections run [`TRIAL_LANES`] trials at a time in SIMD lockstep ([`Lockstep`]),
+    /// each taking exactly its own steps.
     fn rank_one_trials(&mut self, idx: usize) -> (f64, usize) {
         let n = self.n;
         let sigma = |mu: f64| mu.max(0.0).sqrt();
-        let mut floor = f64::NEG_INFINITY;
         for l in 0..self.rows {
             self.trial_z(l);
-            let z = &self.zs[l * n..(l + 1) * n];
-            let mut b = Bisection::new(&self.lam, z, idx);
-            for _ in 0..TRIAL_ROUND {
-                if !b.step(&self.lam, z, idx) {
-                    break;
-                }
-            }
-            floor = floor.max(sigma(b.bracket().0));
-            self.trials[l] = b;
+            self.trials[l] = Bisection::new(&self.lam, &self.zs[l * n..(l + 1) * n], idx);
         }
+        // The trials still in the race (taken out of the workspace while it is borrowed).
+        let mut race = std::mem::take(&mut self.race);
+        race.clear();
+        race.extend(0..self.rows);
+        self.bisect_groups(&race, idx, TRIAL_ROUND);
+        let floor = race
+            .iter()
+            .map(|&l| sigma(self.trials[l].bracket().0))
+            .fold(f64::NEG_INFINITY, f64::max);
+        // Dropped: a bracket top below the floor (a NaN top is kept, as one by one).
+        race.retain(|&l| {
+            sigma(self.trials[l].bracket().1).partial_cmp(&floor) != Some(std::cmp::Ordering::Less)
+        });
+        self.bisect_groups(&race, idx, usize::MAX);
         let mut best = f64::NEG_INFINITY;
         let mut best_slot = 0;
-        for l in 0..self.rows {
-            if sigma(self.trials[l].bracket().1) < floor {
-                continue;
-            }
-            let z = &self.zs[l * n..(l + 1) * n];
-            let b = &mut self.trials[l];
-            while b.step(&self.lam, z, idx) {}
-            let v = sigma(b.value());
+        for &l in &race {
+            let v = sigma(self.trials[l].value());
             if v > best {
                 best = v;
                 best_slot = l;
             }
         }
+        self.race = race;
         (best, best_slot)
+    }
+
+    /// Advances the bisections of `trials` by up to `steps` steps each (to the end with
+    /// `usize::MAX`), [`TRIAL_LANES`] of them at a time in lockstep.
+    fn bisect_groups(&mut self, trials: &[usize], idx: usize, steps: usize) {
+        let n = self.n;
+        for group in trials.chunks(TRIAL_LANES) {
+            let mut lanes = [Bisection::finished(); TRIAL_LANES];
+            for (lane, &l) in group.iter().enumerate() {
+                lanes[lane] = self.trials[l];
+                for i in 0..n {
+                    let z = self.zs[l * n + i];
+                    self.z2g[i * TRIAL_LANES + lane] = z * z;
+                }
+            }
+            for lane in group.len()..TRIAL_LANES {
+                for i in 0..n {
+                    self.z2g[i * TRIAL_LANES + lane] = 0.0;
+                }
+            }
+            self.arch.dispatch(Lockstep {
+                lam: &self.lam,
+                z2: &self.z2g,
+                j: idx,
+                steps,
+                lanes: &mut lanes,
+            });
+            for (lane, &l) in group.iter().enumerate() {
+                self.trials[l] = lanes[lane];
+            }
+        }
     }
 
     /// [`SearchWorkspace::rank_one_trials`] the straightforward way: every trial bisected to
@@ -399,23 +445,52 @@ impl Bisection {
 
     /// One bisection step; `false` (and nothing changed) once the bisection has ended.
     pub(crate) fn step(&mut self, lam: &[f64], z: &[f64], j: usize) -> bool {
+        match self.next_mid() {
+            Some(mid) => {
+                self.take(mid, count_below(lam, z, mid), j);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// A bisection that has ended (the padding lanes of a lockstep group).
+    const fn finished() -> Self {
+        Self {
+            lo: 0.0,
+            hi: 0.0,
+            width: 0.0,
+            steps: 0,
+            done: true,
+        }
+    }
+
+    /// The midpoint of the next step, or `None` (and the bisection marked ended) when the
+    /// bisection has ended: the first half of [`Bisection::step`].
+    #[inline(always)]
+    fn next_mid(&mut self) -> Option<f64> {
         if self.done || self.steps >= 256 {
             self.done = true;
-            return false;
+            return None;
         }
         let (lo, hi) = (self.lo, self.hi);
         let mid = 0.5 * (lo + hi);
         if !(mid > lo && mid < hi) || hi - lo <= self.width {
             self.done = true;
-            return false;
+            return None;
         }
-        if count_below(lam, z, mid) > j {
+        Some(mid)
+    }
+
+    /// The second half of [`Bisection::step`]: `below` eigenvalues lie below `mid`.
+    #[inline(always)]
+    fn take(&mut self, mid: f64, below: usize, j: usize) {
+        if below > j {
             self.hi = mid;
         } else {
             self.lo = mid;
         }
         self.steps += 1;
-        true
     }
 
     /// The bracket: the final value lies in it at every stage.
@@ -427,6 +502,110 @@ impl Bisection {
     pub(crate) fn value(&self) -> f64 {
         0.5 * (self.lo + self.hi)
     }
+}
+
+/// [`TRIAL_LANES`] bisections advanced in lockstep by up to `steps` steps each: every lane
+/// takes exactly the steps [`Bisection::step`] would (the same midpoints, and counts from
+/// [`count_below_lanes`], which computes [`count_below`]'s operations in its order), so the
+/// states are bit-identical to stepping the trials one by one. Compiled for the widest SIMD
+/// the CPU has (`pulp` dispatch), the lanes of the count are one vector.
+struct Lockstep<'a> {
+    lam: &'a [f64],
+    /// Lane-interleaved `z_i²` (`z2[i · TRIAL_LANES + lane]`).
+    z2: &'a [f64],
+    j: usize,
+    steps: usize,
+    lanes: &'a mut [Bisection; TRIAL_LANES],
+}
+
+impl pulp::WithSimd for Lockstep<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        for _ in 0..self.steps {
+            let mut x = [0.0; TRIAL_LANES];
+            let mut live = [false; TRIAL_LANES];
+            for (k, b) in self.lanes.iter_mut().enumerate() {
+                if let Some(mid) = b.next_mid() {
+                    x[k] = mid;
+                    live[k] = true;
+                }
+            }
+            if !live.contains(&true) {
+                return;
+            }
+            let below = if S::F64_LANES == TRIAL_LANES {
+                count_below_vector(simd, self.lam, self.z2, &x)
+            } else {
+                count_below_lanes(self.lam, self.z2, &x)
+            };
+            for (k, b) in self.lanes.iter_mut().enumerate() {
+                if live[k] {
+                    b.take(x[k], below[k], self.j);
+                }
+            }
+        }
+    }
+}
+
+/// [`count_below_lanes`] with the lanes as one SIMD vector (`S::F64_LANES == TRIAL_LANES`,
+/// AVX2 here): the same IEEE operations per lane (a comparison that is false for NaN, `|d|` by
+/// clearing the sign, a select, a subtraction and a division), hence the same bits.
+#[inline(always)]
+fn count_below_vector<S: pulp::Simd>(
+    simd: S,
+    lam: &[f64],
+    z2: &[f64],
+    x: &[f64; TRIAL_LANES],
+) -> [usize; TRIAL_LANES] {
+    let (z2v, _) = S::as_simd_f64s(z2);
+    let xv = simd.partial_load_f64s(x);
+    let tiny = simd.splat_f64s(f64::MIN_POSITIVE);
+    let neg_tiny = simd.splat_f64s(-f64::MIN_POSITIVE);
+    let mut f = simd.splat_f64s(1.0);
+    let (one, zero) = (simd.splat_u64s(1), simd.splat_u64s(0));
+    let mut count = zero;
+    for (&l, &zz) in lam.iter().zip(z2v) {
+        let lv = simd.splat_f64s(l);
+        count = simd.add_u64s(
+            count,
+            simd.select_u64s(simd.less_than_f64s(lv, xv), one, zero),
+        );
+        let d = simd.sub_f64s(lv, xv);
+        let small = simd.less_than_f64s(simd.abs_f64s(d), tiny);
+        let d = simd.select_f64s(small, neg_tiny, d);
+        f = simd.sub_f64s(f, simd.div_f64s(zz, d));
+    }
+    let negative = simd.less_than_f64s(f, simd.splat_f64s(0.0));
+    count = simd.add_u64s(count, simd.select_u64s(negative, one, zero));
+    let mut out = [0_u64; TRIAL_LANES];
+    simd.partial_store_u64s(&mut out, count);
+    out.map(|c| c as usize)
+}
+
+/// [`count_below`] at [`TRIAL_LANES`] points `x`, lane `k` with `z_i² = z2[i · TRIAL_LANES +
+/// k]`: per lane the same operations in the same order (`z_i · z_i` is formed before, exactly
+/// as [`count_below`] forms it), written lane-innermost so that the lanes vectorise.
+#[inline(always)]
+fn count_below_lanes(lam: &[f64], z2: &[f64], x: &[f64; TRIAL_LANES]) -> [usize; TRIAL_LANES] {
+    let mut count = [0_usize; TRIAL_LANES];
+    let mut f = [1.0_f64; TRIAL_LANES];
+    for (&l, zz) in lam.iter().zip(z2.chunks_exact(TRIAL_LANES)) {
+        for k in 0..TRIAL_LANES {
+            count[k] += usize::from(l < x[k]);
+            let d = l - x[k];
+            let d = if d.abs() < f64::MIN_POSITIVE {
+                -f64::MIN_POSITIVE
+            } else {
+                d
+            };
+            f[k] -= zz[k] / d;
+        }
+    }
+    for k in 0..TRIAL_LANES {
+        count[k] += usize::from(f[k] < 0.0);
+    }
+    count
 }
 
 /// `#{eigenvalues of diag(lam) − z zᵀ below x}` (see [`downdated_eigenvalue`]).
@@ -465,14 +644,59 @@ mod tests {
             .collect()
     }
 
+    /// Both lockstep counts (the SIMD vector one at the CPU's width, and the plain lanes of
+    /// CPUs without it) equal the scalar count lane by lane, also at the eigenvalues themselves
+    /// (`d = 0`, the `MIN_POSITIVE` guard), at NaN and outside the spectrum.
+    #[test]
+    fn lockstep_counts_equal_the_scalar_count() {
+        struct Vector<'a>(&'a [f64], &'a [f64], [f64; TRIAL_LANES]);
+        impl pulp::WithSimd for Vector<'_> {
+            type Output = [usize; TRIAL_LANES];
+            fn with_simd<S: pulp::Simd>(self, simd: S) -> Self::Output {
+                if S::F64_LANES == TRIAL_LANES {
+                    count_below_vector(simd, self.0, self.1, &self.2)
+                } else {
+                    count_below_lanes(self.0, self.1, &self.2)
+                }
+            }
+        }
+        let n = 23;
+        let arch = pulp::Arch::new();
+        for seed in 0..200u64 {
+            let mut lam = seq(n, seed);
+            lam.sort_by(f64::total_cmp);
+            let zs: Vec<Vec<f64>> = (0..TRIAL_LANES as u64)
+                .map(|k| seq(n, 1000 + seed * 7 + k))
+                .collect();
+            let mut z2 = vec![0.0; n * TRIAL_LANES];
+            for (k, z) in zs.iter().enumerate() {
+                for i in 0..n {
+                    z2[i * TRIAL_LANES + k] = z[i] * z[i];
+                }
+            }
+            let r = seq(TRIAL_LANES, 5000 + seed);
+            let x: [f64; TRIAL_LANES] = std::array::from_fn(|k| match (seed % 5, k) {
+                (0, 1) => lam[3],
+                (1, 2) => f64::NAN,
+                (2, 3) => 10.0,
+                _ => r[k],
+            });
+            let scalar: [usize; TRIAL_LANES] =
+                std::array::from_fn(|k| count_below(&lam, &zs[k], x[k]));
+            assert_eq!(count_below_lanes(&lam, &z2, &x), scalar, "seed {seed}");
+            assert_eq!(arch.dispatch(Vector(&lam, &z2, x)), scalar, "seed {seed}");
+        }
+    }
+
     /// The dropped-trial bisection gives the full bisection's best value and slot, bit for bit:
     /// random buffers, rank-deficient ones (many trials tie at σ = 0, the lowest slot wins),
     /// and buffers with repeated rows (exact ties between trials).
     #[test]
     fn rank_one_trials_equal_the_full_bisection() {
-        let (n, p) = (9, 12);
+        let n = 9;
         let mut cases = 0;
-        for seed in 0..40u64 {
+        // 12 trials: three full lockstep groups; 7: a group with padding lanes.
+        for (seed, p) in (0..80u64).map(|s| (s % 40, if s < 40 { 12 } else { 7 })) {
             let mut w = SearchWorkspace::new(n, p);
             let rank = match seed % 4 {
                 0 => n,
@@ -505,6 +729,6 @@ mod tests {
                 cases += 1;
             }
         }
-        assert_eq!(cases, 120);
+        assert_eq!(cases, 240);
     }
 }
