@@ -44,7 +44,7 @@ pub(crate) struct SearchWorkspace {
 /// Bisection steps every `RankOne` trial gets before the trials that cannot win are dropped.
 const TRIAL_ROUND: usize = 12;
 
-/// Trials bisected together in lockstep, one per SIMD lane ([`bisect_lockstep`]).
+/// Trials bisected together in lockstep, one per SIMD lane ([`Lockstep`]).
 const TRIAL_LANES: usize = 4;
 
 impl Clone for SearchWorkspace {
