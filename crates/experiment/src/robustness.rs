@@ -58,8 +58,54 @@ pub struct StudyRun {
     pub time_to_1pct_s: Option<f64>,
     /// For an identified loop: `max_i |θ̂_i − θ_i| / |θ_i|` at the end.
     pub rel_error_final: Option<f64>,
-    /// Wall time (s).
+    /// Wall time (s) of the closed loop that gave this row.
     pub wall_s: f64,
+    /// The draw whose closed loop this row repeats, when its true plant and noise are the
+    /// same to the bit (every draw at level 0): that loop ran once, its result is this row's
+    /// too, and `wall_s` is its time. `None` for a row that ran itself.
+    pub reused_from_draw: Option<usize>,
+}
+
+/// What decides the result of one closed loop of the study: the controller, the true plant's
+/// parameters to the bit, and the noise (its level, and its seed when there is noise). Every
+/// other input is the same for all draws, so two cases with one key are one closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct LoopKey {
+    controller: usize,
+    plant: [u64; 7],
+    noise: u64,
+    noise_seed: Option<u64>,
+}
+
+impl LoopKey {
+    fn of(controller: usize, truth: &Manipulator, noise: f64, noise_seed: u64) -> Self {
+        let theta = truth.parameters();
+        Self {
+            controller,
+            plant: std::array::from_fn(|i| theta[i].to_bits()),
+            // 0.0 and -0.0 are both "no noise".
+            noise: if noise == 0.0 { 0 } else { noise.to_bits() },
+            noise_seed: (noise != 0.0).then_some(noise_seed),
+        }
+    }
+}
+
+/// Indices of the cases that must run (the first of each key), and for every case the
+/// position of its key among them.
+fn distinct_loops(keys: &[LoopKey]) -> (Vec<usize>, Vec<usize>) {
+    let mut first = Vec::new();
+    let mut seen = std::collections::HashMap::new();
+    let of = keys
+        .iter()
+        .enumerate()
+        .map(|(i, key)| {
+            *seen.entry(*key).or_insert_with(|| {
+                first.push(i);
+                first.len() - 1
+            })
+        })
+        .collect();
+    (first, of)
 }
 
 /// The true plant of draw `k` at level `level`, and how many draws were refused.
@@ -165,7 +211,7 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 /// The columns of `runs.csv`, one per field of [`StudyRun`], in order.
-pub const RUNS_CSV_COLUMNS: [&str; 12] = [
+pub const RUNS_CSV_COLUMNS: [&str; 13] = [
     "controller",
     "level",
     "noise",
@@ -178,6 +224,7 @@ pub const RUNS_CSV_COLUMNS: [&str; 12] = [
     "time_to_1pct_s",
     "rel_error_final",
     "wall_s",
+    "reused_from_draw",
 ];
 
 /// `runs.csv`: a header of [`RUNS_CSV_COLUMNS`] and one row per run (empty fields where a
@@ -204,6 +251,7 @@ pub fn runs_csv(runs: &[StudyRun]) -> String {
             opt(r.time_to_1pct_s),
             opt(r.rel_error_final),
             opt(Some(r.wall_s)),
+            r.reused_from_draw.map_or(String::new(), |d| d.to_string()),
         ];
         csv.push_str(&fields.join(","));
         csv.push('\n');
@@ -253,18 +301,28 @@ pub fn run(
             cases.push((c, NOISE_ROW.0, NOISE_ROW.1, k));
         }
     }
-    pb.set_length(cases.len() as u64);
     let redraws: usize = LEVELS
         .iter()
         .map(|&l| (0..draws).map(|k| draw_plant(seed, k, l).1).sum::<usize>())
         .sum();
-    let runs: Vec<StudyRun> = cases
+    let noise_seed = |k: usize| run_seed(seed ^ 0x5EED, k);
+    let keys: Vec<LoopKey> = cases
+        .iter()
+        .map(|&(c, level, noise, k)| {
+            LoopKey::of(c, &draw_plant(seed, k, level).0, noise, noise_seed(k))
+        })
+        .collect();
+    // A closed loop is run once per distinct key (at level 0 every draw is the nominal plant).
+    let (distinct, key_of) = distinct_loops(&keys);
+    pb.set_length(distinct.len() as u64);
+    let ran: Vec<StudyRun> = distinct
         .par_iter()
-        .map(|&(c, level, noise, k)| -> Result<StudyRun> {
+        .map(|&i| -> Result<StudyRun> {
+            let (c, level, noise, k) = cases[i];
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let (run, id) = run_one(name, &files, &truth, noise, run_seed(seed ^ 0x5EED, k))
+            let (run, id) = run_one(name, &files, &truth, noise, noise_seed(k))
                 .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             pb.inc(1);
             let m = &run.metrics;
@@ -290,9 +348,25 @@ pub fn run(
                 time_to_1pct_s: id.as_ref().and_then(|i| i.time_to_1pct_s),
                 rel_error_final: id.as_ref().and_then(|i| i.rel_error_final),
                 wall_s: t0.elapsed().as_secs_f64(),
+                reused_from_draw: None,
             })
         })
         .collect::<Result<_>>()?;
+    let runs: Vec<StudyRun> = cases
+        .iter()
+        .zip(&key_of)
+        .enumerate()
+        .map(|(i, (&(_, level, noise, k), &u))| {
+            let r = &ran[u];
+            StudyRun {
+                level,
+                noise,
+                draw: k,
+                reused_from_draw: (distinct[u] != i).then_some(r.draw),
+                ..r.clone()
+            }
+        })
+        .collect();
     let wall = started.elapsed().as_secs_f64();
     let dir = staged.path();
 
@@ -409,7 +483,11 @@ pub fn run(
     sim::write_bytes_atomic(dir.join("runs.csv"), runs_csv(&runs).as_bytes())?;
     crate::figures::renderer().robustness(dir, &summary, draws)?;
     staged.commit()?;
-    pb.finish_with_message(format!("{} runs in {wall:.0} s", runs.len()));
+    pb.finish_with_message(format!(
+        "{} runs ({} distinct closed loops) in {wall:.0} s",
+        runs.len(),
+        ran.len()
+    ));
     Ok(format!(
         "## Robustness to plant error (SPEC §11)\n\n\
          Each cell: runs that kept the full-state funnel over 100 s / draws (median time the funnel \
@@ -443,6 +521,7 @@ mod tests {
             time_to_1pct_s: id.then_some(1.5),
             rel_error_final: id.then_some(2e-4),
             wall_s: 0.75,
+            reused_from_draw: (!id).then_some(0),
         };
         let fields: std::collections::BTreeSet<String> = serde_json::to_value(run(true))
             .expect("serialises")
@@ -472,6 +551,8 @@ mod tests {
         assert_eq!(lines[2][col("rel_error_final")], "0.0002");
         assert_eq!(lines[2][col("wall_s")], "0.75");
         assert_eq!(lines[2][col("status")], "completed");
+        assert_eq!(lines[1][col("reused_from_draw")], "0");
+        assert_eq!(lines[2][col("reused_from_draw")], "");
     }
 
     #[test]
@@ -501,6 +582,51 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Every draw at level 0 is one closed loop per controller; drawn plants, noisy runs with
+    /// their own seeds and other controllers are each their own.
+    #[test]
+    fn a_closed_loop_runs_once_per_distinct_plant_and_noise() {
+        let seed = 1;
+        let key = |c: usize, level: f64, noise: f64, k: usize| {
+            LoopKey::of(
+                c,
+                &draw_plant(seed, k, level).0,
+                noise,
+                run_seed(seed ^ 0x5EED, k),
+            )
+        };
+        let mut keys = Vec::new();
+        for c in 0..2 {
+            for &l in &[0.0, 0.05] {
+                for k in 0..4 {
+                    keys.push(key(c, l, 0.0, k));
+                }
+            }
+            for k in 0..4 {
+                keys.push(key(c, 0.2, 1e-3, k));
+            }
+        }
+        let (first, of) = distinct_loops(&keys);
+        // Per controller: 1 nominal loop + 4 drawn + 4 noisy.
+        assert_eq!(first.len(), 2 * 9);
+        assert_eq!(of.len(), keys.len());
+        for (i, &u) in of.iter().enumerate() {
+            assert_eq!(keys[first[u]], keys[i]);
+        }
+        // The four nominal draws of controller 0 share their first loop.
+        assert_eq!(&of[0..4], &[0, 0, 0, 0]);
+        assert_eq!(&of[4..8], &[1, 2, 3, 4]);
+        // Without noise the noise seed is irrelevant; -0.0 noise is no noise.
+        assert_eq!(
+            LoopKey::of(0, &Manipulator::paper(), 0.0, 1),
+            LoopKey::of(0, &Manipulator::paper(), -0.0, 2)
+        );
+        assert_ne!(
+            LoopKey::of(0, &Manipulator::paper(), 1e-3, 1),
+            LoopKey::of(0, &Manipulator::paper(), 1e-3, 2)
+        );
     }
 
     #[test]

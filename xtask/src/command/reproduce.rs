@@ -283,7 +283,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
     let mut text = report::render(&metrics, &header, known_md.as_deref(), &tried);
     if let Some(r) = robustness_md {
         text.push_str(&format!(
-            "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per closed loop, the figure `robustness`).\n"
+            "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per controller and draw, the figure `robustness`).\n"
         ));
     }
     sim::write_bytes_atomic(args.out.join("REPORT.md"), text.as_bytes())?;
