@@ -7,7 +7,7 @@ use nalgebra::{DVector, SVector};
 use crate::cost::RunningCost;
 use crate::error::{Error, Result};
 use crate::initial::{lqr_design, project_value, Linearise, LqrProjection};
-use crate::problem::{split, TrackingProblem};
+use crate::problem::{split, ReferenceAt, TrackingProblem};
 use crate::settings::{ControllerSettings, InitialWeights};
 
 /// Span (s) of the reference sampled by the least-squares LQR projection
@@ -310,6 +310,9 @@ where
     /// Bumped whenever the buffer may have changed ([`ControlLaw::evaluation_epoch`]).
     epoch: u64,
     status: Option<(f64, BufferStatus)>,
+    /// The reference part of the last point (RK4's middle stages share their time); dropped
+    /// when the model changes.
+    reference_memo: Option<ReferenceAt<N, M>>,
 }
 
 /// The paper's manipulator controller (4 states, 2 inputs, the paper's basis).
@@ -493,6 +496,7 @@ where
             buffer_changed: true,
             epoch: 0,
             status: None,
+            reference_memo: None,
         })
     }
 
@@ -548,6 +552,7 @@ where
         S: Clone,
     {
         let old = self.problem.plant().clone();
+        self.reference_memo = None;
         self.problem.set_plant(plant);
         self.epoch = self.epoch.wrapping_add(1);
         if let Err(e) = self.critic.refresh_slot_cache(&self.problem, w) {
@@ -694,7 +699,15 @@ where
         wdot: &mut DVector<f64>,
     ) -> Result<StageRates<M>> {
         check_state(t, x)?;
-        let point = self.problem.point(t, x)?;
+        let at = match self.reference_memo {
+            Some(at) if at.t.to_bits() == t.to_bits() => at,
+            _ => {
+                let at = self.problem.reference_at(t)?;
+                self.reference_memo = Some(at);
+                at
+            }
+        };
+        let point = self.problem.point_from(&at, x);
         let ev = self.critic.wdot(&point, point.eta(), t, w, wdot)?;
         let nu = *point.nu();
         let u = ev.mu + nu;

@@ -63,7 +63,7 @@ pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
 pub use preflight::{
     preflight, preflight_from, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT,
 };
-pub use problem::{check_eta_dim, split, stack, Point, TrackingProblem};
+pub use problem::{check_eta_dim, split, stack, Point, ReferenceAt, TrackingProblem};
 pub use settings::{
     ControllerSettings, CostSettings, InitialWeights, PrescribedSettings, ReferencePpf,
     ValidSettings, PAPER_L, PAPER_RHO_0, PAPER_RHO_INF,

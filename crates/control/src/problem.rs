@@ -174,11 +174,37 @@ where
     /// # Errors
     /// As [`TrackingProblem::feedforward`].
     pub fn point(&self, t: f64, x: &SVector<f64, N>) -> Result<Point<'_, S, R, N, M, D>> {
+        let at = self.reference_at(t)?;
+        Ok(self.point_from(&at, x))
+    }
+
+    /// What a point at time `t` takes from the reference and the model alone: `x_r(t)`,
+    /// `y = rate(t, x_r)` and `nu(x_r)`; [`TrackingProblem::point_from`] completes it for a
+    /// state. RK4's two middle stages share their time, so a caller that keeps this (and
+    /// drops it when the model changes) evaluates the reference and the feedforward once for
+    /// both.
+    ///
+    /// # Errors
+    /// As [`TrackingProblem::feedforward`].
+    pub fn reference_at(&self, t: f64) -> Result<ReferenceAt<N, M>> {
         let x_r = self.reference.x_r(t);
-        let e = x - x_r;
-        let eta = stack::<N, D>(&e, &x_r);
         let y = self.reference.rate(t, &x_r);
         let nu = self.feedforward_with(&x_r, &y)?;
+        Ok(ReferenceAt { t, x_r, y, nu })
+    }
+
+    /// [`TrackingProblem::point`] at `(at.t, x)` from the reference part `at` (which must be
+    /// [`TrackingProblem::reference_at`] of this problem and model at `at.t`): the same values,
+    /// to the bit.
+    #[must_use]
+    pub fn point_from(
+        &self,
+        at: &ReferenceAt<N, M>,
+        x: &SVector<f64, N>,
+    ) -> Point<'_, S, R, N, M, D> {
+        let ReferenceAt { x_r, y, nu, .. } = *at;
+        let e = x - x_r;
+        let eta = stack::<N, D>(&e, &x_r);
         let x_eta = e + x_r;
         let f_x = self.plant.f(&x_eta);
         let g_x = self.plant.g(&x_eta);
@@ -186,7 +212,7 @@ where
             .iter()
             .zip(x.iter())
             .all(|(a, b)| a.to_bits() == b.to_bits());
-        Ok(Point {
+        Point {
             problem: self,
             x: *x,
             x_r,
@@ -197,7 +223,7 @@ where
             f_x,
             g_x,
             x_exact,
-        })
+        }
     }
 
     /// The running cost at `eta` (split into `e`, `x_r`), time `t`.
@@ -241,6 +267,19 @@ fn same_bits<const D: usize>(a: &SVector<f64, D>, b: &SVector<f64, D>) -> bool {
     a.iter()
         .zip(b.iter())
         .all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// The reference and feedforward at one time ([`TrackingProblem::reference_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceAt<const N: usize, const M: usize> {
+    /// The time (s).
+    pub t: f64,
+    /// `x_r(t)`.
+    pub x_r: SVector<f64, N>,
+    /// `y = rate(t, x_r)`.
+    pub y: SVector<f64, N>,
+    /// `nu = g⁺(x_r) (y − f(x_r))`.
+    pub nu: SVector<f64, M>,
 }
 
 /// The tracking problem evaluated at one point `(t, x)` ([`TrackingProblem::point`]).

@@ -6,7 +6,7 @@ use control::{
     InitialWeights, Linearise, LqrProjection, ManipulatorController, RunningCost,
 };
 use critic::{Basis, PolynomialBasis};
-use dynamics::{LinearSystem, Manipulator, PaperReference, Reference};
+use dynamics::{LinearInParameters, LinearSystem, Manipulator, PaperReference, Reference};
 use nalgebra::{DVector, Matrix1, Matrix2, SMatrix, Vector2, Vector4};
 
 type Res = Result<(), Box<dyn std::error::Error>>;
@@ -351,5 +351,44 @@ fn generic_plants_use_the_least_squares_projection() -> Res {
     for (k, (a, b)) in w.iter().zip(expected).enumerate() {
         assert!((a - b).abs() < 2e-5, "w{} = {a}, expected {b}", k + 1);
     }
+    Ok(())
+}
+
+/// RK4's two middle stages share their time, so `rates` keeps the reference part (`x_r`, `y`,
+/// `nu`) of its last point. It must serve only that time and only that model: at a kept time
+/// with another state, and after `set_model` at the same time, `rates` gives what the separate
+/// methods (which keep nothing) give, bit for bit.
+#[test]
+fn rates_keep_the_reference_part_only_for_its_time_and_model() -> Res {
+    let mut c = ManipulatorController::paper(&ControllerSettings::pp())?;
+    let w = c.initial_parameters();
+    let n = w.len();
+    let t = 0.25;
+    let x = c.reference(t) + Vector4::new(0.05, -0.03, 0.02, 0.01);
+    let separate = |c: &mut ManipulatorController, x: &Vector4<f64>| -> Result<_, Error> {
+        let mut out = DVector::zeros(n);
+        let control = c.control(t, x, &w)?;
+        c.parameter_rate(t, x, &w, &mut out)?;
+        Ok((control, out))
+    };
+    let shared = |c: &mut ManipulatorController, x: &Vector4<f64>| -> Result<_, Error> {
+        let mut out = DVector::zeros(n);
+        let r = c.rates(t, x, &w, &mut out)?;
+        Ok((r.control, out))
+    };
+    let first = shared(&mut c, &x)?;
+    assert_eq!(first, separate(&mut c, &x)?);
+    // The same time, another state: the kept reference part, a new plant part.
+    let moved = x + Vector4::new(0.01, -0.02, 0.01, 0.0);
+    let second = shared(&mut c, &moved)?;
+    assert_eq!(second, separate(&mut c, &moved)?);
+    assert_ne!(second.0.u, first.0.u);
+    // The same time and state under another model: the kept part must not be used.
+    let theta = Manipulator::paper().parameters() * 1.2;
+    let other = dynamics::ManipulatorParams::from_vector(&theta).validate()?;
+    c.set_model(other, &w)?;
+    let third = shared(&mut c, &x)?;
+    assert_eq!(third, separate(&mut c, &x)?);
+    assert_ne!(third.0.nu, first.0.nu);
     Ok(())
 }
