@@ -288,6 +288,45 @@ fn eigenvalues<const P: usize>(s: &SMatrix<f64, P, P>) -> SVector<f64, P> {
     e
 }
 
+/// Relative margin of [`may_exceed`]: far above the round-off of a Cholesky factorisation
+/// (failure means `λ_min ≤ ≈ P² ε max aᵢᵢ` for the shifted matrix) and of a symmetric
+/// eigenvalue solver (`≈ P ε ‖a‖`), both `≈ 1e-14` of the trace for `P = 7`, and far below any
+/// difference between trials that matters.
+const EXCEED_MARGIN: f64 = 1e-9;
+
+/// `false` only when the smallest eigenvalue of the symmetric positive semi-definite `a` that
+/// [`eigenvalues`] would compute cannot be above `bar`: `a − (bar − δ) I` is then not positive
+/// definite (its Cholesky factorisation fails), with `δ = EXCEED_MARGIN · trace(a)` larger than
+/// the round-off of both computations. `true` when it may be, or when `a` is not finite.
+fn may_exceed<const P: usize>(a: &SMatrix<f64, P, P>, bar: f64) -> bool {
+    let trace = a.trace();
+    if !(trace.is_finite() && trace > 0.0 && bar.is_finite()) {
+        return true;
+    }
+    let shift = bar - EXCEED_MARGIN * trace;
+    // In-place lower Cholesky factor of `a − shift I` (column by column).
+    let mut l = *a;
+    for j in 0..P {
+        let mut d = l[(j, j)] - shift;
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        l[(j, j)] = d;
+        for i in j + 1..P {
+            let mut v = l[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = v / d;
+        }
+    }
+    true
+}
+
 impl<const M: usize, const P: usize> IclEstimator<M, P> {
     /// An estimator starting from the parameters of `model` (the prior), with the parameter
     /// names of `model`.
@@ -469,8 +508,14 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             let mut best: Option<(usize, f64)> = None;
             for (l, (yl, _)) in self.windows.iter().enumerate() {
                 let trial = self.s - yl.transpose() * yl + yty;
+                let bar = best.map_or(self.min_eig, |(_, v)| v);
+                // Most trials cannot beat the bar: a failed Cholesky factorisation says so
+                // for a fraction of the eigenvalues' cost, with the same decision.
+                if !may_exceed(&trial, bar) {
+                    continue;
+                }
                 let lmin = eigenvalues(&trial)[0];
-                if lmin > best.map_or(self.min_eig, |(_, v)| v) {
+                if lmin > bar {
                     best = Some((l, lmin));
                 }
             }
@@ -555,5 +600,60 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             refused_nonfinite: self.refused,
             swaps: self.swaps,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A positive semi-definite 7 × 7 matrix `Σ yᵢᵀ yᵢ` of `windows` 2 × 7 blocks (rank ≤ 2 ×
+    /// windows, so singular ones come up), with entries of very different scales.
+    fn stack(entries: &[f64], scales: &[f64; 7]) -> SMatrix<f64, 7, 7> {
+        let mut s = SMatrix::<f64, 7, 7>::zeros();
+        for w in entries.chunks_exact(14) {
+            let y = SMatrix::<f64, 2, 7>::from_fn(|r, c| w[r * 7 + c] * scales[c]);
+            s += y.transpose() * y;
+        }
+        s
+    }
+
+    proptest! {
+        /// The pruning is sound: whenever `may_exceed` says no, the eigenvalue the swap test
+        /// computes is not above the bar — for bars at, just above and just below `λ_min`,
+        /// and for singular stacks (bar 0, the clamped `min_eig`).
+        #[test]
+        fn may_exceed_never_drops_a_trial_that_beats_the_bar(
+            entries in prop::collection::vec(-1.0f64..1.0, 14..=14 * 6),
+            scales in prop::array::uniform7(prop::sample::select(vec![1e-3, 1.0, 1e2])),
+            rel in prop::sample::select(vec![-1e-3, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1.0]),
+        ) {
+            let a = stack(&entries, &scales);
+            let lmin = eigenvalues(&a)[0];
+            let trace = a.trace();
+            for bar in [lmin + rel * trace, lmin.max(0.0), 0.0] {
+                if !may_exceed(&a, bar) {
+                    prop_assert!(lmin <= bar, "dropped: lmin {lmin:e} > bar {bar:e} (trace {trace:e})");
+                }
+            }
+        }
+    }
+
+    /// It prunes what is clearly below: a bar a little above `λ_min` (by more than the margin)
+    /// is refused without the eigenvalues, a bar clearly below is let through.
+    #[test]
+    fn may_exceed_refuses_bars_clearly_above_the_smallest_eigenvalue() {
+        let d = SVector::<f64, 7>::from_column_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        let q = SMatrix::<f64, 7, 7>::from_fn(|i, j| ((i * 7 + j) as f64 * 0.37).sin())
+            .qr()
+            .q();
+        let a = q * SMatrix::from_diagonal(&d) * q.transpose();
+        let a = (a + a.transpose()) * 0.5;
+        assert!(!may_exceed(&a, 1.0 + 1e-6));
+        assert!(!may_exceed(&a, 2.0));
+        assert!(may_exceed(&a, 1.0 - 1e-6));
+        assert!(may_exceed(&a, 0.0));
+        assert!(may_exceed(&(a * f64::NAN), 1.0));
     }
 }
