@@ -134,6 +134,29 @@ fn basis(c: &mut Criterion) {
             black_box((&phi, &jac));
         });
     });
+    // What a critic evaluation runs per point: the structural non-zeros once, then both
+    // sparse products (`∇Phiᵀ w` and `∇Phi v`).
+    let (mut prepared, mut y) = (DMatrix::zeros(n, 8), DVector::zeros(n));
+    let (w, v) = (
+        DVector::from_element(n, 0.5),
+        nalgebra::SVector::<f64, 8>::repeat(0.25),
+    );
+    group.bench_function(BenchmarkId::new("prepare", &id), |b| {
+        b.iter(|| {
+            k = (k + 1) % points.len();
+            basis.prepare(black_box(&points[k]), &mut prepared);
+            black_box(&prepared);
+        });
+    });
+    group.bench_function(BenchmarkId::new("prepare+products", &id), |b| {
+        b.iter(|| {
+            k = (k + 1) % points.len();
+            basis.prepare(black_box(&points[k]), &mut prepared);
+            let g = basis.prepared_tr_mul(&prepared, black_box(&w));
+            basis.prepared_mul(&prepared, black_box(&v), &mut y);
+            black_box((&g, &y));
+        });
+    });
     group.bench_function(BenchmarkId::new("jacobian_contiguous_zeroing", &id), |b| {
         b.iter(|| {
             k = (k + 1) % points.len();

@@ -146,7 +146,12 @@ struct SparseJacobian {
     entries: Vec<JacEntry>,
     others: Vec<(usize, u32)>,
     row_start: Vec<usize>,
+    /// The largest exponent of any variable in any monomial.
+    max_exp: u32,
 }
+
+/// Bases whose exponents are at most this take their powers from a per-point table.
+const POWER_TABLE_MAX: u32 = 4;
 
 impl SparseJacobian {
     fn new(monomials: &[Monomial]) -> Self {
@@ -182,16 +187,57 @@ impl SparseJacobian {
             }
         }
         row_start.push(entries.len());
+        let max_exp = monomials
+            .iter()
+            .flat_map(|m| m.factors.iter().map(|&(_, e)| e))
+            .max()
+            .unwrap_or(0);
         Self {
             entries,
             others,
             row_start,
+            max_exp,
         }
     }
 
     /// The entry values at `eta` into `vals` (length >= nnz), in entry order.
     #[inline]
     fn values<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
+        if self.max_exp <= POWER_TABLE_MAX {
+            self.values_tabled(eta, vals);
+        } else {
+            self.values_direct(eta, vals);
+        }
+    }
+
+    /// [`SparseJacobian::values`] with every power taken from a table of `powu(eta_v, k)`,
+    /// `k <= POWER_TABLE_MAX`, built once per point: the same `powu` values, so the same bits
+    /// as [`SparseJacobian::values_direct`], without its per-factor branches.
+    #[inline]
+    fn values_tabled<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
+        let pw: [[f64; POWER_TABLE_MAX as usize + 1]; D] =
+            std::array::from_fn(|v| std::array::from_fn(|k| powu(eta[v], k as u32)));
+        let at = |v: usize, k: u32| pw[v][k as usize];
+        for (e, out) in self.entries.iter().zip(vals.iter_mut()) {
+            let d = f64::from(e.exp) * at(e.var, e.exp - 1);
+            let sd = e.scale * d;
+            *out = match &e.others {
+                Others::None => sd,
+                &Others::One(w, x) => sd * at(w, x),
+                Others::Many(r) => {
+                    let mut p = 1.0;
+                    for &(w, x) in &self.others[r.clone()] {
+                        p *= at(w, x);
+                    }
+                    sd * p
+                }
+            };
+        }
+    }
+
+    /// [`SparseJacobian::values`] calling `powu` per factor (any exponent).
+    #[inline]
+    fn values_direct<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
         for (e, out) in self.entries.iter().zip(vals.iter_mut()) {
             let d = f64::from(e.exp) * powu(eta[e.var], e.exp - 1);
             let sd = e.scale * d;

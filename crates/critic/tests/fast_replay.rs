@@ -36,6 +36,26 @@ impl<const D: usize> Basis<D> for DenseOnly<D> {
 }
 
 /// Monomials with 0, 1, 2, 3 and 4 variables and exponents up to 6 (the general branch).
+/// Exponents up to 4 (3 and 4 included, several factors per monomial): the prepared values
+/// come from the per-point power table.
+fn tabled_basis() -> PolynomialBasis<5> {
+    PolynomialBasis::new(
+        vec![
+            [0, 0, 0, 0, 0],
+            [4, 0, 0, 0, 0],
+            [0, 3, 0, 0, 1],
+            [2, 0, 1, 0, 0],
+            [3, 1, 2, 0, 0],
+            [1, 1, 1, 1, 0],
+            [0, 0, 2, 4, 1],
+            [1, 2, 3, 4, 1],
+        ],
+        vec![1.5, -2.0, 0.25, 1.0, -0.5, 3.0, 0.125, 0.75],
+    )
+    .expect("valid basis")
+}
+
+/// Exponents above 4 (6 and 5): the prepared values call `powu` per factor.
 fn mixed_basis() -> PolynomialBasis<5> {
     PolynomialBasis::new(
         vec![
@@ -147,6 +167,15 @@ proptest! {
     }
 
     #[test]
+    fn tabled_monomial_sparse_products_match_the_dense_jacobian(
+        eta in vec_in::<5>(1.5), v in vec_in::<5>(3.0), w in dvec_in(8, 3.0)
+    ) {
+        let b = tabled_basis();
+        check_products(&b, &eta, &v, &w);
+        check_prepared(&b, &eta, &v, &w);
+    }
+
+    #[test]
     fn general_monomial_sparse_products_match_the_dense_jacobian(
         eta in vec_in::<5>(1.5), v in vec_in::<5>(3.0), w in dvec_in(7, 3.0)
     ) {
@@ -166,6 +195,7 @@ fn sparse_products_are_exact_at_zero_coordinates() {
     let w = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5, 0.25, -3.0, 2.0]);
     check_products(&b, &eta, &v, &w);
     check_prepared(&b, &eta, &v, &w);
+    check_prepared(&tabled_basis(), &eta, &v, &DVector::from_element(8, 1.5));
     // A short `w` ends the transposed product where the one-shot route's zip ends.
     let short = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5]);
     check_prepared(&b, &eta, &v, &short);
