@@ -148,6 +148,20 @@ struct SparseJacobian {
     row_start: Vec<usize>,
     /// The largest exponent of any variable in any monomial.
     max_exp: u32,
+    /// The entries grouped by variable (variables ascending, rows ascending within one):
+    /// `(entry index, row)`, group `v` at `var_start[v]..var_start[v + 1]`.
+    by_var: Vec<(usize, usize)>,
+    var_start: Vec<usize>,
+    /// Per row its (at most two) entries as `(entry index, variable)`, when no row has more.
+    row_pairs: Option<Vec<RowPair>>,
+}
+
+/// The entries of a row with at most two ([`SparseJacobian::mul`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RowPair {
+    len: u8,
+    first: (usize, usize),
+    second: (usize, usize),
 }
 
 /// Bases whose exponents are at most this take their powers from a per-point table.
@@ -192,11 +206,52 @@ impl SparseJacobian {
             .flat_map(|m| m.factors.iter().map(|&(_, e)| e))
             .max()
             .unwrap_or(0);
+        let vars = entries.iter().map(|e| e.var + 1).max().unwrap_or(0);
+        let mut by_var = Vec::with_capacity(entries.len());
+        let mut var_start = Vec::with_capacity(vars + 1);
+        for v in 0..vars {
+            var_start.push(by_var.len());
+            by_var.extend(
+                entries
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, e)| e.var == v)
+                    .map(|(i, e)| (i, e.row)),
+            );
+        }
+        var_start.push(by_var.len());
+        let row_pairs = row_start
+            .windows(2)
+            .map(|r| {
+                let at = |i: usize| (i, entries[i].var);
+                match r[1] - r[0] {
+                    0 => Some(RowPair {
+                        len: 0,
+                        first: (0, 0),
+                        second: (0, 0),
+                    }),
+                    1 => Some(RowPair {
+                        len: 1,
+                        first: at(r[0]),
+                        second: (0, 0),
+                    }),
+                    2 => Some(RowPair {
+                        len: 2,
+                        first: at(r[0]),
+                        second: at(r[0] + 1),
+                    }),
+                    _ => None,
+                }
+            })
+            .collect::<Option<Vec<_>>>();
         Self {
             entries,
             others,
             row_start,
             max_exp,
+            by_var,
+            var_start,
+            row_pairs,
         }
     }
 
@@ -258,6 +313,20 @@ impl SparseJacobian {
     /// `y = J v` from the values (rows summed in variable order, from 0.0).
     #[inline]
     fn mul<const D: usize>(&self, vals: &[f64], v: &SVector<f64, D>, y: &mut [f64]) {
+        if let Some(pairs) = &self.row_pairs {
+            // The same sums (`0.0 + a`, then `+ b`) without the row offsets.
+            for (yk, p) in y.iter_mut().zip(pairs) {
+                let mut acc = 0.0;
+                if p.len > 0 {
+                    acc += vals[p.first.0] * v[p.first.1];
+                }
+                if p.len > 1 {
+                    acc += vals[p.second.0] * v[p.second.1];
+                }
+                *yk = acc;
+            }
+            return;
+        }
         for (k, yk) in y.iter_mut().enumerate() {
             let (a, b) = (self.row_start[k], self.row_start[k + 1]);
             let mut acc = 0.0;
@@ -268,14 +337,30 @@ impl SparseJacobian {
         }
     }
 
-    /// `Jᵀ w` from the values (each component summed in row order, from 0.0).
+    /// `Jᵀ w` from the values (each component summed in row order, from 0.0), one component
+    /// at a time from the entries grouped by variable: per component the same additions, in
+    /// the same (row) order, as adding each entry into its component in entry order — in a
+    /// register instead of through memory.
     #[inline]
     fn tr_mul<const D: usize>(&self, vals: &[f64], w: &[f64]) -> SVector<f64, D> {
         let mut grad = SVector::<f64, D>::zeros();
-        for (e, &val) in self.entries.iter().zip(vals) {
-            // Entries are in row order: a short `w` ends the sum as a zip over rows would.
-            let Some(&wk) = w.get(e.row) else { break };
-            grad[e.var] += val * wk;
+        for (var, g) in grad.iter_mut().enumerate() {
+            let Some(group) = self
+                .var_start
+                .get(var..var + 2)
+                .and_then(|r| self.by_var.get(r[0]..r[1]))
+            else {
+                break;
+            };
+            let mut acc = 0.0;
+            for &(idx, row) in group {
+                // Rows ascend within a group: a short `w` ends the sum as a zip over rows would.
+                let (Some(&wk), Some(&val)) = (w.get(row), vals.get(idx)) else {
+                    break;
+                };
+                acc += val * wk;
+            }
+            *g = acc;
         }
         grad
     }

@@ -55,6 +55,23 @@ fn tabled_basis() -> PolynomialBasis<5> {
     .expect("valid basis")
 }
 
+/// At most two factors per monomial, a constant among them: the row-pair route of the
+/// prepared `J v` (rows with 0, 1 and 2 entries).
+fn pair_basis() -> PolynomialBasis<5> {
+    PolynomialBasis::new(
+        vec![
+            [0, 0, 0, 0, 0],
+            [1, 0, 0, 0, 0],
+            [0, 1, 0, 0, 1],
+            [0, 0, 2, 0, 0],
+            [0, 3, 1, 0, 0],
+            [0, 0, 0, 2, 2],
+        ],
+        vec![1.5, -2.0, 0.25, 1.0, -0.5, 3.0],
+    )
+    .expect("valid basis")
+}
+
 /// Exponents above 4 (6 and 5): the prepared values call `powu` per factor.
 fn mixed_basis() -> PolynomialBasis<5> {
     PolynomialBasis::new(
@@ -173,6 +190,10 @@ proptest! {
         let b = tabled_basis();
         check_products(&b, &eta, &v, &w);
         check_prepared(&b, &eta, &v, &w);
+        let p = pair_basis();
+        let wp = DVector::from_column_slice(&w.as_slice()[..6]);
+        check_products(&p, &eta, &v, &wp);
+        check_prepared(&p, &eta, &v, &wp);
     }
 
     #[test]
@@ -196,6 +217,7 @@ fn sparse_products_are_exact_at_zero_coordinates() {
     check_products(&b, &eta, &v, &w);
     check_prepared(&b, &eta, &v, &w);
     check_prepared(&tabled_basis(), &eta, &v, &DVector::from_element(8, 1.5));
+    check_prepared(&pair_basis(), &eta, &v, &DVector::from_element(6, -0.5));
     // A short `w` ends the transposed product where the one-shot route's zip ends.
     let short = DVector::from_vec(vec![1.0, 2.0, -1.0, 0.5]);
     check_prepared(&b, &eta, &v, &short);
