@@ -58,7 +58,13 @@ pub struct StudyRun {
     pub time_to_1pct_s: Option<f64>,
     /// For an identified loop: `max_i |θ̂_i − θ_i| / |θ_i|` at the end.
     pub rel_error_final: Option<f64>,
-    /// Wall time (s) of the closed loop that gave this row.
+    /// For a learned controller: the PP cost of its known-model twin (the same settings with
+    /// the controller's model = this draw's true plant, SPEC §15), when the twin kept the
+    /// funnel; `None` for a fixed policy or a twin that left the funnel.
+    pub twin_cost: Option<f64>,
+    /// `cost / twin_cost`: what not knowing the plant cost this draw (1 at level 0).
+    pub regret: Option<f64>,
+    /// Wall time (s) of the closed loop that gave this row (its twin included).
     pub wall_s: f64,
     /// The draw whose closed loop this row repeats, when its true plant and noise are the
     /// same to the bit (every draw at level 0): that loop ran once, its result is this row's
@@ -134,13 +140,61 @@ fn loaded(name: &str) -> Result<Scenario> {
     Ok(scenario::load_str(text, &format!("{name}.toml"))?)
 }
 
-/// Runs `controller` on `truth` with noise `sigma` on every state.
+/// The controllers of the study that learn, and so get a known-model twin per draw.
+pub const LEARNED: [&str; 2] = ["pp", "pp-robust"];
+
+/// What one case of the study gives: the run, its identification summary, and for a learned
+/// controller its known-model twin's metrics.
+struct CaseResult {
+    run: sim::Run,
+    id: Option<control::IdentificationSummary>,
+    twin: Option<sim::Metrics>,
+}
+
+/// A run's PP cost when it kept the funnel over the whole horizon (`None` otherwise: a
+/// stopped run's cost is not comparable).
+fn kept_cost(m: &sim::Metrics) -> Option<f64> {
+    (m.status.is_completed() && m.first_violation_time_s.is_none())
+        .then_some(m.comparison_cost_integral)
+        .flatten()
+}
+
+/// Runs `controller` on `truth`, and for a learned controller its known-model twin: the same
+/// scenario with `[model]` = `truth`. When the model already is `truth` to the bit (every
+/// level-0 draw), the run is its own twin.
+fn run_case(
+    controller: &str,
+    files: &Files,
+    truth: &Manipulator,
+    sigma: f64,
+    noise_seed: u64,
+) -> Result<CaseResult> {
+    let (run, id) = run_one(controller, files, truth, sigma, noise_seed, false)?;
+    let twin = if LEARNED.contains(&controller) {
+        let same =
+            files.pp.model().parameters().map(f64::to_bits) == truth.parameters().map(f64::to_bits);
+        Some(if same {
+            run.metrics.clone()
+        } else {
+            run_one(controller, files, truth, sigma, noise_seed, true)?
+                .0
+                .metrics
+        })
+    } else {
+        None
+    };
+    Ok(CaseResult { run, id, twin })
+}
+
+/// Runs `controller` on `truth` with noise `sigma` on every state; with `twin`, on a model
+/// that is `truth` itself.
 fn run_one(
     controller: &str,
     files: &Files,
     truth: &Manipulator,
     sigma: f64,
     noise_seed: u64,
+    twin: bool,
 ) -> Result<(sim::Run, Option<control::IdentificationSummary>)> {
     let pp = &files.pp;
     let x0 = pp.x0();
@@ -161,6 +215,13 @@ fn run_one(
                 "pp" => pp,
                 "pp-robust" => &files.robust,
                 _ => &files.ppc,
+            };
+            let twinned;
+            let s = if twin {
+                twinned = s.with_model(truth);
+                &twinned
+            } else {
+                s
             };
             match s.closed_loop_on(truth)? {
                 ScenarioLoop::Learned(mut cl) => {
@@ -210,8 +271,29 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     })
 }
 
+/// The quartiles `[q1, median, q3]` of the finite values (linear interpolation between order
+/// statistics, numpy's default), or `None` when there is none.
+fn quartiles(mut v: Vec<f64>) -> Option<[f64; 3]> {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |p: f64| {
+        let h = p * (v.len() - 1) as f64;
+        let (lo, frac) = (h.floor() as usize, h - h.floor());
+        let hi = (lo + 1).min(v.len() - 1);
+        v[lo] + frac * (v[hi] - v[lo])
+    };
+    Some([at(0.25), at(0.5), at(0.75)])
+}
+
+/// The regret a learned controller may have and still count as without a second mode
+/// (issue target: `regret <= 1.2` in >= 95 % of the kept draws).
+pub const REGRET_BOUND: f64 = 1.2;
+
 /// The columns of `runs.csv`, one per field of [`StudyRun`], in order.
-pub const RUNS_CSV_COLUMNS: [&str; 13] = [
+pub const RUNS_CSV_COLUMNS: [&str; 15] = [
     "controller",
     "level",
     "noise",
@@ -223,6 +305,8 @@ pub const RUNS_CSV_COLUMNS: [&str; 13] = [
     "cost",
     "time_to_1pct_s",
     "rel_error_final",
+    "twin_cost",
+    "regret",
     "wall_s",
     "reused_from_draw",
 ];
@@ -250,6 +334,8 @@ pub fn runs_csv(runs: &[StudyRun]) -> String {
             opt(r.cost),
             opt(r.time_to_1pct_s),
             opt(r.rel_error_final),
+            opt(r.twin_cost),
+            opt(r.regret),
             opt(Some(r.wall_s)),
             r.reused_from_draw.map_or(String::new(), |d| d.to_string()),
         ];
@@ -322,11 +408,13 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let (run, id) = run_one(name, &files, &truth, noise, noise_seed(k))
+            let CaseResult { run, id, twin } = run_case(name, &files, &truth, noise, noise_seed(k))
                 .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             pb.inc(1);
             let m = &run.metrics;
             let kept = m.status.is_completed() && m.first_violation_time_s.is_none();
+            let cost = kept_cost(m);
+            let twin_cost = twin.as_ref().and_then(kept_cost);
             Ok(StudyRun {
                 controller: name.into(),
                 level,
@@ -340,11 +428,9 @@ pub fn run(
                     Some(m.t_end_s)
                 }),
                 max_funnel_ratio: m.max_funnel_ratio.iter().copied().fold(0.0, f64::max),
-                cost: if kept {
-                    m.comparison_cost_integral
-                } else {
-                    None
-                },
+                cost,
+                twin_cost,
+                regret: cost.zip(twin_cost).map(|(c, t)| c / t),
                 time_to_1pct_s: id.as_ref().and_then(|i| i.time_to_1pct_s),
                 rel_error_final: id.as_ref().and_then(|i| i.rel_error_final),
                 wall_s: t0.elapsed().as_secs_f64(),
@@ -403,6 +489,10 @@ pub fn run(
         let mut id_reached = Vec::new();
         let mut id_median = Vec::new();
         let mut id_max = Vec::new();
+        let mut cost_q = Vec::new();
+        let mut regret_q = Vec::new();
+        let mut within = Vec::new();
+        let learned = LEARNED.contains(&c);
         let levels: Vec<(f64, f64)> = LEVELS
             .iter()
             .map(|&l| (l, 0.0))
@@ -413,6 +503,20 @@ pub fn run(
             let k = r.iter().filter(|x| x.kept).count();
             let med_fv = median(r.iter().filter_map(|x| x.first_violation_s).collect());
             let med_cost = median(r.iter().filter_map(|x| x.cost).collect());
+            let regrets: Vec<f64> = r.iter().filter_map(|x| x.regret).collect();
+            cost_q.push(quartiles(r.iter().filter_map(|x| x.cost).collect()));
+            regret_q.push(learned.then(|| quartiles(regrets.clone())).flatten());
+            within.push(
+                learned
+                    .then(|| {
+                        let kept_with_regret = r.iter().filter(|x| x.cost.is_some()).count();
+                        (kept_with_regret > 0).then(|| {
+                            regrets.iter().filter(|&&g| g <= REGRET_BOUND).count() as f64
+                                / kept_with_regret as f64
+                        })
+                    })
+                    .flatten(),
+            );
             let t1: Vec<f64> = r.iter().filter_map(|x| x.time_to_1pct_s).collect();
             id_reached.push(t1.len());
             id_max.push(
@@ -425,8 +529,13 @@ pub fn run(
             fv.push(med_fv);
             ratio.push(median(r.iter().map(|x| x.max_funnel_ratio).collect()));
             cost.push(med_cost);
+            let regret_text = regret_q
+                .last()
+                .copied()
+                .flatten()
+                .map_or(String::new(), |q| format!("; regret {:.3}", q[1]));
             cells.push(format!(
-                "{k}/{} ({}; cost {})",
+                "{k}/{} ({}; cost {}{regret_text})",
                 r.len(),
                 med_fv.map_or("never lost".to_string(), |t| format!("lost at {t:.1} s")),
                 med_cost.map_or("n/a".to_string(), |v| format!("{v:.3}"))
@@ -442,6 +551,28 @@ pub fn run(
             kept[0], kept[i20], kept[i50], kept[LEVELS.len()], NOISE_ROW.1,
             cost_text(cost[0]), cost_text(cost[i20]),
         ));
+        let q_text = |q: Option<[f64; 3]>| {
+            q.map_or("n/a".to_string(), |q| {
+                format!("{:.3} / {:.3} / {:.3}", q[0], q[1], q[2])
+            })
+        };
+        sentences.push_str(&format!(
+            "  Cost quartiles of the kept draws: {} nominally, {} at ±20 %, {} at ±50 %.\n",
+            q_text(cost_q[0]),
+            q_text(cost_q[i20]),
+            q_text(cost_q[i50]),
+        ));
+        if learned {
+            let share =
+                |v: Option<f64>| v.map_or("n/a".to_string(), |s| format!("{:.0} %", 100.0 * s));
+            sentences.push_str(&format!(
+                "  Regret (cost / the known-model twin's) quartiles: {} at ±20 %, {} at ±50 %; regret <= {REGRET_BOUND} in {} of the kept draws at ±20 % and {} at ±50 %.\n",
+                q_text(regret_q[i20]),
+                q_text(regret_q[i50]),
+                share(within[i20]),
+                share(within[i50]),
+            ));
+        }
         if r_has_id(&runs, c) {
             let t = |v: Option<f64>| v.map_or("n/a".to_string(), |t| format!("{t:.2} s"));
             sentences.push_str(&format!(
@@ -457,6 +588,9 @@ pub fn run(
                 "median_first_violation_s": fv[..LEVELS.len()],
                 "median_max_funnel_ratio": ratio[..LEVELS.len()],
                 "median_cost": cost[..LEVELS.len()],
+                "cost_quartiles": cost_q[..LEVELS.len()],
+                "regret_quartiles": if learned { json!(regret_q[..LEVELS.len()]) } else { Value::Null },
+                "regret_within_bound": if learned { json!(within[..LEVELS.len()]) } else { Value::Null },
                 "identification": if r_has_id(&runs, c) { json!({
                     "reached_1pct": id_reached,
                     "median_time_to_1pct_s": id_median,
@@ -467,6 +601,9 @@ pub fn run(
                     "level": NOISE_ROW.0, "measurement_noise": NOISE_ROW.1,
                     "kept": kept[LEVELS.len()], "median_first_violation_s": fv[LEVELS.len()],
                     "median_max_funnel_ratio": ratio[LEVELS.len()], "median_cost": cost[LEVELS.len()],
+                    "cost_quartiles": cost_q[LEVELS.len()],
+                    "regret_quartiles": regret_q[LEVELS.len()],
+                    "regret_within_bound": within[LEVELS.len()],
                 },
             }),
         );
@@ -477,6 +614,7 @@ pub fn run(
         "seed": seed,
         "redrawn_non_spd": redraws,
         "wall_time_s": wall,
+        "regret_bound": REGRET_BOUND,
         "controllers": Value::Object(controllers),
     });
     sim::write_json_atomic(dir.join("summary.json"), &summary)?;
@@ -492,7 +630,8 @@ pub fn run(
         "## Robustness to plant error (SPEC §11)\n\n\
          Each cell: runs that kept the full-state funnel over 100 s / draws (median time the funnel \
          was lost among those that lost it; median PP cost `comparison_cost_integral` of those that \
-         kept it). {draws} seeded draws per level (seed {seed}; the same plants for every \
+         kept it; for a learned controller the median regret, its cost over that of its known-model \
+         twin: the same settings with the model = the drawn true plant). {draws} seeded draws per level (seed {seed}; the same plants for every \
          controller; {redraws} draws redrawn for a non-positive-definite M); the models stay \
          nominal. Wall time {wall:.0} s.\n\n{table}\n{sentences}\n\
          ![robustness](robustness/robustness.png)\n"
@@ -520,6 +659,8 @@ mod tests {
             cost: Some(1.25),
             time_to_1pct_s: id.then_some(1.5),
             rel_error_final: id.then_some(2e-4),
+            twin_cost: id.then_some(1.0),
+            regret: id.then_some(1.25),
             wall_s: 0.75,
             reused_from_draw: (!id).then_some(0),
         };
@@ -627,6 +768,48 @@ mod tests {
             LoopKey::of(0, &Manipulator::paper(), 1e-3, 1),
             LoopKey::of(0, &Manipulator::paper(), 1e-3, 2)
         );
+    }
+
+    /// numpy's `np.quantile(v, [0.25, 0.5, 0.75])` (method "linear") on the same values.
+    #[test]
+    fn quartiles_interpolate_like_numpy() {
+        assert_eq!(quartiles(vec![]), None);
+        assert_eq!(quartiles(vec![f64::NAN]), None);
+        assert_eq!(quartiles(vec![2.0]), Some([2.0, 2.0, 2.0]));
+        // np.quantile([1, 2, 3, 4], [.25, .5, .75]) = [1.75, 2.5, 3.25]
+        assert_eq!(quartiles(vec![4.0, 1.0, 3.0, 2.0]), Some([1.75, 2.5, 3.25]));
+        // np.quantile([1, 1.5, 60, 2, 58], ...) = [1.5, 2.0, 58.0]: two modes are visible
+        // in the quartiles where the median alone hides them.
+        assert_eq!(
+            quartiles(vec![1.0, 1.5, 60.0, 2.0, 58.0, f64::INFINITY]),
+            Some([1.5, 2.0, 58.0])
+        );
+    }
+
+    /// The known-model twin knows the drawn plant and nothing else changes: the same true
+    /// plant, settings and identification; its configuration records the model.
+    #[test]
+    fn the_twin_knows_the_drawn_plant_and_keeps_every_other_setting() {
+        let robust = loaded("pp-robust").expect("embedded");
+        let (truth, _) = draw_plant(1, 3, 0.2);
+        let twin = robust.with_model(&truth);
+        assert_eq!(twin.model().parameters(), truth.parameters());
+        assert_ne!(robust.model().parameters(), truth.parameters());
+        assert_eq!(twin.plant().parameters(), robust.plant().parameters());
+        assert_eq!(twin.sim_settings(), robust.sim_settings());
+        assert_eq!(
+            twin.config()["model_plant"],
+            serde_json::to_value(truth.params()).expect("serialises")
+        );
+        let (mut a, mut b) = (twin.config(), robust.config());
+        for c in [&mut a, &mut b] {
+            c.as_object_mut().expect("object").remove("model_plant");
+        }
+        assert_eq!(a["identification"], b["identification"]);
+        assert!(matches!(
+            twin.closed_loop_on(&truth).expect("builds"),
+            ScenarioLoop::Identified(_)
+        ));
     }
 
     #[test]

@@ -1174,6 +1174,23 @@ impl Scenario {
         }
     }
 
+    /// This scenario with the controller's model replaced by `model` (`[model]` = `model`'s
+    /// parameters; everything else, identification and guard included, unchanged): the
+    /// known-model twin of a robustness draw (SPEC §15), whose model is the drawn true plant.
+    #[must_use]
+    pub fn with_model(&self, model: &Manipulator) -> Self {
+        let mut twin = self.clone();
+        twin.model = *model;
+        twin.file.model = Some(*model.params());
+        twin
+    }
+
+    /// The plant the controller knows (`[model]`, or `[plant]` when absent).
+    #[must_use]
+    pub fn model(&self) -> &Manipulator {
+        &self.model
+    }
+
     /// The true plant the scenario is simulated on (`[plant]`).
     #[must_use]
     pub fn plant(&self) -> &Manipulator {
