@@ -25,7 +25,7 @@ pub use buffer::{
     OfferOutcome, RecorderKind, Replay, RowSource, SkipReason, Slot, SwapSearch,
     ValidBufferSettings,
 };
-pub use care::{care, solve_care, CareSolution};
+pub use care::{care, solve_care, solve_care_with, CareMethod, CareOptions, CareSolution};
 pub use error::{Error, Result};
 pub use law::{
     Critic, Evaluation, GammaSpec, LawSettings, StepCheck, StepReport, StepVerdict, ValidLaw,
