@@ -46,6 +46,7 @@ __all__ = [
     "row",
     "run",
     "scenarios",
+    "solve_care",
     "sweep",
 ]
 
@@ -375,7 +376,22 @@ def scenarios() -> List[str]:
 
 def _matrix(name: str, m: Any) -> _np.ndarray:
     try:
-        a = _np.asarray(m, dtype=_np.float64)
+        raw = _np.asarray(m)
+    except (TypeError, ValueError) as e:
+        raise Error(f"{name} must be a real matrix: {e}") from e
+    if _np.iscomplexobj(raw):
+        bad = _np.flatnonzero(_np.imag(raw) != 0)
+        where = (
+            f"entry {tuple(int(i) for i in _np.unravel_index(bad[0], raw.shape))} = {raw.flat[bad[0]]!r}"
+            if bad.size
+            else "every imaginary part is 0, pass .real"
+        )
+        raise Error(
+            f"{name} is complex (dtype {raw.dtype}; {where}): the CARE solver takes real "
+            "matrices only, and dropping the imaginary part would solve another equation"
+        )
+    try:
+        a = _np.asarray(raw, dtype=_np.float64)
     except (TypeError, ValueError) as e:
         raise Error(f"{name} must be a real matrix: {e}") from e
     if a.ndim == 0:
@@ -385,8 +401,36 @@ def _matrix(name: str, m: Any) -> _np.ndarray:
     return a
 
 
-def _solve(A: Any, B: Any, Q: Any, R: Any) -> Tuple[_np.ndarray, _np.ndarray, _np.ndarray]:
-    return _native.care(_matrix("A", A), _matrix("B", B), _matrix("Q", Q), _matrix("R", R))
+def _solve(A: Any, B: Any, Q: Any, R: Any) -> Dict[str, Any]:
+    P, K, E, residual, abscissa, method, sign_its, newton = _native.care(
+        _matrix("A", A), _matrix("B", B), _matrix("Q", Q), _matrix("R", R)
+    )
+    return {
+        "P": P,
+        "K": K,
+        "E": E,
+        "residual": residual,
+        "closed_loop_abscissa": abscissa,
+        "method": method,
+        "sign_iterations": sign_its,
+        "newton_steps": newton,
+    }
+
+
+def solve_care(A: Any, B: Any, Q: Any, R: Any) -> Dict[str, Any]:
+    """:func:`care` with the solver's report.
+
+    Returns:
+        a dict: ``P``, ``K`` (as :func:`care`), ``E`` (eigenvalues of ``A − BK``),
+        ``residual`` (relative, ``‖AᵀP + PA − PBR⁻¹BᵀP + Q‖_F / (‖AᵀP‖_F + ‖PA‖_F +
+        ‖PBR⁻¹BᵀP‖_F + ‖Q‖_F)``, at most 1e-10 for a returned solution),
+        ``closed_loop_abscissa`` (``max Re E`` < 0), ``method`` (``"sign-function"`` or
+        ``"sign-function+newton-kleinman"``), ``sign_iterations`` and ``newton_steps``.
+
+    Raises:
+        Error: as :func:`care`.
+    """
+    return _solve(A, B, Q, R)
 
 
 def care(A: Any, B: Any, Q: Any, R: Any) -> Tuple[_np.ndarray, _np.ndarray]:
@@ -396,21 +440,25 @@ def care(A: Any, B: Any, Q: Any, R: Any) -> Tuple[_np.ndarray, _np.ndarray]:
     Args:
         A: n×n state matrix. B: n×m input matrix. Q: n×n symmetric positive semidefinite state
             weight. R: m×m symmetric positive definite input weight (a scalar for m = 1).
-            Anything ``numpy.asarray`` takes.
+            Anything ``numpy.asarray`` takes, real (a complex array is refused, not truncated);
+            n and m at most 1000.
 
     Returns:
         ``(P, K)``: P (n×n, symmetric), K = R⁻¹BᵀP (m×n), so that ``u = −Kx`` is optimal for
         ``∫ xᵀQx + uᵀRu dt``.
 
     Raises:
-        Error: wrong shapes, non-finite or non-symmetric data, R not positive definite, Q not
-            positive semidefinite, no stabilising solution (an unstabilisable pair).
+        Error: wrong shapes or sizes above 1000, complex, non-finite (the entry is named) or
+            non-symmetric data, R not positive definite, Q not positive semidefinite, no
+            stabilising solution (the reason named: an unstable mode the input cannot reach, a
+            Hamiltonian eigenvalue on the imaginary axis, with its value).
 
-    The solver is ``critic``'s (matrix sign function with Newton refinement, checked by its
-    residual); the GIL is released while it computes.
+    The solver is ``critic``'s (matrix sign function of the Hamiltonian, then Newton–Kleinman
+    refinement; O(n³)), checked by its residual and the closed loop's eigenvalues (see
+    :func:`solve_care` for the report); the GIL is released while it computes.
     """
-    P, K, _ = _solve(A, B, Q, R)
-    return P, K
+    s = _solve(A, B, Q, R)
+    return s["P"], s["K"]
 
 
 def lqr(A: Any, B: Any, Q: Any, R: Any) -> Tuple[_np.ndarray, _np.ndarray, _np.ndarray]:
@@ -419,5 +467,5 @@ def lqr(A: Any, B: Any, Q: Any, R: Any) -> Tuple[_np.ndarray, _np.ndarray, _np.n
     Arguments as for :func:`care`. Returns K (m×n, ``u = −Kx``), P (n×n, the CARE solution) and
     E (the n closed-loop eigenvalues of ``A − BK``, complex, in rad/s).
     """
-    P, K, E = _solve(A, B, Q, R)
-    return K, P, E
+    s = _solve(A, B, Q, R)
+    return s["K"], s["P"], s["E"]

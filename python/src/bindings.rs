@@ -366,7 +366,17 @@ fn array2<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
-type CareOut = (DMatrix<f64>, DMatrix<f64>, Vec<Complex64>);
+/// What [`solve`] hands back: `P`, `K`, the eigenvalues of `A − BK` and the solver's report.
+struct CareOut {
+    p: DMatrix<f64>,
+    k: DMatrix<f64>,
+    e: Vec<Complex64>,
+    residual: f64,
+    closed_loop_abscissa: f64,
+    method: &'static str,
+    sign_iterations: usize,
+    newton_steps: usize,
+}
 
 fn solve(
     a: &DMatrix<f64>,
@@ -381,11 +391,21 @@ fn solve(
         .iter()
         .map(|z| Complex64::new(z.re, z.im))
         .collect();
-    Ok((s.p, s.k, e))
+    Ok(CareOut {
+        e,
+        residual: s.residual,
+        closed_loop_abscissa: s.closed_loop_abscissa,
+        method: s.method.name(),
+        sign_iterations: s.sign_iterations,
+        newton_steps: s.newton_steps,
+        p: s.p,
+        k: s.k,
+    })
 }
 
-/// `(P, K, E)`: the stabilising CARE solution, the gain `K = R⁻¹BᵀP` and the eigenvalues of
-/// `A − BK`.
+/// `(P, K, E, residual, closed_loop_abscissa, method, sign_iterations, newton_steps)`: the
+/// stabilising CARE solution, the gain `K = R⁻¹BᵀP`, the eigenvalues of `A − BK`, the relative
+/// residual, `max Re E`, the method's name and its iteration counts.
 #[pyfunction]
 #[allow(clippy::type_complexity)]
 fn care<'py>(
@@ -398,13 +418,27 @@ fn care<'py>(
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray1<Complex64>>,
+    f64,
+    f64,
+    &'static str,
+    usize,
+    usize,
 )> {
     let m = |name: &str, x: &PyReadonlyArray2<'py, f64>| matrix(name, x).map_err(|e| to_py(py, &e));
     let (a, b, q, r) = (m("A", &a)?, m("B", &b)?, m("Q", &q)?, m("R", &r)?);
-    let (p, k, e) = py
+    let out = py
         .detach(|| solve(&a, &b, &q, &r))
         .map_err(|e| to_py(py, &e))?;
-    Ok((array2(py, &p), array2(py, &k), e.into_pyarray(py)))
+    Ok((
+        array2(py, &out.p),
+        array2(py, &out.k),
+        out.e.into_pyarray(py),
+        out.residual,
+        out.closed_loop_abscissa,
+        out.method,
+        out.sign_iterations,
+        out.newton_steps,
+    ))
 }
 
 #[pymodule]

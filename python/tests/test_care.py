@@ -49,3 +49,41 @@ def test_tracking_known_answer():
     # Q = I, R = 1, has P = [[1.37841, 0.41421], [0.41421, 0.68179]] (5 digits).
     P, _ = prescribed.care([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], np.eye(2), 1.0)
     np.testing.assert_allclose(P, [[1.37841, 0.41421], [0.41421, 0.68179]], atol=5e-6)
+
+
+def _random_stabilisable(n, seed):
+    # Half the open-loop eigenvalues unstable, n/4 inputs: well conditioned (|P| ~ 1e3-1e4),
+    # so two backward-stable solvers agree to ~1e-12.
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) / np.sqrt(n) + 0.5 * np.eye(n)
+    B = rng.standard_normal((n, n // 4))
+    return A, B, np.eye(n), np.eye(n // 4)
+
+
+@pytest.mark.parametrize("n", [80, 100])
+def test_care_agrees_with_scipy_on_random_systems(n):
+    sl = pytest.importorskip("scipy.linalg")
+    A, B, Q, R = _random_stabilisable(n, seed=n)
+    X = sl.solve_continuous_are(A, B, Q, R)
+    s = prescribed.solve_care(A, B, Q, R)
+    P = s["P"]
+    assert np.linalg.norm(P - X) <= 1e-8 * np.linalg.norm(X)
+    assert s["residual"] <= 1e-10
+    assert s["closed_loop_abscissa"] < 0 and np.all(s["E"].real < 0)
+    assert s["method"].startswith("sign-function")
+
+
+@pytest.mark.parametrize("which", ["A", "B", "Q", "R"])
+def test_complex_input_is_refused_by_name(which):
+    args = {"A": A, "B": B, "Q": Q, "R": R}
+    args[which] = np.asarray(args[which], dtype=complex)
+    args[which].flat[0] += 1e-3j
+    with pytest.raises(prescribed.Error, match=rf"^{which} is complex"):
+        prescribed.care(args["A"], args["B"], args["Q"], args["R"])
+    with pytest.raises(prescribed.Error, match=rf"^{which} is complex"):
+        prescribed.lqr(args["A"], args["B"], args["Q"], args["R"])
+
+
+def test_complex_dtype_with_zero_imaginary_part_is_refused_too():
+    with pytest.raises(prescribed.Error, match="A is complex.*pass .real"):
+        prescribed.care(A.astype(complex), B, Q, R)
