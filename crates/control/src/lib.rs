@@ -30,6 +30,12 @@
 //! (with the LQR start designed for the PP cost, [`InitialWeights::LqrPp`]); [`basis_preflight`]
 //! reports what the basis and `W0` can do on the problem (identifiable rank, representability of
 //! the LQR value, admissibility of the initial policy; SPEC §12).
+//!
+//! # The yardstick
+//!
+//! [`optimal`] computes the optimum of a problem's running cost from a start by iterative LQR
+//! on the RK4-discretised plant (any [`dynamics::ControlAffine`] plant), and replays it in the
+//! simulator ([`OptimalReplay`]) (SPEC §15).
 
 #![deny(clippy::float_cmp)]
 
@@ -42,6 +48,7 @@ mod error;
 pub mod guard;
 pub mod identification;
 pub mod initial;
+pub mod optimal;
 mod ppc;
 mod preflight;
 mod problem;
@@ -59,6 +66,9 @@ pub use error::{Error, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::{Linearise, LqrProjection};
+pub use optimal::{
+    OptimalControl, OptimalReplay, OptimalSettings, OptimalSolution, Rollout, Termination,
+};
 pub use ppc::{ppc_transform, LowComplexityPpc, PpcLaw, PpcSettings};
 pub use preflight::{
     preflight, preflight_from, Preflight, PreflightFailure, PreflightKind, PREFLIGHT_DT,
