@@ -444,6 +444,9 @@ pub struct BarPanel {
     pub y_label: String,
     /// `(label, value, colour)` per bar.
     pub bars: Vec<(String, Option<f64>, RGBColor)>,
+    /// A horizontal reference line across the panel, `(label, value)` (the optimum `J*` of
+    /// the cost panel); `None`: no line.
+    pub line: Option<(String, f64)>,
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &BarPanel) -> Result<()>
@@ -457,6 +460,12 @@ where
         .filter_map(|b| b.1)
         .filter(|v| v.is_finite())
         .fold(0.0_f64, f64::max);
+    let top = panel
+        .line
+        .as_ref()
+        .map(|(_, v)| *v)
+        .filter(|v| v.is_finite())
+        .map_or(top, |v| top.max(v));
     let top = bounded(0.0, if top > 0.0 { top * 1.15 } else { 1.0 }).1;
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 17))
@@ -504,6 +513,24 @@ where
                 (FONT, 11).into_font().color(&BLACK),
             )))
             .map_err(|e| anyhow::anyhow!("bar label: {e}"))?;
+    }
+    if let Some((label, v)) = panel.line.as_ref().filter(|(_, v)| v.is_finite()) {
+        let style = ShapeStyle::from(&BLACK).stroke_width(2);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(0.0, *v), (n as f64, *v)],
+                8,
+                5,
+                style,
+            ))
+            .map_err(|e| anyhow::anyhow!("bar reference line: {e}"))?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{label} = {}", crate::report::sig(*v)),
+                (n as f64 * 0.02, *v + 0.03 * top),
+                (FONT, 12).into_font().color(&BLACK),
+            )))
+            .map_err(|e| anyhow::anyhow!("bar reference label: {e}"))?;
     }
     Ok(())
 }
@@ -640,6 +667,7 @@ mod tests {
                 ("a".into(), Some(1.7e308), palette::MEASURED),
                 ("b".into(), Some(f64::INFINITY), palette::SECOND),
             ],
+            line: Some(("J*".into(), 1e308)),
         };
         let d = dir.clone();
         within(60, move || write_bars(&d, "bars", "t", &[bars], (400, 300))).expect("bars");

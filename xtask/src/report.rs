@@ -273,7 +273,7 @@ pub fn configurations_table(
 }
 
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 9] = [
+pub const COMPARED: [(&str, &str); 10] = [
     ("pp", "learned, PP cost (working)"),
     ("otcp", "learned, quadratic cost (working)"),
     ("baseline-lqr", "fixed projected-LQR critic"),
@@ -284,12 +284,25 @@ pub const COMPARED: [(&str, &str); 9] = [
     ("baseline-ctpd", "computed torque + PD"),
     ("baseline-ppc", "model-free PPC (no model)"),
     ("baseline-feedforward", "u = nu (W0 = 0)"),
+    (
+        "baseline-optimal",
+        "the optimum J* of the PP cost (iLQR on [0, T_opt], then LQR-PP; SPEC §15)",
+    ),
     ("pp-paper", "learned, PP cost (literal)"),
     ("otcp-paper", "learned, quadratic cost (literal)"),
 ];
 
 fn ranking_cost(m: &Value) -> Option<f64> {
     num(m, "comparison_cost_integral")
+}
+
+/// `J*` of `baseline-optimal` (its `optimal.j_star`), when it ran.
+#[must_use]
+pub fn optimum(metrics: &BTreeMap<String, Value>) -> Option<f64> {
+    metrics
+        .get(experiment::optimal::SUITE)
+        .and_then(|m| m.get("optimal"))
+        .and_then(|o| num(o, "j_star"))
 }
 
 /// The comparison of every controller on the same funnel and the same (PP) cost.
@@ -301,11 +314,11 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
     let lqr_cost = metrics.get("baseline-lqr").and_then(ranking_cost);
     let _ = writeln!(
         out,
-        "Every controller is judged on the same funnel (the PP-OTCP `alpha`, `rho`) and the same cost: the `pp` suite's PP running cost `P(eta, t) + mu^T R mu` with the loose reference barrier, integrated over the run (`comparison_cost_integral`; `null` when the run crosses a barrier, where the cost is undefined). `∫ u^T u` is in (N·m)²·s.\n"
+        "Every controller is judged on the same funnel (the PP-OTCP `alpha`, `rho`) and the same cost: the `pp` suite's PP running cost `P(eta, t) + mu^T R mu` with the loose reference barrier, integrated over the run (`comparison_cost_integral`; `null` when the run crosses a barrier, where the cost is undefined). `∫ u^T u` is in (N·m)²·s. *Gap to J\\** is `optimality_gap = cost / J* − 1` (SPEC §15), `J*` the optimum of the same cost from the same `x0` (`baseline-optimal`; n/a without it).\n"
     );
     let _ = writeln!(
         out,
-        "| controller | what | status | first funnel violation [s] | max funnel ratio e1, e2, e3, e4 | settling \\|e\\| < 1e-2 / 1e-3 [s] | ∫ u^T u dt | PP cost ∫ Θ dt | cost / baseline-lqr |\n|---|---|---|---|---|---|---|---|---|"
+        "| controller | what | status | first funnel violation [s] | max funnel ratio e1, e2, e3, e4 | settling \\|e\\| < 1e-2 / 1e-3 [s] | ∫ u^T u dt | PP cost ∫ Θ dt | cost / baseline-lqr | gap to J\\* |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for (name, what) in COMPARED {
         let Some(m) = metrics.get(name) else {
@@ -332,7 +345,7 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
         };
         let _ = writeln!(
             out,
-            "| `{name}` | {what} | {status_text} | {} | {} | {} / {} | {} | {} | {rel} |",
+            "| `{name}` | {what} | {status_text} | {} | {} | {} / {} | {} | {} | {rel} | {} |",
             fmt_opt(num(m, "first_violation_time_s"), ""),
             if r.is_empty() {
                 "n/a".into()
@@ -343,6 +356,8 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
             fmt_opt(settle("1e-3"), ""),
             fmt_opt(num(m, "control_energy"), ""),
             fmt_opt(cost, ""),
+            num(m, "optimality_gap")
+                .map_or_else(|| "n/a".into(), |g| format!("{:+.2} %", 100.0 * g)),
         );
     }
     let cost_of = |n: &str| metrics.get(n).and_then(ranking_cost);
@@ -404,6 +419,17 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
                 rl.iter().copied().fold(0.0_f64, f64::max).pipe(sig),
             );
         }
+    }
+    if let Some(j) = optimum(metrics) {
+        let _ = write!(
+            sentence,
+            " The optimum of this cost from this start is J* = {} (`baseline-optimal`){}.",
+            sig(j),
+            cost_of("pp").map_or_else(String::new, |pp| format!(
+                ": `pp` is {:.1} % above it",
+                100.0 * (pp / j - 1.0)
+            ))
+        );
     }
     if !sentence.is_empty() {
         let _ = writeln!(
@@ -589,6 +615,29 @@ mod tests {
         assert!(text.contains("| `pp` | learned, PP cost (working) | completed |"));
         assert!(text.contains("| 0.9000 |"));
         assert!(text.contains("| n/a |"));
+        assert!(!text.contains("The optimum of this cost"), "{text}");
+    }
+
+    /// SPEC §15: the gap column reads `optimality_gap`, and the sentence names J*.
+    #[test]
+    fn the_comparison_shows_the_gap_to_the_optimum() {
+        let mut m = BTreeMap::new();
+        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp["comparison_cost_integral"] = json!(0.9);
+        pp["optimality_gap"] = json!(0.125);
+        let mut opt = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
+        opt["comparison_cost_integral"] = json!(0.8);
+        opt["optimality_gap"] = json!(1e-5);
+        opt["optimal"] = json!({"j_star": 0.8});
+        m.insert("pp".to_string(), pp);
+        m.insert("baseline-optimal".to_string(), opt);
+        let text = comparison(&m).unwrap_or_default();
+        assert!(text.contains("| +12.50 % |"), "{text}");
+        assert!(text.contains("| +0.00 % |"), "{text}");
+        assert!(
+            text.contains("J* = 0.8000 (`baseline-optimal`): `pp` is 12.5 % above it"),
+            "{text}"
+        );
     }
 
     /// SPEC §12: every learning run and every tried configuration gets a row of the table, a

@@ -32,6 +32,7 @@ pub mod identification;
 pub mod known;
 pub mod limits;
 pub mod memory;
+pub mod optimal;
 pub mod output;
 pub mod paper;
 pub mod progress;

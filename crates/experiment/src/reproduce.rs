@@ -20,7 +20,7 @@ pub use crate::runs::SuiteOutput;
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 13] = [
+pub const SUITES: [&str; 14] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
@@ -32,6 +32,7 @@ pub const SUITES: [&str; 13] = [
     "baseline-lqr-pp",
     "baseline-ctpd",
     "baseline-ppc",
+    "baseline-optimal",
     "known-lqr",
     "robustness",
 ];
@@ -662,6 +663,9 @@ pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<Suit
             trace: Vec::new(),
             extra_markdown: Some(md),
         })
+    } else if name == crate::optimal::SUITE {
+        // SPEC §15: the optimum of the comparison cost, the yardstick of every suite.
+        crate::optimal::run(args, pb)
     } else if name.starts_with("baseline-") {
         run_baseline(name, args, pb)
     } else {

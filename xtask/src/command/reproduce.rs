@@ -181,6 +181,9 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
             }
         }
     }
+    // SPEC §15: `optimality_gap` and `learning_gain` in every suite's metrics.json (null
+    // without `baseline-optimal` in the run), once J* is known.
+    experiment::optimal::annotate(&mut outputs, &args.out)?;
 
     // Comparison figures: the working pair, with the literal runs up to where they ended.
     let by_name: BTreeMap<&str, &SuiteOutput> =
@@ -246,11 +249,14 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                         .into(),
                     y_label: "∫ Θ dt [-]".into(),
                     bars: bars("comparison_cost_integral"),
+                    line: experiment::optimal::j_star_of(&outputs)
+                        .map(|j| ("J* (baseline-optimal)".to_string(), j)),
                 },
                 crate::plot::BarPanel {
                     title: "feedback effort ∫ μᵀμ dt, μ = u − ν (the feedforward ν is the same for all; n/a: the run ended early)".into(),
                     y_label: "∫ μᵀμ dt [(N·m)²·s]".into(),
                     bars: bars("feedback_energy"),
+                    line: None,
                 },
             ],
             (1300, 900),
