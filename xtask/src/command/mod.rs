@@ -1,6 +1,7 @@
 //! The subcommands: each parses its options (clap), draws its progress (indicatif) and calls
 //! the library ([`experiment`]).
 
+pub mod embedded_export;
 pub mod gather;
 pub mod reproduce;
 pub mod run;

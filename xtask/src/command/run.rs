@@ -22,6 +22,11 @@ pub struct RunArgs {
     /// array elements 1-based).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Also write the controller's settings, W0 and the run's final weights for
+    /// prescribed-embedded (docs/EMBEDDED.md): one number per line, or a C header when FILE
+    /// ends in `.h`. Checked before the run.
+    #[arg(long = "export-embedded", value_name = "FILE")]
+    pub export_embedded: Option<PathBuf>,
 }
 
 /// Entry point of `cargo xtask run`.
@@ -36,12 +41,19 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
         .clone()
         .or_else(|| scenario.file().output.dir.clone().map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("target/scenarios"));
+    if args.export_embedded.is_some() {
+        super::embedded_export::settings(&scenario, None)?;
+    }
     let pb = ProgressBar::new((scenario.sim_settings().horizon * 10.0).round() as u64);
     let pb = super::Bar::new(pb, super::SIMULATION).handle();
     pb.set_prefix(scenario.name().to_string());
     let o = run_scenario(&scenario, &out, &pb)?;
     println!("{}", run_summary(&o.name, &o.metrics));
     println!("wrote {}", out.join(&o.name).display());
+    if let Some(path) = &args.export_embedded {
+        super::embedded_export::export_run(&scenario, &o.metrics, path)?;
+        println!("wrote {}", path.display());
+    }
     // A status that is missing or none of sim::Status's (not written by this program) counts
     // as not completed.
     Ok(
