@@ -765,3 +765,20 @@ fn split(eta: &[f64; 8]) -> ([f64; 4], [f64; 4]) {
         [eta[4], eta[5], eta[6], eta[7]],
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper's controller fits a 32 KiB RAM budget (docs/EMBEDDED.md lists the sizes).
+    #[test]
+    fn the_papers_controller_fits_in_32_kib() {
+        let paper = core::mem::size_of::<Controller<23, 25>>();
+        let settings = core::mem::size_of::<Settings<23>>();
+        assert!(paper <= 32 * 1024, "{paper} bytes");
+        assert!(settings < paper);
+        // Printed for the docs: cargo test -p prescribed-embedded --lib -- --nocapture sizes
+        #[cfg(feature = "std")]
+        std::eprintln!("sizes: Controller<23, 25> {paper} B, Settings<23> {settings} B, Controller<40, 32> {} B", core::mem::size_of::<Controller<40, 32>>());
+    }
+}

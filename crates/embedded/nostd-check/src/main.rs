@@ -10,6 +10,11 @@ use embedded::{Controller, Settings, Start};
 #[link(name = "c")]
 extern "C" {}
 
+// The host's precompiled `core` refers to the unwinding personality routine (it is built with
+// unwinding); with `panic = "abort"` nothing unwinds, so it is never called.
+#[no_mangle]
+extern "C" fn rust_eh_personality() {}
+
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
     loop {}
