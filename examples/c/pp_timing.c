@@ -3,9 +3,10 @@
      pp_timing SETTINGS [STEPS]
 
    Runs the robot loop (pp_controller_step, the paper's manipulator integrated by RK4 with
-   the torque held) for STEPS periods of 1 ms (default 10^6, i.e. 1000 s of robot time),
-   learning off (final weights) and on (from W0), and times each pp_controller_step call with
-   CLOCK_MONOTONIC: median, p99, p99.9, max. The stack high-water mark of the step (and of
+   the torque held) for STEPS periods of 1 ms (default 10^6) as repeated 100 s runs from
+   x0 = [0.4, 1.1, 0, 0] (the horizon the loop is checked over; each run starts a fresh
+   controller), learning off (final weights) and on (from W0), and times each
+   pp_controller_step call with CLOCK_MONOTONIC: median, p99, p99.9, max. The stack high-water mark of the step (and of
    pp_controller_init) is measured by running them on a thread whose stack this program
    painted with a pattern, then finding the deepest word that changed. */
 #define _GNU_SOURCE
@@ -103,9 +104,7 @@ static int stack_use(bool learning, long steps, long *init, long *step) {
     long low = lowest_touched(j.stack);
     *step = (long)(j.sp - ((uintptr_t)j.stack + low));
     free(j.stack);
-    /* init alone: a job of zero steps, scanned before anything repaints (STEPS = 0 paints
-       nothing below sp that init had touched: measure on a fresh stack without repaint). */
-    *init = -1;
+    *init = -1; /* init alone: init_use() */
     return j.status;
 }
 
@@ -146,8 +145,11 @@ int main(int argc, char **argv) {
     printf("controller storage: %zu bytes (align %zu)\n", pp_controller_size(), pp_controller_align());
     printf("| learning | steps | median (ns) | p99 (ns) | p99.9 (ns) | max (ns) |\n|---|---|---|---|---|---|\n");
     for (int learning = 0; learning <= 1; learning++) {
-        PpController *c = make(learning);
-        if (!c || run(c, steps, lat)) return 1;
+        for (long done = 0; done < steps; done += 100000) {
+            long m = steps - done < 100000 ? steps - done : 100000;
+            PpController *c = make(learning);
+            if (!c || run(c, m, lat + done)) return 1;
+        }
         qsort(lat, steps, sizeof(double), cmp);
         printf("| %s | %ld | %.0f | %.0f | %.0f | %.0f |\n", learning ? "on" : "off", steps, lat[steps / 2],
                lat[(long)(0.99 * steps)], lat[(long)(0.999 * steps)], lat[steps - 1]);

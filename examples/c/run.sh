@@ -3,8 +3,8 @@
 # 1. the static archive of the C ABI (cargo build --release -p prescribed-embedded-c);
 # 2. the pp suite with the embedded controller's recorder (Schedule, every 0.1 s), 100 s,
 #    exported by `cargo xtask run --export-embedded`;
-# 3. the simulator's reference runs from the exported numbers (example `reference`, which
-#    also checks that the export's final weights are that run's);
+# 3. the simulator's reference runs from the exported numbers (crates/embedded/tests/
+#    reference.rs, which also checks that the export's final weights are that run's);
 # 4. pp_loop.c, pp_loop.cpp and the 37-line pp_minimal.c compiled with gcc/g++ against the
 #    archive and run. Exits non-zero on the first mismatch.
 set -euo pipefail
@@ -15,8 +15,10 @@ mkdir -p "$out"
 cargo build --release --quiet -p prescribed-embedded-c
 cargo xtask run pp --out "$out" --export-embedded "$out/pp.txt" \
   --set 'controller.buffer.recorder={schedule={period=0.1}}' --set output.figures=false
-cargo run --release --quiet -p prescribed-embedded --features host --example reference -- \
-  "$out/pp.txt" "$out/reference.txt"
+# An ignored test of prescribed-embedded; `--workspace` gives it the features of CI's earlier
+# `cargo test --workspace`, so nothing is rebuilt there (tests run in their crate: absolute paths).
+PP_EMBEDDED_LIST="$PWD/$out/pp.txt" PP_EMBEDDED_REFERENCE="$PWD/$out/reference.txt" \
+  cargo test --workspace --quiet --test reference -- --ignored --nocapture
 
 lib=target/release/libprescribed_embedded.a
 inc=(-Icrates/embedded-c/include -Iexamples/c)

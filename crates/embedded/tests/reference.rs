@@ -1,53 +1,39 @@
 //! The simulator's runs the C and C++ closed loops are compared with (examples/c/run.sh):
 //! `sim::simulate` of the host controller built from an exported list alone, frozen at the
 //! list's final weights and learning from its `W0`, 100 s at dt = 1e-3 from `x0 = [0.4, 1.1,
-//! 0, 0]`.
+//! 0, 0]`. An ignored test (a test binary CI has already built), run with its two files:
 //!
 //! ```text
-//! cargo run --release -p prescribed-embedded --features host --example reference -- LIST OUT
+//! PP_EMBEDDED_LIST=LIST PP_EMBEDDED_REFERENCE=OUT \
+//!   cargo test --workspace --test reference -- --ignored
 //! ```
 //!
 //! OUT, one number per line: `n`; the frozen run's final state (4) and its state at t = 1,
 //! 10, 50 s (3 × 4); the learning run's final state (4) and final weights (n). The learning
 //! run must end with the list's final weights (the run `cargo xtask run` exported them from)
-//! to 1e-12, else the exit status is 1.
-#![allow(clippy::unwrap_used)]
+//! to 1e-12, else the test fails.
+#![allow(missing_docs, clippy::unwrap_used)]
 
 use std::fmt::Write as _;
-use std::process::ExitCode;
 
 use embedded::host::host_controller;
 use embedded::Settings;
 use nalgebra::SVector;
 
-fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    if args.len() != 3 {
-        eprintln!("usage: reference LIST OUT");
-        return ExitCode::from(2);
-    }
-    let text = match std::fs::read_to_string(&args[1]) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("reading {}: {e}", args[1]);
-            return ExitCode::from(2);
-        }
-    };
-    let list: Result<Vec<f64>, _> = text.split_whitespace().map(str::parse).collect();
-    let list = match list {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("{}: not a list of numbers: {e}", args[1]);
-            return ExitCode::from(2);
-        }
-    };
-    let s = match Settings::<256>::from_flat(&list) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("{}: {e}", args[1]);
-            return ExitCode::from(2);
-        }
-    };
+#[test]
+#[ignore = "run by examples/c/run.sh with PP_EMBEDDED_LIST and PP_EMBEDDED_REFERENCE"]
+fn write_the_reference_runs() {
+    let args = [
+        String::new(),
+        std::env::var("PP_EMBEDDED_LIST").expect("PP_EMBEDDED_LIST: the exported list"),
+        std::env::var("PP_EMBEDDED_REFERENCE").expect("PP_EMBEDDED_REFERENCE: the output file"),
+    ];
+    let text = std::fs::read_to_string(&args[1]).unwrap();
+    let list: Vec<f64> = text
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let s = Settings::<256>::from_flat(&list).unwrap();
     let n = s.basis.n;
     let plant = dynamics::Manipulator::paper();
     let x0 = SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0);
@@ -66,13 +52,12 @@ fn main() -> ExitCode {
         let mut c = host_controller(&s, &s.w0[..n]).unwrap();
         sim::simulate(&plant, &mut c, &x0, &st, ()).unwrap()
     };
-    if !frozen.outcome.is_completed() || !learning.outcome.is_completed() {
-        eprintln!(
-            "a reference run did not complete: frozen {:?}, learning {:?}",
-            frozen.outcome, learning.outcome
-        );
-        return ExitCode::from(1);
-    }
+    assert!(
+        frozen.outcome.is_completed() && learning.outcome.is_completed(),
+        "a reference run did not complete: frozen {:?}, learning {:?}",
+        frozen.outcome,
+        learning.outcome
+    );
     let mut out = String::new();
     let _ = writeln!(out, "{n}");
     for v in &frozen.final_state {
@@ -95,10 +80,7 @@ fn main() -> ExitCode {
     {
         let _ = writeln!(out, "{v:e}");
     }
-    if let Err(e) = std::fs::write(&args[2], out) {
-        eprintln!("writing {}: {e}", args[2]);
-        return ExitCode::from(2);
-    }
+    std::fs::write(&args[2], out).unwrap();
     let w = &learning.metrics.final_weights;
     let d: f64 = w
         .iter()
@@ -111,12 +93,9 @@ fn main() -> ExitCode {
         "reference: learning run's W(T) vs the exported final weights: {:.3e} relative",
         d / nb
     );
-    if d > 1e-12 * nb {
-        eprintln!(
-            "the exported final weights are not this run's (relative difference {:e})",
-            d / nb
-        );
-        return ExitCode::from(1);
-    }
-    ExitCode::SUCCESS
+    assert!(
+        d <= 1e-12 * nb,
+        "the exported final weights are not this run's ({:e} relative)",
+        d / nb
+    );
 }
