@@ -40,6 +40,15 @@ static double now_ns(void) {
     return ts.tv_sec * 1e9 + ts.tv_nsec;
 }
 
+/* CPU time of this thread: a step preempted by another process does not count. */
+static double cpu_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e9 + ts.tv_nsec;
+}
+
+static int cpu_clock;
+
 static PpController *make(bool learning) {
     PpController *c = NULL;
     PpErrorInfo e;
@@ -54,9 +63,9 @@ static PpController *make(bool learning) {
 static int run(PpController *c, long steps, double *lat) {
     double x[4] = {0.4, 1.1, 0.0, 0.0}, u[2];
     for (long i = 0; i < steps; i++) {
-        double t0 = lat ? now_ns() : 0.0;
+        double t0 = lat ? (cpu_clock ? cpu_ns() : now_ns()) : 0.0;
         PpStatus s = pp_controller_step(c, i * 1e-3, x, 1e-3, u);
-        if (lat) lat[i] = now_ns() - t0;
+        if (lat) lat[i] = (cpu_clock ? cpu_ns() : now_ns()) - t0;
         if (s != PP_STATUS_OK) {
             PpErrorInfo e;
             pp_controller_last_error(c, &e);
@@ -143,15 +152,18 @@ int main(int argc, char **argv) {
     double *lat = malloc(sizeof(double) * steps);
     if (!lat || steps < 1000) return 2;
     printf("controller storage: %zu bytes (align %zu)\n", pp_controller_size(), pp_controller_align());
-    printf("| learning | steps | median (ns) | p99 (ns) | p99.9 (ns) | max (ns) |\n|---|---|---|---|---|---|\n");
-    for (int learning = 0; learning <= 1; learning++) {
+    printf("| clock | learning | steps | median (ns) | p99 (ns) | p99.9 (ns) | max (ns) |\n|---|---|---|---|---|---|---|\n");
+    for (int k = 0; k < 4; k++) {
+        int learning = k % 2;
+        cpu_clock = k / 2;
         for (long done = 0; done < steps; done += 100000) {
             long m = steps - done < 100000 ? steps - done : 100000;
             PpController *c = make(learning);
             if (!c || run(c, m, lat + done)) return 1;
         }
         qsort(lat, steps, sizeof(double), cmp);
-        printf("| %s | %ld | %.0f | %.0f | %.0f | %.0f |\n", learning ? "on" : "off", steps, lat[steps / 2],
+        printf("| %s | %s | %ld | %.0f | %.0f | %.0f | %.0f |\n", cpu_clock ? "thread CPU" : "monotonic",
+               learning ? "on" : "off", steps, lat[steps / 2],
                lat[(long)(0.99 * steps)], lat[(long)(0.999 * steps)], lat[steps - 1]);
     }
     /* 3000 steps: the buffer fills (25 points by t = 2.4 s) with its power iterations. */
