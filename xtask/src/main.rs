@@ -13,15 +13,16 @@
 //! were carried out but at least one ended otherwise (barrier crossed, diverged, infeasible, step
 //! too large; the files are written), 1 on an error (nothing written), 2 on a usage error;
 //! `reproduce` exits 0 when every suite ran, whatever its outcome; with `--check`, 4 when a
-//! pinned result of `xtask/reproduce-expected.toml` changed.
+//! pinned result of `xtask/reproduce-expected.toml` changed; every command exits 5 when its new
+//! result is installed but the old folder could not be removed (the leftover is named).
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use xtask::command::{gather, reproduce, run, sweep};
-use xtask::{error_code, install_signal_cleanup};
+use xtask::{error_code, final_code, install_signal_cleanup, warn};
 
-const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written); 2 a usage error. `reproduce` exits 0 when every suite ran, whatever its outcome; with --check, 4 when a pinned result of xtask/reproduce-expected.toml changed (the files are written).";
+const EXIT_CODES: &str = "Exit codes: 0 every run completed; 3 the runs were carried out and their files written, but at least one ended otherwise (barrier crossed, diverged, infeasible, step too large); 1 an error (nothing written; or stdout failed after the files were written, said on stderr; a closed stdout keeps the code); 2 a usage error; 5 the new result is installed but the old folder could not be removed (named on stderr). `reproduce` exits 0 when every suite ran, whatever its outcome; with --check, 4 when a pinned result of xtask/reproduce-expected.toml changed (the files are written). An output folder keeps every entry xtask did not write (see docs/SCENARIOS.md).";
 
 #[derive(Parser)]
 #[command(name = "cargo xtask", about = "prescribed workspace tasks", after_help = EXIT_CODES)]
@@ -49,7 +50,7 @@ enum Command {
 
 fn main() -> ExitCode {
     if let Err(e) = install_signal_cleanup() {
-        eprintln!("Error: {e:#}");
+        warn(&format!("Error: {e:#}"));
         return ExitCode::from(1);
     }
     xtask::figures::install();
@@ -59,11 +60,12 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::sweep_command(&args),
         Command::Gather(args) => gather::gather_command(&args),
     };
-    match result {
-        Ok(f) => ExitCode::from(f.code()),
+    let code = match result {
+        Ok(f) => f.code(),
         Err(e) => {
-            eprintln!("Error: {e:#}");
-            ExitCode::from(error_code(&e))
+            warn(&format!("Error: {e:#}"));
+            error_code(&e)
         }
-    }
+    };
+    ExitCode::from(final_code(code))
 }

@@ -197,10 +197,27 @@ pub fn check(pin: &Pin, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) 
 /// # Errors
 /// A malformed expected file; failure to write `check.json`.
 pub fn run(expected: &str, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) -> Result<bool> {
+    let (held, text) = run_report(expected, out, ran, controllers)?;
+    print!("{text}");
+    Ok(held)
+}
+
+/// [`run`] without printing: whether every checked pin held, and the lines [`run`] prints
+/// (for a caller that writes its own stdout).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_report(
+    expected: &str,
+    out: &Path,
+    ran: &BTreeSet<&str>,
+    controllers: &[&str],
+) -> Result<(bool, String)> {
+    use std::fmt::Write as _;
     let pins = parse(expected)?;
     let mut rows = Vec::new();
     let (mut held, mut changed, mut skipped) = (0, 0, 0);
-    println!("\npinned results (xtask/reproduce-expected.toml):");
+    let mut report = String::from("\npinned results (xtask/reproduce-expected.toml):\n");
     for p in &pins {
         let o = check(p, out, ran, controllers);
         let (mark, text) = match &o {
@@ -217,18 +234,21 @@ pub fn run(expected: &str, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str
                 ("skipped", t)
             }
         };
-        println!("  {mark:<8} {}: {text}", p.claim);
+        let _ = writeln!(report, "  {mark:<8} {}: {text}", p.claim);
         rows.push(serde_json::json!({
             "claim": p.claim, "file": p.file, "pointer": p.pointer,
             "outcome": mark.to_lowercase(), "found": text,
         }));
     }
-    println!("{held} held, {changed} changed, {skipped} skipped (suites not run)");
+    let _ = writeln!(
+        report,
+        "{held} held, {changed} changed, {skipped} skipped (suites not run)"
+    );
     sim::write_json_atomic(
         out.join("check.json"),
         &serde_json::json!({"held": held, "changed": changed, "skipped": skipped, "pins": rows}),
     )?;
-    Ok(changed == 0)
+    Ok((changed == 0, report))
 }
 
 #[cfg(test)]

@@ -357,7 +357,11 @@ pub fn gather(args: &Args) -> Result<Gathered> {
     );
 
     let out = args.out.clone().unwrap_or_else(|| dir.join("sweep"));
-    let staged = crate::output::Staged::begin(&out)?;
+    // The output may not replace what is read: the emit folder (its default `sweep/` is
+    // inside it) and the runs' results (not even a folder inside them).
+    crate::output::refuse_overlap(&out, dir, "the emit folder", true)?;
+    crate::output::refuse_overlap(&out, &results_dir, "the runs' results folder", false)?;
+    let staged = crate::output::Staged::begin(&out, crate::output::Kind::Gather)?;
     let stage = staged.path();
     let mut summary = summary;
     summary.figures = crate::figures::renderer().sweep(stage, &results, &varies_of(&listed))?;

@@ -175,7 +175,7 @@ pub struct CaseReport {
 
 /// Runs the known-answer problems and writes `DIR/known-lqr/`.
 pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
-    let staged = crate::output::Staged::begin(&out.join("known-lqr"))?;
+    let staged = crate::output::Staged::begin(&out.join("known-lqr"), crate::output::Kind::Run)?;
     let start = Instant::now();
     let jobs: Vec<(KnownAnswerCase, Replay)> = KnownAnswerCase::ALL
         .iter()

@@ -459,7 +459,7 @@ pub fn run_loop_with<C: control::ControlLaw<4, 2>>(
     extra: impl FnOnce(&C, &Path, &mut Value) -> Result<()>,
 ) -> Result<SuiteOutput> {
     // Locked and staged before the simulation, so that a folder in use is refused at once.
-    let staged = crate::output::Staged::begin(&out.join(name))?;
+    let staged = crate::output::Staged::begin(&out.join(name), crate::output::Kind::Run)?;
     let (run, mut metrics) =
         simulate_loop(name, plant, cl, x0, sim_settings, config, devs, start, pb)?;
 

@@ -284,7 +284,7 @@ pub fn run(
         .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
         .collect();
     // Locked and staged before the runs, so that a folder in use is refused at once.
-    let staged = crate::output::Staged::begin(dir)?;
+    let staged = crate::output::Staged::begin(dir, crate::output::Kind::Run)?;
     let files = Files {
         pp: loaded("pp")?,
         robust: loaded("pp-robust")?,

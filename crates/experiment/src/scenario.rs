@@ -841,6 +841,25 @@ impl Scenario {
             error: Box::new(e),
         };
 
+        if file.name.len() > crate::output::MAX_NAME_LEN {
+            return Err(invalid(
+                "name",
+                format!(
+                    "the name is {} characters long; the limit is {} (it names the output folder and its temporaries)",
+                    file.name.chars().count(),
+                    crate::output::MAX_NAME_LEN
+                ),
+            ));
+        }
+        if file.name.starts_with('.') {
+            return Err(invalid(
+                "name",
+                format!(
+                    "`{}` starts with `.`: names that start with `.` are kept for xtask's own temporaries (`.NAME.lock`, `.NAME.staging-PID`)",
+                    file.name
+                ),
+            ));
+        }
         if !is_safe_name(&file.name) {
             return Err(invalid(
                 "name",

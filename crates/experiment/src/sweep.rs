@@ -752,7 +752,7 @@ pub fn sweep(args: &Args, checking: &ProgressBar, pb: &ProgressBar) -> Result<(S
 
     if let Some(target) = &args.emit {
         // Staged whole: no file of an earlier --emit survives for `parallel ... ::: runs/*.toml`.
-        let staged = crate::output::Staged::begin(target)?;
+        let staged = crate::output::Staged::begin(target, crate::output::Kind::Emit)?;
         let dir = staged.path();
         let mut manifest = String::from("run,seed,file");
         if let Some(r) = runs.first() {
@@ -797,7 +797,7 @@ pub fn sweep(args: &Args, checking: &ProgressBar, pb: &ProgressBar) -> Result<(S
     pb.set_length(runs.len() as u64);
     pb.set_prefix(base.name().to_string());
     // Locked and staged before the runs, so that a folder in use is refused at once.
-    let staged = crate::output::Staged::begin(&out)?;
+    let staged = crate::output::Staged::begin(&out, crate::output::Kind::Sweep)?;
     let started = Instant::now();
     let results = run_all(&runs, pb)?;
     let wall = started.elapsed().as_secs_f64();

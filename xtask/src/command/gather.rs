@@ -18,7 +18,8 @@ pub struct Args {
     #[arg(long)]
     pub results: Option<PathBuf>,
     /// Output folder of sweep.csv, summary.json, SUMMARY.md and the figures (default
-    /// `DIR/sweep`).
+    /// `DIR/sweep`); neither DIR, nor the results folder, nor a folder inside the results or
+    /// holding DIR.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -42,22 +43,22 @@ impl Args {
 /// As [`experiment::gather::gather`].
 pub fn gather_command(args: &Args) -> Result<crate::Finished> {
     let g = gather(&args.options())?;
-    print!(
-        "{}",
-        sweep::markdown(&g.summary, &format!("Sweep of `{}`", g.summary.scenario))
-    );
+    crate::say(&sweep::markdown(
+        &g.summary,
+        &format!("Sweep of `{}`", g.summary.scenario),
+    ));
     for (run, name) in &g.missing {
-        eprintln!("missing: run {run} `{name}` (no metrics.json)");
+        crate::warn(&format!("missing: run {run} `{name}` (no metrics.json)"));
     }
     for (run, name, status) in &g.failed {
-        eprintln!("not completed: run {run} `{name}`: {status}");
+        crate::warn(&format!("not completed: run {run} `{name}`: {status}"));
     }
-    println!(
+    crate::say_line(&format!(
         "\ngathered {} of {} runs into {} (sweep.csv, summary.json, SUMMARY.md, figures)",
         g.results.len(),
         g.results.len() + g.missing.len(),
         g.out.display()
-    );
+    ));
     Ok(if g.missing.is_empty() {
         crate::Finished::of(g.results.iter().map(|r| r.status))
     } else {

@@ -45,7 +45,9 @@ impl From<RecorderArg> for reproduce::RecorderArg {
 /// Options of `cargo xtask reproduce`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// Output directory.
+    /// Output directory: replaced whole by this reproduction (the suites run, compare/,
+    /// REPORT.md), keeping any entry that xtask did not write; a folder without xtask's
+    /// marker that holds anything else (your own REPORT.md) is refused.
     #[arg(long, default_value = "target/reproduce")]
     pub out: PathBuf,
     /// Suites to run (repeatable); all when absent.
@@ -150,9 +152,19 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
         }
     }
     let names = selected(args)?;
-    // One reproduction per DIR at a time; each suite folder and compare/ is staged whole.
-    let _lock = experiment::output::Lock::inside(&args.out)?;
-    let compare = experiment::output::Staged::begin(&args.out.join("compare"))?;
+    // The whole reproduction (every suite folder, compare/, REPORT.md, check.json) is written
+    // into one staging folder and installed with one rename: a signal never leaves a mix of
+    // two reproductions, and DIR always holds what its REPORT.md describes.
+    let staged = experiment::output::Staged::begin(&cli.out, experiment::output::Kind::Reproduce)?;
+    let root = staged.path().to_path_buf();
+    let staged_args = reproduce::Args {
+        out: root.clone(),
+        ..args.clone()
+    };
+    let args = &staged_args;
+    let compare_dir = root.join("compare");
+    std::fs::create_dir(&compare_dir)
+        .map_err(|e| anyhow::anyhow!("creating {}: {e}", compare_dir.display()))?;
     let started = Instant::now();
     let mp = MultiProgress::new();
     let horizon = sim_settings(args.dt)?.horizon;
@@ -199,7 +211,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
         .collect();
     if !compared.is_empty() {
         compare_figures(
-            compare.path(),
+            compare_dir.as_path(),
             "",
             &compared,
             &pp_alpha(),
@@ -217,7 +229,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
         .collect();
     if all.len() > 1 {
         compare_figures(
-            compare.path(),
+            compare_dir.as_path(),
             "controllers-",
             &all,
             &pp_alpha(),
@@ -237,7 +249,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                 .collect()
         };
         crate::plot::write_bars(
-            compare.path(),
+            compare_dir.as_path(),
             "cost",
             "Cost and feedback effort per controller (same PP cost, same funnel)",
             &[
@@ -256,8 +268,6 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
             (1300, 900),
         )?;
     }
-
-    compare.commit()?;
 
     let metrics: BTreeMap<String, Value> = outputs
         .iter()
@@ -286,15 +296,10 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
             "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per controller and draw, the figure `robustness`).\n"
         ));
     }
-    sim::write_bytes_atomic(args.out.join("REPORT.md"), text.as_bytes())?;
+    sim::write_bytes_atomic(root.join("REPORT.md"), text.as_bytes())?;
 
-    // Summary table on stdout.
-    print!("{}", summary_table(&outputs));
-    println!(
-        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
-        args.out.display()
-    );
-    if args.check {
+    // The pins are checked against the staged files, so that check.json is part of them.
+    let check = if args.check {
         let ran: std::collections::BTreeSet<&str> = names.iter().copied().collect();
         let controllers: Vec<&str> = experiment::robustness::CONTROLLERS
             .iter()
@@ -304,7 +309,26 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                     || args.robustness_controllers.iter().any(|o| o == c)
             })
             .collect();
-        if !experiment::check::run(EXPECTED, &args.out, &ran, &controllers)? {
+        Some(experiment::check::run_report(
+            EXPECTED,
+            &root,
+            &ran,
+            &controllers,
+        )?)
+    } else {
+        None
+    };
+    staged.commit()?;
+
+    // Summary table on stdout.
+    crate::say(&summary_table(&outputs));
+    crate::say_line(&format!(
+        "\nwrote {} (REPORT.md, per-suite metrics.json, trace.csv, figures)",
+        cli.out.display()
+    ));
+    if let Some((held, text)) = check {
+        crate::say(&text);
+        if !held {
             return Ok(crate::Finished::Changed);
         }
     }

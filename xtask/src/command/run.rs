@@ -1,9 +1,10 @@
 //! `cargo xtask run SCENARIO`: one scenario file ([`experiment::scenario`]) run with a progress
 //! bar, its one-line summary on stdout and its exit code.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use experiment::output::scenario_output_dir;
 use experiment::reproduce::run_scenario;
 use experiment::scenario::{load_with_sets, run_summary, scenario_text};
 use indicatif::ProgressBar;
@@ -14,14 +15,19 @@ pub struct RunArgs {
     /// The scenario file, or the name of an embedded one (`pp`, `otcp`, `pp-paper`, …); a
     /// bare embedded name always means the embedded file (`./pp` names a file `pp`).
     pub scenario: String,
-    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, else
-    /// `target/scenarios`).
+    /// Output root: the run writes `DIR/<name>/` (default: the file's `output.dir`, relative
+    /// to the file's folder, else `target/scenarios`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Override a value before the run: `--set controller.law.k_c=5` (repeatable; dotted key,
     /// array elements 1-based).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Take the scenario file's `[output] dir` as written (relative to the working directory,
+    /// absolute, or with `..`); without it the value must name a folder below the scenario
+    /// file's own (the working directory for an embedded scenario).
+    #[arg(long)]
+    pub allow_output_dir_anywhere: bool,
 }
 
 /// Entry point of `cargo xtask run`.
@@ -31,17 +37,29 @@ pub struct RunArgs {
 pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let (text, file) = scenario_text(&args.scenario)?;
     let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
-    let out = args
-        .out
-        .clone()
-        .or_else(|| scenario.file().output.dir.clone().map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from("target/scenarios"));
+    let out = match (&args.out, &scenario.file().output.dir) {
+        (Some(out), _) => out.clone(),
+        (None, Some(dir)) => {
+            // A scenario file is confined to its own folder: a stranger's file must not pick
+            // where the runner writes.
+            let file = (file == args.scenario).then(|| Path::new(&args.scenario));
+            let out = scenario_output_dir(dir, file, args.allow_output_dir_anywhere).with_context(
+                || format!("{file_name}: `[output] dir`", file_name = args.scenario),
+            )?;
+            crate::say_line(&format!(
+                "output root {} (the scenario's `[output] dir`)",
+                out.display()
+            ));
+            out
+        }
+        (None, None) => PathBuf::from("target/scenarios"),
+    };
     let pb = ProgressBar::new((scenario.sim_settings().horizon * 10.0).round() as u64);
     let pb = super::Bar::new(pb, super::SIMULATION).handle();
     pb.set_prefix(scenario.name().to_string());
     let o = run_scenario(&scenario, &out, &pb)?;
-    println!("{}", run_summary(&o.name, &o.metrics));
-    println!("wrote {}", out.join(&o.name).display());
+    crate::say_line(&run_summary(&o.name, &o.metrics));
+    crate::say_line(&format!("wrote {}", out.join(&o.name).display()));
     // A status that is missing or none of sim::Status's (not written by this program) counts
     // as not completed.
     Ok(

@@ -35,7 +35,9 @@ pub struct Args {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write one scenario file per run into this directory (and `runs.csv`) instead of
-    /// running them, for a batch engine (Slurm job arrays, GNU parallel).
+    /// running them, for a batch engine (Slurm job arrays, GNU parallel). A new --emit into
+    /// the same folder replaces only what the earlier one wrote: `results/` and any other
+    /// entry of yours stay.
     #[arg(long)]
     pub emit: Option<PathBuf>,
 }
@@ -67,17 +69,17 @@ pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
         Bar::on_length("{prefix:>12} [{bar:30}] {pos}/{len} runs ({elapsed}, eta {eta})").handle();
     let (s, out) = sweep(&args.options(), &checking, &running)?;
     if let Some(target) = &args.emit {
-        println!(
+        crate::say_line(&format!(
             "wrote {} scenario files and runs.csv to {}",
             s.runs,
             target.display()
-        );
+        ));
     } else {
-        print!("{}", markdown(&s, &format!("Sweep of `{}`", s.scenario)));
-        println!(
+        crate::say(&markdown(&s, &format!("Sweep of `{}`", s.scenario)));
+        crate::say_line(&format!(
             "\nwrote {} (sweep.csv, summary.json, SUMMARY.md, figures)",
             out.display()
-        );
+        ));
     }
     Ok(crate::Finished::of(s.statuses.iter().map(|(k, _)| *k)))
 }
