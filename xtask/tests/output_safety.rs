@@ -464,13 +464,18 @@ fn a_signal_at_the_install_never_splits_a_reproduction() {
     assert_eq!(read(&r.join("REPORT.md")), report);
     assert_eq!(read(&r.join("baseline-feedforward/metrics.json")), metrics);
     assert_eq!(names(&root), vec!["R"]);
-    let o = out_of(base().env("XTASK_TEST_SIGNAL_AT", "after-swap:TERM"));
+    let child = base()
+        .env("XTASK_TEST_SIGNAL_AT", "after-swap:TERM")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let pid = child.id();
+    let o = child.wait_with_output().expect("ends");
     assert_eq!(o.status.code(), Some(0), "{o:?}");
-    assert_ne!(
-        read(&r.join("REPORT.md")),
-        report,
-        "a new report (its wall time differs)"
-    );
+    // The marker names the process that wrote the folder: the signalled one.
+    let marker = read(&r.join(".xtask-output"));
+    assert!(marker.contains(&format!("\"pid\": {pid}")), "{marker}");
     for f in [
         "known-lqr/metrics.json",
         "baseline-feedforward/metrics.json",
