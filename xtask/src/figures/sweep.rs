@@ -166,7 +166,8 @@ mod tests {
     fn assert_no_nonfinite(dir: &Path) {
         for e in std::fs::read_dir(dir).expect("written").flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            if name.ends_with(".png") {
+            // The marker holds names (the folder's own, here `…-nan-…`), not numbers.
+            if name.ends_with(".png") || name == experiment::output::MARKER {
                 continue;
             }
             let text = std::fs::read_to_string(e.path()).expect("text");
