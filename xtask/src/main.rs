@@ -52,6 +52,11 @@ fn main() -> ExitCode {
         eprintln!("Error: {e:#}");
         return ExitCode::from(1);
     }
+    // rayon starts as many threads as RAYON_NUM_THREADS asks: bounded (exit 2 beyond).
+    if let Err(m) = experiment::limits::init_thread_pool() {
+        eprintln!("Error: {m}");
+        return ExitCode::from(2);
+    }
     xtask::figures::install();
     let result = match Cli::parse().command {
         Command::Reproduce(args) => reproduce::reproduce(&args),

@@ -103,12 +103,24 @@ fn split_csv(line: &str) -> Vec<String> {
 /// A missing or malformed manifest.
 pub fn read_manifest(dir: &Path) -> Result<Vec<Listed>> {
     let path = dir.join("runs.csv");
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "{}: not a folder of `cargo xtask sweep --emit` (no readable runs.csv)",
+    if !dir.is_dir() {
+        bail!(
+            "{}: not a folder of `cargo xtask sweep --emit` ({})",
+            dir.display(),
+            match std::fs::metadata(dir) {
+                Ok(_) => "is a file, not a folder".to_string(),
+                Err(e) => crate::limits::io_message(&e),
+            }
+        );
+    }
+    if std::fs::symlink_metadata(&path).is_err() {
+        bail!(
+            "{}: not a folder of `cargo xtask sweep --emit` (no runs.csv)",
             dir.display()
-        )
-    })?;
+        );
+    }
+    let text = crate::limits::read_text(&path, crate::limits::MAX_BATCH_FILE_BYTES)
+        .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
     let mut lines = text.lines();
     let header = split_csv(lines.next().unwrap_or_default());
     if header.len() < 3 || header[..3] != ["run", "seed", "file"] {
@@ -192,21 +204,114 @@ fn check_files(dir: &Path, listed: &[Listed]) -> Result<Vec<scenario::Scenario>>
         .iter()
         .map(|l| {
             let path = dir.join(&l.file);
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
+            let text = crate::limits::read_text(&path, crate::limits::MAX_BATCH_FILE_BYTES)
+                .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
             let s = scenario::load_str(&text, &path.display().to_string())?;
-            if s.name() != l.name() {
-                bail!(
-                    "{}: the scenario is named `{}`, runs.csv lists it as run {} `{}`",
-                    path.display(),
-                    s.name(),
-                    l.run,
-                    l.name()
-                );
-            }
+            check_row(&dir.join("runs.csv"), l, &s, &text)?;
             Ok(s)
         })
         .collect()
+}
+
+/// Checks one row of `runs.csv` against the scenario file it names: the file is its run's
+/// (`<name>-<run>.toml`, named so inside), and the seed, the varied values and the drawn
+/// values of the row are the file's own (a row edited or swapped with another would pair one
+/// run's inputs with another's results in `sweep.csv`).
+///
+/// # Errors
+/// A message naming the row (its line of `runs.csv`), the field and both values.
+pub fn check_row(manifest: &Path, l: &Listed, s: &scenario::Scenario, text: &str) -> Result<()> {
+    let at = format!(
+        "{}:{} (run {}, `{}`)",
+        manifest.display(),
+        l.run + 1,
+        l.run,
+        l.file
+    );
+    if s.name() != l.name() {
+        bail!(
+            "{at}: the file holds the scenario named `{}`, not `{}`",
+            s.name(),
+            l.name()
+        );
+    }
+    let number = l
+        .name()
+        .rsplit_once('-')
+        .and_then(|(_, n)| n.parse::<usize>().ok());
+    if number != Some(l.run) {
+        bail!(
+            "{at}: field `file`: `{}` is not the file of run {} (an emitted run `<name>-<run>` is numbered by its run)",
+            l.file,
+            l.run
+        );
+    }
+    // The header `--emit` writes: `# Run N of `…` (seed S).`
+    let header = text.lines().next().unwrap_or_default();
+    let header_run = header
+        .strip_prefix("# Run ")
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse::<usize>().ok());
+    let header_seed = header
+        .rsplit_once("(seed ")
+        .and_then(|(_, r)| r.strip_suffix(")."))
+        .and_then(|n| n.parse::<u64>().ok());
+    if header_run.is_some_and(|r| r != l.run) {
+        bail!(
+            "{at}: field `run`: the file's header says run {}",
+            header_run.unwrap_or_default()
+        );
+    }
+    if header_seed.is_some_and(|x| x != l.seed) {
+        bail!(
+            "{at}: field `seed`: runs.csv says {}, the file's header {}",
+            l.seed,
+            header_seed.unwrap_or_default()
+        );
+    }
+    let f = s.file();
+    if !l.drawn.is_empty() && f.run.seed != l.seed >> 1 {
+        bail!(
+            "{at}: field `seed`: runs.csv says {} (run.seed {}), the file's run.seed is {}",
+            l.seed,
+            l.seed >> 1,
+            f.run.seed
+        );
+    }
+    let p = f.plant;
+    for (k, v) in &l.drawn {
+        let actual = match k.as_str() {
+            "p1" => Some(p.p1),
+            "p2" => Some(p.p2),
+            "p3" => Some(p.p3),
+            "fd1" => Some(p.fd1),
+            "fd2" => Some(p.fd2),
+            "fs1" => Some(p.fs1),
+            "fs2" => Some(p.fs2),
+            x => x
+                .strip_prefix("x0_")
+                .and_then(|i| i.parse::<usize>().ok())
+                .and_then(|i| f.run.x0.get(i.wrapping_sub(1)).copied()),
+        };
+        if actual.map(f64::to_bits) != Some(v.to_bits()) {
+            bail!(
+                "{at}: field `{k}`: runs.csv says {v:?}, the file holds {}",
+                actual.map_or_else(|| "none".to_string(), |a| format!("{a:?}"))
+            );
+        }
+    }
+    let own = s.to_toml()?;
+    for (k, v) in &l.varied {
+        let mut copy = f.clone();
+        let same = copy
+            .set(k, scenario::integral(scenario::cli_value(v)))
+            .is_ok()
+            && toml::to_string(&copy).is_ok_and(|t| t == own);
+        if !same {
+            bail!("{at}: field `{k}`: runs.csv says `{v}`, which is not the file's value");
+        }
+    }
+    Ok(())
 }
 
 /// The sweep row of a finished run, from its `metrics.json` object (the numbers
@@ -281,7 +386,7 @@ fn varies_of(listed: &[Listed]) -> Vec<Vary> {
 /// The command of the sweep, from the header comment of an emitted file (`# Run 1 of
 /// `cargo xtask sweep …` (seed …).`).
 fn command_of(dir: &Path, l: &Listed) -> String {
-    std::fs::read_to_string(dir.join(&l.file))
+    crate::limits::read_text(&dir.join(&l.file), crate::limits::MAX_BATCH_FILE_BYTES)
         .ok()
         .and_then(|t| {
             let first = t.lines().next()?.to_string();
@@ -302,6 +407,13 @@ pub fn gather(args: &Args) -> Result<Gathered> {
     let listed = read_manifest(dir)?;
     let scenarios = check_files(dir, &listed)?;
     let results_dir = args.results.clone().unwrap_or_else(|| dir.join("results"));
+    if results_dir.exists() && !results_dir.is_dir() {
+        bail!(
+            "{}: is a file, not a folder of results (`xtask run FILE --out {}` writes one folder per run there)",
+            results_dir.display(),
+            results_dir.display()
+        );
+    }
     let mut results = Vec::new();
     let mut missing = Vec::new();
     for (l, s) in listed.iter().zip(&scenarios) {
@@ -310,8 +422,8 @@ pub fn gather(args: &Args) -> Result<Gathered> {
             missing.push((l.run, l.name().to_string()));
             continue;
         }
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
+        let text = crate::limits::read_text(&path, crate::limits::MAX_BATCH_FILE_BYTES)
+            .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
         let m: Value = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a metrics.json", path.display()))?;
         let ran = m.pointer("/config/scenario").and_then(Value::as_str);
@@ -414,6 +526,131 @@ fn list_or_none(items: impl Iterator<Item = String>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::progress::ProgressBar;
+
+    /// An emitted batch of `pp` with 3 Monte Carlo runs in a fresh folder.
+    fn emitted(tag: &str) -> PathBuf {
+        let root = std::env::temp_dir().join(format!("gather-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let emit = root.join("emit");
+        let args = sweep::Args {
+            scenario: "pp".into(),
+            vary: vec!["controller.law.k_c=5,10,15".into()],
+            monte_carlo: Some(1),
+            seed: 1,
+            horizon: Some(0.05),
+            set: Vec::new(),
+            out: None,
+            emit: Some(emit.clone()),
+        };
+        sweep::sweep(&args, &ProgressBar::hidden(), &ProgressBar::hidden()).expect("emits");
+        emit
+    }
+
+    fn gather_err(dir: &Path) -> String {
+        let args = Args {
+            dir: dir.to_path_buf(),
+            results: None,
+            out: Some(dir.parent().expect("a parent").join("out")),
+        };
+        match gather(&args) {
+            Ok(_) => panic!("gathered a tampered batch"),
+            Err(e) => format!("{e:#}"),
+        }
+    }
+
+    /// `runs.csv` is checked row by row against the files it lists: swapped file names, an
+    /// edited seed, an edited drawn value or varied value are refused, naming the row and the
+    /// field, before anything is written.
+    #[test]
+    fn a_tampered_runs_csv_is_refused_naming_row_and_field() {
+        let emit = emitted("tampered");
+        let csv = std::fs::read_to_string(emit.join("runs.csv")).expect("written");
+        assert!(read_manifest(&emit).is_ok());
+        let lines: Vec<String> = csv.lines().map(str::to_string).collect();
+        let field = |line: &str, i: usize| split_csv(line)[i].clone();
+        let with_field = |line: &str, i: usize, v: &str| {
+            let mut f = split_csv(line);
+            f[i] = v.to_string();
+            f.join(",")
+        };
+        let write = |ls: &[String]| {
+            std::fs::write(emit.join("runs.csv"), ls.join("\n") + "\n").expect("write");
+        };
+        // Rows 2 and 3 with their file names swapped.
+        let mut t = lines.clone();
+        let (f2, f3) = (field(&lines[2], 2), field(&lines[3], 2));
+        t[2] = with_field(&lines[2], 2, &f3);
+        t[3] = with_field(&lines[3], 2, &f2);
+        write(&t);
+        let m = gather_err(&emit);
+        assert!(
+            m.contains("runs.csv:3 (run 2") && m.contains("field `file`"),
+            "{m}"
+        );
+        // An edited seed.
+        let mut t = lines.clone();
+        t[1] = with_field(&lines[1], 1, "12345");
+        write(&t);
+        let m = gather_err(&emit);
+        assert!(
+            m.contains("runs.csv:2 (run 1") && m.contains("field `seed`"),
+            "{m}"
+        );
+        // An edited drawn value (p1 is the first drawn column, after run, seed, file, k_c).
+        let mut t = lines.clone();
+        t[1] = with_field(&lines[1], 4, "0.5");
+        write(&t);
+        let m = gather_err(&emit);
+        assert!(
+            m.contains("runs.csv:2 (run 1") && m.contains("field `p1`"),
+            "{m}"
+        );
+        // An edited varied value.
+        let mut t = lines.clone();
+        t[2] = with_field(&lines[2], 3, "7");
+        write(&t);
+        let m = gather_err(&emit);
+        assert!(
+            m.contains("runs.csv:3 (run 2") && m.contains("field `controller.law.k_c`"),
+            "{m}"
+        );
+        assert!(
+            !emit.parent().expect("parent").join("out").exists(),
+            "nothing written"
+        );
+        let _ = std::fs::remove_dir_all(emit.parent().expect("parent"));
+    }
+
+    /// `runs.csv` that is a FIFO, or larger than the limit, is refused at once; `results` as
+    /// a file is not "every run missing".
+    #[cfg(unix)]
+    #[test]
+    fn special_or_huge_batch_files_are_refused() {
+        let emit = emitted("special");
+        let csv = emit.join("runs.csv");
+        let text = std::fs::read_to_string(&csv).expect("written");
+        std::fs::write(emit.join("results"), "not a folder").expect("write");
+        let m = gather_err(&emit);
+        assert!(m.contains("is a file, not a folder"), "{m}");
+        std::fs::remove_file(emit.join("results")).expect("remove");
+        std::fs::remove_file(&csv).expect("remove");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&csv)
+            .status()
+            .expect("mkfifo runs");
+        assert!(made.success());
+        let m = gather_err(&emit);
+        assert!(m.contains("FIFO"), "{m}");
+        std::fs::remove_file(&csv).expect("remove");
+        let f = std::fs::File::create(&csv).expect("create");
+        f.set_len(crate::limits::MAX_BATCH_FILE_BYTES + 1)
+            .expect("sparse");
+        let m = gather_err(&emit);
+        assert!(m.contains("the limit is 64.0 MiB"), "{m}");
+        std::fs::write(&csv, text).expect("restore");
+        let _ = std::fs::remove_dir_all(emit.parent().expect("parent"));
+    }
 
     #[test]
     fn csv_fields_unquote_as_sweep_quotes_them() {

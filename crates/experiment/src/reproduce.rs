@@ -216,8 +216,7 @@ pub fn run_tried(args: &Args, pb: &ProgressBar) -> Result<Vec<SuiteOutput>> {
         all.push("output.figures=false".into());
         let source = format!("scenarios/{base}.toml");
         let (_, scenario) = crate::scenario::load_with_sets(text, &source, &all)?;
-        let scenario =
-            crate::scenario::Scenario::new(with_overrides(scenario.file().clone(), args), &source)?;
+        let scenario = checked(scenario.file().clone(), args, &source)?;
         pb.set_message(format!("tried: {label}"));
         let mut o = run_scenario(
             &scenario,
@@ -354,8 +353,27 @@ pub fn run_manipulator_suite(name: &str, args: &Args, pb: &ProgressBar) -> Resul
     let text = crate::scenario::builtin(name)
         .with_context(|| format!("suite {name}: no embedded scenario file"))?;
     let file = crate::scenario::parse_str(text, &source)?;
-    let scenario = crate::scenario::Scenario::new(with_overrides(file, args), &source)?;
+    let scenario = checked(file, args, &source)?;
     run_scenario(&scenario, &args.out, pb)
+}
+
+/// A suite's file with the command line's overrides ([`with_overrides`]), checked; an error
+/// in `[run]` under `--dt` names the option, which gave the value (the file's own `[run]` is
+/// valid).
+fn checked(
+    file: crate::scenario::ScenarioFile,
+    args: &Args,
+    source: &str,
+) -> Result<crate::scenario::Scenario> {
+    crate::scenario::Scenario::new(with_overrides(file, args), source).map_err(|e| {
+        let in_run = e.key().is_some_and(|k| k == "run" || k.starts_with("run."));
+        match args.dt {
+            Some(dt) if in_run => e
+                .relocated(&format!("{source} with --dt {dt}"), None)
+                .into(),
+            _ => e.into(),
+        }
+    })
 }
 
 /// The command line's overrides (`--recorder`, `--swap-search`, `--dt`) applied to a suite's
@@ -621,8 +639,9 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
 /// The suites `args.suites` names, in report order (all when empty).
 ///
 /// # Errors
-/// A [`crate::UsageError`] for an unknown suite.
+/// A [`crate::UsageError`] for an unknown suite or `--robustness-controller`.
 pub fn selected(args: &Args) -> Result<Vec<&'static str>> {
+    crate::robustness::check_controllers(&args.robustness_controllers)?;
     if args.suites.is_empty() {
         return Ok(SUITES.to_vec());
     }
@@ -757,4 +776,51 @@ fn run_in_harness<C: control::ControlLaw<4, 2>>(
         pb,
         |_, _, metrics| checks(metrics),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args() -> Args {
+        Args {
+            out: std::env::temp_dir().join(format!("reproduce-args-{}", std::process::id())),
+            suites: vec!["pp".into()],
+            dt: None,
+            recorder: None,
+            swap_search: None,
+            robustness_draws: 1,
+            robustness_controllers: Vec::new(),
+            robustness_seed: 1,
+            check: false,
+        }
+    }
+
+    /// An unknown `--robustness-controller` is a usage error (exit 2), found before any suite
+    /// runs.
+    #[test]
+    fn an_unknown_robustness_controller_is_a_usage_error() {
+        let mut a = args();
+        a.robustness_controllers = vec!["nope".into()];
+        let e = selected(&a).expect_err("unknown");
+        assert!(e.downcast_ref::<crate::UsageError>().is_some(), "{e:#}");
+        assert!(
+            e.to_string().contains("--robustness-controller nope"),
+            "{e}"
+        );
+        a.robustness_controllers = vec!["pp".into()];
+        assert!(selected(&a).is_ok());
+    }
+
+    /// A `--dt` that a suite's `[run]` refuses is named as `--dt`.
+    #[test]
+    fn a_refused_dt_names_the_option() {
+        let mut a = args();
+        a.dt = Some(10.0);
+        let text = crate::scenario::builtin("pp").expect("embedded");
+        let file = crate::scenario::parse_str(text, "scenarios/pp.toml").expect("valid");
+        let e = checked(file, &a, "scenarios/pp.toml").expect_err("dt = 10");
+        let m = format!("{e:#}");
+        assert!(m.contains("--dt 10"), "{m}");
+    }
 }

@@ -259,6 +259,20 @@ pub fn runs_csv(runs: &[StudyRun]) -> String {
     csv
 }
 
+/// Checks the names of `--robustness-controller` options against [`CONTROLLERS`].
+///
+/// # Errors
+/// A [`crate::UsageError`] (exit 2) naming the unknown controller and the known ones.
+pub fn check_controllers(only: &[String]) -> Result<()> {
+    match only.iter().find(|c| !CONTROLLERS.contains(&c.as_str())) {
+        Some(bad) => Err(crate::usage(format!(
+            "--robustness-controller {bad}: not a controller of the study ({})",
+            CONTROLLERS.join(", ")
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Runs the study with `draws` per level (and the noise row), writes `dir/summary.json`,
 /// `dir/runs.csv` and the figure `robustness`, and returns the REPORT.md section.
 ///
@@ -272,12 +286,7 @@ pub fn run(
     pb: &ProgressBar,
 ) -> Result<String> {
     let started = std::time::Instant::now();
-    if let Some(bad) = only.iter().find(|c| !CONTROLLERS.contains(&c.as_str())) {
-        anyhow::bail!(
-            "--robustness-controller {bad}: not a controller of the study ({})",
-            CONTROLLERS.join(", ")
-        );
-    }
+    check_controllers(only)?;
     let chosen: Vec<&str> = CONTROLLERS
         .iter()
         .copied()
@@ -641,6 +650,10 @@ mod tests {
         let dir = std::env::temp_dir().join("prescribed-robustness-refused");
         let e = run(&dir, 1, 1, &["lqr".to_string()], &ProgressBar::hidden()).expect_err("unknown");
         assert!(e.to_string().contains("--robustness-controller lqr"), "{e}");
+        assert!(
+            e.downcast_ref::<crate::UsageError>().is_some(),
+            "a usage error (exit 2): {e}"
+        );
         assert!(!dir.exists());
     }
 }

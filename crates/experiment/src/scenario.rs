@@ -163,6 +163,7 @@ impl ScenarioFile {
         else {
             return Err(format!("`{key}`: a scenario file is not a table"));
         };
+        model_from_plant(&mut table, key);
         set_path(&mut table, key, value)?;
         let mut ignored: Vec<String> = Vec::new();
         let file: ScenarioFile =
@@ -489,6 +490,23 @@ fn table_with_span(root: &Spanned<DeTable<'_>>, span: &std::ops::Range<usize>) -
     }
 }
 
+/// An unknown key at `path`; a quoted key with a dot in its name (`"run.horizon"`) is told
+/// apart, since it reads as a path and is not one.
+fn unknown_key(file: &str, path: &[Segment], line: Option<usize>) -> ScenarioError {
+    match path.last() {
+        Some(Segment::Key(k)) if k.contains('.') => ScenarioError::QuotedKey {
+            file: file.into(),
+            key: k.clone(),
+            line,
+        },
+        _ => ScenarioError::UnknownKey {
+            file: file.into(),
+            key: dotted(path),
+            line,
+        },
+    }
+}
+
 fn join(path: &[Segment], key: &str) -> String {
     let p = dotted(path);
     if p.is_empty() {
@@ -540,6 +558,40 @@ fn classify(
         };
     }
     let at = spans::path_at(root, span.start);
+    // serde sees a TOML date-time as a map: say what it is.
+    if let Some(expected) = message
+        .strip_prefix("invalid type: map, ")
+        .map(str::to_string)
+    {
+        let mut dates: Vec<(Vec<Segment>, String)> = spans::subtree(root, &at)
+            .into_iter()
+            .filter_map(|(p, v)| match v {
+                toml::de::DeValue::Datetime(d) => Some((p, d.to_string())),
+                _ => None,
+            })
+            .collect();
+        if let toml::de::DeValue::Datetime(d) = spans::value_at_path(root, &at) {
+            dates = vec![(at.clone(), d.to_string())];
+        }
+        if let [(path, date)] = dates.as_slice() {
+            let numeric = [
+                "f64", "f32", "i64", "u64", "u32", "usize", "integer", "float",
+            ]
+            .iter()
+            .any(|t| expected.contains(t));
+            let expected = if numeric {
+                "expected a number".to_string()
+            } else {
+                expected
+            };
+            return ScenarioError::InvalidValue {
+                file: file.into(),
+                key: dotted(path),
+                line: line_of(text, root, path).or(line),
+                message: format!("{expected}, found a date `{date}`"),
+            };
+        }
+    }
     if let Some(path) = spans::refine_invalid_type(root, &at, &message) {
         return ScenarioError::InvalidValue {
             file: file.into(),
@@ -557,11 +609,7 @@ fn classify(
                 p
             }),
         };
-        return ScenarioError::UnknownKey {
-            file: file.into(),
-            key: dotted(&path),
-            line: line_of(text, root, &path).or(line),
-        };
+        return unknown_key(file, &path, line_of(text, root, &path).or(line));
     }
     if let Some(rest) = message.strip_prefix("unexpected keys in table: ") {
         // toml's own check of enum struct variants; the span is the first unexpected key.
@@ -626,11 +674,7 @@ pub fn parse_str(text: &str, file: &str) -> std::result::Result<ScenarioFile, Sc
         .iter()
         .min_by_key(|p| spans::span_of(&root, p).map_or(usize::MAX, |s| s.start))
     {
-        return Err(ScenarioError::UnknownKey {
-            file: file.into(),
-            key: dotted(path),
-            line: line_of(text, &root, path),
-        });
+        return Err(unknown_key(file, path, line_of(text, &root, path)));
     }
     Ok(parsed)
 }
@@ -740,7 +784,7 @@ fn check_funnel_bounds(
                     return Err((
                         key,
                         format!(
-                            "{weight}_{i} x {ppf}_{i}(t) = {value} at t = {t} s; a funnel bound must stay below 1e150",
+                            "{weight}_{i} x {ppf}_{i}(t) = {value} at t = {t:?} s; a funnel bound must stay below 1e150",
                             i = i0 + 1
                         ),
                     ));
@@ -776,7 +820,7 @@ fn check_step_against_horizon(
         return Err((
             "run.horizon",
             format!(
-                "the horizon {} s is not a whole number of steps of dt = {} s ({:.4} steps): the run would end at {end} s",
+                "the horizon {:?} s is not a whole number of steps of dt = {:?} s ({:.4} steps): the run would end at {end:?} s",
                 run.horizon,
                 run.dt,
                 run.horizon / run.dt
@@ -787,7 +831,7 @@ fn check_step_against_horizon(
         return Err((
             "run.trace_period",
             format!(
-                "the trace period {} s is longer than the horizon {} s: the trace would hold only the start",
+                "the trace period {:?} s is longer than the horizon {:?} s: the trace would hold only the start",
                 run.trace_period, run.horizon
             ),
         ));
@@ -795,13 +839,35 @@ fn check_step_against_horizon(
     Ok(())
 }
 
-fn is_safe_name(name: &str) -> bool {
-    !name.is_empty()
+/// Checks a scenario's `name`, which names its output folder (and that folder's lock and
+/// temporaries, `.NAME.lock`, `.NAME.staging-PID`): letters, digits, `-`, `_`, `.`, not `.` or
+/// `..`, and at most [`MAX_NAME_LEN`](crate::limits::MAX_NAME_LEN) characters, so that every
+/// file name made from it fits the file system's limit of 255 bytes.
+///
+/// # Errors
+/// A message saying what is wrong with it.
+pub fn validate_name(name: &str) -> std::result::Result<(), String> {
+    use crate::limits::MAX_NAME_LEN;
+    let n = name.chars().count();
+    if n > MAX_NAME_LEN {
+        let shown: String = name.chars().take(40).collect();
+        return Err(format!(
+            "`{shown}…` is {n} characters long; the limit is {MAX_NAME_LEN} (it names the output folder, its lock and temporaries)"
+        ));
+    }
+    let ok = !name.is_empty()
         && name != "."
         && name != ".."
         && name
             .chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{name}` is not a folder name (letters, digits, `-`, `_`, `.`)"
+        ))
+    }
 }
 
 impl Scenario {
@@ -825,31 +891,34 @@ impl Scenario {
             let (t, r) = (text?, root.as_ref()?);
             line_of(t, r, &key_path(key))
         };
+        // A scenario built in code has no text: its keys are those of its own serialisation.
+        let own_text = match text {
+            Some(_) => None,
+            None => toml::to_string(&file).ok(),
+        };
+        let own_root = own_text.as_deref().and_then(|t| DeTable::parse(t).ok());
+        let keys = root.as_ref().or(own_root.as_ref());
         let invalid = |key: &str, message: String| ScenarioError::InvalidValue {
             file: source.into(),
             key: key.into(),
             line: line(key),
             message,
         };
-        let rejected = |key: &str, e: CrateError| ScenarioError::Rejected {
-            file: source.into(),
-            key: key.into(),
-            // The line of the setting the crate names, when the file has it; else the section's.
-            line: setting_key(key, &e.to_string())
-                .and_then(|k| line(&k))
-                .or_else(|| line(key)),
-            error: Box::new(e),
+        let rejected = |section: &str, e: CrateError| {
+            // The key of the setting the crate's error names, when the file has it; else the
+            // section's.
+            let key = keys
+                .and_then(|r| rejected_key(r, section, &e))
+                .map_or_else(|| section.to_string(), |p| dotted(&p));
+            ScenarioError::Rejected {
+                file: source.into(),
+                line: line(&key).or_else(|| line(section)),
+                key,
+                error: Box::new(e),
+            }
         };
 
-        if !is_safe_name(&file.name) {
-            return Err(invalid(
-                "name",
-                format!(
-                    "`{}` is not a folder name (letters, digits, `-`, `_`, `.`)",
-                    file.name
-                ),
-            ));
-        }
+        validate_name(&file.name).map_err(|m| invalid("name", m))?;
         for (section, params) in [("plant", Some(&file.plant)), ("model", file.model.as_ref())] {
             let Some(params) = params else { continue };
             check_parameter_magnitudes(section, params).map_err(|(key, m)| invalid(&key, m))?;
@@ -916,7 +985,7 @@ impl Scenario {
         if let Some(i0) = run.x0.iter().position(|v| !v.is_finite()) {
             return Err(invalid(
                 &format!("run.x0.{}", i0 + 1),
-                format!("must be finite, got {}", run.x0[i0]),
+                format!("must be finite, got {:?}", run.x0[i0]),
             ));
         }
         let x0 = SVector::<f64, 4>::from_column_slice(&run.x0);
@@ -937,7 +1006,7 @@ impl Scenario {
             return Err(invalid(
                 &format!("run.measurement_noise.{}", i0 + 1),
                 format!(
-                    "a standard deviation must be finite and >= 0, got {}",
+                    "a standard deviation must be finite and >= 0, got {:?}",
                     run.measurement_noise[i0]
                 ),
             ));
@@ -953,10 +1022,36 @@ impl Scenario {
         // The metrics funnel: the cost's own error funnel when it has one, else the PP-OTCP
         // funnel of SPEC §6 (so max_funnel_ratio means the same for every suite).
         check_r(&file.controller.r).map_err(|(key, m)| invalid(&key, m))?;
+        // Each PPF alone first: its error names a parameter (`rho_0`) but not which PPF.
+        if let CostSettings::Prescribed(p) = &file.controller.cost {
+            let own = match &p.reference_ppf {
+                control::ReferencePpf::Own(v) => Some(v),
+                _ => None,
+            };
+            for (list, key) in [
+                (Some(p.rho.as_slice()), "controller.cost.rho"),
+                (own.map(Vec::as_slice), "controller.cost.reference_ppf.own"),
+            ] {
+                for (i0, spec) in list.into_iter().flatten().enumerate() {
+                    spec.build().map_err(|e| {
+                        rejected(&format!("{key}.{}", i0 + 1), control::Error::from(e).into())
+                    })?;
+                }
+            }
+        }
         let valid = file
             .controller
             .validate::<4, 2>()
             .map_err(|e| rejected("controller", e.into()))?;
+        if let PolicySpec::Ppc(ppc) = &file.policy {
+            for (list, key) in [(&ppc.rho_q, "policy.rho_q"), (&ppc.rho_v, "policy.rho_v")] {
+                for (i0, spec) in list.iter().enumerate() {
+                    spec.build().map_err(|e| {
+                        rejected(&format!("{key}.{}", i0 + 1), control::Error::from(e).into())
+                    })?;
+                }
+            }
+        }
         // The horizon first: the funnel check below evaluates the bounds at it.
         if !(run.horizon.is_finite() && run.horizon > 0.0) {
             return Err(invalid(
@@ -1001,7 +1096,7 @@ impl Scenario {
             return Err(invalid(
                 "run.horizon",
                 format!(
-                    "horizon {} s at dt = {} s is {steps:.3e} steps ({rows:.3e} trace rows), about {:.1} GiB of recorded data; the limit is {:.0} GiB (shorten the horizon or raise dt / trace_period)",
+                    "horizon {:?} s at dt = {:?} s is {steps:.3e} steps ({rows:.3e} trace rows), about {:.1} GiB of recorded data; the limit is {:.0} GiB (shorten the horizon or raise dt / trace_period)",
                     run.horizon,
                     run.dt,
                     bytes / f64::from(1u32 << 30),
@@ -1022,7 +1117,7 @@ impl Scenario {
             if !(mc.scale.is_finite() && mc.scale >= 0.0) {
                 return Err(invalid(
                     "monte_carlo.scale",
-                    format!("must be finite and >= 0, got {}", mc.scale),
+                    format!("must be finite and >= 0, got {:?}", mc.scale),
                 ));
             }
             for (k, s) in spreads {
@@ -1031,7 +1126,7 @@ impl Scenario {
                     return Err(invalid(
                         &format!("monte_carlo.{k}"),
                         format!(
-                            "a relative spread (times scale) must be finite and in [0, 1), got {s}"
+                            "a relative spread (times scale) must be finite and in [0, 1), got {s:?}"
                         ),
                     ));
                 }
@@ -1046,7 +1141,7 @@ impl Scenario {
                 if let Some(i0) = v.iter().position(|s| !(s.is_finite() && *s >= 0.0)) {
                     return Err(invalid(
                         &format!("monte_carlo.{k}.{}", i0 + 1),
-                        format!("a spread must be finite and >= 0, got {}", v[i0]),
+                        format!("a spread must be finite and >= 0, got {:?}", v[i0]),
                     ));
                 }
             }
@@ -1543,11 +1638,15 @@ pub fn add_learning_checks(
     Ok(())
 }
 
-/// The text of a scenario given by path or by embedded name, with the name used in messages.
+/// The text of a scenario given by path, by embedded name or as `-` (standard input), with the
+/// name used in messages. A path must be a regular file of at most
+/// [`MAX_SCENARIO_BYTES`](crate::limits::MAX_SCENARIO_BYTES) (a FIFO, a device or a folder is
+/// refused without blocking; `/dev/stdin` is read when it is a regular file, `-` in any case).
 ///
 /// # Errors
 /// [`ScenarioError::Io`] when it is neither a readable file nor an embedded name.
 pub fn scenario_text(arg: &str) -> std::result::Result<(String, String), ScenarioError> {
+    use crate::limits::MAX_SCENARIO_BYTES;
     let path = Path::new(arg);
     // A bare embedded name (no `/`, no `.toml`) is the embedded scenario, whatever the working
     // directory holds (issue 14 item 14: `xtask run pp --out .` wrote a folder `pp` that the
@@ -1563,18 +1662,38 @@ pub fn scenario_text(arg: &str) -> std::result::Result<(String, String), Scenari
             return Ok((t.to_string(), format!("scenarios/{arg}.toml (embedded)")));
         }
     }
-    if path.is_dir() {
-        return Err(ScenarioError::Io {
-            file: arg.into(),
-            message: "is a folder, not a scenario file".into(),
-        });
+    let io = |message: String| ScenarioError::Io {
+        file: arg.into(),
+        message,
+    };
+    if arg == "-" {
+        // Standard input, bounded like a file.
+        return crate::limits::read_limited(std::io::stdin().lock(), MAX_SCENARIO_BYTES)
+            .map(|t| (t, "<stdin>".to_string()))
+            .map_err(|e| match e {
+                crate::limits::Limited::TooBig(_) => io(format!(
+                    "standard input holds more than the limit of {MAX_SCENARIO_BYTES} bytes"
+                )),
+                crate::limits::Limited::Io(m) => io(m),
+            });
     }
-    if path.exists() {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            file: arg.into(),
-            message: e.to_string(),
-        })?;
-        return Ok((text, arg.into()));
+    match std::fs::symlink_metadata(path) {
+        Ok(_) => {
+            let text = crate::limits::read_text(path, MAX_SCENARIO_BYTES).map_err(|m| {
+                io(if path.is_dir() {
+                    "is a folder, not a scenario file".into()
+                } else if m.contains("FIFO") {
+                    format!("{m} (give `-` to read a scenario from standard input)")
+                } else {
+                    m
+                })
+            })?;
+            return Ok((text, arg.into()));
+        }
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(io(crate::limits::io_message(&e)));
+        }
+        Err(_) => {}
     }
     if let Some(t) = builtin(arg) {
         return Ok((t.to_string(), format!("scenarios/{arg}.toml (embedded)")));
@@ -1690,6 +1809,23 @@ pub fn set_path(
     set_in(table, &segs, key, value)
 }
 
+/// Before one parameter of `[model]` is set in a file without `[model]`: the model is the
+/// plant there, so `[model]` starts as a copy of `[plant]` (of its defaults when the file has
+/// none), and the one parameter departs from it.
+fn model_from_plant(table: &mut toml::Table, key: &str) {
+    if !key.trim().starts_with("model.") || table.contains_key("model") {
+        return;
+    }
+    let plant = match table.get("plant") {
+        Some(p @ toml::Value::Table(_)) => Some(p.clone()),
+        Some(_) => None,
+        None => toml::Value::try_from(ManipulatorParams::default()).ok(),
+    };
+    if let Some(p) = plant {
+        table.insert("model".into(), p);
+    }
+}
+
 /// Records in `table`'s `[deviations]` that the setting at `key` departs for `reason` (a
 /// command-line override, a sweep's draw): it replaces the file's own reason for that key,
 /// which explained another value. Keys that are not compared with the paper are skipped, and
@@ -1706,58 +1842,143 @@ pub fn note_reason(table: &mut toml::Table, key: &str, reason: String) {
     }
 }
 
-/// The `(key, "--set KEY=VALUE")` pairs of `--set` options (malformed ones are skipped: `apply_sets`
-/// reports them).
-fn set_keys(sets: &[String]) -> Vec<(String, String)> {
-    sets.iter()
-        .filter_map(|s| {
-            let (k, v) = s.split_once('=')?;
-            Some((
-                k.trim().to_string(),
-                format!("--set {}={}", k.trim(), v.trim()),
-            ))
-        })
-        .collect()
+/// The setting a crate's typed error rejects, from the variant's own fields: its name as the
+/// crate spells it (`k_c`, `buffer.record_period`, `alpha[2]`, `rho_0`, `p1`) and, where the
+/// variant has one, the rejected value.
+fn rejected_setting(e: &CrateError) -> Option<(&str, Option<f64>)> {
+    fn ppf_(e: &ppf::Error) -> Option<(&str, Option<f64>)> {
+        match e {
+            ppf::Error::InvalidParameter { name, value, .. } => Some((name, Some(*value))),
+            _ => None,
+        }
+    }
+    fn critic_(e: &critic::Error) -> Option<(&str, Option<f64>)> {
+        match e {
+            critic::Error::InvalidSetting { name, value, .. } => Some((name, Some(*value))),
+            critic::Error::DimensionMismatch { what, .. } => Some((what, None)),
+            _ => None,
+        }
+    }
+    fn dynamics_(e: &dynamics::Error) -> Option<(&str, Option<f64>)> {
+        match e {
+            dynamics::Error::InvalidParameter { name, value, .. } => Some((name, Some(*value))),
+            _ => None,
+        }
+    }
+    fn control_(e: &control::Error) -> Option<(&str, Option<f64>)> {
+        match e {
+            control::Error::InvalidSetting { name, value, .. } => Some((name, Some(*value))),
+            control::Error::DimensionMismatch { what, .. } => Some((what, None)),
+            control::Error::Ppf(p) => ppf_(p),
+            control::Error::Critic(c) => critic_(c),
+            control::Error::Dynamics(d) => dynamics_(d),
+            _ => None,
+        }
+    }
+    match e {
+        CrateError::Control(c) => control_(c),
+        CrateError::Critic(c) => critic_(c),
+        CrateError::Dynamics(d) => dynamics_(d),
+        CrateError::Sim(sim::Error::InvalidSetting { name, value, .. }) => {
+            Some((name, Some(*value)))
+        }
+        CrateError::Sim(sim::Error::DimensionMismatch { what, .. }) => Some((what, None)),
+        CrateError::Sim(_) => None,
+    }
 }
 
-/// The scenario key of the setting a crate's error names in backticks inside `section`
-/// (`k_c` -> `controller.law.k_c`, `beta[2]` -> `controller.cost.beta.2`, `trace_period` ->
-/// `run.trace_period`), for the error's line.
-fn setting_key(section: &str, message: &str) -> Option<String> {
-    const PLACES: [(&str, &str, &[&str]); 3] = [
-        (
-            "run",
-            "run",
-            &["dt", "horizon", "trace_period", "divergence_limit"],
-        ),
-        (
-            "controller",
-            "controller.law",
-            &["k_c", "k_e", "gamma", "normalise", "step_check"],
-        ),
-        (
-            "controller",
-            "controller.buffer",
-            &[
-                "capacity",
-                "eps_new",
-                "rank",
-                "period",
-                "record_period",
-                "record_start",
-                "rank_tolerance",
-            ],
-        ),
-    ];
-    let name = message.split('`').nth(1)?;
-    if let Some((base, index)) = name.strip_suffix(']').and_then(|n| n.split_once('[')) {
-        return (section == "controller" && matches!(base, "alpha" | "beta" | "k" | "h"))
-            .then(|| format!("controller.cost.{base}.{index}"));
+/// The segments of a crate's setting name: `alpha[2]` is `alpha`, `2`; `buffer.record_period`
+/// is `buffer`, `record_period`; a description after the name (`r (diagonal of R)`) is
+/// dropped.
+fn name_segments(name: &str) -> Vec<String> {
+    let name = name.split(' ').next().unwrap_or(name);
+    let mut out = Vec::new();
+    for part in name.split('.') {
+        let mut rest = part;
+        while let Some((head, tail)) = rest.split_once('[') {
+            if !head.is_empty() {
+                out.push(head.to_string());
+            }
+            let (index, after) = tail.split_once(']').unwrap_or((tail, ""));
+            out.push(index.to_string());
+            rest = after;
+        }
+        if !rest.is_empty() {
+            out.push(rest.to_string());
+        }
     }
-    PLACES
-        .iter()
-        .find(|(s, _, names)| *s == section && names.contains(&name))
-        .map(|(_, prefix, _)| format!("{prefix}.{name}"))
+    out
+}
+
+/// The key of the file (below `section`) that a crate's error rejects: the key whose dotted
+/// path ends with the setting's name (`controller.law.k_c` for `k_c`,
+/// `controller.cost.alpha.2` for `alpha[2]`; a leading segment the file does not have, as
+/// `prescribed` of `prescribed.alpha`, is dropped), and among several (`rho_0` of four PPFs)
+/// the first in the file that holds the rejected value. `None` when the error names no
+/// setting or the file has no such key.
+fn rejected_key(
+    root: &Spanned<DeTable<'_>>,
+    section: &str,
+    error: &CrateError,
+) -> Option<Vec<Segment>> {
+    let (name, value) = rejected_setting(error)?;
+    let segments = name_segments(name);
+    let base = key_path(section);
+    let all = spans::subtree(root, &base);
+    // The same number (NaN for NaN), as the file writes it.
+    let same = |y: f64, x: f64| y.total_cmp(&x).is_eq() || (y.is_nan() && x.is_nan());
+    let holds = |v: &toml::de::DeValue<'_>, x: f64| match v {
+        toml::de::DeValue::Float(f) => f
+            .as_str()
+            .replace('_', "")
+            .parse::<f64>()
+            .is_ok_and(|y| same(y, x)),
+        toml::de::DeValue::Integer(i) => {
+            i.as_str().replace('_', "").parse::<i64>().is_ok_and(|y| {
+                #[allow(clippy::cast_precision_loss)]
+                let y = y as f64;
+                same(y, x)
+            })
+        }
+        _ => false,
+    };
+    for skip in 0..segments.len() {
+        let tail = &segments[skip..];
+        let ends = |p: &[Segment]| {
+            let d: Vec<String> = dotted(p).split('.').map(str::to_string).collect();
+            d.len() >= tail.len() && d[d.len() - tail.len()..] == *tail
+        };
+        let mut hits: Vec<&(Vec<Segment>, &toml::de::DeValue<'_>)> =
+            all.iter().filter(|(p, _)| ends(p)).collect();
+        if hits.is_empty() {
+            continue;
+        }
+        // The nearest to the section first (`rho` of the cost before the `rho` of a PPF
+        // below it), then in the order of the file.
+        hits.sort_by_key(|(p, _)| {
+            (
+                p.len(),
+                spans::span_of(root, p).map_or(usize::MAX, |s| s.start),
+            )
+        });
+        let pick = value
+            .and_then(|x| hits.iter().find(|(_, v)| holds(v, x)))
+            .unwrap_or(&hits[0]);
+        // A length error of a one-key table (`reference_ppf = { own = [...] }`) is about its
+        // array.
+        if let (None, toml::de::DeValue::Table(t)) = (value, pick.1) {
+            if let (1, Some((k, toml::de::DeValue::Array(_)))) = (
+                t.len(),
+                t.iter().next().map(|(k, v)| (k.get_ref(), v.get_ref())),
+            ) {
+                let mut p = pick.0.clone();
+                p.push(Segment::Key(k.to_string()));
+                return Some(p);
+            }
+        }
+        return Some(pick.0.clone());
+    }
+    None
 }
 
 /// Whether dotted key `inner` is `outer` or below it.
@@ -1802,9 +2023,18 @@ pub fn relocate(
     };
     // An override at or below the key caused it; an override inside a section that a crate
     // rejected caused it when the crate's message names that setting.
+    // A crate's error about a setting may come from another setting of its table (`rho_0`
+    // must exceed the `rho_inf` that was set, `trace_period` must be a multiple of the `dt`
+    // that was set): its scope is that table.
+    let scope = match &e {
+        ScenarioError::Rejected { .. } if key.contains('.') => key
+            .rsplit_once('.')
+            .map_or(key.clone(), |(p, _)| p.to_string()),
+        _ => key.clone(),
+    };
     let cause = overrides.iter().find(|(k, _)| {
         is_within(k, &key)
-            || (is_within(&key, k)
+            || (is_within(&scope, k)
                 && (!matches!(e, ScenarioError::Rejected { .. }) || {
                     // The crate's message names the setting (`rho_0`, `k[2]`,
                     // `buffer.record_period`): as a whole word.
@@ -1814,7 +2044,7 @@ pub fn relocate(
                         .collect();
                     let l = leaf(k);
                     words.contains(&l.as_str())
-                        || k[key.len()..]
+                        || k[scope.len()..]
                             .split('.')
                             .filter(|s| !s.is_empty() && s.parse::<usize>().is_err())
                             .any(|s| words.contains(&s))
@@ -1823,16 +2053,42 @@ pub fn relocate(
     if let Some((_, label)) = cause {
         return e.relocated(label, None);
     }
-    let refined = match &e {
-        ScenarioError::Rejected { error, .. } => setting_key(&key, &error.to_string()),
-        _ => None,
-    };
-    let line = DeTable::parse(original).ok().and_then(|root| {
-        refined
-            .and_then(|k| line_of(original, &root, &key_path(&k)))
-            .or_else(|| line_of(original, &root, &key_path(&key)))
-    });
+    let line = DeTable::parse(original)
+        .ok()
+        .and_then(|root| line_of(original, &root, &key_path(&key)));
     e.relocated(file, line)
+}
+
+/// One command-line override: `KEY=VALUE`, and the option that gave it as messages name it
+/// (`--set KEY=VALUE`, `--horizon 2`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Override {
+    /// `KEY=VALUE`.
+    pub assignment: String,
+    /// The option as the user typed it.
+    pub label: String,
+}
+
+impl Override {
+    /// A `--set KEY=VALUE` option.
+    #[must_use]
+    pub fn set(assignment: &str) -> Self {
+        let label = match assignment.split_once('=') {
+            Some((k, v)) => format!("--set {}={}", k.trim(), v.trim()),
+            None => format!("--set {assignment}"),
+        };
+        Self {
+            assignment: assignment.to_string(),
+            label,
+        }
+    }
+
+    /// The `(key, label)` of a well-formed override (a malformed one is reported by
+    /// [`apply_overrides`]).
+    fn keyed(&self) -> Option<(String, String)> {
+        let (k, _) = self.assignment.split_once('=')?;
+        Some((k.trim().to_string(), self.label.clone()))
+    }
 }
 
 /// Applies `--set` overrides to `text` and checks the result, with every error placed in the
@@ -1842,8 +2098,23 @@ pub fn relocate(
 /// # Errors
 /// As [`apply_sets`] and [`load_str`].
 pub fn load_with_sets(text: &str, file: &str, sets: &[String]) -> Result<(String, Scenario)> {
-    let edited = apply_sets(text, file, sets)?;
-    let scenario = load_str(&edited, file).map_err(|e| relocate(e, text, file, &set_keys(sets)))?;
+    let overrides: Vec<Override> = sets.iter().map(|s| Override::set(s)).collect();
+    load_with_overrides(text, file, &overrides)
+}
+
+/// [`load_with_sets`] for overrides that other options stand for (`--horizon H` is
+/// `run.horizon=H`), each error naming the option that gave the value.
+///
+/// # Errors
+/// As [`apply_overrides`] and [`load_str`].
+pub fn load_with_overrides(
+    text: &str,
+    file: &str,
+    overrides: &[Override],
+) -> Result<(String, Scenario)> {
+    let edited = apply_overrides(text, file, overrides)?;
+    let keyed: Vec<(String, String)> = overrides.iter().filter_map(Override::keyed).collect();
+    let scenario = load_str(&edited, file).map_err(|e| relocate(e, text, file, &keyed))?;
     Ok((edited, scenario))
 }
 
@@ -1852,7 +2123,17 @@ pub fn load_with_sets(text: &str, file: &str, sets: &[String]) -> Result<(String
 /// # Errors
 /// A syntax error of the base text, a malformed assignment, or a path that cannot be set.
 pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
-    if sets.is_empty() {
+    let overrides: Vec<Override> = sets.iter().map(|s| Override::set(s)).collect();
+    apply_overrides(text, file, &overrides)
+}
+
+/// [`apply_sets`] for labelled overrides: a malformed one is named by its label, and the
+/// `[deviations]` reason of each names the option that gave it.
+///
+/// # Errors
+/// As [`apply_sets`].
+pub fn apply_overrides(text: &str, file: &str, overrides: &[Override]) -> Result<String> {
+    if overrides.is_empty() {
         return Ok(text.to_string());
     }
     // A syntax error of the file is reported with its line and column, as without --set.
@@ -1860,16 +2141,19 @@ pub fn apply_sets(text: &str, file: &str, sets: &[String]) -> Result<String> {
     let mut table: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{file}: {}", e.message()))?;
-    for s in sets {
-        let (k, v) = s
+    for o in overrides {
+        let (k, v) = o
+            .assignment
             .split_once('=')
-            .ok_or_else(|| crate::usage(format!("--set `{s}`: expected KEY=VALUE")))?;
+            .ok_or_else(|| crate::usage(format!("{}: expected KEY=VALUE", o.label)))?;
         let (k, v) = (k.trim(), v.trim());
-        set_path(&mut table, k, cli_value(v)).map_err(|e| crate::usage(format!("--set: {e}")))?;
+        model_from_plant(&mut table, k);
+        set_path(&mut table, k, cli_value(v))
+            .map_err(|e| crate::usage(format!("{}: {e}", o.label)))?;
         note_reason(
             &mut table,
             k,
-            format!("set on the command line (`--set {k}={v}`)"),
+            format!("set on the command line (`{}`)", o.label),
         );
     }
     Ok(toml::to_string(&table)?)

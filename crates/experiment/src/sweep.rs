@@ -94,27 +94,58 @@ pub struct Args {
     pub emit: Option<PathBuf>,
 }
 
-/// Parses `KEY=START:STOP:COUNT` or `KEY=V1,V2,…`.
+/// Point `i` of `n` (`n >= 2`) evenly spaced from `a` to `b`, both ends exact:
+/// `a (1 - s) + b s` with `s = i / (n - 1)`, whose terms stay finite for finite ends (the
+/// form `a + (b - a) s` overflows to NaN for `a = -1e308`, `b = 1e308`).
+#[must_use]
+pub fn grid_point(a: f64, b: f64, i: usize, n: usize) -> f64 {
+    #[allow(clippy::cast_precision_loss)]
+    let s = i as f64 / (n - 1) as f64;
+    if i + 1 == n {
+        b
+    } else {
+        a * (1.0 - s) + b * s
+    }
+}
+
+/// Parses `KEY=START:STOP:COUNT` or `KEY=V1,V2,…`. A malformed option is a
+/// [`crate::UsageError`] (exit 2): no `=`, an empty key, an empty list or list element, a
+/// range of other than three parts, non-finite ends or a count outside `1..=MAX_RUNS`.
 ///
 /// # Errors
 /// A message naming the malformed part.
 pub fn parse_vary(s: &str) -> Result<Vary> {
+    let bad = |m: String| crate::usage(format!("--vary `{s:.80}`: {m}"));
     let (key, spec) = s
         .split_once('=')
-        .with_context(|| format!("--vary `{s}`: expected KEY=START:STOP:COUNT or KEY=V1,V2,..."))?;
+        .ok_or_else(|| bad("expected KEY=START:STOP:COUNT or KEY=V1,V2,...".into()))?;
     let key = key.trim().to_string();
     if key.is_empty() {
-        bail!("--vary `{s}`: empty key");
+        return Err(bad("empty key".into()));
     }
+    crate::limits::check_key(&key).map_err(bad)?;
+    let spec = spec.trim();
+    if spec.is_empty() {
+        return Err(bad(
+            "no values (expected START:STOP:COUNT or V1,V2,...)".into()
+        ));
+    }
+    // A `:` outside a quoted TOML string is a range, and a range has exactly three parts.
+    let quoted = spec.contains(['"', '\'']);
     let parts: Vec<&str> = spec.split(':').collect();
-    crate::limits::check_key(&key).map_err(|e| anyhow::anyhow!("--vary `{key:.60}`: {e}"))?;
-    let values = if parts.len() == 3 {
+    let values = if !quoted && parts.len() > 1 {
+        if parts.len() != 3 {
+            return Err(bad(format!(
+                "a range is START:STOP:COUNT (3 parts), this one has {}",
+                parts.len()
+            )));
+        }
         let num = |p: &str, what: &str| -> Result<f64> {
             p.trim()
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .with_context(|| format!("--vary `{s}`: {what} `{p}` is not a finite number"))
+                .ok_or_else(|| bad(format!("{what} `{p}` is not a finite number")))
         };
         let (a, b) = (num(parts[0], "START")?, num(parts[1], "STOP")?);
         let n: usize = parts[2]
@@ -122,37 +153,32 @@ pub fn parse_vary(s: &str) -> Result<Vary> {
             .parse()
             .ok()
             .filter(|n| (1..=crate::limits::MAX_RUNS).contains(n))
-            .with_context(|| {
-                format!(
-                    "--vary `{s}`: COUNT `{}` must be in 1..={}",
+            .ok_or_else(|| {
+                bad(format!(
+                    "COUNT `{}` must be in 1..={}",
                     parts[2],
                     crate::limits::MAX_RUNS
-                )
+                ))
             })?;
         (0..n)
             .map(|i| {
-                #[allow(clippy::cast_precision_loss)]
-                let v = if n == 1 {
-                    a
-                } else {
-                    a + (b - a) * i as f64 / (n - 1) as f64
-                };
+                let v = if n == 1 { a } else { grid_point(a, b, i, n) };
                 scenario::integral(toml::Value::Float(v))
             })
             .collect()
     } else {
-        let values: Vec<toml::Value> = spec
-            .split(',')
-            .map(|v| scenario::cli_value(v.trim()))
-            .collect();
-        if values.len() > crate::limits::MAX_RUNS {
-            bail!(
-                "--vary `{key}`: {} values; the limit is {}",
-                values.len(),
+        let items: Vec<&str> = spec.split(',').map(str::trim).collect();
+        if items.len() > crate::limits::MAX_RUNS {
+            return Err(bad(format!(
+                "{} values; the limit is {}",
+                items.len(),
                 crate::limits::MAX_RUNS
-            );
+            )));
         }
-        values
+        if let Some(i0) = items.iter().position(|v| v.is_empty()) {
+            return Err(bad(format!("value {} of the list is empty", i0 + 1)));
+        }
+        items.iter().map(|v| scenario::cli_value(v)).collect()
     };
     Ok(Vary { key, values })
 }
@@ -684,28 +710,97 @@ pub struct Prepared {
     pub horizon: f64,
 }
 
+/// Refuses options of one sweep that contradict each other, each of which would otherwise be
+/// dropped without a word: a `--vary` of a key that a `--set` (or `--horizon`) also gives, a
+/// `--vary name` (every run is named `<name>-<run>`), a `--vary monte_carlo.…` without
+/// `--monte-carlo` (the spreads would not be drawn), and `--out` beside `--emit` (an emit
+/// writes no sweep folder).
+///
+/// # Errors
+/// A message naming both options.
+pub fn check_options(args: &Args, varies: &[Vary]) -> std::result::Result<(), String> {
+    if let (Some(out), Some(emit)) = (&args.out, &args.emit) {
+        return Err(format!(
+            "--out {} and --emit {}: an emit runs nothing and writes no sweep folder; give one of them (gather the emitted runs with `cargo xtask gather {} --out {}`)",
+            out.display(),
+            emit.display(),
+            emit.display(),
+            out.display()
+        ));
+    }
+    let within = |outer: &str, inner: &str| {
+        inner == outer
+            || inner
+                .strip_prefix(outer)
+                .is_some_and(|r| r.starts_with('.'))
+    };
+    let mut fixed: Vec<(String, String)> = args
+        .set
+        .iter()
+        .filter_map(|s| {
+            let (k, _) = s.split_once('=')?;
+            Some((k.trim().to_string(), format!("--set {}", s.trim())))
+        })
+        .collect();
+    if let Some(h) = args.horizon {
+        fixed.push(("run.horizon".into(), format!("--horizon {h}")));
+    }
+    for v in varies {
+        if v.key == "name" {
+            return Err(format!(
+                "--vary `{}`: every run of a sweep is named `<name>-<run>` after the scenario; vary a setting, not the name",
+                v.key
+            ));
+        }
+        if let Some((_, given)) = fixed
+            .iter()
+            .find(|(k, _)| within(k, &v.key) || within(&v.key, k))
+        {
+            return Err(format!(
+                "--vary `{}` and {given} set the same value, and the --vary would override it; give the setting once",
+                v.key
+            ));
+        }
+        if args.monte_carlo.is_none() && within("monte_carlo", &v.key) {
+            return Err(format!(
+                "--vary `{}` changes the Monte Carlo spreads, but without --monte-carlo N nothing is drawn and every run would be the same; add --monte-carlo N",
+                v.key
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Reads, edits (`--set`, `--horizon`) and plans a sweep; nothing is run or written.
 ///
 /// # Errors
 /// An invalid scenario or sweep definition.
 pub fn prepare(args: &Args, checking: &ProgressBar) -> Result<Prepared> {
-    let (text, file) = scenario::scenario_text(&args.scenario)?;
-    let mut sets = args.set.clone();
-    if let Some(h) = args.horizon {
-        if !(h.is_finite() && h >= 0.0) {
-            return Err(crate::usage(format!(
-                "--horizon must be a finite number of seconds >= 0, got {h}"
-            )));
-        }
-        sets.push(format!("run.horizon={h:?}"));
-    }
-    let (text, _) = scenario::load_with_sets(&text, &file, &sets)?;
     let varies: Vec<Vary> = args
         .vary
         .iter()
-        .map(|v| parse_vary(v).map_err(|e| crate::usage(format!("{e:#}"))))
+        .map(|v| parse_vary(v))
         .collect::<Result<_>>()?;
     check_distinct(&varies).map_err(crate::usage)?;
+    check_options(args, &varies).map_err(crate::usage)?;
+    let (text, file) = scenario::scenario_text(&args.scenario)?;
+    let mut overrides: Vec<scenario::Override> = args
+        .set
+        .iter()
+        .map(|s| scenario::Override::set(s))
+        .collect();
+    if let Some(h) = args.horizon {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(crate::usage(format!(
+                "--horizon must be a finite number of seconds > 0, got {h}"
+            )));
+        }
+        overrides.push(scenario::Override {
+            assignment: format!("run.horizon={h:?}"),
+            label: format!("--horizon {h}"),
+        });
+    }
+    let (text, _) = scenario::load_with_overrides(&text, &file, &overrides)?;
     let runs = plan(&text, &file, &varies, args.monte_carlo, args.seed, checking)?;
     let base = scenario::load_str(&text, &file)?;
     let horizon = base.sim_settings().horizon;
@@ -870,9 +965,136 @@ mod tests {
         );
         let v = parse_vary("controller.buffer.replay=frozen,reevaluated").expect("valid");
         assert_eq!(v.values[1], toml::Value::String("reevaluated".into()));
-        assert!(parse_vary("k=1:2").is_ok(), "two values as a list");
         assert!(parse_vary("k=1:2:0").is_err());
         assert!(parse_vary("=1").is_err());
+        // A quoted string may hold a colon.
+        assert!(parse_vary("k=\"a:b\",\"c\"").is_ok());
+    }
+
+    fn is_usage(e: &anyhow::Error) -> bool {
+        e.chain()
+            .any(|c| c.downcast_ref::<crate::UsageError>().is_some())
+    }
+
+    /// A malformed `--vary` is a usage error (exit 2), not a scenario error found later.
+    #[test]
+    fn malformed_vary_options_are_usage_errors() {
+        for bad in [
+            "k=1:2",
+            "k=1:2:3:4",
+            "k=",
+            "k=1,,2",
+            "k=,1",
+            "k=1:2:0",
+            "k=nan:1:3",
+            "=1",
+            "k",
+        ] {
+            let e = parse_vary(bad).expect_err(bad);
+            assert!(is_usage(&e), "{bad}: {e:#}");
+            assert!(format!("{e:#}").contains("--vary"), "{bad}: {e:#}");
+        }
+    }
+
+    /// The grid of finite ends is finite (the difference of the ends overflowed to NaN).
+    #[test]
+    fn a_grid_between_huge_ends_stays_finite_and_exact_at_the_ends() {
+        let v = parse_vary("k=-1e308:1e308:3").expect("valid");
+        assert_eq!(
+            v.values,
+            vec![
+                toml::Value::Float(-1e308),
+                toml::Value::Integer(0),
+                toml::Value::Float(1e308)
+            ]
+        );
+        for (a, b, n) in [(0.1, 0.7, 7), (-3.0, 5.0, 11), (1e-300, 1e300, 5)] {
+            assert_eq!(grid_point(a, b, 0, n).to_bits(), f64::to_bits(a));
+            assert_eq!(grid_point(a, b, n - 1, n).to_bits(), f64::to_bits(b));
+            for i in 1..n {
+                let (x, y) = (grid_point(a, b, i - 1, n), grid_point(a, b, i, n));
+                assert!(x.is_finite() && y.is_finite() && x < y, "{a} {b} {i}");
+                // Evenly spaced to rounding.
+                #[allow(clippy::cast_precision_loss)]
+                let step = (b / 2.0 - a / 2.0) * 2.0 / (n - 1) as f64;
+                assert!(
+                    ((y - x) - step).abs() <= 1e-12 * step.abs().max(b.abs()),
+                    "{a} {b} {i}"
+                );
+            }
+        }
+    }
+
+    fn args(vary: &[&str]) -> Args {
+        Args {
+            scenario: "pp".into(),
+            vary: vary.iter().map(|v| (*v).to_string()).collect(),
+            monte_carlo: None,
+            seed: 1,
+            horizon: None,
+            set: Vec::new(),
+            out: None,
+            emit: None,
+        }
+    }
+
+    /// Options that would be dropped without a word are refused, naming both (exit 2).
+    #[test]
+    fn contradicting_options_are_refused() {
+        let pb = ProgressBar::hidden();
+        let refused = |a: &Args, words: &[&str]| {
+            let e = match prepare(a, &pb) {
+                Ok(_) => panic!("{a:?} accepted"),
+                Err(e) => e,
+            };
+            let m = format!("{e:#}");
+            assert!(is_usage(&e), "{m}");
+            for w in words {
+                assert!(m.contains(w), "{w} not in: {m}");
+            }
+        };
+        let mut a = args(&["controller.law.k_c=1,2"]);
+        a.set = vec!["controller.law.k_c=3".into()];
+        refused(
+            &a,
+            &["--vary `controller.law.k_c`", "--set controller.law.k_c=3"],
+        );
+        let mut a = args(&["controller.law=[1]"]);
+        a.set = vec!["controller.law.k_c=3".into()];
+        refused(
+            &a,
+            &["--vary `controller.law`", "--set controller.law.k_c=3"],
+        );
+        let mut a = args(&["run.horizon=1,2"]);
+        a.horizon = Some(2.0);
+        refused(&a, &["--vary `run.horizon`", "--horizon 2"]);
+        refused(&args(&["name=a,b"]), &["--vary `name`"]);
+        refused(&args(&["monte_carlo.p1=0.1,0.2"]), &["--monte-carlo"]);
+        let mut a = args(&[]);
+        a.out = Some("x".into());
+        a.emit = Some("y".into());
+        refused(&a, &["--out x", "--emit y"]);
+        for h in [0.0, -1.0, f64::NAN] {
+            let mut a = args(&[]);
+            a.horizon = Some(h);
+            refused(&a, &["--horizon"]);
+        }
+    }
+
+    /// A horizon the scenario refuses is reported on `--horizon`, not on a `--set` the user
+    /// never typed.
+    #[test]
+    fn a_bad_horizon_is_named_as_the_option() {
+        let mut a = args(&[]);
+        a.horizon = Some(0.0015);
+        let e = prepare(&a, &ProgressBar::hidden())
+            .err()
+            .expect("not whole steps");
+        let m = format!("{e:#}");
+        assert!(
+            m.contains("--horizon 0.0015") && !m.contains("--set"),
+            "{m}"
+        );
     }
 
     #[test]

@@ -31,8 +31,8 @@ pub struct Args {
     /// Fixed overrides applied before the sweep (`--set KEY=VALUE`, repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Output directory (default `target/sweep/<name>`).
-    #[arg(long)]
+    /// Output directory (default `target/sweep/<name>`; not with `--emit`, which runs nothing).
+    #[arg(long, conflicts_with = "emit")]
     pub out: Option<PathBuf>,
     /// Write one scenario file per run into this directory (and `runs.csv`) instead of
     /// running them, for a batch engine (Slurm job arrays, GNU parallel).

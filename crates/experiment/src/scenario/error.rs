@@ -47,6 +47,17 @@ pub enum ScenarioError {
         /// 1-based line of the key.
         line: Option<usize>,
     },
+    /// A quoted key whose name holds a dot (`"run.horizon" = 5`): TOML reads it as one key of
+    /// that name, unknown, not as the path it looks like.
+    #[error("{}: unknown key `\"{key}\"`: a quoted key is one key whose name holds a dot, not the path `{key}`; write it unquoted (`{key} = …`) or inside its table", at(file, *.line))]
+    QuotedKey {
+        /// File name.
+        file: String,
+        /// The key's name, with its dots.
+        key: String,
+        /// 1-based line of the key.
+        line: Option<usize>,
+    },
     /// A required key is absent.
     #[error("{}: missing key `{key}`", at(file, *.line))]
     MissingKey {
@@ -74,9 +85,11 @@ pub enum ScenarioError {
     Rejected {
         /// File name.
         file: String,
-        /// Dotted key of the section that was being built (`controller`, `plant`, `run`, …).
+        /// Dotted key of the setting the crate rejected (`controller.cost.rho.3.rho_0`), or of
+        /// the section that was being built (`controller`, `plant`, `run`, …) when the error
+        /// names no setting of the file.
         key: String,
-        /// 1-based line of that section.
+        /// 1-based line of that key.
         line: Option<usize>,
         /// The crate's error (boxed: it is large, and errors are cold).
         error: Box<CrateError>,
@@ -106,6 +119,7 @@ impl ScenarioError {
     pub fn key(&self) -> Option<&str> {
         match self {
             ScenarioError::UnknownKey { key, .. }
+            | ScenarioError::QuotedKey { key, .. }
             | ScenarioError::MissingKey { key, .. }
             | ScenarioError::InvalidValue { key, .. }
             | ScenarioError::Rejected { key, .. } => Some(key),
@@ -119,6 +133,7 @@ impl ScenarioError {
     pub fn relocated(mut self, to_file: &str, to_line: Option<usize>) -> Self {
         match &mut self {
             ScenarioError::UnknownKey { file, line, .. }
+            | ScenarioError::QuotedKey { file, line, .. }
             | ScenarioError::MissingKey { file, line, .. }
             | ScenarioError::InvalidValue { file, line, .. }
             | ScenarioError::Rejected { file, line, .. } => {
@@ -136,6 +151,7 @@ impl ScenarioError {
         match self {
             ScenarioError::Syntax { line, .. } => Some(*line),
             ScenarioError::UnknownKey { line, .. }
+            | ScenarioError::QuotedKey { line, .. }
             | ScenarioError::MissingKey { line, .. }
             | ScenarioError::InvalidValue { line, .. }
             | ScenarioError::Rejected { line, .. } => *line,

@@ -518,3 +518,150 @@ fn the_word_scan_finds_non_finite_numbers_and_nothing_else() {
     );
     assert!(non_finite_words("information, infeasible, nano, rho_inf, 1e-5").is_empty());
 }
+
+/// Whether dotted key `inner` is `outer` or below it.
+fn is_below(inner: &str, outer: &str) -> bool {
+    inner == outer || inner.starts_with(&format!("{outer}."))
+}
+
+/// A crate's constructor error about a mutated leaf names that leaf's key (or a key on the
+/// way to it, when the value replaced a whole table or array) — not only the section that was
+/// being built, at the section's line. Every single mutation of every embedded file that a
+/// crate refuses is checked; the ones that name a section are counted and must be those of
+/// errors that name no setting (a CARE with no stabilising solution, a plant whose inertia is
+/// not positive definite, a PPF shape across parameters).
+#[test]
+fn constructor_refusals_name_the_mutated_key() {
+    let mut rejected = 0usize;
+    let mut section_only = Vec::new();
+    for (file, key, m, text, _) in single_mutations() {
+        let Err(e) = load_str(&text, "generated.toml") else {
+            continue;
+        };
+        let ScenarioError::Rejected {
+            key: named, error, ..
+        } = &e
+        else {
+            continue;
+        };
+        rejected += 1;
+        // A check across keys names the other one of a pair (`rho_inf` above `rho_0`): a
+        // sibling of the mutated key.
+        let parent = |k: &str| {
+            k.rsplit_once('.')
+                .map_or(String::new(), |(p, _)| p.to_string())
+        };
+        // A derived quantity (`Q[1] = k[1] / (alpha[1] rho[1](t))^2` of an LQR start) names
+        // the settings it comes from in its message.
+        if is_below(named, &key)
+            || (is_below(&key, named) && named.contains('.'))
+            || (named.contains('.') && parent(named) == parent(&key))
+            || (named.contains('.') && names_word(&e.to_string(), leaf(&key)))
+        {
+            continue;
+        }
+        // An error without a setting's name can only name its section; and a table given as
+        // an array (`sv_max = [1.0]`, read by serde as the table's fields in order) leaves the
+        // setting's name nowhere in the file.
+        // A derived quantity (`initial_weights.lqr_pp: Q[1] = k[1] / (alpha[1] rho[1](t))^2`
+        // of an LQR start) is no key: it is reported at its section, and its message names
+        // the settings it is made of.
+        let derived = rejected_setting(error).is_some_and(|(n, _)| n.contains(": "))
+            && names_word(&e.to_string(), leaf(&key));
+        if rejected_setting(error).is_none()
+            || derived
+            || (m.starts_with("Replace(Array(") && !named.contains('.'))
+        {
+            continue;
+        }
+        section_only.push(format!("{file}: {key} {m}: {e}"));
+    }
+    eprintln!(
+        "constructor refusals: {rejected}, {} naming a section or another key although the error names a setting",
+        section_only.len()
+    );
+    assert!(rejected > 100, "only {rejected} constructor refusals");
+    report(&section_only, rejected);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// Any number of unknown keys in any known table: the first is reported, with work linear
+    /// in their number.
+    #[test]
+    fn many_unknown_keys_are_located_in_linear_work(
+        n in 1usize..3_000, table in 0usize..3,
+    ) {
+        let header = ["[controller.law]", "[controller.buffer]", "[run]"][table];
+        let base = builtin("otcp").expect("embedded");
+        let extra: String = (0..n).map(|i| format!("zz{i:06} = 1\n")).collect();
+        let text = if base.contains(&format!("{header}\n")) {
+            base.replacen(&format!("{header}\n"), &format!("{header}\n{extra}"), 1)
+        } else {
+            format!("{base}\n{header}\n{extra}")
+        };
+        spans::LOOKUPS.with(|c| c.set(0));
+        let e = load_str(&text, "generated.toml").expect_err("unknown keys");
+        let lookups = spans::LOOKUPS.with(std::cell::Cell::get);
+        prop_assert!(e.key().is_some_and(|k| k.ends_with("zz000000")), "{}", e);
+        prop_assert!(lookups <= 10 * n + 100, "{} lookups for {} keys", lookups, n);
+    }
+
+    /// Reads stop at their limit whatever the size of what is read: at the limit it fits, one
+    /// byte beyond it is refused with the count.
+    #[test]
+    fn bounded_reads_refuse_exactly_beyond_the_limit(limit in 0u64..5_000, extra in 0u64..3) {
+        let data = vec![b'a'; usize::try_from(limit + extra).expect("small")];
+        match crate::limits::read_limited(&data[..], limit) {
+            Ok(t) => prop_assert!(extra == 0 && t.len() as u64 == limit),
+            Err(crate::limits::Limited::TooBig(n)) => prop_assert!(extra > 0 && n == limit + 1),
+            Err(crate::limits::Limited::Io(m)) => prop_assert!(false, "{}", m),
+        }
+    }
+}
+
+/// Special files where a scenario file is expected: every kind is refused with what it is,
+/// at once (none blocks), and a regular file behind any number of links is read.
+#[cfg(unix)]
+#[test]
+fn special_files_are_refused_without_blocking() {
+    let dir = std::env::temp_dir().join(format!("generated-special-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp");
+    let fifo = dir.join("fifo");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo")
+        .success());
+    let sock = dir.join("sock");
+    let _listener = std::os::unix::net::UnixListener::bind(&sock).expect("socket");
+    let file = dir.join("file.toml");
+    std::fs::write(&file, builtin("otcp").expect("embedded")).expect("write");
+    let mut link = file.clone();
+    for i in 0..5 {
+        let next = dir.join(format!("link{i}.toml"));
+        std::os::unix::fs::symlink(&link, &next).expect("link");
+        link = next;
+    }
+    let dangling = dir.join("dangling.toml");
+    std::os::unix::fs::symlink(dir.join("absent"), &dangling).expect("link");
+    for (path, what) in [
+        (fifo.clone(), "FIFO"),
+        (sock.clone(), "socket"),
+        ("/dev/null".into(), "character device"),
+        ("/dev/zero".into(), "character device"),
+        (dir.clone(), "folder"),
+        (dangling.clone(), "no such file"),
+    ] {
+        let arg = path.to_str().expect("utf-8");
+        let e = scenario_text(arg).expect_err(arg);
+        assert!(e.to_string().contains(what), "{arg}: {e}");
+        let e = crate::limits::read_text(&path, 1 << 20).expect_err(arg);
+        assert!(e.contains(what) || what == "folder", "{arg}: {e}");
+    }
+    let (text, _) = scenario_text(link.to_str().expect("utf-8")).expect("through links");
+    assert_eq!(text, builtin("otcp").expect("embedded"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

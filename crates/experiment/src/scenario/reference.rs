@@ -76,7 +76,7 @@ fn pair(key: &str, v: &[f64]) -> Result<[f64; 2], SpecProblem> {
     if let Some(i0) = v.iter().position(|x| !x.is_finite()) {
         return Err((
             format!("{key}.{}", i0 + 1),
-            format!("must be finite, got {}", v[i0]),
+            format!("must be finite, got {:?}", v[i0]),
         ));
     }
     Ok([v[0], v[1]])

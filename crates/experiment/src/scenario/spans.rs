@@ -91,6 +91,18 @@ pub fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Vec<Segment> {
     best.map(|b| b.path).unwrap_or_default()
 }
 
+#[cfg(test)]
+thread_local! {
+    /// Table lookups made by [`span_of`] on this thread (one per key segment): the work of
+    /// placing errors, which must grow linearly with the number of keys reported on.
+    pub static LOOKUPS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn count_lookup() {
+    #[cfg(test)]
+    LOOKUPS.with(|n| n.set(n.get() + 1));
+}
+
 /// The span of the key (or, for an array element, the value) at `path`, or of its deepest
 /// existing ancestor.
 pub fn span_of(root: &Spanned<DeTable<'_>>, path: &[Segment]) -> Option<Range<usize>> {
@@ -99,10 +111,10 @@ pub fn span_of(root: &Spanned<DeTable<'_>>, path: &[Segment]) -> Option<Range<us
     let mut found: Option<Range<usize>> = None;
     for seg in path {
         let next = match (seg, table, value) {
-            (Segment::Key(k), Some(t), _) => t
-                .iter()
-                .find(|(key, _)| key.get_ref() == k)
-                .map(|(key, v)| (key.span(), v)),
+            (Segment::Key(k), Some(t), _) => {
+                count_lookup();
+                t.get_key_value(k.as_str()).map(|(key, v)| (key.span(), v))
+            }
             (Segment::Index(i), _, Some(v)) => match v.get_ref() {
                 DeValue::Array(a) => a.get(*i).map(|item| (item.span(), item)),
                 _ => None,
@@ -188,6 +200,13 @@ fn value_at<'a, 'i>(root: &'a DeTable<'i>, path: &[Segment]) -> Option<&'a DeVal
     Some(v)
 }
 
+/// The value at `path` (the document for an empty path; a boolean `false` where there is
+/// none, which no caller asks about).
+pub fn value_at_path<'a, 'i>(root: &'a Spanned<DeTable<'i>>, path: &[Segment]) -> &'a DeValue<'i> {
+    static NONE: DeValue<'static> = DeValue::Boolean(false);
+    value_at(root.get_ref(), path).unwrap_or(&NONE)
+}
+
 /// Every descendant of `v` (not `v` itself) with its path below `base`.
 fn descendants<'a, 'i>(
     v: &'a DeValue<'i>,
@@ -215,7 +234,9 @@ fn descendants<'a, 'i>(
     }
 }
 
-fn subtree<'a, 'i>(
+/// Every key and element below `base` (all of the document for an empty `base`), with its
+/// path, depth first.
+pub fn subtree<'a, 'i>(
     root: &'a Spanned<DeTable<'i>>,
     base: &[Segment],
 ) -> Vec<(Vec<Segment>, &'a DeValue<'i>)> {

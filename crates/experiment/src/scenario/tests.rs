@@ -244,7 +244,7 @@ fn ppc_keys_are_checked_like_every_other_key() {
         matches!(
             &e,
             ScenarioError::Rejected { key, error: source, .. }
-                if key == "policy" && matches!(&**source, CrateError::Control(control::Error::InvalidSetting { name, .. }) if name == "k1[1]")
+                if key == "policy.k1.1" && matches!(&**source, CrateError::Control(control::Error::InvalidSetting { name, .. }) if name == "k1[1]")
         ),
         "{e:?}"
     );
@@ -346,7 +346,7 @@ fn invalid_values_carry_the_crates_typed_errors() {
         matches!(
             &e,
             ScenarioError::Rejected { key, error: source, .. }
-                if key == "controller" && matches!(&**source, CrateError::Control(control::Error::Critic(critic::Error::InvalidSetting { name, .. })) if name == "k_c")
+                if key == "controller.law.k_c" && matches!(&**source, CrateError::Control(control::Error::Critic(critic::Error::InvalidSetting { name, .. })) if name == "k_c")
         ),
         "{e:?}"
     );
@@ -361,7 +361,7 @@ fn invalid_values_carry_the_crates_typed_errors() {
     );
     let e = err(&MINIMAL.replace("horizon = 0.05", "horizon = 0.05\ndt = nan"));
     assert!(
-        matches!(&e, ScenarioError::Rejected { key, error: source, .. } if key == "run" && matches!(**source, CrateError::Sim(_))),
+        matches!(&e, ScenarioError::Rejected { key, error: source, .. } if key == "run.dt" && matches!(**source, CrateError::Sim(_))),
         "{e:?}"
     );
     let e = err(&MINIMAL.replace("\"zero\"", "{ given = [1.0, 2.0] }"));
@@ -636,7 +636,7 @@ fn noise_and_identification_values_name_their_key() {
     );
     let e = err(&format!("{MINIMAL}\n[identification]\nwindow = 0.23\n"));
     assert!(
-        matches!(&e, ScenarioError::Rejected { key, .. } if key == "identification"),
+        matches!(&e, ScenarioError::Rejected { key, .. } if key == "identification.window"),
         "{e:?}"
     );
     assert!(e.to_string().contains("identification.window"), "{e}");
@@ -850,4 +850,202 @@ fn a_typed_setting_is_the_text_edit() {
         assert_eq!(typed, base);
     }
     assert!(compared >= 2 * BUILTIN.len(), "{compared}");
+}
+
+/// The 1-based line of the first line of `text` that starts with `prefix`.
+fn line_starting(text: &str, prefix: &str) -> usize {
+    text.lines()
+        .position(|l| l.trim_start().starts_with(prefix))
+        .expect("present")
+        + 1
+}
+
+/// A crate's constructor error names the full key of the setting it rejects and that key's
+/// line, from the typed fields of the error (the setting's name and value), not the section
+/// and its header's line: one `rho_0` of four, a buffer setting, a run setting, a plant
+/// parameter.
+#[test]
+fn constructor_errors_name_the_full_key_and_its_line() {
+    let rho3 = "  { kind = \"exponential\", rho_0 = 0.0, rho_inf = 0.05235987755982988, l = 0.1 },";
+    let text = builtin("pp").expect("embedded");
+    let lines: Vec<&str> = text.lines().collect();
+    let third = line_starting(text, "rho = [") + 3;
+    let mut edited: Vec<String> = lines.iter().map(|l| (*l).to_string()).collect();
+    edited[third - 1] = rho3.to_string();
+    let edited = edited.join("\n");
+    let e = load_str(&edited, "pp.toml").expect_err("rho_0 = 0");
+    assert_eq!(e.key(), Some("controller.cost.rho.3.rho_0"), "{e}");
+    assert_eq!(e.line(), Some(third), "{e}");
+    assert!(matches!(e, ScenarioError::Rejected { .. }), "{e:?}");
+
+    let e = err(&MINIMAL.replace("k_c = 10.0", "k_c = -1.0"));
+    assert_eq!(
+        (e.key(), e.line()),
+        (Some("controller.law.k_c"), Some(10)),
+        "{e}"
+    );
+    let e = err(&MINIMAL.replace(
+        "[controller.buffer]\n",
+        "[controller.buffer]\nrecord_period = -1.0\n",
+    ));
+    assert_eq!(
+        (e.key(), e.line()),
+        (Some("controller.buffer.record_period"), Some(12)),
+        "{e}"
+    );
+    let e = err(&MINIMAL.replace("horizon = 0.05", "horizon = 0.05\ndt = nan"));
+    assert_eq!((e.key(), e.line()), (Some("run.dt"), Some(14)), "{e}");
+    let e = err(&format!("{MINIMAL}[plant]\np1 = 2.0\np2 = 0.196\np3 = 0.242\nfd1 = -5.3\nfd2 = 1.1\nfs1 = 8.45\nfs2 = 2.35\n"));
+    assert_eq!(e.key(), Some("plant.fd1"), "{e}");
+    assert_eq!(e.line(), Some(18), "{e}");
+    // Without text (a scenario built in code, as a sweep's run) the key is found all the same.
+    let mut f = parse_str(MINIMAL, "mini").expect("valid");
+    f.controller.law.k_e = -3.0;
+    let e = Scenario::new(f, "mini").expect_err("k_e < 0");
+    assert_eq!(e.key(), Some("controller.law.k_e"), "{e}");
+    // With --set, placed on the --set.
+    let e = load_with_sets(&edited, "pp.toml", &["controller.law.k_c=3".into()])
+        .expect_err("rho_0 = 0")
+        .downcast::<ScenarioError>()
+        .expect("typed");
+    assert_eq!(e.line(), Some(third), "{e}");
+}
+
+/// Numbers in messages are short: 1e308 as `1e308`, 1e-320 as `1e-320`, never 309 digits.
+#[test]
+fn numbers_in_messages_are_compact() {
+    let base = builtin("pp").expect("embedded");
+    for (set, shown) in [
+        ("monte_carlo.p1=1e308", "1e308"),
+        ("run.x0.1=1e308", ""),
+        ("monte_carlo.scale=-1e-320", "-1e-320"),
+    ] {
+        let m = match load_with_sets(base, "pp", &[set.into()]) {
+            Ok(_) => continue,
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(m.len() < 400, "{set}: {m}");
+        assert!(!m.contains("00000000000"), "{set}: {m}");
+        assert!(m.contains(shown), "{set}: {m}");
+    }
+}
+
+/// A quoted key with a dot is one key, and the message says so.
+#[test]
+fn a_quoted_dotted_key_is_named_as_one_key() {
+    let e = err(&format!("\"run.horizon\" = 5.0\n{MINIMAL}"));
+    assert!(
+        matches!(&e, ScenarioError::QuotedKey { key, line: Some(1), .. } if key == "run.horizon"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("a quoted key is one key"), "{e}");
+    let e = err(&MINIMAL.replace("k_c = 10.0\n", "k_c = 10.0\n\"k.e\" = 1.0\n"));
+    assert!(
+        matches!(&e, ScenarioError::QuotedKey { key, .. } if key == "k.e"),
+        "{e:?}"
+    );
+}
+
+/// A TOML date where a number belongs is called a date, not a map.
+#[test]
+fn a_date_is_called_a_date() {
+    let e = err(&MINIMAL.replace("k_c = 10.0", "k_c = 1979-05-27"));
+    let m = e.to_string();
+    assert_eq!(e.key(), Some("controller.law.k_c"), "{m}");
+    assert!(m.contains("expected a number, found a date"), "{m}");
+    assert!(!m.contains("map"), "{m}");
+}
+
+/// A name longer than a file name can be is refused with its length and the limit, before
+/// anything is written.
+#[test]
+fn a_long_name_is_refused_up_front() {
+    let long = "n".repeat(300);
+    let e = err(&MINIMAL.replace("name = \"mini\"", &format!("name = \"{long}\"")));
+    let m = e.to_string();
+    assert_eq!(e.key(), Some("name"), "{m}");
+    assert!(
+        m.contains("300 characters") && m.contains("limit is 200"),
+        "{m}"
+    );
+    assert!(validate_name(&"n".repeat(200)).is_ok());
+    assert!(validate_name("a/b").is_err());
+}
+
+/// `model.p1` set in a file without `[model]` starts the model from the plant's values.
+#[test]
+fn one_model_parameter_can_be_set_without_a_model_table() {
+    let (_, s) = load_with_sets(MINIMAL, "mini", &["model.p1=3".into()]).expect("settable");
+    let m = s.file().model.expect("a model");
+    assert!((m.p1 - 3.0).abs() < 1e-12);
+    assert_eq!(m.p2.to_bits(), s.file().plant.p2.to_bits());
+    let mut f = s.file().clone();
+    f.model = None;
+    f.set("model.p2", toml::Value::Float(0.5))
+        .expect("typed set");
+    let m = f.model.expect("a model");
+    assert!((m.p2 - 0.5).abs() < 1e-12);
+    assert_eq!(m.p1.to_bits(), f.plant.p1.to_bits());
+}
+
+/// Scenario files are regular files of bounded size: a FIFO is refused at once (it would
+/// block with no writer), a device too (`/dev/zero` never ends), a file above the limit with
+/// its size, a symbolic link loop as such.
+#[cfg(unix)]
+#[test]
+fn special_and_huge_scenario_files_are_refused() {
+    let dir = std::env::temp_dir().join(format!("scenario-special-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp");
+    let fifo = dir.join("fifo.toml");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo runs");
+    assert!(made.success());
+    let e = scenario_text(fifo.to_str().expect("utf-8")).expect_err("a FIFO");
+    assert!(e.to_string().contains("FIFO"), "{e}");
+    let e = scenario_text("/dev/zero").expect_err("a device");
+    assert!(e.to_string().contains("character device"), "{e}");
+    let big = dir.join("big.toml");
+    let f = std::fs::File::create(&big).expect("create");
+    f.set_len(crate::limits::MAX_SCENARIO_BYTES + 1)
+        .expect("sparse");
+    let e = scenario_text(big.to_str().expect("utf-8")).expect_err("too big");
+    assert!(e.to_string().contains("the limit is 16.0 MiB"), "{e}");
+    let a = dir.join("a.toml");
+    let b = dir.join("b.toml");
+    std::os::unix::fs::symlink(&b, &a).expect("link");
+    std::os::unix::fs::symlink(&a, &b).expect("link");
+    let e = scenario_text(a.to_str().expect("utf-8")).expect_err("a loop");
+    assert!(e.to_string().contains("symbolic link loop"), "{e}");
+    let ok = dir.join("ok.toml");
+    std::fs::write(&ok, MINIMAL).expect("write");
+    assert_eq!(
+        scenario_text(ok.to_str().expect("utf-8"))
+            .expect("a file")
+            .0,
+        MINIMAL
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Many unknown keys are reported in time linear in their number (each is located by map
+/// lookups, not by scanning its table: 100,000 keys took minutes).
+#[test]
+fn many_unknown_keys_cost_linear_work() {
+    let n = 20_000;
+    let extra: String = (0..n).map(|i| format!("zz{i:06} = 1\n")).collect();
+    let text = MINIMAL.replace(
+        "[controller.buffer]\n",
+        &format!("{extra}[controller.buffer]\n"),
+    );
+    spans::LOOKUPS.with(|c| c.set(0));
+    let e = err(&text);
+    let lookups = spans::LOOKUPS.with(std::cell::Cell::get);
+    assert_eq!(e.key(), Some("controller.law.zz000000"), "{e}");
+    assert!(
+        lookups <= 10 * n,
+        "{lookups} table lookups for {n} unknown keys"
+    );
 }
