@@ -447,3 +447,84 @@ fn two_runs_into_one_folder_at_once_never_mix_their_files() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+/// Malformed options and options that contradict each other are usage errors (exit 2), with
+/// nothing written; so is a thread count that rayon would start (`RAYON_NUM_THREADS=100000`).
+#[test]
+fn malformed_and_contradicting_options_exit_2() {
+    let out = scratch("usage2");
+    let target = out.join("sweeps");
+    let target = target.to_str().expect("utf-8");
+    for args in [
+        &["sweep", "pp", "--vary", "controller.law.k_c=1:2"][..],
+        &["sweep", "pp", "--vary", "controller.law.k_c=1:2:3:4"][..],
+        &["sweep", "pp", "--vary", "controller.law.k_c="][..],
+        &["sweep", "pp", "--vary", "controller.law.k_c=1,,2"][..],
+        &["sweep", "pp", "--horizon", "0"][..],
+        &["sweep", "pp", "--horizon", "nan"][..],
+        &["sweep", "pp", "--vary", "run.horizon=1,2", "--horizon", "2"][..],
+        &[
+            "sweep",
+            "pp",
+            "--vary",
+            "controller.law.k_c=1,2",
+            "--set",
+            "controller.law.k_c=3",
+        ][..],
+        &["sweep", "pp", "--vary", "name=a,b"][..],
+        &["sweep", "pp", "--vary", "monte_carlo.p1=0.1,0.2"][..],
+        &["sweep", "pp", "--emit", target][..],
+        &[
+            "reproduce",
+            "--suite",
+            "known-lqr",
+            "--robustness-controller",
+            "nope",
+        ][..],
+    ] {
+        let o = run(args, &out);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {o:?}");
+    }
+    let o = xtask()
+        .args(["run", "pp", "--out"])
+        .arg(&out)
+        .env("RAYON_NUM_THREADS", "100000")
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("RAYON_NUM_THREADS=100000"),
+        "{o:?}"
+    );
+    assert_eq!(names(&out), Vec::<String>::new(), "nothing written");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Files that never end or never open are refused at once: `run /dev/zero` (read until out
+/// of memory), a FIFO scenario or `runs.csv` with no writer (blocked forever).
+#[cfg(unix)]
+#[test]
+fn special_files_are_refused_at_once() {
+    let out = scratch("special");
+    let fifo = out.join("fifo.toml");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo")
+        .success());
+    let fifo = fifo.to_str().expect("utf-8");
+    assert_eq!(run_within(&["run", "/dev/zero"], 20).code(), Some(1));
+    assert_eq!(run_within(&["run", fifo], 20).code(), Some(1));
+    let emit = out.join("emit");
+    std::fs::create_dir_all(&emit).expect("folder");
+    assert!(Command::new("mkfifo")
+        .arg(emit.join("runs.csv"))
+        .status()
+        .expect("mkfifo")
+        .success());
+    assert_eq!(
+        run_within(&["gather", emit.to_str().expect("utf-8")], 20).code(),
+        Some(1)
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
