@@ -603,11 +603,15 @@ fn classify(
     if let Some(field) = backticked(&message, "unknown field ") {
         let path = match at.last() {
             Some(Segment::Key(k)) if k == field => at,
-            _ => spans::find_key(root, &at, field).unwrap_or_else(|| {
-                let mut p = at.clone();
-                p.push(Segment::Key(field.to_string()));
-                p
-            }),
+            // Below the error's position, else anywhere (serde's span of an unknown key
+            // can lie in a later table).
+            _ => spans::find_key(root, &at, field)
+                .or_else(|| spans::find_key(root, &[], field))
+                .unwrap_or_else(|| {
+                    let mut p = at.clone();
+                    p.push(Segment::Key(field.to_string()));
+                    p
+                }),
         };
         return unknown_key(file, &path, line_of(text, root, &path).or(line));
     }

@@ -939,6 +939,13 @@ fn a_quoted_dotted_key_is_named_as_one_key() {
         "{e:?}"
     );
     assert!(e.to_string().contains("a quoted key is one key"), "{e}");
+    // Before a file whose [run] table comes later.
+    let otcp = builtin("otcp").expect("embedded");
+    let e = err(&format!("\"run.horizon\" = 5\n{otcp}"));
+    assert!(
+        matches!(&e, ScenarioError::QuotedKey { line: Some(1), .. }),
+        "{e:?}"
+    );
     let e = err(&MINIMAL.replace("k_c = 10.0\n", "k_c = 10.0\n\"k.e\" = 1.0\n"));
     assert!(
         matches!(&e, ScenarioError::QuotedKey { key, .. } if key == "k.e"),
