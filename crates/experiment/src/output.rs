@@ -42,8 +42,8 @@ pub const MARKER: &str = ".xtask-output";
 
 /// The longest folder name (a scenario's `name`) an output may have: the name plus its
 /// temporaries' affixes (`.NAME.staging-<pid>`, 17 bytes more) stays within the 255 bytes of a
-/// file name, with room for a sweep's run numbers.
-pub const MAX_NAME_LEN: usize = 200;
+/// file name, with room for a sweep's run numbers. The one limit of [`crate::limits`].
+pub use crate::limits::MAX_NAME_LEN;
 
 /// The exit code of a command whose new result is installed whole, but whose old result could
 /// not be removed (it is left at the path the message names; the next command into the same
