@@ -1,8 +1,10 @@
 //! The learned controller and the trait it shares with fixed-policy baselines.
 
-use critic::{Basis, BufferDiagnostics, CostUndefined, Critic, Problem};
+use critic::{Basis, BufferDiagnostics, CostUndefined, Critic, EvaluationPoint, LawRule, Problem};
 use dynamics::{ControlAffine, Reference};
 use nalgebra::{DVector, SVector};
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use crate::cost::RunningCost;
 use crate::error::{Error, Result};
@@ -313,6 +315,55 @@ where
     /// The reference part of the last point (RK4's middle stages share their time); dropped
     /// when the model changes.
     reference_memo: Option<ReferenceAt<N, M>>,
+    /// The policy-iteration rule's state ([`LawRule::PolicyIteration`]); `None` for the
+    /// paper's law.
+    iteration: Option<IterationState<N>>,
+}
+
+/// What the policy-iteration rule has done so far ([`Controller::iteration_report`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct IterationReport {
+    /// Rounds run (evaluation, improvement, test).
+    pub rounds: usize,
+    /// Candidates switched to.
+    pub accepted: usize,
+    /// Candidates refused because the model rollout from the current state cost more.
+    pub refused_cost: usize,
+    /// Candidates refused because a rollout crossed or neared the funnel.
+    pub refused_funnel: usize,
+    /// Candidates refused by the certification from the initial state.
+    pub refused_certification: usize,
+    /// Rounds whose evaluation failed (a sampled point outside a barrier, singular normal
+    /// equations, non-finite data).
+    pub failed: usize,
+    /// Rounds skipped because the candidate equalled the current policy (`min_change`).
+    pub unchanged: usize,
+    /// Time (s) of the last switch.
+    pub last_switch_s: Option<f64>,
+    /// Relative Bellman residual (`residual_rms / cost_rms`) of the last evaluation.
+    pub last_relative_residual: Option<f64>,
+}
+
+/// The policy-iteration rule's state.
+#[derive(Debug, Clone)]
+struct IterationState<const N: usize> {
+    settings: critic::PolicyIterationSettings,
+    /// Index of the next round (`start + k · period`).
+    next_round: u64,
+    /// The run's initial state (first step), for the certification.
+    start: Option<(f64, SVector<f64, N>)>,
+    rng: ChaCha8Rng,
+    /// The accepted policy (the critic's anchor).
+    accepted: DVector<f64>,
+    report: IterationReport,
+}
+
+/// Outcome of a fixed-policy rollout on the model.
+enum Rollout {
+    /// Completed: its cost.
+    Cost(f64),
+    /// Crossed the funnel, neared it beyond the allowed ratio, or became non-finite.
+    Lost,
 }
 
 /// The paper's manipulator controller (4 states, 2 inputs, the paper's basis).
@@ -485,6 +536,17 @@ where
         let n = basis.len();
         let mut critic = Critic::new(basis, settings.law.clone(), settings.buffer, *valid.r())?;
         critic.set_anchor(&w0)?;
+        let iteration = match &settings.law.rule {
+            LawRule::Paper => None,
+            LawRule::PolicyIteration(pi) => Some(IterationState {
+                settings: pi.clone(),
+                next_round: 0,
+                start: None,
+                rng: ChaCha8Rng::seed_from_u64(pi.seed),
+                accepted: w0.clone(),
+                report: IterationReport::default(),
+            }),
+        };
         Ok(Self {
             problem,
             critic,
@@ -497,7 +559,218 @@ where
             epoch: 0,
             status: None,
             reference_memo: None,
+            iteration,
         })
+    }
+
+    /// What the policy-iteration rule has done so far (`None` for the paper's law).
+    pub fn iteration_report(&self) -> Option<IterationReport> {
+        self.iteration.as_ref().map(|s| s.report)
+    }
+
+    /// The fixed policy `w` on the model from `(t0, x0)` over `duration` (s) with RK4 steps
+    /// of `dt`: its running cost's integral, or [`Rollout::Lost`] when a stage crosses a
+    /// barrier, a step end's funnel ratio exceeds `max_ratio`, or a value is not finite.
+    fn rollout(
+        &mut self,
+        t0: f64,
+        x0: &SVector<f64, N>,
+        w: &DVector<f64>,
+        duration: f64,
+        dt: f64,
+        max_ratio: f64,
+    ) -> Rollout {
+        let steps = (duration / dt).round().max(1.0) as usize;
+        let mut x = *x0;
+        let mut cost = 0.0;
+        let stage = |c: &mut Self, t: f64, x: &SVector<f64, N>| -> Option<(SVector<f64, N>, f64)> {
+            let ctl = c.control_with(t, x, w).ok()?;
+            let theta = ControlLaw::running_cost(c, t, x, &ctl.mu).ok()?;
+            Some((c.problem.plant().xdot(x, &ctl.u), theta))
+        };
+        for k in 0..steps {
+            let t = t0 + k as f64 * dt;
+            let Some((k1, c1)) = stage(self, t, &x) else {
+                return Rollout::Lost;
+            };
+            let Some((k2, c2)) = stage(self, t + 0.5 * dt, &(x + k1 * (0.5 * dt))) else {
+                return Rollout::Lost;
+            };
+            let Some((k3, c3)) = stage(self, t + 0.5 * dt, &(x + k2 * (0.5 * dt))) else {
+                return Rollout::Lost;
+            };
+            let Some((k4, c4)) = stage(self, t + dt, &(x + k3 * dt)) else {
+                return Rollout::Lost;
+            };
+            x += (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dt / 6.0);
+            cost += (c1 + 2.0 * c2 + 2.0 * c3 + c4) * (dt / 6.0);
+            if !cost.is_finite() || x.iter().any(|v| !v.is_finite()) {
+                return Rollout::Lost;
+            }
+            if let Some(f) = self.problem.cost().error_funnel() {
+                let e = x - self.problem.reference().x_r(t + dt);
+                let b = f.bounds(t + dt);
+                if (0..N).any(|i| e[i].abs() >= max_ratio * b[i]) {
+                    return Rollout::Lost;
+                }
+            }
+        }
+        Rollout::Cost(cost)
+    }
+
+    /// The extrapolated points of one candidate at `(t, x)` with the cost frozen at the
+    /// design time `tau`: reference states `x_r(t')` with `t'` uniform in `[t, t +
+    /// reference_span]`, errors uniform in `±spread · alpha rho(tau)` (every second point
+    /// centred on the current error, clamped inside `0.98 alpha rho(tau)`); every point's time
+    /// (the cost's and the drift's) is `tau`.
+    fn iteration_points(
+        &mut self,
+        t: f64,
+        tau: f64,
+        x: &SVector<f64, N>,
+    ) -> Vec<EvaluationPoint<D>> {
+        let Some(st) = self.iteration.as_mut() else {
+            return Vec::new();
+        };
+        let s = st.settings.clone();
+        let e_now = x - self.problem.reference().x_r(t);
+        let b = match self.problem.cost().error_funnel() {
+            Some(f) => f.bounds(tau),
+            // Without a funnel: a box of twice the current error (at least 1e-3).
+            None => e_now.map(|v| 2.0 * v.abs() + 1e-3) / s.spread,
+        };
+        let mut uniform = || {
+            let u = (st.rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            2.0 * u - 1.0
+        };
+        (0..s.samples)
+            .map(|k| {
+                let tr = t + s.reference_span * 0.5 * (uniform() + 1.0);
+                let e = SVector::<f64, N>::from_fn(|i, _| {
+                    if k % 2 == 1 {
+                        let c = e_now[i] + 0.5 * s.spread * b[i] * uniform();
+                        c.clamp(-0.98 * b[i], 0.98 * b[i])
+                    } else {
+                        s.spread * b[i] * uniform()
+                    }
+                });
+                EvaluationPoint {
+                    eta: crate::problem::stack::<N, D>(&e, &self.problem.reference().x_r(tr)),
+                    t: tau,
+                }
+            })
+            .collect()
+    }
+
+    /// One round of the policy-iteration rule at `(t, x)` when one is due: for each design
+    /// time, evaluate and improve the accepted policy at extrapolated points; test every
+    /// candidate by rollouts on the model; switch the anchor to the best one that passes.
+    fn iteration_round(&mut self, t: f64, x: &SVector<f64, N>) {
+        let Some(st) = self.iteration.as_mut() else {
+            return;
+        };
+        if st.start.is_none() {
+            st.start = Some((t, *x));
+        }
+        let s = st.settings.clone();
+        let due = s.start + st.next_round as f64 * s.period;
+        if t < due - 1e-9 * s.period || s.stop.is_some_and(|stop| t > stop + 1e-9) {
+            return;
+        }
+        st.next_round = (((t - s.start) / s.period + 1e-9).floor().max(0.0) as u64) + 1;
+        st.report.rounds += 1;
+        let accepted = st.accepted.clone();
+        let start = st.start;
+        let r = *self.critic.r();
+        let (dt, ratio) = (s.rollout_dt, s.max_funnel_ratio);
+        let bump = |c: &mut Self, f: &dyn Fn(&mut IterationReport)| {
+            if let Some(st) = c.iteration.as_mut() {
+                f(&mut st.report);
+            }
+        };
+        // The accepted policy's costs, computed once per round: over the window from here,
+        // and (certification) from the run's start.
+        let mut current_window: Option<Rollout> = None;
+        let mut current_start: Option<Rollout> = None;
+        let mut best: Option<(f64, DVector<f64>)> = None;
+        for j in 0..s.designs {
+            let tau = if s.designs > 1 {
+                t + s.lookahead * j as f64 / (s.designs - 1) as f64
+            } else {
+                t
+            };
+            let points = self.iteration_points(t, tau, x);
+            let hist = critic::policy_iteration(
+                self.critic.basis(),
+                &self.problem,
+                &r,
+                &points,
+                &accepted,
+                s.iterations,
+                s.ridge,
+            );
+            let candidate = match hist.ok().and_then(|h| h.last().cloned()) {
+                Some(ev) => {
+                    let rel = ev.residual_rms / ev.cost_rms.max(f64::MIN_POSITIVE);
+                    bump(self, &|r| r.last_relative_residual = Some(rel));
+                    ev.weights
+                }
+                None => {
+                    bump(self, &|r| r.failed += 1);
+                    continue;
+                }
+            };
+            if (&candidate - &accepted).norm() <= s.min_change * accepted.norm() {
+                bump(self, &|r| r.unchanged += 1);
+                continue;
+            }
+            if current_window.is_none() {
+                current_window = Some(self.rollout(t, x, &accepted, s.window, dt, 1.0));
+            }
+            let new = self.rollout(t, x, &candidate, s.window, dt, ratio);
+            let window_cost = match (&current_window, new) {
+                (_, Rollout::Lost) => {
+                    bump(self, &|r| r.refused_funnel += 1);
+                    continue;
+                }
+                (Some(Rollout::Cost(c)), Rollout::Cost(n)) if n >= *c => {
+                    bump(self, &|r| r.refused_cost += 1);
+                    continue;
+                }
+                (_, Rollout::Cost(n)) => n,
+            };
+            let score = match (s.certify_horizon > 0.0, start) {
+                (true, Some((t0, x0))) => {
+                    let h = s.certify_horizon;
+                    if current_start.is_none() {
+                        current_start = Some(self.rollout(t0, &x0, &accepted, h, dt, 1.0));
+                    }
+                    let new = self.rollout(t0, &x0, &candidate, h, dt, ratio);
+                    match (&current_start, new) {
+                        (Some(Rollout::Cost(c)), Rollout::Cost(n)) if n <= *c => n,
+                        (Some(Rollout::Lost), Rollout::Cost(n)) => n,
+                        _ => {
+                            bump(self, &|r| r.refused_certification += 1);
+                            continue;
+                        }
+                    }
+                }
+                _ => window_cost,
+            };
+            if best.as_ref().is_none_or(|(b, _)| score < *b) {
+                best = Some((score, candidate));
+            }
+        }
+        if let Some((_, candidate)) = best {
+            if self.critic.set_anchor(&candidate).is_ok() {
+                self.epoch = self.epoch.wrapping_add(1);
+                if let Some(st) = self.iteration.as_mut() {
+                    st.accepted = candidate;
+                    st.report.accepted += 1;
+                    st.report.last_switch_s = Some(t);
+                }
+            }
+        }
     }
 
     /// The tracking problem (plant, reference, cost).
@@ -630,6 +903,7 @@ where
         check_state(t, x)?;
         let eta = self.problem.eta(t, x);
         self.offer_if_due(t, &eta, None)?;
+        self.iteration_round(t, x);
         self.critic
             .wdot(&self.problem, &eta, t, &self.w, &mut self.wdot)?;
         if let Some(i0) = self
@@ -782,9 +1056,12 @@ where
         Some(self.epoch)
     }
 
+    /// The recorder's offer when due; with the policy-iteration rule, its round when due.
     fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
         let eta = self.problem.eta(t, x);
-        self.offer_if_due(t, &eta, Some(w))
+        self.offer_if_due(t, &eta, Some(w))?;
+        self.iteration_round(t, x);
+        Ok(())
     }
 
     /// With `y_norm2` known, the critic's check without re-evaluating the point.

@@ -51,8 +51,8 @@ pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Iden
 pub use baselines::{ComputedTorquePd, FeedforwardOnly};
 pub use basis_check::{basis_preflight, BasisPreflight, BasisPreflightSettings};
 pub use controller::{
-    BufferStatus, Control, ControlLaw, Controller, Diagnostics, Fixed, ManipulatorController,
-    StageRates, DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
+    BufferStatus, Control, ControlLaw, Controller, Diagnostics, Fixed, IterationReport,
+    ManipulatorController, StageRates, DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
 };
 pub use cost::{RunningCost, StateCost};
 pub use error::{Error, Result};

@@ -164,6 +164,25 @@ pub struct LawSettings {
     /// point). `W_a` = the initial weights when a [`crate::Critic`] is built by a controller
     /// ([`Critic::set_anchor`]); 0 otherwise. Paper: 0 (no such term).
     pub leakage: f64,
+    /// Which learning rule moves the weights. Paper: [`LawRule::Paper`].
+    pub rule: LawRule,
+}
+
+/// The learning rule: the paper's gradient law, or policy iteration with evaluated switches.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LawRule {
+    /// The paper's law (24) with the leakage term: `Ẇ = −Γ k_c Y Θ~ − Σ Γ k_e Y_l Θ~_l − Γ σ (W
+    /// − W_a)`.
+    #[default]
+    Paper,
+    /// Off-policy policy iteration ([`crate::iteration`]): at rounds every `period` the
+    /// controller evaluates the current policy by least squares of its Bellman equation at
+    /// extrapolated points, improves it, and sets the candidate as the anchor `W_a` only when
+    /// a rollout on the model shows a lower cost and a kept funnel. The weights then follow
+    /// the anchor through the leakage term alone, `Ẇ = −Γ σ (W − W_a)` (`σ` = the leakage:
+    /// the switching rate, 1/s). Requires `k_c = k_e = 0` and `leakage > 0`.
+    PolicyIteration(crate::iteration::PolicyIterationSettings),
 }
 
 impl Default for LawSettings {
@@ -176,6 +195,7 @@ impl Default for LawSettings {
             normalise: false,
             step_check: StepCheck::Error,
             leakage: 0.0,
+            rule: LawRule::Paper,
         }
     }
 }
@@ -275,6 +295,23 @@ impl LawSettings {
         ] {
             if !k.is_finite() || k < 0.0 {
                 return Err(invalid(name, k, "must be finite and >= 0"));
+            }
+        }
+        if let LawRule::PolicyIteration(pi) = &self.rule {
+            pi.validate()?;
+            if self.k_c != 0.0 || self.k_e != 0.0 {
+                return Err(invalid(
+                    "k_c + k_e",
+                    self.k_c + self.k_e,
+                    "the policy-iteration rule moves the weights by the leakage towards the accepted policy only: k_c and k_e must be 0",
+                ));
+            }
+            if self.leakage <= 0.0 {
+                return Err(invalid(
+                    "leakage",
+                    self.leakage,
+                    "the policy-iteration rule needs leakage > 0 (the rate, 1/s, at which the weights follow an accepted policy)",
+                ));
             }
         }
         let (gamma, gamma_lambda_max) = match &self.gamma {

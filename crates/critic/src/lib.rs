@@ -16,6 +16,7 @@ pub mod basis;
 pub mod buffer;
 pub mod care;
 pub mod error;
+pub mod iteration;
 mod kernels;
 pub mod law;
 pub mod projection;
@@ -27,9 +28,12 @@ pub use buffer::{
 };
 pub use care::{care, solve_care, CareSolution};
 pub use error::{Error, Result};
+pub use iteration::{
+    evaluate_policy, policy_iteration, EvaluationPoint, PolicyEvaluation, PolicyIterationSettings,
+};
 pub use law::{
-    Critic, Evaluation, GammaSpec, LawSettings, StepCheck, StepReport, StepVerdict, ValidLaw,
-    Workspace,
+    Critic, Evaluation, GammaSpec, LawRule, LawSettings, StepCheck, StepReport, StepVerdict,
+    ValidLaw, Workspace,
 };
 pub use projection::{paper_projection, project_quadratic, Projection};
 
