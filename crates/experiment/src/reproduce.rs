@@ -20,13 +20,14 @@ pub use crate::runs::SuiteOutput;
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 13] = [
+pub const SUITES: [&str; 14] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
     "pp",
     "pp-robust",
     "pp-converged",
+    "pp-learned",
     "baseline-feedforward",
     "baseline-lqr",
     "baseline-lqr-pp",

@@ -23,9 +23,10 @@ use crate::sweep::{run_seed, SplitMix64};
 /// Error levels of the study (SPEC §11).
 pub const LEVELS: [f64; 6] = [0.0, 0.05, 0.1, 0.2, 0.3, 0.5];
 /// Controllers of the study, in the order of the table.
-pub const CONTROLLERS: [&str; 5] = [
+pub const CONTROLLERS: [&str; 6] = [
     "pp",
     "pp-robust",
+    "pp-learned-robust",
     "baseline-lqr",
     "baseline-ctpd",
     "baseline-ppc",
@@ -126,6 +127,7 @@ pub fn draw_plant(seed: u64, k: usize, level: f64) -> (Manipulator, usize) {
 struct Files {
     pp: Scenario,
     robust: Scenario,
+    learned: Scenario,
     ppc: Scenario,
 }
 
@@ -156,10 +158,11 @@ fn run_one(
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };
     Ok(match controller {
-        "pp" | "pp-robust" | "baseline-ppc" => {
+        "pp" | "pp-robust" | "pp-learned-robust" | "baseline-ppc" => {
             let s = match controller {
                 "pp" => pp,
                 "pp-robust" => &files.robust,
+                "pp-learned-robust" => &files.learned,
                 _ => &files.ppc,
             };
             match s.closed_loop_on(truth)? {
@@ -288,6 +291,7 @@ pub fn run(
     let files = Files {
         pp: loaded("pp")?,
         robust: loaded("pp-robust")?,
+        learned: loaded("pp-learned-robust")?,
         ppc: loaded("baseline-ppc")?,
     };
     let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)

@@ -46,7 +46,7 @@ use crate::progress::ProgressBar;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
-pub const BUILTIN: [(&str, &str); 9] = [
+pub const BUILTIN: [(&str, &str); 11] = [
     (
         "otcp-paper",
         include_str!("../../../scenarios/otcp-paper.toml"),
@@ -73,6 +73,14 @@ pub const BUILTIN: [(&str, &str); 9] = [
     (
         "baseline-lqr-pp",
         include_str!("../../../scenarios/baseline-lqr-pp.toml"),
+    ),
+    (
+        "pp-learned",
+        include_str!("../../../scenarios/pp-learned.toml"),
+    ),
+    (
+        "pp-learned-robust",
+        include_str!("../../../scenarios/pp-learned-robust.toml"),
     ),
 ];
 
