@@ -22,6 +22,14 @@ use crate::sweep::{run_seed, SplitMix64};
 
 /// Error levels of the study (SPEC §11).
 pub const LEVELS: [f64; 6] = [0.0, 0.05, 0.1, 0.2, 0.3, 0.5];
+/// Controllers the study runs when none is chosen ([`OPTIONAL_CONTROLLERS`] only on request).
+#[must_use]
+pub fn default_controller(name: &str) -> bool {
+    !OPTIONAL_CONTROLLERS.contains(&name)
+}
+/// Controllers of the study run only when named (`--robustness-controller`): the
+/// policy-iteration rule's rollouts make a run about four times slower than `pp-robust`'s.
+pub const OPTIONAL_CONTROLLERS: [&str; 1] = ["pp-learned-robust"];
 /// Controllers of the study, in the order of the table.
 pub const CONTROLLERS: [&str; 6] = [
     "pp",
@@ -284,7 +292,13 @@ pub fn run(
     let chosen: Vec<&str> = CONTROLLERS
         .iter()
         .copied()
-        .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
+        .filter(|c| {
+            if only.is_empty() {
+                default_controller(c)
+            } else {
+                only.iter().any(|o| o == c)
+            }
+        })
         .collect();
     // Locked and staged before the runs, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(dir)?;

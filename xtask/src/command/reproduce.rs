@@ -300,8 +300,11 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
             .iter()
             .copied()
             .filter(|c| {
-                args.robustness_controllers.is_empty()
-                    || args.robustness_controllers.iter().any(|o| o == c)
+                if args.robustness_controllers.is_empty() {
+                    experiment::robustness::default_controller(c)
+                } else {
+                    args.robustness_controllers.iter().any(|o| o == c)
+                }
             })
             .collect();
         if !experiment::check::run(EXPECTED, &args.out, &ran, &controllers)? {
