@@ -27,6 +27,7 @@ pub const SUITES: [&str; 14] = [
     "pp",
     "pp-robust",
     "pp-converged",
+    "pp-learned",
     "baseline-feedforward",
     "baseline-lqr",
     "baseline-lqr-pp",

@@ -22,10 +22,19 @@ use crate::sweep::{run_seed, SplitMix64};
 
 /// Error levels of the study (SPEC §11).
 pub const LEVELS: [f64; 6] = [0.0, 0.05, 0.1, 0.2, 0.3, 0.5];
+/// Controllers the study runs when none is chosen ([`OPTIONAL_CONTROLLERS`] only on request).
+#[must_use]
+pub fn default_controller(name: &str) -> bool {
+    !OPTIONAL_CONTROLLERS.contains(&name)
+}
+/// Controllers of the study run only when named (`--robustness-controller`): the
+/// policy-iteration rule's rollouts make a run about four times slower than `pp-robust`'s.
+pub const OPTIONAL_CONTROLLERS: [&str; 1] = ["pp-learned-robust"];
 /// Controllers of the study, in the order of the table.
-pub const CONTROLLERS: [&str; 5] = [
+pub const CONTROLLERS: [&str; 6] = [
     "pp",
     "pp-robust",
+    "pp-learned-robust",
     "baseline-lqr",
     "baseline-ctpd",
     "baseline-ppc",
@@ -132,6 +141,7 @@ pub fn draw_plant(seed: u64, k: usize, level: f64) -> (Manipulator, usize) {
 struct Files {
     pp: Scenario,
     robust: Scenario,
+    learned: Scenario,
     ppc: Scenario,
 }
 
@@ -210,10 +220,11 @@ fn run_one(
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };
     Ok(match controller {
-        "pp" | "pp-robust" | "baseline-ppc" => {
+        "pp" | "pp-robust" | "pp-learned-robust" | "baseline-ppc" => {
             let s = match controller {
                 "pp" => pp,
                 "pp-robust" => &files.robust,
+                "pp-learned-robust" => &files.learned,
                 _ => &files.ppc,
             };
             let twinned;
@@ -376,13 +387,20 @@ pub fn run(
     let chosen: Vec<&str> = CONTROLLERS
         .iter()
         .copied()
-        .filter(|c| only.is_empty() || only.iter().any(|o| o == c))
+        .filter(|c| {
+            if only.is_empty() {
+                default_controller(c)
+            } else {
+                only.iter().any(|o| o == c)
+            }
+        })
         .collect();
     // Locked and staged before the runs, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(dir, crate::output::Kind::Run)?;
     let files = Files {
         pp: loaded("pp")?,
         robust: loaded("pp-robust")?,
+        learned: loaded("pp-learned-robust")?,
         ppc: loaded("baseline-ppc")?,
     };
     let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)
