@@ -300,9 +300,14 @@ impl LawSettings {
         if let LawRule::PolicyIteration(pi) = &self.rule {
             pi.validate()?;
             if self.k_c != 0.0 || self.k_e != 0.0 {
+                let (name, value) = if self.k_c != 0.0 {
+                    ("k_c", self.k_c)
+                } else {
+                    ("k_e", self.k_e)
+                };
                 return Err(invalid(
-                    "k_c + k_e",
-                    self.k_c + self.k_e,
+                    name,
+                    value,
                     "the policy-iteration rule moves the weights by the leakage towards the accepted policy only: k_c and k_e must be 0",
                 ));
             }

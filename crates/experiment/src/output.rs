@@ -402,6 +402,23 @@ pub fn scenario_output_dir(
 }
 
 /// `parent` and file name of `target`, refusing paths that cannot be replaced as a folder.
+/// `Err` naming the first component of `folder` that exists and is not a folder (an `--out`
+/// that is a regular file), instead of the bare "File exists" of `create_dir_all`.
+fn refuse_a_file_on_the_way(folder: &Path) -> Result<()> {
+    for p in folder.ancestors() {
+        match std::fs::metadata(p) {
+            Ok(m) if m.is_dir() => return Ok(()),
+            Ok(_) => bail!(
+                "{} is a file, not a folder: the output folder {} cannot be made below it; choose another --out",
+                p.display(),
+                folder.display()
+            ),
+            Err(_) => continue,
+        }
+    }
+    Ok(())
+}
+
 fn split(target: &Path) -> Result<(PathBuf, OsString)> {
     let abs = normalised(target)?;
     let Some(name) = abs.file_name().map(OsStr::to_os_string) else {
@@ -487,6 +504,7 @@ impl Lock {
     /// or not a regular file, or on I/O errors.
     pub fn acquire(target: &Path) -> Result<Self> {
         let (parent, name) = split(target)?;
+        refuse_a_file_on_the_way(&parent)?;
         std::fs::create_dir_all(&parent)
             .with_context(|| format!("creating {}", parent.display()))?;
         Self::at(parent.join(dotted(&name, ".lock")), target)

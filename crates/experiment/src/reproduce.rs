@@ -20,7 +20,7 @@ pub use crate::runs::SuiteOutput;
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 14] = [
+pub const SUITES: [&str; 15] = [
     "otcp-paper",
     "pp-paper",
     "otcp",

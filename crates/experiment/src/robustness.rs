@@ -151,7 +151,7 @@ fn loaded(name: &str) -> Result<Scenario> {
 }
 
 /// The controllers of the study that learn, and so get a known-model twin per draw.
-pub const LEARNED: [&str; 2] = ["pp", "pp-robust"];
+pub const LEARNED: [&str; 3] = ["pp", "pp-robust", "pp-learned-robust"];
 
 /// What one case of the study gives: the run, its identification summary, and for a learned
 /// controller its known-model twin's metrics.

@@ -64,6 +64,25 @@ fn an_abandoned_run_leaves_the_old_folder_and_nothing_else() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
+/// `--out` naming a regular file (or a path below one) is refused with what it is, not with
+/// `create_dir_all`'s "File exists (os error 17)".
+#[test]
+fn an_output_root_that_is_a_file_is_named_as_one() {
+    let root = scratch("file-root");
+    let file = root.join("results.txt");
+    std::fs::write(&file, "mine").expect("a user's file");
+    for target in [file.join("pp"), file.join("deeper").join("pp")] {
+        let e = Staged::begin(&target, Kind::Run).expect_err("below a file");
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("is a file, not a folder") && !msg.contains("os error 17"),
+            "{msg}"
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&file).expect("kept"), "mine");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
 #[test]
 fn a_folder_in_use_is_refused() {
     let root = scratch("busy");

@@ -568,8 +568,13 @@ fn constructor_refusals_name_the_mutated_key() {
         // the settings it is made of.
         let derived = rejected_setting(error).is_some_and(|(n, _)| n.contains(": "))
             && names_word(&e.to_string(), leaf(&key));
+        // A removed key whose default another setting refuses (the policy-iteration rule
+        // refuses the law's default `k_c = 100` and `leakage = 0`) has no line in the file:
+        // its section's line is the place, and the message must name the setting.
+        let removed_and_named = m == "Remove" && names_word(&e.to_string(), leaf(&key));
         if rejected_setting(error).is_none()
             || derived
+            || removed_and_named
             || (m.starts_with("Replace(Array(") && !named.contains('.'))
         {
             continue;
