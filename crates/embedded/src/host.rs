@@ -100,6 +100,11 @@ pub fn settings_from(
         }
     };
     let l = &settings.law;
+    if let critic::LawRule::PolicyIteration(_) = l.rule {
+        return err(
+            "controller.law.rule: the policy-iteration rule (rollouts on the model between steps) is not in the embedded step; export a scenario with the paper's law",
+        );
+    }
     let gamma = match &l.gamma {
         critic::GammaSpec::Identity { scale } => *scale,
         other => return err(format!("Gamma must be scale * I (got {other:?})")),
@@ -298,6 +303,7 @@ pub fn host_controller<const NF: usize>(
             StepCheck::Off => critic::StepCheck::Off,
         },
         leakage: l.leakage,
+        rule: critic::LawRule::Paper,
     };
     let b = &settings.buffer;
     let (recorder, sliding) = match b.recorder {
