@@ -477,8 +477,8 @@ fn ranked_cost(m: &Value) -> Option<f64> {
         .filter(|_| completed)
 }
 
-/// `optimality_gap = cost / J* − 1` (cost: [`ranked_cost`]) and `learning_gain = (J0 −
-/// J_learned) / (J0 − J*)` (`J0`: `initial_policy_check.comparison_cost_integral`, the same
+/// `optimality_gap = cost / J* − 1` (cost: the comparison cost of a completed run) and
+/// `learning_gain = (J0 − J_learned) / (J0 − J*)` (`J0`: `initial_policy_check.comparison_cost_integral`, the same
 /// controller with its weights frozen at `W0`; `J_learned` the run's own cost), `null` where
 /// they do not apply.
 #[must_use]

@@ -93,7 +93,7 @@ pub fn write(settings: &Settings<MAX_EXPORT_FEATURES>, source: &str, path: &Path
 ///
 /// # Errors
 /// No `final_weights` in the metrics (a run that ended before its first step), as
-/// [`settings`] and [`write`].
+/// [`settings`] and [`write()`].
 pub fn export_run(scenario: &Scenario, metrics: &serde_json::Value, path: &Path) -> Result<()> {
     let w_final: Vec<f64> = metrics
         .get("final_weights")
