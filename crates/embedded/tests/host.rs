@@ -304,15 +304,6 @@ fn bad_input_is_an_error_not_a_panic() {
 fn the_policy_iteration_rule_is_refused_by_the_export() {
     let text = include_str!("../../../scenarios/pp-learned.toml");
     let (_, s) = experiment::scenario::load_with_sets(text, "pp-learned.toml", &[]).unwrap();
-    let ctrl = s.controller().unwrap();
-    let p = ctrl.problem().plant().params();
-    let plant = [p.p1, p.p2, p.p3, p.fd1, p.fd2, p.fs1, p.fs2];
-    let basis = ctrl.critic().basis();
-    let n = ctrl.initial_weights().len();
-    let exps: Vec<[u32; 8]> = (0..n).map(|k| *basis.exponents(k).unwrap()).collect();
-    let scales: Vec<f64> = (0..n).map(|k| basis.scale(k).unwrap()).collect();
-    let w0 = ctrl.initial_weights().as_slice();
-    let e = embedded::host::settings_from(&plant, s.settings(), &exps, &scales, w0, w0)
-        .expect_err("not representable");
+    let e = try_export(&s, None).expect_err("not representable");
     assert!(e.to_string().contains("controller.law.rule"), "{e}");
 }

@@ -23,6 +23,14 @@ pub fn pp(sets: &[&str]) -> Scenario {
 
 /// The embedded settings of `s` (as `cargo xtask run --export-embedded` builds them).
 pub fn export(s: &Scenario, w_final: Option<&[f64]>) -> Settings<MAX_EXPORT_FEATURES> {
+    try_export(s, w_final).unwrap()
+}
+
+/// [`export`], with the export's refusal as the result.
+pub fn try_export(
+    s: &Scenario,
+    w_final: Option<&[f64]>,
+) -> Result<Settings<MAX_EXPORT_FEATURES>, embedded::host::ExportError> {
     let ctrl = s.controller().unwrap();
     let p = ctrl.problem().plant().params();
     let plant = [p.p1, p.p2, p.p3, p.fd1, p.fd2, p.fs1, p.fs2];
@@ -39,7 +47,6 @@ pub fn export(s: &Scenario, w_final: Option<&[f64]>) -> Settings<MAX_EXPORT_FEAT
         w0,
         w_final.unwrap_or(w0),
     )
-    .unwrap()
 }
 
 /// The settings in the C ABI's capacity (40 features, 32 slots).
