@@ -12,6 +12,7 @@ use std::sync::Once;
 use anyhow::{Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 
 /// Font family name registered with plotters.
@@ -35,6 +36,12 @@ pub enum Stroke {
     Solid,
     /// Dashed line (references).
     Dashed,
+    /// Solid line with a filled circle at every point (values measured at a few levels, so
+    /// the reader sees where they were measured and coinciding lines stay apart).
+    Marked,
+    /// A hollow circle at every point, no line (a separate measurement, like the robustness
+    /// study's noise row).
+    Points,
 }
 
 /// One named curve.
@@ -195,6 +202,90 @@ pub fn axis_label(v: f64) -> String {
     }
 }
 
+/// How a y axis prints its ticks: relative to `offset` (0 unless the range is narrow against
+/// its distance from zero) with `decimals` chosen from the range, so that ticks a tenth of the
+/// range apart print differently.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YAxis {
+    /// Subtracted from every value before it is drawn (named in the axis label).
+    pub offset: f64,
+    /// Decimals of a tick label in fixed notation (`None`: [`axis_label`]'s default).
+    pub decimals: Option<usize>,
+}
+
+impl YAxis {
+    /// The axis for the range `[lo, hi]` (as drawn, after padding).
+    #[must_use]
+    pub fn of(lo: f64, hi: f64) -> Self {
+        let span = hi - lo;
+        let mag = lo.abs().max(hi.abs());
+        if !(span.is_finite() && mag.is_finite()) || span <= 0.0 {
+            return Self {
+                offset: 0.0,
+                decimals: None,
+            };
+        }
+        // Ticks are about a tenth of the span apart: enough decimals for that step.
+        let decimals = |step: f64| (-step.log10()).ceil().max(0.0) as usize + 1;
+        let step = span / 10.0;
+        if mag > 1e3 * span {
+            // The offset rounded to the tick step's decade, so that it prints shortly.
+            let quantum = 10f64.powi(step.log10().floor() as i32 + 1);
+            let offset = (0.5 * (lo + hi) / quantum).round() * quantum;
+            return Self {
+                offset,
+                decimals: Some(decimals(step).min(15)),
+            };
+        }
+        let d = decimals(step);
+        // axis_label's 6 decimals suffice unless the step is finer (and the values are in
+        // its fixed-notation range).
+        Self {
+            offset: 0.0,
+            decimals: (d > 6 && (1e-4..1e6).contains(&mag)).then_some(d.min(15)),
+        }
+    }
+
+    /// The axis description: `label`, and the offset when there is one.
+    #[must_use]
+    pub fn describe(&self, label: &str) -> String {
+        if self.offset == 0.0 {
+            label.to_string()
+        } else {
+            format!("{label} - {}", offset_text(self.offset))
+        }
+    }
+
+    /// The tick label of `v` (a value already relative to the offset).
+    #[must_use]
+    pub fn label(&self, v: f64) -> String {
+        match self.decimals {
+            None => axis_label(v),
+            Some(d) if d <= 9 => {
+                let s = format!("{v:.d$}");
+                let s = s.trim_end_matches('0').trim_end_matches('.');
+                if s == "-0" || s.is_empty() {
+                    "0".into()
+                } else {
+                    s.into()
+                }
+            }
+            Some(_) if v == 0.0 => "0".into(),
+            Some(_) => format!("{v:.2e}"),
+        }
+    }
+}
+
+/// The offset of a [`YAxis`] in the fewest digits that name it exactly.
+fn offset_text(v: f64) -> String {
+    let s = format!("{v}");
+    if s.len() <= 14 {
+        s
+    } else {
+        format!("{v:.10e}")
+    }
+}
+
 fn padded(lo: f64, hi: f64) -> (f64, f64) {
     let (lo, hi) = bounded(lo, hi);
     let span = hi - lo;
@@ -249,6 +340,12 @@ where
     let (chart_area, legend_area) = area.split_horizontally(w.saturating_sub(legend_w));
     let (x0, x1) = panel.x_range();
     let (y0, y1) = panel.y_range();
+    // A narrow range far from zero (an estimate that has converged to 0.196002) is drawn
+    // relative to an offset named in the axis label, with as many decimals as the ticks need,
+    // so that neighbouring tick labels differ.
+    let axis = YAxis::of(y0, y1);
+    let y_desc = axis.describe(&panel.y_label);
+    let (y0, y1) = (y0 - axis.offset, y1 - axis.offset);
     let mut chart = ChartBuilder::on(&chart_area)
         .caption(&panel.title, (FONT, 17))
         .margin(8)
@@ -260,9 +357,9 @@ where
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
-        .y_desc(&panel.y_label)
+        .y_desc(&y_desc)
         .x_label_formatter(&|v| axis_label(*v))
-        .y_label_formatter(&|v| axis_label(*v))
+        .y_label_formatter(&|v| axis.label(*v))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
@@ -270,7 +367,7 @@ where
         .map_err(|e| anyhow::anyhow!("mesh of `{}`: {e}", panel.title))?;
     // Every point is brought inside the axes: plotters maps a point far outside them to a
     // pixel offset that overflows an i32.
-    let clip = |v: f64| v.clamp(y0, y1);
+    let clip = |v: f64| (v - axis.offset).clamp(y0, y1);
     let clip_x = |v: f64| v.clamp(x0, x1);
     for band in &panel.bands {
         let fill = band.color.mix(0.12).filled();
@@ -313,11 +410,24 @@ where
         if !run.is_empty() {
             runs.push(run);
         }
+        let radius = s.width + 2;
         for r in runs {
             match s.stroke {
                 Stroke::Solid => chart.draw_series(LineSeries::new(r, style)).map(|_| ()),
                 Stroke::Dashed => chart
                     .draw_series(DashedLineSeries::new(r, 8, 5, style))
+                    .map(|_| ()),
+                Stroke::Marked => chart
+                    .draw_series(LineSeries::new(r.iter().copied(), style))
+                    .map(|_| ())
+                    .and_then(|()| {
+                        let dots = r.iter().map(|p| Circle::new(*p, radius, s.color.filled()));
+                        chart.draw_series(dots).map(|_| ())
+                    }),
+                Stroke::Points => chart
+                    .draw_series(r.iter().map(|p| {
+                        Circle::new(*p, radius + 1, ShapeStyle::from(&s.color).stroke_width(2))
+                    }))
                     .map(|_| ()),
             }
             .map_err(|e| anyhow::anyhow!("series `{}` of `{}`: {e}", s.name, panel.title))?;
@@ -346,6 +456,17 @@ where
             Some(Stroke::Solid) => legend_area.draw(&PathElement::new(
                 vec![(4, y), (24, y)],
                 ShapeStyle::from(&color).stroke_width(3),
+            )),
+            Some(Stroke::Marked) => legend_area
+                .draw(&PathElement::new(
+                    vec![(4, y), (24, y)],
+                    ShapeStyle::from(&color).stroke_width(2),
+                ))
+                .and_then(|()| legend_area.draw(&Circle::new((14, y), 4, color.filled()))),
+            Some(Stroke::Points) => legend_area.draw(&Circle::new(
+                (14, y),
+                5,
+                ShapeStyle::from(&color).stroke_width(2),
             )),
             Some(Stroke::Dashed) => legend_area
                 .draw(&PathElement::new(
@@ -527,8 +648,13 @@ where
         chart
             .draw_series(std::iter::once(Text::new(
                 format!("{label} = {}", crate::report::sig(*v)),
-                (n as f64 * 0.02, *v + 0.03 * top),
-                (FONT, 12).into_font().color(&BLACK),
+                // At the right end, right-aligned: the bars' value labels start at their
+                // left edge, so a label at the left end would cover the first bar's.
+                (n as f64 * 0.995, *v + 0.03 * top),
+                (FONT, 12)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Right, VPos::Bottom)),
             )))
             .map_err(|e| anyhow::anyhow!("bar reference label: {e}"))?;
     }
@@ -619,6 +745,47 @@ mod tests {
     }
 
     /// Runs `f` on a thread and fails when it does not return within `secs` (a hang).
+    /// Ten tick steps over ranges narrow against their distance from zero (an identified
+    /// parameter that converged to 0.196002), ordinary, tiny and huge: neighbouring tick
+    /// labels differ, and offset + label gives the tick back to within half a step.
+    #[test]
+    fn tick_labels_of_any_range_differ_and_name_their_value() {
+        for (lo, hi) in [
+            (0.196_001_9, 0.196_002_1),
+            (0.196_002 - 3e-12, 0.196_002 + 3e-12),
+            (-1.5, 2.5),
+            (1e-3, 1.000_01e-3),
+            (1e-9, 5e-9),
+            (7.0e7, 7.000_001e7),
+            (0.0, 105.0),
+        ] {
+            let axis = YAxis::of(lo, hi);
+            let step = (hi - lo) / 10.0;
+            let labels: Vec<String> = (0..=10)
+                .map(|k| axis.label(lo + f64::from(k) * step - axis.offset))
+                .collect();
+            for w in labels.windows(2) {
+                assert_ne!(
+                    w[0], w[1],
+                    "[{lo}, {hi}]: {labels:?} (offset {})",
+                    axis.offset
+                );
+            }
+            for (k, l) in labels.iter().enumerate() {
+                let v: f64 = l.parse().unwrap_or(f64::NAN);
+                let tick = lo + f64::from(u32::try_from(k).unwrap_or(0)) * step;
+                assert!(
+                    (axis.offset + v - tick).abs() <= 0.5 * step,
+                    "[{lo}, {hi}] tick {tick}: label {l} + offset {}",
+                    axis.offset
+                );
+            }
+            assert_eq!(axis.offset != 0.0, axis.describe("p1") != "p1");
+        }
+        assert!(YAxis::of(-1.0, 1.0).offset == 0.0);
+        assert!(YAxis::of(0.196_001_9, 0.196_002_1).offset != 0.0);
+    }
+
     fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::Result;
-use experiment::robustness::{CONTROLLERS, LEVELS};
+use experiment::robustness::{CONTROLLERS, LEVELS, NOISE_ROW};
 use serde_json::Value;
 
 use crate::plot::{palette, write_figure, Band, Figure, Panel, Series, Stroke};
@@ -12,6 +12,10 @@ use crate::plot::{palette, write_figure, Band, Figure, Panel, Series, Stroke};
 /// it was lost, against the error level; per learned controller its regret (cost over its
 /// known-model twin's) as the median with the interquartile band, so a second mode shows.
 ///
+/// Every measured level is a marker; the controllers are set side by side around each level
+/// (a small horizontal offset each), so that several at 0 or at 1 stay visible; the noise row
+/// (its level, with measurement noise) is a hollow circle at its level.
+///
 /// # Errors
 /// Rendering and I/O errors.
 pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
@@ -19,20 +23,25 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
     let mut fv_series = Vec::new();
     let mut regret_series = Vec::new();
     let mut regret_bands = Vec::new();
-    for (i, c) in CONTROLLERS.iter().enumerate() {
+    let present: Vec<usize> = (0..CONTROLLERS.len())
+        .filter(|i| !summary["controllers"][CONTROLLERS[*i]].is_null())
+        .collect();
+    #[allow(clippy::cast_precision_loss)]
+    let share = |k: &Value| k.as_f64().map(|k| k / draws.max(1) as f64);
+    for (j, &i) in present.iter().enumerate() {
+        let c = &CONTROLLERS[i];
         let entry = &summary["controllers"][*c];
-        if entry.is_null() {
-            continue;
-        }
         let color = palette::CONTROLLERS[i % palette::CONTROLLERS.len()];
+        // Side by side around each level: 0.7 percentage points apart.
+        #[allow(clippy::cast_precision_loss)]
+        let dx = 0.7 * (j as f64 - 0.5 * (present.len() as f64 - 1.0));
+        let at = |l: f64| l * 100.0 + dx;
+        let noise = &entry["noise_row"];
+        let noise_at = at(NOISE_ROW.0);
         let pts: Vec<(f64, f64)> = LEVELS
             .iter()
             .zip(entry["kept"].as_array().into_iter().flatten())
-            .map(|(l, k)| {
-                #[allow(clippy::cast_precision_loss)]
-                let f = k.as_f64().unwrap_or(0.0) / draws.max(1) as f64;
-                (l * 100.0, f)
-            })
+            .map(|(l, k)| (at(*l), share(k).unwrap_or(0.0)))
             .collect();
         let fv: Vec<(f64, f64)> = LEVELS
             .iter()
@@ -42,42 +51,62 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
                     .into_iter()
                     .flatten(),
             )
-            .filter_map(|(l, v)| v.as_f64().map(|t| (l * 100.0, t)))
+            .filter_map(|(l, v)| v.as_f64().map(|t| (at(*l), t)))
             .collect();
-        // Earlier controllers are drawn wider, so that coinciding lines (several at 0 or 1)
-        // all stay visible.
-        #[allow(clippy::cast_possible_truncation)]
-        let width = (2 * (CONTROLLERS.len() - i) + 1) as u32;
-        kept_series.push(Series {
-            name: (*c).into(),
+        let marked = |name: String, points| Series {
+            name,
             color,
-            stroke: Stroke::Solid,
-            points: pts,
-            width,
-        });
-        fv_series.push(Series {
-            name: (*c).into(),
+            stroke: Stroke::Marked,
+            points,
+            width: 2,
+        };
+        let hollow = |name: String, points| Series {
+            name,
             color,
-            stroke: Stroke::Solid,
-            points: fv,
-            width,
-        });
+            stroke: Stroke::Points,
+            points,
+            width: 2,
+        };
+        let noise_name = format!("{c}, noise {:.0e}", NOISE_ROW.1);
+        kept_series.push(marked((*c).into(), pts));
+        kept_series.push(hollow(
+            noise_name.clone(),
+            share(&noise["kept"])
+                .map(|f| (noise_at, f))
+                .into_iter()
+                .collect(),
+        ));
+        fv_series.push(marked((*c).into(), fv));
+        fv_series.push(hollow(
+            noise_name.clone(),
+            noise["median_first_violation_s"]
+                .as_f64()
+                .map(|t| (noise_at, t))
+                .into_iter()
+                .collect(),
+        ));
         let quartiles: Vec<(f64, [f64; 3])> = LEVELS
             .iter()
             .zip(entry["regret_quartiles"].as_array().into_iter().flatten())
             .filter_map(|(l, q)| {
                 let q: Vec<f64> = q.as_array()?.iter().filter_map(Value::as_f64).collect();
-                (q.len() == 3).then(|| (l * 100.0, [q[0], q[1], q[2]]))
+                (q.len() == 3).then(|| (at(*l), [q[0], q[1], q[2]]))
             })
             .collect();
         if !quartiles.is_empty() {
-            regret_series.push(Series {
-                name: format!("{c} (median)"),
-                color,
-                stroke: Stroke::Solid,
-                points: quartiles.iter().map(|(l, q)| (*l, q[1])).collect(),
-                width: 2,
-            });
+            regret_series.push(marked(
+                format!("{c} (median)"),
+                quartiles.iter().map(|(l, q)| (*l, q[1])).collect(),
+            ));
+            regret_series.push(hollow(
+                format!("{noise_name} (median)"),
+                noise["regret_quartiles"]
+                    .get(1)
+                    .and_then(Value::as_f64)
+                    .map(|r| (noise_at, r))
+                    .into_iter()
+                    .collect(),
+            ));
             regret_bands.push(Band {
                 name: format!("{c} (q1-q3)"),
                 color,
@@ -100,7 +129,9 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
         "robustness",
         &Figure {
             title: format!(
-                "Funnel keeping under plant error ({draws} draws per level, models nominal)"
+                "Funnel keeping under plant error ({draws} draws per level, models nominal; hollow: ±{:.0} % with noise {:.0e})",
+                100.0 * NOISE_ROW.0,
+                NOISE_ROW.1
             ),
             rows: 3,
             cols: 1,
