@@ -46,6 +46,34 @@ pub enum Error {
         /// Determinant (kg²·m⁴).
         det: f64,
     },
+    /// A parameter name that the plant does not have ([`crate::NamedParameters`]).
+    #[error("unknown parameter `{name}`; the parameters are: {known}")]
+    UnknownParameter {
+        /// The name asked for.
+        name: String,
+        /// The plant's parameter names, comma-separated.
+        known: String,
+    },
+    /// A parameter list of the wrong length ([`crate::NamedParameters::with_parameter_values`],
+    /// a planar arm's `links` for its link count).
+    #[error("{what}: expected {expected} values, got {got}")]
+    ParameterCount {
+        /// What was counted (`parameter values`, `links`).
+        what: String,
+        /// How many the plant has.
+        expected: usize,
+        /// How many were given.
+        got: usize,
+    },
+    /// A rigid body's inertia tensor is not that of any mass distribution: not positive
+    /// definite, or a principal moment exceeds the sum of the other two.
+    #[error("inertia tensor not physical (principal moments {principal:?} kg·m²): {reason}")]
+    InertiaNotPhysical {
+        /// Principal moments of inertia, ascending (kg·m²).
+        principal: [f64; 3],
+        /// Which condition fails.
+        reason: &'static str,
+    },
 }
 
 /// Crate result alias.

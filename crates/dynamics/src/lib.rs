@@ -73,6 +73,15 @@
 //! [`LinearSystem`] (`f = A x`, `g = B`) and [`LinearReference`] (`x_r(t) = expm(H t) x0`,
 //! `y = H x_r`).
 //!
+//! # Plant kinds (SPEC §16)
+//!
+//! Besides the paper's arm, each of these has a plain parameter struct (serde, `Default`,
+//! [`NamedParameters`] in the scenario files' addressing form) checked by `validate()` into
+//! the plant, and is [`LinearInParameters`] where the physics is:
+//!
+//! - [`Pendulum`] (`m l² θ̈ = u − b θ̇ − m g l sin θ`, state `[θ, θ̇]`), parameters `mass`,
+//!   `length`, `damping`, `g`;
+//!
 //! # Sums of sinusoids
 //!
 //! [`SumOfSines`]: `q_rj(t) = Σ_k a_jk sin(ω_jk t + φ_jk)` per joint, `x_r = [q_r; q̇_r]`, in
@@ -87,7 +96,9 @@
 mod error;
 mod linear;
 mod manipulator;
+mod named;
 mod parameters;
+mod pendulum;
 mod reference;
 mod sines;
 mod system;
@@ -95,7 +106,9 @@ mod system;
 pub use error::{Error, Result};
 pub use linear::LinearSystem;
 pub use manipulator::{Manipulator, ManipulatorParams};
+pub use named::NamedParameters;
 pub use parameters::{LinearInParameters, MANIPULATOR_PARAMETER_NAMES};
+pub use pendulum::{Pendulum, PendulumParams, PENDULUM_PARAMETER_NAMES, PENDULUM_REGRESSION_NAMES};
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
 pub use sines::{Sine, SumOfSines};
 pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};

@@ -1,10 +1,11 @@
 //! Plants whose dynamics are linear in a parameter vector (SPEC §11).
 //!
-//! A mechanical plant `M(q) q̈ + C(q, q̇) q̇ + F(q̇) = tau` whose inertia, Coriolis and friction
-//! terms are linear in physical parameters `θ ∈ R^P` can be written without accelerations as
+//! A mechanical plant `M(q) q̈ + C(q, q̇) q̇ + F(q, q̇) = tau` whose inertia, Coriolis and
+//! friction (and gravity) terms are linear in physical parameters `θ ∈ R^P` can be written
+//! without accelerations as
 //!
 //! ```text
-//! tau = d/dt [Y_a(x) θ] + Y_b(x) θ,      Y_a θ = M(q) q̇,   Y_b θ = C q̇ − Ṁ q̇ + F(q̇)
+//! tau = d/dt [Y_a(x) θ] + Y_b(x) θ,      Y_a θ = M(q) q̇,   Y_b θ = C q̇ − Ṁ q̇ + F(q, q̇)
 //! ```
 //!
 //! (`d/dt (M q̇) = M q̈ + Ṁ q̇`). Integrated over a window `[t − Δ, t]` this is
@@ -37,7 +38,8 @@ pub trait LinearInParameters<const N: usize, const M: usize, const P: usize>: Si
     /// `Y_a(x)` (`M × P`): `Y_a(x) θ` is the generalised momentum `M(q) q̇`.
     fn regressor_a(&self, x: &SVector<f64, N>) -> SMatrix<f64, M, P>;
 
-    /// `Y_b(x)` (`M × P`): `Y_b(x) θ = C(q, q̇) q̇ − Ṁ(q, q̇) q̇ + F(q̇)`.
+    /// `Y_b(x)` (`M × P`): `Y_b(x) θ = C(q, q̇) q̇ − Ṁ(q, q̇) q̇ + F(q, q̇)` (friction and
+    /// gravity in `F`).
     fn regressor_b(&self, x: &SVector<f64, N>) -> SMatrix<f64, M, P>;
 
     /// Maps `theta` into the physical set with relative `margin` (`0 ≤ margin < 1`), in

@@ -119,3 +119,15 @@ proptest! {
         prop_assert!(!arm.project_physical(&mut again, 1e-2) || (again - v).amax() < 1e-9);
     }
 }
+
+#[test]
+fn manipulator_parameters_by_name() {
+    use dynamics::NamedParameters;
+    let p = ManipulatorParams::default();
+    assert_eq!(p.parameter_names(), MANIPULATOR_PARAMETER_NAMES);
+    assert_eq!(p.parameter_values(), p.to_vector().as_slice());
+    let q = p.with_parameter("p3", 0.3).expect("known");
+    assert_eq!(q.p3.to_bits(), 0.3_f64.to_bits());
+    assert_eq!(q.with_parameter("p3", 0.242).expect("known"), p);
+    assert!(p.with_parameter("m1", 1.0).is_err());
+}
