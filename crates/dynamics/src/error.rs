@@ -46,6 +46,16 @@ pub enum Error {
         /// Determinant (kg²·m⁴).
         det: f64,
     },
+    /// A planar arm's coupling matrix `H` (the inertia matrix in absolute link angles with
+    /// the angles' cosines taken out) is not positive definite, so `M(q)` is not positive
+    /// definite for every `q`.
+    #[error("planar arm inertia not positive definite for every q: the Cholesky pivot of link {link} is {pivot:e} (links.{link}.lumped_inertia against the moments of the links around it)")]
+    ArmInertiaNotPositiveDefinite {
+        /// The link (1-based) at whose pivot the factorisation failed.
+        link: usize,
+        /// The pivot there (kg·m²), not positive or not finite.
+        pivot: f64,
+    },
     /// A parameter name that the plant does not have ([`crate::NamedParameters`]).
     #[error("unknown parameter `{name}`; the parameters are: {known}")]
     UnknownParameter {

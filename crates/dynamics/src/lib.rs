@@ -81,6 +81,9 @@
 //!
 //! - [`Pendulum`] (`m l² θ̈ = u − b θ̇ − m g l sin θ`, state `[θ, θ̇]`), parameters `mass`,
 //!   `length`, `damping`, `g`;
+//! - [`PlanarArm<N, M>`] (`M` revolute links in a vertical plane, `N = 2 M`), parameters `g`
+//!   and `links.K.length`, `links.K.mass`, `links.K.com`, `links.K.inertia`,
+//!   `links.K.viscous`, `links.K.coulomb`; with two links and `g = 0` it is [`Manipulator`];
 //!
 //! # Sums of sinusoids
 //!
@@ -99,6 +102,7 @@ mod manipulator;
 mod named;
 mod parameters;
 mod pendulum;
+mod planar_arm;
 mod reference;
 mod sines;
 mod system;
@@ -109,6 +113,10 @@ pub use manipulator::{Manipulator, ManipulatorParams};
 pub use named::NamedParameters;
 pub use parameters::{LinearInParameters, MANIPULATOR_PARAMETER_NAMES};
 pub use pendulum::{Pendulum, PendulumParams, PENDULUM_PARAMETER_NAMES, PENDULUM_REGRESSION_NAMES};
+pub use planar_arm::{
+    Link, PlanarArm, PlanarArmParams, MAX_LINKS, PLANAR_ARM_LINK_PARAMETER_NAMES,
+    PLANAR_ARM_LINK_REGRESSION_NAMES,
+};
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
 pub use sines::{Sine, SumOfSines};
 pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};
