@@ -84,6 +84,9 @@
 //! - [`PlanarArm<N, M>`] (`M` revolute links in a vertical plane, `N = 2 M`), parameters `g`
 //!   and `links.K.length`, `links.K.mass`, `links.K.com`, `links.K.inertia`,
 //!   `links.K.viscous`, `links.K.coulomb`; with two links and `g = 0` it is [`Manipulator`];
+//! - [`Attitude`] (a rigid body, 3-2-1 Euler angles and body rates, body torques), parameters
+//!   `inertia.1 … inertia.3`, `products.1 … products.3`;
+//! - [`LinearSystem`] (`A`, `B`), parameters `A.i.j`, `B.i.j` (row `i`, column `j`, from 1).
 //!
 //! # Sums of sinusoids
 //!
@@ -96,6 +99,7 @@
 
 #![deny(clippy::float_cmp)]
 
+mod attitude;
 mod error;
 mod linear;
 mod manipulator;
@@ -107,6 +111,7 @@ mod reference;
 mod sines;
 mod system;
 
+pub use attitude::{Attitude, AttitudeParams, ATTITUDE_PARAMETER_NAMES};
 pub use error::{Error, Result};
 pub use linear::LinearSystem;
 pub use manipulator::{Manipulator, ManipulatorParams};
