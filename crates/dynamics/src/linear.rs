@@ -48,3 +48,48 @@ impl<const N: usize, const M: usize> ControlAffine<N, M> for LinearSystem<N, M> 
         self.b
     }
 }
+
+impl<const N: usize, const M: usize> crate::NamedParameters for LinearSystem<N, M> {
+    /// `A.i.j` (row `i`, column `j`, from 1) row by row, then `B.i.j` row by row.
+    fn parameter_names(&self) -> Vec<String> {
+        let mut names = Vec::with_capacity(N * (N + M));
+        for i in 1..=N {
+            for j in 1..=N {
+                names.push(format!("A.{i}.{j}"));
+            }
+        }
+        for i in 1..=N {
+            for j in 1..=M {
+                names.push(format!("B.{i}.{j}"));
+            }
+        }
+        names
+    }
+
+    fn parameter_values(&self) -> Vec<f64> {
+        let a = (0..N).flat_map(|i| (0..N).map(move |j| (i, j)));
+        let b = (0..N).flat_map(|i| (0..M).map(move |j| (i, j)));
+        a.map(|ij| self.a[ij])
+            .chain(b.map(|ij| self.b[ij]))
+            .collect()
+    }
+
+    /// The system with these entries (validated).
+    ///
+    /// # Errors
+    /// [`crate::Error::ParameterCount`] unless there are `N (N + M)` values;
+    /// [`crate::Error::InvalidParameter`] naming the first non-finite entry (`A.i.j`, `B.i.j`).
+    fn with_parameter_values(&self, values: &[f64]) -> Result<Self> {
+        crate::named::check_count(values, N * (N + M))?;
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            return Err(crate::Error::InvalidParameter {
+                name: self.parameter_names()[k].clone(),
+                value: values[k],
+                reason: "matrix entries must be finite",
+            });
+        }
+        let a = SMatrix::<f64, N, N>::from_row_slice(&values[..N * N]);
+        let b = SMatrix::<f64, N, M>::from_row_slice(&values[N * N..]);
+        Self::new(a, b)
+    }
+}

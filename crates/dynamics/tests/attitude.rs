@@ -59,7 +59,10 @@ fn default_is_valid_and_rests_at_zero() {
     assert_eq!(body, Attitude::default());
     assert_eq!(body.f(&X::zeros()), X::zeros());
     let moments = body.principal_moments();
-    assert!(moments.iter().zip([1.0, 1.5, 2.0]).all(|(a, b)| (a - b).abs() < 1e-15));
+    assert!(moments
+        .iter()
+        .zip([1.0, 1.5, 2.0])
+        .all(|(a, b)| (a - b).abs() < 1e-15));
 }
 
 #[test]

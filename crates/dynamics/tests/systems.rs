@@ -115,3 +115,43 @@ proptest! {
         prop_assert!((gp * g - Matrix2::identity()).amax() < 1e-12);
     }
 }
+
+#[test]
+fn linear_system_parameters_by_name() {
+    use dynamics::{Error, NamedParameters};
+    let a = Matrix2::new(0.0, 1.0, -2.0, -3.0);
+    let b = SMatrix::<f64, 2, 1>::new(0.0, 1.0);
+    let sys = LinearSystem::new(a, b).expect("finite");
+    assert_eq!(
+        sys.parameter_names(),
+        ["A.1.1", "A.1.2", "A.2.1", "A.2.2", "B.1.1", "B.2.1"]
+    );
+    assert_eq!(sys.parameter_values(), [0.0, 1.0, -2.0, -3.0, 0.0, 1.0]);
+    assert_eq!(
+        sys.with_parameter_values(&sys.parameter_values())
+            .expect("finite"),
+        sys
+    );
+    let stiffer = sys.with_parameter("A.2.1", -5.0).expect("known");
+    assert_eq!(stiffer.a()[(1, 0)].to_bits(), (-5.0_f64).to_bits());
+    assert_eq!(
+        stiffer.parameter("A.2.1").map(f64::to_bits),
+        Some((-5.0_f64).to_bits())
+    );
+    match sys.with_parameter("B.2.1", f64::NAN) {
+        Err(Error::InvalidParameter { name, .. }) => assert_eq!(name, "B.2.1"),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        sys.with_parameter("A.3.1", 1.0),
+        Err(Error::UnknownParameter { .. })
+    ));
+    assert!(matches!(
+        sys.with_parameter_values(&[1.0; 4]),
+        Err(Error::ParameterCount {
+            expected: 6,
+            got: 4,
+            ..
+        })
+    ));
+}
