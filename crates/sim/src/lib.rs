@@ -28,6 +28,7 @@ pub mod metrics;
 mod outcome;
 mod run;
 mod settings;
+pub mod study;
 mod trace;
 
 pub use error::{Error, Result};
@@ -40,4 +41,5 @@ pub use metrics::{
 pub use outcome::{Outcome, Status};
 pub use run::{failure_of, metrics_funnel_for, preflight_for, simulate, Observer, Run};
 pub use settings::{ComparisonCost, MeasurementNoise, SimSettings, DEFAULT_DT, FINE_DT};
+pub use study::{learning_study, CostSource, LearningStudy};
 pub use trace::{trace_csv, trace_csv_sized, trace_header, write_trace_csv, TraceRow};
