@@ -442,6 +442,7 @@ mod tests {
             feedback_energy: 1.0,
             cost_integral: Some(2.0),
             comparison_cost_integral: Some(0.9),
+            saturated_time_s: None,
             buffer: None,
         };
         let mut v = serde_json::to_value(&m).expect("metrics serialise");

@@ -387,6 +387,12 @@ pub struct Metrics {
     /// undefined somewhere on the run (a barrier crossed).
     #[serde(deserialize_with = "Option::deserialize")]
     pub comparison_cost_integral: Option<f64>,
+    /// Time (s) during which some input was clipped by [`crate::SimSettings::input_limit`]:
+    /// the trapezoid of the indicator "some `|u_i| > limit_i`" over the step end points (so
+    /// within half a step per switch). Absent from `metrics.json` without a limit (not
+    /// measured), 0 with a limit that never acts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturated_time_s: Option<f64>,
     /// Buffer diagnostics, `null` without a buffer.
     #[serde(deserialize_with = "Option::deserialize")]
     pub buffer: Option<BufferMetrics>,
@@ -807,6 +813,7 @@ mod tests {
             feedback_energy: 0.5,
             cost_integral: None,
             comparison_cost_integral: None,
+            saturated_time_s: Some(0.25),
             buffer: None,
         };
         let json = serde_json::to_value(&m).expect("serialises");

@@ -273,12 +273,31 @@ struct Loop<'a, P, C, const N: usize> {
     plant: &'a P,
     cl: &'a mut C,
     sensor: Sensor<N>,
+    /// The actuator limits, one per input ([`SimSettings::input_limit`], checked).
+    limit: Option<&'a [f64]>,
+}
+
+/// `u` clipped to the actuator limits `limit` (`[−limit_i, limit_i]`), and whether an entry
+/// was clipped. A NaN entry passes through (the divergence checks report it).
+fn applied<const M: usize>(u: &SVector<f64, M>, limit: Option<&[f64]>) -> (SVector<f64, M>, bool) {
+    let mut out = *u;
+    let mut clipped = false;
+    if let Some(limit) = limit {
+        for (v, l) in out.iter_mut().zip(limit) {
+            if v.abs() > *l {
+                *v = l.copysign(*v);
+                clipped = true;
+            }
+        }
+    }
+    (out, clipped)
 }
 
 impl<P, C, const N: usize> Loop<'_, P, C, N> {
     /// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the controller's rates
     /// ([`ControlLaw::rates`]: input, for a learning loop the running cost, whose being
-    /// undefined — a barrier crossed — ends the run) and the true plant's `xdot` at the input.
+    /// undefined — a barrier crossed — ends the run) and the true plant's `xdot` at the
+    /// applied input (the commanded one within the actuator limits).
     fn stage<const M: usize>(
         &mut self,
         t: f64,
@@ -296,7 +315,7 @@ impl<P, C, const N: usize> Loop<'_, P, C, N> {
             .cl
             .rates(t, &self.sensor.seen(x), w, wdot)
             .map_err(|e| classify(e, t))?;
-        let xdot = self.plant.xdot(x, &r.control.u);
+        let xdot = self.plant.xdot(x, &applied(&r.control.u, self.limit).0);
         Ok((r, xdot))
     }
 }
@@ -320,6 +339,11 @@ struct Recording<'a, const N: usize> {
     /// the cost was undefined at a sample).
     comparison_last: Option<(f64, f64)>,
     comparison_sum: Option<f64>,
+    /// The actuator limits (checked), and the last sample's `(t, clipped)` with the
+    /// trapezoid of the clipped indicator so far.
+    limit: Option<&'a [f64]>,
+    saturated_last: Option<(f64, bool)>,
+    saturated_time: f64,
 }
 
 impl<const N: usize> Recording<'_, N> {
@@ -335,6 +359,14 @@ impl<const N: usize> Recording<'_, N> {
         trace_row: bool,
     ) {
         let (ctrl, theta) = (&end.control, end.theta);
+        let (u, clipped) = applied(&ctrl.u, self.limit);
+        if self.limit.is_some() {
+            if let Some((t0, was)) = self.saturated_last {
+                self.saturated_time +=
+                    0.5 * (f64::from(u8::from(was)) + f64::from(u8::from(clipped))) * (t - t0);
+            }
+            self.saturated_last = Some((t, clipped));
+        }
         let x_r = cl.reference(t);
         let e = x - x_r;
         let ratios = self.funnel.ratios(&e, t);
@@ -356,7 +388,7 @@ impl<const N: usize> Recording<'_, N> {
             t,
             e.as_slice(),
             ratios.as_slice(),
-            ctrl.u.as_slice(),
+            u.as_slice(),
             theta,
             w.as_slice(),
         );
@@ -380,7 +412,7 @@ impl<const N: usize> Recording<'_, N> {
                 xr: x_r.iter().copied().collect(),
                 e: e.iter().copied().collect(),
                 rho,
-                u: ctrl.u.iter().copied().collect(),
+                u: u.iter().copied().collect(),
                 theta,
                 w: w.iter().copied().collect(),
                 buffer_stored: status.map_or(0, |s| s.stored),
@@ -428,7 +460,7 @@ where
     let xs = lp.sensor.seen(x);
     let (ctrl, theta, stage) = match lp.cl.rates(t, &xs, w, wdot) {
         Ok(r) => {
-            let xdot = lp.plant.xdot(x, &r.control.u);
+            let xdot = lp.plant.xdot(x, &applied(&r.control.u, lp.limit).0);
             (
                 r.control,
                 r.theta,
@@ -640,11 +672,17 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 /// in the metrics and `cost_integral` is `None`. Nothing non-finite is ever recorded.
 /// `observer` is told the progress ([`Observer`]; `()` for none).
 ///
+/// With [`SimSettings::input_limit`] the plant is driven, at every stage, by the commanded
+/// input clipped to the limits; the trace, `control_energy` and `saturated_time_s` record the
+/// applied input, everything the controller computes the commanded one.
+///
 /// # Errors
 /// [`Error::InvalidSetting`] for bad settings (also a run without a funnel to measure it by,
-/// [`metrics_funnel_for`]), [`Error::DimensionMismatch`] for a loop whose
-/// `initial_parameters` disagree with `parameter_count` or a comparison cost whose `r` has
-/// not one entry per input (`M`), and hard (non-numerical) errors of
+/// [`metrics_funnel_for`], and an `input_limit` entry that is not positive),
+/// [`Error::DimensionMismatch`] for a loop whose
+/// `initial_parameters` disagree with `parameter_count`, a comparison cost whose `r` has
+/// not one entry per input (`M`) or an `input_limit` of another length, and hard
+/// (non-numerical) errors of
 /// the loop. Numerical events are [`Outcome`]s, not errors.
 pub fn simulate<P, C, O, const N: usize, const M: usize>(
     plant: &P,
@@ -668,6 +706,7 @@ where
             });
         }
     }
+    let input_limit = settings.validate_input_limit(M)?;
     let dt = settings.dt;
     let t0 = settings.t0;
     let limit = settings.divergence_limit;
@@ -705,6 +744,9 @@ where
         max_rank_bbt: 0,
         comparison_last: None,
         comparison_sum: settings.comparison_cost.as_ref().map(|_| 0.0),
+        limit: input_limit,
+        saturated_last: None,
+        saturated_time: 0.0,
     };
     let mut steps: u64 = 0;
     let mut t_end = t0;
@@ -713,6 +755,7 @@ where
         plant,
         cl,
         sensor: Sensor::new(settings.measurement_noise.as_ref()),
+        limit: input_limit,
     };
 
     // The initial point: a learning loop whose cost is undefined here cannot start.
@@ -946,6 +989,7 @@ where
         feedback_energy: sm.feedback_energy,
         cost_integral: sm.cost_integral,
         comparison_cost_integral: rec.comparison_sum,
+        saturated_time_s: rec.limit.map(|_| rec.saturated_time),
         buffer,
     };
     Ok(Run {

@@ -55,6 +55,14 @@ pub struct SimSettings<const N: usize> {
     pub measurement_noise: Option<MeasurementNoise<N>>,
     /// The windows and thresholds of the metrics (the paper's suites' values by default).
     pub metrics: crate::metrics::MetricsSettings,
+    /// Actuator limits, one per input (the input's units, N·m for a torque): the true plant
+    /// is driven by `u_i` clipped to `[−limit_i, limit_i]`. The controller is not told: its
+    /// input, cost, learning and an identifier inside it use the commanded input; the trace's
+    /// `u`, `control_energy` and the metric `saturated_time_s` (the time some input was
+    /// clipped) are the applied input's. `f64::INFINITY` leaves an input unlimited. `None`
+    /// (the default) applies the commanded input as it is and reports no `saturated_time_s`.
+    /// [`crate::simulate`] checks one entry per input, each positive and not NaN.
+    pub input_limit: Option<Vec<f64>>,
 }
 
 /// Seeded Gaussian measurement noise held over each integration step (SPEC §11).
@@ -168,6 +176,7 @@ impl<const N: usize> SimSettings<N> {
             comparison_cost: None,
             measurement_noise: None,
             metrics: crate::metrics::MetricsSettings::default(),
+            input_limit: None,
         }
     }
 
@@ -208,6 +217,45 @@ impl<const N: usize> SimSettings<N> {
     pub fn with_measurement_noise(mut self, sigma: &[f64], seed: u64) -> Result<Self> {
         self.measurement_noise = MeasurementNoise::new(sigma, seed)?;
         Ok(self)
+    }
+
+    /// Sets the actuator limits ([`SimSettings::input_limit`]), checked by
+    /// [`simulate`](crate::simulate).
+    #[must_use]
+    pub fn with_input_limit(mut self, limit: Option<Vec<f64>>) -> Self {
+        self.input_limit = limit;
+        self
+    }
+
+    /// The actuator limits checked for `m` inputs ([`SimSettings::input_limit`]).
+    ///
+    /// # Errors
+    /// [`crate::Error::DimensionMismatch`] unless there is one limit per input;
+    /// [`crate::Error::InvalidSetting`] (`input_limit[i]`, 1-based) for a limit that is not
+    /// positive or is NaN.
+    pub fn validate_input_limit(&self, m: usize) -> Result<Option<&[f64]>> {
+        let Some(limit) = &self.input_limit else {
+            return Ok(None);
+        };
+        if limit.len() != m {
+            return Err(crate::Error::DimensionMismatch {
+                what: "input_limit (one limit per input)".into(),
+                expected: m,
+                got: limit.len(),
+            });
+        }
+        if let Some((i0, v)) = limit
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.is_nan() || **v <= 0.0)
+        {
+            return Err(invalid(
+                &format!("input_limit[{}]", i0 + 1),
+                *v,
+                "must be > 0 (the input's units; inf for no limit)",
+            ));
+        }
+        Ok(Some(limit))
     }
 
     /// Sets the fallback reference funnel of the pre-flight check.

@@ -23,7 +23,7 @@ pub struct TraceRow {
     pub e: Vec<f64>,
     /// `rho_i(t)` of the metrics funnel (the PP-OTCP PPF for every suite).
     pub rho: Vec<f64>,
-    /// Plant input `u`.
+    /// Plant input `u`: the applied input (within [`crate::SimSettings::input_limit`]).
     pub u: Vec<f64>,
     /// The loop's running cost `r(eta, mu, t)`; `None` where undefined (a fixed policy outside
     /// the funnel), written as an empty CSV field.
