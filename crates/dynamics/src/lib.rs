@@ -75,13 +75,15 @@
 //!
 //! # Plant kinds (SPEC §16)
 //!
-//! Besides the paper's arm, each of these has a plain parameter struct (serde, `Default`,
-//! [`NamedParameters`] in the scenario files' addressing form) checked by `validate()` into
-//! the plant, and is [`LinearInParameters`] where the physics is:
+//! Besides the paper's arm, the pendulum, the planar arm and the rigid body each have a plain
+//! parameter struct (serde, `Default`, [`NamedParameters`] in the scenario files' addressing
+//! form) checked by `validate()` into the plant, which is [`LinearInParameters`];
+//! [`LinearSystem`] takes its matrices and names their entries:
 //!
 //! - [`Pendulum`] (`m l² θ̈ = u − b θ̇ − m g l sin θ`, state `[θ, θ̇]`), parameters `mass`,
 //!   `length`, `damping`, `g`;
-//! - [`PlanarArm<N, M>`] (`M` revolute links in a vertical plane, `N = 2 M`), parameters `g`
+//! - [`PlanarArm<N, M>`] (`M` revolute links in a vertical plane, horizontal when `g = 0`,
+//!   `N = 2 M`), parameters `g`
 //!   and `links.K.length`, `links.K.mass`, `links.K.com`, `links.K.inertia`,
 //!   `links.K.viscous`, `links.K.coulomb`; with two links and `g = 0` it is [`Manipulator`];
 //! - [`Attitude`] (a rigid body, 3-2-1 Euler angles and body rates, body torques), parameters
