@@ -15,10 +15,12 @@ mkdir -p "$out"
 cargo build --release --quiet -p prescribed-embedded-c
 cargo xtask run pp --out "$out" --export-embedded "$out/pp.txt" \
   --set 'controller.buffer.recorder={schedule={period=0.1}}' --set output.figures=false
-# An ignored test of prescribed-embedded; `--workspace` gives it the features of CI's earlier
-# `cargo test --workspace`, so nothing is rebuilt there (tests run in their crate: absolute paths).
+# An ignored test of prescribed-embedded; `--workspace --release` gives it the features and the
+# profile of CI's earlier `cargo test --workspace --release`, so nothing is rebuilt there (tests
+# run in their crate: absolute paths). Every crate's `it` binary runs; only embedded's has it.
 PP_EMBEDDED_LIST="$PWD/$out/pp.txt" PP_EMBEDDED_REFERENCE="$PWD/$out/reference.txt" \
-  cargo test --workspace --quiet --test reference -- --ignored --nocapture
+  cargo test --workspace --release --quiet --test it -- --ignored --nocapture --exact \
+  reference::write_the_reference_runs
 
 lib=target/release/libprescribed_embedded.a
 inc=(-Icrates/embedded-c/include -Iexamples/c)

@@ -43,7 +43,9 @@ impl Simd {
 /// `x.len()` columns, `acc.len() == ld` (rows beyond the matrix's are scratch):
 /// bit-identical, row by row, to nalgebra's `out.gemv(1.0, A, x, 1.0)`.
 pub(crate) fn gemv_acc(simd: Simd, a: &[f64], ld: usize, x: &[f64], acc: &mut [f64]) {
-    debug_assert!(ld.is_multiple_of(LANES) && acc.len() == ld && a.len() >= ld * x.len());
+    // A check in every build (the tests run the release profile): a few integer comparisons per
+    // product, against the product's ld · x.len() multiply-adds.
+    assert!(ld.is_multiple_of(LANES) && acc.len() == ld && a.len() >= ld * x.len());
     simd.0.dispatch(GemvAcc { a, x, acc });
 }
 
@@ -114,9 +116,7 @@ pub(crate) fn gemv_tr_rows(
     w: &[f64],
     z: &mut [f64],
 ) {
-    debug_assert!(
-        ld.is_multiple_of(LANES) && ld >= cols && z.len() == ld && at.len() >= w.len() * ld
-    );
+    assert!(ld.is_multiple_of(LANES) && ld >= cols && z.len() == ld && at.len() >= w.len() * ld);
     simd.0.dispatch(GemvTrRows { at, cols, w, z });
 }
 

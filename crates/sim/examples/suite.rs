@@ -2,7 +2,7 @@
 //! headline metrics: `cargo run --release -p prescribed-sim --example suite -- pp [horizon_s]`.
 //! Names: `otcp-paper`, `pp-paper`, `otcp`, `pp`, `feedforward`, `lqr`, `ctpd`.
 
-#[path = "../tests/paper_settings/mod.rs"]
+#[path = "../tests/it/paper_settings/mod.rs"]
 mod paper_settings;
 
 use control::{

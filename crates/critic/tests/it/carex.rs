@@ -12,7 +12,7 @@
 //! computed here) — the ill-conditioned members (2.1 as eps → 0, 2.3 and 2.6 as eps → ∞, 2.4
 //! as eps → 0) are included with their κ.
 
-mod support;
+use crate::support;
 
 use critic::care::{solve_care_with, CareOptions, MAX_CARE_ORDER};
 use critic::Error;

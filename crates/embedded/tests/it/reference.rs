@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! PP_EMBEDDED_LIST=LIST PP_EMBEDDED_REFERENCE=OUT \
-//!   cargo test --workspace --test reference -- --ignored
+//!   cargo test --workspace --release --test it -- --ignored --exact reference::write_the_reference_runs
 //! ```
 //!
 //! OUT, one number per line: `n`; the frozen run's final state (4) and its state at t = 1,

@@ -1,6 +1,6 @@
 //! RK4 order, outcomes (barrier crossing, divergence), and the loop's contract with the trace.
 
-mod support;
+use crate::support;
 
 use nalgebra::Vector1;
 use sim::{simulate, FailureKind, Outcome, SimSettings, Status};

@@ -4,7 +4,7 @@
 //! (re-evaluated replay, SV-max recorder, identification, a funnel guard) on a plant
 //! 20 % off its model, and for a fixed policy.
 
-mod paper_settings;
+use crate::paper_settings;
 
 use control::{
     ControllerSettings, Fixed, FunnelGuarded, GuardSettings, IdentificationSettings, Identified,

@@ -1,6 +1,6 @@
 //! Closed-loop runs of the paper's manipulator.
 
-mod paper_settings;
+use crate::paper_settings;
 
 use control::{ControllerSettings, ManipulatorController};
 use nalgebra::Vector4;

@@ -16,7 +16,7 @@ use nalgebra::SVector;
 pub const SCHEDULE: &str = "controller.buffer.recorder={schedule={period=0.1}}";
 
 pub fn pp(sets: &[&str]) -> Scenario {
-    let text = include_str!("../../../../scenarios/pp.toml");
+    let text = include_str!("../../../../../scenarios/pp.toml");
     let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
     load_with_sets(text, "pp.toml", &sets).unwrap().1
 }

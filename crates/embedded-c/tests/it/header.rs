@@ -1,5 +1,5 @@
 //! The checked-in header is what cbindgen generates from the crate now (so that CI needs no
-//! cbindgen binary). `PP_BLESS=1 cargo test -p prescribed-embedded-c --test header` rewrites it.
+//! cbindgen binary). `PP_BLESS=1 cargo test -p prescribed-embedded-c --test it header::` rewrites it.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use std::path::Path;
@@ -22,7 +22,7 @@ fn the_header_is_up_to_date() {
     let checked_in = std::fs::read(&path).unwrap_or_default();
     assert!(
         checked_in == generated,
-        "{} is out of date: PP_BLESS=1 cargo test -p prescribed-embedded-c --test header",
+        "{} is out of date: PP_BLESS=1 cargo test -p prescribed-embedded-c --test it header::",
         path.display()
     );
 }

@@ -2,7 +2,7 @@
 //! its model by up to 20 %, with the model identified online, reaches the true parameters and
 //! keeps the funnel; measurement noise is seeded (repeatable) and seen only by the controller.
 
-mod paper_settings;
+use crate::paper_settings;
 
 use control::{
     ControllerSettings, FunnelGuarded, GuardSettings, IdentificationSettings, Identified,

@@ -4,7 +4,7 @@
 //! `check_step` re-evaluating the point) without reuse — for runs that complete,
 //! stop on the step-size check, cross the barrier, and for a fixed policy.
 
-mod paper_settings;
+use crate::paper_settings;
 
 use control::{
     Control, ControlLaw, ControllerSettings, Diagnostics, Fixed, ManipulatorController, RunningCost,

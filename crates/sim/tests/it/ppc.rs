@@ -3,7 +3,7 @@
 //! built on the nominal model (which it never reads), and a law that is undefined ends the run
 //! with its funnel, joint, time, value and bound.
 
-mod paper_settings;
+use crate::paper_settings;
 
 use control::{ControllerSettings, LowComplexityPpc, PpcSettings, RunningCost};
 use dynamics::{Manipulator, ManipulatorParams, PaperReference};

@@ -3,7 +3,7 @@
 //! and on), from the settings the export builds for the `pp` suite.
 #![allow(missing_docs, clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use common::*;
 use control::ControlLaw;
@@ -302,7 +302,7 @@ fn bad_input_is_an_error_not_a_panic() {
 /// paper's law.
 #[test]
 fn the_policy_iteration_rule_is_refused_by_the_export() {
-    let text = include_str!("../../../scenarios/pp-learned.toml");
+    let text = include_str!("../../../../scenarios/pp-learned.toml");
     let (_, s) = experiment::scenario::load_with_sets(text, "pp-learned.toml", &[]).unwrap();
     let e = try_export(&s, None).expect_err("not representable");
     assert!(e.to_string().contains("controller.law.rule"), "{e}");

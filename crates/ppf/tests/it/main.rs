@@ -1,0 +1,8 @@
+//! The integration tests of `prescribed-ppf`, one test binary for the crate: each file
+//! `tests/it/NAME.rs` is a module listed here (one link instead of one per file; see
+//! docs/ARCHITECTURE.md, *Tests*). `cargo test --release -p prescribed-ppf --test it NAME::` runs one
+//! file's tests.
+
+mod errors;
+mod preflight;
+mod properties;
