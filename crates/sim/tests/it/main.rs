@@ -10,6 +10,7 @@ mod support;
 
 mod files;
 mod identification;
+mod input_limit;
 mod integrator;
 mod known_answer;
 mod manipulator;
@@ -17,5 +18,6 @@ mod metrics;
 mod ppc;
 mod rates;
 mod start_time;
+mod study;
 mod sum_of_sines;
 mod without_trace;

@@ -3,7 +3,7 @@
 //! energy balance, the regressor in closed form and in its integral form, the parameter round
 //! trips and the projection.
 
-mod common;
+use crate::common;
 
 use common::{integral_identity, rk4_step};
 use dynamics::{

@@ -4,7 +4,7 @@
 //! form and in its integral form, the parameter round trips, and the maps to the paper's
 //! manipulator (2 links, `g = 0`) and to the pendulum (1 point-mass link).
 
-mod common;
+use crate::common;
 
 use std::f64::consts::PI;
 

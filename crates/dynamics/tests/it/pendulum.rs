@@ -2,7 +2,7 @@
 //! energy balance, the regressor identity in closed form and along trajectories, and the
 //! parameter round trips.
 
-mod common;
+use crate::common;
 
 use std::f64::consts::PI;
 

@@ -2,7 +2,7 @@
 //! shows it, and `saturated_time_s` measures how long it was clipped, on loops with closed-form
 //! answers; bad limits are refused by name.
 
-mod support;
+use crate::support;
 
 use nalgebra::Vector1;
 use sim::{simulate, Error, SimSettings};
