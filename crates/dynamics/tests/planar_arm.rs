@@ -34,8 +34,11 @@ fn link(friction: bool) -> impl Strategy<Value = Link> {
             length,
             mass,
             com: c * length,
-            // Keep inertia + m c² away from 0 (a link with c ≈ 0 and I ≈ 0).
-            inertia: inertia + 0.01,
+            // Inertia about the joint ≥ 0.05 kg·m²: with friction up to 2 N·m·s/rad the
+            // fastest time constant stays above 0.025 s, so RK4 at dt = 1e-3 s is accurate
+            // to far below the tolerances (at 0.01 kg·m² the integral identity missed its
+            // 1e-6 by quadrature error).
+            inertia: inertia + 0.05,
             viscous: if friction { viscous } else { 0.0 },
             coulomb: if friction { coulomb } else { 0.0 },
         })
