@@ -83,6 +83,11 @@ pub struct BasisPreflight {
     pub max_closed_loop_real_part: f64,
     /// One sentence per finding that limits learning (empty when none).
     pub warnings: Vec<String>,
+    /// Whether the learning gain, the funnel's rate or the start make a crossing likely
+    /// ([`crate::crossing_preflight`], which needs the run's `x0` and step; its warnings are
+    /// also in `warnings`); `None` when not computed.
+    #[serde(default)]
+    pub crossing: Option<crate::crossing::CrossingPreflight>,
 }
 
 /// The pre-flight's sample points `(t_s, eta_s)`: `t_s = horizon · s / (S − 1)`, `e_s`
@@ -218,38 +223,11 @@ where
     };
 
     // Admissibility on the linearisation: K(x_r) by central differences of mu0 in e.
-    let mut g_lin = SMatrix::<f64, D, M>::zeros();
-    g_lin.fixed_view_mut::<N, M>(0, 0).copy_from(&b);
     let mut worst = (f64::NEG_INFINITY, 0.0);
     for (eta, &t) in etas.iter().zip(&times) {
-        let mut k = SMatrix::<f64, M, N>::zeros();
-        for j in 0..N {
-            let mut plus = SVector::<f64, D>::zeros();
-            plus.fixed_rows_mut::<N>(N)
-                .copy_from(&eta.fixed_rows::<N>(N));
-            let mut minus = plus;
-            plus[j] = GAIN_STEP;
-            minus[j] = -GAIN_STEP;
-            let mu = |at: &SVector<f64, D>, jac: &mut DMatrix<f64>| {
-                -0.5 * (r_inv * (g_lin.transpose() * basis.jacobian_tr_mul(at, w0, jac)))
-            };
-            let d = (mu(&plus, &mut jac) - mu(&minus, &mut jac)) / (2.0 * GAIN_STEP);
-            k.set_column(j, &(-d));
-        }
-        let closed = a - b * k;
-        let cl = DMatrix::from_column_slice(N, N, closed.as_slice());
-        let re = cl
-            .complex_eigenvalues()
-            .iter()
-            .map(|z| z.re)
-            .fold(f64::NEG_INFINITY, f64::max);
-        if !re.is_finite() {
-            return Err(Error::NonFinite {
-                what: "closed-loop eigenvalue of the initial policy".into(),
-                index: 0,
-                time: t,
-            });
-        }
+        let x_r: SVector<f64, N> = eta.fixed_rows::<N>(N).into_owned();
+        let k = linear_gain::<B, N, M, D>(basis, w0, &r_inv, &b, &x_r, &mut jac);
+        let re = max_real_part(&(a - b * k), t)?;
         if re > worst.0 {
             worst = (re, t);
         }
@@ -293,5 +271,57 @@ where
         admissible,
         max_closed_loop_real_part: worst.0,
         warnings,
+        crossing: None,
     })
+}
+
+/// The gain `K(x_r) = −∂mu/∂e` at `e = 0` of the policy of `w` on the linearisation
+/// (`G = [B; 0]`, `mu = −½ R⁻¹ Gᵀ ∇Phiᵀ w`), by central differences of step [`GAIN_STEP`] at
+/// `eta = [0; x_r]`; exact for bases quadratic in `e`.
+pub(crate) fn linear_gain<B: Basis<D>, const N: usize, const M: usize, const D: usize>(
+    basis: &B,
+    w: &DVector<f64>,
+    r_inv: &SMatrix<f64, M, M>,
+    b: &SMatrix<f64, N, M>,
+    x_r: &SVector<f64, N>,
+    jac: &mut DMatrix<f64>,
+) -> SMatrix<f64, M, N> {
+    let mut g_lin = SMatrix::<f64, D, M>::zeros();
+    g_lin.fixed_view_mut::<N, M>(0, 0).copy_from(b);
+    let mut k = SMatrix::<f64, M, N>::zeros();
+    for j in 0..N {
+        let mut plus = SVector::<f64, D>::zeros();
+        plus.fixed_rows_mut::<N>(N).copy_from(x_r);
+        let mut minus = plus;
+        plus[j] = GAIN_STEP;
+        minus[j] = -GAIN_STEP;
+        let mut mu = |at: &SVector<f64, D>| {
+            -0.5 * (r_inv * (g_lin.transpose() * basis.jacobian_tr_mul(at, w, jac)))
+        };
+        let d = (mu(&plus) - mu(&minus)) / (2.0 * GAIN_STEP);
+        k.set_column(j, &(-d));
+    }
+    k
+}
+
+/// The largest real part of the eigenvalues of `closed` (the closed loop of the initial policy
+/// at the reference point of time `t`, s).
+///
+/// # Errors
+/// [`Error::NonFinite`] (naming `t`) when it is not finite.
+pub(crate) fn max_real_part<const N: usize>(closed: &SMatrix<f64, N, N>, t: f64) -> Result<f64> {
+    let re = DMatrix::from_column_slice(N, N, closed.as_slice())
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if re.is_finite() {
+        Ok(re)
+    } else {
+        Err(Error::NonFinite {
+            what: "closed-loop eigenvalue of the initial policy".into(),
+            index: 0,
+            time: t,
+        })
+    }
 }

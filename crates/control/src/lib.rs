@@ -29,7 +29,8 @@
 //! the error funnel (\[R2\]); the initial weights of SPEC §10 \[R7\] come from [`initial`]
 //! (with the LQR start designed for the PP cost, [`InitialWeights::LqrPp`]); [`basis_preflight`]
 //! reports what the basis and `W0` can do on the problem (identifiable rank, representability of
-//! the LQR value, admissibility of the initial policy; SPEC §12).
+//! the LQR value, admissibility of the initial policy; SPEC §12); [`crossing_preflight`] whether
+//! the learning gain, the funnel's rate or the start make a barrier crossing likely.
 //!
 //! # The yardstick
 //!
@@ -44,6 +45,7 @@ pub mod baselines;
 pub mod basis_check;
 mod controller;
 mod cost;
+pub mod crossing;
 mod error;
 pub mod guard;
 pub mod identification;
@@ -62,6 +64,7 @@ pub use controller::{
     ManipulatorController, StageRates, DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
 };
 pub use cost::{RunningCost, StateCost};
+pub use crossing::{crossing_preflight, CrossingPreflight, CrossingPreflightSettings};
 pub use error::{Error, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};

@@ -1391,7 +1391,9 @@ impl Scenario {
 
     /// The basis pre-flight of SPEC §12 for a learning scenario (`None` for a fixed policy):
     /// samples of the reference over the horizon with `e` seeded (`[run] seed`) uniform in
-    /// the metrics funnel at `t = 0`, on the controller's model.
+    /// the metrics funnel at `t = 0`, on the controller's model; with the crossing pre-flight
+    /// ([`control::crossing_preflight`]) from the run's `x0` at its step, whose warnings join
+    /// the basis pre-flight's.
     ///
     /// # Errors
     /// As [`control::basis_preflight`] and [`Scenario::controller`].
@@ -1409,7 +1411,29 @@ impl Scenario {
             .metrics_funnel
             .as_ref()
             .map_or_else(SVector::zeros, |f| f.bounds(0.0));
-        control::basis_preflight(&self.controller()?, &error_box, &settings).map(Some)
+        let controller = self.controller()?;
+        let mut p = control::basis_preflight(&controller, &error_box, &settings)?;
+        // The crossing pre-flight does not hide the basis pre-flight when it cannot be
+        // computed: its error becomes a warning and the key stays null.
+        match control::crossing_preflight(
+            &controller,
+            &self.x0,
+            &control::CrossingPreflightSettings {
+                dt: self.sim.dt,
+                horizon: self.sim.horizon,
+                seed: self.file.run.seed,
+                ..control::CrossingPreflightSettings::default()
+            },
+        ) {
+            Ok(crossing) => {
+                p.warnings.extend(crossing.warnings.iter().cloned());
+                p.crossing = Some(crossing);
+            }
+            Err(e) => p
+                .warnings
+                .push(format!("crossing pre-flight not computed: {e}")),
+        }
+        Ok(Some(p))
     }
 
     /// This scenario with its policy replaced by the critic fixed at `weights` (no learning,
