@@ -1,7 +1,8 @@
 //! Your own plant: a damped pendulum `q̈ = −(g/l) sin q − b q̇ + u/(m l²)` tracking
 //! `q_r = 0.5 sin(1.5 t)` with the learned prescribed-performance controller, its error kept
 //! inside `|e_i| < alpha_i rho_i(t)`. `cargo run --release --example pendulum`; docs/TUTORIAL.md
-//! explains each choice.
+//! explains each choice. A second run learns with the policy-iteration rule and reports what
+//! learning bought: its start, its final policy and the optimum (`target/examples/pendulum-learned/`).
 
 use control::{Controller, ControllerSettings, Linearise, PrescribedSettings};
 use dynamics::{ControlAffine, LinearReference};
@@ -38,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let funnel = PrescribedSettings::funnel(vec![rho; 2], vec![0.6, 2.0], vec![1.0, 0.1]);
     let settings = ControllerSettings::prescribed(funnel, vec![1.0]);
     let basis = critic::PolynomialBasis::<4>::quadratic_in(&[0, 1])?; // e1², e1e2, e2²
-    let mut controller = Controller::new(plant.clone(), reference, basis, &settings)?;
+    let mut controller = Controller::new(plant.clone(), reference, basis.clone(), &settings)?;
     // What the basis and the start can do here, before the run (docs/TUTORIAL.md, section 7).
     let check = control::basis_preflight(&controller, &vector![0.3, 0.75], &Default::default())?;
     println!(
@@ -46,6 +47,75 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         check.rank, check.required_rank, check.warnings
     );
     let horizon = sim::SimSettings::new().with_horizon(30.0);
-    let run = sim::simulate(&plant, &mut controller, &vector![0.3, 0.0], &horizon, ())?;
-    prescribed_examples::finish("pendulum", &run)
+    let x0 = vector![0.3, 0.0];
+    let run = sim::simulate(&plant, &mut controller, &x0, &horizon, ())?;
+    prescribed_examples::finish("pendulum", &run)?;
+
+    // Learning that pays (SPEC §15): the same problem with the policy-iteration rule instead
+    // of the paper's gradient law. Every second until 5 s the accepted policy is evaluated
+    // by least squares of its Bellman equation at 200 points around the error and the
+    // reference, improved, and switched to only when a rollout on the model costs less (over
+    // 10 s from here and over the whole 30 s from x0) and keeps the funnel below 0.9.
+    let mut learned = settings.clone();
+    learned.law.k_c = 0.0;
+    learned.law.k_e = 0.0;
+    learned.law.leakage = 20.0; // the weights follow an accepted policy within ~0.15 s
+    learned.law.rule = critic::LawRule::PolicyIteration(critic::PolicyIterationSettings {
+        period: 1.0,
+        stop: Some(5.0),
+        designs: 3,
+        reference_span: 4.2, // one period of the reference (1.5 rad/s)
+        lookahead: 4.0,      // design times over two time constants of the funnel
+        window: 10.0,
+        certify_horizon: 30.0,
+        rollout_dt: 0.01,
+        ..critic::PolicyIterationSettings::default()
+    });
+    let mut controller = Controller::new(plant.clone(), reference, basis.clone(), &learned)?;
+    let run = sim::simulate(&plant, &mut controller, &x0, &horizon, ())?;
+    // What learning is judged by: the start W0 and the final weights as fixed policies from
+    // the same x0, and the optimum J* of the same cost (iLQR, control::optimal).
+    let fixed = |w: &[f64]| -> Result<sim::FinalPolicyCheck, Box<dyn std::error::Error>> {
+        let mut s = settings.clone();
+        s.initial_weights = control::InitialWeights::Given(w.to_vec());
+        let c = Controller::new(plant.clone(), reference, basis.clone(), &s)?;
+        let r = sim::simulate(&plant, &mut control::Fixed(c), &x0, &horizon, ())?;
+        // The check's cost is the run's own running cost here (no second cost to rank by).
+        let mut check = sim::FinalPolicyCheck::of(&r.metrics);
+        check.comparison_cost_integral = r.metrics.cost_integral;
+        Ok(check)
+    };
+    let initial = fixed(&run.metrics.initial_weights)?;
+    let last = fixed(&run.metrics.final_weights)?;
+    let solver = control::OptimalControl::new(
+        controller.problem(),
+        control::OptimalSettings { horizon: 30.0, mesh_dt: 0.02, ..Default::default() },
+    )?;
+    let mut start = control::Fixed(Controller::new(plant.clone(), reference, basis, &settings)?);
+    let optimum = solver.solve(&x0, &solver.policy_controls(&x0, &mut start)?)?;
+    let cost = |c: Option<f64>| c.ok_or("a prescribed cost has an integral");
+    let (j0, j, j_star) =
+        (cost(initial.comparison_cost_integral)?, cost(run.metrics.cost_integral)?, optimum.cost);
+    let gain = (j0 - j) / (j0 - j_star);
+    println!(
+        "pendulum-learned: J0 = {j0:.6} (start), J_learned = {j:.6}, final policy {:.6}, J* = {j_star:.6} (iLQR {:?} after {} iterations): learning_gain {gain:.3}",
+        cost(last.comparison_cost_integral)?,
+        optimum.termination,
+        optimum.iterations
+    );
+    let mut extra = serde_json::Map::new();
+    extra.insert("initial_policy_check".into(), serde_json::to_value(&initial)?);
+    extra.insert("final_policy_check".into(), serde_json::to_value(&last)?);
+    extra.insert("optimal_cost".into(), serde_json::json!(j_star));
+    extra.insert("learning_gain".into(), serde_json::json!(gain));
+    prescribed_examples::finish_with("pendulum-learned", &run, extra)?;
+    if j > j0 || !last.keeps_funnel() || cost(last.comparison_cost_integral)? > j0 {
+        return Err(format!(
+            "pendulum-learned: learning did not pay (J0 {j0}, J_learned {j}, final policy {:?}, funnel kept {})",
+            last.comparison_cost_integral,
+            last.keeps_funnel()
+        )
+        .into());
+    }
+    Ok(())
 }

@@ -24,10 +24,27 @@ pub fn output_dir(name: &str) -> PathBuf {
 /// An I/O error writing the files, or a message naming the failure, the component and the
 /// ratio when the funnel was not kept.
 pub fn finish(name: &str, run: &sim::Run) -> Result<(), Box<dyn Error>> {
+    finish_with(name, run, serde_json::Map::new())
+}
+
+/// [`finish`] with `extra` keys added to `metrics.json` (e.g. a learning run's
+/// `initial_policy_check`, `final_policy_check` and `learning_gain`).
+///
+/// # Errors
+/// As [`finish`].
+pub fn finish_with(
+    name: &str,
+    run: &sim::Run,
+    extra: serde_json::Map<String, serde_json::Value>,
+) -> Result<(), Box<dyn Error>> {
     let dir = output_dir(name);
     std::fs::create_dir_all(&dir)?;
     let dir = dir.canonicalize()?;
-    sim::write_json_atomic(dir.join("metrics.json"), &run.metrics)?;
+    let mut metrics = serde_json::to_value(&run.metrics)?;
+    if let Some(obj) = metrics.as_object_mut() {
+        obj.extend(extra);
+    }
+    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     run.write_trace_csv(dir.join("trace.csv"))?;
     let m = &run.metrics;
     println!(
