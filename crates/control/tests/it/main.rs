@@ -5,6 +5,7 @@
 
 mod basis_preflight;
 mod controller;
+mod crossing_preflight;
 mod guard;
 mod identification;
 mod iteration;
