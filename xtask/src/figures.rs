@@ -39,25 +39,41 @@ fn funnel_band(trace: &[TraceRow], alpha: &[f64], i: usize) -> Band {
         color: palette::FUNNEL,
         points: trace
             .iter()
-            .map(|r| {
-                let b = alpha[i] * r.rho[i];
-                (r.t, -b, b)
+            // A run without a funnel for component i (no alpha or rho for it) has no band.
+            .filter_map(|r| {
+                let b = alpha.get(i)? * r.rho.get(i)?;
+                Some((r.t, -b, b))
             })
             .collect(),
     }
 }
 
-/// Units of the state components of the manipulator.
-fn state_unit(i: usize) -> &'static str {
-    if i < 2 {
-        "rad"
-    } else {
-        "rad/s"
+/// Units of state component `i` of an `n`-state plant: the manipulator's for `n = 4`
+/// (`[q; q̇]` in rad, rad/s), those of the plant's own state otherwise.
+fn state_unit(i: usize, n: usize) -> &'static str {
+    match (n, i < 2) {
+        (4, true) => "rad",
+        (4, false) => "rad/s",
+        _ => "units of x",
     }
 }
 
-fn state_name(i: usize) -> &'static str {
-    ["q1", "q2", "dq1/dt", "dq2/dt"][i.min(3)]
+/// The name of state component `i` of an `n`-state plant.
+fn state_name(i: usize, n: usize) -> String {
+    if n == 4 {
+        ["q1", "q2", "dq1/dt", "dq2/dt"][i.min(3)].to_string()
+    } else {
+        format!("x{}", i + 1)
+    }
+}
+
+/// `(rows, cols, size)` of a grid of `n` panels: two columns (one for a single panel), 450
+/// pixels a row.
+fn grid(n: usize) -> (usize, usize, (u32, u32)) {
+    let cols = if n <= 1 { 1 } else { 2 };
+    let rows = n.div_ceil(cols).max(1);
+    let width = if cols == 1 { 900 } else { 1400 };
+    (rows, cols, (width, 450 * u32::try_from(rows).unwrap_or(4)))
 }
 
 /// Removes `stem.svg` and `stem.png` left in `dir` by an earlier run, so a figure that does not
@@ -83,6 +99,7 @@ pub fn suite_figures(
 ) -> Result<()> {
     let n = trace.first().map_or(0, |r| r.x.len());
     let nw = trace.first().map_or(0, |r| r.w.len());
+    let (rows, cols, size) = grid(n);
     if nw == 0 {
         remove_stale(dir, "weights")?;
     }
@@ -139,18 +156,18 @@ pub fn suite_figures(
         .collect();
     let states: Vec<Panel> = (0..n)
         .map(|i| Panel {
-            title: format!("{} and its reference", state_name(i)),
+            title: format!("{} and its reference", state_name(i, n)),
             x_label: T_LABEL.into(),
-            y_label: format!("{} [{}]", state_name(i), state_unit(i)),
+            y_label: format!("{} [{}]", state_name(i, n), state_unit(i, n)),
             series: vec![
                 series(
-                    state_name(i),
+                    &state_name(i, n),
                     palette::MEASURED,
                     Stroke::Solid,
                     window.iter().map(|r| (r.t, r.x[i])).collect(),
                 ),
                 series(
-                    &format!("{} reference", state_name(i)),
+                    &format!("{} reference", state_name(i, n)),
                     palette::REFERENCE,
                     Stroke::Dashed,
                     window.iter().map(|r| (r.t, r.xr[i])).collect(),
@@ -165,10 +182,10 @@ pub fn suite_figures(
         "states",
         &Figure {
             title: format!("{suite}: states against references (first {STATE_WINDOW} s)"),
-            rows: 2,
-            cols: 2,
+            rows,
+            cols,
             panels: states,
-            size: (1400, 900),
+            size,
         },
     )?;
     // errors
@@ -176,7 +193,7 @@ pub fn suite_figures(
         .map(|i| Panel {
             title: format!("tracking error e{}", i + 1),
             x_label: T_LABEL.into(),
-            y_label: format!("e{} [{}]", i + 1, state_unit(i)),
+            y_label: format!("e{} [{}]", i + 1, state_unit(i, n)),
             series: vec![series(
                 &format!("e{}", i + 1),
                 palette::MEASURED,
@@ -192,10 +209,10 @@ pub fn suite_figures(
         "errors",
         &Figure {
             title: format!("{suite}: tracking errors and the prescribed funnel"),
-            rows: 2,
-            cols: 2,
+            rows,
+            cols,
             panels: errors,
-            size: (1400, 900),
+            size,
         },
     )?;
     if !has_buffer {
@@ -299,7 +316,7 @@ pub fn compare_figures(
         let panel = Panel {
             title: format!("e{}: {title}", i + 1),
             x_label: T_LABEL.into(),
-            y_label: format!("e{} [{}]", i + 1, state_unit(i)),
+            y_label: format!("e{} [{}]", i + 1, state_unit(i, n)),
             series: compared
                 .iter()
                 .enumerate()

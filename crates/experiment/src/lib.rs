@@ -35,6 +35,7 @@ pub mod memory;
 pub mod optimal;
 pub mod output;
 pub mod paper;
+pub mod plant;
 pub mod progress;
 pub mod reproduce;
 pub mod robustness;

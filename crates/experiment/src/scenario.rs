@@ -84,10 +84,15 @@ pub const BUILTIN: [(&str, &str); 11] = [
     ),
 ];
 
-/// The embedded scenario file of suite `name`.
+/// The embedded scenario file of suite `name`, or of the shipped plant scenario `name`
+/// ([`crate::plant::BUILTIN_PLANT_SCENARIOS`]).
 #[must_use]
 pub fn builtin(name: &str) -> Option<&'static str> {
-    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+    BUILTIN
+        .iter()
+        .chain(crate::plant::BUILTIN_PLANT_SCENARIOS.iter())
+        .find(|(n, _)| *n == name)
+        .map(|(_, t)| *t)
 }
 
 /// A scenario file as written (the schema; see `docs/SCENARIOS.md`).
@@ -1736,6 +1741,7 @@ pub fn scenario_text(arg: &str) -> std::result::Result<(String, String), Scenari
             "no such file, and not an embedded scenario ({})",
             BUILTIN
                 .iter()
+                .chain(crate::plant::BUILTIN_PLANT_SCENARIOS.iter())
                 .map(|(n, _)| *n)
                 .collect::<Vec<_>>()
                 .join(", ")
@@ -2191,6 +2197,20 @@ pub fn apply_overrides(text: &str, file: &str, overrides: &[Override]) -> Result
     Ok(toml::to_string(&table)?)
 }
 
+/// The run's cost as the summaries print it: a run that stopped before its horizon has the
+/// integral up to the stop, marked as not comparable with a run that went on.
+fn cost_text(m: &Value) -> String {
+    let completed = m.get("status").and_then(Value::as_str) == Some("completed");
+    match m.get("cost_integral").and_then(Value::as_f64) {
+        None => "n/a (undefined past a barrier)".into(),
+        Some(c) if completed => crate::sig(c),
+        Some(c) => format!(
+            "{} up to the stop (not comparable: the run ended before its horizon)",
+            crate::sig(c)
+        ),
+    }
+}
+
 /// The one-line summary of a run on stdout: plain numbers, `none` / `n/a` where a metric does
 /// not apply (never Rust debug output).
 #[must_use]
@@ -2216,7 +2236,7 @@ pub fn run_summary(name: &str, m: &Value) -> String {
         m.get("status").and_then(Value::as_str).unwrap_or("unknown"),
         num("t_end_s", " s", "n/a"),
         num("first_violation_time_s", " s", "none"),
-        num("cost_integral", "", "n/a (undefined past a barrier)"),
+        cost_text(m),
         num("wall_time_s", " s", "n/a"),
     )
 }

@@ -461,7 +461,9 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-/// `sweep.csv`: one row per run.
+/// `sweep.csv`: one row per run. `cost_comparable` is false for a run that stopped before its
+/// horizon (a barrier crossing, a divergence): its `cost_integral` is the integral up to the
+/// stop and cannot be compared with a run that went on.
 #[must_use]
 pub fn csv(results: &[RunResult]) -> String {
     let mut out = String::from("run,seed");
@@ -475,7 +477,7 @@ pub fn csv(results: &[RunResult]) -> String {
             out.push_str(k);
         }
     }
-    out.push_str(",status,keeps_funnel,t_end_s,first_violation_time_s,max_funnel_ratio,max_funnel_index,settling_1e-2_s,settling_1e-3_s,cost_integral,comparison_cost_integral,wall_time_s\n");
+    out.push_str(",status,keeps_funnel,t_end_s,first_violation_time_s,max_funnel_ratio,max_funnel_index,settling_1e-2_s,settling_1e-3_s,cost_integral,comparison_cost_integral,wall_time_s,cost_comparable\n");
     for r in results {
         out.push_str(&format!("{},{}", r.run, r.seed));
         for (_, v) in &r.varied {
@@ -487,7 +489,7 @@ pub fn csv(results: &[RunResult]) -> String {
             out.push_str(&opt(Some(*v)));
         }
         out.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{}\n",
+            ",{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.status,
             r.keeps_funnel(),
             opt(Some(r.t_end_s)),
@@ -501,6 +503,7 @@ pub fn csv(results: &[RunResult]) -> String {
             opt(r.cost_integral),
             opt(r.comparison_cost_integral),
             opt(Some((r.wall_time_s * 1e3).round() / 1e3)),
+            r.status.is_completed(),
         ));
     }
     out

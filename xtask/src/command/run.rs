@@ -41,6 +41,9 @@ pub struct RunArgs {
 /// Any [`experiment::scenario::ScenarioError`] (before anything is written), simulation and I/O errors.
 pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let (text, file) = scenario_text(&args.scenario)?;
+    if experiment::plant::has_plant_kind(&text) {
+        return run_plant(args, &text, &file);
+    }
     let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
     let out = match (&args.out, &scenario.file().output.dir) {
         (Some(out), _) => out.clone(),
@@ -74,6 +77,55 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     }
     // A status that is missing or none of sim::Status's (not written by this program) counts
     // as not completed.
+    Ok(
+        match o
+            .metrics
+            .get("status")
+            .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
+        {
+            Some(s) => crate::Finished::of([s]),
+            None => crate::Finished::NotAllCompleted,
+        },
+    )
+}
+
+/// The output root of a run: `--out`, else the file's `[output] dir` (confined to the file's
+/// folder unless `--allow-output-dir-anywhere`), else `target/scenarios`.
+fn output_root(args: &RunArgs, file: &str, dir: Option<&String>) -> Result<PathBuf> {
+    Ok(match (&args.out, dir) {
+        (Some(out), _) => out.clone(),
+        (None, Some(dir)) => {
+            let file = (file == args.scenario).then(|| Path::new(&args.scenario));
+            let out = scenario_output_dir(dir, file, args.allow_output_dir_anywhere).with_context(
+                || format!("{file_name}: `[output] dir`", file_name = args.scenario),
+            )?;
+            crate::say_line(&format!(
+                "output root {} (the scenario's `[output] dir`)",
+                out.display()
+            ));
+            out
+        }
+        (None, None) => PathBuf::from("target/scenarios"),
+    })
+}
+
+/// `cargo xtask run` of a scenario whose `[plant]` names a `kind` ([`experiment::plant`]).
+fn run_plant(args: &RunArgs, text: &str, file: &str) -> Result<crate::Finished> {
+    if args.export_embedded.is_some() {
+        anyhow::bail!(
+            "--export-embedded: prescribed-embedded runs the paper's arm; `{}` is a plant scenario",
+            args.scenario
+        );
+    }
+    let text = experiment::scenario::apply_sets(text, file, &args.set)?;
+    let scenario = experiment::plant::PlantScenario::load_str(&text, file)?;
+    let out = output_root(args, file, scenario.file.output.dir.as_ref())?;
+    let pb = ProgressBar::new((scenario.file.run.horizon * 10.0).round() as u64);
+    let pb = super::Bar::new(pb, super::SIMULATION).handle();
+    pb.set_prefix(scenario.name().to_string());
+    let o = experiment::plant::run_plant_scenario(&scenario, &out, &pb)?;
+    crate::say_line(&run_summary(&o.name, &o.metrics));
+    crate::say_line(&format!("wrote {}", out.join(&o.name).display()));
     Ok(
         match o
             .metrics

@@ -67,7 +67,12 @@ pub fn sweep_command(args: &Args) -> Result<crate::Finished> {
     let checking = Bar::on_length("checking runs [{bar:30}] {pos}/{len} ({elapsed})").handle();
     let running =
         Bar::on_length("{prefix:>12} [{bar:30}] {pos}/{len} runs ({elapsed}, eta {eta})").handle();
-    let (s, out) = sweep(&args.options(), &checking, &running)?;
+    let (text, file) = experiment::scenario::scenario_text(&args.scenario)?;
+    let (s, out) = if experiment::plant::has_plant_kind(&text) {
+        experiment::plant::sweep(&args.options(), &text, &file, &running)?
+    } else {
+        sweep(&args.options(), &checking, &running)?
+    };
     if let Some(target) = &args.emit {
         crate::say_line(&format!(
             "wrote {} scenario files and runs.csv to {}",

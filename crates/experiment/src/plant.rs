@@ -1,0 +1,78 @@
+//! Any plant, every layer (SPEC §16): scenario files whose `[plant]` and `[model]` name a
+//! `kind`, run and swept (Monte Carlo by parameter name, the model kept nominal) for a plant of
+//! any kind and any supported size.
+//!
+//! - A **kind** is a [`PlantSpec`]: it names its parameters once
+//!   ([`PlantSpec::parameter_names`]), gives and replaces their values, and builds the plant.
+//!   Built in: `manipulator2` (the paper's arm) and `linear` (`A`, `B`); a user's Rust plant
+//!   is one [`register`] call away.
+//! - A **size** `(N, M)` is what the controller, critic and simulator are compiled for
+//!   ([`SUPPORTED_SIZES`]): the plant is behind a pointer ([`DynPlant`]), so every kind of one
+//!   size shares one copy of the loop, and [`BuiltPlant::visit_pair`] is the one point that
+//!   turns the run-time size into the constants.
+//! - A **plant scenario** ([`PlantScenarioFile`], checked into a [`PlantScenario`]) is a
+//!   scenario file with a `kind`; [`run_plant_scenario`] runs it as `cargo xtask run` does,
+//!   [`sweep`] as `cargo xtask sweep` does, and [`run_plant`] runs its settings on a plant
+//!   given in code.
+//!
+//! A file whose `[plant]` has no `kind` is the arm's own schema ([`crate::scenario`]), which
+//! keeps everything the paper's suites use (PPC, identification, the paper's ranking cost);
+//! [`has_plant_kind`] tells the two apart.
+//!
+//! ```
+//! use experiment::plant::{PlantScenario, simulate};
+//!
+//! let text = r#"
+//! name = "double-integrator"
+//! [plant]
+//! kind = "linear"
+//! A = [[0.0, 1.0], [0.0, 0.0]]
+//! B = [[0.0], [1.0]]
+//! [reference]
+//! kind = "sines"
+//! amplitude = [0.5]
+//! omega = [1.0]
+//! [run]
+//! x0 = [0.1, 0.0]
+//! horizon = 0.2
+//! [controller]
+//! r = [1.0]
+//! initial_weights = { lqr = { q = [1.0, 1.0] } }
+//! [controller.cost]
+//! kind = "prescribed"
+//! rho = [{ kind = "exponential", rho_0 = 1.0, rho_inf = 0.1, l = 0.5 }, { kind = "exponential", rho_0 = 1.0, rho_inf = 0.1, l = 0.5 }]
+//! alpha = [1.0, 2.0]
+//! k = [1.0, 1.0]
+//! "#;
+//! let s = PlantScenario::load_str(text, "double-integrator.toml")?;
+//! let run = simulate(&s, |_: f64| {})?;
+//! assert_eq!(run.metrics["status"], "completed");
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+/// The shipped scenarios of plants other than the paper's arm (SPEC §16), embedded as the
+/// suites' are: `(name, file text)`. Each keeps its funnel over its horizon.
+pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 1] =
+    [("linear", include_str!("../../../scenarios/linear.toml"))];
+
+mod file;
+mod run;
+mod spec;
+mod sweep;
+
+pub use file::{
+    has_plant_kind, AnyBasisSpec, AnyPolicySpec, AnyReferenceSpec, AnyRunSpec, MonteCarlo,
+    OneOrMany, PlantScenario, PlantScenarioFile,
+};
+pub use run::{
+    basis, reference, run_built, run_plant, run_plant_scenario, simulate, AnyReference, PlantRun,
+    Problem,
+};
+pub use spec::{
+    built, fn_plant, read_table, register, BuiltPlant, DynPlant, LinearSpec, Manipulator2,
+    PlantSpec, SizeVisitor, SliceFn, SupportedSize, BUILTIN_KINDS, SUPPORTED_SIZES,
+};
+pub use sweep::{perturb, plan, sweep, PlannedPlantRun};
+
+#[cfg(test)]
+mod tests;
