@@ -73,6 +73,21 @@
 //! [`LinearSystem`] (`f = A x`, `g = B`) and [`LinearReference`] (`x_r(t) = expm(H t) x0`,
 //! `y = H x_r`).
 //!
+//! # Plant kinds (SPEC §16)
+//!
+//! Besides the paper's arm, each of these has a plain parameter struct (serde, `Default`,
+//! [`NamedParameters`] in the scenario files' addressing form) checked by `validate()` into
+//! the plant, and is [`LinearInParameters`] where the physics is:
+//!
+//! - [`Pendulum`] (`m l² θ̈ = u − b θ̇ − m g l sin θ`, state `[θ, θ̇]`), parameters `mass`,
+//!   `length`, `damping`, `g`;
+//! - [`PlanarArm<N, M>`] (`M` revolute links in a vertical plane, `N = 2 M`), parameters `g`
+//!   and `links.K.length`, `links.K.mass`, `links.K.com`, `links.K.inertia`,
+//!   `links.K.viscous`, `links.K.coulomb`; with two links and `g = 0` it is [`Manipulator`];
+//! - [`Attitude`] (a rigid body, 3-2-1 Euler angles and body rates, body torques), parameters
+//!   `inertia.1 … inertia.3`, `products.1 … products.3`;
+//! - [`LinearSystem`] (`A`, `B`), parameters `A.i.j`, `B.i.j` (row `i`, column `j`, from 1).
+//!
 //! # Sums of sinusoids
 //!
 //! [`SumOfSines`]: `q_rj(t) = Σ_k a_jk sin(ω_jk t + φ_jk)` per joint, `x_r = [q_r; q̇_r]`, in
@@ -84,18 +99,29 @@
 
 #![deny(clippy::float_cmp)]
 
+mod attitude;
 mod error;
 mod linear;
 mod manipulator;
+mod named;
 mod parameters;
+mod pendulum;
+mod planar_arm;
 mod reference;
 mod sines;
 mod system;
 
+pub use attitude::{Attitude, AttitudeParams, ATTITUDE_PARAMETER_NAMES};
 pub use error::{Error, Result};
 pub use linear::LinearSystem;
 pub use manipulator::{Manipulator, ManipulatorParams};
+pub use named::NamedParameters;
 pub use parameters::{LinearInParameters, MANIPULATOR_PARAMETER_NAMES};
+pub use pendulum::{Pendulum, PendulumParams, PENDULUM_PARAMETER_NAMES, PENDULUM_REGRESSION_NAMES};
+pub use planar_arm::{
+    Link, PlanarArm, PlanarArmParams, MAX_LINKS, PLANAR_ARM_LINK_PARAMETER_NAMES,
+    PLANAR_ARM_LINK_REGRESSION_NAMES,
+};
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
 pub use sines::{Sine, SumOfSines};
 pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};
