@@ -4,8 +4,9 @@
 //!
 //! - A **kind** is a [`PlantSpec`]: it names its parameters once
 //!   ([`PlantSpec::parameter_names`]), gives and replaces their values, and builds the plant.
-//!   Built in: `manipulator2` (the paper's arm) and `linear` (`A`, `B`); a user's Rust plant
-//!   is one [`register`] call away.
+//!   Built in: `manipulator2` (the paper's arm), `linear` (`A`, `B`), and the `dynamics` kinds
+//!   `pendulum`, `planar_arm` (1 to 4 links) and `attitude`; a user's Rust plant is one
+//!   [`register`] call away.
 //! - A **size** `(N, M)` is what the controller, critic and simulator are compiled for
 //!   ([`SUPPORTED_SIZES`]): the plant is behind a pointer ([`DynPlant`]), so every kind of one
 //!   size shares one copy of the loop, and [`BuiltPlant::visit_pair`] is the one point that
@@ -52,10 +53,13 @@
 
 /// The shipped scenarios of plants other than the paper's arm (SPEC §16), embedded as the
 /// suites' are: `(name, file text)`. Each keeps its funnel over its horizon.
-pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 1] =
-    [("linear", include_str!("../../../scenarios/linear.toml"))];
+pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 2] = [
+    ("linear", include_str!("../../../scenarios/linear.toml")),
+    ("pendulum", include_str!("../../../scenarios/pendulum.toml")),
+];
 
 mod file;
+mod kinds;
 mod run;
 mod spec;
 mod sweep;
@@ -64,6 +68,7 @@ pub use file::{
     has_plant_kind, AnyBasisSpec, AnyPolicySpec, AnyReferenceSpec, AnyRunSpec, MonteCarlo,
     OneOrMany, PlantScenario, PlantScenarioFile,
 };
+pub use kinds::{AttitudeKind, PendulumKind, PlanarArmKind, PLANAR_ARM_LINKS};
 pub use run::{
     basis, reference, run_built, run_plant, run_plant_scenario, simulate, AnyReference, PlantRun,
     Problem,

@@ -92,7 +92,13 @@ pub fn register<T: PlantSpec + DeserializeOwned>(kind: &str) -> Result<(), Strin
 }
 
 /// The plant kinds every build knows.
-pub const BUILTIN_KINDS: [&str; 2] = ["manipulator2", "linear"];
+pub const BUILTIN_KINDS: [&str; 5] = [
+    "manipulator2",
+    "linear",
+    "pendulum",
+    "planar_arm",
+    "attitude",
+];
 
 /// Reads a `[plant]` / `[model]` table: `kind` (default `manipulator2`) and that kind's keys.
 ///
@@ -113,6 +119,9 @@ pub fn read_table(mut table: toml::Table) -> Result<Box<dyn PlantSpec>, (String,
     match kind.as_str() {
         "manipulator2" => read_as::<Manipulator2>(table).map_err(err),
         "linear" => read_as::<LinearSpec>(table).map_err(err),
+        "pendulum" => read_as::<super::kinds::PendulumKind>(table).map_err(err),
+        "planar_arm" => read_as::<super::kinds::PlanarArmKind>(table).map_err(err),
+        "attitude" => read_as::<super::kinds::AttitudeKind>(table).map_err(err),
         other => {
             let reader = registry().read().ok().and_then(|m| m.get(other).copied());
             match reader {
@@ -587,7 +596,10 @@ mod tests {
         );
         let (key, e) = read_table(table("kind = \"satellite\"")).expect_err("unknown");
         assert_eq!(key, "kind");
-        assert!(e.contains("known kinds: manipulator2, linear"), "{e}");
+        assert!(
+            e.contains("known kinds: manipulator2, linear, pendulum"),
+            "{e}"
+        );
         let spec = read_table(table(
             "kind = \"linear\"\nA = [[0.0, 1.0], [0.0, 0.0]]\nB = [[1.0], [0.0]]",
         ))

@@ -1,0 +1,180 @@
+//! The `dynamics` kinds as scenario kinds: `pendulum`, `planar_arm` (1 to 4 links here) and
+//! `attitude`, their parameters named by `dynamics::NamedParameters` (one list, in dynamics).
+
+use control::Linearise;
+use dynamics::{AttitudeParams, ControlAffine, NamedParameters, PendulumParams, PlanarArmParams};
+use nalgebra::{SMatrix, SVector};
+
+use super::spec::{built, BuiltPlant, PlantSpec, SupportedSize};
+
+/// A `dynamics` plant linearised at the origin by central differences (the LQR start's
+/// linearisation; `control::Linearise` cannot be implemented here for a `dynamics` type).
+struct CentralDifference<P>(P);
+
+impl<P: ControlAffine<N, M>, const N: usize, const M: usize> ControlAffine<N, M>
+    for CentralDifference<P>
+{
+    fn f(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        self.0.f(x)
+    }
+    fn g(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, M> {
+        self.0.g(x)
+    }
+    fn xdot(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
+        self.0.xdot(x, u)
+    }
+    fn g_plus(&self, x: &SVector<f64, N>) -> dynamics::Result<SMatrix<f64, M, N>> {
+        self.0.g_plus(x)
+    }
+}
+
+impl<P: ControlAffine<N, M>, const N: usize, const M: usize> Linearise<N, M>
+    for CentralDifference<P>
+{
+}
+
+fn wrap<P, const N: usize, const M: usize>(p: P) -> Result<BuiltPlant, String>
+where
+    P: ControlAffine<N, M> + Send + Sync + 'static,
+    super::spec::DynPlant<N, M>: SupportedSize,
+{
+    built::<_, N, M>(CentralDifference(p))
+}
+
+fn table_of<T: serde::Serialize>(value: &T, kind: &str) -> toml::Table {
+    let mut t = toml::Table::try_from(value).unwrap_or_default();
+    t.insert("kind".into(), kind.into());
+    t
+}
+
+macro_rules! named_kind {
+    ($name:ident, $params:ty, $kind:literal, $second_order:expr, |$p:ident| $build:expr) => {
+        #[doc = concat!("`kind = \"", $kind, "\"`: [`dynamics::", stringify!($params), "`].")]
+        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+        #[serde(transparent)]
+        pub struct $name(pub $params);
+
+        impl PlantSpec for $name {
+            fn kind(&self) -> &'static str {
+                $kind
+            }
+            fn parameter_names(&self) -> Vec<String> {
+                self.0.parameter_names()
+            }
+            fn parameters(&self) -> Vec<f64> {
+                self.0.parameter_values()
+            }
+            fn with_parameters(&self, values: &[f64]) -> Result<Box<dyn PlantSpec>, String> {
+                let p = self
+                    .0
+                    .with_parameter_values(values)
+                    .map_err(|e| e.to_string())?;
+                let spec = $name(p);
+                spec.build()?;
+                Ok(Box::new(spec))
+            }
+            fn build(&self) -> Result<BuiltPlant, String> {
+                let $p = &self.0;
+                $build
+            }
+            fn to_table(&self) -> toml::Table {
+                table_of(&self.0, $kind)
+            }
+            fn second_order(&self) -> bool {
+                $second_order
+            }
+            fn clone_box(&self) -> Box<dyn PlantSpec> {
+                Box::new(self.clone())
+            }
+        }
+    };
+}
+
+named_kind!(PendulumKind, PendulumParams, "pendulum", true, |p| {
+    wrap::<_, 2, 1>(p.validate().map_err(|e| e.to_string())?)
+});
+
+named_kind!(AttitudeKind, AttitudeParams, "attitude", false, |p| {
+    wrap::<_, 6, 3>(p.validate().map_err(|e| e.to_string())?)
+});
+
+/// The number of links this build runs for `planar_arm` (its sizes are among
+/// [`super::SUPPORTED_SIZES`]).
+pub const PLANAR_ARM_LINKS: std::ops::RangeInclusive<usize> = 1..=4;
+
+named_kind!(PlanarArmKind, PlanarArmParams, "planar_arm", true, |p| {
+    let e = |e: dynamics::Error| e.to_string();
+    match p.links.len() {
+        1 => wrap::<_, 2, 1>(p.validate::<2, 1>().map_err(e)?),
+        2 => wrap::<_, 4, 2>(p.validate::<4, 2>().map_err(e)?),
+        3 => wrap::<_, 6, 3>(p.validate::<6, 3>().map_err(e)?),
+        4 => wrap::<_, 8, 4>(p.validate::<8, 4>().map_err(e)?),
+        n => Err(format!(
+            "a planar arm of {n} links: this build runs {} to {} links (the sizes of experiment::plant::SUPPORTED_SIZES)",
+            PLANAR_ARM_LINKS.start(),
+            PLANAR_ARM_LINKS.end()
+        )),
+    }
+});
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::read_table;
+
+    /// Each kind reads from its table, names its parameters as dynamics does, builds at its
+    /// size, and round-trips through its table.
+    #[test]
+    fn the_dynamics_kinds_read_name_and_build() {
+        let cases = [
+            ("kind = \"pendulum\"\nmass = 1.0\nlength = 0.5\ndamping = 0.1\ng = 9.81", (2, 1), "length"),
+            ("kind = \"attitude\"\ninertia = [0.12, 0.10, 0.08]", (6, 3), "inertia.2"),
+            (
+                "kind = \"planar_arm\"\ng = 9.81\nlinks = [{ length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }, { length = 0.4, mass = 0.8, com = 0.2, inertia = 0.01 }, { length = 0.3, mass = 0.5, com = 0.15, inertia = 0.005 }]",
+                (6, 3),
+                "links.2.mass",
+            ),
+        ];
+        for (text, size, name) in cases {
+            let spec = read_table(text.parse().expect("toml")).expect("reads");
+            assert_eq!(spec.build().expect("builds").size(), size, "{text}");
+            assert!(
+                spec.parameter_names().iter().any(|n| n == name),
+                "{:?}",
+                spec.parameter_names()
+            );
+            let again = read_table(spec.to_table()).expect("round trip");
+            assert_eq!(again.parameters(), spec.parameters());
+        }
+        let five = "kind = \"planar_arm\"\ng = 0.0\nlinks = [{ length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }, { length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }, { length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }, { length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }, { length = 0.5, mass = 1.0, com = 0.25, inertia = 0.02 }]";
+        let e = read_table(five.parse().expect("toml"))
+            .expect("reads")
+            .build()
+            .expect_err("5 links");
+        assert!(e.contains("1 to 4 links"), "{e}");
+    }
+
+    /// The wrapped plant is the dynamics plant, and its central-difference linearisation at
+    /// the origin agrees with the pendulum's analytic one.
+    #[test]
+    fn the_pendulum_kind_is_the_dynamics_pendulum() {
+        let params = PendulumParams {
+            mass: 0.8,
+            length: 0.6,
+            damping: 0.2,
+            g: 9.81,
+        };
+        let BuiltPlant::S2x1(p) = PendulumKind(params).build().expect("builds") else {
+            panic!("size");
+        };
+        let truth = params.validate().expect("valid");
+        let (x, u) = (
+            SVector::<f64, 2>::new(0.4, -0.3),
+            SVector::<f64, 1>::new(0.7),
+        );
+        assert!((p.xdot(&x, &u) - truth.xdot(&x, &u)).amax() < 1e-15);
+        let (a, b) = p.linearisation_at_origin().expect("linearises");
+        let (a0, b0) = truth.linearisation_at_rest();
+        assert!((a - a0).amax() < 1e-8 && (b - b0).amax() < 1e-8, "{a} {a0}");
+    }
+}
