@@ -53,9 +53,11 @@
 
 /// The shipped scenarios of plants other than the paper's arm (SPEC §16), embedded as the
 /// suites' are: `(name, file text)`. Each keeps its funnel over its horizon.
-pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 2] = [
+pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 4] = [
     ("linear", include_str!("../../../scenarios/linear.toml")),
     ("pendulum", include_str!("../../../scenarios/pendulum.toml")),
+    ("attitude", include_str!("../../../scenarios/attitude.toml")),
+    ("arm3", include_str!("../../../scenarios/arm3.toml")),
 ];
 
 mod file;
