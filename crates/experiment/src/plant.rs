@@ -21,31 +21,13 @@
 //! [`has_plant_kind`] tells the two apart.
 //!
 //! ```
-//! use experiment::plant::{PlantScenario, simulate};
+//! use experiment::plant::{simulate, PlantScenario, PlantSpec};
 //!
-//! let text = r#"
-//! name = "double-integrator"
-//! [plant]
-//! kind = "linear"
-//! A = [[0.0, 1.0], [0.0, 0.0]]
-//! B = [[0.0], [1.0]]
-//! [reference]
-//! kind = "sines"
-//! amplitude = [0.5]
-//! omega = [1.0]
-//! [run]
-//! x0 = [0.1, 0.0]
-//! horizon = 0.2
-//! [controller]
-//! r = [1.0]
-//! initial_weights = { lqr = { q = [1.0, 1.0] } }
-//! [controller.cost]
-//! kind = "prescribed"
-//! rho = [{ kind = "exponential", rho_0 = 1.0, rho_inf = 0.1, l = 0.5 }, { kind = "exponential", rho_0 = 1.0, rho_inf = 0.1, l = 0.5 }]
-//! alpha = [1.0, 2.0]
-//! k = [1.0, 1.0]
-//! "#;
-//! let s = PlantScenario::load_str(text, "double-integrator.toml")?;
+//! // The shipped mass-spring-damper (`[plant] kind = "linear"`), on a 1 s horizon.
+//! let text = experiment::scenario::builtin("linear").expect("shipped");
+//! let text = experiment::scenario::apply_sets(text, "linear.toml", &["run.horizon=1.0".into()])?;
+//! let s = PlantScenario::load_str(&text, "linear.toml")?;
+//! assert_eq!(s.plant.parameter_names()[2], "A.2.1");
 //! let run = simulate(&s, |_: f64| {})?;
 //! assert_eq!(run.metrics["status"], "completed");
 //! # Ok::<(), anyhow::Error>(())
