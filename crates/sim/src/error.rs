@@ -51,6 +51,13 @@ pub enum Error {
         /// What happened, naming the quantity and the setting.
         message: String,
     },
+    /// The run was stopped from outside ([`crate::interrupt::Interrupt`]) at simulated time
+    /// `time` (s); it has no result.
+    #[error("the run was interrupted at t = {time} s")]
+    Interrupted {
+        /// The simulated time reached (s).
+        time: f64,
+    },
     /// An error of the closed loop that is not a numerical outcome of the run.
     #[error(transparent)]
     Control(#[from] control::Error),

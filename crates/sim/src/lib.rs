@@ -22,6 +22,7 @@
 #![deny(clippy::float_cmp)]
 
 mod error;
+pub mod interrupt;
 mod io;
 pub mod known_answer;
 pub mod metrics;

@@ -659,6 +659,9 @@ where
     O: Observer,
 {
     let (n_steps, trace_every) = settings.validate()?;
+    if crate::interrupt::requested() {
+        return Err(Error::Interrupted { time: settings.t0 });
+    }
     if let Some(cc) = &settings.comparison_cost {
         if cc.r.len() != M {
             return Err(Error::DimensionMismatch {
@@ -747,6 +750,9 @@ where
             // With t0 = 0 (the default) these are i dt and (i + 1) dt bit for bit.
             let t = t0 + i as f64 * dt;
             let t1 = t0 + (i + 1) as f64 * dt;
+            if i % crate::interrupt::CHECK_EVERY == 0 && crate::interrupt::requested() {
+                return Err(Error::Interrupted { time: t });
+            }
             // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
             let h = dt;
             let reusable = pending.take();
