@@ -30,13 +30,24 @@ pub struct MemoryRun {
 /// # Errors
 /// Hard errors of the simulation (numerical events are outcomes in the metrics).
 pub fn run(s: &Scenario) -> Result<MemoryRun> {
+    let (pb, notes) = ProgressBar::collecting();
+    let mut r = run_with(s, &pb)?;
+    r.notes = notes.take();
+    Ok(r)
+}
+
+/// [`run`], reporting to `pb`: the simulated time (in tenths of a second, as the command
+/// line's bar) and the notes, which go to `pb` instead of [`MemoryRun::notes`] (left empty).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
     let start = Instant::now();
     let config = s.run_config()?;
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source()))?;
-    let (pb, notes) = ProgressBar::collecting();
-    let preflight = crate::scenario::basis_preflight_reported(s, &pb);
+    let preflight = crate::scenario::basis_preflight_reported(s, pb);
     let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
     let (run, mut metrics) = match cl {
         ScenarioLoop::Learned(mut cl) => simulate_loop(
@@ -48,7 +59,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
             config,
             devs,
             start,
-            &pb,
+            pb,
         )?,
         ScenarioLoop::Ppc(mut cl) => simulate_loop(
             s.name(),
@@ -59,7 +70,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
             config,
             devs,
             start,
-            &pb,
+            pb,
         )?,
         ScenarioLoop::Fixed(mut cl) => simulate_loop(
             s.name(),
@@ -70,7 +81,7 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
             config,
             devs,
             start,
-            &pb,
+            pb,
         )?,
         ScenarioLoop::Identified(mut cl) => {
             let (run, mut metrics) = simulate_loop(
@@ -82,17 +93,17 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
                 config,
                 devs,
                 start,
-                &pb,
+                pb,
             )?;
             crate::identification::add_summary(&cl.summary(), &mut metrics)?;
             (run, metrics)
         }
     };
-    crate::scenario::add_learning_checks(s, &mut metrics, preflight.as_ref(), &pb)?;
+    crate::scenario::add_learning_checks(s, &mut metrics, preflight.as_ref(), pb)?;
     Ok(MemoryRun {
         metrics,
         run,
-        notes: notes.take(),
+        notes: Vec::new(),
     })
 }
 
