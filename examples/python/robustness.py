@@ -20,6 +20,7 @@ loses the funnel at 27.6 s and 16.3 s, after this example's horizon.
 import argparse
 import os
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import matplotlib
@@ -32,6 +33,11 @@ import prescribed  # noqa: E402
 LEVELS = [0.0, 0.05, 0.1, 0.2, 0.3]
 CONTROLLERS = {"pp": "pp (learned, nominal model)", "pp-robust": "pp-robust (identified model)"}
 
+# Every run warns once with its checks' notes (much the same basis pre-flight findings for
+# every draw); the example collects them from Run.notes and prints a count per check instead.
+warnings.simplefilter("ignore", prescribed.PrescribedWarning)
+NOTES = {}  # (scenario, check) -> runs whose notes name it
+
 
 def kept_fraction(pool, scenario, level, draws, horizon, seed):
     planned = prescribed.plan(
@@ -41,6 +47,11 @@ def kept_fraction(pool, scenario, level, draws, horizon, seed):
         set={"run.horizon": horizon, "monte_carlo.scale": level / 0.2, "output.figures": False},
     )
     runs = list(pool.map(lambda p: prescribed.run(p["scenario"]), planned))
+    for r in runs:
+        # Each note reads "<run>: <check>: <finding>".
+        checks = {n[len(r.name) + 2 :].split(":")[0] for n in r.notes if n.startswith(f"{r.name}: ")}
+        for check in checks:
+            NOTES[scenario, check] = NOTES.get((scenario, check), 0) + 1
     rows = [prescribed.row(p, r) for p, r in zip(planned, runs)]
     return sum(r["keeps_funnel"] for r in rows) / len(rows)
 
@@ -79,6 +90,8 @@ def main():
     fig.tight_layout()
     fig.savefig(args.out)
     print(f"wrote {args.out} ({2 * len(LEVELS) * args.draws} runs, {wall:.1f} s wall)")
+    for (scenario, check), runs in NOTES.items():
+        print(f"{scenario}: notes of the {check} in {runs} runs (Run.notes has their texts)")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv as _csv
 import io as _io
 import json as _json
+import operator as _operator
 import os as _os
 import warnings as _warnings
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
@@ -38,6 +39,7 @@ __all__ = [
     "Error",
     "PrescribedWarning",
     "Run",
+    "Scenario",
     "ScenarioError",
     "care",
     "gather",
@@ -47,6 +49,7 @@ __all__ = [
     "run",
     "scenarios",
     "solve_care",
+    "suites",
     "sweep",
 ]
 
@@ -55,15 +58,39 @@ __version__ = "0.1.0"
 
 
 class PrescribedWarning(UserWarning):
-    """A note of a run that is a result, not an error: the basis pre-flight's findings (a rank
-    short of the basis, an LQR value outside its span, …), which ``cargo xtask run`` prints on
-    stderr. Each is also in the run's metrics (``metrics["basis_preflight"]["warnings"]``);
-    silence them with ``warnings.simplefilter("ignore", prescribed.PrescribedWarning)``."""
+    """The notes of a run that are results, not errors: the basis pre-flight's findings (a
+    rank short of the basis, an LQR value outside its span, …) and the learning checks' (a
+    final policy that loses the funnel), which ``cargo xtask run`` prints on stderr. A call
+    gives at most one warning, a short list of them; the full texts are in
+    :attr:`Run.notes` (and ``metrics["basis_preflight"]["warnings"]``). Silence them with
+    ``warnings.simplefilter("ignore", prescribed.PrescribedWarning)``."""
 
 
-def _warn(notes: Sequence[str]) -> None:
-    for note in notes:
-        _warnings.warn(note, PrescribedWarning, stacklevel=3)
+#: The length at which a note is cut in the warning (the full text is in ``Run.notes``).
+_NOTE_CHARS = 160
+
+
+def _short(note: str, what: str = "") -> str:
+    first = " ".join(note.split())
+    if what and first.startswith(f"{what}: "):
+        first = first[len(what) + 2 :]
+    return first if len(first) <= _NOTE_CHARS else first[: _NOTE_CHARS - 1].rstrip() + "…"
+
+
+def _label(source: str) -> str:
+    """A scenario argument as a warning names it (TOML text by its first line)."""
+    first = source.strip().splitlines()[0] if source.strip() else source
+    return first if len(first) <= 60 and "\n" not in source else "a scenario text"
+
+
+def _warn(what: str, notes: Sequence[str], stacklevel: int = 3) -> None:
+    """One warning for all the notes of a call (none without notes)."""
+    if not notes:
+        return
+    count = f"{len(notes)} note" + ("s" if len(notes) > 1 else "")
+    lines = [f"{what}: {count} of the run's checks (full text: Run.notes):"]
+    lines += [f"  - {_short(n, what)}" for n in notes]
+    _warnings.warn("\n".join(lines), PrescribedWarning, stacklevel=stacklevel)
 
 
 # Trace columns that count things (stored in int64 arrays); every other column is float64.
@@ -92,13 +119,25 @@ class Run:
             (the funnel's ρ_i(t)), ``u1, u2`` [N·m], ``theta`` (the running cost; NaN where the
             file has an empty field: undefined outside the funnel), ``w1 … wN`` (critic
             weights), ``buffer_stored``, ``buffer_rank`` (int64), ``sigma_min``.
+        alpha: the funnel's ``alpha_i`` (the bound on ``|e_i|`` is ``alpha_i rho_i(t)``, the
+            one ``max_funnel_ratio`` is measured by); empty for a run without a trace.
+        notes: the full texts of the run's notes (the pre-flight's and the learning checks'
+            findings), which the call summarised in one :class:`PrescribedWarning`.
     """
 
-    __slots__ = ("metrics", "trace")
+    __slots__ = ("metrics", "trace", "alpha", "notes")
 
-    def __init__(self, metrics: Dict[str, Any], trace: Dict[str, _np.ndarray]):
+    def __init__(
+        self,
+        metrics: Dict[str, Any],
+        trace: Dict[str, _np.ndarray],
+        alpha: Sequence[float] = (),
+        notes: Sequence[str] = (),
+    ):
         self.metrics = metrics
         self.trace = trace
+        self.alpha = [float(a) for a in alpha]
+        self.notes = list(notes)
 
     @property
     def name(self) -> str:
@@ -111,14 +150,26 @@ class Run:
         or ``control_undefined``."""
         return self.metrics["status"]
 
+    @property
+    def bounds(self) -> Dict[str, _np.ndarray]:
+        """The funnel's bounds ``bound_i = alpha_i rho_i(t)`` on ``|e_i|`` at the trace's
+        times, keyed ``bound1 …`` (what ``max_funnel_ratio`` divides ``|e_i|`` by)."""
+        return {
+            f"bound{i}": a * self.trace[f"rho{i}"]
+            for i, a in enumerate(self.alpha, start=1)
+            if f"rho{i}" in self.trace
+        }
+
     def to_pandas(self):
-        """The trace as a ``pandas.DataFrame`` (one column per ``trace.csv`` column; needs
-        pandas: ``pip install pandas``)."""
+        """The trace as a ``pandas.DataFrame`` indexed by ``t`` [s]: one column per
+        ``trace.csv`` column, then the bounds ``bound1 …`` (``alpha_i rho_i(t)``, see
+        :attr:`bounds`). Needs pandas (``pip install pandas``)."""
         try:
             import pandas
         except ImportError as e:  # pragma: no cover - depends on the environment
             raise ImportError("Run.to_pandas() needs pandas: pip install pandas") from e
-        return pandas.DataFrame(self.trace)
+        frame = pandas.DataFrame({**self.trace, **self.bounds})
+        return frame.set_index("t") if "t" in frame else frame
 
     def __repr__(self) -> str:
         m = self.metrics
@@ -128,13 +179,54 @@ class Run:
         )
 
 
-def _check_set(set: Optional[Mapping[str, SetValue]]) -> Optional[Mapping[str, SetValue]]:
+def _plain(key: str, v: Any) -> Any:
+    """A value of ``set`` with numpy's types made Python's: a numpy scalar or 0-d array is its
+    number, an n-d array its nested list (what ``--set`` takes)."""
+    if isinstance(v, _np.ndarray):
+        if v.dtype.kind not in "biuf":
+            raise TypeError(
+                f"set: `{key}`: a numpy array must hold real numbers or bools, not {v.dtype}"
+            )
+        return v.item() if v.ndim == 0 else v.tolist()
+    if isinstance(v, _np.generic):
+        if not isinstance(v, (_np.bool_, _np.integer, _np.floating)):
+            raise TypeError(f"set: `{key}`: a numpy value must be real, not {type(v).__name__}")
+        return v.item()
+    if isinstance(v, Mapping):
+        return {k: _plain(f"{key}.{k}", x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(f"{key}.{i}", x) for i, x in enumerate(v, start=1)]
+    return v
+
+
+def _whole(name: str, value: Any, lo: int, hi: int) -> int:
+    """An integer argument, refused with its name when it is not one or out of range."""
+    if isinstance(value, bool) or not hasattr(type(value), "__index__"):
+        raise TypeError(f"{name} must be a whole number, not {type(value).__name__} ({value!r})")
+    i = _operator.index(value)
+    if not lo <= i <= hi:
+        raise ValueError(f"{name} must be in {lo}..={hi}, got {i}")
+    return i
+
+
+_U64 = 2**64 - 1
+
+
+def _check_progress(progress: Any) -> Any:
+    if progress is not None and not callable(progress):
+        raise TypeError(
+            f"progress must be a callable progress(fraction, value), not {type(progress).__name__}"
+        )
+    return progress
+
+
+def _check_set(set: Optional[Mapping[str, SetValue]]) -> Optional[Dict[str, Any]]:
     if set is not None and not isinstance(set, Mapping):
         raise TypeError(
             "set must be a dict of dotted keys to values, e.g. {'controller.law.k_c': 5}, "
             f"not {type(set).__name__}"
         )
-    return None if set is None else dict(set)
+    return None if set is None else {k: _plain(str(k), v) for k, v in set.items()}
 
 
 def _scenario_arg(scenario: ScenarioLike) -> str:
@@ -142,32 +234,163 @@ def _scenario_arg(scenario: ScenarioLike) -> str:
         return _os.fspath(scenario)
     if not isinstance(scenario, str):
         raise TypeError(
-            "scenario must be an embedded name ('pp'), a path or TOML text, "
+            "scenario must be an embedded name ('pp'), a path, TOML text or a Scenario, "
             f"not {type(scenario).__name__}"
         )
     return scenario
 
 
+def _source(
+    scenario: Union[ScenarioLike, "Scenario"], set: Optional[Mapping[str, SetValue]]
+) -> Tuple[str, Optional[Dict[str, Any]]]:
+    """The native arguments of a scenario and ``set``: a :class:`Scenario`'s own overrides
+    come first, ``set``'s after them."""
+    extra = _check_set(set)
+    if isinstance(scenario, Scenario):
+        merged = dict(scenario._sets)
+        for k, v in (extra or {}).items():
+            merged.pop(k, None)
+            merged[k] = v
+        return scenario._source, (merged or None)
+    return _scenario_arg(scenario), extra
+
+
+class Scenario:
+    """A scenario as a value: read and checked once, changed by dotted keys, written back as
+    TOML, run by :func:`run`, :func:`sweep` and :func:`plan` (or :meth:`run`).
+
+        >>> s = prescribed.Scenario.load("pp").replace(**{"run.horizon": 20.0})
+        >>> s.set("controller.law.k_c", 5)["controller.law.k_c"]
+        5.0
+        >>> r = s.run()
+
+    Every change is checked at once (a bad key or value raises :class:`ScenarioError` naming
+    it). Values are those of ``set`` (numbers, bools, strings, lists, dicts; numpy scalars and
+    arrays too).
+    """
+
+    __slots__ = ("_source", "_sets", "_name", "_text", "_json")
+
+    def __init__(self, scenario: ScenarioLike, set: Optional[Mapping[str, SetValue]] = None):
+        self._source = _scenario_arg(scenario)
+        self._sets: Dict[str, Any] = _check_set(set) or {}
+        self._check()
+
+    def _check(self) -> None:
+        self._name, self._text, self._json = _native.load(self._source, self._sets or None)
+
+    @classmethod
+    def load(cls, scenario: ScenarioLike, set: Optional[Mapping[str, SetValue]] = None) -> "Scenario":
+        """The scenario ``scenario`` names: an embedded name (:func:`scenarios`), a path to a
+        ``.toml`` file or TOML text, with ``set``'s overrides applied.
+
+        Raises:
+            ScenarioError: it cannot be read, or it (or an override) is invalid.
+        """
+        return cls(scenario, set)
+
+    @property
+    def name(self) -> str:
+        """The run's name (its output folder, ``suite`` of the metrics)."""
+        return self._name
+
+    @property
+    def overrides(self) -> Dict[str, Any]:
+        """The dotted keys set on the loaded scenario, in order."""
+        return dict(self._sets)
+
+    def replace(self, settings: Optional[Mapping[str, SetValue]] = None, /, **kw: SetValue) -> "Scenario":
+        """A new scenario with these keys set (``replace({"run.horizon": 20.0})`` or
+        ``replace(**{"run.horizon": 20.0})``); this one is unchanged."""
+        new = Scenario.__new__(Scenario)
+        new._source = self._source
+        merged = dict(self._sets)
+        for k, v in (_check_set({**(settings or {}), **kw}) or {}).items():
+            merged.pop(k, None)
+            merged[k] = v
+        new._sets = merged
+        new._check()
+        return new
+
+    def set(self, key: str, value: SetValue) -> "Scenario":
+        """Sets one dotted key in place (checked at once) and returns this scenario."""
+        changed = self.replace({key: value})
+        self._sets, self._name, self._text, self._json = (
+            changed._sets,
+            changed._name,
+            changed._text,
+            changed._json,
+        )
+        return self
+
+    def to_toml(self) -> str:
+        """The scenario file's text with the overrides applied (each listed in its
+        ``[deviations]``): ``prescribed.run(text)`` and ``cargo xtask run FILE`` run it."""
+        return self._text
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The whole scenario, every default filled in, as nested dicts."""
+        return _json.loads(self._json)
+
+    def __getitem__(self, key: str) -> Any:
+        """The value at a dotted key (array elements 1-based: ``"run.x0.1"``)."""
+        v: Any = self.to_dict()
+        for part in key.split("."):
+            if isinstance(v, dict) and part in v:
+                v = v[part]
+            elif isinstance(v, list) and part.isdigit() and 1 <= int(part) <= len(v):
+                v = v[int(part) - 1]
+            else:
+                raise KeyError(key)
+        return v
+
+    def run(self, out: Optional[PathLike] = None, progress: Optional[Any] = None) -> "Run":
+        """:func:`run` of this scenario."""
+        return run(self, out=out, progress=progress)
+
+    def __reduce__(self):
+        return (Scenario, (self._source, self._sets or None))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Scenario) and self._text == other._text
+
+    def __hash__(self) -> int:
+        return hash(self._text)
+
+    def __repr__(self) -> str:
+        sets = f", {len(self._sets)} overrides" if self._sets else ""
+        return f"Scenario({self._name!r}{sets})"
+
+
 def run(
-    scenario: ScenarioLike,
+    scenario: Union[ScenarioLike, Scenario],
     set: Optional[Mapping[str, SetValue]] = None,
     out: Optional[PathLike] = None,
+    progress: Optional[Any] = None,
 ) -> Run:
     """Run one scenario; the same computation as ``cargo xtask run SCENARIO --set KEY=VALUE…``.
 
     Args:
         scenario: an embedded name (see :func:`scenarios`: ``"pp"``, ``"otcp"``,
-            ``"pp-robust"``, …), a path to a ``.toml`` file, or the TOML text itself (any
-            string with a line break or ``=``).
+            ``"pp-robust"``, …), a path to a ``.toml`` file, the TOML text itself (any
+            string with a line break or ``=``), a :class:`Scenario`, or the name of a
+            reproduction suite that is no scenario file (:func:`suites`:
+            ``"baseline-lqr"``, ``"baseline-ctpd"``, ``"baseline-feedforward"``,
+            ``"baseline-optimal"``, ``"known-lqr"``, ``"robustness"``), run as ``cargo
+            xtask reproduce --suite NAME`` runs it (no ``set``).
         set: overrides, a dict of dotted keys to values, as ``--set`` takes them:
             ``{"controller.law.k_c": 5, "run.horizon": 20.0}`` (``run.horizon`` and
             ``run.dt`` in s; array elements 1-based: ``"controller.cost.alpha.1": 0.15``).
-            Values are numbers, bools, strings, lists or dicts; NaN and infinities are refused.
+            Values are numbers, bools, strings, lists or dicts, numpy scalars and arrays;
+            NaN and infinities are refused.
         out: when given, the run's files (``metrics.json``, ``trace.csv``, and
             ``identification.csv`` for an identified run) are written to ``out/<name>/`` exactly
             as ``cargo xtask run --out OUT`` writes them, without figures (the package draws
             none: ``cargo xtask run`` does); without it nothing is written.
-
+        progress: a callable ``progress(fraction, t)``, called on the calling thread as the
+            simulated time ``t`` [s] advances (``fraction`` = ``t`` / horizon, in [0, 1]; a
+            last call with 1.0 when the run is done). An exception it raises stops the run
+            and propagates (nothing is written).
     Returns:
         a :class:`Run` with ``metrics`` (the ``metrics.json`` dict) and ``trace`` (numpy arrays
         keyed by ``trace.csv``'s columns). A run that loses its funnel or diverges is a
@@ -177,22 +400,30 @@ def run(
         ScenarioError: the scenario or an override is invalid (``.key``, ``.line`` say where).
         Error: I/O errors, a folder in use, a hard failure of the simulation.
         TypeError: ``set`` is not a dict, or a value of an unsupported type.
+        KeyboardInterrupt: Ctrl-C: the run stops within a few milliseconds of computation
+            and nothing is written (``out`` untouched). Every run of the process that is
+            computing at that moment (in other threads too) stops with it.
 
     Warns:
-        PrescribedWarning: once per note of the run (the basis pre-flight's findings), instead
-        of printing them.
+        PrescribedWarning: one warning listing the run's notes (the basis pre-flight's and
+        the learning checks' findings; full texts in :attr:`Run.notes`), instead of
+        printing them.
 
-    The GIL is released while the run computes.
+    The GIL is released while the run computes (on a thread of its own; the calling thread
+    waits for it, watching for Ctrl-C).
     """
-    set = _check_set(set)
+    source, sets = _source(scenario, set)
     out_arg = None if out is None else _os.fspath(out)
-    metrics, header, columns, notes = _native.run(_scenario_arg(scenario), set, out_arg)
-    _warn(notes)
+    metrics, header, columns, notes, alpha = _native.run(
+        source, sets, out_arg, _check_progress(progress)
+    )
+    m = _json.loads(metrics)
+    _warn(str(m.get("suite", source)), notes)
     trace = {
         name: (col.astype(_np.int64) if name in _COUNT_COLUMNS else col)
         for name, col in zip(header, columns)
     }
-    return Run(_json.loads(metrics), trace)
+    return Run(m, trace, alpha, notes)
 
 
 def _vary_specs(vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]]) -> List[str]:
@@ -258,11 +489,12 @@ def _rows(csv_text: str) -> List[Dict[str, Any]]:
 
 
 def sweep(
-    scenario: ScenarioLike,
+    scenario: Union[ScenarioLike, Scenario],
     vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]] = None,
     monte_carlo: Optional[int] = None,
     seed: int = 1,
     set: Optional[Mapping[str, SetValue]] = None,
+    progress: Optional[Any] = None,
 ) -> List[Dict[str, Any]]:
     """Run a sweep in memory; the rows of ``sweep.csv`` of ``cargo xtask sweep`` (nothing is
     written).
@@ -277,6 +509,8 @@ def sweep(
             true plant's parameters and ``x0``; the model stays nominal).
         seed: seed of the draws (run i has its own stream derived from ``seed`` and i).
         set: fixed overrides for every run, as for :func:`run`.
+        progress: a callable ``progress(fraction, runs_done)``, called on the calling thread
+            as runs finish; an exception it raises stops the sweep and propagates.
 
     Returns:
         one dict per run, keyed by ``sweep.csv``'s columns: ``run``, ``seed``, the varied keys,
@@ -286,17 +520,32 @@ def sweep(
         ``comparison_cost_integral``, ``wall_time_s`` [s]; ``None`` where the file has an
         empty field.
 
+    Raises:
+        ScenarioError, Error: as :func:`run`. ValueError, TypeError: ``monte_carlo`` or
+            ``seed`` is not a whole number >= 0 (the message names it).
+        KeyboardInterrupt: Ctrl-C stops every run of the sweep within milliseconds.
+
+    Warns:
+        PrescribedWarning: one warning listing the runs' notes (each text once).
+
     Runs go in parallel on rayon's pool (``RAYON_NUM_THREADS``), with the GIL released.
     """
+    source, sets = _source(scenario, set)
+    mc = None if monte_carlo is None else _whole("monte_carlo", monte_carlo, 0, _U64)
     text, notes = _native.sweep(
-        _scenario_arg(scenario), _vary_specs(vary), monte_carlo, seed, _check_set(set)
+        source,
+        _vary_specs(vary),
+        mc,
+        _whole("seed", seed, 0, _U64),
+        sets,
+        _check_progress(progress),
     )
-    _warn(notes)
+    _warn(f"sweep of {_label(source)}", notes)
     return _rows(text)
 
 
 def plan(
-    scenario: ScenarioLike,
+    scenario: Union[ScenarioLike, Scenario],
     vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]] = None,
     monte_carlo: Optional[int] = None,
     seed: int = 1,
@@ -310,9 +559,9 @@ def plan(
     ``scenario`` (the run's complete TOML text, which :func:`run` takes). :func:`row` turns an
     entry and its :class:`Run` into the run's ``sweep.csv`` row.
     """
-    planned = _native.plan(
-        _scenario_arg(scenario), _vary_specs(vary), monte_carlo, seed, _check_set(set)
-    )
+    source, sets = _source(scenario, set)
+    mc = None if monte_carlo is None else _whole("monte_carlo", monte_carlo, 0, _U64)
+    planned = _native.plan(source, _vary_specs(vary), mc, _whole("seed", seed, 0, _U64), sets)
     return [
         {"run": r, "seed": s, "name": n, "varied": v, "drawn": d, "scenario": t}
         for (r, s, n, v, d, t) in planned
@@ -372,6 +621,13 @@ def gather(
 def scenarios() -> List[str]:
     """The names of the embedded scenarios (the reproduction suites that are scenario files)."""
     return list(_native.scenarios())
+
+
+def suites() -> List[str]:
+    """The names of every reproduction suite (``cargo xtask reproduce --suite NAME``), in
+    report order: the embedded scenarios among them and those that are code
+    (``baseline-lqr``, ``baseline-ctpd``, …); :func:`run` runs each by name."""
+    return list(_native.suites())
 
 
 def _matrix(name: str, m: Any) -> _np.ndarray:

@@ -1,15 +1,23 @@
 """Type stubs of the native module ``prescribed._native`` (Rust, PyO3). The documented API is
 ``prescribed`` itself; these are its building blocks."""
 
-from typing import Any, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import numpy.typing as npt
 
 def run(
-    scenario: str, set: Optional[Mapping[str, Any]] = None, out: Optional[str] = None
-) -> Tuple[str, List[str], List[npt.NDArray[np.float64]], List[str]]:
-    """(metrics JSON text, trace.csv column names, columns, notes)."""
+    scenario: str,
+    set: Optional[Mapping[str, Any]] = None,
+    out: Optional[str] = None,
+    progress: Optional[Callable[[float, float], Any]] = None,
+) -> Tuple[str, List[str], List[npt.NDArray[np.float64]], List[str], List[float]]:
+    """(metrics JSON text, trace.csv column names, columns, notes, the funnel's alpha)."""
+
+def load(scenario: str, set: Optional[Mapping[str, Any]] = None) -> Tuple[str, str, str]:
+    """(name, TOML text with the overrides applied, the scenario as JSON text)."""
+
+def suites() -> List[str]: ...
 
 def sweep(
     scenario: str,
@@ -17,6 +25,7 @@ def sweep(
     monte_carlo: Optional[int] = None,
     seed: int = 1,
     set: Optional[Mapping[str, Any]] = None,
+    progress: Optional[Callable[[float, float], Any]] = None,
 ) -> Tuple[str, List[str]]:
     """(the sweep.csv text, notes)."""
 

@@ -2,6 +2,11 @@
 //! that Python threads run scenarios on every core; errors become `prescribed.ScenarioError`
 //! (with `key` and `line`) or `prescribed.Error`, never a panic across the boundary.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::Duration;
+
+use experiment::progress::{Notes, Progress, ProgressBar};
 use experiment::scenario::ScenarioError;
 use nalgebra::DMatrix;
 use numpy::ndarray::Array2;
@@ -182,21 +187,158 @@ fn sizes_of(header: &str) -> (usize, usize, usize) {
     (count("x"), count("u"), count("w"))
 }
 
-type RunOut = (String, Vec<String>, Vec<Vec<f64>>, Vec<String>);
+/// What a supervised computation reports: its progress (a position out of a length, in the
+/// units of [`Progress::set_position`]) and its notes, read by the calling thread.
+#[derive(Default)]
+struct Watch {
+    notes: Notes,
+    position: AtomicU64,
+    length: AtomicU64,
+}
 
-/// The metrics (JSON text), the trace columns and the notes of a run. Without `out`, computed in memory
-/// ([`experiment::memory::run`]); with `out`, by `cargo xtask run --out OUT`'s own function, which
-/// writes `OUT/<name>/` (the trace's columns are then those of the written `trace.csv`).
-fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Result<RunOut> {
-    let s = experiment::memory::load(scenario, sets)?;
-    let (metrics, sizes, rows, notes) = match out {
+/// A [`Progress`] that records into a shared [`Watch`].
+struct Watched(Arc<Watch>);
+
+impl Progress for Watched {
+    fn set_length(&self, len: u64) {
+        self.0.length.store(len, Ordering::Relaxed);
+    }
+    fn set_position(&self, pos: u64) {
+        self.0.position.store(pos, Ordering::Relaxed);
+    }
+    fn inc(&self, delta: u64) {
+        self.0.position.fetch_add(delta, Ordering::Relaxed);
+    }
+    fn note(&self, message: &str) {
+        Progress::note(&self.0.notes, message);
+    }
+}
+
+/// How often the calling thread looks at Python's signals and reports progress.
+const POLL: Duration = Duration::from_millis(20);
+
+/// Runs `work` on a thread of its own while the calling thread, every [`POLL`], checks
+/// Python's signals (Ctrl-C) and calls `progress(fraction, position / scale)` when the
+/// position moved. When a signal handler or the callback raises, every simulation of the
+/// process is told to stop ([`sim::interrupt::Interrupt`]), `work` is waited for (it ends at
+/// its next check, so nothing it would have written is written), and that exception is
+/// raised. Returns `work`'s value and the notes it reported.
+fn supervise<'py, T: Send>(
+    py: Python<'py>,
+    progress: Option<&Bound<'py, PyAny>>,
+    scale: f64,
+    work: impl FnOnce(&ProgressBar) -> anyhow::Result<T> + Send,
+) -> PyResult<(T, Vec<String>)> {
+    let watch = Arc::new(Watch::default());
+    let pb = ProgressBar::new(Watched(watch.clone()));
+    let progress = progress.filter(|p| !p.is_none());
+    let (result, raised) = std::thread::scope(|scope| {
+        let (tx, mut rx) = mpsc::channel::<()>();
+        let worker = scope.spawn(move || {
+            let r = work(&pb);
+            drop(tx);
+            r
+        });
+        let mut raised: Option<PyErr> = None;
+        let mut hold: Option<sim::interrupt::Interrupt> = None;
+        let mut reported = u64::MAX;
+        loop {
+            // The sender is dropped when the work ends (also when it panics).
+            let (waited, back) = py.detach(move || (rx.recv_timeout(POLL), rx));
+            rx = back;
+            if !matches!(waited, Err(mpsc::RecvTimeoutError::Timeout)) {
+                break;
+            }
+            if raised.is_some() {
+                continue;
+            }
+            let step = py.check_signals().and_then(|()| match progress {
+                Some(cb) => {
+                    let pos = watch.position.load(Ordering::Relaxed);
+                    if pos == reported {
+                        return Ok(());
+                    }
+                    reported = pos;
+                    report(cb, &watch, scale)
+                }
+                None => Ok(()),
+            });
+            if let Err(e) = step {
+                raised = Some(e);
+                hold = Some(sim::interrupt::Interrupt::hold());
+            }
+        }
+        let result = worker.join();
+        drop(hold);
+        (result, raised)
+    });
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    // A signal that came as the work ended is raised, not lost.
+    py.check_signals()?;
+    let value = match result {
+        Ok(r) => r.map_err(|e| to_py(py, &e))?,
+        Err(_) => return Err(raise(py, "Error", ("the computation panicked",))),
+    };
+    if let Some(cb) = progress {
+        let len = watch.length.load(Ordering::Relaxed);
+        watch.position.store(len, Ordering::Relaxed);
+        report(cb, &watch, scale)?;
+    }
+    Ok((value, watch.notes.take()))
+}
+
+/// `cb(fraction, position / scale)`, the fraction in `[0, 1]` (0 while the length is unknown).
+#[allow(clippy::cast_precision_loss)]
+fn report(cb: &Bound<'_, PyAny>, watch: &Watch, scale: f64) -> PyResult<()> {
+    let pos = watch.position.load(Ordering::Relaxed);
+    let len = watch.length.load(Ordering::Relaxed);
+    let fraction = if len == 0 {
+        0.0
+    } else {
+        (pos as f64 / len as f64).clamp(0.0, 1.0)
+    };
+    cb.call1((fraction, pos as f64 / scale)).map(|_| ())
+}
+
+/// The metrics, the trace rows, the bound's `alpha` and the trace's `(states, inputs,
+/// parameters)` of a run (`None`: those of its first row).
+type Finished = (
+    serde_json::Value,
+    Vec<sim::TraceRow>,
+    Vec<f64>,
+    Option<(usize, usize, usize)>,
+);
+
+/// The `alpha` of a scenario's metrics funnel (the bound is `alpha_i rho_i(t)`).
+fn funnel_alpha(s: &experiment::scenario::Scenario) -> Vec<f64> {
+    s.sim_settings()
+        .metrics_funnel
+        .as_ref()
+        .map(|f| f.alpha().to_vec())
+        .unwrap_or_default()
+}
+
+/// A scenario run: in memory ([`experiment::memory::run_with`]) without `out`; with `out`,
+/// by `cargo xtask run --out OUT`'s own function, which writes `OUT/<name>/`.
+fn run_scenario(
+    s: &experiment::scenario::Scenario,
+    out: Option<&str>,
+    pb: &ProgressBar,
+) -> anyhow::Result<Finished> {
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    pb.set_length((s.sim_settings().horizon * 10.0).round() as u64);
+    let alpha = funnel_alpha(s);
+    Ok(match out {
         None => {
-            let r = experiment::memory::run(&s)?;
-            (r.metrics, r.run.sizes, r.run.trace, r.notes)
+            let r = experiment::memory::run_with(s, pb)?;
+            (r.metrics, r.run.trace, alpha, Some(r.run.sizes))
         }
         Some(out) => {
             let out = std::path::Path::new(out);
-            let (o, notes) = experiment::memory::run_to(&s, out)?;
+            let o = experiment::reproduce::run_scenario(s, out, pb)?;
+            // The columns of the written `trace.csv`.
             let file = out.join(&o.name).join("trace.csv");
             let text = std::fs::read_to_string(&file)?;
             let header = text.lines().next().unwrap_or_default().to_string();
@@ -204,35 +346,147 @@ fn run_native(scenario: &str, sets: &[String], out: Option<&str>) -> anyhow::Res
             if sim::trace_header(sizes.0, sizes.1, sizes.2) != header {
                 anyhow::bail!("{}: unexpected header `{header}`", file.display());
             }
-            (o.metrics, sizes, o.trace, notes)
+            (o.metrics, o.trace, alpha, Some(sizes))
         }
-    };
-    let (header, cols) = columns(sizes, &rows);
-    Ok((serde_json::to_string(&metrics)?, header, cols, notes))
+    })
 }
 
-/// Runs a scenario (embedded name, path or TOML text) with `KEY=VALUE` overrides; returns
-/// `(metrics JSON, column names, columns, notes)`; writes files only when `out` is given.
+/// A reproduction suite that is not a scenario file (`baseline-lqr`, `known-lqr`, …), run by
+/// `cargo xtask reproduce --suite NAME`'s own function with its defaults, into `out`, or into
+/// a private temporary folder removed afterwards when `out` is not given.
+fn run_suite(name: &'static str, out: Option<&str>, pb: &ProgressBar) -> anyhow::Result<Finished> {
+    let temporary = out.is_none();
+    let folder = match out {
+        Some(o) => std::path::PathBuf::from(o),
+        None => std::env::temp_dir().join(format!(
+            "prescribed-suite-{}-{name}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        )),
+    };
+    let args = experiment::reproduce::Args {
+        out: folder.clone(),
+        suites: vec![name.to_string()],
+        dt: None,
+        recorder: None,
+        swap_search: None,
+        robustness_draws: 100,
+        robustness_controllers: Vec::new(),
+        robustness_seed: 1,
+        check: false,
+    };
+    pb.set_length(1000);
+    let result = experiment::reproduce::run_one(name, &args, pb).and_then(|o| {
+        let mut metrics = o.metrics;
+        // A study's result is its summary.
+        let summary = folder.join(name).join("summary.json");
+        if let (Some(obj), Ok(text)) = (metrics.as_object_mut(), std::fs::read_to_string(summary)) {
+            obj.insert("summary".into(), serde_json::from_str(&text)?);
+        }
+        Ok((metrics, o.trace))
+    });
+    if temporary {
+        let _ = std::fs::remove_dir_all(&folder);
+    }
+    let (metrics, trace) = result?;
+    let alpha = if trace.is_empty() {
+        Vec::new()
+    } else {
+        experiment::reproduce::pp_alpha()
+    };
+    Ok((metrics, trace, alpha, None))
+}
+
+/// The reproduction suite `scenario` names when it is one that no scenario file holds.
+fn code_suite(scenario: &str) -> Option<&'static str> {
+    if experiment::scenario::builtin(scenario).is_some() {
+        return None;
+    }
+    experiment::reproduce::SUITES
+        .iter()
+        .copied()
+        .find(|n| *n == scenario)
+}
+
+/// Runs a scenario (embedded name, path or TOML text) or a reproduction suite by name, with
+/// `KEY=VALUE` overrides; returns `(metrics JSON, column names, columns, notes, alpha)`;
+/// writes files only when `out` is given. Ctrl-C raises `KeyboardInterrupt` (nothing is
+/// written); `progress(fraction, t)` is called as the simulated time `t` (s) advances.
 #[pyfunction]
-#[pyo3(signature = (scenario, set=None, out=None))]
+#[pyo3(signature = (scenario, set=None, out=None, progress=None))]
 #[allow(clippy::type_complexity)]
 fn run<'py>(
     py: Python<'py>,
     scenario: &str,
     set: Option<&Bound<'py, PyAny>>,
     out: Option<&str>,
+    progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(
     String,
     Vec<String>,
     Vec<Bound<'py, PyArray1<f64>>>,
     Vec<String>,
+    Vec<f64>,
 )> {
     let sets = sets(py, set)?;
-    let (metrics, header, cols, notes) = py
-        .detach(|| run_native(scenario, &sets, out))
-        .map_err(|e| to_py(py, &e))?;
+    let suite = code_suite(scenario);
+    if suite.is_some() && !sets.is_empty() {
+        return Err(raise(
+            py,
+            "Error",
+            (format!(
+                "`{scenario}` is a reproduction suite, not a scenario file: it takes no `set` (run it as it is, or start from a scenario: {})",
+                scenarios().join(", ")
+            ),),
+        ));
+    }
+    let ((metrics, rows, alpha, sizes), notes) = supervise(py, progress, 10.0, |pb| match suite {
+        Some(name) => run_suite(name, out, pb),
+        None => {
+            let s = experiment::memory::load(scenario, &sets)?;
+            run_scenario(&s, out, pb)
+        }
+    })?;
+    let sizes = sizes
+        .or_else(|| rows.first().map(|r| (r.x.len(), r.u.len(), r.w.len())))
+        .unwrap_or((0, 0, 0));
+    let (header, cols) = columns(sizes, &rows);
+    let metrics = serde_json::to_string(&metrics).map_err(|e| to_py(py, &e.into()))?;
     let arrays = cols.into_iter().map(|c| c.into_pyarray(py)).collect();
-    Ok((metrics, header, arrays, notes))
+    Ok((metrics, header, arrays, notes, alpha))
+}
+
+/// A scenario checked with its overrides: `(name, text with the overrides applied, the
+/// scenario as JSON)`.
+#[pyfunction]
+#[pyo3(signature = (scenario, set=None))]
+fn load(
+    py: Python<'_>,
+    scenario: &str,
+    set: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(String, String, String)> {
+    let sets = sets(py, set)?;
+    let compute = || -> anyhow::Result<(String, String, String)> {
+        let (text, file) = if scenario.contains(['\n', '=']) {
+            (scenario.to_string(), "<text>".to_string())
+        } else {
+            experiment::scenario::scenario_text(scenario)?
+        };
+        let (edited, s) = experiment::scenario::load_with_sets(&text, &file, &sets)?;
+        Ok((
+            s.name().to_string(),
+            edited,
+            serde_json::to_string(s.file())?,
+        ))
+    };
+    compute().map_err(|e| to_py(py, &e))
+}
+
+/// The names of the reproduction suites (`cargo xtask reproduce --suite NAME`), in report
+/// order.
+#[pyfunction]
+fn suites() -> Vec<&'static str> {
+    experiment::reproduce::SUITES.to_vec()
 }
 
 fn sweep_args(
@@ -255,20 +509,30 @@ fn sweep_args(
 }
 
 /// The `sweep.csv` text of a sweep (`vary` as `KEY=SPEC` strings), run in memory on rayon's
-/// pool, and its notes.
+/// pool, and its notes. Ctrl-C raises `KeyboardInterrupt`; `progress(fraction, runs done)`
+/// is called as runs finish.
 #[pyfunction]
-#[pyo3(signature = (scenario, vary, monte_carlo=None, seed=1, set=None))]
-fn sweep(
-    py: Python<'_>,
+#[pyo3(signature = (scenario, vary, monte_carlo=None, seed=1, set=None, progress=None))]
+fn sweep<'py>(
+    py: Python<'py>,
     scenario: &str,
     vary: Vec<String>,
     monte_carlo: Option<usize>,
     seed: u64,
-    set: Option<&Bound<'_, PyAny>>,
+    set: Option<&Bound<'py, PyAny>>,
+    progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(String, Vec<String>)> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
-    py.detach(|| experiment::memory::sweep_csv(&args))
-        .map_err(|e| to_py(py, &e))
+    supervise(py, progress, 1.0, |pb| {
+        let (checking, notes) = ProgressBar::collecting();
+        let prepared = experiment::sweep::prepare(&args, &checking)?;
+        for n in notes.take() {
+            pb.note(&n);
+        }
+        pb.set_length(prepared.runs.len() as u64);
+        let results = experiment::sweep::run_all(&prepared.runs, pb)?;
+        Ok(experiment::sweep::csv(&results))
+    })
 }
 
 type Planned = (
@@ -443,6 +707,11 @@ fn care<'py>(
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // NumPy's C API is fetched now, at import: fetched lazily, at the first array a run
+    // returns, it ran Python code that a pending Ctrl-C interrupted, and rust-numpy panicked.
+    let _ = PyArray1::<f64>::zeros(m.py(), 0, false);
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(suites, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(plan, m)?)?;

@@ -76,11 +76,15 @@ def test_to_pandas_and_pickle():
     r = prescribed.run("pp", set={"run.horizon": 0.5})
     df = r.to_pandas()
     assert isinstance(df, pd.DataFrame)
-    assert list(df.columns) == list(r.trace)
+    # Indexed by t, the trace's other columns, then the bounds alpha_i rho_i.
+    assert df.index.name == "t"
+    assert np.array_equal(df.index.to_numpy(), r.trace["t"])
+    assert list(df.columns) == [c for c in r.trace if c != "t"] + ["bound1", "bound2", "bound3", "bound4"]
     assert len(df) == len(r.trace["t"]) == 51
     assert df["buffer_rank"].dtype == np.int64
     back = pickle.loads(pickle.dumps(r))
     assert back.metrics == r.metrics
+    assert back.alpha == r.alpha and back.notes == r.notes
     assert all(np.array_equal(back.trace[k], r.trace[k], equal_nan=True) for k in r.trace)
 
 
@@ -99,3 +103,19 @@ def test_gil_is_released_during_a_run():
     # With the GIL held for the whole run this loop would get only the interpreter's switch
     # interval slices (at most a few hundred iterations); released, it spins freely.
     assert ticks > 100_000, ticks
+
+
+def test_the_bounds_are_what_the_funnel_ratio_is_measured_by():
+    """bound_i = alpha_i rho_i(t): |e_i| / bound_i over the trace (every 10 ms) reaches the
+    metrics' max_funnel_ratio (over every 1 ms step) from below, and alpha is the cost's."""
+    pytest.importorskip("pandas")
+    for name in ("pp", "otcp"):
+        r = prescribed.run(name, set={"run.horizon": 5.0})
+        df = r.to_pandas()
+        measured = r.metrics["max_funnel_ratio"]
+        for i in range(1, 5):
+            ratio = (df[f"e{i}"].abs() / df[f"bound{i}"]).max()
+            assert ratio <= measured[i - 1] * (1 + 1e-12)
+            assert ratio >= 0.98 * measured[i - 1], (name, i, ratio, measured[i - 1])
+    pp = prescribed.run("pp", set={"run.horizon": 0.1})
+    assert pp.alpha == pp.metrics["config"]["controller"]["cost"]["alpha"]

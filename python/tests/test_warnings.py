@@ -1,4 +1,5 @@
-"""The notes of a run (the basis pre-flight's findings) reach Python as warnings, not stderr."""
+"""The notes of a run (the basis pre-flight's and the learning checks' findings) reach Python
+as one warning per call, not on stderr; their full texts are in `Run.notes`."""
 
 import warnings
 
@@ -7,15 +8,20 @@ import pytest
 import prescribed
 
 
-def test_the_basis_preflight_notes_are_warnings_not_stderr(capfd):
+def test_a_learning_run_gives_one_warning_listing_its_notes(capfd):
     with pytest.warns(prescribed.PrescribedWarning) as record:
         r = prescribed.run("pp", set={"run.horizon": 0.5})
     texts = [str(w.message) for w in record if w.category is prescribed.PrescribedWarning]
     found = r.metrics["basis_preflight"]["warnings"]
     assert found, "the pp suite's basis pre-flight has findings"
-    # One warning per finding, each naming the run, none printed.
-    assert len(texts) == len(found)
-    assert all(t == f"pp: basis pre-flight: {w}" for t, w in zip(texts, found))
+    assert len(texts) == 1, texts
+    # The full texts, each naming the run.
+    assert r.notes[: len(found)] == [f"pp: basis pre-flight: {w}" for w in found]
+    # The warning: a header naming the run and the count, then one short line per note.
+    lines = texts[0].splitlines()
+    assert lines[0].startswith(f"pp: {len(r.notes)} note")
+    assert len(lines) == 1 + len(r.notes)
+    assert all(len(line) <= 4 + 160 for line in lines[1:])
     assert "basis pre-flight" not in capfd.readouterr().err
 
 
@@ -25,6 +31,14 @@ def test_the_warnings_can_be_silenced():
         warnings.simplefilter("ignore", prescribed.PrescribedWarning)
         r = prescribed.run("pp", set={"run.horizon": 0.5})
     assert r.metrics["status"] == "completed"
+
+
+def test_a_sweep_warns_once():
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always", prescribed.PrescribedWarning)
+        rows = prescribed.sweep("pp", monte_carlo=3, set={"run.horizon": 0.5})
+    assert len(rows) == 3
+    assert len([w for w in record if w.category is prescribed.PrescribedWarning]) <= 1
 
 
 def test_a_sweep_without_notes_warns_nothing():
