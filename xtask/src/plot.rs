@@ -211,6 +211,9 @@ pub struct YAxis {
     pub offset: f64,
     /// Decimals of a tick label in fixed notation (`None`: [`axis_label`]'s default).
     pub decimals: Option<usize>,
+    /// The drawn span: a tick within `1e-9` of it from zero is labelled `0` (a tick computed
+    /// as `-1.11e-16` is zero).
+    pub span: f64,
 }
 
 impl YAxis {
@@ -223,6 +226,7 @@ impl YAxis {
             return Self {
                 offset: 0.0,
                 decimals: None,
+                span: 0.0,
             };
         }
         // Ticks are about a tenth of the span apart: enough decimals for that step.
@@ -235,6 +239,7 @@ impl YAxis {
             return Self {
                 offset,
                 decimals: Some(decimals(step).min(15)),
+                span,
             };
         }
         let d = decimals(step);
@@ -243,6 +248,7 @@ impl YAxis {
         Self {
             offset: 0.0,
             decimals: (d > 6 && (1e-4..1e6).contains(&mag)).then_some(d.min(15)),
+            span,
         }
     }
 
@@ -259,6 +265,7 @@ impl YAxis {
     /// The tick label of `v` (a value already relative to the offset).
     #[must_use]
     pub fn label(&self, v: f64) -> String {
+        let v = if v.abs() <= 1e-9 * self.span { 0.0 } else { v };
         match self.decimals {
             None => axis_label(v),
             Some(d) if d <= 9 => {
@@ -783,6 +790,8 @@ mod tests {
             assert_eq!(axis.offset != 0.0, axis.describe("p1") != "p1");
         }
         assert!(YAxis::of(-1.0, 1.0).offset == 0.0);
+        // A tick at zero computed with round-off prints as zero.
+        assert_eq!(YAxis::of(-0.5, 0.5).label(-1.11e-16), "0");
         assert!(YAxis::of(0.196_001_9, 0.196_002_1).offset != 0.0);
     }
 

@@ -3,6 +3,7 @@
 //! takes a step; with the hold dropped, runs complete. (A binary of its own: a hold is
 //! process-wide and would stop the other tests' runs.)
 
+#[path = "it/support/mod.rs"]
 mod support;
 
 use nalgebra::Vector1;
