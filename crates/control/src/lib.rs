@@ -31,6 +31,12 @@
 //! reports what the basis and `W0` can do on the problem (identifiable rank, representability of
 //! the LQR value, admissibility of the initial policy; SPEC §12).
 //!
+//! # What an engineer would pick instead
+//!
+//! [`Nmpc`] (module [`nmpc`]): receding-horizon NMPC of the same cost on the model, by the
+//! yardstick's iLQR, warm-started; [`CbfFiltered`] (module [`cbf`]): a fixed policy behind a
+//! CBF-QP safety filter of the error funnel (high-order CBF for the position errors, Clarabel).
+//!
 //! # The yardstick
 //!
 //! [`optimal`] computes the optimum of a problem's running cost from a start by iterative LQR
@@ -42,12 +48,14 @@
 pub mod adaptive;
 pub mod baselines;
 pub mod basis_check;
+pub mod cbf;
 mod controller;
 mod cost;
 mod error;
 pub mod guard;
 pub mod identification;
 pub mod initial;
+pub mod nmpc;
 pub mod optimal;
 mod ppc;
 mod preflight;
@@ -57,6 +65,7 @@ mod settings;
 pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Identified};
 pub use baselines::{ComputedTorquePd, FeedforwardOnly};
 pub use basis_check::{basis_preflight, BasisPreflight, BasisPreflightSettings};
+pub use cbf::{CbfFiltered, CbfSettings, CbfSummary, Filtered};
 pub use controller::{
     BufferStatus, Control, ControlLaw, Controller, Diagnostics, Fixed, IterationReport,
     ManipulatorController, StageRates, DIAGNOSTICS_PERIOD, PROJECTION_SPAN,
@@ -66,6 +75,7 @@ pub use error::{Error, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::{Linearise, LqrProjection};
+pub use nmpc::{Applied, Nmpc, NmpcSettings, NmpcSummary};
 pub use optimal::{
     OptimalControl, OptimalReplay, OptimalSettings, OptimalSolution, Rollout, Termination,
 };

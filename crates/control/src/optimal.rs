@@ -256,9 +256,13 @@ pub struct OptimalControl<'p, S, R, const N: usize, const M: usize, const D: usi
     problem: &'p TrackingProblem<S, R, N, M, D>,
     settings: OptimalSettings,
     intervals: usize,
-    /// `x_r` and `nu` at the half sub-step times `i h / 2`, `i = 0 … 2 K s`.
+    /// `x_r` and `nu` at the half sub-step times `t0 + i h / 2`, `i = 0 … 2 K s`.
     x_r: Vec<SVector<f64, N>>,
     nu: Vec<SVector<f64, M>>,
+    /// Start time of the horizon (s): interval `k` is `[t0 + k dt_mesh, t0 + (k + 1) dt_mesh)`.
+    t0: f64,
+    /// Terminal weight `P_f` of the end cost `e(t0 + T)ᵀ P_f e(t0 + T)` (`None`: no end cost).
+    terminal: Option<SMatrix<f64, N, N>>,
 }
 
 impl<'p, S, R, const N: usize, const M: usize, const D: usize> OptimalControl<'p, S, R, N, M, D>
@@ -277,13 +281,47 @@ where
         problem: &'p TrackingProblem<S, R, N, M, D>,
         settings: OptimalSettings,
     ) -> Result<Self> {
+        Self::new_at(problem, settings, 0.0, None)
+    }
+
+    /// The solver of the problem over `[t0, t0 + T]` (a receding horizon starts at the current
+    /// time) with the end cost `e(t0 + T)ᵀ P_f e(t0 + T)` when `terminal = Some(P_f)` (e.g. an
+    /// LQR value, so that a short horizon sees what follows it). `J` then includes the end
+    /// cost, and so do its gradient and the backward pass (`V_x = 2 P_f e`, `V_xx = 2 P_f` at
+    /// the end).
+    ///
+    /// # Errors
+    /// As [`OptimalControl::new`]; [`Error::InvalidSetting`] for a negative or non-finite
+    /// `t0` (`optimal.t0`) or a non-finite or non-symmetric `P_f` (`optimal.terminal`).
+    pub fn new_at(
+        problem: &'p TrackingProblem<S, R, N, M, D>,
+        settings: OptimalSettings,
+        t0: f64,
+        terminal: Option<SMatrix<f64, N, N>>,
+    ) -> Result<Self> {
+        if !(t0.is_finite() && t0 >= 0.0) {
+            return Err(invalid("optimal.t0", t0, "must be finite and >= 0 (s)"));
+        }
+        if let Some(p) = &terminal {
+            if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+                return Err(invalid("optimal.terminal", *v, "must be finite"));
+            }
+            let asym = (p - p.transpose()).abs().max();
+            if asym > 1e-9 * p.abs().max().max(1.0) {
+                return Err(invalid(
+                    "optimal.terminal",
+                    asym,
+                    "must be symmetric (largest |P - Pᵀ| entry given)",
+                ));
+            }
+        }
         let intervals = settings.validate()?;
         let points = 2 * intervals * settings.substeps + 1;
         let half = settings.mesh_dt / (2 * settings.substeps) as f64;
         let mut x_r = Vec::with_capacity(points);
         let mut nu = Vec::with_capacity(points);
         for i in 0..points {
-            let t = i as f64 * half;
+            let t = t0 + i as f64 * half;
             let xr = problem.reference().x_r(t);
             if let Some(i0) = xr.iter().position(|v| !v.is_finite()) {
                 return Err(Error::NonFinite {
@@ -309,6 +347,8 @@ where
             intervals,
             x_r,
             nu,
+            t0,
+            terminal,
         })
     }
 
@@ -328,7 +368,7 @@ where
     #[must_use]
     pub fn times(&self) -> Vec<f64> {
         (0..=self.intervals)
-            .map(|k| k as f64 * self.settings.mesh_dt)
+            .map(|k| self.t0 + k as f64 * self.settings.mesh_dt)
             .collect()
     }
 
@@ -338,7 +378,23 @@ where
 
     /// Time of the half sub-step index `i`.
     fn time(&self, i: usize) -> f64 {
-        i as f64 * self.h() * 0.5
+        self.t0 + i as f64 * self.h() * 0.5
+    }
+
+    /// The end cost at the last mesh state and its gradient and Hessian in `x` (zero without
+    /// a terminal weight).
+    fn terminal_terms(
+        &self,
+        x_end: &SVector<f64, N>,
+    ) -> (f64, SVector<f64, N>, SMatrix<f64, N, N>) {
+        match &self.terminal {
+            None => (0.0, SVector::zeros(), SMatrix::zeros()),
+            Some(p) => {
+                let e = x_end - self.x_r[self.x_r.len() - 1];
+                let pe = p * e;
+                (e.dot(&pe), pe * 2.0, p * 2.0)
+            }
+        }
     }
 
     fn rhs(&self, x: &SVector<f64, N>, mu: &SVector<f64, M>, i: usize) -> SVector<f64, N> {
@@ -411,7 +467,7 @@ where
                 return Err(Error::NonFinite {
                     what: "control".into(),
                     index: i0 + 1,
-                    time: k as f64 * self.settings.mesh_dt,
+                    time: self.t0 + k as f64 * self.settings.mesh_dt,
                 });
             }
         }
@@ -439,6 +495,7 @@ where
             cost += l;
             states.push(next);
         }
+        cost += self.terminal_terms(&states[self.intervals]).0;
         Ok(Rollout {
             states,
             controls: controls.to_vec(),
@@ -473,7 +530,7 @@ where
         self.check_state(&x, 0)?;
         let mut controls = Vec::with_capacity(self.intervals);
         for k in 0..self.intervals {
-            let t = k as f64 * self.settings.mesh_dt;
+            let t = self.t0 + k as f64 * self.settings.mesh_dt;
             policy.before_step(t, &x, &w)?;
             let mu = policy.control(t, &x, &w)?.mu;
             controls.push(mu);
@@ -489,7 +546,7 @@ where
             Some(i0) => Err(Error::NonFinite {
                 what: "control".into(),
                 index: i0 + 1,
-                time: k as f64 * self.settings.mesh_dt,
+                time: self.t0 + k as f64 * self.settings.mesh_dt,
             }),
         }
     }
@@ -594,15 +651,20 @@ where
     ) -> Result<(f64, Vec<SVector<f64, M>>)> {
         let roll = self.rollout(x0, controls)?;
         let locals = self.locals(&roll)?;
-        Ok((roll.cost, adjoint_gradient(&locals)))
+        let end = self.terminal_terms(&roll.states[self.intervals]).1;
+        Ok((roll.cost, adjoint_gradient(&locals, end)))
     }
 
     /// The backward pass with regularisation `lambda`; `None` when a `Q_uu` is not positive
     /// definite.
-    fn backward(&self, locals: &[Local<N, M>], lambda: f64) -> Option<Backward<N, M>> {
+    fn backward(
+        &self,
+        locals: &[Local<N, M>],
+        x_end: &SVector<f64, N>,
+        lambda: f64,
+    ) -> Option<Backward<N, M>> {
         let k_total = locals.len();
-        let mut vx = SVector::<f64, N>::zeros();
-        let mut vxx = SMatrix::<f64, N, N>::zeros();
+        let (_, mut vx, mut vxx) = self.terminal_terms(x_end);
         let mut kff = vec![SVector::<f64, M>::zeros(); k_total];
         let mut gains = vec![SMatrix::<f64, M, N>::zeros(); k_total];
         let (mut d1, mut d2) = (0.0, 0.0);
@@ -659,11 +721,12 @@ where
             controls.push(mu);
             states.push(next);
         }
+        cost += self.terminal_terms(&states[self.intervals]).0;
         if !cost.is_finite() {
             return Err(Error::NonFinite {
                 what: "cost".into(),
                 index: 0,
-                time: self.settings.horizon,
+                time: self.t0 + self.settings.horizon,
             });
         }
         Ok(Rollout {
@@ -673,8 +736,8 @@ where
         })
     }
 
-    fn gradient_norm(&self, locals: &[Local<N, M>]) -> f64 {
-        let g = adjoint_gradient(locals);
+    fn gradient_norm(&self, locals: &[Local<N, M>], x_end: &SVector<f64, N>) -> f64 {
+        let g = adjoint_gradient(locals, self.terminal_terms(x_end).1);
         (g.iter().map(|v| v.norm_squared()).sum::<f64>() / self.settings.mesh_dt).sqrt()
     }
 
@@ -692,7 +755,7 @@ where
         let mut roll = self.rollout(x0, initial)?;
         let mut history = vec![roll.cost];
         let mut locals = self.locals(&roll)?;
-        let initial_gradient_norm = self.gradient_norm(&locals);
+        let initial_gradient_norm = self.gradient_norm(&locals, &roll.states[self.intervals]);
         let mut lambda = 0.0_f64;
         let mut factor = 1.0_f64;
         let mut iterations = 0;
@@ -701,7 +764,7 @@ where
         let termination = loop {
             // Backward pass, regularised until every Q_uu is positive definite.
             let bw = loop {
-                if let Some(bw) = self.backward(&locals, lambda) {
+                if let Some(bw) = self.backward(&locals, &roll.states[self.intervals], lambda) {
                     break Some(bw);
                 }
                 factor = (factor * LAMBDA_FACTOR).max(LAMBDA_FACTOR);
@@ -760,7 +823,7 @@ where
                 }
             }
         };
-        let gradient_norm = self.gradient_norm(&locals);
+        let gradient_norm = self.gradient_norm(&locals, &roll.states[self.intervals]);
         Ok(OptimalSolution {
             cost: roll.cost,
             times: self.times(),
@@ -778,12 +841,13 @@ where
     }
 }
 
-/// `∂J/∂mu_k` from the local models: `λ_K = 0`, `g_k = l_u + Bᵀ λ_{k+1}`, `λ_k = l_x + Aᵀ
-/// λ_{k+1}`.
+/// `∂J/∂mu_k` from the local models: `λ_K` = the end cost's gradient (0 without one), `g_k =
+/// l_u + Bᵀ λ_{k+1}`, `λ_k = l_x + Aᵀ λ_{k+1}`.
 fn adjoint_gradient<const N: usize, const M: usize>(
     locals: &[Local<N, M>],
+    end: SVector<f64, N>,
 ) -> Vec<SVector<f64, M>> {
-    let mut lam = SVector::<f64, N>::zeros();
+    let mut lam = end;
     let mut g = vec![SVector::<f64, M>::zeros(); locals.len()];
     for (k, l) in locals.iter().enumerate().rev() {
         g[k] = l.lu + l.b.transpose() * lam;
