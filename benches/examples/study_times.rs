@@ -49,6 +49,11 @@ fn main() {
                     ScenarioLoop::Identified(mut cl) => sim::simulate(&truth, &mut cl, &x0, s, ()),
                     ScenarioLoop::Ppc(mut cl) => sim::simulate(&truth, &mut cl, &x0, s, ()),
                     ScenarioLoop::Fixed(mut cl) => sim::simulate(&truth, &mut cl, &x0, s, ()),
+                    ScenarioLoop::Nmpc(mut cl) => sim::simulate(&truth, &mut cl, &x0, s, ()),
+                    ScenarioLoop::NmpcIdentified(mut cl) => {
+                        sim::simulate(&truth, &mut cl, &x0, s, ())
+                    }
+                    ScenarioLoop::Cbf(mut cl) => sim::simulate(&truth, &mut cl, &x0, s, ()),
                 }
                 .expect("simulates");
                 run_s += thread_cpu_seconds() - c1;

@@ -273,7 +273,7 @@ pub fn configurations_table(
 }
 
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 10] = [
+pub const COMPARED: [(&str, &str); 12] = [
     ("pp", "learned, PP cost (working)"),
     ("otcp", "learned, quadratic cost (working)"),
     ("baseline-lqr", "fixed projected-LQR critic"),
@@ -283,6 +283,14 @@ pub const COMPARED: [(&str, &str); 10] = [
     ),
     ("baseline-ctpd", "computed torque + PD"),
     ("baseline-ppc", "model-free PPC (no model)"),
+    (
+        "baseline-nmpc",
+        "NMPC of the PP cost on the model (iLQR, 0.5 s horizon, 25 ms steps)",
+    ),
+    (
+        "baseline-cbf",
+        "fixed LQR-PP critic behind a CBF-QP filter of the funnel",
+    ),
     ("baseline-feedforward", "u = nu (W0 = 0)"),
     (
         "baseline-optimal",
@@ -291,6 +299,79 @@ pub const COMPARED: [(&str, &str); 10] = [
     ("pp-paper", "learned, PP cost (literal)"),
     ("otcp-paper", "learned, quadratic cost (literal)"),
 ];
+
+/// Wall time per simulated step (µs) of a run: `wall_time_s` over `t_end_s / dt` (every
+/// suite's whole closed loop, the integrator included; the controller's own time is what the
+/// benches measure).
+fn per_step_us(m: &Value) -> Option<f64> {
+    let wall = num(m, "wall_time_s")?;
+    let t = num(m, "t_end_s")?;
+    let dt = m
+        .get("config")?
+        .get("run")
+        .and_then(|r| num(r, "dt"))
+        .unwrap_or(1e-3);
+    (t > 0.0).then(|| 1e6 * wall / (t / dt))
+}
+
+/// The NMPC's solve statistics and the CBF filter's interventions (metrics `nmpc`, `cbf`),
+/// with the compute per step of every compared controller.
+#[must_use]
+pub fn alternatives(metrics: &BTreeMap<String, Value>) -> Option<String> {
+    let nmpc = metrics.get("baseline-nmpc").and_then(|m| m.get("nmpc"));
+    let cbf = metrics.get("baseline-cbf").and_then(|m| m.get("cbf"));
+    if nmpc.is_none() && cbf.is_none() {
+        return None;
+    }
+    let mut out = String::new();
+    let us = |v: Option<f64>| v.map_or_else(|| "n/a".into(), |x| sig(1e6 * x));
+    if let Some(n) = nmpc {
+        let _ = writeln!(
+            out,
+            "`baseline-nmpc` solves the horizon problem of the PP cost on the model every `step` from the measured state (the iLQR of `control::optimal`, warm-started from the shifted plan, at most `max_iterations`); a failed solve applies the shifted plan, or the LQR law without one (never a zero input).\n\n| samples | solve time median / p99 / max [µs] | iterations mean / max | not converged | failures | applied shifted plan / LQR law | cold starts |\n|---|---|---|---|---|---|---|\n| {} | {} / {} / {} | {} / {} | {} | {} | {} / {} | {} |\n",
+            fmt_opt(num(n, "samples"), ""),
+            us(num(n, "solve_time_median_s")),
+            us(num(n, "solve_time_p99_s")),
+            us(num(n, "solve_time_max_s")),
+            fmt_opt(num(n, "iterations_mean"), ""),
+            fmt_opt(num(n, "iterations_max"), ""),
+            fmt_opt(num(n, "not_converged"), ""),
+            fmt_opt(num(n, "failures"), ""),
+            fmt_opt(num(n, "applied_shifted_plan"), ""),
+            fmt_opt(num(n, "applied_lqr"), ""),
+            fmt_opt(num(n, "cold_starts"), ""),
+        );
+    }
+    if let Some(c) = cbf {
+        let _ = writeln!(
+            out,
+            "`baseline-cbf` filters the fixed LQR-PP policy by the QP `min (u − u_nom)ᵀR(u − u_nom)` under the high-order CBF conditions of the funnel (Clarabel; statistics at every step start, QPs at every evaluation).\n\n| steps | interventions (fraction) | max / mean correction \\|u − u_nom\\| [N·m] | QPs solved | infeasible (relaxed QP applied) | nominal applied (solver failed) | smallest barrier margin |\n|---|---|---|---|---|---|---|\n| {} | {} ({}) | {} / {} | {} | {} | {} | {} |\n",
+            fmt_opt(num(c, "steps"), ""),
+            fmt_opt(num(c, "interventions"), ""),
+            fmt_opt(num(c, "intervention_fraction"), ""),
+            fmt_opt(num(c, "max_correction"), ""),
+            fmt_opt(num(c, "mean_correction"), ""),
+            fmt_opt(num(c, "qp_solves"), ""),
+            fmt_opt(num(c, "infeasible"), ""),
+            fmt_opt(num(c, "applied_nominal"), ""),
+            fmt_opt(num(c, "min_margin"), ""),
+        );
+    }
+    let _ = writeln!(
+        out,
+        "Compute per simulated step (the suite's wall time over its steps, the integrator and the true plant included; under the reproduction's parallel load):\n\n| controller | µs per step |\n|---|---|"
+    );
+    for (name, _) in COMPARED {
+        if let Some(m) = metrics.get(name) {
+            let _ = writeln!(
+                out,
+                "| `{name}` | {} |",
+                per_step_us(m).map_or_else(|| "n/a".into(), sig)
+            );
+        }
+    }
+    Some(out)
+}
 
 fn ranking_cost(m: &Value) -> Option<f64> {
     num(m, "comparison_cost_integral")
@@ -489,6 +570,12 @@ pub fn render(
     }
     if let Some(c) = comparison(metrics) {
         let _ = writeln!(out, "\n## Comparison with baselines\n\n{c}");
+    }
+    if let Some(c) = alternatives(metrics) {
+        let _ = writeln!(
+            out,
+            "\n## What an engineer would pick instead: NMPC and a CBF safety filter\n\n{c}"
+        );
     }
     if let Some(t) = configurations_table(metrics, tried) {
         let _ = writeln!(out, "\n## Tried learning configurations (issue 11)\n\n{t}");

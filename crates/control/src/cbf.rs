@@ -310,6 +310,11 @@ where
         &self.nominal
     }
 
+    /// The nominal policy, mutably (its [`ControlLaw::control`] takes `&mut self`).
+    pub fn nominal_mut(&mut self) -> &mut C {
+        &mut self.nominal
+    }
+
     /// The tracking problem of the filter (model, reference, funnel).
     pub fn problem(&self) -> &TrackingProblem<S, R, N, M, D> {
         &self.problem

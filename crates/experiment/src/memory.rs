@@ -72,6 +72,52 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
             start,
             &pb,
         )?,
+        ScenarioLoop::Nmpc(mut cl) => {
+            let (run, mut metrics) = simulate_loop(
+                s.name(),
+                s.plant(),
+                &mut cl,
+                &x0,
+                settings,
+                config,
+                devs,
+                start,
+                &pb,
+            )?;
+            metrics["nmpc"] = serde_json::to_value(cl.summary())?;
+            (run, metrics)
+        }
+        ScenarioLoop::NmpcIdentified(mut cl) => {
+            let (run, mut metrics) = simulate_loop(
+                s.name(),
+                s.plant(),
+                &mut cl,
+                &x0,
+                settings,
+                config,
+                devs,
+                start,
+                &pb,
+            )?;
+            crate::identification::add_summary(&cl.summary(), &mut metrics)?;
+            metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
+            (run, metrics)
+        }
+        ScenarioLoop::Cbf(mut cl) => {
+            let (run, mut metrics) = simulate_loop(
+                s.name(),
+                s.plant(),
+                &mut cl,
+                &x0,
+                settings,
+                config,
+                devs,
+                start,
+                &pb,
+            )?;
+            metrics["cbf"] = serde_json::to_value(cl.summary())?;
+            (run, metrics)
+        }
         ScenarioLoop::Identified(mut cl) => {
             let (run, mut metrics) = simulate_loop(
                 s.name(),

@@ -20,7 +20,7 @@ pub use crate::runs::SuiteOutput;
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 15] = [
+pub const SUITES: [&str; 17] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
@@ -33,6 +33,8 @@ pub const SUITES: [&str; 15] = [
     "baseline-lqr-pp",
     "baseline-ctpd",
     "baseline-ppc",
+    "baseline-nmpc",
+    "baseline-cbf",
     "baseline-optimal",
     "known-lqr",
     "robustness",
@@ -633,7 +635,9 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
             )
         }
         // A scenario file (embedded), the path of `cargo xtask run`.
-        "baseline-ppc" | "baseline-lqr-pp" => run_manipulator_suite(name, args, pb),
+        "baseline-ppc" | "baseline-lqr-pp" | "baseline-nmpc" | "baseline-cbf" => {
+            run_manipulator_suite(name, args, pb)
+        }
         other => bail!("unknown baseline `{other}`"),
     }
 }
@@ -728,6 +732,56 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         ScenarioLoop::Fixed(mut cl) => {
             run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
         }
+        ScenarioLoop::Nmpc(mut cl) => run_in_harness_with(
+            s,
+            &mut cl,
+            config,
+            start,
+            out,
+            figures,
+            pb,
+            |cl, metrics| {
+                metrics["nmpc"] = serde_json::to_value(cl.summary())?;
+                checks(metrics)
+            },
+        ),
+        ScenarioLoop::Cbf(mut cl) => run_in_harness_with(
+            s,
+            &mut cl,
+            config,
+            start,
+            out,
+            figures,
+            pb,
+            |cl, metrics| {
+                metrics["cbf"] = serde_json::to_value(cl.summary())?;
+                checks(metrics)
+            },
+        ),
+        ScenarioLoop::NmpcIdentified(mut cl) => run_loop_with(
+            s.name(),
+            s.plant(),
+            &mut cl,
+            &s.x0(),
+            s.sim_settings(),
+            config,
+            s.deviations(),
+            start,
+            out,
+            figures,
+            pb,
+            |cl, dir, metrics| {
+                crate::identification::write_outputs(
+                    dir,
+                    &cl.summary(),
+                    cl.history(),
+                    metrics,
+                    figures.is_some(),
+                )?;
+                metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
+                checks(metrics)
+            },
+        ),
         ScenarioLoop::Identified(mut cl) => run_loop_with(
             s.name(),
             s.plant(),
@@ -780,6 +834,35 @@ fn run_in_harness<C: control::ControlLaw<4, 2>>(
         figures,
         pb,
         |_, _, metrics| checks(metrics),
+    )
+}
+
+/// [`run_in_harness`] with `extra(loop, metrics)`: a loop's own statistics (NMPC solves, CBF
+/// interventions) added to the metrics with the checks.
+#[allow(clippy::too_many_arguments)]
+fn run_in_harness_with<C: control::ControlLaw<4, 2>>(
+    s: &Scenario,
+    cl: &mut C,
+    config: Value,
+    start: Instant,
+    out: &Path,
+    figures: Option<&[f64]>,
+    pb: &ProgressBar,
+    extra: impl FnOnce(&C, &mut Value) -> Result<()>,
+) -> Result<SuiteOutput> {
+    run_loop_with(
+        s.name(),
+        s.plant(),
+        cl,
+        &s.x0(),
+        s.sim_settings(),
+        config,
+        s.deviations(),
+        start,
+        out,
+        figures,
+        pb,
+        |cl, _, metrics| extra(cl, metrics),
     )
 }
 

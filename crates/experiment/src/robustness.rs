@@ -29,15 +29,22 @@ pub fn default_controller(name: &str) -> bool {
 }
 /// Controllers of the study run only when named (`--robustness-controller`): the
 /// policy-iteration rule's rollouts make a run about four times slower than `pp-robust`'s.
-pub const OPTIONAL_CONTROLLERS: [&str; 1] = ["pp-learned-robust"];
+/// The NMPC solves a horizon problem every 25 ms (about a second of wall time per simulated
+/// 100 s on one core, see `docs/SCENARIOS.md`), so `baseline-nmpc` and `nmpc-identified` are
+/// optional too, run at fewer draws (`--robustness-draws 20`).
+pub const OPTIONAL_CONTROLLERS: [&str; 3] =
+    ["pp-learned-robust", "baseline-nmpc", "nmpc-identified"];
 /// Controllers of the study, in the order of the table.
-pub const CONTROLLERS: [&str; 6] = [
+pub const CONTROLLERS: [&str; 9] = [
     "pp",
     "pp-robust",
     "pp-learned-robust",
     "baseline-lqr",
     "baseline-ctpd",
     "baseline-ppc",
+    "baseline-nmpc",
+    "nmpc-identified",
+    "baseline-cbf",
 ];
 /// Level and noise (rad, rad/s on every state) of the extra row.
 pub const NOISE_ROW: (f64, f64) = (0.2, 1e-3);
@@ -143,6 +150,9 @@ struct Files {
     robust: Scenario,
     learned: Scenario,
     ppc: Scenario,
+    nmpc: Scenario,
+    nmpc_identified: Scenario,
+    cbf: Scenario,
 }
 
 fn loaded(name: &str) -> Result<Scenario> {
@@ -220,11 +230,15 @@ fn run_one(
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };
     Ok(match controller {
-        "pp" | "pp-robust" | "pp-learned-robust" | "baseline-ppc" => {
+        "pp" | "pp-robust" | "pp-learned-robust" | "baseline-ppc" | "baseline-nmpc"
+        | "nmpc-identified" | "baseline-cbf" => {
             let s = match controller {
                 "pp" => pp,
                 "pp-robust" => &files.robust,
                 "pp-learned-robust" => &files.learned,
+                "baseline-nmpc" => &files.nmpc,
+                "nmpc-identified" => &files.nmpc_identified,
+                "baseline-cbf" => &files.cbf,
                 _ => &files.ppc,
             };
             let twinned;
@@ -246,6 +260,16 @@ fn run_one(
                     (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
                 }
                 ScenarioLoop::Fixed(mut cl) => {
+                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
+                }
+                ScenarioLoop::Nmpc(mut cl) => {
+                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
+                }
+                ScenarioLoop::NmpcIdentified(mut cl) => {
+                    let run = sim::simulate(truth, &mut cl, &x0, settings, ())?;
+                    (run, Some(cl.summary()))
+                }
+                ScenarioLoop::Cbf(mut cl) => {
                     (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
                 }
             }
@@ -402,6 +426,9 @@ pub fn run(
         robust: loaded("pp-robust")?,
         learned: loaded("pp-learned-robust")?,
         ppc: loaded("baseline-ppc")?,
+        nmpc: loaded("baseline-nmpc")?,
+        nmpc_identified: loaded("nmpc-identified")?,
+        cbf: loaded("baseline-cbf")?,
     };
     let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)
     for c in (0..CONTROLLERS.len()).filter(|c| chosen.contains(&CONTROLLERS[*c])) {

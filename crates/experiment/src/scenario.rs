@@ -46,7 +46,7 @@ use crate::progress::ProgressBar;
 
 /// The scenario files of the reproduction suites, embedded so that a fresh clone works from
 /// any directory: `(name, file text)`.
-pub const BUILTIN: [(&str, &str); 11] = [
+pub const BUILTIN: [(&str, &str); 14] = [
     (
         "otcp-paper",
         include_str!("../../../scenarios/otcp-paper.toml"),
@@ -81,6 +81,18 @@ pub const BUILTIN: [(&str, &str); 11] = [
     (
         "pp-learned-robust",
         include_str!("../../../scenarios/pp-learned-robust.toml"),
+    ),
+    (
+        "baseline-nmpc",
+        include_str!("../../../scenarios/baseline-nmpc.toml"),
+    ),
+    (
+        "nmpc-identified",
+        include_str!("../../../scenarios/nmpc-identified.toml"),
+    ),
+    (
+        "baseline-cbf",
+        include_str!("../../../scenarios/baseline-cbf.toml"),
     ),
 ];
 
@@ -227,6 +239,15 @@ pub enum PolicySpec {
     /// learning): e.g. an LQR start as a baseline, or a learned run's final weights given as
     /// `initial_weights = { given = [...] }`.
     Fixed {},
+    /// Receding-horizon NMPC of `[controller]`'s cost on `[model]` ([`control::Nmpc`]; every
+    /// field of [`control::NmpcSettings`] has a default). With `[identification]`, the
+    /// identified model feeds its prediction (`nmpc-identified`). The critic settings of
+    /// `[controller]` are unused.
+    Nmpc(control::NmpcSettings),
+    /// The critic of `[controller]` at its initial weights (as [`PolicySpec::Fixed`]) behind
+    /// the CBF-QP safety filter of the cost's funnel on `[model]` ([`control::CbfFiltered`];
+    /// every field of [`control::CbfSettings`] has a default).
+    Cbf(control::CbfSettings),
 }
 
 impl Default for PolicySpec {
@@ -390,6 +411,15 @@ pub type ScenarioFixed = control::Fixed<ScenarioController>;
 /// The PPC baseline of a scenario (the model only for the bookkeeping `mu = u − nu`).
 pub type ScenarioPpc = control::LowComplexityPpc<Manipulator, ScenarioReference>;
 
+/// The NMPC of a scenario (`[policy] kind = "nmpc"`) on its model.
+pub type ScenarioNmpc = control::Nmpc<Manipulator, ScenarioReference, 4, 2, 8>;
+
+/// The NMPC whose model is identified online (`kind = "nmpc"` with `[identification]`).
+pub type ScenarioNmpcIdentified = control::Identified<ScenarioNmpc, Manipulator, 4, 2, 7>;
+
+/// The fixed critic behind the CBF-QP filter (`[policy] kind = "cbf"`).
+pub type ScenarioCbf = control::CbfFiltered<ScenarioFixed, Manipulator, ScenarioReference, 4, 2, 8>;
+
 /// The controller a scenario simulates on its true plant (built once per run and moved into
 /// the simulator: the size difference of the variants is not worth a box).
 #[allow(clippy::large_enum_variant)]
@@ -402,6 +432,12 @@ pub enum ScenarioLoop {
     Ppc(ScenarioPpc),
     /// `[policy] kind = "fixed"`: the critic's policy at its initial weights.
     Fixed(ScenarioFixed),
+    /// `[policy] kind = "nmpc"`: receding-horizon NMPC on the fixed model.
+    Nmpc(ScenarioNmpc),
+    /// `[policy] kind = "nmpc"` with `[identification]`.
+    NmpcIdentified(ScenarioNmpcIdentified),
+    /// `[policy] kind = "cbf"`: the fixed critic behind the CBF-QP filter.
+    Cbf(ScenarioCbf),
 }
 
 /// `$body` with `$cl` bound mutably to the concrete loop of a [`ScenarioLoop`], whichever it is
@@ -413,6 +449,9 @@ macro_rules! with_loop {
             ScenarioLoop::Identified(mut $cl) => $body,
             ScenarioLoop::Ppc(mut $cl) => $body,
             ScenarioLoop::Fixed(mut $cl) => $body,
+            ScenarioLoop::Nmpc(mut $cl) => $body,
+            ScenarioLoop::NmpcIdentified(mut $cl) => $body,
+            ScenarioLoop::Cbf(mut $cl) => $body,
         }
     };
 }
@@ -1348,6 +1387,42 @@ impl Scenario {
             )?;
             return Ok(ScenarioLoop::Fixed(control::Fixed(self.controller()?)));
         }
+        if let PolicySpec::Nmpc(settings) = &self.file.policy {
+            if self.file.guard.is_some() {
+                return Err(control::Error::InvalidSetting {
+                    name: "guard".into(),
+                    value: f64::NAN,
+                    reason: "the nmpc policy keeps the funnel through its own barrier cost: the guard does not apply".into(),
+                });
+            }
+            let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
+            let problem = control::TrackingProblem::new(self.model, self.reference.clone(), cost)?;
+            let nmpc = control::Nmpc::new(problem, *settings)?;
+            return Ok(match &self.file.identification {
+                None => ScenarioLoop::Nmpc(nmpc),
+                Some(id) => {
+                    use dynamics::LinearInParameters;
+                    ScenarioLoop::NmpcIdentified(control::Identified::new(
+                        nmpc,
+                        id,
+                        Some(truth.parameters()),
+                        self.sim.trace_period,
+                        self.sim.horizon,
+                    )?)
+                }
+            });
+        }
+        if let PolicySpec::Cbf(settings) = &self.file.policy {
+            self.without_wrappers(
+                "the cbf policy is the fixed critic behind its own filter: neither identification nor a guard applies",
+            )?;
+            let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
+            let problem = control::TrackingProblem::new(self.model, self.reference.clone(), cost)?;
+            let nominal = control::Fixed(self.controller()?);
+            return Ok(ScenarioLoop::Cbf(control::CbfFiltered::new(
+                nominal, problem, *settings,
+            )?));
+        }
         if let PolicySpec::Ppc(p) = &self.file.policy {
             self.without_wrappers("the ppc policy reads no model and has its own funnel law: neither identification nor a guard applies")?;
             let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
@@ -1465,7 +1540,7 @@ impl Scenario {
             // runs.
             controller.law = self.file.controller.law.clone();
             controller.buffer = self.file.controller.buffer;
-            if !matches!(self.file.policy, PolicySpec::Fixed {}) {
+            if !matches!(self.file.policy, PolicySpec::Fixed {} | PolicySpec::Cbf(_)) {
                 controller.initial_weights = self.file.controller.initial_weights.clone();
             }
         }
@@ -1583,6 +1658,8 @@ fn config_json(file: &ScenarioFile, sim: &SimSettings<4>) -> Value {
             PolicySpec::Learned {} => "the adaptive critic of `controller`",
             PolicySpec::Fixed {} => "the critic of `controller` with its initial weights, never updated (no recording, no learning)",
             PolicySpec::Ppc(_) => "model-free PPC (SPEC §11): v = qd_r - k1 r_q eps_q / (alpha_q rho_q), tau = -k2 r_v eps_v / rho_v; judged by controller.cost and controller.r, mu = u - nu",
+            PolicySpec::Nmpc(_) => "receding-horizon NMPC of controller.cost (barrier + mu'R mu, the LQR value of its quadratic approximation as end cost) on the model by iLQR, warm-started from the shifted plan; fallback: the shifted plan, else the LQR law",
+            PolicySpec::Cbf(_) => "the critic of `controller` at its initial weights behind a CBF-QP safety filter of the error funnel (high-order CBF on the position errors, first order on the velocity errors; QP on Clarabel)",
         };
         obj.insert("law".into(), json!(what));
     }
