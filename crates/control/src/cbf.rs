@@ -66,8 +66,9 @@ pub struct CbfSettings {
 }
 
 impl Default for CbfSettings {
-    /// `γ_1 = γ_2 = 5/s`, `γ_v = 10/s`, slack weight 1e6 (measured on the paper's robot: see
-    /// `docs/SCENARIOS.md`, suite `baseline-cbf`).
+    /// `γ_1 = γ_2 = 5/s`, `γ_v = 10/s` (poles well above the funnel's decay `l = 0.1/s` and
+    /// below the RK4 step's `1/dt`), slack weight 1e6. With them the filter keeps the funnel
+    /// that the feedforward alone leaves on the paper's robot (the crate's tests).
     fn default() -> Self {
         Self {
             gamma1: 5.0,

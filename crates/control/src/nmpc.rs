@@ -75,9 +75,11 @@ pub struct NmpcSettings {
 }
 
 impl Default for NmpcSettings {
-    /// `T = 0.5 s`, `step = 0.025 s`, 5 sub-steps (5 ms), tolerance 1e-6, 10 iterations,
-    /// finite-difference step 1e-6, LQR end cost (measured on the paper's robot: see
-    /// `docs/SCENARIOS.md`, suite `baseline-nmpc`).
+    /// `T = 0.5 s`, `step = 0.025 s` (the horizon and step of an independent CasADi/IPOPT
+    /// NMPC of this robot that reached the nominal optimum to 0.1 %), 5 sub-steps (5 ms),
+    /// tolerance 1e-6, 10 iterations, finite-difference step 1e-6, LQR end cost. On the paper's
+    /// robot these keep the funnel with a plan at every sample over 3 s (the crate's tests);
+    /// the 100 s suite `baseline-nmpc` reports the rest.
     fn default() -> Self {
         Self {
             horizon: 0.5,
