@@ -93,7 +93,7 @@ pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
                 config,
                 devs,
                 start,
-                &pb,
+                pb,
             )?;
             metrics["nmpc"] = serde_json::to_value(cl.summary())?;
             (run, metrics)
@@ -108,7 +108,7 @@ pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
                 config,
                 devs,
                 start,
-                &pb,
+                pb,
             )?;
             crate::identification::add_summary(&cl.summary(), &mut metrics)?;
             metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
@@ -124,7 +124,7 @@ pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
                 config,
                 devs,
                 start,
-                &pb,
+                pb,
             )?;
             metrics["cbf"] = serde_json::to_value(cl.summary())?;
             (run, metrics)

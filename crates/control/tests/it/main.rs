@@ -9,6 +9,7 @@ mod crossing_preflight;
 mod guard;
 mod identification;
 mod iteration;
+mod nmpc_cbf;
 mod optimal;
 mod ppc;
 mod preflight;
