@@ -121,7 +121,15 @@ impl NmpcSettings {
                     .replace("optimal.", "nmpc.")
                     .replace("mesh_dt", "step"),
                 value,
-                reason: reason.replace("mesh intervals", "steps"),
+                // In the NMPC's words: its mesh interval is `step`, and the count of RK4
+                // sub-steps is horizon / step × substeps.
+                reason: reason
+                    .replace("mesh intervals", "steps")
+                    .replace("mesh_dt", "step")
+                    .replace(
+                        "sub-steps over the horizon",
+                        "sub-steps over the horizon (horizon / step × substeps)",
+                    ),
             }),
             Err(other) => Err(other),
         }

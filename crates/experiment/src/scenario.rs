@@ -1240,6 +1240,29 @@ impl Scenario {
             );
             if lqr && care && key == "controller" {
                 rejected("controller.initial_weights.lqr.q", e.into())
+            } else if let control::Error::InvalidSetting {
+                name,
+                value,
+                reason,
+            } = &e
+            {
+                // The NMPC's and the CBF filter's settings are `[policy]`'s keys (`nmpc.step`
+                // is `policy.step`, `cbf.gamma1` is `policy.gamma1`).
+                match name
+                    .strip_prefix("nmpc.")
+                    .or_else(|| name.strip_prefix("cbf."))
+                {
+                    Some(field) => rejected(
+                        "policy",
+                        control::Error::InvalidSetting {
+                            name: field.to_string(),
+                            value: *value,
+                            reason: reason.clone(),
+                        }
+                        .into(),
+                    ),
+                    None => rejected(key, e.into()),
+                }
             } else {
                 rejected(key, e.into())
             }
@@ -1400,6 +1423,10 @@ impl Scenario {
                     reason: "the nmpc policy keeps the funnel through its own barrier cost: the guard does not apply".into(),
                 });
             }
+            // The controller's settings are checked as for every policy first (their errors
+            // name their keys; the NMPC's own end-cost CARE would only name `Q`), and its
+            // fixed LQR-PP policy is what a failed solve falls back to.
+            self.controller()?;
             let cost = self.file.controller.validate::<4, 2>()?.cost().clone();
             let problem = control::TrackingProblem::new(self.model, self.reference.clone(), cost)?;
             let nmpc = control::Nmpc::new(problem, *settings)?;

@@ -1167,9 +1167,22 @@ mod tests {
         // Repeatable: the same command gives the same rows (wall time aside).
         let (s2, _) = run_sweep(&args).expect("runs");
         assert_eq!(s.kept_funnel, s2.kept_funnel);
+        // Without the wall-time column (found by its name in the header).
         let strip = |c: &str| {
+            let wall = c
+                .lines()
+                .next()
+                .and_then(|h| h.split(',').position(|f| f == "wall_time_s"))
+                .expect("a wall_time_s column");
             c.lines()
-                .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+                .map(|l| {
+                    l.split(',')
+                        .enumerate()
+                        .filter(|(i, _)| *i != wall)
+                        .map(|(_, f)| f)
+                        .collect::<Vec<_>>()
+                        .join(",")
+                })
                 .collect::<Vec<_>>()
         };
         let csv2 = std::fs::read_to_string(dir.join("sweep.csv")).expect("written");
