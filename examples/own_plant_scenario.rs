@@ -87,6 +87,12 @@ r = [1.0]
 initial_weights = { lqr = { q = [10.0, 1.0] } }
 law = { k_c = 1.0, k_e = 0.1 }
 
+[controller.buffer]
+capacity = 10
+recorder = { sv_max = { eps_new = 0.1 } }
+replay = "reevaluated"
+record_period = 0.01
+
 [controller.cost]
 kind = "prescribed"
 rho = [{ kind = "exponential", rho_0 = 1.0, rho_inf = 0.05, l = 0.5 }, { kind = "exponential", rho_0 = 1.0, rho_inf = 0.05, l = 0.5 }]
