@@ -117,7 +117,9 @@ def test_numpy_integers_are_counts():
 
 def test_every_suite_is_known_by_name():
     names = prescribed.suites()
-    assert set(prescribed.scenarios()) - {"robustness-pp", "pp-learned-robust"} <= set(names)
+    # Scenarios that are controllers of the robustness study only, not suites of their own.
+    study_only = {"robustness-pp", "pp-learned-robust", "nmpc-identified"}
+    assert set(prescribed.scenarios()) - study_only <= set(names)
     for name in {"baseline-lqr", "baseline-ctpd", "baseline-feedforward", "known-lqr", "robustness"}:
         assert name in names
     for name in sorted(set(names) - set(prescribed.scenarios())):
