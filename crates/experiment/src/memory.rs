@@ -49,98 +49,45 @@ pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
         .with_context(|| format!("{}: building the controller", s.source()))?;
     let preflight = crate::scenario::basis_preflight_reported(s, pb);
     let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
-    let (run, mut metrics) = match cl {
-        ScenarioLoop::Learned(mut cl) => simulate_loop(
-            s.name(),
-            s.plant(),
-            &mut cl,
-            &x0,
-            settings,
-            config,
-            devs,
-            start,
-            pb,
-        )?,
-        ScenarioLoop::Ppc(mut cl) => simulate_loop(
-            s.name(),
-            s.plant(),
-            &mut cl,
-            &x0,
-            settings,
-            config,
-            devs,
-            start,
-            pb,
-        )?,
-        ScenarioLoop::Fixed(mut cl) => simulate_loop(
-            s.name(),
-            s.plant(),
-            &mut cl,
-            &x0,
-            settings,
-            config,
-            devs,
-            start,
-            pb,
-        )?,
-        ScenarioLoop::Nmpc(mut cl) => {
-            let (run, mut metrics) = simulate_loop(
+    // One closed loop of whichever kind, with the same arguments (the simulator is generic:
+    // one monomorphised run per kind of loop).
+    macro_rules! run_on {
+        ($cl:ident) => {
+            simulate_loop(
                 s.name(),
                 s.plant(),
-                &mut cl,
+                &mut $cl,
                 &x0,
                 settings,
                 config,
                 devs,
                 start,
                 pb,
-            )?;
+            )?
+        };
+    }
+    let (run, mut metrics) = match cl {
+        ScenarioLoop::Learned(mut cl) => run_on!(cl),
+        ScenarioLoop::Ppc(mut cl) => run_on!(cl),
+        ScenarioLoop::Fixed(mut cl) => run_on!(cl),
+        ScenarioLoop::Nmpc(mut cl) => {
+            let (run, mut metrics) = run_on!(cl);
             metrics["nmpc"] = serde_json::to_value(cl.summary())?;
             (run, metrics)
         }
         ScenarioLoop::NmpcIdentified(mut cl) => {
-            let (run, mut metrics) = simulate_loop(
-                s.name(),
-                s.plant(),
-                &mut cl,
-                &x0,
-                settings,
-                config,
-                devs,
-                start,
-                pb,
-            )?;
+            let (run, mut metrics) = run_on!(cl);
             crate::identification::add_summary(&cl.summary(), &mut metrics)?;
             metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
             (run, metrics)
         }
         ScenarioLoop::Cbf(mut cl) => {
-            let (run, mut metrics) = simulate_loop(
-                s.name(),
-                s.plant(),
-                &mut cl,
-                &x0,
-                settings,
-                config,
-                devs,
-                start,
-                pb,
-            )?;
+            let (run, mut metrics) = run_on!(cl);
             metrics["cbf"] = serde_json::to_value(cl.summary())?;
             (run, metrics)
         }
         ScenarioLoop::Identified(mut cl) => {
-            let (run, mut metrics) = simulate_loop(
-                s.name(),
-                s.plant(),
-                &mut cl,
-                &x0,
-                settings,
-                config,
-                devs,
-                start,
-                pb,
-            )?;
+            let (run, mut metrics) = run_on!(cl);
             crate::identification::add_summary(&cl.summary(), &mut metrics)?;
             (run, metrics)
         }
