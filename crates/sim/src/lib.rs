@@ -26,9 +26,13 @@ pub mod interrupt;
 mod io;
 pub mod known_answer;
 pub mod metrics;
+pub mod observe;
 mod outcome;
+#[doc(hidden)]
+pub mod reference;
 mod run;
 mod settings;
+pub mod simulation;
 pub mod study;
 mod trace;
 
@@ -42,5 +46,6 @@ pub use metrics::{
 pub use outcome::{Outcome, Status};
 pub use run::{failure_of, metrics_funnel_for, preflight_for, simulate, Observer, Run};
 pub use settings::{ComparisonCost, MeasurementNoise, SimSettings, DEFAULT_DT, FINE_DT};
+pub use simulation::{Sample, Simulation, StepObserver};
 pub use study::{learning_study, CostSource, LearningStudy};
 pub use trace::{trace_csv, trace_csv_sized, trace_header, write_trace_csv, TraceRow};

@@ -1,19 +1,16 @@
-//! Fixed-step classical RK4 on `[x; W]` (SPEC §5), with recording, outcomes and metrics.
+//! [`simulate`]: the [`Simulation`] core with the default observers, and the run's metrics.
 
-use control::{Control, ControlLaw, Preflight, StageRates};
+use control::{ControlLaw, Preflight};
 use dynamics::ControlAffine;
-use nalgebra::{DVector, SVector};
+use nalgebra::SVector;
 use ppf::Funnel;
-use rand_chacha::rand_core::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
-use crate::error::{Error, Result};
-use crate::metrics::{
-    BufferMetrics, Failure, FailureKind, Integrator, Metrics, MetricsRecorder, Recorder,
-};
+use crate::error::Result;
+use crate::metrics::{BufferMetrics, Failure, FailureKind, Integrator, Metrics, Recorder};
+use crate::observe::{MetricsObserver, Progress, TraceObserver};
 use crate::outcome::Outcome;
-use crate::settings::{MeasurementNoise, SimSettings};
+use crate::settings::SimSettings;
+use crate::simulation::Simulation;
 use crate::trace::TraceRow;
 
 /// What the caller of [`simulate`] is told while the run goes on (the cold path). Every method
@@ -31,58 +28,6 @@ impl Observer for () {}
 impl<F: FnMut(f64)> Observer for F {
     fn progress(&mut self, t: f64) {
         self(t);
-    }
-}
-
-/// The controller's view of the state: the true state plus the measurement noise sample held
-/// over the current step ([`MeasurementNoise`]).
-struct Sensor<const N: usize> {
-    noise: Option<(SVector<f64, N>, ChaCha8Rng)>,
-    current: SVector<f64, N>,
-}
-
-impl<const N: usize> Sensor<N> {
-    fn new(noise: Option<&MeasurementNoise<N>>) -> Self {
-        Self {
-            noise: noise.map(|n| (*n.sigma(), ChaCha8Rng::seed_from_u64(n.seed()))),
-            current: SVector::zeros(),
-        }
-    }
-
-    fn noisy(&self) -> bool {
-        self.noise.is_some()
-    }
-
-    /// Draws the step's sample.
-    fn draw(&mut self) {
-        if let Some((sigma, rng)) = &mut self.noise {
-            for (c, s) in self.current.iter_mut().zip(sigma.iter()) {
-                let z: f64 = StandardNormal.sample(rng);
-                *c = s * z;
-            }
-        }
-    }
-
-    /// `x` as the controller measures it.
-    fn seen(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        if self.noise.is_some() {
-            SVector::<f64, N>::from_fn(|i, _| x[i] + self.current[i])
-        } else {
-            *x
-        }
-    }
-}
-
-/// The loop's evaluation epoch, `None` (nothing reusable) under measurement noise: the
-/// measured state changes at every step.
-fn epoch<C: ControlLaw<N, M>, const N: usize, const M: usize>(
-    cl: &C,
-    sensor: &Sensor<N>,
-) -> Option<u64> {
-    if sensor.noisy() {
-        None
-    } else {
-        cl.evaluation_epoch()
     }
 }
 
@@ -124,385 +69,11 @@ impl Run {
     }
 }
 
-/// Why integration stopped early (an [`Outcome`] other than `Completed`).
-enum Stop {
-    Outcome(Outcome),
-    Hard(Error),
-}
-
-impl From<Error> for Stop {
-    fn from(e: Error) -> Self {
-        Stop::Hard(e)
-    }
-}
-
-/// An undefined running cost: a barrier crossing, or (no finite bound) an overflow of the
-/// cost, which is a divergence.
-fn cost_stop(index: usize, time: f64, value: f64, bound: f64) -> Stop {
-    if bound.is_finite() {
-        Stop::Outcome(Outcome::BarrierCrossed {
-            time,
-            index,
-            value,
-            bound,
-        })
-    } else {
-        Stop::Outcome(Outcome::Diverged {
-            time,
-            what: "running cost".into(),
-            index,
-            value,
-        })
-    }
-}
-
-/// Maps an error of the closed loop at time `t` to an outcome where it is a numerical event;
-/// an event whose own time is not finite is placed at `t`.
-fn classify(err: control::Error, t: f64) -> Stop {
-    match classify_event(err, t) {
-        Stop::Outcome(o) => Stop::Outcome(o.at_finite_time(t)),
-        hard @ Stop::Hard(_) => hard,
-    }
-}
-
-fn classify_event(err: control::Error, t: f64) -> Stop {
-    use control::Error as C;
-    match err {
-        C::CostUndefined {
-            index,
-            time,
-            value,
-            bound,
-        }
-        | C::Critic(critic::Error::CostUndefined {
-            index,
-            time,
-            value,
-            bound,
-        }) => cost_stop(index, time, value, bound),
-        C::Critic(critic::Error::StepTooLarge {
-            dt,
-            stiffness,
-            bound,
-        }) => Stop::Outcome(Outcome::StepTooLarge {
-            time: t,
-            dt,
-            stiffness,
-            bound,
-        }),
-        C::Critic(critic::Error::NonFinite { what, time }) => Stop::Outcome(Outcome::Diverged {
-            time,
-            what,
-            index: 0,
-            value: f64::NAN,
-        }),
-        C::ControlUndefined {
-            what,
-            index,
-            time,
-            value,
-            bound,
-        } => Stop::Outcome(Outcome::ControlUndefined {
-            time,
-            what,
-            index,
-            value,
-            bound,
-        }),
-        C::NonFinite { what, index, time } => Stop::Outcome(Outcome::Diverged {
-            time,
-            what,
-            index,
-            value: f64::NAN,
-        }),
-        other => Stop::Hard(Error::Control(other)),
-    }
-}
-
-fn first_non_finite(v: &[f64]) -> Option<(usize, f64)> {
-    v.iter()
-        .position(|x| !x.is_finite())
-        .map(|i0| (i0 + 1, v[i0]))
-}
-
-/// `Diverged` if `x` or `w` is non-finite or `max |w_i| > limit`.
-fn check_divergence<const N: usize>(
-    t: f64,
-    x: &SVector<f64, N>,
-    w: &DVector<f64>,
-    limit: f64,
-) -> std::result::Result<(), Stop> {
-    // The common case in one branch-free pass (vectorisable); the first offender is looked for
-    // only when there is one.
-    let fine = x.iter().fold(true, |ok, v| ok & v.is_finite())
-        & w.iter()
-            .fold(true, |ok, v| ok & v.is_finite() & (v.abs() <= limit));
-    if fine {
-        return Ok(());
-    }
-    if let Some((index, value)) = first_non_finite(x.as_slice()) {
-        return Err(Stop::Outcome(Outcome::Diverged {
-            time: t,
-            what: "state".into(),
-            index,
-            value,
-        }));
-    }
-    if let Some((index, value)) = first_non_finite(w.as_slice()) {
-        return Err(Stop::Outcome(Outcome::Diverged {
-            time: t,
-            what: "weights".into(),
-            index,
-            value,
-        }));
-    }
-    if let Some((i0, v)) = w.iter().enumerate().find(|(_, v)| v.abs() > limit) {
-        return Err(Stop::Outcome(Outcome::Diverged {
-            time: t,
-            what: "weights".into(),
-            index: i0 + 1,
-            value: *v,
-        }));
-    }
-    Ok(())
-}
-
-/// The plant, the controller and the sensor between them: one RK4 stage at `(t, x, w)` is
-/// the controller's rates at the measured state and the true plant's `xdot` at the true state.
-struct Loop<'a, P, C, const N: usize> {
-    plant: &'a P,
-    cl: &'a mut C,
-    sensor: Sensor<N>,
-    /// The actuator limits, one per input ([`SimSettings::input_limit`], checked).
-    limit: Option<&'a [f64]>,
-}
-
-/// `u` clipped to the actuator limits `limit` (`[−limit_i, limit_i]`), and whether an entry
-/// was clipped. A NaN entry passes through (the divergence checks report it).
-fn applied<const M: usize>(u: &SVector<f64, M>, limit: Option<&[f64]>) -> (SVector<f64, M>, bool) {
-    let mut out = *u;
-    let mut clipped = false;
-    if let Some(limit) = limit {
-        for (v, l) in out.iter_mut().zip(limit) {
-            if v.abs() > *l {
-                *v = l.copysign(*v);
-                clipped = true;
-            }
-        }
-    }
-    (out, clipped)
-}
-
-impl<P, C, const N: usize> Loop<'_, P, C, N> {
-    /// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the controller's rates
-    /// ([`ControlLaw::rates`]: input, for a learning loop the running cost, whose being
-    /// undefined — a barrier crossed — ends the run) and the true plant's `xdot` at the
-    /// applied input (the commanded one within the actuator limits).
-    fn stage<const M: usize>(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        wdot: &mut DVector<f64>,
-        limit: f64,
-    ) -> std::result::Result<(StageRates<M>, SVector<f64, N>), Stop>
-    where
-        P: ControlAffine<N, M>,
-        C: ControlLaw<N, M>,
-    {
-        check_divergence(t, x, w, limit)?;
-        let r = self
-            .cl
-            .rates(t, &self.sensor.seen(x), w, wdot)
-            .map_err(|e| classify(e, t))?;
-        let xdot = self.plant.xdot(x, &applied(&r.control.u, self.limit).0);
-        Ok((r, xdot))
-    }
-}
-
-/// `out = a + h * k` without allocation.
-fn axpy_into(out: &mut DVector<f64>, a: &DVector<f64>, h: f64, k: &DVector<f64>) {
-    out.copy_from(a);
-    out.axpy(h, k, 1.0);
-}
-
-/// State of the integration shared by the step loop and the end-point recording.
-struct Recording<'a, const N: usize> {
-    settings: &'a SimSettings<N>,
-    /// The funnel of the metrics and the trace (the controller's, else the settings').
-    funnel: Funnel<N>,
-    metrics: MetricsRecorder,
-    trace: Vec<TraceRow>,
-    full_rank_time: Option<f64>,
-    max_rank_bbt: usize,
-    /// Trapezoid of the comparison cost: last `(t, value)` and the running sum (`None` once
-    /// the cost was undefined at a sample).
-    comparison_last: Option<(f64, f64)>,
-    comparison_sum: Option<f64>,
-    /// The actuator limits (checked), and the last sample's `(t, clipped)` with the
-    /// trapezoid of the clipped indicator so far.
-    limit: Option<&'a [f64]>,
-    saturated_last: Option<(f64, bool)>,
-    saturated_time: f64,
-}
-
-impl<const N: usize> Recording<'_, N> {
-    /// Records the sample at `(t, x, w)`; `end` is the end-point evaluation there; a trace row
-    /// too when `trace_row`.
-    fn sample<C: ControlLaw<N, M>, const M: usize>(
-        &mut self,
-        cl: &mut C,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        end: &EndPoint<N, M>,
-        trace_row: bool,
-    ) {
-        let (ctrl, theta) = (&end.control, end.theta);
-        let (u, clipped) = applied(&ctrl.u, self.limit);
-        if self.limit.is_some() {
-            if let Some((t0, was)) = self.saturated_last {
-                self.saturated_time +=
-                    0.5 * (f64::from(u8::from(was)) + f64::from(u8::from(clipped))) * (t - t0);
-            }
-            self.saturated_last = Some((t, clipped));
-        }
-        let x_r = cl.reference(t);
-        let e = x - x_r;
-        let ratios = self.funnel.ratios(&e, t);
-        if let Some(cc) = &self.settings.comparison_cost {
-            match (
-                cc.evaluate(&e, &x_r, ctrl.mu.as_slice(), t),
-                self.comparison_sum,
-            ) {
-                (Some(v), Some(sum)) => {
-                    if let Some((t0, v0)) = self.comparison_last {
-                        self.comparison_sum = Some(sum + 0.5 * (v0 + v) * (t - t0));
-                    }
-                    self.comparison_last = Some((t, v));
-                }
-                _ => self.comparison_sum = None,
-            }
-        }
-        self.metrics.push(
-            t,
-            e.as_slice(),
-            ratios.as_slice(),
-            u.as_slice(),
-            theta,
-            w.as_slice(),
-        );
-        self.metrics.push_feedback(t, ctrl.mu.as_slice());
-        if trace_row {
-            let status = cl.diagnostics().and_then(|d| d.buffer_status(t, w));
-            if let Some(s) = status {
-                self.max_rank_bbt = self.max_rank_bbt.max(s.rank_bbt);
-                if self.full_rank_time.is_none()
-                    && s.required_rank > 0
-                    && s.rank_bbt >= s.required_rank
-                {
-                    self.full_rank_time = Some(t);
-                }
-            }
-            let f = &self.funnel;
-            let rho: Vec<f64> = (0..N).map(|i0| ppf::Ppf::value(f.ppf(i0), t)).collect();
-            self.trace.push(TraceRow {
-                t,
-                x: x.iter().copied().collect(),
-                xr: x_r.iter().copied().collect(),
-                e: e.iter().copied().collect(),
-                rho,
-                u: u.iter().copied().collect(),
-                theta,
-                w: w.iter().copied().collect(),
-                buffer_stored: status.map_or(0, |s| s.stored),
-                buffer_rank: status.map_or(0, |s| s.rank_b),
-                sigma_min: status.map_or(0.0, |s| {
-                    if s.sigma_min.is_finite() {
-                        s.sigma_min
-                    } else {
-                        0.0
-                    }
-                }),
-            });
-        }
-    }
-}
-
-/// The end-point evaluation at `(t, x, w)`.
-struct EndPoint<const N: usize, const M: usize> {
-    control: Control<M>,
-    /// The running cost (`None` where undefined for a fixed policy).
-    theta: Option<f64>,
-    /// `Some` when `wdot` (in the caller's buffer) and these rates are those of the next
-    /// step's first stage, valid while the loop's evaluation epoch is this one.
-    stage: Option<(u64, StageRates<M>, SVector<f64, N>)>,
-}
-
-/// The end-point evaluation: input and running cost at `(t, x, w)`. For a learning loop an
-/// undefined cost ends the run; for a fixed policy it is recorded as `None`.
-///
-/// It is computed as a full stage ([`ClosedLoop::rates`], `wdot` into `wdot`) so that the next
-/// step can start from it. Where the rates fail, the input and cost are evaluated on their own,
-/// exactly as before this reuse existed (a failure of `wdot` there is the next stage's
-/// business, not the end point's).
-fn end_point<P, C, const N: usize, const M: usize>(
-    lp: &mut Loop<'_, P, C, N>,
-    t: f64,
-    x: &SVector<f64, N>,
-    w: &DVector<f64>,
-    wdot: &mut DVector<f64>,
-) -> std::result::Result<EndPoint<N, M>, Stop>
-where
-    P: ControlAffine<N, M>,
-    C: ControlLaw<N, M>,
-{
-    let xs = lp.sensor.seen(x);
-    let (ctrl, theta, stage) = match lp.cl.rates(t, &xs, w, wdot) {
-        Ok(r) => {
-            let xdot = lp.plant.xdot(x, &applied(&r.control.u, lp.limit).0);
-            (
-                r.control,
-                r.theta,
-                epoch(&*lp.cl, &lp.sensor).map(|k| (k, r, xdot)),
-            )
-        }
-        Err(_) => (
-            lp.cl.control(t, &xs, w).map_err(|e| classify(e, t))?,
-            None,
-            None,
-        ),
-    };
-    if let Some((index, value)) = first_non_finite(ctrl.u.as_slice()) {
-        return Err(Stop::Outcome(Outcome::Diverged {
-            time: t,
-            what: "control".into(),
-            index,
-            value,
-        }));
-    }
-    let theta = match theta {
-        Some(v) => Some(v),
-        None => match lp.cl.running_cost(t, &xs, &ctrl.mu) {
-            Ok(v) => Some(v),
-            Err(c) if lp.cl.learns() || !c.bound.is_finite() => {
-                return Err(cost_stop(c.index, c.time, c.value, c.bound))
-            }
-            Err(_) => None,
-        },
-    };
-    Ok(EndPoint {
-        control: ctrl,
-        theta,
-        stage,
-    })
-}
-
 /// The funnel a run of `cl` is measured by: the controller's own error funnel when its cost
 /// has one (prescribed performance), otherwise [`SimSettings::metrics_funnel`].
 ///
 /// # Errors
-/// [`Error::InvalidSetting`] (`metrics_funnel`) when neither has one.
+/// [`crate::Error::InvalidSetting`] (`metrics_funnel`) when neither has one.
 pub fn metrics_funnel_for<'a, C: ControlLaw<N, M>, const N: usize, const M: usize>(
     cl: &'a C,
     settings: &'a SimSettings<N>,
@@ -525,7 +96,7 @@ pub fn metrics_funnel_for<'a, C: ControlLaw<N, M>, const N: usize, const M: usiz
 /// reference funnel.
 ///
 /// # Errors
-/// [`Error::Control`] from [`control::preflight`]; as [`metrics_funnel_for`].
+/// [`crate::Error::Control`] from [`control::preflight`]; as [`metrics_funnel_for`].
 pub fn preflight_for<C: ControlLaw<N, M>, const N: usize, const M: usize>(
     cl: &C,
     x0: &SVector<f64, N>,
@@ -676,10 +247,15 @@ pub fn failure_of(outcome: &Outcome, n: usize, divergence_limit: f64) -> Option<
 /// input clipped to the limits; the trace, `control_energy` and `saturated_time_s` record the
 /// applied input, everything the controller computes the commanded one.
 ///
+/// It is the stepping core [`Simulation`] with the default observers
+/// ([`crate::observe`]: the metrics, the trace when [`SimSettings::record_trace`], the
+/// progress) and the end-of-run metrics; a caller who records less can step the core with
+/// observers of its own.
+///
 /// # Errors
-/// [`Error::InvalidSetting`] for bad settings (also a run without a funnel to measure it by,
+/// [`crate::Error::InvalidSetting`] for bad settings (also a run without a funnel to measure it by,
 /// [`metrics_funnel_for`], and an `input_limit` entry that is not positive),
-/// [`Error::DimensionMismatch`] for a loop whose
+/// [`crate::Error::DimensionMismatch`] for a loop whose
 /// `initial_parameters` disagree with `parameter_count`, a comparison cost whose `r` has
 /// not one entry per input (`M`) or an `input_limit` of another length, and hard
 /// (non-numerical) errors of
@@ -689,213 +265,43 @@ pub fn simulate<P, C, O, const N: usize, const M: usize>(
     cl: &mut C,
     x0: &SVector<f64, N>,
     settings: &SimSettings<N>,
-    mut observer: O,
+    observer: O,
 ) -> Result<Run>
 where
     P: ControlAffine<N, M>,
     C: ControlLaw<N, M>,
     O: Observer,
 {
-    let (n_steps, trace_every) = settings.validate()?;
-    if crate::interrupt::requested() {
-        return Err(Error::Interrupted { time: settings.t0 });
-    }
-    if let Some(cc) = &settings.comparison_cost {
-        if cc.r.len() != M {
-            return Err(Error::DimensionMismatch {
-                what: "comparison_cost.r (one input weight per input)".into(),
-                expected: M,
-                got: cc.r.len(),
-            });
-        }
-    }
-    let input_limit = settings.validate_input_limit(M)?;
-    let dt = settings.dt;
-    let t0 = settings.t0;
-    let limit = settings.divergence_limit;
-    let preflight = preflight_for(cl, x0, settings)?;
-    let funnel = metrics_funnel_for(cl, settings)?.clone();
-    let p = cl.parameter_count();
-    let mut w = cl.initial_parameters();
-    if w.len() != p {
-        return Err(Error::DimensionMismatch {
-            what: "initial parameters".into(),
-            expected: p,
-            got: w.len(),
-        });
-    }
-    let learns = cl.learns();
-    let mut x = *x0;
-    let (mut k1w, mut k2w, mut k3w, mut k4w, mut ws) = (
-        DVector::zeros(p),
-        DVector::zeros(p),
-        DVector::zeros(p),
-        DVector::zeros(p),
-        DVector::zeros(p),
+    let mut sim = Simulation::new(plant, cl, x0, settings)?;
+    let (dt, t0, limit) = (settings.dt, settings.t0, settings.divergence_limit);
+    let n_steps = sim.step_count();
+    let preflight = preflight_for(&*sim.controller(), x0, settings)?;
+    let funnel = metrics_funnel_for(&*sim.controller(), settings)?.clone();
+    let learns = sim.controller().learns();
+    let p = sim.weights().len();
+    let trace = if settings.record_trace {
+        Some(TraceObserver::new(settings, funnel.clone())?)
+    } else {
+        None
+    };
+    let mut obs = (
+        MetricsObserver::new(settings, funnel, p, M)?,
+        trace,
+        Progress::new(observer, t0),
     );
-    let capacity = (n_steps as usize).saturating_add(2);
-    let mut rec = Recording {
-        settings,
-        funnel,
-        metrics: MetricsRecorder::with_settings(p, capacity, &settings.metrics),
-        trace: if settings.record_trace {
-            Vec::with_capacity(capacity / trace_every.max(1) as usize + 2)
-        } else {
-            Vec::new()
-        },
-        full_rank_time: None,
-        max_rank_bbt: 0,
-        comparison_last: None,
-        comparison_sum: settings.comparison_cost.as_ref().map(|_| 0.0),
-        limit: input_limit,
-        saturated_last: None,
-        saturated_time: 0.0,
-    };
-    let mut steps: u64 = 0;
-    let mut t_end = t0;
-    let mut pending: Option<(u64, StageRates<M>, SVector<f64, N>)> = None;
-    let mut lp = Loop {
-        plant,
-        cl,
-        sensor: Sensor::new(settings.measurement_noise.as_ref()),
-        limit: input_limit,
-    };
-
-    // The initial point: a learning loop whose cost is undefined here cannot start.
-    let outcome = 'run: {
-        if let Err(Stop::Outcome(o)) = check_divergence(t0, &x, &w, limit) {
-            break 'run o;
-        }
-        let end0 = match end_point(&mut lp, t0, &x, &w, &mut k1w) {
-            Ok(v) => v,
-            Err(Stop::Outcome(Outcome::BarrierCrossed {
-                time,
-                index,
-                value,
-                bound,
-            })) => {
-                break 'run Outcome::Infeasible {
-                    time,
-                    index,
-                    value,
-                    bound,
-                }
-            }
-            Err(Stop::Outcome(o)) => break 'run o,
-            Err(Stop::Hard(e)) => return Err(e),
-        };
-        rec.sample(lp.cl, t0, &x, &w, &end0, settings.record_trace);
-        // The last end point's rates (wdot in k1w), the next step's first stage while the
-        // loop's evaluation epoch is unchanged.
-        pending = end0.stage;
-        let mut next_progress = t0 + 1.0;
-        for i in 0..n_steps {
-            // With t0 = 0 (the default) these are i dt and (i + 1) dt bit for bit.
-            let t = t0 + i as f64 * dt;
-            let t1 = t0 + (i + 1) as f64 * dt;
-            if i % crate::interrupt::CHECK_EVERY == 0 && crate::interrupt::requested() {
-                return Err(Error::Interrupted { time: t });
-            }
-            // The step is dt exactly; t1 = (i + 1) dt differs from t + dt by at most an ulp.
-            let h = dt;
-            let reusable = pending.take();
-            let step = (|| -> std::result::Result<(SVector<f64, N>, EndPoint<N, M>), Stop> {
-                lp.sensor.draw();
-                let xs = lp.sensor.seen(&x);
-                lp.cl.before_step(t, &xs, &w).map_err(|e| classify(e, t))?;
-                // Stage 1 at (t, x, w) is the last end point's evaluation when nothing it
-                // depends on changed (the recorder may have changed the buffer).
-                let (r1, k1x) = match reusable {
-                    Some((k, r, xdot)) if epoch(&*lp.cl, &lp.sensor) == Some(k) => (r, xdot),
-                    _ => match lp.stage(t, &x, &w, &mut k1w, limit) {
-                        Ok(r) => r,
-                        Err(stop) => {
-                            // The step-size check is reported first.
-                            if learns {
-                                lp.cl
-                                    .check_step(t, &xs, &w, h, None)
-                                    .map_err(|e| classify(e, t))?;
-                            }
-                            return Err(stop);
-                        }
-                    },
-                };
-                if learns {
-                    lp.cl
-                        .check_step(t, &xs, &w, h, r1.y_norm2)
-                        .map_err(|e| classify(e, t))?;
-                }
-                rec.metrics.push_wdot(t, k1w.norm());
-                axpy_into(&mut ws, &w, 0.5 * h, &k1w);
-                let k2x = lp
-                    .stage(t + 0.5 * h, &(x + k1x * (0.5 * h)), &ws, &mut k2w, limit)?
-                    .1;
-                axpy_into(&mut ws, &w, 0.5 * h, &k2w);
-                let k3x = lp
-                    .stage(t + 0.5 * h, &(x + k2x * (0.5 * h)), &ws, &mut k3w, limit)?
-                    .1;
-                axpy_into(&mut ws, &w, h, &k3w);
-                let k4x = lp.stage(t1, &(x + k3x * h), &ws, &mut k4w, limit)?.1;
-                let x_new = x + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0);
-                // ws = w + h/6 (k1 + 2 k2 + 2 k3 + k4)
-                ws.copy_from(&w);
-                ws.axpy(h / 6.0, &k1w, 1.0);
-                ws.axpy(h / 3.0, &k2w, 1.0);
-                ws.axpy(h / 3.0, &k3w, 1.0);
-                ws.axpy(h / 6.0, &k4w, 1.0);
-                check_divergence(t1, &x_new, &ws, limit)?;
-                // k1w is free now: the end point's wdot goes there.
-                let end = end_point(&mut lp, t1, &x_new, &ws, &mut k1w)?;
-                Ok((x_new, end))
-            })();
-            match step {
-                Ok((x_new, end)) => {
-                    x = x_new;
-                    w.copy_from(&ws);
-                    steps += 1;
-                    t_end = t1;
-                    rec.sample(
-                        lp.cl,
-                        t1,
-                        &x,
-                        &w,
-                        &end,
-                        settings.record_trace && (i + 1) % trace_every == 0,
-                    );
-                    pending = end.stage;
-                    if t1 + 1e-9 >= next_progress {
-                        observer.progress(t1);
-                        next_progress = t1.floor() + 1.0;
-                    }
-                }
-                Err(Stop::Outcome(o)) => break 'run o,
-                Err(Stop::Hard(e)) => return Err(e),
-            }
-        }
-        Outcome::Completed
-    };
-    // Every event has a finite time (the last step's end when its own is unknown).
-    let outcome = outcome.at_finite_time(t_end);
-    if let Some(time) = outcome.time() {
-        t_end = time;
-    }
-    // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point:
-    // the last end point's, already in k1w, unless it has to be evaluated.
-    if learns && p > 0 && !rec.metrics.is_empty() && outcome.is_completed() {
-        let t_last = rec.metrics.last_time().unwrap_or(t_end);
-        let have = match pending {
-            Some((k, _, _)) if epoch(&*lp.cl, &lp.sensor) == Some(k) => true,
-            _ => lp
-                .cl
-                .parameter_rate(t_last, &lp.sensor.seen(&x), &w, &mut k1w)
-                .is_ok(),
-        };
-        if have && k1w.iter().all(|v| v.is_finite()) {
-            rec.metrics.push_wdot(t_last, k1w.norm());
+    let outcome = sim.run(&mut obs)?;
+    let (mut mo, trace, _) = obs;
+    let t_end = sim.time();
+    let steps = sim.steps();
+    // |Ẇ| at the last sample (for wdot_norm_last_1s), when the run ended on a finite point.
+    if learns && p > 0 && !mo.metrics.is_empty() && outcome.is_completed() {
+        let t_last = mo.metrics.last_time().unwrap_or(t_end);
+        if let Some(wd) = sim.last_wdot(t_last) {
+            mo.metrics.push_wdot(t_last, wd.norm());
         }
     }
-    // A crossing of the error funnel at a stage counts in the funnel metrics (issue 12: a
-    // crossed run reported a ratio below 1 and no violation).
+    // A crossing of the error funnel at a stage counts in the funnel metrics (a crossed run
+    // has a ratio of at least 1 and a violation).
     if let Outcome::BarrierCrossed {
         time,
         index,
@@ -907,11 +313,17 @@ where
             let ratio = (value.abs() / bound).max(1.0);
             let mut ratios = [0.0; N];
             ratios[index - 1] = if ratio.is_finite() { ratio } else { 1.0 };
-            rec.metrics.push_crossing(time, &ratios);
+            mo.metrics.push_crossing(time, &ratios);
         }
     }
-    let sm = rec.metrics.finish(learns);
-    let cl = lp.cl;
+    let sm = mo.metrics.finish(learns);
+    let w = sim.weights().clone();
+    let x = *sim.state();
+    let (full_rank_time, max_rank_bbt, trace) = match trace {
+        Some(tr) => (tr.full_rank_time, tr.max_rank_bbt, tr.trace),
+        None => (None, 0, Vec::new()),
+    };
+    let cl = sim.controller();
     let (replay, recorder) = match cl.diagnostics() {
         Some(d) => (Some(d.replay()), Some(d.recorder())),
         None => (None, None),
@@ -947,8 +359,8 @@ where
             rank_tolerance: d.rank_tolerance,
             null_space_dim: d.null_space_dim,
             swaps,
-            full_rank_time_s: rec.full_rank_time,
-            max_rank_bbt: rec.max_rank_bbt.max(d.rank_bbt),
+            full_rank_time_s: full_rank_time,
+            max_rank_bbt: max_rank_bbt.max(d.rank_bbt),
         }),
         _ => None,
     };
@@ -994,13 +406,13 @@ where
         control_energy: sm.control_energy,
         feedback_energy: sm.feedback_energy,
         cost_integral: sm.cost_integral,
-        comparison_cost_integral: rec.comparison_sum,
-        saturated_time_s: rec.limit.map(|_| rec.saturated_time),
+        comparison_cost_integral: mo.comparison_cost_integral(),
+        saturated_time_s: mo.saturated_time(),
         buffer,
     };
     Ok(Run {
         outcome,
-        trace: rec.trace,
+        trace,
         metrics,
         preflight: Some(preflight),
         sizes: (N, M, p),
