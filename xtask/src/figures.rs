@@ -313,6 +313,35 @@ pub fn compare_figures(
         // The funnel is the same for every run: draw it from the longest trace.
         let band = funnel_band(longest.trace, alpha, i);
         let bound_max = band.points.iter().map(|p| p.2).fold(0.0_f64, f64::max);
+        // The transient, the first 10 % of the run (where the controllers differ; over the
+        // whole run their curves are squeezed into the first tenth of the axis), its y axis
+        // fitted to the errors there.
+        let t_end = longest.trace.last().map_or(0.0, |r| r.t);
+        let t_zoom = 0.1 * t_end;
+        let early = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
+            v.iter().copied().filter(|p| p.0 <= t_zoom).collect()
+        };
+        let early_band = crate::plot::Band {
+            points: band
+                .points
+                .iter()
+                .copied()
+                .filter(|p| p.0 <= t_zoom)
+                .collect(),
+            ..band.clone()
+        };
+        let early_max = compared
+            .iter()
+            .flat_map(|c| c.trace.iter().filter(|r| r.t <= t_zoom))
+            .map(|r| r.e[i].abs())
+            .filter(|v| v.is_finite())
+            .fold(0.0_f64, f64::max)
+            .min(1.5 * bound_max);
+        let early_max = if early_max > 0.0 {
+            early_max
+        } else {
+            bound_max
+        };
         let panel = Panel {
             title: format!("e{}: {title}", i + 1),
             x_label: T_LABEL.into(),
@@ -337,15 +366,30 @@ pub fn compare_figures(
             // A diverging literal run must not squash the others: clip to 1.5× the funnel.
             y_range: Some((-1.5 * bound_max, 1.5 * bound_max)),
         };
+        let zoom = Panel {
+            title: format!("e{}: the first {t_zoom:.0} s", i + 1),
+            series: panel
+                .series
+                .iter()
+                .map(|s| {
+                    let mut z = s.clone();
+                    z.points = early(&s.points);
+                    z
+                })
+                .collect(),
+            bands: vec![early_band],
+            y_range: Some((-1.2 * early_max, 1.2 * early_max)),
+            ..panel.clone()
+        };
         write_figure(
             dir,
             &format!("{prefix}e{}", i + 1),
             &Figure {
                 title: format!("Comparison of the tracking error e{}", i + 1),
-                rows: 1,
+                rows: 2,
                 cols: 1,
-                panels: vec![panel],
-                size: (1200, 600),
+                panels: vec![panel, zoom],
+                size: (1200, 1000),
             },
         )?;
     }

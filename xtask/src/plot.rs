@@ -113,8 +113,9 @@ pub mod palette {
     pub const FUNNEL: RGBColor = RGBColor(214, 39, 40);
     /// Secondary signal.
     pub const SECOND: RGBColor = RGBColor(44, 160, 44);
-    /// Controller palette for comparisons, in a fixed order.
-    pub const CONTROLLERS: [RGBColor; 8] = [
+    /// Controller palette for comparisons, in a fixed order: 13 colours, one per controller
+    /// of the comparison (no two of its lines share a colour), none the funnel's red.
+    pub const CONTROLLERS: [RGBColor; 13] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
@@ -123,6 +124,11 @@ pub mod palette {
         RGBColor(227, 119, 194),
         RGBColor(127, 127, 127),
         RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+        RGBColor(0, 0, 0),
+        RGBColor(0, 0, 128),
+        RGBColor(0, 100, 0),
+        RGBColor(255, 187, 120),
     ];
 
     /// A colour per weight index `i` (0-based), distinct for 23 weights.
@@ -575,6 +581,9 @@ pub struct BarPanel {
     /// A horizontal reference line across the panel, `(label, value)` (the optimum `J*` of
     /// the cost panel); `None`: no line.
     pub line: Option<(String, f64)>,
+    /// The top of the y axis when the bars reach higher (a zoom: a taller bar is drawn to
+    /// the top, its label gives its value); `None`: fitted to the tallest bar.
+    pub y_max: Option<f64>,
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &BarPanel) -> Result<()>
@@ -594,6 +603,10 @@ where
         .map(|(_, v)| *v)
         .filter(|v| v.is_finite())
         .map_or(top, |v| top.max(v));
+    let top = match panel.y_max.filter(|m| m.is_finite() && *m > 0.0) {
+        Some(m) if m < top => m,
+        _ => top,
+    };
     let top = bounded(0.0, if top > 0.0 { top * 1.15 } else { 1.0 }).1;
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 17))
@@ -844,6 +857,7 @@ mod tests {
                 ("b".into(), Some(f64::INFINITY), palette::SECOND),
             ],
             line: Some(("J*".into(), 1e308)),
+            y_max: Some(1.0),
         };
         let d = dir.clone();
         within(60, move || write_bars(&d, "bars", "t", &[bars], (400, 300))).expect("bars");

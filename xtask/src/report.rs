@@ -273,9 +273,21 @@ pub fn configurations_table(
 }
 
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 12] = [
+pub const COMPARED: [(&str, &str); 15] = [
     ("pp", "learned, PP cost (working)"),
     ("otcp", "learned, quadratic cost (working)"),
+    (
+        "pp-robust",
+        "learned, PP cost, online identification + funnel guard",
+    ),
+    (
+        "pp-converged",
+        "learned, PP cost, configuration that converges",
+    ),
+    (
+        "pp-learned",
+        "learned, policy iteration with evaluated switches",
+    ),
     ("baseline-lqr", "fixed projected-LQR critic"),
     (
         "baseline-lqr-pp",
@@ -325,35 +337,37 @@ pub fn alternatives(metrics: &BTreeMap<String, Value>) -> Option<String> {
     }
     let mut out = String::new();
     let us = |v: Option<f64>| v.map_or_else(|| "n/a".into(), |x| sig(1e6 * x));
+    // Counts as whole numbers (`sig` would write 0 as 0.000).
+    let count = |v: Option<f64>| v.map_or_else(|| "null".into(), |x| format!("{x:.0}"));
     if let Some(n) = nmpc {
         let _ = writeln!(
             out,
-            "`baseline-nmpc` solves the horizon problem of the PP cost on the model every `step` from the measured state (the iLQR of `control::optimal`, warm-started from the shifted plan, at most `max_iterations`); a failed solve applies the shifted plan, or the LQR law without one (never a zero input).\n\n| samples | solve time median / p99 / max [µs] | iterations mean / max | not converged | failures | applied shifted plan / LQR law | cold starts |\n|---|---|---|---|---|---|---|\n| {} | {} / {} / {} | {} / {} | {} | {} | {} / {} | {} |\n",
-            fmt_opt(num(n, "samples"), ""),
+            "`baseline-nmpc` solves the horizon problem of the PP cost on the model every `step` from the measured state (the iLQR of `control::optimal`, warm-started from the shifted plan, at most `max_iterations`); a failed solve applies the shifted plan, or the LQR law without one (never a zero input). Solve times are wall-clock times of each sample under the reproduction's parallel load: a sample does at most `iterations max + 1` linearisations of the horizon (and a cold start at most twice that), so a tail far above that many medians is time the thread was not running, not solver work (`cargo bench -p prescribed-benches --bench baselines` times one sample alone).\n\n| samples | solve time median / p99 / max [µs] | iterations mean / max | not converged | failures | applied shifted plan / LQR law | cold starts |\n|---|---|---|---|---|---|---|\n| {} | {} / {} / {} | {} / {} | {} | {} | {} / {} | {} |\n",
+            count(num(n, "samples")),
             us(num(n, "solve_time_median_s")),
             us(num(n, "solve_time_p99_s")),
             us(num(n, "solve_time_max_s")),
             fmt_opt(num(n, "iterations_mean"), ""),
-            fmt_opt(num(n, "iterations_max"), ""),
-            fmt_opt(num(n, "not_converged"), ""),
-            fmt_opt(num(n, "failures"), ""),
-            fmt_opt(num(n, "applied_shifted_plan"), ""),
-            fmt_opt(num(n, "applied_lqr"), ""),
-            fmt_opt(num(n, "cold_starts"), ""),
+            count(num(n, "iterations_max")),
+            count(num(n, "not_converged")),
+            count(num(n, "failures")),
+            count(num(n, "applied_shifted_plan")),
+            count(num(n, "applied_lqr")),
+            count(num(n, "cold_starts")),
         );
     }
     if let Some(c) = cbf {
         let _ = writeln!(
             out,
             "`baseline-cbf` filters the fixed LQR-PP policy by the QP `min (u − u_nom)ᵀR(u − u_nom)` under the high-order CBF conditions of the funnel (Clarabel; statistics at every step start, QPs at every evaluation).\n\n| steps | interventions (fraction) | max / mean correction \\|u − u_nom\\| [N·m] | QPs solved | infeasible (relaxed QP applied) | nominal applied (solver failed) | smallest barrier margin |\n|---|---|---|---|---|---|---|\n| {} | {} ({}) | {} / {} | {} | {} | {} | {} |\n",
-            fmt_opt(num(c, "steps"), ""),
-            fmt_opt(num(c, "interventions"), ""),
+            count(num(c, "steps")),
+            count(num(c, "interventions")),
             fmt_opt(num(c, "intervention_fraction"), ""),
             fmt_opt(num(c, "max_correction"), ""),
             fmt_opt(num(c, "mean_correction"), ""),
-            fmt_opt(num(c, "qp_solves"), ""),
-            fmt_opt(num(c, "infeasible"), ""),
-            fmt_opt(num(c, "applied_nominal"), ""),
+            count(num(c, "qp_solves")),
+            count(num(c, "infeasible")),
+            count(num(c, "applied_nominal")),
             fmt_opt(num(c, "min_margin"), ""),
         );
     }

@@ -370,6 +370,15 @@ where
     /// # Errors
     /// [`Error::NonFinite`] for a non-finite condition (the model at `x`).
     pub fn conditions(&self, t: f64, x: &SVector<f64, N>) -> Result<Vec<(SVector<f64, M>, f64)>> {
+        Ok(self
+            .condition_array(t, x)?
+            .iter()
+            .map(|k| (k.a, k.c))
+            .collect())
+    }
+
+    /// [`CbfFiltered::conditions`] in a fixed-size array (the step's path allocates nothing).
+    fn condition_array(&self, t: f64, x: &SVector<f64, N>) -> Result<[Condition<M>; N]> {
         let funnel = self
             .problem
             .cost()
@@ -387,7 +396,10 @@ where
             self.settings.gamma2,
             self.settings.gamma_velocity,
         );
-        let mut out = Vec::with_capacity(N);
+        let mut out = [Condition {
+            a: SVector::zeros(),
+            c: 0.0,
+        }; N];
         for i in 0..N {
             let alpha = funnel.alpha()[i];
             let ppf = funnel.ppf(i);
@@ -419,7 +431,7 @@ where
                     time: t,
                 });
             }
-            out.push((a, c));
+            out[i] = Condition { a, c };
         }
         Ok(out)
     }
@@ -434,17 +446,23 @@ where
         x: &SVector<f64, N>,
         u_nom: &SVector<f64, M>,
     ) -> Result<Filtered<M>> {
-        let mut conditions: Vec<Condition<M>> = Vec::with_capacity(N);
+        // The conditions the input acts on, in the first `kept` entries (no allocation
+        // unless a QP is solved).
+        let mut conditions = self.condition_array(t, x)?;
+        let mut kept = 0;
         let mut uncontrollable = 0u32;
-        for (a, c) in self.conditions(t, x)? {
+        for i in 0..N {
+            let Condition { a, c } = conditions[i];
             if a.norm() <= 1e-12 * (1.0 + c.abs()) {
                 if c < 0.0 {
                     uncontrollable += 1;
                 }
                 continue;
             }
-            conditions.push(Condition { a, c });
+            conditions[kept] = Condition { a, c };
+            kept += 1;
         }
+        let conditions = &conditions[..kept];
         let violated = conditions.iter().any(|k| k.a.dot(u_nom) > k.c);
         if !violated {
             return Ok(Filtered {
@@ -458,7 +476,7 @@ where
         }
         let r = self.problem.cost().r();
         Ok(
-            match project(r, u_nom, &conditions, self.settings.slack_weight) {
+            match project(r, u_nom, conditions, self.settings.slack_weight) {
                 Some((u, relaxed)) => Filtered {
                     u,
                     u_nominal: *u_nom,

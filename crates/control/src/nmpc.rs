@@ -35,8 +35,10 @@
 //!
 //! A sample whose solve fails (the warm start and the LQR rollout both leave the funnel on the
 //! model, or the state is already outside it) applies the shifted previous plan's first control
-//! when there is one, otherwise the LQR law `mu = −R⁻¹ g(x)ᵀ P e`; each is counted
-//! ([`NmpcSummary`]). Never a silent zero input.
+//! while the sample is within that plan (a streak of failures shorter than the horizon),
+//! otherwise the LQR law `mu = −R⁻¹ g(x)ᵀ P e` (the last control of a plan held past its
+//! horizon would be an open-loop input); each is counted ([`NmpcSummary`]). Never a silent
+//! zero input.
 
 use std::time::Instant;
 
@@ -362,17 +364,21 @@ where
     fn sample(&mut self, t: f64, x: &SVector<f64, N>) -> Result<()> {
         let start = Instant::now();
         let k = self.intervals;
-        let p_now = self.lqr_p(t)?;
         let terminal = if self.settings.terminal_lqr {
             Some(self.lqr_p(t + self.settings.horizon)?)
         } else {
             None
         };
         // The warm start: the previous plan shifted to this sample, its last control repeated.
+        // It is a fallback only while this sample is inside the plan (not its last control
+        // repeated past its horizon).
+        // `own`: how many of the plan's controls are from this sample on.
+        let mut own = 0;
         let shifted: Option<Vec<SVector<f64, M>>> = if self.plan.is_empty() {
             None
         } else {
             let j = ((t - self.plan_time) / self.settings.step).round().max(0.0) as usize;
+            own = self.plan.len().saturating_sub(j);
             let last = self.plan[self.plan.len() - 1];
             Some(
                 (0..k)
@@ -387,10 +393,12 @@ where
         if solution.is_none() {
             self.stats.cold_starts += 1;
             let oc = OptimalControl::new_at(&self.problem, self.optimal, t, terminal)?;
+            // The LQR value at this sample (a CARE) only where it is used: a cold start or
+            // the fallback.
             let mut lqr = LqrLaw {
                 problem: &self.problem,
                 gain_r_inv: self.r_inv,
-                p: p_now,
+                p: self.lqr_p(t)?,
             };
             if let Ok(cold) = oc.policy_controls(x, &mut lqr) {
                 solution = self.try_solve(t, x, terminal, &cold)?;
@@ -411,10 +419,13 @@ where
             }
             None => {
                 self.stats.failures += 1;
-                match shifted {
-                    Some(warm) => {
+                match shifted.filter(|_| own > 0) {
+                    Some(mut warm) => {
                         self.stats.applied_shifted_plan += 1;
                         self.mu = warm[0];
+                        // What is left of the plan: a streak of failures longer than the
+                        // horizon ends with the LQR law.
+                        warm.truncate(own);
                         self.plan = warm;
                         self.plan_time = t;
                         self.applied = Applied::ShiftedPlan;
@@ -424,7 +435,7 @@ where
                         let lqr = LqrLaw {
                             problem: &self.problem,
                             gain_r_inv: self.r_inv,
-                            p: p_now,
+                            p: self.lqr_p(t)?,
                         };
                         self.mu = lqr.mu(t, x);
                         self.applied = Applied::Lqr;

@@ -29,9 +29,9 @@ pub fn default_controller(name: &str) -> bool {
 }
 /// Controllers of the study run only when named (`--robustness-controller`): the
 /// policy-iteration rule's rollouts make a run about four times slower than `pp-robust`'s.
-/// The NMPC solves a horizon problem every 25 ms (about a second of wall time per simulated
-/// 100 s on one core, see `docs/SCENARIOS.md`), so `baseline-nmpc` and `nmpc-identified` are
-/// optional too, run at fewer draws (`--robustness-draws 20`).
+/// The NMPC solves a horizon problem every 25 ms (about 4 s of CPU per simulated 100 s, 40
+/// times a fixed policy's; `docs/BASELINES.md`), so `baseline-nmpc` and `nmpc-identified`
+/// are optional too, run at fewer draws (`--robustness-draws 20`).
 pub const OPTIONAL_CONTROLLERS: [&str; 3] =
     ["pp-learned-robust", "baseline-nmpc", "nmpc-identified"];
 /// Controllers of the study, in the order of the table.
@@ -64,9 +64,10 @@ pub struct StudyRun {
     pub status: sim::Status,
     /// Whether the funnel was kept over the whole horizon.
     pub kept: bool,
-    /// First time the funnel was left (a learner's run ends there).
+    /// First time the funnel was left (every run of the study ends there).
     pub first_violation_s: Option<f64>,
-    /// Largest funnel ratio over the components.
+    /// Largest funnel ratio over the components (up to the first violation, where the run
+    /// ends).
     pub max_funnel_ratio: f64,
     /// PP cost (`comparison_cost_integral`; `None` when the funnel was left).
     pub cost: Option<f64>,
@@ -220,12 +221,15 @@ fn run_one(
     let x0 = pp.x0();
     // Every controller on the pp suite's settings, with this level's noise. No trace: the
     // study reads the metrics alone, which are bit-identical without it (sim's tests), and
-    // the trace rows' buffer diagnostics were a tenth of a learning run.
+    // the trace rows' buffer diagnostics were a tenth of a learning run. Every run ends at its
+    // first sample outside the funnel (SPEC §17): its outcome is decided there (not kept, no
+    // cost), and a fixed policy would otherwise go on for the rest of the 100 s.
     let settings = &pp
         .sim_settings()
         .clone()
         .with_measurement_noise(&[sigma; 4], noise_seed)?
-        .without_trace();
+        .without_trace()
+        .stopping_at_first_violation();
     let cost = || -> Result<control::RunningCost<4, 2>> {
         Ok(pp.settings().validate::<4, 2>()?.cost().clone())
     };

@@ -82,8 +82,10 @@ pub enum Outcome {
     },
     /// The running cost became undefined at an RK4 stage of a learning loop: a barrier was
     /// crossed. `index` follows the cost's numbering: `e_i` → `i`, reference `x_ri` → `N + i`.
+    /// Also the end of any loop at its first sample outside the metrics funnel with
+    /// [`crate::SimSettings::stop_at_first_violation`] (`e_i` → `i`).
     BarrierCrossed {
-        /// Stage time (s).
+        /// Stage time (s), or the sample's.
         time: f64,
         /// 1-based component (`N + i` for the reference barrier).
         index: usize,

@@ -348,7 +348,8 @@ struct Recording<'a, const N: usize> {
 
 impl<const N: usize> Recording<'_, N> {
     /// Records the sample at `(t, x, w)`; `end` is the end-point evaluation there; a trace row
-    /// too when `trace_row`.
+    /// too when `trace_row`. Returns the sample's first component outside the funnel as
+    /// `(index (1-based), e_i, bound)`, when there is one.
     fn sample<C: ControlLaw<N, M>, const M: usize>(
         &mut self,
         cl: &mut C,
@@ -357,7 +358,7 @@ impl<const N: usize> Recording<'_, N> {
         w: &DVector<f64>,
         end: &EndPoint<N, M>,
         trace_row: bool,
-    ) {
+    ) -> Option<(usize, f64, f64)> {
         let (ctrl, theta) = (&end.control, end.theta);
         let (u, clipped) = applied(&ctrl.u, self.limit);
         if self.limit.is_some() {
@@ -370,6 +371,10 @@ impl<const N: usize> Recording<'_, N> {
         let x_r = cl.reference(t);
         let e = x - x_r;
         let ratios = self.funnel.ratios(&e, t);
+        let outside = ratios
+            .iter()
+            .position(|r| *r >= 1.0)
+            .map(|i0| (i0 + 1, e[i0], self.funnel.bound(i0, t)));
         if let Some(cc) = &self.settings.comparison_cost {
             match (
                 cc.evaluate(&e, &x_r, ctrl.mu.as_slice(), t),
@@ -426,6 +431,7 @@ impl<const N: usize> Recording<'_, N> {
                 }),
             });
         }
+        outside
     }
 }
 
@@ -784,7 +790,15 @@ where
             Err(Stop::Outcome(o)) => break 'run o,
             Err(Stop::Hard(e)) => return Err(e),
         };
-        rec.sample(lp.cl, t0, &x, &w, &end0, settings.record_trace);
+        let outside = rec.sample(lp.cl, t0, &x, &w, &end0, settings.record_trace);
+        if let (true, Some((index, value, bound))) = (settings.stop_at_first_violation, outside) {
+            break 'run Outcome::BarrierCrossed {
+                time: t0,
+                index,
+                value,
+                bound,
+            };
+        }
         // The last end point's rates (wdot in k1w), the next step's first stage while the
         // loop's evaluation epoch is unchanged.
         pending = end0.stage;
@@ -854,7 +868,7 @@ where
                     w.copy_from(&ws);
                     steps += 1;
                     t_end = t1;
-                    rec.sample(
+                    let outside = rec.sample(
                         lp.cl,
                         t1,
                         &x,
@@ -863,6 +877,16 @@ where
                         settings.record_trace && (i + 1) % trace_every == 0,
                     );
                     pending = end.stage;
+                    if let (true, Some((index, value, bound))) =
+                        (settings.stop_at_first_violation, outside)
+                    {
+                        break 'run Outcome::BarrierCrossed {
+                            time: t1,
+                            index,
+                            value,
+                            bound,
+                        };
+                    }
                     if t1 + 1e-9 >= next_progress {
                         observer.progress(t1);
                         next_progress = t1.floor() + 1.0;

@@ -63,6 +63,14 @@ pub struct SimSettings<const N: usize> {
     /// (the default) applies the commanded input as it is and reports no `saturated_time_s`.
     /// [`crate::simulate`] checks one entry per input, each positive and not NaN.
     pub input_limit: Option<Vec<f64>>,
+    /// Whether the run ends at the first sample outside the metrics funnel (some `|e_i| ≥
+    /// alpha_i rho_i(t)`, the sample that sets `first_violation_time_s`), as
+    /// [`crate::Outcome::BarrierCrossed`] at that sample's time, component and value, for
+    /// every loop. A learner's run already ends where its cost crosses the barrier; this ends
+    /// a fixed policy's too, whose run otherwise goes on. For studies that judge a run by
+    /// whether it kept the funnel (SPEC §17): `first_violation_time_s` is the same, the
+    /// metrics after it (`max_funnel_ratio`, energies) are not taken. Default `false`.
+    pub stop_at_first_violation: bool,
 }
 
 /// Seeded Gaussian measurement noise held over each integration step (SPEC §11).
@@ -177,6 +185,7 @@ impl<const N: usize> SimSettings<N> {
             measurement_noise: None,
             metrics: crate::metrics::MetricsSettings::default(),
             input_limit: None,
+            stop_at_first_violation: false,
         }
     }
 
@@ -192,6 +201,14 @@ impl<const N: usize> SimSettings<N> {
     #[must_use]
     pub fn without_trace(mut self) -> Self {
         self.record_trace = false;
+        self
+    }
+
+    /// Ends the run at its first sample outside the metrics funnel
+    /// ([`SimSettings::stop_at_first_violation`]).
+    #[must_use]
+    pub fn stopping_at_first_violation(mut self) -> Self {
+        self.stop_at_first_violation = true;
         self
     }
 

@@ -247,10 +247,18 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                         .map_or((c.name.clone(), None), |o| {
                             cost_bar(&c.name, &o.metrics, key)
                         });
-                    (label, v, crate::plot::palette::CONTROLLERS[k % 8])
+                    (
+                        label,
+                        v,
+                        crate::plot::palette::CONTROLLERS
+                            [k % crate::plot::palette::CONTROLLERS.len()],
+                    )
                 })
                 .collect()
         };
+        let j_star = experiment::optimal::j_star_of(&outputs);
+        // Zoom: up to twice the optimum (or 2.5 without it), in steps of 0.5.
+        let zoom_top = j_star.map_or(2.5, |j| (4.0 * j).ceil() / 2.0);
         crate::plot::write_bars(
             compare_dir.as_path(),
             "cost",
@@ -261,17 +269,29 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                         .into(),
                     y_label: "∫ Θ dt [-]".into(),
                     bars: bars("comparison_cost_integral"),
-                    line: experiment::optimal::j_star_of(&outputs)
-                        .map(|j| ("J* (baseline-optimal)".to_string(), j)),
+                    line: j_star.map(|j| ("J* (baseline-optimal)".to_string(), j)),
+                    y_max: None,
+                },
+                // The controllers near the optimum differ by a few percent, which the full
+                // scale (PPC, computed torque) hides.
+                crate::plot::BarPanel {
+                    title: format!(
+                        "the same, zoomed to [0, {zoom_top}] (taller bars cut at the top, their label gives the value)"
+                    ),
+                    y_label: "∫ Θ dt [-]".into(),
+                    bars: bars("comparison_cost_integral"),
+                    line: j_star.map(|j| ("J* (baseline-optimal)".to_string(), j)),
+                    y_max: Some(zoom_top),
                 },
                 crate::plot::BarPanel {
                     title: "feedback effort ∫ μᵀμ dt, μ = u − ν (the feedforward ν is the same for all; n/a: the run ended early)".into(),
                     y_label: "∫ μᵀμ dt [(N·m)²·s]".into(),
                     bars: bars("feedback_energy"),
                     line: None,
+                    y_max: None,
                 },
             ],
-            (1300, 900),
+            (1300, 1300),
         )?;
     }
 

@@ -247,7 +247,7 @@ fn nmpc_keeps_the_funnel_and_beats_the_lqr_pp_policy() -> Res {
 
 /// A state already outside the funnel has no plan (its cost is undefined): the LQR law is
 /// applied, counted, finite and not zero; the next sample, with a plan to shift, applies the
-/// shifted plan.
+/// shifted plan, until the plan is used up.
 #[test]
 fn a_failed_solve_applies_the_lqr_law_then_the_shifted_plan() -> Res {
     let mut nmpc = Nmpc::new(paper_problem()?, NmpcSettings::default())?;
@@ -271,6 +271,21 @@ fn a_failed_solve_applies_the_lqr_law_then_the_shifted_plan() -> Res {
     assert_eq!(
         (s.failures, s.applied_lqr, s.applied_shifted_plan),
         (2, 1, 1)
+    );
+    // Failures on: the plan's own controls, one per sample, then the LQR law (not its last
+    // control held open-loop).
+    let k = plan.len();
+    for (j, planned) in plan.iter().enumerate().skip(2) {
+        nmpc.before_step(0.025 * (j + 1) as f64, &outside, &w)?;
+        assert_eq!(nmpc.applied(), Applied::ShiftedPlan, "sample {j}");
+        assert_eq!(nmpc.plan()[0], *planned);
+    }
+    nmpc.before_step(0.025 * (k + 1) as f64, &outside, &w)?;
+    assert_eq!(nmpc.applied(), Applied::Lqr);
+    let s = nmpc.summary();
+    assert_eq!(
+        (s.failures, s.applied_lqr, s.applied_shifted_plan),
+        (k as u64 + 1, 2, k as u64 - 1)
     );
     Ok(())
 }

@@ -18,6 +18,7 @@ mod metrics;
 mod ppc;
 mod rates;
 mod start_time;
+mod stop_at_violation;
 mod study;
 mod sum_of_sines;
 mod without_trace;
