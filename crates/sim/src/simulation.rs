@@ -464,6 +464,9 @@ pub struct Simulation<'a, P, C, const N: usize, const M: usize> {
     steps: u64,
     t_end: f64,
     phase: Phase,
+    /// The metrics funnel when the run ends at its first sample outside it
+    /// ([`SimSettings::stop_at_first_violation`]).
+    stop_funnel: Option<ppf::Funnel<N>>,
 }
 
 impl<'a, P, C, const N: usize, const M: usize> Simulation<'a, P, C, N, M>
@@ -500,6 +503,11 @@ where
             }
         }
         let input_limit = settings.validate_input_limit(M)?;
+        let stop_funnel = if settings.stop_at_first_violation {
+            Some(crate::run::metrics_funnel_for(cl, settings)?.clone())
+        } else {
+            None
+        };
         let p = cl.parameter_count();
         let w = cl.initial_parameters();
         if w.len() != p {
@@ -532,6 +540,7 @@ where
             steps: 0,
             t_end: settings.t0,
             phase: Phase::New,
+            stop_funnel,
         })
     }
 
@@ -590,8 +599,15 @@ where
         o
     }
 
-    /// Samples the end point `end` at `(t, x, w)` for the observers.
-    fn sample<O: StepObserver<C, N, M>>(&mut self, obs: &mut O, t: f64, end: &EndPoint<N, M>) {
+    /// Samples the end point `end` at `(t, x, w)` for the observers; with
+    /// [`SimSettings::stop_at_first_violation`], the sample's first component outside the
+    /// metrics funnel as the run's end ([`Outcome::BarrierCrossed`] at `t`, `e_i` → `i`).
+    fn sample<O: StepObserver<C, N, M>>(
+        &mut self,
+        obs: &mut O,
+        t: f64,
+        end: &EndPoint<N, M>,
+    ) -> Option<Outcome> {
         let (applied, clipped) = applied(&end.control.u, self.lp.limit);
         let s = Sample {
             step: self.steps,
@@ -604,6 +620,18 @@ where
             theta: end.theta,
         };
         obs.sample(self.lp.cl, &s);
+        let funnel = self.stop_funnel.as_ref()?;
+        let e = self.x - self.lp.cl.reference(t);
+        let ratios = funnel.ratios(&e, t);
+        ratios
+            .iter()
+            .position(|r| *r >= 1.0)
+            .map(|i0| Outcome::BarrierCrossed {
+                time: t,
+                index: i0 + 1,
+                value: e[i0],
+                bound: funnel.bound(i0, t),
+            })
     }
 
     /// The initial point: a learning loop whose cost is undefined there cannot start
@@ -632,7 +660,9 @@ where
             Err(Stop::Outcome(o)) => return Ok(Some(self.end(o))),
             Err(Stop::Hard(e)) => return Err(e),
         };
-        self.sample(obs, t0, &end0);
+        if let Some(o) = self.sample(obs, t0, &end0) {
+            return Ok(Some(self.end(o)));
+        }
         self.pending = end0.stage;
         Ok(None)
     }
@@ -671,7 +701,9 @@ where
                 self.w.copy_from(&self.ws);
                 self.steps += 1;
                 self.t_end = t1;
-                self.sample(obs, t1, &end);
+                if let Some(o) = self.sample(obs, t1, &end) {
+                    return Ok(Some(self.end(o)));
+                }
                 self.pending = end.stage;
                 if self.steps >= self.n_steps {
                     return Ok(Some(self.end(Outcome::Completed)));

@@ -19,6 +19,7 @@ mod ppc;
 mod rates;
 mod start_time;
 mod stepping;
+mod stop_at_violation;
 mod study;
 mod sum_of_sines;
 mod without_trace;
