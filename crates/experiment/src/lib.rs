@@ -36,6 +36,7 @@ pub mod optimal;
 pub mod output;
 pub mod paper;
 pub mod plant;
+pub mod plant_memory;
 pub mod progress;
 pub mod reproduce;
 pub mod robustness;

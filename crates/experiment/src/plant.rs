@@ -61,6 +61,7 @@ pub use spec::{
     built, fn_plant, read_table, register, BuiltPlant, DynPlant, LinearSpec, Manipulator2,
     PlantSpec, SizeVisitor, SliceFn, SupportedSize, BUILTIN_KINDS, SUPPORTED_SIZES,
 };
+pub use sweep::run_one;
 pub use sweep::{perturb, plan, sweep, PlannedPlantRun};
 
 #[cfg(test)]

@@ -167,7 +167,11 @@ pub fn plan(
     Ok(runs)
 }
 
-fn run_one(p: &PlannedPlantRun) -> Result<RunResult> {
+/// Runs one planned run in memory: its row of `sweep.csv`.
+///
+/// # Errors
+/// Hard errors of the simulation (numerical events are outcomes in the row).
+pub fn run_one(p: &PlannedPlantRun) -> Result<RunResult> {
     let r = super::run::simulate(&p.scenario, |_: f64| {})?;
     let m = &r.run.metrics;
     let wall = r
