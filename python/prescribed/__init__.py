@@ -34,9 +34,13 @@ import numpy as _np
 
 from . import _native
 from ._errors import Error, ScenarioError
+from ._plants import BUILTIN_KINDS, LinearPlant, Plant
 
 __all__ = [
+    "BUILTIN_KINDS",
     "Error",
+    "LinearPlant",
+    "Plant",
     "PrescribedWarning",
     "Run",
     "Scenario",
@@ -48,6 +52,7 @@ __all__ = [
     "row",
     "run",
     "scenarios",
+    "simulate",
     "solve_care",
     "suites",
     "sweep",
@@ -107,16 +112,17 @@ VaryValues = Union[str, Sequence[Union[bool, int, float, str]]]
 
 
 class Run:
-    """The result of one closed-loop run (:func:`run`).
+    """The result of one closed-loop run (:func:`run`, :func:`simulate`).
 
     Attributes:
         metrics: the ``metrics.json`` object of SPEC §7 as a dict (``status``, ``t_end_s`` [s],
             ``max_funnel_ratio`` [-], ``cost_integral`` [-], ``final_weights``, ``config``,
             ``deviations``, ``wall_time_s`` [s], …); ``None`` where a metric does not apply.
         trace: the columns of ``trace.csv`` (one row per 10 ms) as 1-D numpy arrays keyed by
-            the file's header: ``t`` [s], ``x1 … x4`` (q1, q2 [rad], q̇1, q̇2 [rad/s]),
-            ``xr1 … xr4`` (the reference), ``e1 … e4`` (the tracking error), ``rho1 … rho4``
-            (the funnel's ρ_i(t)), ``u1, u2`` [N·m], ``theta`` (the running cost; NaN where the
+            the file's header: ``t`` [s], ``x1 … xn`` (the state; for the paper's arm q1, q2
+            [rad], q̇1, q̇2 [rad/s]), ``xr1 … xrn`` (the reference), ``e1 … en`` (the tracking
+            error), ``rho1 … rhon`` (the funnel's ρ_i(t)), ``u1 … um`` (the input; the arm's
+            [N·m]), ``theta`` (the running cost; NaN where the
             file has an empty field: undefined outside the funnel), ``w1 … wN`` (critic
             weights), ``buffer_stored``, ``buffer_rank`` (int64), ``sigma_min``.
         alpha: the funnel's ``alpha_i`` (the bound on ``|e_i|`` is ``alpha_i rho_i(t)``, the
@@ -362,6 +368,18 @@ class Scenario:
         return f"Scenario({self._name!r}{sets})"
 
 
+def _run_of(source: str, metrics: str, header, columns, notes, alpha) -> Run:
+    """A :class:`Run` from what ``_native.run`` and ``_native.simulate`` return, its notes
+    given as one warning."""
+    m = _json.loads(metrics)
+    _warn(str(m.get("suite", source)), notes, stacklevel=4)
+    trace = {
+        name: (col.astype(_np.int64) if name in _COUNT_COLUMNS else col)
+        for name, col in zip(header, columns)
+    }
+    return Run(m, trace, alpha, notes)
+
+
 def run(
     scenario: Union[ScenarioLike, Scenario],
     set: Optional[Mapping[str, SetValue]] = None,
@@ -372,7 +390,9 @@ def run(
 
     Args:
         scenario: an embedded name (see :func:`scenarios`: ``"pp"``, ``"otcp"``,
-            ``"pp-robust"``, …), a path to a ``.toml`` file, the TOML text itself (any
+            ``"pp-robust"``, …, and the plant scenarios ``"pendulum"``, ``"linear"``,
+            ``"attitude"``, ``"arm3"`` of SPEC §16, whose ``[plant]`` names a ``kind``), a
+            path to a ``.toml`` file, the TOML text itself (any
             string with a line break or ``=``), a :class:`Scenario`, or the name of a
             reproduction suite that is no scenario file (:func:`suites`:
             ``"baseline-lqr"``, ``"baseline-ctpd"``, ``"baseline-feedforward"``,
@@ -417,13 +437,77 @@ def run(
     metrics, header, columns, notes, alpha = _native.run(
         source, sets, out_arg, _check_progress(progress)
     )
-    m = _json.loads(metrics)
-    _warn(str(m.get("suite", source)), notes)
-    trace = {
-        name: (col.astype(_np.int64) if name in _COUNT_COLUMNS else col)
-        for name, col in zip(header, columns)
-    }
-    return Run(m, trace, alpha, notes)
+    return _run_of(source, metrics, header, columns, notes, alpha)
+
+
+def simulate(
+    plant: Plant,
+    scenario: Union[ScenarioLike, Scenario],
+    model: Optional[Plant] = None,
+    set: Optional[Mapping[str, SetValue]] = None,
+    out: Optional[PathLike] = None,
+    progress: Optional[Any] = None,
+) -> Run:
+    """Run a plant scenario's settings on ``plant``: the closed loop of the library's plain
+    route (the controller designed on ``model``, its start the CARE solution of the model's
+    linearisation at the origin, the funnel, the critic learning online; then the learning
+    checks), integrated on ``plant``. The same :class:`Run` as :func:`run`.
+
+        >>> pendulum = prescribed.Plant(f, g, n=2, m=1, parameters={...})
+        >>> r = prescribed.simulate(pendulum, "pendulum", set={"run.horizon": 10.0})
+
+    Args:
+        plant: the true plant: a :class:`Plant` of numpy callables, :meth:`Plant.builtin`, or
+            a :class:`LinearPlant`.
+        scenario: a plant scenario (a file whose ``[plant]`` has a ``kind``: the embedded
+            ``"pendulum"``, ``"linear"``, ``"attitude"``, ``"arm3"``, a path, TOML text, or a
+            :class:`Scenario`): its reference, basis, ``[controller]``, ``[policy]``,
+            ``[run]`` and ``[guard]`` are used, sized to the plant; its ``[plant]`` and
+            ``[model]`` are replaced.
+        model: the plant the controller is designed on (default: ``plant``, the model is
+            exact); of the same sizes.
+        set, out, progress: as for :func:`run` (``out`` writes ``metrics.json`` and
+            ``trace.csv``, and for built-in kinds the figures the file asks for).
+
+    Returns:
+        a :class:`Run`. A run whose plant's callables fail is not a result: see Raises.
+
+    Raises:
+        Exception: the exception a callable raised (the first), as itself, with a note naming
+            the callable, the state and the time the run stopped at.
+        Error: a callable returned a wrong shape or a non-finite entry (the message names
+            it, the entry, the state and the time); the settings do not fit the plant's sizes
+            (the key is named); plant and model differ in size.
+        ScenarioError: the scenario or an override is invalid.
+        KeyboardInterrupt: Ctrl-C (also while callables run), within a few milliseconds of
+            computation; nothing is written.
+
+    Identification (``[identification]``) is not available on plants of callables (nor on
+    the plant kinds); the funnel guard (``[guard]``) needs ``x = [q; q̇]`` with ``n = 2m``.
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(
+            "plant must be a prescribed.Plant (Plant(f, g, n, m), Plant.builtin(kind, ...), "
+            f"LinearPlant(A, B)), not {type(plant).__name__}"
+        )
+    if model is not None and not isinstance(model, Plant):
+        raise TypeError(f"model must be a prescribed.Plant or None, not {type(model).__name__}")
+    if model is not None and (model.n, model.m) != (plant.n, plant.m):
+        raise Error(
+            f"model has n = {model.n}, m = {model.m}, the plant n = {plant.n}, m = {plant.m}: "
+            "they must agree"
+        )
+    source, sets = _source(scenario, set)
+    out_arg = None if out is None else _os.fspath(out)
+    metrics, header, columns, notes, alpha = _native.simulate(
+        source,
+        plant._native(),
+        None if model is None else model._native(),
+        sets,
+        out_arg,
+        _check_progress(progress),
+    )
+    return _run_of(source, metrics, header, columns, notes, alpha)
 
 
 def _vary_specs(vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]]) -> List[str]:
@@ -619,7 +703,8 @@ def gather(
 
 
 def scenarios() -> List[str]:
-    """The names of the embedded scenarios (the reproduction suites that are scenario files)."""
+    """The names of the embedded scenarios: the reproduction suites that are scenario files,
+    then the plant scenarios (``pendulum``, ``linear``, ``attitude``, ``arm3``)."""
     return list(_native.scenarios())
 
 

@@ -58,3 +58,16 @@ def care(
     r: npt.NDArray[np.float64],
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.complex128]]:
     """(P, K, eigenvalues of A - BK)."""
+
+def simulate(
+    scenario: str,
+    plant: Tuple[Any, ...],
+    model: Optional[Tuple[Any, ...]] = None,
+    set: Optional[Mapping[str, Any]] = None,
+    out: Optional[str] = None,
+    progress: Optional[Callable[[float, float], Any]] = None,
+) -> Tuple[str, List[str], List[npt.NDArray[np.float64]], List[str], List[float]]:
+    """As run: a plant scenario's settings on ("kind", table) or ("callbacks", f, g, n, m, theta)."""
+
+def plant_info(table: Mapping[str, Any]) -> Tuple[str, int, int, List[str], List[float]]:
+    """(kind, states, inputs, parameter names, parameter values) of a built-in kind's table."""

@@ -17,7 +17,11 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 /// An exception of `prescribed._errors` (defined in Python, so that it pickles with its
 /// attributes).
-fn raise<'py>(py: Python<'py>, class: &str, args: impl pyo3::call::PyCallArgs<'py>) -> PyErr {
+pub(crate) fn raise<'py>(
+    py: Python<'py>,
+    class: &str,
+    args: impl pyo3::call::PyCallArgs<'py>,
+) -> PyErr {
     let made = py
         .import("prescribed._errors")
         .and_then(|m| m.getattr(class))
@@ -30,7 +34,7 @@ fn raise<'py>(py: Python<'py>, class: &str, args: impl pyo3::call::PyCallArgs<'p
 
 /// `prescribed.ScenarioError` when a [`ScenarioError`] is in the chain, else `prescribed.Error`;
 /// the message is the whole chain, as the command line prints it.
-fn to_py(py: Python<'_>, e: &anyhow::Error) -> PyErr {
+pub(crate) fn to_py(py: Python<'_>, e: &anyhow::Error) -> PyErr {
     let message = format!("{e:#}");
     match e.chain().find_map(|c| c.downcast_ref::<ScenarioError>()) {
         Some(se) => raise(
@@ -59,7 +63,12 @@ fn bad_value(py: Python<'_>, key: &str, what: &str) -> PyErr {
 /// lists and dicts (TOML arrays and inline tables). A string is written bare when the command
 /// line reads it back as that string (`frozen`), quoted otherwise (`"5"`), so that
 /// `set={"controller.buffer.replay": "frozen"}` is `--set controller.buffer.replay=frozen`.
-fn toml_text(py: Python<'_>, key: &str, v: &Bound<'_, PyAny>, top: bool) -> PyResult<String> {
+pub(crate) fn toml_text(
+    py: Python<'_>,
+    key: &str,
+    v: &Bound<'_, PyAny>,
+    top: bool,
+) -> PyResult<String> {
     if v.is_instance_of::<PyBool>() {
         return Ok(v.extract::<bool>()?.to_string());
     }
@@ -119,7 +128,7 @@ fn toml_text(py: Python<'_>, key: &str, v: &Bound<'_, PyAny>, top: bool) -> PyRe
 }
 
 /// `KEY=VALUE` strings from a dict of dotted keys (the `--set` options of the command line).
-fn sets(py: Python<'_>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>> {
+pub(crate) fn sets(py: Python<'_>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>> {
     let Some(set) = set.filter(|s| !s.is_none()) else {
         return Ok(Vec::new());
     };
@@ -148,7 +157,10 @@ fn sets(py: Python<'_>, set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<String>>
 
 /// The columns of `trace.csv` for `(states, inputs, parameters)`, in its header's order, from
 /// the run's rows (`theta` NaN where the file has an empty field).
-fn columns(sizes: (usize, usize, usize), rows: &[sim::TraceRow]) -> (Vec<String>, Vec<Vec<f64>>) {
+pub(crate) fn columns(
+    sizes: (usize, usize, usize),
+    rows: &[sim::TraceRow],
+) -> (Vec<String>, Vec<Vec<f64>>) {
     let (n, m, p) = sizes;
     let header: Vec<String> = sim::trace_header(n, m, p)
         .split(',')
@@ -173,8 +185,30 @@ fn columns(sizes: (usize, usize, usize), rows: &[sim::TraceRow]) -> (Vec<String>
     (header, cols)
 }
 
+/// What `_native.run` returns: `(metrics JSON, column names, columns, notes, alpha)`.
+pub(crate) type RunOut<'py> = (
+    String,
+    Vec<String>,
+    Vec<Bound<'py, PyArray1<f64>>>,
+    Vec<String>,
+    Vec<f64>,
+);
+
+/// `(states, inputs, parameters)` of the `trace.csv` a run wrote into `dir`, its header
+/// checked.
+pub(crate) fn written_sizes(dir: &std::path::Path) -> anyhow::Result<(usize, usize, usize)> {
+    let file = dir.join("trace.csv");
+    let text = std::fs::read_to_string(&file)?;
+    let header = text.lines().next().unwrap_or_default().to_string();
+    let sizes = sizes_of(&header);
+    if sim::trace_header(sizes.0, sizes.1, sizes.2) != header {
+        anyhow::bail!("{}: unexpected header `{header}`", file.display());
+    }
+    Ok(sizes)
+}
+
 /// `(states, inputs, parameters)` of a `trace.csv` header.
-fn sizes_of(header: &str) -> (usize, usize, usize) {
+pub(crate) fn sizes_of(header: &str) -> (usize, usize, usize) {
     let count = |prefix: &str| {
         header
             .split(',')
@@ -223,7 +257,7 @@ const POLL: Duration = Duration::from_millis(20);
 /// process is told to stop ([`sim::interrupt::Interrupt`]), `work` is waited for (it ends at
 /// its next check, so nothing it would have written is written), and that exception is
 /// raised. Returns `work`'s value and the notes it reported.
-fn supervise<'py, T: Send>(
+pub(crate) fn supervise<'py, T: Send>(
     py: Python<'py>,
     progress: Option<&Bound<'py, PyAny>>,
     scale: f64,
@@ -339,13 +373,7 @@ fn run_scenario(
             let out = std::path::Path::new(out);
             let o = experiment::reproduce::run_scenario(s, out, pb)?;
             // The columns of the written `trace.csv`.
-            let file = out.join(&o.name).join("trace.csv");
-            let text = std::fs::read_to_string(&file)?;
-            let header = text.lines().next().unwrap_or_default().to_string();
-            let sizes = sizes_of(&header);
-            if sim::trace_header(sizes.0, sizes.1, sizes.2) != header {
-                anyhow::bail!("{}: unexpected header `{header}`", file.display());
-            }
+            let sizes = written_sizes(&out.join(&o.name))?;
             (o.metrics, o.trace, alpha, Some(sizes))
         }
     })
@@ -414,20 +442,13 @@ fn code_suite(scenario: &str) -> Option<&'static str> {
 /// written); `progress(fraction, t)` is called as the simulated time `t` (s) advances.
 #[pyfunction]
 #[pyo3(signature = (scenario, set=None, out=None, progress=None))]
-#[allow(clippy::type_complexity)]
 fn run<'py>(
     py: Python<'py>,
     scenario: &str,
     set: Option<&Bound<'py, PyAny>>,
     out: Option<&str>,
     progress: Option<&Bound<'py, PyAny>>,
-) -> PyResult<(
-    String,
-    Vec<String>,
-    Vec<Bound<'py, PyArray1<f64>>>,
-    Vec<String>,
-    Vec<f64>,
-)> {
+) -> PyResult<RunOut<'py>> {
     let sets = sets(py, set)?;
     let suite = code_suite(scenario);
     if suite.is_some() && !sets.is_empty() {
@@ -443,6 +464,14 @@ fn run<'py>(
     let ((metrics, rows, alpha, sizes), notes) = supervise(py, progress, 10.0, |pb| match suite {
         Some(name) => run_suite(name, out, pb),
         None => {
+            let (text, file) = experiment::plant_memory::text_of(scenario)?;
+            if let Some(s) = experiment::plant_memory::load(&text, &file, &sets)? {
+                let r = crate::plants::run_plant_scenario(&s, out, pb)?;
+                for n in crate::plants::preflight_notes(&r.metrics) {
+                    pb.note(&n);
+                }
+                return Ok((r.metrics, r.trace, r.alpha, Some(r.sizes)));
+            }
             let s = experiment::memory::load(scenario, &sets)?;
             run_scenario(&s, out, pb)
         }
@@ -467,11 +496,15 @@ fn load(
 ) -> PyResult<(String, String, String)> {
     let sets = sets(py, set)?;
     let compute = || -> anyhow::Result<(String, String, String)> {
-        let (text, file) = if scenario.contains(['\n', '=']) {
-            (scenario.to_string(), "<text>".to_string())
-        } else {
-            experiment::scenario::scenario_text(scenario)?
-        };
+        let (text, file) = experiment::plant_memory::text_of(scenario)?;
+        if let Some(s) = experiment::plant_memory::load(&text, &file, &sets)? {
+            let edited = experiment::scenario::apply_sets(&text, &file, &sets)?;
+            return Ok((
+                s.name().to_string(),
+                edited,
+                serde_json::to_string(&s.file)?,
+            ));
+        }
         let (edited, s) = experiment::scenario::load_with_sets(&text, &file, &sets)?;
         Ok((
             s.name().to_string(),
@@ -524,6 +557,12 @@ fn sweep<'py>(
 ) -> PyResult<(String, Vec<String>)> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
     supervise(py, progress, 1.0, |pb| {
+        let (text, file) = experiment::plant_memory::text_of(scenario)?;
+        if experiment::plant::has_plant_kind(&text) {
+            let runs = experiment::plant_memory::plan(&args, &text, &file)?;
+            let results = experiment::plant_memory::run_all(&runs, pb)?;
+            return Ok(experiment::sweep::csv(&results));
+        }
         let (checking, notes) = ProgressBar::collecting();
         let prepared = experiment::sweep::prepare(&args, &checking)?;
         for n in notes.take() {
@@ -557,23 +596,41 @@ fn plan(
     set: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Vec<Planned>> {
     let args = sweep_args(scenario, vary, monte_carlo, seed, sets(py, set)?);
-    let prepared = py
-        .detach(|| experiment::sweep::prepare(&args, &experiment::progress::ProgressBar::hidden()))
-        .map_err(|e| to_py(py, &e))?;
-    Ok(prepared
-        .runs
-        .into_iter()
-        .map(|r| {
-            (
-                r.index + 1,
-                r.seed,
-                r.scenario.name().to_string(),
-                r.varied,
-                r.drawn,
-                r.text,
-            )
-        })
-        .collect())
+    let compute = || -> anyhow::Result<Vec<Planned>> {
+        let (text, file) = experiment::plant_memory::text_of(scenario)?;
+        if experiment::plant::has_plant_kind(&text) {
+            return experiment::plant_memory::plan(&args, &text, &file)?
+                .into_iter()
+                .map(|r| {
+                    Ok((
+                        r.index + 1,
+                        r.seed,
+                        r.scenario.name().to_string(),
+                        r.varied,
+                        r.drawn,
+                        r.scenario.to_toml()?,
+                    ))
+                })
+                .collect();
+        }
+        let prepared =
+            experiment::sweep::prepare(&args, &experiment::progress::ProgressBar::hidden())?;
+        Ok(prepared
+            .runs
+            .into_iter()
+            .map(|r| {
+                (
+                    r.index + 1,
+                    r.seed,
+                    r.scenario.name().to_string(),
+                    r.varied,
+                    r.drawn,
+                    r.text,
+                )
+            })
+            .collect())
+    };
+    py.detach(compute).map_err(|e| to_py(py, &e))
 }
 
 /// The `sweep.csv` text (header and one row) of a finished run, from its metrics JSON.
@@ -613,6 +670,7 @@ fn gather(py: Python<'_>, dir: &str, results: Option<&str>, out: Option<&str>) -
 fn scenarios() -> Vec<&'static str> {
     experiment::scenario::BUILTIN
         .iter()
+        .chain(experiment::plant::BUILTIN_PLANT_SCENARIOS.iter())
         .map(|(n, _)| *n)
         .collect()
 }
@@ -719,5 +777,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gather, m)?)?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(care, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::plants::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::plants::plant_info, m)?)?;
     Ok(())
 }

@@ -9,3 +9,5 @@
 
 #[cfg(feature = "python")]
 mod bindings;
+#[cfg(feature = "python")]
+mod plants;

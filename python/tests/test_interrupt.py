@@ -1,6 +1,7 @@
-"""Ctrl-C and the progress callback: a run or a sweep interrupted by SIGINT raises
-KeyboardInterrupt within 0.5 s and writes nothing (also as the first call of a process, where
-NumPy's C API used to be fetched after the run and the pending signal made rust-numpy panic);
+"""Ctrl-C and the progress callback: a run, a sweep or a simulation of a numpy plant (whose
+callbacks need the GIL on the run's thread) interrupted by SIGINT raises KeyboardInterrupt
+within 0.5 s and writes nothing (also as the first call of a process, where NumPy's C API
+used to be fetched after the run and the pending signal made rust-numpy panic);
 ``progress=`` is called on the calling thread and its exceptions propagate."""
 
 import os
@@ -19,10 +20,21 @@ import prescribed
 CHILD = textwrap.dedent(
     """
     import os, sys, time
+    import numpy as np
     import prescribed
     out = sys.argv[2]
+    # A plant of numpy callables: the run's thread calls Python at every step.
+    pendulum = prescribed.Plant(
+        lambda x: np.array([x[1], -9.81 * np.sin(x[0]) - 0.1 * x[1]]),
+        lambda x: np.array([0.0, 1.0]),
+        n=2,
+        m=1,
+    )
     call = {
         "run": lambda: prescribed.run("pp", set={"run.horizon": 1000.0}, out=out),
+        "simulate": lambda: prescribed.simulate(
+            pendulum, "pendulum", set={"run.horizon": 1000.0}, out=out
+        ),
         "sweep": lambda: prescribed.sweep("pp-robust", monte_carlo=40, seed=3),
     }[sys.argv[1]]
     print("go", flush=True)
@@ -65,7 +77,7 @@ def interrupt(kind, tmp_path):
     return ended[1], delay, written[1], stderr
 
 
-@pytest.mark.parametrize("kind", ["run", "sweep"])
+@pytest.mark.parametrize("kind", ["run", "sweep", "simulate"])
 def test_ctrl_c_raises_keyboard_interrupt_at_once_and_writes_nothing(kind, tmp_path):
     what, delay, written, stderr = interrupt(kind, tmp_path)
     assert what == "KeyboardInterrupt", stderr

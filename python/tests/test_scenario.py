@@ -119,7 +119,9 @@ def test_every_suite_is_known_by_name():
     names = prescribed.suites()
     # Scenarios that are controllers of the robustness study only, not suites of their own.
     study_only = {"robustness-pp", "pp-learned-robust", "nmpc-identified"}
-    assert set(prescribed.scenarios()) - study_only <= set(names)
+    # The plant scenarios of SPEC §16 (run by name, not suites of the paper's report).
+    plants = {"pendulum", "linear", "attitude", "arm3"}
+    assert set(prescribed.scenarios()) - study_only - plants <= set(names)
     for name in {"baseline-lqr", "baseline-ctpd", "baseline-feedforward", "known-lqr", "robustness"}:
         assert name in names
     for name in sorted(set(names) - set(prescribed.scenarios())):
