@@ -463,7 +463,7 @@ def simulate(
             ``"pendulum"``, ``"linear"``, ``"attitude"``, ``"arm3"``, a path, TOML text, or a
             :class:`Scenario`): its reference, basis, ``[controller]``, ``[policy]``,
             ``[run]`` and ``[guard]`` are used, sized to the plant; its ``[plant]`` and
-            ``[model]`` are replaced.
+            ``[model]`` are replaced, its ``[monte_carlo]`` is not used.
         model: the plant the controller is designed on (default: ``plant``, the model is
             exact); of the same sizes.
         set, out, progress: as for :func:`run` (``out`` writes ``metrics.json`` and

@@ -426,6 +426,8 @@ fn simulate_work(
         .parse()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{file}: {}", e.message().trim()))?;
     table.remove("model");
+    // The file's Monte Carlo spreads name its own plant's parameters; a simulation draws none.
+    table.remove("monte_carlo");
     let tables = match (plant, model) {
         (PlantArg::Table(p), None) => Some((p.clone(), None)),
         (PlantArg::Table(p), Some(PlantArg::Table(m))) => Some((p.clone(), Some(m.clone()))),

@@ -269,3 +269,16 @@ def test_a_monte_carlo_of_a_plant_scenario_draws_its_parameters_by_name(xtask, t
 def test_a_regressor_is_refused_with_the_reason():
     with pytest.raises(prescribed.Error, match="identification runs only on the paper's arm"):
         prescribed.Plant(pendulum_f, pendulum_g, n=2, m=1, parameters=PENDULUM, regressor=lambda x, th: None)
+
+
+def test_any_plant_runs_any_plant_scenario_of_its_size():
+    """A plant of another kind than the file's (whose [monte_carlo] names the file's
+    parameters) and a Scenario object: the file's settings on this plant."""
+    s = prescribed.Scenario.load("pendulum").replace(**{"run.horizon": 0.3})
+    linear = prescribed.LinearPlant([[0.0, 1.0], [-2.0, -0.5]], [0.0, 1.0])
+    r = prescribed.simulate(linear, s)
+    assert r.status == "completed" and r.metrics["config"]["plant"]["kind"] == "linear"
+    assert r.to_pandas().index.name == "t" and list(r.bounds) == ["bound1", "bound2"]
+    a = prescribed.Plant.builtin("attitude", inertia=[1.0, 2.0, 3.0])
+    assert (a.n, a.m) == (6, 3)
+    assert prescribed.simulate(a, "attitude", set={"run.horizon": 0.2}).status == "completed"
