@@ -586,11 +586,9 @@ pub struct BarPanel {
     pub y_max: Option<f64>,
 }
 
-fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &BarPanel) -> Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let n = panel.bars.len().max(1);
+/// The top of a bar panel's y axis: 15 % above the tallest finite bar or the reference line,
+/// or above `y_max` when that is lower (a zoom).
+fn bar_top(panel: &BarPanel) -> f64 {
     let top = panel
         .bars
         .iter()
@@ -607,7 +605,15 @@ where
         Some(m) if m < top => m,
         _ => top,
     };
-    let top = bounded(0.0, if top > 0.0 { top * 1.15 } else { 1.0 }).1;
+    bounded(0.0, if top > 0.0 { top * 1.15 } else { 1.0 }).1
+}
+
+fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &BarPanel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let n = panel.bars.len().max(1);
+    let top = bar_top(panel);
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 17))
         .margin(10)
@@ -751,6 +757,29 @@ mod tests {
             }],
             y_range: None,
         }
+    }
+
+    /// A zoom cuts the axis at `y_max` when a bar is taller, and leaves it fitted otherwise.
+    #[test]
+    fn a_bar_zoom_cuts_the_axis_only_below_the_tallest_bar() {
+        let panel = |y_max: Option<f64>| BarPanel {
+            title: "t".into(),
+            y_label: "v".into(),
+            bars: vec![
+                ("a".into(), Some(0.87), palette::MEASURED),
+                ("b".into(), Some(21.5), palette::SECOND),
+                ("c".into(), None, palette::SECOND),
+            ],
+            line: Some(("J*".into(), 0.868)),
+            y_max,
+        };
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12 * b;
+        assert!(close(bar_top(&panel(None)), 21.5 * 1.15));
+        assert!(close(bar_top(&panel(Some(2.0))), 2.0 * 1.15));
+        assert!(close(bar_top(&panel(Some(50.0))), 21.5 * 1.15));
+        // Nonsense zooms are ignored.
+        assert!(close(bar_top(&panel(Some(f64::NAN))), 21.5 * 1.15));
+        assert!(close(bar_top(&panel(Some(-1.0))), 21.5 * 1.15));
     }
 
     #[test]
