@@ -77,6 +77,12 @@ pub struct IdentificationSettings {
     pub settle_tolerance: f64,
     /// See `hold_learning` (s). Default 1 s.
     pub settle_time: f64,
+    /// Also offer, while the first `window` of the run fills, the windows that start at the
+    /// first instant and end at each offer before it (`offer_period`, `2 offer_period`, …):
+    /// the stack has data from the first offer on instead of from `window` on. The
+    /// eigenvalue rule later swaps these short windows out for full ones where those excite
+    /// more. Default false.
+    pub ramp_windows: bool,
 }
 
 impl Default for IdentificationSettings {
@@ -94,6 +100,7 @@ impl Default for IdentificationSettings {
             hold_recording: false,
             settle_tolerance: 1e-2,
             settle_time: 1.0,
+            ramp_windows: false,
         }
     }
 }
@@ -476,6 +483,11 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
         if self.ring.len() < self.ring_len {
             self.ring.push(snap);
             if self.ring.len() < self.ring_len {
+                if self.settings.settings.ramp_windows && self.ring.len() >= 2 {
+                    // A window from the first snapshot to this one (shorter than `window`).
+                    let old = self.ring[0];
+                    self.offer_between(&old, &snap);
+                }
                 return;
             }
         } else {
@@ -484,6 +496,11 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
         }
         // The oldest snapshot is one window ago.
         let old = self.ring[self.ring_head];
+        self.offer_between(&old, &snap);
+    }
+
+    /// Offers the window between two snapshots.
+    fn offer_between(&mut self, old: &Snapshot<M, P>, snap: &Snapshot<M, P>) {
         let y = (snap.ya - old.ya + snap.int_yb - old.int_yb) * SMatrix::from_diagonal(&self.scale);
         let u = snap.int_tau - old.int_tau;
         self.offer(&y, &u);

@@ -42,6 +42,7 @@ pub mod robustness;
 pub mod runs;
 pub mod scenario;
 pub mod sweep;
+pub mod true_cost;
 
 /// How a command that did its work ended (SPEC §14).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

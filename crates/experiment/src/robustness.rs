@@ -80,6 +80,15 @@ pub struct StudyRun {
     pub twin_cost: Option<f64>,
     /// `cost / twin_cost`: what not knowing the plant cost this draw (1 at level 0).
     pub regret: Option<f64>,
+    /// The PP cost of the true problem (`μ = u − ν` with the drawn true plant's feedforward,
+    /// [`crate::true_cost`]), when the funnel was kept. `cost` charges `u − ν̂` with the
+    /// controller's own model's feedforward instead; for a controller whose model is the
+    /// truth the two agree.
+    pub true_cost: Option<f64>,
+    /// The twin's `true_cost` (equal to its `twin_cost` up to the estimate's drift).
+    pub twin_true_cost: Option<f64>,
+    /// `true_cost / twin_true_cost`: the regret on the true problem's cost.
+    pub true_regret: Option<f64>,
     /// Wall time (s) of the closed loop that gave this row (its twin included).
     pub wall_s: f64,
     /// The draw whose closed loop this row repeats, when its true plant and noise are the
@@ -163,12 +172,11 @@ fn loaded(name: &str) -> Result<Scenario> {
 /// The controllers of the study that learn, and so get a known-model twin per draw.
 pub const LEARNED: [&str; 3] = ["pp", "pp-robust", "pp-learned-robust"];
 
-/// What one case of the study gives: the run, its identification summary, and for a learned
-/// controller its known-model twin's metrics.
+/// What one case of the study gives: the run, its identification summary and true-problem
+/// cost, and for a learned controller its known-model twin's metrics and true-problem cost.
 struct CaseResult {
-    run: sim::Run,
-    id: Option<control::IdentificationSummary>,
-    twin: Option<sim::Metrics>,
+    ran: Ran,
+    twin: Option<(sim::Metrics, Option<f64>)>,
 }
 
 /// A run's PP cost when it kept the funnel over the whole horizon (`None` otherwise: a
@@ -189,21 +197,55 @@ fn run_case(
     sigma: f64,
     noise_seed: u64,
 ) -> Result<CaseResult> {
-    let (run, id) = run_one(controller, files, truth, sigma, noise_seed, false)?;
+    let ran = run_one(controller, files, truth, sigma, noise_seed, false)?;
     let twin = if LEARNED.contains(&controller) {
         let same =
             files.pp.model().parameters().map(f64::to_bits) == truth.parameters().map(f64::to_bits);
         Some(if same {
-            run.metrics.clone()
+            (ran.run.metrics.clone(), ran.true_cost)
         } else {
-            run_one(controller, files, truth, sigma, noise_seed, true)?
-                .0
-                .metrics
+            let t = run_one(controller, files, truth, sigma, noise_seed, true)?;
+            (t.run.metrics, t.true_cost)
         })
     } else {
         None
     };
-    Ok(CaseResult { run, id, twin })
+    Ok(CaseResult { ran, twin })
+}
+
+/// One closed loop of the study: the run, its identification summary, and the PP cost of
+/// the true problem ([`crate::true_cost`]; `None` when the funnel was left).
+struct Ran {
+    run: sim::Run,
+    id: Option<control::IdentificationSummary>,
+    true_cost: Option<f64>,
+}
+
+/// `cl` on `truth`, with the true problem's PP cost integrated alongside.
+fn simulate_true<C: control::ControlLaw<4, 2>>(
+    truth: &Manipulator,
+    cl: C,
+    x0: &SVector<f64, 4>,
+    settings: &sim::SimSettings<4>,
+) -> Result<(sim::Run, Option<f64>, C)> {
+    let cost = settings
+        .comparison_cost
+        .as_ref()
+        .context("the study's settings have the ranking cost")?;
+    let mut wrapped = crate::true_cost::TrueCost::new(cl, truth, PaperReference, cost);
+    let run = sim::simulate(truth, &mut wrapped, x0, settings, ())?;
+    let kept = run.metrics.status.is_completed() && run.metrics.first_violation_time_s.is_none();
+    let true_cost = wrapped.integral().filter(|_| kept);
+    Ok((run, true_cost, wrapped.into_inner()))
+}
+
+/// A loop without identification.
+fn plain<C>((run, true_cost, _): (sim::Run, Option<f64>, C)) -> Ran {
+    Ran {
+        run,
+        id: None,
+        true_cost,
+    }
 }
 
 /// Runs `controller` on `truth` with noise `sigma` on every state; with `twin`, on a model
@@ -215,7 +257,7 @@ fn run_one(
     sigma: f64,
     noise_seed: u64,
     twin: bool,
-) -> Result<(sim::Run, Option<control::IdentificationSummary>)> {
+) -> Result<Ran> {
     let pp = &files.pp;
     let x0 = pp.x0();
     // Every controller on the pp suite's settings, with this level's noise. No trace: the
@@ -249,39 +291,41 @@ fn run_one(
                 s
             };
             match s.closed_loop_on(truth)? {
-                ScenarioLoop::Learned(mut cl) => {
-                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
+                ScenarioLoop::Learned(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
+                ScenarioLoop::Identified(cl) => {
+                    let (run, true_cost, cl) = simulate_true(truth, cl, &x0, settings)?;
+                    Ran {
+                        run,
+                        id: Some(cl.summary()),
+                        true_cost,
+                    }
                 }
-                ScenarioLoop::Identified(mut cl) => {
-                    let run = sim::simulate(truth, &mut cl, &x0, settings, ())?;
-                    (run, Some(cl.summary()))
+                ScenarioLoop::Ppc(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
+                ScenarioLoop::Fixed(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
+                ScenarioLoop::Nmpc(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
+                ScenarioLoop::NmpcIdentified(cl) => {
+                    let (run, true_cost, cl) = simulate_true(truth, cl, &x0, settings)?;
+                    Ran {
+                        run,
+                        id: Some(cl.summary()),
+                        true_cost,
+                    }
                 }
-                ScenarioLoop::Ppc(mut cl) => {
-                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-                }
-                ScenarioLoop::Fixed(mut cl) => {
-                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-                }
-                ScenarioLoop::Nmpc(mut cl) => {
-                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-                }
-                ScenarioLoop::NmpcIdentified(mut cl) => {
-                    let run = sim::simulate(truth, &mut cl, &x0, settings, ())?;
-                    (run, Some(cl.summary()))
-                }
-                ScenarioLoop::Cbf(mut cl) => {
-                    (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-                }
+                ScenarioLoop::Cbf(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
             }
         }
-        "baseline-lqr" => {
-            let mut cl = Fixed(pp.controller()?);
-            (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-        }
-        "baseline-ctpd" => {
-            let mut cl = ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?;
-            (sim::simulate(truth, &mut cl, &x0, settings, ())?, None)
-        }
+        "baseline-lqr" => plain(simulate_true(
+            truth,
+            Fixed(pp.controller()?),
+            &x0,
+            settings,
+        )?),
+        "baseline-ctpd" => plain(simulate_true(
+            truth,
+            ComputedTorquePd::new(Manipulator::paper(), PaperReference, cost()?)?,
+            &x0,
+            settings,
+        )?),
         other => anyhow::bail!("unknown controller {other}"),
     })
 }
@@ -327,8 +371,15 @@ fn quartiles(mut v: Vec<f64>) -> Option<[f64; 3]> {
 /// (issue target: `regret <= 1.2` in >= 95 % of the kept draws).
 pub const REGRET_BOUND: f64 = 1.2;
 
+/// The share of the kept draws (those with a cost) whose regret is at most [`REGRET_BOUND`]
+/// (`None` when none was kept): a kept draw without a twin's cost counts as above the bound.
+fn within_bound(rows: &[&StudyRun], regrets: &[f64]) -> Option<f64> {
+    let kept = rows.iter().filter(|x| x.cost.is_some()).count();
+    (kept > 0).then(|| regrets.iter().filter(|&&g| g <= REGRET_BOUND).count() as f64 / kept as f64)
+}
+
 /// The columns of `runs.csv`, one per field of [`StudyRun`], in order.
-pub const RUNS_CSV_COLUMNS: [&str; 15] = [
+pub const RUNS_CSV_COLUMNS: [&str; 18] = [
     "controller",
     "level",
     "noise",
@@ -342,6 +393,9 @@ pub const RUNS_CSV_COLUMNS: [&str; 15] = [
     "rel_error_final",
     "twin_cost",
     "regret",
+    "true_cost",
+    "twin_true_cost",
+    "true_regret",
     "wall_s",
     "reused_from_draw",
 ];
@@ -371,6 +425,9 @@ pub fn runs_csv(runs: &[StudyRun]) -> String {
             opt(r.rel_error_final),
             opt(r.twin_cost),
             opt(r.regret),
+            opt(r.true_cost),
+            opt(r.twin_true_cost),
+            opt(r.true_regret),
             opt(Some(r.wall_s)),
             r.reused_from_draw.map_or(String::new(), |d| d.to_string()),
         ];
@@ -462,13 +519,15 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let CaseResult { run, id, twin } = run_case(name, &files, &truth, noise, noise_seed(k))
+            let CaseResult { ran, twin } = run_case(name, &files, &truth, noise, noise_seed(k))
                 .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
+            let Ran { run, id, true_cost } = ran;
             pb.inc(1);
             let m = &run.metrics;
             let kept = m.status.is_completed() && m.first_violation_time_s.is_none();
             let cost = kept_cost(m);
-            let twin_cost = twin.as_ref().and_then(kept_cost);
+            let twin_cost = twin.as_ref().and_then(|(m, _)| kept_cost(m));
+            let twin_true_cost = twin.as_ref().and_then(|(_, c)| *c);
             Ok(StudyRun {
                 controller: name.into(),
                 level,
@@ -485,6 +544,9 @@ pub fn run(
                 cost,
                 twin_cost,
                 regret: cost.zip(twin_cost).map(|(c, t)| c / t),
+                true_cost,
+                twin_true_cost,
+                true_regret: true_cost.zip(twin_true_cost).map(|(c, t)| c / t),
                 time_to_1pct_s: id.as_ref().and_then(|i| i.time_to_1pct_s),
                 rel_error_final: id.as_ref().and_then(|i| i.rel_error_final),
                 wall_s: t0.elapsed().as_secs_f64(),
@@ -546,6 +608,9 @@ pub fn run(
         let mut cost_q = Vec::new();
         let mut regret_q = Vec::new();
         let mut within = Vec::new();
+        let mut true_cost_q = Vec::new();
+        let mut true_regret_q = Vec::new();
+        let mut true_within = Vec::new();
         let learned = LEARNED.contains(&c);
         let levels: Vec<(f64, f64)> = LEVELS
             .iter()
@@ -571,6 +636,10 @@ pub fn run(
                     })
                     .flatten(),
             );
+            true_cost_q.push(quartiles(r.iter().filter_map(|x| x.true_cost).collect()));
+            let true_regrets: Vec<f64> = r.iter().filter_map(|x| x.true_regret).collect();
+            true_regret_q.push(learned.then(|| quartiles(true_regrets.clone())).flatten());
+            true_within.push(learned.then(|| within_bound(&r, &true_regrets)).flatten());
             let t1: Vec<f64> = r.iter().filter_map(|x| x.time_to_1pct_s).collect();
             id_reached.push(t1.len());
             id_max.push(
@@ -626,6 +695,13 @@ pub fn run(
                 share(within[i20]),
                 share(within[i50]),
             ));
+            sentences.push_str(&format!(
+                "  On the true problem's cost (`mu = u − nu` with the drawn plant's feedforward, `true_cost`; the twin's likewise): regret quartiles {} at ±20 %, {} at ±50 %; regret <= {REGRET_BOUND} in {} and {} of the kept draws.\n",
+                q_text(true_regret_q[i20]),
+                q_text(true_regret_q[i50]),
+                share(true_within[i20]),
+                share(true_within[i50]),
+            ));
         }
         if r_has_id(&runs, c) {
             let t = |v: Option<f64>| v.map_or("n/a".to_string(), |t| format!("{t:.2} s"));
@@ -645,6 +721,9 @@ pub fn run(
                 "cost_quartiles": cost_q[..LEVELS.len()],
                 "regret_quartiles": if learned { json!(regret_q[..LEVELS.len()]) } else { Value::Null },
                 "regret_within_bound": if learned { json!(within[..LEVELS.len()]) } else { Value::Null },
+                "true_cost_quartiles": true_cost_q[..LEVELS.len()],
+                "true_regret_quartiles": if learned { json!(true_regret_q[..LEVELS.len()]) } else { Value::Null },
+                "true_regret_within_bound": if learned { json!(true_within[..LEVELS.len()]) } else { Value::Null },
                 "identification": if r_has_id(&runs, c) { json!({
                     "reached_1pct": id_reached,
                     "median_time_to_1pct_s": id_median,
@@ -658,6 +737,9 @@ pub fn run(
                     "cost_quartiles": cost_q[LEVELS.len()],
                     "regret_quartiles": regret_q[LEVELS.len()],
                     "regret_within_bound": within[LEVELS.len()],
+                    "true_cost_quartiles": true_cost_q[LEVELS.len()],
+                    "true_regret_quartiles": true_regret_q[LEVELS.len()],
+                    "true_regret_within_bound": true_within[LEVELS.len()],
                 },
             }),
         );
@@ -715,6 +797,9 @@ mod tests {
             rel_error_final: id.then_some(2e-4),
             twin_cost: id.then_some(1.0),
             regret: id.then_some(1.25),
+            true_cost: Some(1.5),
+            twin_true_cost: id.then_some(1.0),
+            true_regret: id.then_some(1.5),
             wall_s: 0.75,
             reused_from_draw: (!id).then_some(0),
         };
@@ -864,6 +949,66 @@ mod tests {
             twin.closed_loop_on(&truth).expect("builds"),
             ScenarioLoop::Identified(_)
         ));
+    }
+
+    /// The true problem's cost: on the model's own plant it is `comparison_cost_integral` (the
+    /// feedforward is the truth's); on a drawn plant it is the trapezoid, at every step, of
+    /// the ranking cost with `mu = u − nu_true`, `nu_true` the drawn arm's inverse dynamics
+    /// along the reference (computed here independently of `g⁺`).
+    #[test]
+    fn the_true_cost_charges_the_input_against_the_true_plants_feedforward() {
+        let pp = loaded("pp").expect("embedded");
+        let mut settings = pp.sim_settings().clone();
+        settings.horizon = 1.0;
+        settings.trace_period = settings.dt;
+        let x0 = pp.x0();
+        let nominal = Manipulator::paper();
+        let (run, true_cost, _) = simulate_true(
+            &nominal,
+            Fixed(pp.controller().expect("builds")),
+            &x0,
+            &settings,
+        )
+        .expect("runs");
+        let ranked = run.metrics.comparison_cost_integral.expect("kept");
+        let own = true_cost.expect("kept");
+        assert!((own / ranked - 1.0).abs() < 1e-12, "{own} vs {ranked}");
+
+        let (truth, _) = draw_plant(1, 3, 0.3);
+        let (run, true_cost, _) = simulate_true(
+            &truth,
+            Fixed(pp.controller().expect("builds")),
+            &x0,
+            &settings,
+        )
+        .expect("runs");
+        let cost = settings.comparison_cost.as_ref().expect("ranking cost");
+        let value = |row: &sim::TraceRow| {
+            let v = |s: &[f64]| SVector::<f64, 4>::from_column_slice(s);
+            let (e, xr) = (v(&row.e), v(&row.xr));
+            let y = dynamics::Reference::rate(&PaperReference, row.t, &xr);
+            let nu = truth.inverse_dynamics(
+                &nalgebra::Vector2::new(xr[0], xr[1]),
+                &nalgebra::Vector2::new(xr[2], xr[3]),
+                &nalgebra::Vector2::new(y[2], y[3]),
+            );
+            let mu = [row.u[0] - nu[0], row.u[1] - nu[1]];
+            cost.evaluate(&e, &xr, &mu, row.t).expect("inside")
+        };
+        let rows = &run.trace;
+        assert!(rows.len() >= 1000, "{} rows", rows.len());
+        let independent: f64 = rows
+            .windows(2)
+            .map(|w| 0.5 * (value(&w[0]) + value(&w[1])) * (w[1].t - w[0].t))
+            .sum();
+        let own = true_cost.expect("kept");
+        assert!(
+            (own / independent - 1.0).abs() < 1e-9,
+            "{own} vs {independent}"
+        );
+        // The nominal model's feedforward is not the drawn plant's: the costs differ.
+        let ranked = run.metrics.comparison_cost_integral.expect("kept");
+        assert!((own / ranked - 1.0).abs() > 1e-3, "{own} vs {ranked}");
     }
 
     #[test]

@@ -105,6 +105,45 @@ fn converges_to_the_true_parameters_within_five_seconds() {
     }
 }
 
+/// `ramp_windows`: the windows that start at the first instant are offered while the first
+/// full window fills, so the stack has data from the first offer (not from `window`) on, and
+/// the estimate still reaches the true parameters; without it nothing is stored before `window`.
+#[test]
+fn ramp_windows_fill_the_stack_before_the_first_full_window() {
+    let model = Manipulator::paper();
+    let truth = off_plant([0.6, 1.2, 0.8, 1.2, 0.8, 1.2, 0.8]);
+    let base = IdentificationSettings {
+        offer_period: 0.01,
+        rate: 50.0,
+        ..IdentificationSettings::default()
+    };
+    let ramp = IdentificationSettings {
+        ramp_windows: true,
+        ..base
+    };
+    // Before the first full window (0.2 s): 0.005 s past 19 offers.
+    let mut plain = IclEstimator::new(&model, &base).expect("valid");
+    run(&truth, &model, &mut plain, 0.195, true);
+    assert_eq!(plain.stored(), 0);
+    assert_eq!(plain.theta(), model.parameters());
+    let mut early = IclEstimator::new(&model, &ramp).expect("valid");
+    run(&truth, &model, &mut early, 0.195, true);
+    assert_eq!(early.stored(), 19, "one window per offer at 0.01 … 0.19 s");
+    let mut ramped = IclEstimator::new(&model, &ramp).expect("valid");
+    let t1_ramp = run(&truth, &model, &mut ramped, 5.0, true);
+    let mut full = IclEstimator::new(&model, &base).expect("valid");
+    let t1_full = run(&truth, &model, &mut full, 5.0, true);
+    let (th, tt) = (ramped.theta(), truth.parameters());
+    for i in 0..7 {
+        assert!(((th[i] - tt[i]) / tt[i]).abs() < 1e-4, "{th} vs {tt}");
+    }
+    // The exact plant's windows are exact whatever their length: the ramp only starts earlier.
+    assert!(
+        t1_ramp < t1_full,
+        "1 % reached at {t1_ramp} s with the ramp, {t1_full} s without"
+    );
+}
+
 #[test]
 fn no_excitation_keeps_the_prior_and_is_diagnosed() {
     let model = Manipulator::paper();
