@@ -1015,8 +1015,13 @@ where
         self.w0.clone()
     }
 
+    /// `x_r(t)`, from the last stage's reference when it was at `t` (the simulator samples
+    /// the end point it has just evaluated): the same function of `t`, so the same bits.
     fn reference(&self, t: f64) -> SVector<f64, N> {
-        self.problem.reference().x_r(t)
+        match &self.reference_memo {
+            Some(at) if at.t.to_bits() == t.to_bits() => at.x_r,
+            _ => self.problem.reference().x_r(t),
+        }
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {

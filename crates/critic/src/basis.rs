@@ -20,7 +20,10 @@
 //! and `∇Phiᵀ W` ([`Basis::jacobian_tr_mul`]), are computed from the same sparse entries
 //! without forming the dense `N × D` matrix (for the paper's basis: ≤ 2 non-zeros per row, 44
 //! of 184 entries). The entries are evaluated by one routine with one order of operations,
-//! so the dense and sparse routes give the same entries bit for bit.
+//! so the dense and sparse one-shot routes give the same entries bit for bit; the prepared
+//! route ([`Basis::prepare`]) of a basis with at most two entries per row (the paper's,
+//! quadratic bases) takes them from a per-point power table in another order of the factors,
+//! equal to round-off.
 //!
 //! Named instances:
 //! - [`PolynomialBasis::paper`]: the paper's 23-term basis (N = 23, D = 8) in the SPEC §4 order,
@@ -154,6 +157,124 @@ struct SparseJacobian {
     var_start: Vec<usize>,
     /// Per row its (at most two) entries as `(entry index, variable)`, when no row has more.
     row_pairs: Option<Vec<RowPair>>,
+    /// The branch-free layout of [`PairLayout`], when the basis fits it.
+    pairs: Option<PairLayout>,
+}
+
+/// The Jacobian of a basis whose rows have at most two entries, each entry at most one factor
+/// besides its own variable's and exponents at most [`POWER_TABLE_MAX`] (the paper's basis,
+/// quadratic bases), as two entries per row `a`, `b` (an absent one has coefficient 0 and the
+/// row's variable): entry value `coef · t[own] · t[other]` from the per-point power table `t`
+/// (`t[v (POWER_TABLE_MAX + 1) + k] = eta_v^k`, `t[0] = 1`), so that [`Basis::prepare`] is two
+/// fixed-length loops without branches and the products are `y_k = a_k v[va_k] + b_k v[vb_k]`
+/// and the scatter `g[va_k] += a_k w_k`, `g[vb_k] += b_k w_k`. The values agree with
+/// [`SparseJacobian::values_direct`]'s to round-off (the factors are multiplied in another
+/// order); the prepared layout is the `a` values, then the `b` values.
+#[derive(Debug, Clone, PartialEq)]
+struct PairLayout {
+    coef: [Vec<f64>; 2],
+    /// Power-table indices of the entry's own-variable power and of its other factor.
+    own: [Vec<usize>; 2],
+    other: [Vec<usize>; 2],
+    var: [Vec<usize>; 2],
+}
+
+impl PairLayout {
+    /// The layout of `entries` (row-major) over `rows` rows of `row_start`, when it fits (and
+    /// the `2 · rows` values fit the `rows × d` scratch).
+    fn new(
+        entries: &[JacEntry],
+        row_start: &[usize],
+        rows: usize,
+        max_exp: u32,
+        d: usize,
+    ) -> Option<Self> {
+        if max_exp > POWER_TABLE_MAX || d < 2 {
+            return None;
+        }
+        let stride = POWER_TABLE_MAX as usize + 1;
+        let mut l = Self {
+            coef: [vec![0.0; rows], vec![0.0; rows]],
+            own: [vec![0; rows], vec![0; rows]],
+            other: [vec![0; rows], vec![0; rows]],
+            var: [vec![0; rows], vec![0; rows]],
+        };
+        for k in 0..rows {
+            let row = &entries[row_start[k]..row_start[k + 1]];
+            if row.len() > 2 {
+                return None;
+            }
+            for (j, e) in row.iter().enumerate() {
+                l.coef[j][k] = e.scale * f64::from(e.exp);
+                l.own[j][k] = e.var * stride + (e.exp - 1) as usize;
+                l.other[j][k] = match e.others {
+                    Others::None => 0,
+                    Others::One(w, x) => w * stride + x as usize,
+                    Others::Many(_) => return None,
+                };
+                l.var[j][k] = e.var;
+            }
+            if row.len() == 1 {
+                l.var[1][k] = row[0].var;
+            }
+        }
+        Some(l)
+    }
+
+    /// The `a` values, then the `b` values, into `vals` (length >= 2 rows).
+    #[inline]
+    fn values<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
+        const S: usize = POWER_TABLE_MAX as usize + 1;
+        let mut t = [[1.0; S]; D];
+        for (tv, &x) in t.iter_mut().zip(eta.iter()) {
+            let x2 = x * x;
+            *tv = [1.0, x, x2, x2 * x, x2 * x2];
+        }
+        let t = t.as_flattened();
+        let rows = self.coef[0].len();
+        let (va, vb) = vals[..2 * rows].split_at_mut(rows);
+        for (j, out) in [va, vb].into_iter().enumerate() {
+            for (((o, &c), &i), &q) in out
+                .iter_mut()
+                .zip(&self.coef[j])
+                .zip(&self.own[j])
+                .zip(&self.other[j])
+            {
+                *o = c * t[i] * t[q];
+            }
+        }
+    }
+
+    /// `y = J v` from [`PairLayout::values`].
+    #[inline]
+    fn mul<const D: usize>(&self, vals: &[f64], v: &SVector<f64, D>, y: &mut [f64]) {
+        let rows = self.coef[0].len();
+        let (a, b) = vals[..2 * rows].split_at(rows);
+        for ((((yk, &ak), &bk), &ia), &ib) in y
+            .iter_mut()
+            .zip(a)
+            .zip(b)
+            .zip(&self.var[0])
+            .zip(&self.var[1])
+        {
+            *yk = ak * v[ia] + bk * v[ib];
+        }
+    }
+
+    /// `Jᵀ w` from [`PairLayout::values`] (a scatter over the rows).
+    #[inline]
+    fn tr_mul<const D: usize>(&self, vals: &[f64], w: &[f64]) -> SVector<f64, D> {
+        let rows = self.coef[0].len();
+        let (a, b) = vals[..2 * rows].split_at(rows);
+        let mut g = [0.0; D];
+        for ((((&wk, &ak), &bk), &ia), &ib) in
+            w.iter().zip(a).zip(b).zip(&self.var[0]).zip(&self.var[1])
+        {
+            g[ia] += ak * wk;
+            g[ib] += bk * wk;
+        }
+        SVector::from(g)
+    }
 }
 
 /// The entries of a row with at most two ([`SparseJacobian::mul`]).
@@ -168,7 +289,7 @@ struct RowPair {
 const POWER_TABLE_MAX: u32 = 4;
 
 impl SparseJacobian {
-    fn new(monomials: &[Monomial]) -> Self {
+    fn new(monomials: &[Monomial], d: usize) -> Self {
         let mut entries = Vec::new();
         let mut others = Vec::new();
         let mut row_start = Vec::with_capacity(monomials.len() + 1);
@@ -244,7 +365,9 @@ impl SparseJacobian {
                 }
             })
             .collect::<Option<Vec<_>>>();
+        let pairs = PairLayout::new(&entries, &row_start, monomials.len(), max_exp, d);
         Self {
+            pairs,
             entries,
             others,
             row_start,
@@ -258,7 +381,9 @@ impl SparseJacobian {
     /// The entry values at `eta` into `vals` (length >= nnz), in entry order.
     #[inline]
     fn values<const D: usize>(&self, eta: &SVector<f64, D>, vals: &mut [f64]) {
-        if self.max_exp <= POWER_TABLE_MAX {
+        if let Some(p) = &self.pairs {
+            p.values(eta, vals);
+        } else if self.max_exp <= POWER_TABLE_MAX {
             self.values_tabled(eta, vals);
         } else {
             self.values_direct(eta, vals);
@@ -313,6 +438,10 @@ impl SparseJacobian {
     /// `y = J v` from the values (rows summed in variable order, from 0.0).
     #[inline]
     fn mul<const D: usize>(&self, vals: &[f64], v: &SVector<f64, D>, y: &mut [f64]) {
+        if let Some(p) = &self.pairs {
+            p.mul(vals, v, y);
+            return;
+        }
         if let Some(pairs) = &self.row_pairs {
             // The same sums (`0.0 + a`, then `+ b`) without the row offsets.
             for (yk, p) in y.iter_mut().zip(pairs) {
@@ -343,6 +472,9 @@ impl SparseJacobian {
     /// register instead of through memory.
     #[inline]
     fn tr_mul<const D: usize>(&self, vals: &[f64], w: &[f64]) -> SVector<f64, D> {
+        if let Some(p) = &self.pairs {
+            return p.tr_mul(vals, w);
+        }
         let mut grad = SVector::<f64, D>::zeros();
         for (var, g) in grad.iter_mut().enumerate() {
             let Some(group) = self
@@ -439,7 +571,7 @@ impl<const D: usize> PolynomialBasis<D> {
             .collect();
         Ok(Self {
             exponents,
-            sparse: SparseJacobian::new(&monomials),
+            sparse: SparseJacobian::new(&monomials, D),
             monomials,
             names,
             variable,
@@ -630,7 +762,7 @@ impl PolynomialBasis<8> {
             .collect();
         Self {
             exponents: exps,
-            sparse: SparseJacobian::new(&monomials),
+            sparse: SparseJacobian::new(&monomials, 8),
             monomials,
             names,
             variable,
@@ -767,9 +899,11 @@ impl<const D: usize> Basis<D> for PolynomialBasis<D> {
         grad
     }
 
-    /// Writes the values of the Jacobian's structural non-zeros (row-major, see
-    /// [`PolynomialBasis::jacobian_nonzeros`]) into the first elements of `jac` (resized to
-    /// N × D if needed); the rest of `jac` is not touched.
+    /// Writes the values of the Jacobian's structural non-zeros into the first elements of
+    /// `jac` (resized to N × D if needed; the rest is not touched): for a basis whose rows have
+    /// at most two entries of at most two factors and exponents at most 4 (the paper's,
+    /// quadratic bases) the first and second entry of every row (`2N` values, absent ones 0),
+    /// otherwise the non-zeros row-major (see [`PolynomialBasis::jacobian_nonzeros`]).
     fn prepare(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>) {
         let n = self.monomials.len();
         if jac.nrows() != n || jac.ncols() != D {
@@ -778,7 +912,8 @@ impl<const D: usize> Basis<D> for PolynomialBasis<D> {
         self.sparse.values(eta, jac.as_mut_slice());
     }
 
-    /// `∇Phi v` from the prepared non-zeros: bit-identical to [`Basis::jacobian_mul`].
+    /// `∇Phi v` from the prepared non-zeros: [`Basis::jacobian_mul`] to round-off (bit for bit
+    /// unless the basis has the two-entry layout of the paper's and quadratic bases).
     fn prepared_mul(&self, jac: &DMatrix<f64>, v: &SVector<f64, D>, y: &mut DVector<f64>) {
         let n = self.monomials.len();
         if y.len() != n {
@@ -787,7 +922,8 @@ impl<const D: usize> Basis<D> for PolynomialBasis<D> {
         self.sparse.mul(jac.as_slice(), v, y.as_mut_slice());
     }
 
-    /// `∇Phiᵀ w` from the prepared non-zeros: bit-identical to [`Basis::jacobian_tr_mul`].
+    /// `∇Phiᵀ w` from the prepared non-zeros: [`Basis::jacobian_tr_mul`] to round-off (bit for
+    /// bit unless the basis has the two-entry layout).
     fn prepared_tr_mul(&self, jac: &DMatrix<f64>, w: &DVector<f64>) -> SVector<f64, D> {
         self.sparse.tr_mul(jac.as_slice(), w.as_slice())
     }

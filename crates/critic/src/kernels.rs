@@ -1,25 +1,23 @@
-//! The dense per-step products of the law, laid out for SIMD and bit-identical to nalgebra's.
+//! The dense per-step products of the law, laid out for SIMD, with fused multiply–adds.
 //!
 //! The replayed term costs one or two dense matrix–vector products per evaluation: `S W`
 //! (`Frozen`, N × N) and, in `Reevaluated`, `Cᵀ W` and `C κ` over the cached slot block `C`
-//! (N × k(M+1)). nalgebra's `gemv` and `gemv_tr` compute them column by column through a
-//! generic strided loop. The kernels here compute *the same floating-point operations in the
-//! same order* — so the results are equal bit for bit, which the tests check against nalgebra
-//! — but on padded, contiguous storage, eight independent lanes at a time:
+//! (N × k(M+1)). The kernels compute them on padded, contiguous storage, one SIMD register of
+//! independent lanes at a time, with fused multiply–adds where the CPU has them:
 //!
-//! - [`gemv_acc`] (`out += A x`, column-major `A`): nalgebra's `gemv(1, A, x, 1)` forms, for
-//!   every row `i`, `out_i ← A_ij x_j + out_i` for `j = 0, 1, …` in order; the kernel keeps eight
-//!   rows in registers and walks the columns, so the lanes are rows.
-//! - [`gemv_tr_rows`] (`z = Aᵀ w`, `A` stored transposed, i.e. row-major): nalgebra's
-//!   `gemv_tr(1, A, w, 0)` takes `z_c = dot(A[:, c], w)` with its unrolled dot (eight partial
-//!   sums over rows `i ≡ r mod 8`, combined as `((acc0 + acc4) + (acc1 + acc5)) …`, then the
-//!   tail rows one by one); the kernel runs exactly that recurrence for eight columns at once,
-//!   so the lanes are columns.
+//! - [`gemv_acc`] (`out += A x`, column-major `A`): every row `i` accumulates
+//!   `out_i ← fma(A_ij, x_j, out_i)` over the columns in order; the kernel keeps up to eight
+//!   registers of rows and walks the columns, so the lanes are rows.
+//! - [`gemv_tr_rows`] (`z = Aᵀ w`, `A` stored transposed, i.e. row-major): every column `c`
+//!   sums `A_ic w_i` over the rows in two chains (even and odd rows) added at the end; the
+//!   lanes are columns.
 //!
-//! No reassociation and no fused multiply–add are introduced (Rust never contracts `a * b + c`),
-//! so the compiler may vectorise the lanes with any instruction set. At run time [`Simd`]
-//! selects the widest one the CPU has (through `pulp`, which faer already uses: AVX2 on x86-64
-//! when present, the baseline SSE2 otherwise) without `target-cpu=native` in the build.
+//! Both agree with nalgebra's `gemv`/`gemv_tr` on the plain matrices to round-off (the tests
+//! bound the difference by `1e-14` of the sum of the terms' magnitudes): the fused
+//! multiply–adds round once where nalgebra rounds twice, and the transposed product sums in
+//! another order. At run time [`Simd`] selects the widest instruction set the CPU has
+//! (through `pulp`, which faer already uses: AVX2 and FMA on x86-64 when present, the baseline
+//! SSE2 with separate multiply and add otherwise) without `target-cpu=native` in the build.
 
 /// Lane count of the kernels, and the padding of their storage.
 pub(crate) const LANES: usize = 8;
@@ -40,8 +38,8 @@ impl Simd {
 }
 
 /// `acc += A x` for column-major `A` with leading dimension `ld` (a multiple of [`LANES`]),
-/// `x.len()` columns, `acc.len() == ld` (rows beyond the matrix's are scratch):
-/// bit-identical, row by row, to nalgebra's `out.gemv(1.0, A, x, 1.0)`.
+/// `x.len()` columns, `acc.len() == ld` (rows beyond the matrix's are scratch): nalgebra's
+/// `out.gemv(1.0, A, x, 1.0)` to round-off (fused multiply–adds, the same order).
 pub(crate) fn gemv_acc(simd: Simd, a: &[f64], ld: usize, x: &[f64], acc: &mut [f64]) {
     // A check in every build (the tests run the release profile): a few integer comparisons per
     // product, against the product's ld · x.len() multiply-adds.
@@ -61,8 +59,8 @@ impl pulp::WithSimd for GemvAcc<'_> {
     fn with_simd<S: pulp::Simd>(self, simd: S) {
         let (a, _) = S::as_simd_f64s(self.a);
         let (acc, _) = S::as_mut_simd_f64s(self.acc);
-        // Each row's sum is one dependent chain over the columns (nalgebra's order): up to
-        // eight registers of rows are walked together so that their chains overlap.
+        // Each row's sum is one dependent chain over the columns: up to eight registers of
+        // rows are walked together so that their chains overlap.
         let cv = acc.len();
         let mut g0 = 0;
         while g0 < cv {
@@ -98,8 +96,7 @@ fn gemv_acc_group<S: pulp::Simd, const G: usize>(
         let xs = simd.splat_f64s(xj);
         let col = &a[j * cv + g0..j * cv + g0 + G];
         for g in 0..G {
-            // nalgebra: `alpha * a_ij * x_j + beta * out_i` with alpha = beta = 1 (exact).
-            r[g] = simd.add_f64s(simd.mul_f64s(col[g], xs), r[g]);
+            r[g] = simd.mul_add_e_f64s(col[g], xs, r[g]);
         }
     }
     acc.copy_from_slice(&r);
@@ -107,7 +104,7 @@ fn gemv_acc_group<S: pulp::Simd, const G: usize>(
 
 /// `z = Aᵀ w` for `A` (`w.len()` × `cols`) stored row-major with row stride `ld` (a multiple
 /// of [`LANES`], `>= cols`), into `z[..cols]` (`z.len() == ld`; the rest is scratch):
-/// bit-identical, column by column, to nalgebra's `z.gemv_tr(1.0, A, w, 0.0)`.
+/// nalgebra's `z.gemv_tr(1.0, A, w, 0.0)` to round-off.
 pub(crate) fn gemv_tr_rows(
     simd: Simd,
     at: &[f64],
@@ -161,36 +158,65 @@ fn gemv_tr_group<S: pulp::Simd, const G: usize>(
     w: &[f64],
     z: &mut [S::f64s],
 ) {
-    let n = w.len();
-    let full = n / LANES;
     let zero = simd.splat_f64s(0.0);
     let row = |i: usize| &at[i * rv + g0..i * rv + g0 + G];
-    let mut res = [zero; G];
-    // nalgebra's dot: `res += acc_r + acc_{r+4}` for r = 0..4, each acc over rows ≡ r mod 8
-    // (from 0.0), then the rows after the last full block of eight, one by one.
-    for r in 0..4 {
-        let mut lo = [zero; G];
-        let mut hi = [zero; G];
-        for ch in 0..full {
-            let (il, ih) = (ch * LANES + r, ch * LANES + r + 4);
-            let (wl, wh) = (simd.splat_f64s(w[il]), simd.splat_f64s(w[ih]));
-            let (al, ah) = (row(il), row(ih));
-            for g in 0..G {
-                lo[g] = simd.add_f64s(lo[g], simd.mul_f64s(al[g], wl));
-                hi[g] = simd.add_f64s(hi[g], simd.mul_f64s(ah[g], wh));
-            }
-        }
+    // Two chains (even and odd rows), so that consecutive rows' multiply–adds overlap.
+    let mut even = [zero; G];
+    let mut odd = [zero; G];
+    let mut pairs = w.chunks_exact(2);
+    for (p, wp) in (&mut pairs).enumerate() {
+        let (we, wo) = (simd.splat_f64s(wp[0]), simd.splat_f64s(wp[1]));
+        let (ae, ao) = (row(2 * p), row(2 * p + 1));
         for g in 0..G {
-            res[g] = simd.add_f64s(res[g], simd.add_f64s(lo[g], hi[g]));
+            even[g] = simd.mul_add_e_f64s(ae[g], we, even[g]);
+            odd[g] = simd.mul_add_e_f64s(ao[g], wo, odd[g]);
         }
     }
-    for (i, &wi) in w.iter().enumerate().skip(full * LANES) {
-        let (a, ws) = (row(i), simd.splat_f64s(wi));
+    if let [wl] = pairs.remainder() {
+        let (a, ws) = (row(w.len() - 1), simd.splat_f64s(*wl));
         for g in 0..G {
-            res[g] = simd.add_f64s(res[g], simd.mul_f64s(a[g], ws));
+            even[g] = simd.mul_add_e_f64s(a[g], ws, even[g]);
         }
     }
-    z[..G].copy_from_slice(&res);
+    for g in 0..G {
+        z[g] = simd.add_f64s(even[g], odd[g]);
+    }
+}
+
+/// Column `c` of [`gemv_tr_rows`]'s product alone: `Σ_i A_ic w_i` over the column `col`
+/// (`col[i] = A_ic`), by the same operations, in the same order, as a lane of the kernel (the
+/// same instruction set, splatted: every lane computes the same value), so the value is the
+/// kernel's to the bit.
+pub(crate) fn column_dot(simd: Simd, col: &[f64], w: &[f64]) -> f64 {
+    simd.0.dispatch(ColumnDot { col, w })
+}
+
+struct ColumnDot<'a> {
+    col: &'a [f64],
+    w: &'a [f64],
+}
+
+impl pulp::WithSimd for ColumnDot<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> f64 {
+        let (col, w) = (self.col, self.w);
+        let mut even = simd.splat_f64s(0.0);
+        let mut odd = even;
+        let mut pairs = w.chunks_exact(2);
+        for (p, wp) in (&mut pairs).enumerate() {
+            let (ae, ao) = (simd.splat_f64s(col[2 * p]), simd.splat_f64s(col[2 * p + 1]));
+            even = simd.mul_add_e_f64s(ae, simd.splat_f64s(wp[0]), even);
+            odd = simd.mul_add_e_f64s(ao, simd.splat_f64s(wp[1]), odd);
+        }
+        if let [wl] = pairs.remainder() {
+            let a = simd.splat_f64s(col[w.len() - 1]);
+            even = simd.mul_add_e_f64s(a, simd.splat_f64s(*wl), even);
+        }
+        let mut out = [0.0];
+        simd.partial_store_f64s(&mut out, simd.add_f64s(even, odd));
+        out[0]
+    }
 }
 
 #[cfg(test)]
@@ -216,12 +242,18 @@ mod tests {
             .collect()
     }
 
-    fn bits(v: &[f64]) -> Vec<u64> {
-        v.iter().map(|x| x.to_bits()).collect()
+    /// `got` and `expect` agree within `1e-14` of the sum of the terms' magnitudes `mag`.
+    fn close(got: &[f64], expect: &[f64], mag: &[f64], what: &str) {
+        for (i, ((g, e), m)) in got.iter().zip(expect).zip(mag).enumerate() {
+            assert!(
+                (g - e).abs() <= 1e-14 * m + f64::MIN_POSITIVE,
+                "{what}, {i}: {g} vs {e} (terms {m})"
+            );
+        }
     }
 
     #[test]
-    fn gemv_acc_is_nalgebras_gemv_bit_for_bit() {
+    fn gemv_acc_is_nalgebras_gemv_to_round_off() {
         let simd = Simd::detect();
         for (n, m) in [
             (1, 1),
@@ -247,12 +279,19 @@ mod tests {
             let mut got = vec![f64::NAN; ld];
             got[..n].copy_from_slice(out0.as_slice());
             gemv_acc(simd, &storage, ld, x.as_slice(), &mut got);
-            assert_eq!(bits(&got[..n]), bits(expect.as_slice()), "n = {n}, m = {m}");
+            let mag = a.abs() * x.abs() + out0.abs();
+            close(
+                &got[..n],
+                expect.as_slice(),
+                mag.as_slice(),
+                &format!("{n} x {m}"),
+            );
+            assert!(expect.iter().all(|v| v.is_finite()));
         }
     }
 
     #[test]
-    fn gemv_tr_rows_is_nalgebras_gemv_tr_bit_for_bit() {
+    fn gemv_tr_rows_is_nalgebras_gemv_tr_to_round_off() {
         let simd = Simd::detect();
         for (n, cols) in [
             (1, 1),
@@ -276,10 +315,12 @@ mod tests {
             }
             let mut z = vec![0.0; ld];
             gemv_tr_rows(simd, &at, ld, cols, w.as_slice(), &mut z);
-            assert_eq!(
-                bits(&z[..cols]),
-                bits(expect.as_slice()),
-                "n = {n}, cols = {cols}"
+            let mag = a.abs().transpose() * w.abs();
+            close(
+                &z[..cols],
+                expect.as_slice(),
+                mag.as_slice(),
+                &format!("{n} x {cols}"),
             );
         }
     }

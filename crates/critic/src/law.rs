@@ -60,8 +60,8 @@
 //!
 //! At the current point the Jacobian enters only through `∇Phiᵀ W` and `∇Phi etadot`, which the
 //! basis computes without the dense `N × D` matrix, from its non-zeros evaluated once per point
-//! ([`Basis::prepare`], [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`]; bit-identical to
-//! [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`]).
+//! ([`Basis::prepare`], [`Basis::prepared_tr_mul`], [`Basis::prepared_mul`]; equal to
+//! [`Basis::jacobian_tr_mul`], [`Basis::jacobian_mul`] to round-off).
 //!
 //! **Normalisation** (Vamvoudakis–Lewis 2010, optional): each `Y Θ~` term is divided by
 //! `(1 + YᵀY)²` (the buffer applies the same weights `w_l` to `S`, `b`).
@@ -246,7 +246,7 @@ impl ValidLaw {
         match &self.gamma {
             Gamma::Scalar(c) => {
                 if (c - 1.0).abs() > 0.0 {
-                    *v *= *c;
+                    v.as_mut_slice().iter_mut().for_each(|x| *x *= *c);
                 }
             }
             Gamma::Diagonal(d) => v.component_mul_assign(d),
@@ -503,8 +503,7 @@ pub struct Critic<B: Basis<D>, const D: usize, const M: usize> {
 
 /// The `Frozen` replay term `k_e (b + S W)` in the form the per-step kernel reads: `−k_e S`
 /// column-major with padded columns ([`kernels::padded`] rows) and `−k_e b`, rewritten from the
-/// buffer's `S`, `b` whenever the buffer changes. The products `(−k_e) S_ij` are those nalgebra's
-/// `gemv(−k_e, S, W, 1)` forms first, so the sum is bit-identical to it (module tests).
+/// buffer's `S`, `b` whenever the buffer changes.
 #[derive(Debug, Clone)]
 struct FrozenReplay {
     ld: usize,
@@ -538,14 +537,16 @@ impl FrozenReplay {
         }
     }
 
-    /// `out ← out + (−k_e) (S w + b)`, in nalgebra's order (`gemv`, then `axpy`).
+    /// `out ← out + (−k_e) (S w + b)`: the accumulator starts at `out + (−k_e) b` and takes
+    /// the columns of `(−k_e) S` by fused multiply–adds (nalgebra's `gemv`, then `axpy`, to
+    /// round-off: the crate's tests compare [`Critic::wdot`] with [`Critic::wdot_reference`]).
     fn add_to(&mut self, simd: Simd, w: &DVector<f64>, out: &mut DVector<f64>) {
         let n = out.len();
-        self.acc[..n].copy_from_slice(out.as_slice());
-        kernels::gemv_acc(simd, &self.s, self.ld, w.as_slice(), &mut self.acc);
-        for ((o, &a), &b) in out.iter_mut().zip(&self.acc).zip(&self.b) {
-            *o = b + a;
+        for ((a, &o), &b) in self.acc[..n].iter_mut().zip(out.as_slice()).zip(&self.b) {
+            *a = o + b;
         }
+        kernels::gemv_acc(simd, &self.s, self.ld, w.as_slice(), &mut self.acc);
+        out.as_mut_slice().copy_from_slice(&self.acc[..n]);
     }
 }
 
@@ -566,7 +567,7 @@ pub const SEPARABILITY_ABSOLUTE_TOLERANCE: f64 = 1e-14;
 /// replay sum is two matrix–vector products over them (`Cᵀ W`, then `C κ`). `C` is kept twice,
 /// padded for the kernels ([`kernels`]): column-major (`cm`, column stride `ld_cm`), read by `C κ`
 /// with rows as SIMD lanes, and row-major (`rm`, row stride `ld_rm`), read by `Cᵀ W` with
-/// columns as lanes. Both are bit-identical to nalgebra's `gemv`/`gemv_tr` on the plain block.
+/// columns as lanes. Both equal nalgebra's `gemv`/`gemv_tr` on the plain block to round-off.
 /// Allocated once.
 #[derive(Debug, Clone)]
 struct SlotCache {
@@ -713,12 +714,11 @@ impl SlotCache {
     }
 
     /// `z` of slot `l`'s columns alone, the same numbers [`SlotCache::project`] gives them
-    /// (each is nalgebra's dot of the column with `W`, as `gemv_tr` takes it).
+    /// ([`kernels::column_dot`]: a lane of the kernel's operations).
     fn project_slot(&mut self, l: usize, w: &DVector<f64>) {
         let wd = self.width();
         for c in l * wd..(l + 1) * wd {
-            let col = nalgebra::DVectorView::from_slice(self.column(c), self.n);
-            self.z[c] = col.dot(w);
+            self.z[c] = kernels::column_dot(self.simd, self.column(c), w.as_slice());
         }
     }
 
@@ -1199,8 +1199,10 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
         let ev = self.evaluate(problem, eta, t, w)?;
         let s = &self.law.settings;
         let (k_c, k_e) = (s.k_c, s.k_e);
-        out.copy_from(&self.ws.y);
-        *out *= -k_c * self.law.weight(ev.y_norm2) * ev.residual;
+        let c = -k_c * self.law.weight(ev.y_norm2) * ev.residual;
+        for (o, &y) in out.as_mut_slice().iter_mut().zip(self.ws.y.as_slice()) {
+            *o = c * y;
+        }
         if k_e > 0.0 {
             match self.buffer.replay() {
                 Replay::Frozen => self.frozen.add_to(self.simd, w, out),
@@ -1221,7 +1223,7 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
             out.axpy(sigma, &self.anchor, 1.0);
         }
         self.law.apply_gamma(out, &mut self.ws.tmp);
-        if out.iter().any(|v| !v.is_finite()) {
+        if !out.as_slice().iter().fold(true, |ok, v| ok & v.is_finite()) {
             return Err(nonfinite("W_dot", t));
         }
         Ok(ev)

@@ -138,8 +138,8 @@ pub trait Basis<const D: usize> {
     fn prepare(&self, eta: &SVector<f64, D>, jac: &mut DMatrix<f64>) {
         self.jacobian(eta, jac);
     }
-    /// `y = ∇Phi v` from a `jac` written by [`Basis::prepare`]; equal, bit for bit, to
-    /// [`Basis::jacobian_mul`] at the prepared point. `y` is resized to N if needed.
+    /// `y = ∇Phi v` from a `jac` written by [`Basis::prepare`]; equal to round-off to
+    /// [`Basis::jacobian_mul`] at the prepared point (the provided one bit for bit). `y` is resized to N if needed.
     ///
     /// Provided: the dense product (as the provided [`Basis::jacobian_mul`]).
     fn prepared_mul(&self, jac: &DMatrix<f64>, v: &SVector<f64, D>, y: &mut DVector<f64>) {
@@ -148,8 +148,8 @@ pub trait Basis<const D: usize> {
         }
         y.gemv(1.0, jac, v, 0.0);
     }
-    /// `∇Phiᵀ w` from a `jac` written by [`Basis::prepare`]; equal, bit for bit, to
-    /// [`Basis::jacobian_tr_mul`] at the prepared point.
+    /// `∇Phiᵀ w` from a `jac` written by [`Basis::prepare`]; equal to round-off to
+    /// [`Basis::jacobian_tr_mul`] at the prepared point (the provided one bit for bit).
     ///
     /// Provided: the dense product (as the provided [`Basis::jacobian_tr_mul`]).
     fn prepared_tr_mul(&self, jac: &DMatrix<f64>, w: &DVector<f64>) -> SVector<f64, D> {

@@ -132,7 +132,9 @@ fn check_products<const D: usize, B: Basis<D>>(
 }
 
 /// The prepared products ([`Basis::prepare`] once, then both products) equal the one-shot
-/// products bit for bit, also from a scratch of the wrong size and after another point.
+/// products to round-off (they may multiply the factors in another order), also from a scratch
+/// of the wrong size and after another point: each component within `1e-14` of the sum of the
+/// magnitudes of its terms (`|J| |v|`, `|J|ᵀ |w|`).
 fn check_prepared<const D: usize, B: Basis<D>>(
     b: &B,
     eta: &SVector<f64, D>,
@@ -144,15 +146,35 @@ fn check_prepared<const D: usize, B: Basis<D>>(
     let mut y = DVector::from_element(n, f64::NAN);
     b.jacobian_mul(eta, v, &mut scratch, &mut y);
     let g = b.jacobian_tr_mul(eta, w, &mut scratch);
+    let mut dense = DMatrix::zeros(n, D);
+    b.jacobian(eta, &mut dense);
+    let abs = dense.abs();
+    let y_mag = &abs * v.abs();
+    let g_mag = abs.transpose() * w.abs();
     let mut jac = DMatrix::from_element(2, 1, f64::NAN);
     b.prepare(&(eta * 0.5 + v), &mut jac);
     b.prepare(eta, &mut jac);
     let mut yp = DVector::from_element(1, f64::NAN);
     b.prepared_mul(&jac, v, &mut yp);
     let gp = b.prepared_tr_mul(&jac, w);
-    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(y.as_slice()), bits(yp.as_slice()), "J v prepared");
-    assert_eq!(bits(g.as_slice()), bits(gp.as_slice()), "J^T w prepared");
+    for k in 0..n {
+        let tol = 1e-14 * y_mag[k] + f64::MIN_POSITIVE;
+        assert!(
+            (y[k] - yp[k]).abs() <= tol,
+            "J v prepared, row {k}: {} vs {}",
+            y[k],
+            yp[k]
+        );
+    }
+    for d in 0..D {
+        let tol = 1e-14 * g_mag[d] + f64::MIN_POSITIVE;
+        assert!(
+            (g[d] - gp[d]).abs() <= tol,
+            "J^T w prepared, {d}: {} vs {}",
+            g[d],
+            gp[d]
+        );
+    }
 }
 
 fn vec_in<const D: usize>(range: f64) -> impl Strategy<Value = SVector<f64, D>> {
