@@ -150,7 +150,8 @@ fn check_prepared<const D: usize, B: Basis<D>>(
     b.jacobian(eta, &mut dense);
     let abs = dense.abs();
     let y_mag = &abs * v.abs();
-    let g_mag = abs.transpose() * w.abs();
+    // A short `w` takes the first rows (the products' zip ends there).
+    let g_mag = abs.rows(0, w.len().min(n)).transpose() * w.rows(0, w.len().min(n)).abs();
     let mut jac = DMatrix::from_element(2, 1, f64::NAN);
     b.prepare(&(eta * 0.5 + v), &mut jac);
     b.prepare(eta, &mut jac);
