@@ -121,6 +121,9 @@ pub struct Identified<C, S, const N: usize, const M: usize, const P: usize> {
     next_settle: u64,
     /// When the learning hold was released (`None`: still held, or no hold).
     learning_since: Option<f64>,
+    /// The plant's actuator limits: the estimator integrates the commanded input clipped to
+    /// them (what the plant receives), `None` the commanded input as it is.
+    input_limit: Option<SVector<f64, M>>,
 }
 
 /// Snapshots of the estimate over the settle time of the learning hold.
@@ -183,7 +186,43 @@ where
             } else {
                 Some(0.0)
             },
+            input_limit: None,
         })
+    }
+
+    /// Sets the plant's actuator limits (one per input, as `sim::SimSettings::input_limit`):
+    /// the estimator then integrates the input the plant receives, the commanded one clipped
+    /// to `[−limit_i, limit_i]`, not the commanded one (which the plant never saw while it
+    /// saturated). `None`: no limit.
+    ///
+    /// # Errors
+    /// [`crate::Error::DimensionMismatch`] for a length other than `M`,
+    /// [`crate::Error::InvalidSetting`] (`input_limit[i]`, 1-based) for an entry that is not
+    /// finite and > 0.
+    pub fn with_input_limit(mut self, limit: Option<&[f64]>) -> Result<Self> {
+        self.input_limit = match limit {
+            None => None,
+            Some(l) => {
+                crate::error::check_len("input_limit (one limit per input)", M, l.len())?;
+                if let Some(i) = l.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(crate::error::invalid(
+                        format!("input_limit[{}]", i + 1),
+                        l[i],
+                        "must be finite and > 0",
+                    ));
+                }
+                Some(SVector::from_column_slice(l))
+            }
+        };
+        Ok(self)
+    }
+
+    /// `u` as the plant receives it: clipped to the actuator limits (a NaN passes through).
+    fn applied(&self, u: SVector<f64, M>) -> SVector<f64, M> {
+        match &self.input_limit {
+            None => u,
+            Some(l) => u.zip_map(l, |v, l| if v.abs() > l { l.copysign(v) } else { v }),
+        }
     }
 
     /// The wrapped loop.
@@ -354,7 +393,7 @@ where
         let seen = Seen {
             t,
             x: *x,
-            u: r.control.u,
+            u: self.applied(r.control.u),
         };
         if self.awaiting_start {
             self.awaiting_start = false;
@@ -378,11 +417,14 @@ where
         // The end of the previous step: the last evaluation if it was at (t, x), else now.
         let end = match self.last {
             Some(s) if s.t.to_bits() == t.to_bits() && s.x == *x => s,
-            _ => Seen {
-                t,
-                x: *x,
-                u: self.inner.control(t, x, w)?.u,
-            },
+            _ => {
+                let u = self.inner.control(t, x, w)?.u;
+                Seen {
+                    t,
+                    x: *x,
+                    u: self.applied(u),
+                }
+            }
         };
         if let (Some(t0), Some(start)) = (self.step_t, self.start) {
             let (a, b) = (self.sample(&start), self.sample(&end));

@@ -102,6 +102,16 @@ fn split_csv(line: &str) -> Vec<String> {
 /// # Errors
 /// A missing or malformed manifest.
 pub fn read_manifest(dir: &Path) -> Result<Vec<Listed>> {
+    let drawn: Vec<String> = DRAWN.iter().map(|s| (*s).to_string()).collect();
+    read_manifest_drawn(dir, &drawn)
+}
+
+/// [`read_manifest`] with `drawn` the names of the drawn columns a Monte Carlo sweep writes
+/// last (the arm's [`DRAWN`], or a plant scenario's `plant.<name>…, x0_1…`).
+///
+/// # Errors
+/// A missing or malformed manifest.
+pub(crate) fn read_manifest_drawn(dir: &Path, drawn_names: &[String]) -> Result<Vec<Listed>> {
     let path = dir.join("runs.csv");
     if !dir.is_dir() {
         bail!(
@@ -130,8 +140,8 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Listed>> {
         );
     }
     let rest = &header[3..];
-    let n_drawn = if rest.ends_with(&DRAWN.map(String::from)) {
-        DRAWN.len()
+    let n_drawn = if !drawn_names.is_empty() && rest.ends_with(drawn_names) {
+        drawn_names.len()
     } else {
         0
     };
@@ -179,9 +189,42 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Listed>> {
     Ok(listed)
 }
 
+/// What gather needs of an emitted run's scenario: the arm's [`scenario::Scenario`] or a
+/// plant scenario ([`crate::plant::PlantScenario`]).
+pub(crate) trait Emitted: Sized {
+    /// Reads and checks the file.
+    fn load(text: &str, source: &str) -> Result<Self>;
+    /// The run's name.
+    fn run_name(&self) -> &str;
+    /// The text the run records as `config.scenario`.
+    fn scenario_toml(&self) -> Result<String>;
+    /// The horizon (s).
+    fn horizon_s(&self) -> f64;
+    /// Checks the row's seed, drawn and varied values against the file (`at` names the row).
+    fn check_values(&self, at: &str, l: &Listed) -> Result<()>;
+}
+
+impl Emitted for scenario::Scenario {
+    fn load(text: &str, source: &str) -> Result<Self> {
+        Ok(scenario::load_str(text, source)?)
+    }
+    fn run_name(&self) -> &str {
+        self.name()
+    }
+    fn scenario_toml(&self) -> Result<String> {
+        self.to_toml()
+    }
+    fn horizon_s(&self) -> f64 {
+        self.sim_settings().horizon
+    }
+    fn check_values(&self, at: &str, l: &Listed) -> Result<()> {
+        check_arm_values(at, l, self)
+    }
+}
+
 /// Checks that `runs.csv` and the scenario files of `dir` agree; returns each listed run's
 /// checked scenario.
-fn check_files(dir: &Path, listed: &[Listed]) -> Result<Vec<scenario::Scenario>> {
+fn check_files<S: Emitted>(dir: &Path, listed: &[Listed]) -> Result<Vec<S>> {
     let mut on_disk = BTreeSet::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
         let entry = entry?;
@@ -206,8 +249,8 @@ fn check_files(dir: &Path, listed: &[Listed]) -> Result<Vec<scenario::Scenario>>
             let path = dir.join(&l.file);
             let text = crate::limits::read_text(&path, crate::limits::MAX_BATCH_FILE_BYTES)
                 .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
-            let s = scenario::load_str(&text, &path.display().to_string())?;
-            check_row(&dir.join("runs.csv"), l, &s, &text)?;
+            let s = S::load(&text, &path.display().to_string())?;
+            check_row_of(&dir.join("runs.csv"), l, &s, &text)?;
             Ok(s)
         })
         .collect()
@@ -221,6 +264,11 @@ fn check_files(dir: &Path, listed: &[Listed]) -> Result<Vec<scenario::Scenario>>
 /// # Errors
 /// A message naming the row (its line of `runs.csv`), the field and both values.
 pub fn check_row(manifest: &Path, l: &Listed, s: &scenario::Scenario, text: &str) -> Result<()> {
+    check_row_of(manifest, l, s, text)
+}
+
+/// [`check_row`] for either kind of scenario.
+fn check_row_of<S: Emitted>(manifest: &Path, l: &Listed, s: &S, text: &str) -> Result<()> {
     let at = format!(
         "{}:{} (run {}, `{}`)",
         manifest.display(),
@@ -228,10 +276,10 @@ pub fn check_row(manifest: &Path, l: &Listed, s: &scenario::Scenario, text: &str
         l.run,
         l.file
     );
-    if s.name() != l.name() {
+    if s.run_name() != l.name() {
         bail!(
             "{at}: the file holds the scenario named `{}`, not `{}`",
-            s.name(),
+            s.run_name(),
             l.name()
         );
     }
@@ -269,6 +317,11 @@ pub fn check_row(manifest: &Path, l: &Listed, s: &scenario::Scenario, text: &str
             header_seed.unwrap_or_default()
         );
     }
+    s.check_values(&at, l)
+}
+
+/// The arm's part of [`check_row`]: the seed, the drawn parameters and the varied values.
+fn check_arm_values(at: &str, l: &Listed, s: &scenario::Scenario) -> Result<()> {
     let f = s.file();
     if !l.drawn.is_empty() && f.run.seed != l.seed >> 1 {
         bail!(
@@ -405,7 +458,23 @@ fn command_of(dir: &Path, l: &Listed) -> String {
 pub fn gather(args: &Args) -> Result<Gathered> {
     let dir = &args.dir;
     let listed = read_manifest(dir)?;
-    let scenarios = check_files(dir, &listed)?;
+    // A plant scenario's batch (`[plant] kind`): its drawn columns are its kind's names.
+    let first = dir.join(&listed[0].file);
+    if let Ok(text) = crate::limits::read_text(&first, crate::limits::MAX_BATCH_FILE_BYTES) {
+        if crate::plant::has_plant_kind(&text) {
+            let s = crate::plant::PlantScenario::load_str(&text, &first.display().to_string())?;
+            let drawn = crate::plant::drawn_names(&s);
+            let listed = read_manifest_drawn(dir, &drawn)?;
+            return gather_as::<crate::plant::PlantScenario>(args, listed);
+        }
+    }
+    gather_as::<scenario::Scenario>(args, listed)
+}
+
+/// [`gather`] of runs whose files are scenarios of type `S`.
+fn gather_as<S: Emitted>(args: &Args, listed: Vec<Listed>) -> Result<Gathered> {
+    let dir = &args.dir;
+    let scenarios: Vec<S> = check_files(dir, &listed)?;
     let results_dir = args.results.clone().unwrap_or_else(|| dir.join("results"));
     if results_dir.exists() && !results_dir.is_dir() {
         bail!(
@@ -427,7 +496,7 @@ pub fn gather(args: &Args) -> Result<Gathered> {
         let m: Value = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a metrics.json", path.display()))?;
         let ran = m.pointer("/config/scenario").and_then(Value::as_str);
-        if ran != Some(s.to_toml()?.as_str()) {
+        if ran != Some(s.scenario_toml()?.as_str()) {
             bail!(
                 "{} is not the result of {} (its config.scenario differs: a result of another --emit?); remove it or rerun the file",
                 path.display(),
@@ -453,9 +522,9 @@ pub fn gather(args: &Args) -> Result<Gathered> {
 
     let first = &scenarios[0];
     let base = first
-        .name()
+        .run_name()
         .rsplit_once('-')
-        .map_or(first.name(), |(b, _)| b)
+        .map_or(first.run_name(), |(b, _)| b)
         .to_string();
     let cpu: f64 = results.iter().map(|r| r.wall_time_s).sum();
     // The runs ran as separate jobs: the sweep's wall time is not known here; the sum of the
@@ -464,7 +533,7 @@ pub fn gather(args: &Args) -> Result<Gathered> {
         &base,
         &command_of(dir, &listed[0]),
         &results,
-        first.sim_settings().horizon,
+        first.horizon_s(),
         cpu,
     );
 

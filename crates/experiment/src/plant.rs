@@ -43,25 +43,29 @@ pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 4] = [
 ];
 
 mod file;
+mod identify;
 mod kinds;
 mod run;
 mod spec;
+pub mod suite;
 mod sweep;
 
 pub use file::{
     has_plant_kind, AnyBasisSpec, AnyPolicySpec, AnyReferenceSpec, AnyRunSpec, MonteCarlo,
     OneOrMany, PlantScenario, PlantScenarioFile,
 };
+pub use identify::LinearActuated;
 pub use kinds::{AttitudeKind, PendulumKind, PlanarArmKind, PLANAR_ARM_LINKS};
 pub use run::{
-    basis, reference, run_built, run_plant, run_plant_scenario, simulate, AnyReference, PlantRun,
-    Problem,
+    basis, reference, run_built, run_plant, run_plant_scenario, simulate, AnyReference,
+    PlantIdentification, PlantRun, Problem,
 };
 pub use spec::{
-    built, fn_plant, read_table, register, BuiltPlant, DynPlant, LinearSpec, Manipulator2,
-    PlantSpec, SizeVisitor, SliceFn, SupportedSize, BUILTIN_KINDS, SUPPORTED_SIZES,
+    built, built_identifiable, fn_plant, read_table, register, BuiltPlant, DynPlant,
+    IdentifiedVisitor, LinearSpec, Manipulator2, PlantSpec, SizeVisitor, SliceFn, SupportedSize,
+    BUILTIN_KINDS, SUPPORTED_SIZES,
 };
-pub use sweep::{perturb, plan, sweep, PlannedPlantRun};
+pub use sweep::{drawn_names, perturb, plan, sweep, PlannedPlantRun};
 
 #[cfg(test)]
 mod tests;

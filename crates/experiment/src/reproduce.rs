@@ -20,7 +20,7 @@ pub use crate::runs::SuiteOutput;
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 17] = [
+pub const SUITES: [&str; 18] = [
     "otcp-paper",
     "pp-paper",
     "otcp",
@@ -38,6 +38,7 @@ pub const SUITES: [&str; 17] = [
     "baseline-optimal",
     "known-lqr",
     "robustness",
+    "plants",
 ];
 
 /// The learning configurations tried for `pp-converged` besides its own (issue 11), run with
@@ -687,6 +688,9 @@ pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<Suit
             trace: Vec::new(),
             extra_markdown: Some(md),
         })
+    } else if name == crate::plant::suite::SUITE {
+        // SPEC §16: the shipped plant scenarios, one REPORT.md section.
+        crate::plant::suite::run(&args.out, None, pb)
     } else if name == crate::optimal::SUITE {
         // SPEC §15: the optimum of the comparison cost, the yardstick of every suite.
         crate::optimal::run(args, pb)

@@ -277,7 +277,11 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
 
     let metrics: BTreeMap<String, Value> = outputs
         .iter()
-        .filter(|o| o.name != "known-lqr" && o.name != "robustness")
+        .filter(|o| {
+            o.name != "known-lqr"
+                && o.name != "robustness"
+                && o.name != experiment::plant::suite::SUITE
+        })
         .map(|o| (o.name.clone(), o.metrics.clone()))
         .collect();
     let known_md = outputs
@@ -301,6 +305,13 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
         text.push_str(&format!(
             "{r}\nFiles of this section: `robustness/` (`summary.json`, `runs.csv` with one row per controller and draw, the figure `robustness`).\n"
         ));
+    }
+    if let Some(p) = outputs
+        .iter()
+        .find(|o| o.name == experiment::plant::suite::SUITE)
+        .and_then(|o| o.extra_markdown.clone())
+    {
+        text.push_str(&p);
     }
     sim::write_bytes_atomic(root.join("REPORT.md"), text.as_bytes())?;
 

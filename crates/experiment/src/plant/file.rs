@@ -152,7 +152,9 @@ pub struct PlantScenarioFile {
     /// Free text.
     #[serde(default)]
     pub description: String,
-    /// The true plant: `kind` and that kind's keys.
+    /// The true plant: `kind`, that kind's keys, and `input_limit` (one actuator limit per
+    /// input, optional: the plant receives the commanded input clipped to `[−limit_i,
+    /// limit_i]`).
     pub plant: toml::Table,
     /// The plant the controller is designed on; default: `[plant]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -181,9 +183,11 @@ pub struct PlantScenarioFile {
     /// The funnel guard (only for a `[q; q̇]` plant).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub guard: Option<control::GuardSettings>,
-    /// Online identification: refused for these kinds (see the message).
+    /// Online identification of the model (SPEC §11; learned policy only): the model's
+    /// kind must be linear in its parameters (every built-in kind is; `linear` when its input
+    /// acts on its last M states only, through an invertible `B₂`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub identification: Option<toml::Value>,
+    pub identification: Option<control::IdentificationSettings>,
     /// Why a setting is what it is: dotted key -> reason, listed in `metrics.json`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub deviations: BTreeMap<String, String>,
@@ -268,6 +272,8 @@ impl PlantScenario {
     /// # Errors
     /// A [`ScenarioError`] naming the key (and its line where the text has it).
     pub fn load_str(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        let with_buffer = with_default_buffer(text);
+        let text = with_buffer.as_deref().unwrap_or(text);
         let file: PlantScenarioFile = toml::from_str(text).map_err(|e| {
             let (line, column) = spans::line_col(text, e.span().map_or(0, |s| s.start));
             let message = e.message().trim().to_string();
@@ -320,8 +326,15 @@ impl PlantScenario {
                 invalid(&key, m)
             })
         };
-        let plant = read("plant", &file.plant)?;
+        input_limit_of(&file.plant).map_err(|m| invalid("plant.input_limit", m))?;
+        let plant = read("plant", &without_input_limit(&file.plant))?;
         let model = match &file.model {
+            Some(m) if m.contains_key("input_limit") => {
+                return Err(invalid(
+                    "model.input_limit",
+                    "the actuator limits are the true plant's: write them in [plant] (the controller does not know them)".into(),
+                ))
+            }
             Some(m) => read("model", m)?,
             None => plant.clone(),
         };
@@ -339,13 +352,26 @@ impl PlantScenario {
         }
         let (n, _) = built_plant.size();
         if file.identification.is_some() {
-            return Err(invalid(
-                "identification",
-                format!(
-                    "online identification needs the plant's regressor (dynamics::LinearInParameters); for `{}` it is not wired into scenario files yet: the arm's files (no `kind`) have it",
-                    plant.kind()
-                ),
-            ));
+            if file.policy == AnyPolicySpec::Fixed {
+                return Err(invalid(
+                    "identification",
+                    "the fixed policy is the critic's alone: identification does not apply (use the learned policy)".into(),
+                ));
+            }
+            if built_model.regressor_len().is_none() {
+                return Err(invalid(
+                    "identification",
+                    format!(
+                        "online identification needs the model's regressor (dynamics::LinearInParameters); this `{}` model has none{}",
+                        model.kind(),
+                        if model.kind() == "linear" {
+                            " (a linear model is identified when its input acts on its last M states only, B = [0; B₂] with B₂ invertible)"
+                        } else {
+                            ""
+                        }
+                    ),
+                ));
+            }
         }
         if file.guard.is_some() && !(plant.second_order() && model.second_order()) {
             return Err(invalid(
@@ -385,6 +411,40 @@ impl PlantScenario {
     pub fn to_toml(&self) -> anyhow::Result<String> {
         Ok(toml::to_string(&self.file)?)
     }
+}
+
+/// `text` with `[controller.buffer]` appended when its `[controller]` table has no `buffer`
+/// (the buffer's settings then all take their defaults, as in the arm's files); `None` when
+/// nothing is to be added or it cannot be (an inline `controller = { … }`, which must then
+/// name its buffer). Appended at the end, the lines of the text are unchanged.
+fn with_default_buffer(text: &str) -> Option<String> {
+    let table: toml::Table = text.parse().ok()?;
+    let controller = table.get("controller")?.as_table()?;
+    if controller.contains_key("buffer") {
+        return None;
+    }
+    let appended = format!("{text}\n[controller.buffer]\n");
+    appended.parse::<toml::Table>().ok().map(|_| appended)
+}
+
+/// The `input_limit` of a `[plant]` table (one actuator limit per input; `None` without it).
+///
+/// # Errors
+/// A value that is not a list of numbers.
+pub(crate) fn input_limit_of(table: &toml::Table) -> Result<Option<Vec<f64>>, String> {
+    match table.get("input_limit") {
+        None => Ok(None),
+        Some(v) => numbers(v)
+            .map(Some)
+            .ok_or_else(|| format!("expected a list of numbers (one limit per input), got {v}")),
+    }
+}
+
+/// `table` without its `input_limit` (the kind's own keys).
+pub(crate) fn without_input_limit(table: &toml::Table) -> toml::Table {
+    let mut t = table.clone();
+    t.remove("input_limit");
+    t
 }
 
 /// The 1-based line of the first line of `text` that sets the last segment of `key` in its

@@ -2,13 +2,17 @@
 //! `attitude`, their parameters named by `dynamics::NamedParameters` (one list, in dynamics).
 
 use control::Linearise;
-use dynamics::{AttitudeParams, ControlAffine, NamedParameters, PendulumParams, PlanarArmParams};
+use dynamics::{
+    AttitudeParams, ControlAffine, LinearInParameters, NamedParameters, PendulumParams,
+    PlanarArmParams,
+};
 use nalgebra::{SMatrix, SVector};
 
-use super::spec::{built, BuiltPlant, PlantSpec, SupportedSize};
+use super::spec::{built_identifiable, BuiltPlant, PlantSpec, SupportedSize};
 
 /// A `dynamics` plant linearised at the origin by central differences (the LQR start's
 /// linearisation; `control::Linearise` cannot be implemented here for a `dynamics` type).
+#[derive(Clone)]
 struct CentralDifference<P>(P);
 
 impl<P: ControlAffine<N, M>, const N: usize, const M: usize> ControlAffine<N, M>
@@ -33,12 +37,38 @@ impl<P: ControlAffine<N, M>, const N: usize, const M: usize> Linearise<N, M>
 {
 }
 
-fn wrap<P, const N: usize, const M: usize>(p: P) -> Result<BuiltPlant, String>
+impl<P, const N: usize, const M: usize, const K: usize> LinearInParameters<N, M, K>
+    for CentralDifference<P>
 where
-    P: ControlAffine<N, M> + Send + Sync + 'static,
+    P: LinearInParameters<N, M, K>,
+{
+    fn parameter_names(&self) -> [&'static str; K] {
+        self.0.parameter_names()
+    }
+    fn parameters(&self) -> SVector<f64, K> {
+        self.0.parameters()
+    }
+    fn with_parameters(&self, theta: &SVector<f64, K>) -> dynamics::Result<Self> {
+        self.0.with_parameters(theta).map(CentralDifference)
+    }
+    fn regressor_a(&self, x: &SVector<f64, N>) -> SMatrix<f64, M, K> {
+        self.0.regressor_a(x)
+    }
+    fn regressor_b(&self, x: &SVector<f64, N>) -> SMatrix<f64, M, K> {
+        self.0.regressor_b(x)
+    }
+    fn project_physical(&self, theta: &mut SVector<f64, K>, margin: f64) -> bool {
+        self.0.project_physical(theta, margin)
+    }
+}
+
+/// `p` behind a pointer with its regressor of `K` parameters.
+fn wrap<P, const N: usize, const M: usize, const K: usize>(p: P) -> Result<BuiltPlant, String>
+where
+    P: ControlAffine<N, M> + LinearInParameters<N, M, K> + Clone + Send + Sync + 'static,
     super::spec::DynPlant<N, M>: SupportedSize,
 {
-    built::<_, N, M>(CentralDifference(p))
+    built_identifiable::<_, N, M, K>(CentralDifference(p))
 }
 
 fn table_of<T: serde::Serialize>(value: &T, kind: &str) -> toml::Table {
@@ -91,11 +121,11 @@ macro_rules! named_kind {
 }
 
 named_kind!(PendulumKind, PendulumParams, "pendulum", true, |p| {
-    wrap::<_, 2, 1>(p.validate().map_err(|e| e.to_string())?)
+    wrap::<_, 2, 1, 3>(p.validate().map_err(|e| e.to_string())?)
 });
 
 named_kind!(AttitudeKind, AttitudeParams, "attitude", false, |p| {
-    wrap::<_, 6, 3>(p.validate().map_err(|e| e.to_string())?)
+    wrap::<_, 6, 3, 6>(p.validate().map_err(|e| e.to_string())?)
 });
 
 /// The number of links this build runs for `planar_arm` (its sizes are among
@@ -105,10 +135,10 @@ pub const PLANAR_ARM_LINKS: std::ops::RangeInclusive<usize> = 1..=4;
 named_kind!(PlanarArmKind, PlanarArmParams, "planar_arm", true, |p| {
     let e = |e: dynamics::Error| e.to_string();
     match p.links.len() {
-        1 => wrap::<_, 2, 1>(p.validate::<2, 1>().map_err(e)?),
-        2 => wrap::<_, 4, 2>(p.validate::<4, 2>().map_err(e)?),
-        3 => wrap::<_, 6, 3>(p.validate::<6, 3>().map_err(e)?),
-        4 => wrap::<_, 8, 4>(p.validate::<8, 4>().map_err(e)?),
+        1 => wrap::<_, 2, 1, 4>(p.validate::<2, 1>().map_err(e)?),
+        2 => wrap::<_, 4, 2, 8>(p.validate::<4, 2>().map_err(e)?),
+        3 => wrap::<_, 6, 3, 12>(p.validate::<6, 3>().map_err(e)?),
+        4 => wrap::<_, 8, 4, 16>(p.validate::<8, 4>().map_err(e)?),
         n => Err(format!(
             "a planar arm of {n} links: this build runs {} to {} links (the sizes of experiment::plant::SUPPORTED_SIZES)",
             PLANAR_ARM_LINKS.start(),

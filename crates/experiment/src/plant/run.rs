@@ -16,7 +16,7 @@ use sim::SimSettings;
 use super::file::{
     AnyBasisSpec, AnyPolicySpec, AnyReferenceSpec, PlantScenario, PlantScenarioFile,
 };
-use super::spec::{BuiltPlant, DynPlant, SizeVisitor, SupportedSize};
+use super::spec::{BuiltPlant, DynPlant, IdentifiedVisitor, SizeVisitor, SupportedSize};
 use crate::progress::ProgressBar;
 use crate::runs::SuiteOutput;
 
@@ -281,6 +281,14 @@ fn at_size<const N: usize, const M: usize, const D: usize>(
         ));
     }
     let mut sim = SimSettings::<N>::new();
+    if let Some(limit) =
+        super::file::input_limit_of(&file.plant).map_err(|m| problem("plant.input_limit", m))?
+    {
+        vector::<M>("plant.input_limit", &limit, "one limit per input")?;
+        sim.input_limit = Some(limit);
+        sim.validate_input_limit(M)
+            .map_err(|e| problem("plant.input_limit", e.to_string()))?;
+    }
     sim.dt = run.dt;
     sim.horizon = run.horizon;
     sim.trace_period = run.trace_period;
@@ -364,12 +372,43 @@ impl SizeVisitor for CheckVisitor<'_> {
     }
 }
 
+/// Builds the identified loop once (the estimator's settings checked against the model's
+/// regressor).
+struct CheckIdentified<'a>(&'a PlantScenarioFile, control::IdentificationSettings);
+
+impl IdentifiedVisitor for CheckIdentified<'_> {
+    type Output = Result<(), Problem>;
+    fn visit<const N: usize, const M: usize, const D: usize, const K: usize>(
+        self,
+        _plant: DynPlant<N, M>,
+        model: DynPlant<N, M>,
+    ) -> Self::Output {
+        let at = at_size::<N, M, D>(self.0)?;
+        let c = controller(self.0, &self.0.controller, &model, &at)
+            .map_err(|e| problem("controller", e.to_string()))?;
+        control::Identified::<_, DynPlant<N, M>, N, M, K>::new(
+            control::Fixed(c),
+            &self.1,
+            None,
+            at.sim.trace_period,
+            at.sim.horizon,
+        )
+        .and_then(|id| id.with_input_limit(at.sim.input_limit.as_deref()))
+        .map_err(|e| problem("identification", e.to_string()))?;
+        Ok(())
+    }
+}
+
 /// Checks a plant scenario at its size (everything the run builds, built once).
 pub(crate) fn check_at_size(
     s: &PlantScenario,
     plant: BuiltPlant,
     model: BuiltPlant,
 ) -> Result<(), Problem> {
+    if let Some(id) = s.file.identification {
+        BuiltPlant::visit_identified(plant.clone(), model.clone(), CheckIdentified(&s.file, id))
+            .map_err(|m| problem("identification", m))??;
+    }
     BuiltPlant::visit_pair(plant, model, CheckVisitor(&s.file))
         .map_err(|(p, m)| problem("model", format!("sizes {p:?} and {m:?} differ")))?
 }
@@ -382,6 +421,97 @@ pub struct PlantRun {
     /// `metrics.json` (SPEC §7's keys, `config` with the plant kind and its parameters, the
     /// learning checks of SPEC §12).
     pub metrics: Value,
+    /// The identification's summary and rows, with `[identification]`.
+    pub identification: Option<PlantIdentification>,
+}
+
+/// The identification outputs of a run (`[identification]`).
+#[derive(Debug, Clone)]
+pub struct PlantIdentification {
+    /// `metrics.json` `identification`.
+    pub summary: control::IdentificationSummary,
+    /// The rows of `identification.csv`.
+    pub history: Vec<control::IdentificationRow>,
+}
+
+/// What closes the loop around the guarded controller and simulates it: nothing
+/// ([`Plain`]), or online identification of the model ([`WithIdentification`]).
+trait Wrap<const N: usize, const M: usize> {
+    fn simulate<C>(
+        self,
+        cl: C,
+        plant: &DynPlant<N, M>,
+        at: &AtSizeSim<'_, N>,
+        observer: impl sim::Observer,
+    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    where
+        C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>;
+}
+
+/// The start and settings of a simulation.
+struct AtSizeSim<'a, const N: usize> {
+    x0: &'a SVector<f64, N>,
+    sim: &'a SimSettings<N>,
+}
+
+struct Plain;
+
+impl<const N: usize, const M: usize> Wrap<N, M> for Plain {
+    fn simulate<C>(
+        self,
+        mut cl: C,
+        plant: &DynPlant<N, M>,
+        at: &AtSizeSim<'_, N>,
+        observer: impl sim::Observer,
+    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    where
+        C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
+    {
+        Ok((
+            sim::simulate(plant, &mut cl, at.x0, at.sim, observer)?,
+            None,
+        ))
+    }
+}
+
+/// Integral concurrent learning of the model's `K` parameters around the loop; the estimator
+/// integrates the input the plant receives (clipped to `[plant] input_limit`).
+struct WithIdentification<const K: usize> {
+    settings: control::IdentificationSettings,
+    theta_true: Option<SVector<f64, K>>,
+}
+
+impl<const N: usize, const M: usize, const K: usize> Wrap<N, M> for WithIdentification<K>
+where
+    DynPlant<N, M>: dynamics::LinearInParameters<N, M, K>,
+{
+    fn simulate<C>(
+        self,
+        cl: C,
+        plant: &DynPlant<N, M>,
+        at: &AtSizeSim<'_, N>,
+        observer: impl sim::Observer,
+    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    where
+        C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
+    {
+        let mut id = control::Identified::<C, DynPlant<N, M>, N, M, K>::new(
+            cl,
+            &self.settings,
+            self.theta_true,
+            at.sim.trace_period,
+            at.sim.horizon,
+        )?
+        .with_input_limit(at.sim.input_limit.as_deref())?;
+        let run = sim::simulate(plant, &mut id, at.x0, at.sim, observer)?;
+        Ok((
+            run,
+            Some(PlantIdentification {
+                summary: id.summary(),
+                history: id.history().to_vec(),
+            }),
+        ))
+    }
 }
 
 /// Simulates `file`'s settings with the controller built on `model`, integrated on `plant`,
@@ -391,7 +521,8 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
     plant: &DynPlant<N, M>,
     model: &DynPlant<N, M>,
     observer: impl sim::Observer,
-) -> Result<(sim::Run, Value)> {
+    wrap: impl Wrap<N, M>,
+) -> Result<(sim::Run, Value, Option<PlantIdentification>)> {
     let at = at_size::<N, M, D>(file).map_err(|(k, m)| anyhow::anyhow!("`{k}`: {m}"))?;
     let ctrl = controller(file, &file.controller, model, &at)?;
     let preflight = match file.policy {
@@ -410,17 +541,22 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
         }
         AnyPolicySpec::Fixed => None,
     };
-    let run = match file.policy {
-        AnyPolicySpec::Fixed => {
-            sim::simulate(plant, &mut control::Fixed(ctrl), &at.x0, &at.sim, observer)?
-        }
+    let sim_at = AtSizeSim {
+        x0: &at.x0,
+        sim: &at.sim,
+    };
+    let (run, identification) = match file.policy {
+        AnyPolicySpec::Fixed => (
+            sim::simulate(plant, &mut control::Fixed(ctrl), &at.x0, &at.sim, observer)?,
+            None,
+        ),
         AnyPolicySpec::Learned => {
             let guard = file.guard.unwrap_or(control::GuardSettings {
                 gain: 0.0,
                 ..control::GuardSettings::default()
             });
-            let mut cl = control::FunnelGuarded::<_, DynPlant<N, M>>::new(ctrl, &guard)?;
-            sim::simulate(plant, &mut cl, &at.x0, &at.sim, observer)?
+            let cl = control::FunnelGuarded::<_, DynPlant<N, M>>::new(ctrl, &guard)?;
+            wrap.simulate(cl, plant, &sim_at, observer)?
         }
     };
     let mut metrics = serde_json::to_value(&run.metrics)?;
@@ -460,7 +596,10 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
         "cost_comparable".into(),
         json!(run.metrics.status.is_completed()),
     );
-    Ok((run, metrics))
+    if let Some(id) = &identification {
+        crate::identification::add_summary(&id.summary, &mut metrics)?;
+    }
+    Ok((run, metrics, identification))
 }
 
 struct RunVisitor<'a, O> {
@@ -468,14 +607,64 @@ struct RunVisitor<'a, O> {
     observer: O,
 }
 
+type Simulated = Result<(sim::Run, Value, Option<PlantIdentification>)>;
+
 impl<O: sim::Observer> SizeVisitor for RunVisitor<'_, O> {
-    type Output = Result<(sim::Run, Value)>;
+    type Output = Simulated;
     fn visit<const N: usize, const M: usize, const D: usize>(
         self,
         plant: DynPlant<N, M>,
         model: DynPlant<N, M>,
     ) -> Self::Output {
-        simulate_at::<N, M, D>(self.file, &plant, &model, self.observer)
+        simulate_at::<N, M, D>(self.file, &plant, &model, self.observer, Plain)
+    }
+}
+
+impl<O: sim::Observer> IdentifiedVisitor for RunVisitor<'_, O> {
+    type Output = Simulated;
+    fn visit<const N: usize, const M: usize, const D: usize, const K: usize>(
+        self,
+        plant: DynPlant<N, M>,
+        model: DynPlant<N, M>,
+    ) -> Self::Output {
+        use dynamics::LinearInParameters;
+        let settings = self
+            .file
+            .identification
+            .context("identification settings")?;
+        // The true parameters are reported against only when the plant has the model's
+        // parameters (the same names), never used by the loop.
+        let names = |p: &DynPlant<N, M>| LinearInParameters::<N, M, K>::parameter_names(p);
+        let theta_true = (plant.regressor_len() == Some(K) && names(&plant) == names(&model))
+            .then(|| LinearInParameters::<N, M, K>::parameters(&plant));
+        simulate_at::<N, M, D>(
+            self.file,
+            &plant,
+            &model,
+            self.observer,
+            WithIdentification::<K> {
+                settings,
+                theta_true,
+            },
+        )
+    }
+}
+
+/// Runs `file` on `plant` with its controller designed on `model`, with identification when
+/// `[identification]` is given.
+fn visit_run(
+    plant: BuiltPlant,
+    model: BuiltPlant,
+    file: &PlantScenarioFile,
+    observer: impl sim::Observer,
+) -> Simulated {
+    let visitor = RunVisitor { file, observer };
+    if file.identification.is_some() && file.policy == AnyPolicySpec::Learned {
+        BuiltPlant::visit_identified(plant, model, visitor)
+            .map_err(|m| anyhow::anyhow!("`identification`: {m}"))?
+    } else {
+        BuiltPlant::visit_pair(plant, model, visitor)
+            .map_err(|(p, m)| anyhow::anyhow!("plant {p:?} and model {m:?} differ in size"))?
     }
 }
 
@@ -505,6 +694,8 @@ fn config(s: &PlantScenario) -> Result<Value> {
         "trace_period_s": f.run.trace_period,
         "divergence_limit": f.run.divergence_limit,
         "guard": f.guard,
+        "identification": f.identification,
+        "input_limit": super::file::input_limit_of(&f.plant).ok().flatten(),
         "measurement_noise": f.run.measurement_noise,
         "ranking_cost": "the scenario's own cost: controller.cost and controller.r (comparison_cost_integral)",
         "scenario": s.to_toml()?,
@@ -525,16 +716,8 @@ pub fn simulate(s: &PlantScenario, observer: impl sim::Observer) -> Result<Plant
         .model
         .build()
         .map_err(|m| anyhow::anyhow!("{}: `model`: {m}", s.source))?;
-    let (run, mut metrics) = BuiltPlant::visit_pair(
-        plant,
-        model,
-        RunVisitor {
-            file: &s.file,
-            observer,
-        },
-    )
-    .map_err(|(p, m)| anyhow::anyhow!("plant {p:?} and model {m:?} differ in size"))?
-    .with_context(|| format!("{}: simulation", s.source))?;
+    let (run, mut metrics, identification) = visit_run(plant, model, &s.file, observer)
+        .with_context(|| format!("{}: simulation", s.source))?;
     let obj = metrics
         .as_object_mut()
         .context("metrics must serialise to a JSON object")?;
@@ -548,7 +731,11 @@ pub fn simulate(s: &PlantScenario, observer: impl sim::Observer) -> Result<Plant
         .collect();
     obj.insert("deviations".into(), json!(deviations));
     obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
-    Ok(PlantRun { run, metrics })
+    Ok(PlantRun {
+        run,
+        metrics,
+        identification,
+    })
 }
 
 /// Runs `file`'s settings (reference, basis, controller, policy, run, guard; its `[plant]`
@@ -578,18 +765,18 @@ where
         Some(m) => DynPlant::new(m)?,
         None => plant.clone(),
     };
-    let (run, mut metrics) = BuiltPlant::visit_pair(
-        plant.into_built(),
-        model.into_built(),
-        RunVisitor { file, observer },
-    )
-    .map_err(|(p, m)| anyhow::anyhow!("plant {p:?} and model {m:?} differ in size"))??;
+    let (run, mut metrics, identification) =
+        visit_run(plant.into_built(), model.into_built(), file, observer)?;
     let obj = metrics
         .as_object_mut()
         .context("metrics must serialise to a JSON object")?;
     obj.insert("suite".into(), json!(file.name));
     obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
-    Ok(PlantRun { run, metrics })
+    Ok(PlantRun {
+        run,
+        metrics,
+        identification,
+    })
 }
 
 /// [`run_plant`] for plants already built at their size ([`super::fn_plant`],
@@ -606,15 +793,17 @@ pub fn run_built(
 ) -> Result<PlantRun> {
     let start = Instant::now();
     let model = model.unwrap_or_else(|| plant.clone());
-    let (run, mut metrics) =
-        BuiltPlant::visit_pair(plant, model, RunVisitor { file, observer })
-            .map_err(|(p, m)| anyhow::anyhow!("plant {p:?} and model {m:?} differ in size"))??;
+    let (run, mut metrics, identification) = visit_run(plant, model, file, observer)?;
     let obj = metrics
         .as_object_mut()
         .context("metrics must serialise to a JSON object")?;
     obj.insert("suite".into(), json!(file.name));
     obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
-    Ok(PlantRun { run, metrics })
+    Ok(PlantRun {
+        run,
+        metrics,
+        identification,
+    })
 }
 
 /// Runs a plant scenario and writes `DIR/<name>/metrics.json`, `trace.csv` and the figures
@@ -633,7 +822,17 @@ pub fn run_plant_scenario(s: &PlantScenario, out: &Path, pb: &ProgressBar) -> Re
         r.run.metrics.t_end_s, r.run.metrics.status
     ));
     let dir = staged.path();
-    sim::write_json_atomic(dir.join("metrics.json"), &r.metrics)?;
+    let mut metrics = r.metrics;
+    if let Some(id) = &r.identification {
+        crate::identification::write_outputs(
+            dir,
+            &id.summary,
+            &id.history,
+            &mut metrics,
+            s.file.output.figures,
+        )?;
+    }
+    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
     r.run.write_trace_csv(dir.join("trace.csv"))?;
     if s.file.output.figures {
         let alpha: Vec<f64> = match &s.file.controller.cost {
@@ -651,8 +850,59 @@ pub fn run_plant_scenario(s: &PlantScenario, out: &Path, pb: &ProgressBar) -> Re
     staged.commit()?;
     Ok(SuiteOutput {
         name: s.name().to_string(),
-        metrics: r.metrics,
+        metrics,
         trace: r.run.trace,
         extra_markdown: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynamics::LinearInParameters;
+
+    /// The contrast of `an_input_limit_clips_the_plant_and_the_identifier_sees_the_clipped_input`:
+    /// the same saturating loop whose identifier is not told the limit integrates the
+    /// commanded input, which the plant never received, and its estimate of the exact model
+    /// drifts away.
+    #[test]
+    fn the_commanded_input_biases_the_estimate_under_saturation() {
+        let text = crate::scenario::builtin("linear").expect("shipped");
+        let text = crate::scenario::apply_sets(
+            text,
+            "linear.toml",
+            &["plant.input_limit=[0.6]".into(), "run.horizon=6.0".into()],
+        )
+        .expect("sets");
+        let s = PlantScenario::load_str(&text, "linear.toml").expect("valid");
+        let BuiltPlant::S2x1(p) = s.plant.build().expect("builds") else {
+            panic!("2x1");
+        };
+        let at = at_size::<2, 1, 4>(&s.file).expect("sized");
+        let ctrl = controller(&s.file, &s.file.controller, &p, &at).expect("controller");
+        let guarded = control::FunnelGuarded::<_, DynPlant<2, 1>>::new(
+            ctrl,
+            &control::GuardSettings {
+                gain: 0.0,
+                ..control::GuardSettings::default()
+            },
+        )
+        .expect("guard");
+        let truth = LinearInParameters::<2, 1, 3>::parameters(&p);
+        let mut id = control::Identified::<_, DynPlant<2, 1>, 2, 1, 3>::new(
+            guarded,
+            &control::IdentificationSettings::default(),
+            Some(truth),
+            at.sim.trace_period,
+            at.sim.horizon,
+        )
+        .expect("identified");
+        let run = sim::simulate(&p, &mut id, &at.x0, &at.sim, |_: f64| {}).expect("runs");
+        assert!(run.metrics.saturated_time_s.is_some_and(|t| t > 0.2));
+        let err = id.summary().rel_error_final.expect("the truth is known");
+        assert!(
+            err > 1e-2,
+            "the commanded input left the estimate within {err:e}"
+        );
+    }
 }

@@ -7,7 +7,7 @@ use std::fmt;
 use std::sync::{Arc, OnceLock, RwLock};
 
 use control::Linearise;
-use dynamics::{ControlAffine, LinearSystem, ManipulatorParams};
+use dynamics::{ControlAffine, LinearInParameters, LinearSystem, ManipulatorParams};
 use nalgebra::{SMatrix, SVector};
 use serde::de::DeserializeOwned;
 
@@ -152,6 +152,9 @@ pub fn read_table(mut table: toml::Table) -> Result<Box<dyn PlantSpec>, (String,
 pub struct DynPlant<const N: usize, const M: usize> {
     inner: Arc<dyn ControlAffine<N, M> + Send + Sync>,
     linearisation: Arc<(SMatrix<f64, N, N>, SMatrix<f64, N, M>)>,
+    /// The plant's regressor when it is linear in its parameters (what online
+    /// identification needs), its parameter count known at run time.
+    regressor: Option<Arc<dyn super::identify::DynRegressor<N, M>>>,
 }
 
 impl<const N: usize, const M: usize> fmt::Debug for DynPlant<N, M> {
@@ -174,7 +177,33 @@ impl<const N: usize, const M: usize> DynPlant<N, M> {
         Ok(Self {
             inner: Arc::new(plant),
             linearisation,
+            regressor: None,
         })
+    }
+
+    /// Wraps `plant` with its regressor (`K` parameters), so that `[identification]` can
+    /// identify it online.
+    ///
+    /// # Errors
+    /// The linearisation's error.
+    pub fn identifiable<P, const K: usize>(plant: P) -> control::Result<Self>
+    where
+        P: Linearise<N, M> + LinearInParameters<N, M, K> + Clone + Send + Sync + 'static,
+    {
+        let mut d = Self::new(plant.clone())?;
+        d.regressor = Some(Arc::new(super::identify::Erased::<P, K>(plant)));
+        Ok(d)
+    }
+
+    /// The number of parameters of the plant's regressor (`None`: not linear in its
+    /// parameters, or not wired).
+    #[must_use]
+    pub fn regressor_len(&self) -> Option<usize> {
+        self.regressor.as_ref().map(|r| r.names().len())
+    }
+
+    pub(crate) fn regressor(&self) -> Option<&dyn super::identify::DynRegressor<N, M>> {
+        self.regressor.as_deref()
     }
 }
 
@@ -200,7 +229,7 @@ impl<const N: usize, const M: usize> Linearise<N, M> for DynPlant<N, M> {
 }
 
 macro_rules! built_plant {
-    ($($variant:ident => ($n:literal, $m:literal, $d:literal)),* $(,)?) => {
+    ($($variant:ident => ($n:literal, $m:literal, $d:literal) [$($k:literal),*]),* $(,)?) => {
         /// The sizes `(N states, M inputs)` the experiment layer is compiled for, with the basis
         /// dimension `D = 2N` (`eta = [e; x_r]`). Each size costs one copy of the controller, the
         /// critic and the simulator in the build; the `[q; q̇]` sizes of 1 to 4 joints and the small
@@ -254,6 +283,48 @@ macro_rules! built_plant {
                     (p, q) => Err((p.size(), q.size())),
                 }
             }
+
+            /// The regressor sizes (parameter counts) identification is compiled for at each
+            /// size: `(N, M, [K, …])`.
+            pub const IDENTIFIABLE: [(usize, usize, &'static [usize]); [$($n),*].len()] =
+                [$(($n, $m, &[$($k),*])),*];
+
+            /// Calls `visitor` with `plant` and `model` at their common size and the model's
+            /// regressor size `K`.
+            ///
+            /// # Errors
+            /// A message: the sizes differ, the model has no regressor, or `K` is not compiled
+            /// in at this size.
+            pub fn visit_identified<V: IdentifiedVisitor>(
+                plant: BuiltPlant,
+                model: BuiltPlant,
+                visitor: V,
+            ) -> Result<V::Output, String> {
+                let (size, k) = (model.size(), model.regressor_len());
+                let Some(k) = k else {
+                    return Err("the model is not linear in its parameters (no regressor): online identification needs dynamics::LinearInParameters".into());
+                };
+                match (plant, model) {
+                    $(
+                        (BuiltPlant::$variant(p), BuiltPlant::$variant(q)) => match k {
+                            $($k => Ok(visitor.visit::<$n, $m, $d, $k>(p, q)),)*
+                            _ => Err(format!(
+                                "identification of a model of {k} parameters at {}x{} is not compiled in (this build identifies {:?} parameters at this size; another needs one entry in experiment::plant::spec, built_plant!)",
+                                size.0, size.1, [$($k),*] as [usize; [$($k),*].len()]
+                            )),
+                        },
+                    )*
+                    (p, q) => Err(format!("plant {:?} and model {:?} differ in size", p.size(), q.size())),
+                }
+            }
+
+            /// The parameter count of the regressor (`None`: none).
+            #[must_use]
+            pub fn regressor_len(&self) -> Option<usize> {
+                match self {
+                    $(BuiltPlant::$variant(p) => p.regressor_len(),)*
+                }
+            }
         }
 
         /// A plant of `n` states and `m` inputs from two functions on slices (for a binding
@@ -271,21 +342,43 @@ macro_rules! built_plant {
         /// A linear system of `n` states and `m` inputs at its size.
         fn linear_at(spec: &LinearSpec, n: usize, m: usize) -> Result<BuiltPlant, String> {
             match (n, m) {
-                $(($n, $m) => built::<_, $n, $m>(spec.system::<$n, $m>()?),)*
+                $(($n, $m) => {
+                    let system = spec.system::<$n, $m>()?;
+                    match super::identify::LinearActuated::<$n, $m>::of(&system) {
+                        Some(lip) => super::identify::linear_built(lip),
+                        None => built::<_, $n, $m>(system),
+                    }
+                })*
                 _ => Err(unsupported("linear", n, m)),
             }
         }
     };
 }
 
+// `[K, …]`: the regressor sizes identification is compiled for at that size (pendulum 3,
+// planar arm 4 per link, attitude 6, the paper's arm 7, linear M² + M N).
 built_plant! {
-    S1x1 => (1, 1, 2),
-    S2x1 => (2, 1, 4),
-    S3x1 => (3, 1, 6),
-    S4x1 => (4, 1, 8),
-    S4x2 => (4, 2, 8),
-    S6x3 => (6, 3, 12),
-    S8x4 => (8, 4, 16),
+    S1x1 => (1, 1, 2) [2],
+    S2x1 => (2, 1, 4) [3, 4],
+    S3x1 => (3, 1, 6) [4],
+    S4x1 => (4, 1, 8) [5],
+    S4x2 => (4, 2, 8) [7, 8, 12],
+    S6x3 => (6, 3, 12) [6, 12, 27],
+    S8x4 => (8, 4, 16) [16, 48],
+}
+
+/// What runs at one size with identification: [`BuiltPlant::visit_identified`] calls
+/// [`visit`](IdentifiedVisitor::visit) with the constants of the size and the model's
+/// regressor size `K`.
+pub trait IdentifiedVisitor {
+    /// What the visit returns.
+    type Output;
+    /// The work at size `(N, M)` with `K` parameters.
+    fn visit<const N: usize, const M: usize, const D: usize, const K: usize>(
+        self,
+        plant: DynPlant<N, M>,
+        model: DynPlant<N, M>,
+    ) -> Self::Output;
 }
 
 /// What runs at one size: [`BuiltPlant::visit_pair`] calls [`visit`](SizeVisitor::visit) with
@@ -320,6 +413,23 @@ where
     DynPlant<N, M>: SupportedSize,
 {
     DynPlant::new(plant)
+        .map(SupportedSize::into_built)
+        .map_err(|e| format!("linearisation at the origin: {e}"))
+}
+
+/// [`built`] for a plant linear in its `K` parameters: the built plant carries its regressor,
+/// so that `[identification]` identifies it.
+///
+/// # Errors
+/// The linearisation's error, as a message.
+pub fn built_identifiable<P, const N: usize, const M: usize, const K: usize>(
+    plant: P,
+) -> Result<BuiltPlant, String>
+where
+    P: Linearise<N, M> + LinearInParameters<N, M, K> + Clone + Send + Sync + 'static,
+    DynPlant<N, M>: SupportedSize,
+{
+    DynPlant::identifiable::<P, K>(plant)
         .map(SupportedSize::into_built)
         .map_err(|e| format!("linearisation at the origin: {e}"))
 }
@@ -399,7 +509,7 @@ impl PlantSpec for Manipulator2 {
             }
         }
         let arm = self.0.validate().map_err(|e| e.to_string())?;
-        built::<_, 4, 2>(arm)
+        built_identifiable::<_, 4, 2, 7>(arm)
     }
     fn to_table(&self) -> toml::Table {
         let mut t = toml::Table::try_from(self.0).unwrap_or_default();

@@ -9,11 +9,12 @@ use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 
 use super::file::{PlantScenario, PlantScenarioFile};
+use crate::gather::{Emitted, Listed};
 use crate::progress::ProgressBar;
 use crate::runs::{RunResult, Vary};
 use crate::sweep::{
-    command_line, csv, markdown, parse_vary, run_seed, summarise, value_text, Args, SplitMix64,
-    Summary,
+    command_line, csv, csv_field, markdown, parse_vary, run_seed, summarise, value_text, Args,
+    SplitMix64, Summary,
 };
 
 /// One run of a plant sweep, checked.
@@ -68,6 +69,9 @@ pub fn perturb(
         .with_parameters(&values)
         .map_err(|m| anyhow::anyhow!("the Monte Carlo draw of seed {seed}: {m}"))?;
     file.plant = plant.to_table();
+    if let Some(limit) = nominal.file.plant.get("input_limit") {
+        file.plant.insert("input_limit".into(), limit.clone());
+    }
     let rel = |i: usize| mc.scale * mc.x0.get(i).copied().unwrap_or(0.0);
     let abs = |i: usize| mc.scale * mc.x0_abs.get(i).copied().unwrap_or(0.0);
     let mut x = Vec::with_capacity(file.run.x0.len());
@@ -223,11 +227,34 @@ pub fn sweep(args: &Args, text: &str, file: &str, pb: &ProgressBar) -> Result<(S
     if let Some(target) = &args.emit {
         let staged = crate::output::Staged::begin(target, crate::output::Kind::Emit)?;
         let dir = staged.path();
-        let mut manifest = String::from("run,seed,file\n");
+        let mut manifest = String::from("run,seed,file");
+        if let Some(r) = runs.first() {
+            for (k, _) in &r.varied {
+                manifest.push_str(&format!(",{}", csv_field(k)));
+            }
+            for (k, _) in &r.drawn {
+                manifest.push_str(&format!(",{}", csv_field(k)));
+            }
+        }
+        manifest.push('\n');
         for r in &runs {
             let name = format!("{}.toml", r.scenario.name());
-            sim::write_bytes_atomic(dir.join(&name), r.scenario.to_toml()?.as_bytes())?;
-            manifest.push_str(&format!("{},{},{name}\n", r.index + 1, r.seed));
+            let header = format!(
+                "# Run {} of `{}` (seed {}).\n",
+                r.index + 1,
+                command_line(args),
+                r.seed
+            );
+            let text = format!("{header}{}", r.scenario.to_toml()?);
+            sim::write_bytes_atomic(dir.join(&name), text.as_bytes())?;
+            manifest.push_str(&format!("{},{},{name}", r.index + 1, r.seed));
+            for (_, v) in &r.varied {
+                manifest.push_str(&format!(",{}", csv_field(v)));
+            }
+            for (_, v) in &r.drawn {
+                manifest.push_str(&format!(",{v}"));
+            }
+            manifest.push('\n');
         }
         sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
         staged.commit()?;
@@ -263,4 +290,81 @@ pub fn sweep(args: &Args, text: &str, file: &str, pb: &ProgressBar) -> Result<(S
     sim::write_bytes_atomic(dir.join("SUMMARY.md"), md.as_bytes())?;
     staged.commit()?;
     Ok((summary, out))
+}
+
+/// The drawn columns of a Monte Carlo sweep of `s` (in the order of [`perturb`]): `plant.<name>`
+/// for every parameter of its kind, then `x0_1 … x0_N`.
+#[must_use]
+pub fn drawn_names(s: &PlantScenario) -> Vec<String> {
+    s.plant
+        .parameter_names()
+        .iter()
+        .map(|n| format!("plant.{n}"))
+        .chain((1..=s.file.run.x0.len()).map(|i| format!("x0_{i}")))
+        .collect()
+}
+
+impl Emitted for PlantScenario {
+    fn load(text: &str, source: &str) -> Result<Self> {
+        Ok(PlantScenario::load_str(text, source)?)
+    }
+    fn run_name(&self) -> &str {
+        self.name()
+    }
+    fn scenario_toml(&self) -> Result<String> {
+        self.to_toml()
+    }
+    fn horizon_s(&self) -> f64 {
+        self.file.run.horizon
+    }
+    /// The seed (`run.seed` is the run seed's upper bits), every drawn value (by its name:
+    /// the plant's parameter or `x0_i`) and every varied value are the file's own.
+    fn check_values(&self, at: &str, l: &Listed) -> Result<()> {
+        let f = &self.file;
+        if !l.drawn.is_empty() && f.run.seed != l.seed >> 1 {
+            bail!(
+                "{at}: field `seed`: runs.csv says {} (run.seed {}), the file's run.seed is {}",
+                l.seed,
+                l.seed >> 1,
+                f.run.seed
+            );
+        }
+        let names = self.plant.parameter_names();
+        let values = self.plant.parameters();
+        for (k, v) in &l.drawn {
+            let actual = match k.strip_prefix("plant.") {
+                Some(name) => names.iter().position(|n| n == name).map(|i| values[i]),
+                None => k
+                    .strip_prefix("x0_")
+                    .and_then(|i| i.parse::<usize>().ok())
+                    .and_then(|i| f.run.x0.get(i.wrapping_sub(1)).copied()),
+            };
+            if actual.map(f64::to_bits) != Some(v.to_bits()) {
+                bail!(
+                    "{at}: field `{k}`: runs.csv says {v:?}, the file holds {}",
+                    actual.map_or_else(|| "none".to_string(), |a| format!("{a:?}"))
+                );
+            }
+        }
+        let own = self.to_toml()?;
+        for (k, v) in &l.varied {
+            let same = toml::Table::try_from(f).ok().is_some_and(|mut t| {
+                crate::scenario::set_path(
+                    &mut t,
+                    k,
+                    crate::scenario::integral(crate::scenario::cli_value(v)),
+                )
+                .is_ok()
+                    && toml::Value::Table(t)
+                        .try_into::<PlantScenarioFile>()
+                        .ok()
+                        .and_then(|back| toml::to_string(&back).ok())
+                        .is_some_and(|text| text == own)
+            });
+            if !same {
+                bail!("{at}: field `{k}`: runs.csv says `{v}`, which is not the file's value");
+            }
+        }
+        Ok(())
+    }
 }

@@ -1,0 +1,128 @@
+//! The `plants` suite of `cargo xtask reproduce`: the shipped plant scenarios
+//! ([`super::BUILTIN_PLANT_SCENARIOS`]) run as `cargo xtask run` runs them, each into
+//! `DIR/plants/<name>/`, and one REPORT.md section with a row per scenario: its status,
+//! whether it kept its funnel, its cost on its own funnel, and what learning changed (the
+//! fixed policy at the initial weights against the fixed policy at the final ones).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use rayon::prelude::*;
+use serde_json::{json, Value};
+
+use super::{run_plant_scenario, PlantScenario, BUILTIN_PLANT_SCENARIOS};
+use crate::progress::ProgressBar;
+use crate::runs::SuiteOutput;
+
+/// The suite's name.
+pub const SUITE: &str = "plants";
+
+fn num(m: &Value, pointer: &str) -> Option<f64> {
+    m.pointer(pointer).and_then(Value::as_f64)
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite())
+        .map_or_else(|| "n/a".to_string(), |x| format!("{x:.4}"))
+}
+
+/// Whether a run (or a policy check) kept its funnel: completed, no sample at a ratio ≥ 1.
+fn kept(m: &Value) -> Option<bool> {
+    let status = m.get("status")?.as_str()?;
+    Some(status == "completed" && m.get("first_violation_time_s").is_some_and(Value::is_null))
+}
+
+fn yes_no(v: Option<bool>) -> &'static str {
+    match v {
+        Some(true) => "yes",
+        Some(false) => "**no**",
+        None => "n/a",
+    }
+}
+
+/// One row of the section (`metrics` of the run of `name`).
+fn row(name: &str, m: &Value) -> String {
+    let size = m
+        .pointer("/config/plant/kind")
+        .and_then(Value::as_str)
+        .unwrap_or("?");
+    let ratio = m
+        .get("max_funnel_ratio")
+        .and_then(Value::as_array)
+        .map(|a| a.iter().filter_map(Value::as_f64).fold(0.0, f64::max));
+    let comparable = m.get("cost_comparable").and_then(Value::as_bool) == Some(true);
+    let cost = num(m, "/comparison_cost_integral");
+    let initial = num(m, "/initial_policy_check/comparison_cost_integral");
+    let last = num(m, "/final_policy_check/comparison_cost_integral");
+    let pays = match (initial, last) {
+        (Some(a), Some(b)) => {
+            if b < a {
+                format!("yes ({:+.1} %)", 100.0 * (b - a) / a)
+            } else {
+                format!("**no** ({:+.1} %)", 100.0 * (b - a) / a)
+            }
+        }
+        _ => "n/a".into(),
+    };
+    format!(
+        "| `{name}` | {size} | {} | {} | {} | {}{} | {} | {} | {} | {} | {} |",
+        m.get("status").and_then(Value::as_str).unwrap_or("?"),
+        yes_no(kept(m)),
+        cell(ratio),
+        cell(cost),
+        if comparable || cost.is_none() {
+            ""
+        } else {
+            " (not comparable: stopped early)"
+        },
+        cell(initial),
+        cell(last),
+        yes_no(m.get("final_policy_check").and_then(kept)),
+        pays,
+        cell(num(m, "/wall_time_s")),
+    )
+}
+
+/// Runs every shipped plant scenario (on rayon's pool) into `out/plants/<name>/` and returns
+/// the suite's output: `metrics` = `{suite, runs: {name: metrics.json}}` and the REPORT.md
+/// section. `horizon` overrides the scenarios' horizons (s).
+///
+/// # Errors
+/// A shipped scenario that does not load (a bug), simulation and I/O errors.
+pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let dir = out.join(SUITE);
+    pb.set_length(BUILTIN_PLANT_SCENARIOS.len() as u64);
+    let outputs: Vec<Result<(String, Value)>> = BUILTIN_PLANT_SCENARIOS
+        .par_iter()
+        .map(|(name, text)| {
+            let sets: Vec<String> = horizon
+                .map(|h| format!("run.horizon={h:?}"))
+                .into_iter()
+                .collect();
+            let text = crate::scenario::apply_sets(text, name, &sets)?;
+            let s = PlantScenario::load_str(&text, name)
+                .with_context(|| format!("the shipped plant scenario `{name}`"))?;
+            let o = run_plant_scenario(&s, &dir, &ProgressBar::hidden())?;
+            pb.inc(1);
+            Ok(((*name).to_string(), o.metrics))
+        })
+        .collect();
+    pb.finish();
+    let outputs: Vec<(String, Value)> = outputs.into_iter().collect::<Result<_>>()?;
+    let mut md = String::from("\n## Plants other than the paper's arm (SPEC §16)\n\n");
+    md.push_str(
+        "The shipped plant scenarios, each run as `cargo xtask run NAME` runs it (files in `plants/NAME/`), each judged by its own cost on its own funnel (`comparison_cost_integral`; no optimum `J*` is computed for them). *W(0) / final policy*: the critic's policy at its initial / final weights, fixed, on the same plant and horizon (the learning checks of SPEC §12): learning pays when the final policy's cost is below the initial one's.\n\n",
+    );
+    md.push_str("| scenario | kind | status | funnel kept | max funnel ratio | cost ∫ Θ dt | W(0) policy cost | final policy cost | final policy keeps funnel | learning pays | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for (name, m) in &outputs {
+        let _ = writeln!(md, "{}", row(name, m));
+    }
+    let runs: serde_json::Map<String, Value> = outputs.into_iter().collect();
+    Ok(SuiteOutput {
+        name: SUITE.to_string(),
+        metrics: json!({"suite": SUITE, "runs": runs}),
+        trace: Vec::new(),
+        extra_markdown: Some(md),
+    })
+}
