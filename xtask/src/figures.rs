@@ -67,12 +67,22 @@ fn state_name(i: usize, n: usize) -> String {
     }
 }
 
-/// `(rows, cols, size)` of a grid of `n` panels: two columns (one for a single panel), 450
-/// pixels a row.
+/// `(rows, cols, size)` of a grid of `n` state panels: one column for a single panel; for an
+/// even `n ≥ 4` two rows of `n / 2` (the positions above their rates for a `[q; q̇]` plant,
+/// the attitude's angles above its body rates); else two columns. 450 pixels a row, 700 a
+/// column.
 fn grid(n: usize) -> (usize, usize, (u32, u32)) {
-    let cols = if n <= 1 { 1 } else { 2 };
+    let cols = match n {
+        0 | 1 => 1,
+        n if n >= 4 && n % 2 == 0 => n / 2,
+        _ => 2,
+    };
     let rows = n.div_ceil(cols).max(1);
-    let width = if cols == 1 { 900 } else { 1400 };
+    let width = if cols == 1 {
+        900
+    } else {
+        700 * u32::try_from(cols).unwrap_or(2)
+    };
     (rows, cols, (width, 450 * u32::try_from(rows).unwrap_or(4)))
 }
 
@@ -145,7 +155,11 @@ pub fn suite_figures(
                 rows: 2,
                 cols: 1,
                 panels: vec![weights, change],
-                size: (1200, 1000),
+                // Room for a legend line per weight in each panel (a 4-link arm has 36).
+                size: (
+                    1200,
+                    1000.max(2 * (14 * u32::try_from(nw).unwrap_or(0) + 140)),
+                ),
             },
         )?;
     }

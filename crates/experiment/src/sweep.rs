@@ -14,7 +14,7 @@
 //! `SUMMARY.md`, and the figures `funnel_keeping` (share of runs that keep the funnel against
 //! the first varied key) and `max_funnel_ratio` (histogram).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -832,6 +832,59 @@ pub fn run_all(runs: &[PlannedRun], pb: &ProgressBar) -> Result<Vec<RunResult>> 
     results.into_iter().collect()
 }
 
+/// One run of `--emit`: its 0-based index, seed, name, scenario text and the row's values.
+pub(crate) struct EmittedRun<'a> {
+    pub(crate) index: usize,
+    pub(crate) seed: u64,
+    pub(crate) name: &'a str,
+    pub(crate) text: String,
+    pub(crate) varied: &'a [(String, String)],
+    pub(crate) drawn: &'a [(String, f64)],
+}
+
+/// Writes the `--emit` folder `target`, staged whole (no file of an earlier `--emit` survives
+/// for `parallel ... ::: runs/*.toml`): one file per run headed `# Run N of `COMMAND` (seed
+/// S).` (what gather checks) and `runs.csv` (`run, seed, file`, the varied keys, the drawn
+/// names).
+///
+/// # Errors
+/// I/O errors.
+pub(crate) fn write_emitted(target: &Path, args: &Args, runs: &[EmittedRun<'_>]) -> Result<()> {
+    let staged = crate::output::Staged::begin(target, crate::output::Kind::Emit)?;
+    let dir = staged.path();
+    let mut manifest = String::from("run,seed,file");
+    if let Some(r) = runs.first() {
+        for (k, _) in r.varied {
+            manifest.push_str(&format!(",{}", csv_field(k)));
+        }
+        for (k, _) in r.drawn {
+            manifest.push_str(&format!(",{}", csv_field(k)));
+        }
+    }
+    manifest.push('\n');
+    for r in runs {
+        let name = format!("{}.toml", r.name);
+        let header = format!(
+            "# Run {} of `{}` (seed {}).\n",
+            r.index + 1,
+            command_line(args),
+            r.seed
+        );
+        sim::write_bytes_atomic(dir.join(&name), format!("{header}{}", r.text).as_bytes())?;
+        manifest.push_str(&format!("{},{},{name}", r.index + 1, r.seed));
+        for (_, v) in r.varied {
+            manifest.push_str(&format!(",{}", csv_field(v)));
+        }
+        for (_, v) in r.drawn {
+            manifest.push_str(&format!(",{v}"));
+        }
+        manifest.push('\n');
+    }
+    sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
+    staged.commit()?;
+    Ok(())
+}
+
 /// Runs a sweep and writes its files into `out` (with `emit`: writes one scenario file per run
 /// and `runs.csv` there, runs nothing, and the summary only counts the runs); the checking of
 /// the runs reports to `checking`, the runs to `pb`. Returns the summary and the folder
@@ -849,39 +902,18 @@ pub fn sweep(args: &Args, checking: &ProgressBar, pb: &ProgressBar) -> Result<(S
     } = prepare(args, checking)?;
 
     if let Some(target) = &args.emit {
-        // Staged whole: no file of an earlier --emit survives for `parallel ... ::: runs/*.toml`.
-        let staged = crate::output::Staged::begin(target, crate::output::Kind::Emit)?;
-        let dir = staged.path();
-        let mut manifest = String::from("run,seed,file");
-        if let Some(r) = runs.first() {
-            for (k, _) in &r.varied {
-                manifest.push_str(&format!(",{}", csv_field(k)));
-            }
-            for (k, _) in &r.drawn {
-                manifest.push_str(&format!(",{k}"));
-            }
-        }
-        manifest.push('\n');
-        for r in &runs {
-            let name = format!("{}.toml", r.scenario.name());
-            let header = format!(
-                "# Run {} of `{}` (seed {}).\n",
-                r.index + 1,
-                command_line(args),
-                r.seed
-            );
-            sim::write_bytes_atomic(dir.join(&name), format!("{header}{}", r.text).as_bytes())?;
-            manifest.push_str(&format!("{},{},{name}", r.index + 1, r.seed));
-            for (_, v) in &r.varied {
-                manifest.push_str(&format!(",{}", csv_field(v)));
-            }
-            for (_, v) in &r.drawn {
-                manifest.push_str(&format!(",{v}"));
-            }
-            manifest.push('\n');
-        }
-        sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
-        staged.commit()?;
+        let emitted: Vec<EmittedRun<'_>> = runs
+            .iter()
+            .map(|r| EmittedRun {
+                index: r.index,
+                seed: r.seed,
+                name: r.scenario.name(),
+                text: r.text.clone(),
+                varied: &r.varied,
+                drawn: &r.drawn,
+            })
+            .collect();
+        write_emitted(target, args, &emitted)?;
         // Nothing ran: the summary only counts the runs emitted.
         let mut s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
         s.runs = runs.len();

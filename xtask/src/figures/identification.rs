@@ -91,6 +91,9 @@ pub fn figure(
             y_range: None,
         });
     }
+    // Every parameter gets its panel (the paper's arm has 7, a 3-link arm 12): three
+    // columns, as many rows as it takes.
+    let rows = panels.len().div_ceil(3).max(1);
     write_figure(
         dir,
         "identification",
@@ -98,10 +101,10 @@ pub fn figure(
             title: format!(
                 "Online identification (integral concurrent learning, SPEC §11), first {t_show:.0} s"
             ),
-            rows: 3,
+            rows,
             cols: 3,
             panels,
-            size: (1500, 1100),
+            size: (1500, 70 + 345 * u32::try_from(rows).unwrap_or(3)),
         },
     )?;
     Ok(())

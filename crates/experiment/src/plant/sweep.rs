@@ -13,8 +13,8 @@ use crate::gather::{Emitted, Listed};
 use crate::progress::ProgressBar;
 use crate::runs::{RunResult, Vary};
 use crate::sweep::{
-    command_line, csv, csv_field, markdown, parse_vary, run_seed, summarise, value_text, Args,
-    SplitMix64, Summary,
+    command_line, csv, markdown, parse_vary, run_seed, summarise, value_text, Args, SplitMix64,
+    Summary,
 };
 
 /// One run of a plant sweep, checked.
@@ -225,39 +225,20 @@ pub fn sweep(args: &Args, text: &str, file: &str, pb: &ProgressBar) -> Result<(S
     let base = PlantScenario::load_str(&text, file)?;
     let horizon = base.file.run.horizon;
     if let Some(target) = &args.emit {
-        let staged = crate::output::Staged::begin(target, crate::output::Kind::Emit)?;
-        let dir = staged.path();
-        let mut manifest = String::from("run,seed,file");
-        if let Some(r) = runs.first() {
-            for (k, _) in &r.varied {
-                manifest.push_str(&format!(",{}", csv_field(k)));
-            }
-            for (k, _) in &r.drawn {
-                manifest.push_str(&format!(",{}", csv_field(k)));
-            }
-        }
-        manifest.push('\n');
-        for r in &runs {
-            let name = format!("{}.toml", r.scenario.name());
-            let header = format!(
-                "# Run {} of `{}` (seed {}).\n",
-                r.index + 1,
-                command_line(args),
-                r.seed
-            );
-            let text = format!("{header}{}", r.scenario.to_toml()?);
-            sim::write_bytes_atomic(dir.join(&name), text.as_bytes())?;
-            manifest.push_str(&format!("{},{},{name}", r.index + 1, r.seed));
-            for (_, v) in &r.varied {
-                manifest.push_str(&format!(",{}", csv_field(v)));
-            }
-            for (_, v) in &r.drawn {
-                manifest.push_str(&format!(",{v}"));
-            }
-            manifest.push('\n');
-        }
-        sim::write_bytes_atomic(dir.join("runs.csv"), manifest.as_bytes())?;
-        staged.commit()?;
+        let emitted = runs
+            .iter()
+            .map(|r| {
+                Ok(crate::sweep::EmittedRun {
+                    index: r.index,
+                    seed: r.seed,
+                    name: r.scenario.name(),
+                    text: r.scenario.to_toml()?,
+                    varied: &r.varied,
+                    drawn: &r.drawn,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        crate::sweep::write_emitted(target, args, &emitted)?;
         let mut s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
         s.runs = runs.len();
         return Ok((s, target.clone()));

@@ -756,3 +756,32 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The `plants` suite runs every shipped plant scenario into `DIR/plants/<name>/` and gives
+/// one REPORT.md row per scenario, with the learning checks' costs.
+#[test]
+fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
+    let root = std::env::temp_dir().join(format!("plants-suite-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let o = suite::run(&root, Some(0.3), &ProgressBar::hidden()).expect("runs");
+    let md = o.extra_markdown.expect("a section");
+    for (name, _) in BUILTIN_PLANT_SCENARIOS {
+        assert!(
+            root.join("plants")
+                .join(name)
+                .join("metrics.json")
+                .is_file(),
+            "{name}"
+        );
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| `{name}` |")))
+            .unwrap_or_else(|| panic!("no row for {name}: {md}"));
+        assert!(row.contains("| completed | yes |"), "{row}");
+        assert!(
+            o.metrics["runs"][name]["final_policy_check"].is_object(),
+            "{name}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
