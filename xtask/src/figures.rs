@@ -74,7 +74,7 @@ fn state_name(i: usize, n: usize) -> String {
 fn grid(n: usize) -> (usize, usize, (u32, u32)) {
     let cols = match n {
         0 | 1 => 1,
-        n if n >= 4 && n % 2 == 0 => n / 2,
+        n if n >= 4 && n.is_multiple_of(2) => n / 2,
         _ => 2,
     };
     let rows = n.div_ceil(cols).max(1);

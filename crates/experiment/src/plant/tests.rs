@@ -368,6 +368,12 @@ fn estimate_error(r: &PlantRun, want: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A kind, its model's departures from the plant, the plant's regression parameters.
+type Case<'a> = (&'a str, Vec<(&'a str, toml::Value)>, Vec<f64>);
+
+/// A `[plant]` table, its size, a funnel `(rho_0, rho_inf, l)` and a parameter to spread.
+type Hidden<'a> = (String, usize, usize, (f64, f64, f64), &'a str);
+
 /// `[identification]` on every kind: started from a model 20 % off, the estimate of an exact
 /// plant (the model's kind is the plant's) ends at the plant's regression parameters,
 /// computed here by hand from the scenario's physical ones (pendulum `(m l², b, m g l)`,
@@ -382,7 +388,7 @@ fn identification_recovers_the_parameters_of_every_kind() {
         1.0 / 48.0 + 0.0625 + 0.25,
         1.0 / 48.0 + 0.0625,
     );
-    let cases: [(&str, Vec<(&str, toml::Value)>, Vec<f64>); 4] = [
+    let cases: [Case<'_>; 4] = [
         ("pendulum", vec![("mass", f(1.2))], vec![1.0, 0.1, 9.81]),
         (
             "linear",
@@ -566,7 +572,7 @@ fn written_elsewhere(
     spread: &str,
 ) -> String {
     let list = |v: f64, k: usize| vec![format!("{v:?}"); k].join(", ");
-    let reference = if n % 2 == 0 {
+    let reference = if n.is_multiple_of(2) {
         let q = n / 2;
         let omega: Vec<String> = (0..q)
             .map(|j| format!("{:?}", 0.5 + 0.1 * j as f64))
@@ -621,7 +627,7 @@ fn hidden_scenarios_of_every_kind_run_or_are_refused_by_name() {
             links.join(", ")
         )
     };
-    let runs: Vec<(String, usize, usize, (f64, f64, f64), &str)> = vec![
+    let runs: Vec<Hidden<'_>> = vec![
         ("kind = \"pendulum\"\nmass = 0.3\nlength = 0.25\ndamping = 0.02\ng = 9.81".into(), 2, 1, (0.5, 0.02, 1.0), "length"),
         ("kind = \"pendulum\"\nmass = 5.0\nlength = 2.0\ndamping = 1.0\ng = 1.62".into(), 2, 1, (2.0, 0.2, 0.2), "plant.damping"),
         (arm(9.81, 1), 2, 1, (1.0, 0.1, 0.5), "links.1.mass"),
