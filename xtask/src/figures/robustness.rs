@@ -10,7 +10,9 @@ use crate::plot::{palette, write_figure, Band, Figure, Panel, Series, Stroke};
 
 /// `robustness`: per controller, the share of draws that kept the funnel and the median time
 /// it was lost, against the error level; per learned controller its regret (cost over its
-/// known-model twin's) as the median with the interquartile band, so a second mode shows.
+/// known-model twin's) as the median with the interquartile band, so a second mode shows, and the
+/// median of its true-problem regret (`true_regret`, dashed); no regret panel when no learned
+/// controller was run.
 ///
 /// Every measured level is a marker; the controllers are set side by side around each level
 /// (a small horizontal offset each), so that several at 0 or at 1 stay visible; the noise row
@@ -93,6 +95,25 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
                 (q.len() == 3).then(|| (at(*l), [q[0], q[1], q[2]]))
             })
             .collect();
+        let true_medians: Vec<(f64, f64)> = LEVELS
+            .iter()
+            .zip(
+                entry["true_regret_quartiles"]
+                    .as_array()
+                    .into_iter()
+                    .flatten(),
+            )
+            .filter_map(|(l, q)| q.get(1).and_then(Value::as_f64).map(|m| (at(*l), m)))
+            .collect();
+        if !true_medians.is_empty() {
+            regret_series.push(Series {
+                name: format!("{c} (true, median)"),
+                color,
+                stroke: Stroke::Dashed,
+                points: true_medians,
+                width: 2,
+            });
+        }
         if !quartiles.is_empty() {
             regret_series.push(marked(
                 format!("{c} (median)"),
@@ -124,6 +145,38 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
             width: 1,
         });
     }
+    let mut panels = vec![
+        Panel {
+            title: "share of draws that kept the full-state funnel over 100 s".into(),
+            x_label: "plant parameter error level L [%]".into(),
+            y_label: "kept [-]".into(),
+            series: kept_series,
+            bands: Vec::new(),
+            y_range: Some((-0.05, 1.05)),
+        },
+        Panel {
+            title: "median time the funnel was lost (draws that lost it)".into(),
+            x_label: "plant parameter error level L [%]".into(),
+            y_label: "t [s]".into(),
+            series: fv_series,
+            bands: Vec::new(),
+            y_range: Some((0.0, 105.0)),
+        },
+    ];
+    // The regret panel only when a learned controller was run: an empty panel reads as a
+    // regret that was measured and is missing.
+    if !regret_series.is_empty() {
+        panels.push(Panel {
+            title: "regret (kept draws): cost / known-model twin's; dashed: true-problem regret"
+                .into(),
+            x_label: "plant parameter error level L [%]".into(),
+            y_label: "regret [-]".into(),
+            series: regret_series,
+            bands: regret_bands,
+            y_range: None,
+        });
+    }
+    let rows = panels.len();
     write_figure(
         dir,
         "robustness",
@@ -133,35 +186,10 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
                 100.0 * NOISE_ROW.0,
                 NOISE_ROW.1
             ),
-            rows: 3,
+            rows,
             cols: 1,
-            panels: vec![
-                Panel {
-                    title: "share of draws that kept the full-state funnel over 100 s".into(),
-                    x_label: "plant parameter error level L [%]".into(),
-                    y_label: "kept [-]".into(),
-                    series: kept_series,
-                    bands: Vec::new(),
-                    y_range: Some((-0.05, 1.05)),
-                },
-                Panel {
-                    title: "median time the funnel was lost (draws that lost it)".into(),
-                    x_label: "plant parameter error level L [%]".into(),
-                    y_label: "t [s]".into(),
-                    series: fv_series,
-                    bands: Vec::new(),
-                    y_range: Some((0.0, 105.0)),
-                },
-                Panel {
-                    title: "regret of the learned controllers: cost / known-model twin's cost (kept draws)".into(),
-                    x_label: "plant parameter error level L [%]".into(),
-                    y_label: "regret [-]".into(),
-                    series: regret_series,
-                    bands: regret_bands,
-                    y_range: None,
-                },
-            ],
-            size: (1100, 1300),
+            panels,
+            size: (1100, if rows == 3 { 1300 } else { 900 }),
         },
     )
 }
