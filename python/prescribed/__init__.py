@@ -482,8 +482,11 @@ def simulate(
         KeyboardInterrupt: Ctrl-C (also while callables run), within a few milliseconds of
             computation; nothing is written.
 
-    Identification (``[identification]``) is not available on plants of callables (nor on
-    the plant kinds); the funnel guard (``[guard]``) needs ``x = [q; q̇]`` with ``n = 2m``.
+    Identification (``[identification]``) identifies the model online: a plant kind that is
+    linear in its parameters, or a :class:`Plant` of callables given with ``regressor=``
+    (the identified model is its ``f``, ``g`` at the estimate). The funnel guard
+    (``[guard]``) needs ``x = [q; q̇]`` with ``n = 2m``. The arm's own files (``"pp"``,
+    ``"pp-robust"``, …) run on any 4-state, 2-input plant as well.
     """
     if not isinstance(plant, Plant):
         raise TypeError(

@@ -67,7 +67,11 @@ def simulate(
     out: Optional[str] = None,
     progress: Optional[Callable[[float, float], Any]] = None,
 ) -> Tuple[str, List[str], List[npt.NDArray[np.float64]], List[str], List[float]]:
-    """As run: a plant scenario's settings on ("kind", table) or ("callbacks", f, g, n, m, theta)."""
+    """As run: a plant scenario's settings on ("kind", table) or ("callbacks", f, g, n, m,
+    options) (options: theta, names, regressor, lower, upper, linearisation, step)."""
 
 def plant_info(table: Mapping[str, Any]) -> Tuple[str, int, int, List[str], List[float]]:
     """(kind, states, inputs, parameter names, parameter values) of a built-in kind's table."""
+
+def identifiable_counts(n: int, m: int) -> List[int]:
+    """The parameter counts online identification is compiled for at n states, m inputs."""

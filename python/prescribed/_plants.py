@@ -8,7 +8,7 @@ from __future__ import annotations
 import copy as _copy
 import math as _math
 import operator as _operator
-from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple, Union
 
 import numpy as _np
 
@@ -16,6 +16,17 @@ from . import _native
 
 #: The plant kinds built into the library (``[plant] kind = …`` of a scenario file).
 BUILTIN_KINDS = ("manipulator2", "linear", "pendulum", "planar_arm", "attitude")
+
+#: The library's central-difference step for the linearisation at the origin
+#: (``control::initial::LINEARISE_STEP``).
+_LINEARISE_STEP = 1e-5
+
+
+def _test_states(n: int) -> List[_np.ndarray]:
+    """Two states of moderate size, every entry non-zero and distinct, where a regressor is
+    checked (deterministic)."""
+    k = _np.arange(1, n + 1)
+    return [0.3 * _np.sin(1.7 * k + 0.4), 0.5 * _np.cos(2.3 * k + 1.1)]
 
 
 def _size(name: str, value: Any) -> int:
@@ -104,8 +115,31 @@ class Plant:
         parameters: the plant's parameters by name (an ordered dict of numbers), handed to
             the callables as ``theta``, a read-only float64 array in this order.
         fg: instead of ``f`` and ``g``: ``fg(x, theta) -> (f, g)``.
-        regressor: for online identification (SPEC §16); refused with
-            :class:`prescribed.Error` in this build, which identifies only the paper's arm.
+        regressor: for online identification (a scenario's ``[identification]``):
+            ``regressor(x) -> (Y_a, Y_b)``, two ``m × K`` arrays (``K`` = the number of
+            ``parameters``; a vector of ``K`` for ``m = 1``) such that the plant is linear in
+            its parameters ``θ`` as the library's kinds are (SPEC §11, ``dynamics::
+            LinearInParameters``)::
+
+                u = d/dt [Y_a(x) θ] + Y_b(x) θ      whenever  ẋ = f(x, θ) + g(x, θ) u
+
+            (``Y_a θ`` is the generalised momentum ``M(q) q̇``, ``Y_b θ = C q̇ − Ṁ q̇ +``
+            friction ``+`` gravity; no acceleration is needed). The identified model is
+            ``f``, ``g`` at the estimate ``θ̂``, so ``parameters`` must be the regression
+            parameters (the pendulum's are ``m l², b, m g l``, not ``m, l, b, g``). Checked
+            here at two states: the shapes, and the identity itself (``∂(Y_a θ)/∂x · g = I``
+            and ``∂(Y_a θ)/∂x · f + Y_b θ = 0`` to 1e-6, ``∂/∂x`` by central differences).
+        bounds: with ``regressor``, the box the estimate ``θ̂`` is kept in (the estimator's
+            physical set): ``{"inertia": (1e-3, None), "damping": (0.0, None)}``, ``None``
+            for no bound on that side; parameters not named are unbounded. Each must hold the
+            parameter's value. A non-finite estimate is replaced by the parameter's value.
+        linearisation: how the plant is linearised at the origin (for the LQR start and the
+            basis pre-flight): ``None`` (central differences of ``f + g u`` with step 1e-5,
+            the library's default), a positive number (that step), or a callable
+            ``linearisation(theta) -> (A, B)`` (``linearisation()`` without ``parameters``)
+            returning ``A = ∂(f + g u)/∂x`` (``n × n``) and ``B = g(0)`` (``n × m``) at
+            ``x = 0, u = 0``: your analytic Jacobians. A callable is checked here against the
+            central difference (to 1e-6 relative), so a wrong entry is reported at once.
 
     ``x`` is a fresh float64 array of ``n`` entries on every call. The callables run with the
     GIL on the run's thread; results are cached per state, so a step calls them about four
@@ -118,7 +152,21 @@ class Plant:
         n, m: the sizes. kind: ``"python"`` for callables, else the built-in kind's name.
     """
 
-    __slots__ = ("n", "m", "kind", "_f", "_g", "_names", "_values", "_table")
+    __slots__ = (
+        "n",
+        "m",
+        "kind",
+        "_f",
+        "_g",
+        "_names",
+        "_values",
+        "_table",
+        "_regressor",
+        "_lower",
+        "_upper",
+        "_linearisation",
+        "_step",
+    )
 
     def __init__(
         self,
@@ -130,15 +178,9 @@ class Plant:
         *,
         fg: Optional[Callable[..., Any]] = None,
         regressor: Optional[Callable[..., Any]] = None,
+        bounds: Optional[Mapping[str, Tuple[Optional[float], Optional[float]]]] = None,
+        linearisation: Optional[Union[float, Callable[..., Any]]] = None,
     ):
-        if regressor is not None:
-            from ._errors import Error
-
-            raise Error(
-                "regressor=: online identification runs only on the paper's arm (scenario files "
-                "without a plant kind, e.g. pp-identified); the plant scenarios and plants "
-                "from Python do not have it in this build"
-            )
         if n is None or m is None:
             raise TypeError("Plant needs n (states) and m (inputs): Plant(f, g, n=2, m=1)")
         self.n = _size("n", n)
@@ -168,7 +210,18 @@ class Plant:
         self._values: List[float] = [_real(f"parameters[{k!r}]", v) for k, v in params.items()]
         self._table: Optional[Dict[str, Any]] = None
         self.kind = "python"
-        self._check_at(_np.zeros(self.n))
+        if regressor is not None and not callable(regressor):
+            raise TypeError(f"regressor must be callable, not {type(regressor).__name__}")
+        self._regressor = regressor
+        self._lower, self._upper = self._read_bounds(bounds)
+        self._linearisation, self._step = None, _LINEARISE_STEP
+        if callable(linearisation):
+            self._linearisation = linearisation
+        elif linearisation is not None:
+            self._step = _real("linearisation (a central-difference step)", linearisation)
+            if self._step <= 0.0:
+                raise ValueError(f"linearisation: a central-difference step must be > 0, got {self._step}")
+        self._check()
 
     # -- construction of the other forms --------------------------------------------------
 
@@ -180,6 +233,9 @@ class Plant:
         p._f = p._g = None
         p._names, p._values = list(names), [float(v) for v in values]
         p._table = table
+        p._regressor = p._linearisation = None
+        p._lower = p._upper = None
+        p._step = _LINEARISE_STEP
         return p
 
     @classmethod
@@ -230,7 +286,7 @@ class Plant:
             _real(f"parameters[{k!r}]", changes[k]) if k in changes else v
             for k, v in zip(self._names, self._values)
         ]
-        new._check_at(_np.zeros(self.n))
+        new._check()
         return new
 
     def __copy__(self) -> "Plant":
@@ -248,10 +304,210 @@ class Plant:
         theta.flags.writeable = False
         return theta
 
-    def _check_at(self, x: _np.ndarray) -> None:
-        """Calls the callables once at ``x``: the shapes and values of a run's first call."""
-        f, g = self.evaluate(x)
+    def _read_bounds(self, bounds: Any) -> Tuple[Optional[List[float]], Optional[List[float]]]:
+        """``bounds`` as lower and upper lists (one per parameter), checked by name."""
+        if bounds is None:
+            return None, None
+        if self._regressor is None:
+            raise TypeError("bounds= is the box of the identified estimate: it needs regressor=")
+        if not isinstance(bounds, Mapping):
+            raise TypeError(
+                f"bounds must be a dict of parameter names to (lower, upper), not {type(bounds).__name__}"
+            )
+        lower = [-_math.inf] * len(self._names)
+        upper = [_math.inf] * len(self._names)
+        for name, pair in bounds.items():
+            if name not in self._names:
+                raise KeyError(
+                    f"bounds: {name!r} is not a parameter; the parameters: " + ", ".join(self._names)
+                )
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
+                raise TypeError(f"bounds[{name!r}] must be a pair (lower, upper), got {pair!r}")
+            i = self._names.index(name)
+            lo, hi = pair
+            if lo is not None:
+                lower[i] = _real(f"bounds[{name!r}][0]", lo)
+            if hi is not None:
+                upper[i] = _real(f"bounds[{name!r}][1]", hi)
+        self._check_bounds(lower, upper)
+        return lower, upper
+
+    def _check_bounds(self, lower: List[float], upper: List[float]) -> None:
+        for name, lo, hi, v in zip(self._names, lower, upper, self._values):
+            if not lo <= v <= hi:
+                raise ValueError(f"bounds[{name!r}] = ({lo}, {hi}) must hold the parameter's value {v}")
+
+    def _check(self) -> None:
+        """The checks of a plant of callables: the callables at ``x = 0`` (the shapes and
+        values of a run's first call), the bounds, the regressor's identity and the given
+        linearisation."""
+        f, g = self.evaluate(_np.zeros(self.n))
         del f, g
+        if self._lower is not None:
+            self._check_bounds(self._lower, self._upper)
+        if self._regressor is not None:
+            self._check_regressor()
+        if self._linearisation is not None:
+            self._check_linearisation()
+
+    def regressor_at(self, x: Any) -> Tuple[_np.ndarray, _np.ndarray]:
+        """``(Y_a(x), Y_b(x))`` as the identifier sees them (float64, ``m × K`` each).
+
+        Raises:
+            ValueError: no regressor, a wrong shape or a non-finite entry, naming the entry.
+        """
+        if self._regressor is None:
+            raise ValueError("regressor_at: this plant has no regressor (Plant(..., regressor=...))")
+        x = _np.array(x, dtype=_np.float64)
+        if x.shape != (self.n,):
+            raise ValueError(f"x must have shape ({self.n},), got {x.shape}")
+        both = self._regressor(x.copy())
+        if not (isinstance(both, tuple) and len(both) == 2):
+            raise ValueError(f"regressor(x) must return a pair (Y_a, Y_b), got {type(both).__name__}")
+        k = len(self._names)
+        out = []
+        for name, v in zip(("regressor's Y_a", "regressor's Y_b"), both):
+            try:
+                a = _np.asarray(v, dtype=_np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{name} returned {type(v).__name__}, not an array of numbers: {e}") from e
+            if self.m == 1 and a.shape == (k,):
+                a = a.reshape(1, k)
+            if a.shape != (self.m, k):
+                raise ValueError(
+                    f"{name} returned an array of shape {a.shape}, expected {(self.m, k)} "
+                    f"(m = {self.m} inputs × {k} parameters) at x = {x.tolist()}"
+                )
+            bad = _np.argwhere(~_np.isfinite(a))
+            if bad.size:
+                i, j = (int(v) for v in bad[0])
+                raise ValueError(
+                    f"{name} returned {a[i, j]} at entry ({i + 1}, {j + 1}) (input u{i + 1}, "
+                    f"parameter {self._names[j]!r}) for x = {x.tolist()}"
+                )
+            out.append(a)
+        return out[0], out[1]
+
+    def _check_regressor(self) -> None:
+        """The shapes, the compiled parameter count, and the identity
+        ``u = d/dt [Y_a(x) θ] + Y_b(x) θ`` at two states."""
+        k = len(self._names)
+        if k == 0:
+            raise ValueError(
+                "regressor=: the plant needs its parameters θ (parameters={...}): the regressor "
+                "has one column per parameter and the identified model is f, g at the estimate"
+            )
+        counts = list(_native.identifiable_counts(self.n, self.m))
+        if k not in counts:
+            raise ValueError(
+                f"regressor=: online identification of a plant of {self.n} states and {self.m} "
+                f"input(s) with {k} parameters is not compiled in this build (at this size it "
+                f"identifies {' or '.join(map(str, counts)) or 'none'} parameters; another count "
+                "needs one entry in experiment::plant::spec, built_plant!)"
+            )
+        theta = _np.array(self._values, dtype=_np.float64)
+        eye = _np.eye(self.m)
+        for x in _test_states(self.n):
+            f, g = self.evaluate(x)
+            _, yb = self.regressor_at(x)
+            jac = _np.zeros((self.m, self.n))
+            for j in range(self.n):
+                h = 1e-6 * max(1.0, abs(x[j]))
+                xp, xm = x.copy(), x.copy()
+                xp[j] += h
+                xm[j] -= h
+                jac[:, j] = (self.regressor_at(xp)[0] @ theta - self.regressor_at(xm)[0] @ theta) / (2 * h)
+            where = f"at x = {_np.round(x, 6).tolist()}"
+            momentum = jac @ g
+            scale = 1.0 + _np.abs(jac) @ _np.abs(g)
+            if _np.any(_np.abs(momentum - eye) > 1e-6 * scale):
+                raise ValueError(
+                    "regressor: the plant is not u = d/dt[Y_a(x) θ] + Y_b(x) θ "
+                    f"{where}: ∂(Y_a θ)/∂x · g(x) = {_np.round(momentum, 9).tolist()} where it "
+                    "must be the identity (Y_a(x) θ is the generalised momentum, M(q) q̇ for "
+                    "ẋ = [q̇; M⁻¹(τ − …)]: a wrong column of Y_a, or parameters that are not the "
+                    "regression parameters)"
+                )
+            drift = jac @ f + yb @ theta
+            scale = 1.0 + _np.abs(jac) @ _np.abs(f) + _np.abs(yb) @ _np.abs(theta)
+            if _np.any(_np.abs(drift) > 1e-6 * scale):
+                raise ValueError(
+                    "regressor: the plant is not u = d/dt[Y_a(x) θ] + Y_b(x) θ "
+                    f"{where}: ∂(Y_a θ)/∂x · f(x) + Y_b(x) θ = {_np.round(drift, 9).tolist()} "
+                    "where it must be 0 (Y_b(x) θ = C q̇ − Ṁ q̇ + friction + gravity: a wrong "
+                    "column of Y_b)"
+                )
+
+    def linearise(self) -> Tuple[_np.ndarray, _np.ndarray]:
+        """``(A, B)`` at ``x = 0``, ``u = 0`` as the run uses them: the given
+        ``linearisation``, or the central difference of ``f + g u`` with the plant's step."""
+        if self._table is not None:
+            raise TypeError(f"linearise: a built-in {self.kind} plant is linearised by the library")
+        if self._linearisation is not None:
+            return self._given_linearisation()
+        return self._central_difference(self._step)
+
+    def _central_difference(self, h: float) -> Tuple[_np.ndarray, _np.ndarray]:
+        """The library's central difference of ``f + g u`` at the origin (``dynamics::linearise``)."""
+        zero = _np.zeros(self.n)
+
+        def xdot(x: _np.ndarray, u: _np.ndarray) -> _np.ndarray:
+            f, g = self.evaluate(x)
+            return f + g @ u
+
+        a = _np.zeros((self.n, self.n))
+        for j in range(self.n):
+            xp, xm = zero.copy(), zero.copy()
+            xp[j] += h
+            xm[j] -= h
+            a[:, j] = (xdot(xp, _np.zeros(self.m)) - xdot(xm, _np.zeros(self.m))) / (2.0 * h)
+        b = _np.zeros((self.n, self.m))
+        for j in range(self.m):
+            up, um = _np.zeros(self.m), _np.zeros(self.m)
+            up[j] += h
+            um[j] -= h
+            b[:, j] = (xdot(zero, up) - xdot(zero, um)) / (2.0 * h)
+        return a, b
+
+    def _given_linearisation(self) -> Tuple[_np.ndarray, _np.ndarray]:
+        theta = self._theta()
+        sig = "()" if theta is None else "(theta)"
+        both = self._linearisation() if theta is None else self._linearisation(theta)
+        if not (isinstance(both, tuple) and len(both) == 2):
+            raise ValueError(f"linearisation{sig} must return a pair (A, B), got {type(both).__name__}")
+        out = []
+        for name, v, shape in (("A", both[0], (self.n, self.n)), ("B", both[1], (self.n, self.m))):
+            try:
+                a = _np.asarray(v, dtype=_np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"linearisation's {name} is {type(v).__name__}, not an array of numbers: {e}") from e
+            if name == "B" and self.m == 1 and a.shape == (self.n,):
+                a = a.reshape(self.n, 1)
+            if a.shape != shape:
+                raise ValueError(f"linearisation's {name} has shape {a.shape}, expected {shape}")
+            bad = _np.argwhere(~_np.isfinite(a))
+            if bad.size:
+                i, j = (int(v) + 1 for v in bad[0])
+                raise ValueError(f"linearisation's {name}[{i}, {j}] (1-based) is {a[i - 1, j - 1]}: entries must be finite")
+            out.append(a)
+        return out[0], out[1]
+
+    def _check_linearisation(self) -> None:
+        """The given ``(A, B)`` against the central difference of ``f + g u`` (to 1e-6 of the
+        entries' scale), the first entry that differs named."""
+        given = self._given_linearisation()
+        differenced = self._central_difference(_LINEARISE_STEP)
+        for name, a, d in zip(("A", "B"), given, differenced):
+            scale = 1.0 + _np.abs(d).max(initial=0.0)
+            bad = _np.argwhere(_np.abs(a - d) > 1e-6 * scale)
+            if bad.size:
+                i, j = (int(v) for v in bad[0])
+                raise ValueError(
+                    f"linearisation: {name}[{i + 1}, {j + 1}] (1-based) = {a[i, j]!r}, but the central "
+                    f"difference of f + g u at x = 0, u = 0 gives {d[i, j]!r} ({name} must be "
+                    + ("∂(f + g u)/∂x" if name == "A" else "g(0) = ∂(f + g u)/∂u")
+                    + " there)"
+                )
 
     def evaluate(self, x: Any) -> Tuple[_np.ndarray, _np.ndarray]:
         """``(f(x), g(x))`` as the run sees them (float64, shapes ``(n,)`` and ``(n, m)``).
@@ -306,7 +562,16 @@ class Plant:
         """The form ``_native.simulate`` takes."""
         if self._table is not None:
             return ("kind", self._table)
-        return ("callbacks", self._f, self._g, self.n, self.m, self._theta())
+        options = {
+            "theta": list(self._values),
+            "names": list(self._names),
+            "regressor": self._regressor,
+            "lower": self._lower,
+            "upper": self._upper,
+            "linearisation": self._linearisation,
+            "step": self._step,
+        }
+        return ("callbacks", self._f, self._g, self.n, self.m, options)
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v:g}" for k, v in zip(self._names, self._values))

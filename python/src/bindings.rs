@@ -779,5 +779,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(care, m)?)?;
     m.add_function(wrap_pyfunction!(crate::plants::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(crate::plants::plant_info, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::plants::identifiable_counts, m)?)?;
     Ok(())
 }

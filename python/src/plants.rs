@@ -13,7 +13,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use experiment::plant::{BuiltPlant, PlantRun, PlantScenario, PlantScenarioFile, SliceFn};
+use experiment::plant::{BuiltPlant, PlantRun, PlantScenario, PlantScenarioFile};
 use experiment::progress::ProgressBar;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -33,22 +33,50 @@ struct Failure {
     since: f64,
 }
 
-/// What the two slice functions of [`experiment::plant::fn_plant`] share: the callbacks, the
-/// last two states evaluated with their `(f, g)` (a step evaluates the model at the reference
-/// and the plant at the state, each more than once), the first failure and the call count.
+fn failed(message: String) -> Failure {
+    Failure {
+        raised: None,
+        message,
+        since: 0.0,
+    }
+}
+
+/// `f`, `g` at one state and parameter vector.
+type Evaluated = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// What the slice functions of the plant share: the callbacks' last results (a step evaluates
+/// the model at the reference and the plant at the state, each more than once), the `theta`
+/// arrays handed to them, the first failure and the call count.
 #[derive(Default)]
 struct State {
-    cache: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// `(x, theta, f, g)`.
+    cache: Vec<Evaluated>,
+    /// `(x, Y_a, Y_b)`.
+    regressors: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// The read-only numpy arrays of the last parameter vectors (the identified model's
+    /// estimate changes at most once per model update).
+    thetas: Vec<(Vec<f64>, Py<PyAny>)>,
     failure: Option<Failure>,
     calls: u64,
 }
 
 /// A plant of Python callables: `f(x[, theta]) -> (n,)` and `g(x[, theta]) -> (n, m)`, or one
-/// `fg(x[, theta]) -> (f, g)` (`g` `None`).
+/// `fg(x[, theta]) -> (f, g)` (`g` `None`); optionally `regressor(x) -> (Y_a, Y_b)` and
+/// `linearisation([theta]) -> (A, B)`.
 pub(crate) struct Callbacks {
     f: Py<PyAny>,
     g: Option<Py<PyAny>>,
-    theta: Option<Py<PyAny>>,
+    regressor: Option<Py<PyAny>>,
+    linearisation: Option<Py<PyAny>>,
+    /// The central-difference step (without `linearisation`).
+    step: f64,
+    /// `true`: the callables take `theta` (the plant has parameters).
+    takes_theta: bool,
+    /// The parameters' names and values, and the bounds of the identified estimate.
+    names: Vec<String>,
+    theta: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
     /// `numpy.asarray`, for a result that is not a float64 array already.
     asarray: Py<PyAny>,
     /// The bits of the main run's last reported time (s).
@@ -62,6 +90,10 @@ pub(crate) struct Callbacks {
 /// (each RK4 stage's state, and the reference at the stage's time for the controller's
 /// model), some of them twice; 8 keep the repeats of a step.
 const CACHED: usize = 8;
+
+/// The parameter arrays kept (the true plant's, the model's estimate, and the estimate being
+/// linearised).
+const THETAS: usize = 4;
 
 impl Callbacks {
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
@@ -78,27 +110,12 @@ impl Callbacks {
         }
     }
 
-    /// `(f(x), g(x))` with `g` by rows, or `None` when a callback fails at `x` (the first
-    /// failure is kept). A failure does not stick: the learning checks after a stopped run
-    /// simulate their own trajectories, and end as outcomes where theirs fail.
-    fn eval(&self, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
-        {
-            let s = self.lock();
-            if let Some((_, f, g)) = s.cache.iter().find(|(cx, _, _)| cx.as_slice() == x) {
-                return Some((f.clone(), g.clone()));
-            }
-        }
-        let result = Python::attach(|py| self.call(py, x));
+    /// Keeps the first failure (with the run's time) and counts the call.
+    fn record<T>(&self, result: Result<T, Failure>) -> Option<T> {
         let mut s = self.lock();
         s.calls += 1;
         match result {
-            Ok((f, g)) => {
-                if s.cache.len() == CACHED {
-                    s.cache.remove(0);
-                }
-                s.cache.push((x.to_vec(), f.clone(), g.clone()));
-                Some((f, g))
-            }
+            Ok(v) => Some(v),
             Err(mut failure) => {
                 if s.failure.is_none() {
                     failure.since = f64::from_bits(self.clock.load(Ordering::Relaxed));
@@ -109,62 +126,208 @@ impl Callbacks {
         }
     }
 
-    fn call(&self, py: Python<'_>, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>), Failure> {
-        let xa = PyArray1::from_slice(py, x);
-        let args = match &self.theta {
-            Some(t) => PyTuple::new(py, [xa.into_any(), t.bind(py).clone()]),
-            None => PyTuple::new(py, [xa.into_any()]),
+    /// `(f(x), g(x))` at `theta` with `g` by rows, or `None` when a callback fails at `x`
+    /// (the first failure is kept). A failure does not stick: the learning checks after a
+    /// stopped run simulate their own trajectories, and end as outcomes where theirs fail.
+    fn eval(&self, x: &[f64], theta: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        {
+            let s = self.lock();
+            if let Some((_, _, f, g)) = s
+                .cache
+                .iter()
+                .find(|(cx, ct, _, _)| cx.as_slice() == x && ct.as_slice() == theta)
+            {
+                return Some((f.clone(), g.clone()));
+            }
         }
-        .map_err(|e| Failure {
-            raised: Some(e),
-            message: String::new(),
-            since: 0.0,
-        })?;
+        let result = Python::attach(|py| self.call(py, x, theta));
+        let (f, g) = self.record(result)?;
+        let mut s = self.lock();
+        if s.cache.len() == CACHED {
+            s.cache.remove(0);
+        }
+        s.cache
+            .push((x.to_vec(), theta.to_vec(), f.clone(), g.clone()));
+        Some((f, g))
+    }
+
+    /// The arguments of a call: `(x, theta)` or `(x,)`.
+    fn args<'py>(
+        &self,
+        py: Python<'py>,
+        x: Option<&[f64]>,
+        theta: &[f64],
+    ) -> Result<Bound<'py, PyTuple>, Failure> {
+        let mut items: Vec<Bound<'py, PyAny>> = Vec::with_capacity(2);
+        if let Some(x) = x {
+            items.push(PyArray1::from_slice(py, x).into_any());
+        }
+        if self.takes_theta {
+            items.push(self.theta_array(py, theta).map_err(raised)?);
+        }
+        PyTuple::new(py, items).map_err(raised)
+    }
+
+    /// The read-only float64 array of `theta` (made once per distinct vector).
+    fn theta_array<'py>(&self, py: Python<'py>, theta: &[f64]) -> PyResult<Bound<'py, PyAny>> {
+        if let Some((_, a)) = self
+            .lock()
+            .thetas
+            .iter()
+            .find(|(t, _)| t.as_slice() == theta)
+        {
+            return Ok(a.bind(py).clone());
+        }
+        let a = PyArray1::from_slice(py, theta).into_any();
+        a.call_method1("setflags", (false,))?;
+        let mut s = self.lock();
+        if s.thetas.len() == THETAS {
+            s.thetas.remove(0);
+        }
+        s.thetas.push((theta.to_vec(), a.clone().unbind()));
+        Ok(a)
+    }
+
+    fn call(
+        &self,
+        py: Python<'_>,
+        x: &[f64],
+        theta: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>), Failure> {
+        let args = self.args(py, Some(x), theta)?;
         let (fname, gname) = self.names();
+        let at = format!("x = {x:?}");
         let call = |name: &str, c: &Py<PyAny>| {
             c.bind(py).call1(args.clone()).map_err(|e| Failure {
                 raised: Some(e),
-                message: format!("{name}{} raised at x = {x:?}", self.signature()),
+                message: format!("{name}{} raised at {at}", self.signature(true)),
                 since: 0.0,
             })
         };
         let (fv, gv) = match &self.g {
             Some(g) => (call(fname, &self.f)?, call(gname, g)?),
-            None => {
-                let both = call(fname, &self.f)?;
-                let pair = both
-                    .cast::<PyTuple>()
-                    .ok()
-                    .filter(|t| t.len() == 2)
-                    .ok_or_else(|| Failure {
-                        raised: None,
-                        since: 0.0,
-                        message: format!(
-                            "fg{} must return a pair (f, g), got {} at x = {x:?}",
-                            self.signature(),
-                            both.get_type()
-                                .name()
-                                .map_or_else(|_| "?".into(), |n| n.to_string())
-                        ),
-                    })?;
-                (
-                    pair.get_item(0).map_err(raised)?,
-                    pair.get_item(1).map_err(raised)?,
-                )
-            }
+            None => pair(
+                &call(fname, &self.f)?,
+                &format!("fg{}", self.signature(true)),
+                "(f, g)",
+                &at,
+            )?,
         };
         let asarray = self.asarray.bind(py);
-        let f = values(asarray, &fv, &[self.n], fname, "f", x)?;
-        let g = values(asarray, &gv, &[self.n, self.m], gname, "g", x)?;
+        let (n, m) = (self.n, self.m);
+        let f = values(asarray, &fv, &[n], &part(fname, "f"), &at, &|k| {
+            format!("entry {} (state x{})", k + 1, k + 1)
+        })?;
+        let g = values(asarray, &gv, &[n, m], &part(gname, "g"), &at, &|k| {
+            let (i, j) = (k / m + 1, k % m + 1);
+            format!("entry ({i}, {j}) (state x{i}, input u{j})")
+        })?;
         Ok((f, g))
     }
 
-    fn signature(&self) -> &'static str {
-        if self.theta.is_some() {
-            "(x, theta)"
-        } else {
-            "(x)"
+    /// `(Y_a(x), Y_b(x))` by rows (M × K each), or `None` when the regressor fails at `x`.
+    fn eval_regressor(&self, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let r = self.regressor.as_ref()?;
+        {
+            let s = self.lock();
+            if let Some((_, a, b)) = s.regressors.iter().find(|(cx, _, _)| cx.as_slice() == x) {
+                return Some((a.clone(), b.clone()));
+            }
         }
+        let result = Python::attach(|py| {
+            let at = format!("x = {x:?}");
+            let both = r
+                .bind(py)
+                .call1((PyArray1::from_slice(py, x),))
+                .map_err(|e| Failure {
+                    raised: Some(e),
+                    message: format!("regressor(x) raised at {at}"),
+                    since: 0.0,
+                })?;
+            let (ya, yb) = pair(&both, "regressor(x)", "(Y_a, Y_b)", &at)?;
+            let (m, k) = (self.m, self.names.len());
+            let label = |k2: usize| {
+                format!(
+                    "entry ({}, {}) (input u{}, parameter `{}`)",
+                    k2 / k + 1,
+                    k2 % k + 1,
+                    k2 / k + 1,
+                    self.names[k2 % k]
+                )
+            };
+            let asarray = self.asarray.bind(py);
+            Ok((
+                values(asarray, &ya, &[m, k], "regressor's Y_a", &at, &label)?,
+                values(asarray, &yb, &[m, k], "regressor's Y_b", &at, &label)?,
+            ))
+        });
+        let (a, b) = self.record(result)?;
+        let mut s = self.lock();
+        if s.regressors.len() == CACHED {
+            s.regressors.remove(0);
+        }
+        s.regressors.push((x.to_vec(), a.clone(), b.clone()));
+        Some((a, b))
+    }
+
+    /// The given `(A, B)` at the origin for `theta`, by rows.
+    fn eval_linearisation(&self, theta: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let l = self.linearisation.as_ref()?;
+        let result = Python::attach(|py| {
+            let at = format!("theta = {theta:?}");
+            let sig = if self.takes_theta { "(theta)" } else { "()" };
+            let args = self.args(py, None, theta)?;
+            let both = l.bind(py).call1(args).map_err(|e| Failure {
+                raised: Some(e),
+                message: format!("linearisation{sig} raised at {at}"),
+                since: 0.0,
+            })?;
+            let (a, b) = pair(&both, &format!("linearisation{sig}"), "(A, B)", &at)?;
+            let (n, m) = (self.n, self.m);
+            let asarray = self.asarray.bind(py);
+            Ok((
+                values(asarray, &a, &[n, n], "linearisation's A", &at, &|k| {
+                    format!("entry ({}, {})", k / n + 1, k % n + 1)
+                })?,
+                values(asarray, &b, &[n, m], "linearisation's B", &at, &|k| {
+                    format!("entry ({}, {})", k / m + 1, k % m + 1)
+                })?,
+            ))
+        });
+        self.record(result)
+    }
+
+    fn signature(&self, x: bool) -> &'static str {
+        match (x, self.takes_theta) {
+            (true, true) => "(x, theta)",
+            (true, false) => "(x)",
+            (false, true) => "(theta)",
+            (false, false) => "()",
+        }
+    }
+}
+
+impl experiment::plant::SliceDynamics for Callbacks {
+    fn f(&self, x: &[f64], theta: &[f64]) -> Option<Vec<f64>> {
+        self.eval(x, theta).map(|(f, _)| f)
+    }
+    fn g(&self, x: &[f64], theta: &[f64]) -> Option<Vec<f64>> {
+        self.eval(x, theta).map(|(_, g)| g)
+    }
+    fn regressor(&self, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.eval_regressor(x)
+    }
+    fn linearisation(&self, theta: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.eval_linearisation(theta)
+    }
+}
+
+/// `name`'s `part` (`fg`'s `f`), or `name` when they are the same.
+fn part(name: &str, part: &str) -> String {
+    if name == part {
+        name.to_string()
+    } else {
+        format!("{name}'s {part}")
     }
 }
 
@@ -176,34 +339,50 @@ fn raised(e: PyErr) -> Failure {
     }
 }
 
+/// The two items of a callable's pair result (`what`, e.g. `(f, g)`), or a failure naming the
+/// callable (`name`) and what it returned.
+fn pair<'py>(
+    both: &Bound<'py, PyAny>,
+    name: &str,
+    what: &str,
+    at: &str,
+) -> Result<(Bound<'py, PyAny>, Bound<'py, PyAny>), Failure> {
+    let t = both
+        .cast::<PyTuple>()
+        .ok()
+        .filter(|t| t.len() == 2)
+        .ok_or_else(|| {
+            failed(format!(
+                "{name} must return a pair {what}, got {} at {at}",
+                both.get_type()
+                    .name()
+                    .map_or_else(|_| "?".into(), |n| n.to_string())
+            ))
+        })?;
+    Ok((
+        t.get_item(0).map_err(raised)?,
+        t.get_item(1).map_err(raised)?,
+    ))
+}
+
 /// The entries of a callback's result, row-major, checked against `shape` and for finite
-/// values; the error names the callback (`name`), the part (`part`: `f` or `g` of `fg`), the
-/// entry and the state.
+/// values; the error names the result (`what`), the entry (`label` of its row-major index)
+/// and the point (`at`). A matrix with one column or one row may be given as a vector.
 fn values(
     asarray: &Bound<'_, PyAny>,
     v: &Bound<'_, PyAny>,
     shape: &[usize],
-    name: &str,
-    part: &str,
-    x: &[f64],
+    what: &str,
+    at: &str,
+    label: &dyn Fn(usize) -> String,
 ) -> Result<Vec<f64>, Failure> {
-    let what = if name == part {
-        name.to_string()
-    } else {
-        format!("{name}'s {part}")
-    };
-    let fail = |message: String| Failure {
-        raised: None,
-        message,
-        since: 0.0,
-    };
     let converted;
     let array = match v.cast::<numpy::PyArrayDyn<f64>>() {
         Ok(a) => a,
         Err(_) => {
             converted = asarray.call1((v, "float64")).map_err(|e| {
-                fail(format!(
-                    "{what} returned {}, not an array of numbers, at x = {x:?}: {e}",
+                failed(format!(
+                    "{what} returned {}, not an array of numbers, at {at}: {e}",
                     v.get_type()
                         .name()
                         .map_or_else(|_| "?".into(), |n| n.to_string())
@@ -211,15 +390,18 @@ fn values(
             })?;
             converted
                 .cast::<numpy::PyArrayDyn<f64>>()
-                .map_err(|e| fail(format!("{what}: {e}")))?
+                .map_err(|e| failed(format!("{what}: {e}")))?
         }
     };
     let got = array.shape().to_vec();
-    // A single-input g may be given as a vector of n entries.
-    let column = shape.len() == 2 && shape[1] == 1 && got == shape[..1];
-    if got != shape && !column {
-        return Err(fail(format!(
-            "{what} returned an array of shape {}, expected {} at x = {x:?}",
+    // A single-input g (n × 1) may be given as a vector of n entries, a single-input
+    // regressor (1 × K) as a vector of K.
+    let vector = shape.len() == 2
+        && got.len() == 1
+        && ((shape[1] == 1 && got[0] == shape[0]) || (shape[0] == 1 && got[0] == shape[1]));
+    if got != shape && !vector {
+        return Err(failed(format!(
+            "{what} returned an array of shape {}, expected {} at {at}",
             shape_text(&got),
             shape_text(shape)
         )));
@@ -228,21 +410,10 @@ fn values(
     let view = ro.as_array();
     let out: Vec<f64> = view.iter().copied().collect();
     if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-        let entry = if shape.len() == 2 && !column {
-            let cols = shape[1];
-            format!(
-                "entry ({}, {}) (state x{}, input u{})",
-                k / cols + 1,
-                k % cols + 1,
-                k / cols + 1,
-                k % cols + 1
-            )
-        } else {
-            format!("entry {} (state x{})", k + 1, k + 1)
-        };
-        return Err(fail(format!(
-            "{what} returned {:?} at {entry} for x = {x:?}",
-            out[k]
+        return Err(failed(format!(
+            "{what} returned {:?} at {} for {at}",
+            out[k],
+            label(k)
         )));
     }
     Ok(out)
@@ -292,13 +463,31 @@ impl PlantArg {
                 let g = (!g.is_none()).then(|| g.unbind());
                 let n: usize = t.get_item(3)?.extract()?;
                 let m: usize = t.get_item(4)?.extract()?;
-                let theta = t.get_item(5)?;
-                let theta = (!theta.is_none()).then(|| theta.unbind());
+                let o = t.get_item(5)?;
+                let o = o
+                    .cast::<pyo3::types::PyDict>()
+                    .map_err(|_| PyTypeError::new_err(format!("{what}: options dict")))?;
+                let item = |k: &str| -> PyResult<Option<Bound<'_, PyAny>>> {
+                    Ok(o.get_item(k)?.filter(|v| !v.is_none()))
+                };
+                let list = |k: &str| -> PyResult<Vec<f64>> {
+                    item(k)?.map_or_else(|| Ok(Vec::new()), |v| v.extract())
+                };
+                let names: Vec<String> =
+                    item("names")?.map_or_else(|| Ok(Vec::new()), |v| v.extract())?;
                 let asarray = py.import("numpy")?.getattr("asarray")?.unbind();
                 Ok(PlantArg::Callbacks(Arc::new(Callbacks {
                     f,
                     g,
-                    theta,
+                    regressor: item("regressor")?.map(Bound::unbind),
+                    linearisation: item("linearisation")?.map(Bound::unbind),
+                    step: item("step")?
+                        .map_or(Ok(control::initial::LINEARISE_STEP), |v| v.extract())?,
+                    takes_theta: !names.is_empty(),
+                    theta: list("theta")?,
+                    lower: list("lower")?,
+                    upper: list("upper")?,
+                    names,
                     asarray,
                     clock: AtomicU64::new(0.0_f64.to_bits()),
                     n,
@@ -313,12 +502,26 @@ impl PlantArg {
     }
 }
 
-/// The plant of `cb` at its size (its linearisation at the origin computed now).
+/// The plant of `cb` at its size (its linearisation at the origin computed now), with its
+/// regressor when it has one.
 fn callback_plant(cb: &Arc<Callbacks>) -> Result<BuiltPlant, String> {
-    let (a, b) = (cb.clone(), cb.clone());
-    let f: SliceFn = Arc::new(move |x: &[f64]| a.eval(x).map(|(f, _)| f).unwrap_or_default());
-    let g: SliceFn = Arc::new(move |x: &[f64]| b.eval(x).map(|(_, g)| g).unwrap_or_default());
-    experiment::plant::fn_plant(cb.n, cb.m, f, g)
+    use experiment::plant::{FnIdentification, FnLinearisation, FnPlantSpec};
+    experiment::plant::fn_plant_with(FnPlantSpec {
+        n: cb.n,
+        m: cb.m,
+        dynamics: cb.clone(),
+        theta: cb.theta.clone(),
+        linearisation: if cb.linearisation.is_some() {
+            FnLinearisation::Given
+        } else {
+            FnLinearisation::CentralDifference { step: cb.step }
+        },
+        identification: cb.regressor.is_some().then(|| FnIdentification {
+            names: cb.names.clone(),
+            lower: cb.lower.clone(),
+            upper: cb.upper.clone(),
+        }),
+    })
 }
 
 /// The first failure of the callbacks of `plants`, taken (so that it is raised once).
@@ -357,10 +560,20 @@ fn alpha_of(file: &PlantScenarioFile) -> Vec<f64> {
     }
 }
 
-/// `metrics.json` and `trace.csv` of `run` into `out/<name>/`, staged and committed whole.
-fn write(out: &str, name: &str, run: &PlantRun) -> anyhow::Result<()> {
+/// `metrics.json` and `trace.csv` of `run` (and `identification.csv` with identification)
+/// into `out/<name>/`, staged and committed whole.
+fn write(out: &str, name: &str, run: &mut PlantRun) -> anyhow::Result<()> {
     let target = std::path::Path::new(out).join(name);
     let staged = experiment::output::Staged::begin(&target, experiment::output::Kind::Run)?;
+    if let Some(id) = &run.identification {
+        experiment::identification::write_outputs(
+            staged.path(),
+            &id.summary,
+            &id.history,
+            &mut run.metrics,
+            false,
+        )?;
+    }
     sim::write_json_atomic(staged.path().join("metrics.json"), &run.metrics)?;
     run.run.write_trace_csv(staged.path().join("trace.csv"))?;
     staged.commit()
@@ -408,6 +621,13 @@ fn describe(p: &PlantArg) -> Value {
             "states": cb.n,
             "inputs": cb.m,
             "callbacks": if cb.g.is_some() { "f, g" } else { "fg" },
+            "parameters": cb.names.iter().cloned().zip(cb.theta.iter().map(|v| json!(v))).collect::<serde_json::Map<_, _>>(),
+            "regressor": cb.regressor.is_some(),
+            "linearisation": if cb.linearisation.is_some() {
+                json!("given")
+            } else {
+                json!({ "central_difference_step": cb.step })
+            },
         }),
     }
 }
@@ -428,6 +648,11 @@ fn simulate_work(
     table.remove("model");
     // The file's Monte Carlo spreads name its own plant's parameters; a simulation draws none.
     table.remove("monte_carlo");
+    // The arm's own files (`pp`, …) name the paper's suite their report pairs them with; the
+    // run's settings are the rest, which a plant scenario reads as they are.
+    if !experiment::plant::has_plant_kind(text) {
+        table.remove("compare_with");
+    }
     let tables = match (plant, model) {
         (PlantArg::Table(p), None) => Some((p.clone(), None)),
         (PlantArg::Table(p), Some(PlantArg::Table(m))) => Some((p.clone(), Some(m.clone()))),
@@ -449,9 +674,18 @@ fn simulate_work(
         .try_into()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{file}: {}", e.message().trim()))?;
     if f.identification.is_some() {
-        anyhow::bail!(
-            "{file}: `identification`: online identification is not available on a plant of callbacks (nor on any plant kind other than the arm's schema)"
-        );
+        if f.policy == experiment::plant::AnyPolicySpec::Fixed {
+            anyhow::bail!(
+                "{file}: `identification`: the fixed policy is the critic's alone: identification does not apply (use the learned policy)"
+            );
+        }
+        if let PlantArg::Callbacks(cb) = model.unwrap_or(plant) {
+            if cb.regressor.is_none() {
+                anyhow::bail!(
+                    "{file}: `identification`: online identification needs the model's regressor: this model is a Plant of callables without one (give Plant(f, g, n, m, parameters=…, regressor=…))"
+                );
+            }
+        }
     }
     let size = match (plant, model) {
         (PlantArg::Callbacks(cb), _) | (_, Some(PlantArg::Callbacks(cb))) => (cb.n, cb.m),
@@ -508,7 +742,7 @@ fn simulate_work(
         obj.insert("deviations".into(), json!([]));
     }
     if let Some(out) = out {
-        write(out, &f.name, &run)?;
+        write(out, &f.name, &mut run)?;
     }
     Ok(Finished::of(run, alpha_of(&f)))
 }
@@ -667,4 +901,15 @@ pub(crate) fn plant_info(
         spec.parameter_names(),
         spec.parameters(),
     ))
+}
+
+/// The parameter counts online identification is compiled for at `(n, m)` (empty: the size
+/// has none, or is not supported).
+#[pyfunction]
+pub(crate) fn identifiable_counts(n: usize, m: usize) -> Vec<usize> {
+    BuiltPlant::IDENTIFIABLE
+        .iter()
+        .find(|(pn, pm, _)| (*pn, *pm) == (n, m))
+        .map(|(_, _, k)| k.to_vec())
+        .unwrap_or_default()
 }

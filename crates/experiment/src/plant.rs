@@ -42,6 +42,7 @@ pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 4] = [
     ("arm3", include_str!("../../../scenarios/arm3.toml")),
 ];
 
+mod callbacks;
 mod file;
 mod identify;
 mod kinds;
@@ -50,6 +51,7 @@ mod spec;
 pub mod suite;
 mod sweep;
 
+pub use callbacks::{fn_plant_with, FnIdentification, FnLinearisation, FnPlantSpec, SliceDynamics};
 pub use file::{
     has_plant_kind, AnyBasisSpec, AnyPolicySpec, AnyReferenceSpec, AnyRunSpec, MonteCarlo,
     OneOrMany, PlantScenario, PlantScenarioFile,

@@ -132,7 +132,7 @@ impl<const N: usize, const M: usize, const K: usize> LinearInParameters<N, M, K>
 /// `name` as a `&'static str`, each distinct name stored once for the process (the regressor
 /// names of the linear kind are made at run time; [`LinearInParameters`] hands out static
 /// ones).
-fn interned(name: String) -> &'static str {
+pub(super) fn interned(name: String) -> &'static str {
     static NAMES: OnceLock<Mutex<BTreeSet<&'static str>>> = OnceLock::new();
     let Ok(mut set) = NAMES.get_or_init(|| Mutex::new(BTreeSet::new())).lock() else {
         return "?";

@@ -195,6 +195,23 @@ impl<const N: usize, const M: usize> DynPlant<N, M> {
         Ok(d)
     }
 
+    /// Wraps `plant` with a regressor whose parameter count is known at run time (a plant of
+    /// callbacks, [`super::fn_plant_with`]).
+    ///
+    /// # Errors
+    /// The linearisation's error.
+    pub(crate) fn with_dyn_regressor<P>(
+        plant: P,
+        regressor: Arc<dyn super::identify::DynRegressor<N, M>>,
+    ) -> control::Result<Self>
+    where
+        P: Linearise<N, M> + Send + Sync + 'static,
+    {
+        let mut d = Self::new(plant)?;
+        d.regressor = Some(regressor);
+        Ok(d)
+    }
+
     /// The number of parameters of the plant's regressor (`None`: not linear in its
     /// parameters, or not wired).
     #[must_use]
