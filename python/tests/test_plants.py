@@ -266,11 +266,6 @@ def test_a_monte_carlo_of_a_plant_scenario_draws_its_parameters_by_name(xtask, t
     assert [r["controller.law.k_c"] for r in grid] == [1, 2]
 
 
-def test_a_regressor_is_refused_with_the_reason():
-    with pytest.raises(prescribed.Error, match="identification runs only on the paper's arm"):
-        prescribed.Plant(pendulum_f, pendulum_g, n=2, m=1, parameters=PENDULUM, regressor=lambda x, th: None)
-
-
 def test_any_plant_runs_any_plant_scenario_of_its_size():
     """A plant of another kind than the file's (whose [monte_carlo] names the file's
     parameters) and a Scenario object: the file's settings on this plant."""

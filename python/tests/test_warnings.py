@@ -46,3 +46,17 @@ def test_a_sweep_without_notes_warns_nothing():
         warnings.simplefilter("error", prescribed.PrescribedWarning)
         rows = prescribed.sweep("pp", monte_carlo=2, set={"run.horizon": 0.2})
     assert len(rows) == 2
+
+
+def test_a_simulation_of_a_numpy_plant_gives_one_warning_for_all_its_notes():
+    """simulate (a plant of callables on the pp suite's settings, whose pre-flight has
+    findings) warns as run does: once, listing every note."""
+    from test_identify import numpy_arm
+
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always", prescribed.PrescribedWarning)
+        r = prescribed.simulate(numpy_arm(), "pp", set={"run.horizon": 0.5})
+    texts = [str(w.message) for w in record if w.category is prescribed.PrescribedWarning]
+    assert r.notes, "the pp settings' basis pre-flight has findings"
+    assert len(texts) == 1, texts
+    assert len(texts[0].splitlines()) == 1 + len(r.notes)
