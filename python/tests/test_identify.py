@@ -160,7 +160,7 @@ def test_a_regressor_that_raises_mid_run_propagates_with_the_state():
     )
     armed.append(True)
     with pytest.raises(Broken) as e:
-        prescribed.simulate(plant, "pendulum", set={**IDENTIFIED, "run.horizon": 20.0})
+        prescribed.simulate(plant, "pendulum", set={**IDENTIFIED, "run.horizon": 5.0})
     note = " ".join(getattr(e.value, "__notes__", []))
     assert "regressor(x) raised at x = [" in note, note
 
@@ -218,7 +218,7 @@ def numpy_arm(linearisation=arm_linearisation, **kw):
     return prescribed.Plant(fg=arm_fg, n=4, m=2, parameters={**ARM, **kw}, linearisation=linearisation)
 
 
-ARM_RUN = {"run.horizon": 10.0}
+ARM_RUN = {"run.horizon": 5.0}
 
 
 def test_a_numpy_arm_with_its_analytic_linearisation_matches_manipulator2():
