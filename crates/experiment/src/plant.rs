@@ -16,6 +16,11 @@
 //!   [`sweep`] as `cargo xtask sweep` does, and [`run_plant`] runs its settings on a plant
 //!   given in code.
 //!
+//! - A **plant of functions** ([`fn_plant_with`], for a binding to another language: the
+//!   Python package's `Plant(f, g, …)`) is built at its size from slice functions of
+//!   `(x, θ)`, optionally with a regressor (identified online, its estimate kept in a box)
+//!   and an analytic linearisation at the origin.
+//!
 //! A file whose `[plant]` has no `kind` is the arm's own schema ([`crate::scenario`]), which
 //! keeps everything the paper's suites use (PPC, identification, the paper's ranking cost);
 //! [`has_plant_kind`] tells the two apart.
