@@ -83,6 +83,13 @@ pub struct IdentificationSettings {
     /// eigenvalue rule later swaps these short windows out for full ones where those excite
     /// more. Default false.
     pub ramp_windows: bool,
+    /// With `ramp_windows`: the spacing (s) of the ramp windows' ends while the first
+    /// `window` fills, finer than `offer_period` (which divides by it); 0 (default): the
+    /// ramp windows end at the offers. Fine ramp windows give the stack data early, and
+    /// sparse offers afterwards give the eigenvalue rule fewer overlapping windows to choose
+    /// from: with measurement noise the rule's choice among many overlapping windows favours
+    /// those the noise enlarged.
+    pub ramp_period: f64,
 }
 
 impl Default for IdentificationSettings {
@@ -101,6 +108,7 @@ impl Default for IdentificationSettings {
             settle_tolerance: 1e-2,
             settle_time: 1.0,
             ramp_windows: false,
+            ramp_period: 0.0,
         }
     }
 }
@@ -183,6 +191,25 @@ impl IdentificationSettings {
                     self.offer_period
                 ),
             ));
+        }
+        if self.ramp_period != 0.0 {
+            let ratio = self.offer_period / self.ramp_period;
+            let m = ratio.round();
+            if !(self.ramp_period.is_finite()
+                && self.ramp_period > 0.0
+                && m >= 1.0
+                && (ratio - m).abs() < 1e-9 * ratio.max(1.0)
+                && m <= 1e6)
+            {
+                return Err(invalid(
+                    "identification.ramp_period",
+                    self.ramp_period,
+                    format!(
+                        "must be 0 or divide identification.offer_period = {} s (1 to 1e6 times)",
+                        self.offer_period
+                    ),
+                ));
+            }
         }
         Ok(ValidIdentification {
             settings: *self,
@@ -271,6 +298,8 @@ pub struct IclEstimator<const M: usize, const P: usize> {
     int_yb: SMatrix<f64, M, P>,
     last_t: Option<f64>,
     next_offer: u64,
+    /// The next ramp window end (in `ramp_period`s), see [`IdentificationSettings::ramp_period`].
+    next_ramp: u64,
     ring: Vec<Snapshot<M, P>>,
     ring_len: usize,
     ring_head: usize,
@@ -367,6 +396,7 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             int_yb: SMatrix::zeros(),
             last_t: None,
             next_offer: 0,
+            next_ramp: 0,
             ring: Vec::with_capacity(ring_len),
             ring_len,
             ring_head: 0,
@@ -454,6 +484,11 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             {
                 self.next_offer = ((t0 / period) - 1e-9).ceil().max(0.0) as u64;
             }
+            let ramp = self.settings.settings.ramp_period;
+            if ramp > 0.0 {
+                // The first ramp instant after t0 (a window needs a length).
+                self.next_ramp = ((t0 / ramp) + 1e-6).floor().max(0.0) as u64 + 1;
+            }
             self.snapshot_if_due(t0, &start.ya);
         }
         let h = t1 - t0;
@@ -461,7 +496,38 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
         self.int_yb += (start.yb + end.yb) * (0.5 * h);
         self.last_t = Some(t1);
         self.snapshot_if_due(t1, &end.ya);
+        self.ramp_if_due(t1, &end.ya);
         self.update_estimate(model, h);
+    }
+
+    /// With a `ramp_period`: while the first `window` fills, offers the window from the first
+    /// snapshot to `t` when `t` is a ramp instant between two offers (an offer instant's ramp
+    /// window is offered by [`Self::snapshot_if_due`]).
+    fn ramp_if_due(&mut self, t: f64, ya: &SMatrix<f64, M, P>) {
+        let s = self.settings.settings;
+        let r = s.ramp_period;
+        if !(s.ramp_windows && r > 0.0) || self.ring.is_empty() || self.ring.len() >= self.ring_len
+        {
+            return;
+        }
+        let due = self.next_ramp as f64 * r;
+        if t < due - 1e-6 * r {
+            return;
+        }
+        {
+            self.next_ramp = ((t + 1e-6 * r) / r).floor() as u64 + 1;
+        }
+        let offers = t / s.offer_period;
+        if (offers - offers.round()).abs() < 1e-6 {
+            return;
+        }
+        let snap = Snapshot {
+            ya: *ya,
+            int_tau: self.int_tau,
+            int_yb: self.int_yb,
+        };
+        let old = self.ring[0];
+        self.offer_between(&old, &snap);
     }
 
     /// Pushes a snapshot when `t` is (within round-off of) the next offer instant, and offers

@@ -144,6 +144,59 @@ fn ramp_windows_fill_the_stack_before_the_first_full_window() {
     );
 }
 
+/// `ramp_period`: with offers every 50 ms and ramp windows every 10 ms, the stack before the
+/// first full window holds the same 19 windows, in the same order, as offers every 10 ms with
+/// the ramp (so the estimate is the same to the bit); afterwards only the 50 ms offers come,
+/// and the estimate reaches the true parameters. Bad ramp periods are refused by name.
+#[test]
+fn a_ramp_period_finer_than_the_offers_gives_the_fine_ramp_then_sparse_offers() {
+    let model = Manipulator::paper();
+    let truth = off_plant([0.6, 1.2, 0.8, 1.2, 0.8, 1.2, 0.8]);
+    let fine = IdentificationSettings {
+        offer_period: 0.01,
+        rate: 50.0,
+        ramp_windows: true,
+        ..IdentificationSettings::default()
+    };
+    let sparse = IdentificationSettings {
+        offer_period: 0.05,
+        ramp_period: 0.01,
+        ..fine
+    };
+    let mut a = IclEstimator::new(&model, &fine).expect("valid");
+    run(&truth, &model, &mut a, 0.195, true);
+    let mut b = IclEstimator::new(&model, &sparse).expect("valid");
+    run(&truth, &model, &mut b, 0.195, true);
+    assert_eq!(b.stored(), 19);
+    assert_eq!(a.theta(), b.theta());
+    // Without the ramp period the ramp windows end at the 50 ms offers only: 3 of them.
+    let mut c = IclEstimator::new(
+        &model,
+        &IdentificationSettings {
+            ramp_period: 0.0,
+            ..sparse
+        },
+    )
+    .expect("valid");
+    run(&truth, &model, &mut c, 0.195, true);
+    assert_eq!(c.stored(), 3);
+    let mut d = IclEstimator::new(&model, &sparse).expect("valid");
+    run(&truth, &model, &mut d, 5.0, true);
+    let (th, tt) = (d.theta(), truth.parameters());
+    for i in 0..7 {
+        assert!(((th[i] - tt[i]) / tt[i]).abs() < 1e-4, "{th} vs {tt}");
+    }
+    for bad in [0.03, -0.01, f64::NAN, 0.1] {
+        let e = IdentificationSettings {
+            ramp_period: bad,
+            ..sparse
+        }
+        .validate()
+        .expect_err("refused");
+        assert!(e.to_string().contains("identification.ramp_period"), "{e}");
+    }
+}
+
 #[test]
 fn no_excitation_keeps_the_prior_and_is_diagnosed() {
     let model = Manipulator::paper();
