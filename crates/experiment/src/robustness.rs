@@ -90,6 +90,12 @@ pub struct StudyRun {
     pub twin_true_cost: Option<f64>,
     /// `true_cost / twin_true_cost`: the regret on the true problem's cost.
     pub true_regret: Option<f64>,
+    /// For a controller in [`WITH_START`]: the PP cost of its fixed start on this draw — the
+    /// same loop (identification and guard included) with learning off
+    /// ([`Scenario::without_learning`]), when it kept the funnel.
+    pub start_cost: Option<f64>,
+    /// The fixed start's `true_cost`.
+    pub start_true_cost: Option<f64>,
     /// Wall time (s) of the closed loop that gave this row (its twin included).
     pub wall_s: f64,
     /// The draw whose closed loop this row repeats, when its true plant and noise are the
@@ -173,11 +179,30 @@ fn loaded(name: &str) -> Result<Scenario> {
 /// The controllers of the study that learn, and so get a known-model twin per draw.
 pub const LEARNED: [&str; 3] = ["pp", "pp-robust", "pp-learned-robust"];
 
+/// The controllers of the study whose learning can be switched off while everything else
+/// stays (a policy-iteration rule): each draw also runs their fixed start under the same
+/// identifier, `start_cost` (a start on the nominal model without identification loses the
+/// funnel on drawn plants, so it is no yardstick).
+pub const WITH_START: [&str; 1] = ["pp-learned-robust"];
+
 /// What one case of the study gives: the run, its identification summary and true-problem
-/// cost, and for a learned controller its known-model twin's metrics and true-problem cost.
+/// cost, for a learned controller its known-model twin's metrics and true-problem cost, and
+/// for one of [`WITH_START`] its fixed start's.
 struct CaseResult {
     ran: Ran,
     twin: Option<(sim::Metrics, Option<f64>)>,
+    start: Option<(sim::Metrics, Option<f64>)>,
+}
+
+/// Which loop of a case [`run_one`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Variant {
+    /// The controller as its scenario says (model nominal).
+    Run,
+    /// The known-model twin: the model is the drawn true plant.
+    Twin,
+    /// The fixed start: learning off, model nominal, identification as in `Run`.
+    Start,
 }
 
 /// A run's PP cost when it kept the funnel over the whole horizon (`None` otherwise: a
@@ -198,20 +223,26 @@ fn run_case(
     sigma: f64,
     noise_seed: u64,
 ) -> Result<CaseResult> {
-    let ran = run_one(controller, files, truth, sigma, noise_seed, false)?;
+    let ran = run_one(controller, files, truth, sigma, noise_seed, Variant::Run)?;
     let twin = if LEARNED.contains(&controller) {
         let same =
             files.pp.model().parameters().map(f64::to_bits) == truth.parameters().map(f64::to_bits);
         Some(if same {
             (ran.run.metrics.clone(), ran.true_cost)
         } else {
-            let t = run_one(controller, files, truth, sigma, noise_seed, true)?;
+            let t = run_one(controller, files, truth, sigma, noise_seed, Variant::Twin)?;
             (t.run.metrics, t.true_cost)
         })
     } else {
         None
     };
-    Ok(CaseResult { ran, twin })
+    let start = if WITH_START.contains(&controller) {
+        let t = run_one(controller, files, truth, sigma, noise_seed, Variant::Start)?;
+        Some((t.run.metrics, t.true_cost))
+    } else {
+        None
+    };
+    Ok(CaseResult { ran, twin, start })
 }
 
 /// One closed loop of the study: the run, its identification summary, and the PP cost of
@@ -249,15 +280,15 @@ fn plain<C>((run, true_cost, _): (sim::Run, Option<f64>, C)) -> Ran {
     }
 }
 
-/// Runs `controller` on `truth` with noise `sigma` on every state; with `twin`, on a model
-/// that is `truth` itself.
+/// Runs `controller` on `truth` with noise `sigma` on every state; as its twin on a model that
+/// is `truth` itself, as its start with learning off.
 fn run_one(
     controller: &str,
     files: &Files,
     truth: &Manipulator,
     sigma: f64,
     noise_seed: u64,
-    twin: bool,
+    variant: Variant,
 ) -> Result<Ran> {
     let pp = &files.pp;
     let x0 = pp.x0();
@@ -287,12 +318,19 @@ fn run_one(
                 "baseline-cbf" => &files.cbf,
                 _ => &files.ppc,
             };
-            let twinned;
-            let s = if twin {
-                twinned = s.with_model(truth);
-                &twinned
-            } else {
-                s
+            let varied;
+            let s = match variant {
+                Variant::Run => s,
+                Variant::Twin => {
+                    varied = s.with_model(truth);
+                    &varied
+                }
+                Variant::Start => {
+                    varied = s.without_learning().with_context(|| {
+                        format!("{controller}: no policy-iteration rule to switch off")
+                    })?;
+                    &varied
+                }
             };
             match s.closed_loop_on(truth)? {
                 ScenarioLoop::Learned(cl) => plain(simulate_true(truth, cl, &x0, settings)?),
@@ -383,7 +421,7 @@ fn within_bound(rows: &[&StudyRun], regrets: &[f64]) -> Option<f64> {
 }
 
 /// The columns of `runs.csv`, one per field of [`StudyRun`], in order.
-pub const RUNS_CSV_COLUMNS: [&str; 18] = [
+pub const RUNS_CSV_COLUMNS: [&str; 20] = [
     "controller",
     "level",
     "noise",
@@ -400,6 +438,8 @@ pub const RUNS_CSV_COLUMNS: [&str; 18] = [
     "true_cost",
     "twin_true_cost",
     "true_regret",
+    "start_cost",
+    "start_true_cost",
     "wall_s",
     "reused_from_draw",
 ];
@@ -432,6 +472,8 @@ pub fn runs_csv(runs: &[StudyRun]) -> String {
             opt(r.true_cost),
             opt(r.twin_true_cost),
             opt(r.true_regret),
+            opt(r.start_cost),
+            opt(r.start_true_cost),
             opt(Some(r.wall_s)),
             r.reused_from_draw.map_or(String::new(), |d| d.to_string()),
         ];
@@ -523,8 +565,9 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let (truth, _) = draw_plant(seed, k, level);
             let name = CONTROLLERS[c];
-            let CaseResult { ran, twin } = run_case(name, &files, &truth, noise, noise_seed(k))
-                .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
+            let CaseResult { ran, twin, start } =
+                run_case(name, &files, &truth, noise, noise_seed(k))
+                    .with_context(|| format!("robustness: {name} at level {level}, draw {k}"))?;
             let Ran { run, id, true_cost } = ran;
             pb.inc(1);
             let m = &run.metrics;
@@ -551,6 +594,8 @@ pub fn run(
                 true_cost,
                 twin_true_cost,
                 true_regret: true_cost.zip(twin_true_cost).map(|(c, t)| c / t),
+                start_cost: start.as_ref().and_then(|(m, _)| kept_cost(m)),
+                start_true_cost: start.as_ref().and_then(|(_, c)| *c),
                 time_to_1pct_s: id.as_ref().and_then(|i| i.time_to_1pct_s),
                 rel_error_final: id.as_ref().and_then(|i| i.rel_error_final),
                 wall_s: t0.elapsed().as_secs_f64(),
@@ -615,7 +660,11 @@ pub fn run(
         let mut true_cost_q = Vec::new();
         let mut true_regret_q = Vec::new();
         let mut true_within = Vec::new();
+        let mut start_q = Vec::new();
+        let mut start_true_q = Vec::new();
+        let mut start_kept = Vec::new();
         let learned = LEARNED.contains(&c);
+        let with_start = WITH_START.contains(&c);
         let levels: Vec<(f64, f64)> = LEVELS
             .iter()
             .map(|&l| (l, 0.0))
@@ -644,6 +693,11 @@ pub fn run(
             let true_regrets: Vec<f64> = r.iter().filter_map(|x| x.true_regret).collect();
             true_regret_q.push(learned.then(|| quartiles(true_regrets.clone())).flatten());
             true_within.push(learned.then(|| within_bound(&r, &true_regrets)).flatten());
+            start_q.push(quartiles(r.iter().filter_map(|x| x.start_cost).collect()));
+            start_true_q.push(quartiles(
+                r.iter().filter_map(|x| x.start_true_cost).collect(),
+            ));
+            start_kept.push(r.iter().filter(|x| x.start_cost.is_some()).count());
             let t1: Vec<f64> = r.iter().filter_map(|x| x.time_to_1pct_s).collect();
             id_reached.push(t1.len());
             id_max.push(
@@ -707,6 +761,20 @@ pub fn run(
                 share(true_within[i50]),
             ));
         }
+        if with_start {
+            let le = |a: Option<[f64; 3]>, b: Option<[f64; 3]>| match (a, b) {
+                (Some(a), Some(b)) => (if a[1] <= b[1] { "<=" } else { ">" }).to_string(),
+                _ => "n/a".to_string(),
+            };
+            sentences.push_str(&format!(
+                "  Its fixed start (the same loop, identification and guard included, with learning off) keeps the funnel in {} and {} draws at ±20 % and ±50 %; its cost quartiles {} and {}, true-cost quartiles {} and {} (the learned median {} the start's at ±20 %, {} at ±50 %; on the true cost {} and {}).\n",
+                start_kept[i20], start_kept[i50],
+                q_text(start_q[i20]), q_text(start_q[i50]),
+                q_text(start_true_q[i20]), q_text(start_true_q[i50]),
+                le(cost_q[i20], start_q[i20]), le(cost_q[i50], start_q[i50]),
+                le(true_cost_q[i20], start_true_q[i20]), le(true_cost_q[i50], start_true_q[i50]),
+            ));
+        }
         if r_has_id(&runs, c) {
             let t = |v: Option<f64>| v.map_or("n/a".to_string(), |t| format!("{t:.2} s"));
             sentences.push_str(&format!(
@@ -728,6 +796,9 @@ pub fn run(
                 "true_cost_quartiles": true_cost_q[..LEVELS.len()],
                 "true_regret_quartiles": if learned { json!(true_regret_q[..LEVELS.len()]) } else { Value::Null },
                 "true_regret_within_bound": if learned { json!(true_within[..LEVELS.len()]) } else { Value::Null },
+                "start_kept": if with_start { json!(start_kept[..LEVELS.len()]) } else { Value::Null },
+                "start_cost_quartiles": if with_start { json!(start_q[..LEVELS.len()]) } else { Value::Null },
+                "start_true_cost_quartiles": if with_start { json!(start_true_q[..LEVELS.len()]) } else { Value::Null },
                 "identification": if r_has_id(&runs, c) { json!({
                     "reached_1pct": id_reached,
                     "median_time_to_1pct_s": id_median,
@@ -744,6 +815,9 @@ pub fn run(
                     "true_cost_quartiles": true_cost_q[LEVELS.len()],
                     "true_regret_quartiles": true_regret_q[LEVELS.len()],
                     "true_regret_within_bound": true_within[LEVELS.len()],
+                    "start_kept": with_start.then_some(start_kept[LEVELS.len()]),
+                    "start_cost_quartiles": start_q[LEVELS.len()],
+                    "start_true_cost_quartiles": start_true_q[LEVELS.len()],
                 },
             }),
         );
@@ -804,6 +878,8 @@ mod tests {
             true_cost: Some(1.5),
             twin_true_cost: id.then_some(1.0),
             true_regret: id.then_some(1.5),
+            start_cost: id.then_some(1.3),
+            start_true_cost: id.then_some(1.35),
             wall_s: 0.75,
             reused_from_draw: (!id).then_some(0),
         };
@@ -953,6 +1029,50 @@ mod tests {
             twin.closed_loop_on(&truth).expect("builds"),
             ScenarioLoop::Identified(_)
         ));
+    }
+
+    /// The fixed start of a learned run is the same loop with no policy-iteration round: over
+    /// 3.5 s on a drawn plant (rounds due at 2 s and 3 s) the learned loop runs rounds, the
+    /// start runs none and ends on its initial weights to the bit, and both identify under
+    /// the same settings. A law without the rule has no start to switch off.
+    #[test]
+    fn the_fixed_start_is_the_same_loop_with_learning_off() {
+        let learned = loaded("pp-learned-robust").expect("embedded");
+        let start = learned.without_learning().expect("a policy-iteration rule");
+        assert!(loaded("pp-robust")
+            .expect("embedded")
+            .without_learning()
+            .is_none());
+        assert_eq!(
+            start.config()["identification"],
+            learned.config()["identification"]
+        );
+        assert_eq!(start.config()["guard"], learned.config()["guard"]);
+        let (truth, _) = draw_plant(1, 3, 0.2);
+        let settings = learned
+            .sim_settings()
+            .clone()
+            .with_horizon(3.5)
+            .without_trace();
+        let run = |s: &Scenario| {
+            let ScenarioLoop::Identified(cl) = s.closed_loop_on(&truth).expect("builds") else {
+                panic!("an identified loop")
+            };
+            let (run, _, cl) = simulate_true(&truth, cl, &s.x0(), &settings).expect("runs");
+            assert!(run.metrics.status.is_completed());
+            let ctl = cl.inner().inner();
+            (
+                ctl.iteration_report().expect("the rule").rounds,
+                ctl.weights() == ctl.initial_weights(),
+                cl.summary().learning_since_s,
+            )
+        };
+        let (rounds, _, learning) = run(&learned);
+        assert!(learning.is_some_and(|t| t < 3.0), "{learning:?}");
+        assert!(rounds >= 1, "{rounds}");
+        let (rounds, unchanged, _) = run(&start);
+        assert_eq!(rounds, 0);
+        assert!(unchanged);
     }
 
     /// The true problem's cost: on the model's own plant it is `comparison_cost_integral` (the

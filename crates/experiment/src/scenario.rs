@@ -1362,6 +1362,24 @@ impl Scenario {
         twin
     }
 
+    /// This scenario with the policy-iteration rule's rounds never due (`start = stop =
+    /// f64::MAX`; every other setting, identification and guard included, unchanged): the
+    /// loop keeps its start policy `W0` for the whole run under the same identifier — the
+    /// fixed start a learned run is compared with. `None` when the law has no
+    /// policy-iteration rule (the paper's gradient law learns through `k_c`, `k_e`).
+    #[must_use]
+    pub fn without_learning(&self) -> Option<Self> {
+        let mut start = self.clone();
+        match &mut start.file.controller.law.rule {
+            critic::LawRule::PolicyIteration(pi) => {
+                pi.start = f64::MAX;
+                pi.stop = Some(f64::MAX);
+            }
+            _ => return None,
+        }
+        Some(start)
+    }
+
     /// The plant the controller knows (`[model]`, or `[plant]` when absent).
     #[must_use]
     pub fn model(&self) -> &Manipulator {
