@@ -87,6 +87,31 @@ fn max_rel_error<const P: usize>(a: &SVector<f64, P>, b: &SVector<f64, P>) -> f6
         .fold(0.0, f64::max)
 }
 
+/// Below this share of the largest parameter, the settle test of the learning hold measures a
+/// parameter's motion against `SETTLE_FLOOR · max_j |b_j|` instead of its own magnitude.
+const SETTLE_FLOOR: f64 = 1e-3;
+
+/// The settle test's change from `b` to `a`: `max_i |a_i − b_i| / max(|b_i|, SETTLE_FLOOR ·
+/// max_j |b_j|)` (absolute when every `b_j = 0`). A parameter whose true value is 0 (a
+/// friction the plant does not have) is estimated near 0, where its own magnitude would make
+/// any motion of round-off size "large" and hold the learning for ever; measured against the
+/// scale of the whole parameter vector it settles as the others do.
+fn settle_change<const P: usize>(a: &SVector<f64, P>, b: &SVector<f64, P>) -> f64 {
+    let floor = SETTLE_FLOOR * b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b.iter())
+        .map(|(x, y)| {
+            let d = (x - y).abs();
+            let scale = y.abs().max(floor);
+            if scale > 0.0 {
+                d / scale
+            } else {
+                d
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
 /// What the last evaluation of the inner loop saw and applied.
 #[derive(Debug, Clone, Copy)]
 struct Seen<const N: usize, const M: usize> {
@@ -300,7 +325,7 @@ where
         self.settle_head = (self.settle_head + 1) % (SETTLE_SLOTS + 1);
         // The oldest entry is one settle time ago.
         let settled = self.settle_ring[self.settle_head]
-            .is_some_and(|old| max_rel_error(&theta, &old) < s.settle_tolerance);
+            .is_some_and(|old| settle_change(&theta, &old) < s.settle_tolerance);
         if settled && self.estimator.excites_all() {
             self.learning_since = Some(t);
         }
@@ -550,5 +575,29 @@ where
 
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
         self.inner.set_model(model, w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{max_rel_error, settle_change, SETTLE_FLOOR};
+    use nalgebra::SVector;
+
+    #[test]
+    fn a_parameter_near_zero_settles_against_the_vector_scale() {
+        // The arm's masses near 1 and a Coulomb friction estimated at 1e-9 that moves by
+        // 1e-8: relative to itself that is a change of 10, against the vector's scale 1e-5.
+        let old = SVector::<f64, 3>::new(1.0, 0.5, 1e-9);
+        let new = SVector::<f64, 3>::new(1.0, 0.5, 1.1e-8);
+        assert!(max_rel_error(&new, &old) > 9.0);
+        let c = settle_change(&new, &old);
+        assert!((c - 1e-8 / SETTLE_FLOOR).abs() < 1e-18, "{c:e}");
+        // Parameters above the floor are measured against themselves, as before.
+        let moved = SVector::<f64, 3>::new(1.02, 0.5, 1e-9);
+        assert!((settle_change(&moved, &old) - 0.02).abs() < 1e-12);
+        assert!((settle_change(&moved, &old) - max_rel_error(&moved, &old)).abs() < 1e-12);
+        // An all-zero vector: absolute change.
+        let zero = SVector::<f64, 3>::zeros();
+        assert!((settle_change(&new, &zero) - 0.5).abs() < 1e-15);
     }
 }

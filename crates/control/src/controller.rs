@@ -259,6 +259,11 @@ pub trait Diagnostics {
     fn replay(&self) -> critic::Replay;
     /// The recorder.
     fn recorder(&self) -> critic::RecorderKind;
+    /// What the policy-iteration rule did ([`Controller::iteration_report`]). Provided:
+    /// `None` (a law without that rule).
+    fn iteration_report(&self) -> Option<IterationReport> {
+        None
+    }
 }
 
 /// A fixed policy: `inner` with its parameters frozen at `w(0)` (no parameter rate, no
@@ -321,7 +326,7 @@ where
 }
 
 /// What the policy-iteration rule has done so far ([`Controller::iteration_report`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct IterationReport {
     /// Rounds run (evaluation, improvement, test).
     pub rounds: usize,
@@ -742,12 +747,24 @@ where
             let score = match (s.certify_horizon > 0.0, start) {
                 (true, Some((t0, x0))) => {
                     let h = s.certify_horizon;
+                    let against_start = s.certify_against == critic::CertifyAgainst::Start;
                     if current_start.is_none() {
-                        current_start = Some(self.rollout(t0, &x0, &accepted, h, dt, 1.0));
+                        let reference = if against_start {
+                            self.w0.clone()
+                        } else {
+                            accepted.clone()
+                        };
+                        current_start = Some(self.rollout(t0, &x0, &reference, h, dt, 1.0));
                     }
                     let new = self.rollout(t0, &x0, &candidate, h, dt, ratio);
                     match (&current_start, new) {
-                        (Some(Rollout::Cost(c)), Rollout::Cost(n)) if n <= *c => n,
+                        (Some(Rollout::Cost(c)), Rollout::Cost(n)) if n <= *c => {
+                            if against_start {
+                                window_cost
+                            } else {
+                                n
+                            }
+                        }
                         (Some(Rollout::Lost), Rollout::Cost(n)) => n,
                         _ => {
                             bump(self, &|r| r.refused_certification += 1);
@@ -1169,5 +1186,9 @@ where
 
     fn recorder(&self) -> critic::RecorderKind {
         self.settings.buffer.recorder
+    }
+
+    fn iteration_report(&self) -> Option<IterationReport> {
+        Controller::iteration_report(self)
     }
 }

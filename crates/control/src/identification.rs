@@ -62,7 +62,8 @@ pub struct IdentificationSettings {
     pub model_tolerance: f64,
     /// Hold the critic's learning (`Ẇ = 0`) until the model is identified: the stack excites
     /// every parameter and the estimate moved by less than `settle_tolerance` (relative, per
-    /// parameter) over the last `settle_time`. Default true: a critic that learns while its
+    /// parameter, to the larger of its own magnitude and 1e-3 of the largest parameter's, so
+    /// that a parameter that is 0 on the plant settles too) over the last `settle_time`. Default true: a critic that learns while its
     /// model is wrong learns the wrong value (measured: under ±20 % plant error it drives
     /// `e2` out of the funnel within 6 s in 3 of 5 draws; held, 5 of 5 keep it).
     pub hold_learning: bool,

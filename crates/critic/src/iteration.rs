@@ -226,6 +226,25 @@ where
     Ok(out)
 }
 
+/// The bound of the policy-iteration rule's certification
+/// ([`PolicyIterationSettings::certify_horizon`]): the candidate as a fixed policy from the
+/// run's initial state must cost no more than this policy does there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CertifyAgainst {
+    /// The policy accepted so far: each switch is no worse from the start than the last one
+    /// (the candidates of a round are ranked by this cost). With a cost that changes in time
+    /// (a shrinking funnel) a policy suited to the later, tighter funnel costs more from the
+    /// start than the one suited to the beginning, so the first switch is mostly the only one.
+    #[default]
+    Accepted,
+    /// The run's initial policy (`W0`): every accepted policy stays no worse from the start
+    /// than `W0` (no regression), and later rounds may move to policies that suit the later
+    /// part of the run; the candidates of a round are ranked by their window cost from the
+    /// current state.
+    Start,
+}
+
 /// Settings of the policy-iteration learning law ([`crate::LawRule::PolicyIteration`]): when a
 /// policy is evaluated, at which points, and what a new policy must show before it is switched
 /// to. The critic crate provides the evaluation ([`evaluate_policy`]); sampling the points and
@@ -269,6 +288,9 @@ pub struct PolicyIterationSettings {
     /// the funnel kept below `max_funnel_ratio`: every policy switched to is certified on the
     /// model to be no worse than the start from where the run began.
     pub certify_horizon: f64,
+    /// What the certification compares a candidate with ([`CertifyAgainst`]; default the
+    /// accepted policy).
+    pub certify_against: CertifyAgainst,
     /// Largest funnel ratio `max_i |e_i| / (alpha_i rho_i)` an acceptance rollout may reach,
     /// in (0, 1].
     pub max_funnel_ratio: f64,
@@ -296,6 +318,7 @@ impl Default for PolicyIterationSettings {
             lookahead: 0.0,
             window: 2.0,
             certify_horizon: 0.0,
+            certify_against: CertifyAgainst::Accepted,
             max_funnel_ratio: 0.9,
             min_change: 1e-6,
             rollout_dt: 1e-3,

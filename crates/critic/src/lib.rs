@@ -29,7 +29,8 @@ pub use buffer::{
 pub use care::{care, solve_care, solve_care_with, CareMethod, CareOptions, CareSolution};
 pub use error::{Error, Result};
 pub use iteration::{
-    evaluate_policy, policy_iteration, EvaluationPoint, PolicyEvaluation, PolicyIterationSettings,
+    evaluate_policy, policy_iteration, CertifyAgainst, EvaluationPoint, PolicyEvaluation,
+    PolicyIterationSettings,
 };
 pub use law::{
     Critic, Evaluation, GammaSpec, LawRule, LawSettings, StepCheck, StepReport, StepVerdict,

@@ -45,6 +45,7 @@ pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 4] = [
 mod file;
 mod identify;
 mod kinds;
+pub mod optimum;
 mod run;
 mod spec;
 pub mod suite;

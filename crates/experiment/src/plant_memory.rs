@@ -116,11 +116,14 @@ mod tests {
     #[test]
     fn a_sweep_in_memory_runs_the_plan_in_order() {
         let (text, file) = text_of("pendulum").expect("embedded");
-        let runs = plan(&args(&["controller.law.k_c=1,2"], None), &text, &file).expect("plan");
+        let runs = plan(&args(&["controller.law.leakage=1,2"], None), &text, &file).expect("plan");
         let rows = run_all(&runs, &ProgressBar::hidden()).expect("runs");
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[1].run, 2);
-        assert_eq!(rows[1].varied, [("controller.law.k_c".into(), "2".into())]);
+        assert_eq!(
+            rows[1].varied,
+            [("controller.law.leakage".into(), "2".into())]
+        );
         assert!(rows.iter().all(|r| r.status.is_completed()));
         let runs = plan(&args(&[], Some(2)), &text, &file).expect("plan");
         let rows = run_all(&runs, &ProgressBar::hidden()).expect("runs");

@@ -62,10 +62,35 @@ impl<const N: usize> Reference<N> for AnyReference<N> {
                 let v = [x_r[2], x_r[3], -4.0 * x_r[0], -x_r[1]];
                 SVector::from_fn(|i, _| v[i])
             }
-            AnyReference::Sines(s) => s.rate(t, x_r),
+            AnyReference::Sines(s) => sines_rate(s, t, x_r),
             AnyReference::Linear { h, .. } => h * x_r,
             AnyReference::Constant(_) => SVector::zeros(),
         }
+    }
+}
+
+/// `ẋ_r` of a sum of sines. With one term per joint the reference is autonomous in `x_r`
+/// (SPEC [R4]): `q_r = a sin(ω t + φ)` gives `ẋ_r = [q̇_r; −ω² q_r]`, read from `x_r` itself,
+/// equal to the closed form on the reference's own trajectory. The controller then sees the
+/// same reference dynamics at any `x_r` paired with any time: the policy-iteration rule
+/// evaluates a policy at reference states of other times than the cost's (its extrapolated
+/// points), where the closed form at the cost's time would add a spurious error drift `q̇_r(t)
+/// − q̇_r(t')` that no value of the error can represent (measured on the pendulum: relative
+/// Bellman residual 0.60 at any spread, every candidate refused). With several terms on a
+/// joint `x_r = [q; q̇]` does not determine `q̈`, and the closed form at `t` is used.
+fn sines_rate<const N: usize>(s: &SumOfSines<N>, t: f64, x_r: &SVector<f64, N>) -> SVector<f64, N> {
+    let n = N / 2;
+    let joints = s.joints();
+    if joints.iter().all(|terms| terms.len() == 1) {
+        let mut xd = SVector::<f64, N>::zeros();
+        for (j, terms) in joints.iter().enumerate() {
+            let w = terms[0].frequency;
+            xd[j] = x_r[n + j];
+            xd[n + j] = -w * w * x_r[j];
+        }
+        xd
+    } else {
+        s.rate(t, x_r)
     }
 }
 
@@ -247,14 +272,14 @@ pub fn basis<const N: usize, const D: usize>(
 }
 
 /// What a plant scenario builds at its size, before a loop.
-struct AtSize<const N: usize, const M: usize, const D: usize> {
-    reference: AnyReference<N>,
-    basis: PolynomialBasis<D>,
-    sim: SimSettings<N>,
-    x0: SVector<f64, N>,
+pub(super) struct AtSize<const N: usize, const M: usize, const D: usize> {
+    pub(super) reference: AnyReference<N>,
+    pub(super) basis: PolynomialBasis<D>,
+    pub(super) sim: SimSettings<N>,
+    pub(super) x0: SVector<f64, N>,
 }
 
-fn at_size<const N: usize, const M: usize, const D: usize>(
+pub(super) fn at_size<const N: usize, const M: usize, const D: usize>(
     file: &PlantScenarioFile,
 ) -> Result<AtSize<N, M, D>, Problem> {
     let reference = reference::<N>(&file.reference)?;
@@ -330,10 +355,10 @@ fn at_size<const N: usize, const M: usize, const D: usize>(
     })
 }
 
-type PlantController<const N: usize, const M: usize, const D: usize> =
+pub(super) type PlantController<const N: usize, const M: usize, const D: usize> =
     control::Controller<DynPlant<N, M>, AnyReference<N>, PolynomialBasis<D>, N, M, D>;
 
-fn controller<const N: usize, const M: usize, const D: usize>(
+pub(super) fn controller<const N: usize, const M: usize, const D: usize>(
     file: &PlantScenarioFile,
     settings: &ControllerSettings,
     model: &DynPlant<N, M>,
@@ -434,6 +459,14 @@ pub struct PlantIdentification {
     pub history: Vec<control::IdentificationRow>,
 }
 
+/// A simulated loop: the run, the identification's outputs, the policy-iteration rule's
+/// report.
+type Wrapped = (
+    sim::Run,
+    Option<PlantIdentification>,
+    Option<control::IterationReport>,
+);
+
 /// What closes the loop around the guarded controller and simulates it: nothing
 /// ([`Plain`]), or online identification of the model ([`WithIdentification`]).
 trait Wrap<const N: usize, const M: usize> {
@@ -443,7 +476,7 @@ trait Wrap<const N: usize, const M: usize> {
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
         observer: impl sim::Observer,
-    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>;
 }
@@ -463,14 +496,13 @@ impl<const N: usize, const M: usize> Wrap<N, M> for Plain {
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
         observer: impl sim::Observer,
-    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
     {
-        Ok((
-            sim::simulate(plant, &mut cl, at.x0, at.sim, observer)?,
-            None,
-        ))
+        let run = sim::simulate(plant, &mut cl, at.x0, at.sim, observer)?;
+        let report = control::ControlLaw::diagnostics(&mut cl).and_then(|d| d.iteration_report());
+        Ok((run, None, report))
     }
 }
 
@@ -491,7 +523,7 @@ where
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
         observer: impl sim::Observer,
-    ) -> Result<(sim::Run, Option<PlantIdentification>)>
+    ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
     {
@@ -504,12 +536,14 @@ where
         )?
         .with_input_limit(at.sim.input_limit.as_deref())?;
         let run = sim::simulate(plant, &mut id, at.x0, at.sim, observer)?;
+        let report = control::ControlLaw::diagnostics(&mut id).and_then(|d| d.iteration_report());
         Ok((
             run,
             Some(PlantIdentification {
                 summary: id.summary(),
                 history: id.history().to_vec(),
             }),
+            report,
         ))
     }
 }
@@ -545,9 +579,10 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
         x0: &at.x0,
         sim: &at.sim,
     };
-    let (run, identification) = match file.policy {
+    let (run, identification, iteration) = match file.policy {
         AnyPolicySpec::Fixed => (
             sim::simulate(plant, &mut control::Fixed(ctrl), &at.x0, &at.sim, observer)?,
+            None,
             None,
         ),
         AnyPolicySpec::Learned => {
@@ -592,6 +627,7 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
     obj.insert("basis_preflight".into(), json!(preflight));
     obj.insert("final_policy_check".into(), json!(final_check));
     obj.insert("initial_policy_check".into(), json!(initial_check));
+    obj.insert("policy_iteration".into(), json!(iteration));
     obj.insert(
         "cost_comparable".into(),
         json!(run.metrics.status.is_completed()),

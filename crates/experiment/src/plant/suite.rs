@@ -2,7 +2,9 @@
 //! ([`super::BUILTIN_PLANT_SCENARIOS`]) run as `cargo xtask run` runs them, each into
 //! `DIR/plants/<name>/`, and one REPORT.md section with a row per scenario: its status,
 //! whether it kept its funnel, its cost on its own funnel, and what learning changed (the
-//! fixed policy at the initial weights against the fixed policy at the final ones).
+//! fixed policy at the initial weights against the fixed policy at the final ones), and the
+//! yardstick of SPEC §15: each scenario's `J*` ([`super::optimum`]), written into its
+//! `metrics.json` with `optimality_gap` and `learning_gain`.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -11,6 +13,7 @@ use anyhow::{Context, Result};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
+use super::optimum::PlantRefinement;
 use super::{run_plant_scenario, PlantScenario, BUILTIN_PLANT_SCENARIOS};
 use crate::progress::ProgressBar;
 use crate::runs::SuiteOutput;
@@ -53,6 +56,21 @@ fn row(name: &str, m: &Value) -> String {
         .map(|a| a.iter().filter_map(Value::as_f64).fold(0.0, f64::max));
     let comparable = m.get("cost_comparable").and_then(Value::as_bool) == Some(true);
     let cost = num(m, "/comparison_cost_integral");
+    let j_star = num(m, "/optimal_cost");
+    let gain = num(m, "/learning_gain");
+    let j_star_cell = match (j_star, m.pointer("/optimal")) {
+        (Some(j), Some(o)) => {
+            let mut c = format!("{j:.4}");
+            if o.get("refined").and_then(Value::as_bool) != Some(true) {
+                c.push_str(" (not refined)");
+            }
+            if o.get("replay_holds").and_then(Value::as_bool) != Some(true) {
+                c.push_str(" (replay differs)");
+            }
+            c
+        }
+        _ => "n/a".into(),
+    };
     let initial = num(m, "/initial_policy_check/comparison_cost_integral");
     let last = num(m, "/final_policy_check/comparison_cost_integral");
     let pays = match (initial, last) {
@@ -66,7 +84,7 @@ fn row(name: &str, m: &Value) -> String {
         _ => "n/a".into(),
     };
     format!(
-        "| `{name}` | {size} | {} | {} | {} | {}{} | {} | {} | {} | {} | {} |",
+        "| `{name}` | {size} | {} | {} | {} | {}{} | {} | {} | {} | {} | {j_star_cell} | {} | {} |",
         m.get("status").and_then(Value::as_str).unwrap_or("?"),
         yes_no(kept(m)),
         cell(ratio),
@@ -80,6 +98,7 @@ fn row(name: &str, m: &Value) -> String {
         cell(last),
         yes_no(m.get("final_policy_check").and_then(kept)),
         pays,
+        gain.map_or_else(|| "n/a".to_string(), |g| format!("{g:.3}")),
         cell(num(m, "/wall_time_s")),
     )
 }
@@ -103,7 +122,13 @@ pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOu
             let text = crate::scenario::apply_sets(text, name, &sets)?;
             let s = PlantScenario::load_str(&text, name)
                 .with_context(|| format!("the shipped plant scenario `{name}`"))?;
-            let o = run_plant_scenario(&s, &dir, &ProgressBar::hidden())?;
+            let mut o = run_plant_scenario(&s, &dir, &ProgressBar::hidden())?;
+            let optimum = super::optimum::optimum(&s, &PlantRefinement::for_step(s.file.run.dt))
+                .with_context(|| format!("the optimum of `{name}`"))?;
+            super::optimum::annotate(&mut o.metrics, Some(&optimum));
+            let path = dir.join(name).join("metrics.json");
+            sim::write_json_atomic(&path, &o.metrics)
+                .with_context(|| format!("rewriting {}", path.display()))?;
             pb.inc(1);
             Ok(((*name).to_string(), o.metrics))
         })
@@ -112,9 +137,9 @@ pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOu
     let outputs: Vec<(String, Value)> = outputs.into_iter().collect::<Result<_>>()?;
     let mut md = String::from("\n## Plants other than the paper's arm (SPEC §16)\n\n");
     md.push_str(
-        "The shipped plant scenarios, each run as `cargo xtask run NAME` runs it (files in `plants/NAME/`), each judged by its own cost on its own funnel (`comparison_cost_integral`; no optimum `J*` is computed for them). *W(0) / final policy*: the critic's policy at its initial / final weights, fixed, on the same plant and horizon (the learning checks of SPEC §12): learning pays when the final policy's cost is below the initial one's.\n\n",
+        "The shipped plant scenarios, each run as `cargo xtask run NAME` runs it (files in `plants/NAME/`), each judged by its own cost on its own funnel (`comparison_cost_integral`, J_learned). *W(0) / final policy*: the critic's policy at its initial / final weights, fixed, on the same plant and horizon (the learning checks of SPEC §12; W(0)'s cost is J0): learning pays when the final policy's cost is below the initial one's. *J\\**: the open-loop optimum of the same cost over the same horizon on the model from the same x0 (iLQR, `experiment::plant::optimum`, replayed on the simulator); *gain* = (J0 − J_learned) / (J0 − J\\*) (SPEC §15).\n\n",
     );
-    md.push_str("| scenario | kind | status | funnel kept | max funnel ratio | cost ∫ Θ dt | W(0) policy cost | final policy cost | final policy keeps funnel | learning pays | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| scenario | kind | status | funnel kept | max funnel ratio | cost ∫ Θ dt | W(0) policy cost | final policy cost | final policy keeps funnel | learning pays | J\\* | gain | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (name, m) in &outputs {
         let _ = writeln!(md, "{}", row(name, m));
     }

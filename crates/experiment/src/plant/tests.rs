@@ -700,7 +700,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     let emit = root.join("emit");
     let args = crate::sweep::Args {
         scenario: "pendulum".into(),
-        vary: vec!["controller.law.k_c=0.5,1.0".into()],
+        vary: vec!["controller.law.leakage=0.5,1.0".into()],
         monte_carlo: Some(2),
         seed: 3,
         horizon: Some(0.1),
@@ -715,7 +715,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     let header = csv.lines().next().expect("a header");
     assert_eq!(
         header,
-        "run,seed,file,controller.law.k_c,plant.mass,plant.length,plant.damping,plant.g,x0_1,x0_2"
+        "run,seed,file,controller.law.leakage,plant.mass,plant.length,plant.damping,plant.g,x0_1,x0_2"
     );
     let results = emit.join("results");
     for i in 1..=4 {
@@ -738,7 +738,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     assert_eq!(g.missing, vec![(4, "pendulum-0004".to_string())]);
     assert_eq!(
         g.results[1].varied,
-        vec![("controller.law.k_c".to_string(), "0.5".to_string())]
+        vec![("controller.law.leakage".to_string(), "0.5".to_string())]
     );
     assert_eq!(g.results[1].drawn[0].0, "plant.mass");
     assert!(out.join("sweep.csv").is_file() && out.join("SUMMARY.md").is_file());
@@ -790,4 +790,30 @@ fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
         );
     }
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// The shipped arm3 learns with the policy-iteration rule certified against its start
+/// (`certify_against = "start"`): over its 20 s it switches, the run costs less than its start
+/// as a fixed policy, and its final policy as a fixed policy costs no more than the start (over
+/// 6 s it would: the policies switched to late suit the tighter funnel, and are certified over
+/// the file's 20 s).
+#[test]
+fn arm3_learning_pays_and_its_final_policy_is_no_worse_than_its_start() {
+    let text = crate::scenario::builtin("arm3").expect("shipped");
+    let s = PlantScenario::load_str(text, "arm3.toml").expect("valid");
+    let r = simulate(&s, |_: f64| {}).expect("runs");
+    let m = &r.metrics;
+    assert!(
+        m["policy_iteration"]["accepted"].as_u64() >= Some(1),
+        "{}",
+        m["policy_iteration"]
+    );
+    let j = m["comparison_cost_integral"].as_f64().expect("completed");
+    let j0 = m["initial_policy_check"]["comparison_cost_integral"]
+        .as_f64()
+        .expect("start kept its funnel");
+    let jf = m["final_policy_check"]["comparison_cost_integral"]
+        .as_f64()
+        .expect("final kept its funnel");
+    assert!(j < j0 && jf <= j0, "J {j}, J0 {j0}, final {jf}");
 }
