@@ -51,6 +51,7 @@ mod callbacks;
 mod file;
 mod identify;
 mod kinds;
+pub mod optimum;
 mod run;
 mod spec;
 pub mod suite;
