@@ -1978,11 +1978,17 @@ pub fn set_path(
 /// Before one parameter of `[model]` is set in a file without `[model]`: the model is the
 /// plant there, so `[model]` starts as a copy of `[plant]` (of its defaults when the file has
 /// none), and the one parameter departs from it.
-fn model_from_plant(table: &mut toml::Table, key: &str) {
+pub(crate) fn model_from_plant(table: &mut toml::Table, key: &str) {
     if !key.trim().starts_with("model.") || table.contains_key("model") {
         return;
     }
     let plant = match table.get("plant") {
+        // A plant of a `kind`: its actuator limits stay the plant's (a model has none).
+        Some(toml::Value::Table(p)) if p.contains_key("kind") => {
+            let mut p = p.clone();
+            p.remove("input_limit");
+            Some(toml::Value::Table(p))
+        }
         Some(p @ toml::Value::Table(_)) => Some(p.clone()),
         Some(_) => None,
         None => toml::Value::try_from(ManipulatorParams::default()).ok(),

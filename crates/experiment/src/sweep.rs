@@ -15,15 +15,17 @@
 //! the first varied key) and `max_funnel_ratio` (histogram).
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
-use rayon::prelude::*;
+use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::progress::ProgressBar;
 pub use crate::runs::{RunResult, Vary};
 use crate::scenario::{self, Scenario};
+
+pub mod engine;
+use engine::Origin;
+pub use engine::{Draw, Perturbation, Planned, Sweepable};
 
 /// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of `xoshiro`): a 64-bit state
 /// advanced by the golden-ratio increment and mixed by two xor-shift-multiplies. Small,
@@ -209,37 +211,8 @@ pub fn check_distinct(varies: &[Vary]) -> std::result::Result<(), String> {
     Ok(())
 }
 
-/// A parameter of the plant, as a typed field.
-type PlantField = fn(&mut dynamics::ManipulatorParams) -> &mut f64;
-
-/// The TRUE-plant parameters drawn by the Monte Carlo, in draw order, with their fields.
-const MC_PARAMS: [(&str, PlantField); 7] = [
-    ("p1", |p| &mut p.p1),
-    ("p2", |p| &mut p.p2),
-    ("p3", |p| &mut p.p3),
-    ("fd1", |p| &mut p.fd1),
-    ("fd2", |p| &mut p.fd2),
-    ("fs1", |p| &mut p.fs1),
-    ("fs2", |p| &mut p.fs2),
-];
-
-/// One run of a sweep, before it is run.
-#[derive(Debug, Clone)]
-pub struct PlannedRun {
-    /// 0-based run index.
-    pub index: usize,
-    /// The run's own seed (0 without Monte Carlo).
-    pub seed: u64,
-    /// `(key, value)` of the varied keys.
-    pub varied: Vec<(String, String)>,
-    /// `(name, value)` of the drawn quantities.
-    pub drawn: Vec<(String, f64)>,
-    /// The run's scenario text (the checked scenario's file, [`Scenario::to_toml`]: what
-    /// `--emit` writes).
-    pub text: String,
-    /// The checked scenario.
-    pub scenario: Scenario,
-}
+/// One run of a sweep of the arm's schema, before it is run ([`engine::Planned`]).
+pub type PlannedRun = Planned<Scenario>;
 
 /// A value of a varied key as `sweep.csv` and the figures write it: a string as is, a float in
 /// its shortest round-trip form.
@@ -259,54 +232,123 @@ fn drawn_by(seed: u64) -> String {
     format!("drawn by the Monte Carlo of the sweep (run seed {seed}; SPEC §11)")
 }
 
-/// Draws the Monte Carlo perturbation of run `seed` into `file`, on its typed fields (whose
-/// `model` is pinned to the nominal plant first, so the controller keeps the nominal values).
-fn perturb(
-    file: &mut scenario::ScenarioFile,
-    mc: &scenario::MonteCarloSpec,
-    nominal: &Scenario,
-    seed: u64,
-) -> Vec<(String, f64)> {
-    let plant = nominal.file().plant;
-    let model = nominal.file().model.unwrap_or(plant);
-    file.model = Some(model);
-    let k = mc.scale;
-    let spreads = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2].map(|s| s * k);
-    let mut nominal_plant = plant;
-    let mut g = SplitMix64::new(seed);
-    let mut drawn = Vec::new();
-    // Every quantity is drawn, whatever its spread, so that adding a spread never changes the
-    // other draws of a seed.
-    for ((name, field), s) in MC_PARAMS.iter().zip(spreads) {
-        let v = *field(&mut nominal_plant) * (1.0 + s * g.symmetric());
-        *field(&mut file.plant) = v;
-        file.note_reason(&format!("plant.{name}"), drawn_by(seed));
-        drawn.push(((*name).to_string(), v));
+/// The arm's drawn parameters by name ([`dynamics::MANIPULATOR_PARAMETER_NAMES`]), with
+/// their spreads from `[monte_carlo]`.
+fn arm_spreads(mc: &scenario::MonteCarloSpec) -> [(&'static str, f64); 7] {
+    let by_name = [mc.p1, mc.p2, mc.p3, mc.fd1, mc.fd2, mc.fs1, mc.fs2];
+    let mut out = [("", 0.0); 7];
+    for (o, (name, s)) in out
+        .iter_mut()
+        .zip(dynamics::MANIPULATOR_PARAMETER_NAMES.iter().zip(by_name))
+    {
+        *o = (*name, s);
     }
-    let x0 = nominal.x0();
-    let rel = |i: usize| k * mc.x0.get(i).copied().unwrap_or(0.0);
-    let abs = |i: usize| k * mc.x0_abs.get(i).copied().unwrap_or(0.0);
-    let mut x = Vec::new();
-    for i in 0..4 {
-        let (u_rel, u_abs) = (g.symmetric(), g.symmetric());
-        let v = x0[i] * (1.0 + rel(i) * u_rel) + abs(i) * u_abs;
-        x.push(v);
-        drawn.push((format!("x0_{}", i + 1), v));
+    out
+}
+
+impl Sweepable for Scenario {
+    type File = scenario::ScenarioFile;
+
+    fn name(&self) -> &str {
+        Scenario::name(self)
     }
-    file.run.x0 = x;
-    file.note_reason("run.x0", drawn_by(seed));
-    // Each run's measurement noise from its own stream (SPEC §11), so draws are independent
-    // and the sweep repeatable; halved, the run seed is also a valid TOML integer.
-    file.run.seed = seed >> 1;
-    file.note_reason(
-        "model",
-        "pinned to the nominal plant by the Monte Carlo of the sweep: the controller keeps the nominal values".into(),
-    );
-    drawn
+    fn file(&self) -> &Self::File {
+        Scenario::file(self)
+    }
+    fn horizon_s(&self) -> f64 {
+        self.sim_settings().horizon
+    }
+    /// The true plant's seven parameters (`p1 … fs2`, the columns of `sweep.csv`) and the
+    /// four states of `x0`.
+    fn perturbation(&self) -> Option<Perturbation> {
+        let mc = self.file().monte_carlo.as_ref()?;
+        let k = mc.scale;
+        let spreads = arm_spreads(mc);
+        let x0 = self.x0();
+        Some(Perturbation {
+            names: spreads.iter().map(|(n, _)| (*n).to_string()).collect(),
+            nominal: self.file().plant.to_vector().as_slice().to_vec(),
+            spreads: spreads.iter().map(|(_, s)| s * k).collect(),
+            x0: x0.as_slice().to_vec(),
+            x0_rel: (0..x0.len())
+                .map(|i| k * mc.x0.get(i).copied().unwrap_or(0.0))
+                .collect(),
+            x0_abs: (0..x0.len())
+                .map(|i| k * mc.x0_abs.get(i).copied().unwrap_or(0.0))
+                .collect(),
+        })
+    }
+    fn grid_point(&self, _: &str, _: &str, picks: &[(&Vary, usize)]) -> Result<Self::File> {
+        let mut point = self.file().clone();
+        for (v, i) in picks {
+            point
+                .set(&v.key, v.values[*i].clone())
+                .map_err(|e| anyhow::anyhow!("--vary {}: {e}", v.key))?;
+            point.note_reason(&v.key, format!("varied by the sweep (`--vary {}`)", v.key));
+        }
+        Ok(point)
+    }
+    /// On the typed fields; `model` is pinned to the nominal model first, so the controller
+    /// keeps the nominal values.
+    fn apply_draw(&self, file: &mut Self::File, draw: &Draw, seed: u64) -> Result<()> {
+        let plant = self.file().plant;
+        file.model = Some(self.file().model.unwrap_or(plant));
+        let theta: [f64; 7] = draw
+            .parameters
+            .as_slice()
+            .try_into()
+            .context("the arm has seven parameters")?;
+        file.plant = dynamics::ManipulatorParams::from_vector(&nalgebra::SVector::from(theta));
+        for name in dynamics::MANIPULATOR_PARAMETER_NAMES {
+            file.note_reason(&format!("plant.{name}"), drawn_by(seed));
+        }
+        file.run.x0.clone_from(&draw.x0);
+        file.note_reason("run.x0", drawn_by(seed));
+        // Each run's measurement noise from its own stream (SPEC §11), so draws are independent
+        // and the sweep repeatable; halved, the run seed is also a valid TOML integer.
+        file.run.seed = seed >> 1;
+        file.note_reason(
+            "model",
+            "pinned to the nominal plant by the Monte Carlo of the sweep: the controller keeps the nominal values".into(),
+        );
+        Ok(())
+    }
+    fn rename(file: &mut Self::File, name: &str) {
+        file.name = name.to_string();
+    }
+    fn check_point(file: Self::File, source: &str) -> Result<Self> {
+        Ok(Scenario::new(file, source)?)
+    }
+    /// An error is placed on the `--vary` or the draw that gave the value, else in the file.
+    fn check_run(file: Self::File, name: &str, o: &Origin<'_>) -> Result<Self> {
+        Scenario::new(file, name).map_err(|e| {
+            let overrides: Vec<(String, String)> = o
+                .varied
+                .iter()
+                .map(|(k, v)| (k.clone(), format!("--vary {k}={v}")))
+                .chain(o.drawn.iter().map(|(k, v)| {
+                    let key = match k.strip_prefix("x0_") {
+                        Some(i) => format!("run.x0.{i}"),
+                        None => format!("plant.{k}"),
+                    };
+                    let label = format!("--monte-carlo draw {key}={v:?} (seed {})", o.seed);
+                    (key, label)
+                }))
+                .collect();
+            scenario::relocate(e, o.text, o.source, &overrides).into()
+        })
+    }
+    fn to_toml(&self) -> Result<String> {
+        Scenario::to_toml(self)
+    }
+    fn simulate(&self) -> Result<(sim::Metrics, f64)> {
+        let (run, wall) = Scenario::simulate(self, &mut |_| {})?;
+        Ok((run.metrics, wall))
+    }
 }
 
 /// Plans every run of a sweep: the grid of `varies` (× `monte_carlo` draws), each run's text
-/// checked as a scenario. Nothing is written.
+/// checked as a scenario ([`engine::plan`]). Nothing is written.
 ///
 /// # Errors
 /// The first invalid run, by index and with its [`scenario::ScenarioError`].
@@ -319,132 +361,15 @@ pub fn plan(
     checking: &ProgressBar,
 ) -> Result<Vec<PlannedRun>> {
     let base = scenario::load_str(base_text, file)?;
-    let mc = match monte_carlo {
-        Some(0) => return Err(crate::usage("--monte-carlo N needs N >= 1")),
-        Some(n) => {
-            base.file().monte_carlo.as_ref().with_context(|| {
-                format!("{file}: --monte-carlo needs a [monte_carlo] table of spreads")
-            })?;
-            Some(n)
-        }
-        None => None,
-    };
-    let per_point = mc.unwrap_or(1);
-    let counts: Vec<usize> = varies.iter().map(|v| v.values.len()).collect();
-    // Bounded before anything is allocated (a 1e9-run plan aborted the process).
-    let total = crate::limits::check_runs(&counts, per_point).map_err(crate::usage)?;
-    let grid_len = total / per_point;
-    if total == 0 {
-        bail!("the sweep has no runs");
-    }
-    checking.set_length(total as u64);
-    let width = total.to_string().len().max(4);
-    let mut runs = Vec::with_capacity(total);
-    for g in 0..grid_len {
-        // Grid point g: the last --vary changes fastest.
-        let mut rem = g;
-        let mut picks = vec![0; varies.len()];
-        for (k, v) in varies.iter().enumerate().rev() {
-            picks[k] = rem % v.values.len();
-            rem /= v.values.len();
-        }
-        let mut point = base.file().clone();
-        let mut varied = Vec::new();
-        for (v, &i) in varies.iter().zip(&picks) {
-            point
-                .set(&v.key, v.values[i].clone())
-                .map_err(|e| anyhow::anyhow!("--vary {}: {e}", v.key))?;
-            point.note_reason(&v.key, format!("varied by the sweep (`--vary {}`)", v.key));
-            varied.push((v.key.clone(), value_text(&v.values[i])));
-        }
-        // The nominal plant of this grid point (a --vary may move it).
-        let nominal = if mc.is_some() {
-            Some(
-                Scenario::new(point.clone(), file)
-                    .with_context(|| format!("grid point {}", g + 1))?,
-            )
-        } else {
-            None
-        };
-        for m in 0..per_point {
-            let index = g * per_point + m;
-            let mut t = point.clone();
-            // The spreads of this grid point (a --vary may change them, e.g. monte_carlo.scale).
-            let (run_seed, drawn) = match nominal
-                .as_ref()
-                .and_then(|n| n.file().monte_carlo.as_ref().map(|spec| (n, spec)))
-            {
-                Some((nom, spec)) => {
-                    let s = run_seed(seed, index);
-                    (s, perturb(&mut t, spec, nom, s))
-                }
-                None => (0, Vec::new()),
-            };
-            let name = format!("{}-{:0width$}", base.name(), index + 1);
-            t.name.clone_from(&name);
-            let scenario = Scenario::new(t, &name)
-                .map_err(|e| {
-                    // Placed on the --vary or the draw that gave the value, else in the file.
-                    let overrides: Vec<(String, String)> = varied
-                        .iter()
-                        .map(|(k, v)| (k.clone(), format!("--vary {k}={v}")))
-                        .chain(drawn.iter().map(|(k, v)| {
-                            let key = match k.strip_prefix("x0_") {
-                                Some(i) => format!("run.x0.{i}"),
-                                None => format!("plant.{k}"),
-                            };
-                            let label = format!("--monte-carlo draw {key}={v:?} (seed {run_seed})");
-                            (key, label)
-                        }))
-                        .collect();
-                    scenario::relocate(e, base_text, file, &overrides)
-                })
-                .with_context(|| format!("run {} of the sweep", index + 1))?;
-            let text = scenario.to_toml()?;
-            checking.inc(1);
-            runs.push(PlannedRun {
-                index,
-                seed: run_seed,
-                varied: varied.clone(),
-                drawn,
-                text,
-                scenario,
-            });
-        }
-    }
-    checking.finish_and_clear();
-    Ok(runs)
+    engine::plan(&base, base_text, file, varies, monte_carlo, seed, checking)
 }
 
-/// Runs one planned run.
+/// Runs one planned run ([`engine::run_one`]).
 ///
 /// # Errors
 /// Hard errors of the simulation.
 pub fn run_one(p: &PlannedRun) -> Result<RunResult> {
-    let (run, wall) = p.scenario.simulate(&mut |_| {})?;
-    let m = &run.metrics;
-    let largest = m
-        .max_funnel_ratio
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.is_finite())
-        .max_by(|a, b| a.1.total_cmp(b.1));
-    Ok(RunResult {
-        run: p.index + 1,
-        seed: p.seed,
-        varied: p.varied.clone(),
-        drawn: p.drawn.clone(),
-        status: m.status,
-        t_end_s: m.t_end_s,
-        first_violation_time_s: m.first_violation_time_s,
-        max_funnel_ratio: largest.map(|(_, v)| *v),
-        max_funnel_index: largest.map(|(i, _)| i + 1),
-        settling_1e_2_s: m.settling_time_s.below_1e_2,
-        settling_1e_3_s: m.settling_time_s.below_1e_3,
-        cost_integral: m.cost_integral,
-        comparison_cost_integral: m.comparison_cost_integral,
-        wall_time_s: wall,
-    })
+    engine::run_one(p)
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -701,17 +626,8 @@ pub fn command_line(args: &Args) -> String {
     c
 }
 
-/// A sweep planned and checked, before anything is run or written.
-pub struct Prepared {
-    /// Every run, checked.
-    pub runs: Vec<PlannedRun>,
-    /// The base scenario (after `--set` and `--horizon`).
-    pub base: Scenario,
-    /// The parsed `--vary` options.
-    pub varies: Vec<Vary>,
-    /// The simulated horizon of each run (s).
-    pub horizon: f64,
-}
+/// A sweep of the arm's schema planned and checked, before anything is run or written.
+pub type Prepared = engine::Prepared<Scenario>;
 
 /// Refuses options of one sweep that contradict each other, each of which would otherwise be
 /// dropped without a word: a `--vary` of a key that a `--set` (or `--horizon`) also gives, a
@@ -815,21 +731,12 @@ pub fn prepare(args: &Args, checking: &ProgressBar) -> Result<Prepared> {
     })
 }
 
-/// Runs every planned run on rayon's pool, ticking `pb` once per run.
+/// Runs every planned run on rayon's pool, ticking `pb` once per run ([`engine::run_all`]).
 ///
 /// # Errors
 /// The first hard error of a simulation.
 pub fn run_all(runs: &[PlannedRun], pb: &ProgressBar) -> Result<Vec<RunResult>> {
-    let results: Vec<Result<RunResult>> = runs
-        .par_iter()
-        .map(|r| {
-            let res = run_one(r);
-            pb.inc(1);
-            res
-        })
-        .collect();
-    pb.finish();
-    results.into_iter().collect()
+    engine::run_all(runs, pb)
 }
 
 /// One run of `--emit`: its 0-based index, seed, name, scenario text and the row's values.
@@ -894,53 +801,7 @@ pub(crate) fn write_emitted(target: &Path, args: &Args, runs: &[EmittedRun<'_>])
 /// An invalid scenario or sweep definition (before anything is written), simulation and I/O
 /// errors.
 pub fn sweep(args: &Args, checking: &ProgressBar, pb: &ProgressBar) -> Result<(Summary, PathBuf)> {
-    let Prepared {
-        runs,
-        base,
-        varies,
-        horizon,
-    } = prepare(args, checking)?;
-
-    if let Some(target) = &args.emit {
-        let emitted: Vec<EmittedRun<'_>> = runs
-            .iter()
-            .map(|r| EmittedRun {
-                index: r.index,
-                seed: r.seed,
-                name: r.scenario.name(),
-                text: r.text.clone(),
-                varied: &r.varied,
-                drawn: &r.drawn,
-            })
-            .collect();
-        write_emitted(target, args, &emitted)?;
-        // Nothing ran: the summary only counts the runs emitted.
-        let mut s = summarise(base.name(), &command_line(args), &[], horizon, 0.0);
-        s.runs = runs.len();
-        return Ok((s, target.clone()));
-    }
-
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("target/sweep").join(base.name()));
-    pb.set_length(runs.len() as u64);
-    pb.set_prefix(base.name().to_string());
-    // Locked and staged before the runs, so that a folder in use is refused at once.
-    let staged = crate::output::Staged::begin(&out, crate::output::Kind::Sweep)?;
-    let started = Instant::now();
-    let results = run_all(&runs, pb)?;
-    let wall = started.elapsed().as_secs_f64();
-    let mut summary = summarise(base.name(), &command_line(args), &results, horizon, wall);
-
-    let dir = staged.path();
-    summary.figures = crate::figures::renderer().sweep(dir, &results, &varies)?;
-    sim::write_bytes_atomic(dir.join("sweep.csv"), csv(&results).as_bytes())?;
-    sim::write_json_atomic(dir.join("summary.json"), &summary)?;
-    let md = markdown(&summary, &format!("Sweep of `{}`", base.name()));
-    sim::write_bytes_atomic(dir.join("SUMMARY.md"), md.as_bytes())?;
-    staged.commit()?;
-    Ok((summary, out))
+    engine::execute(args, prepare(args, checking)?, pb)
 }
 
 #[cfg(test)]

@@ -791,3 +791,48 @@ fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// `--set model.<name>` (and `--vary model.<name>`) on a plant scenario without `[model]`:
+/// the model starts as a copy of `[plant]` (without the plant's actuator limits, which a model
+/// cannot have), then the one parameter departs from it; the plant keeps its value.
+#[test]
+fn a_model_parameter_set_without_a_model_table_starts_from_the_plant() {
+    let limit = toml::Value::try_from(vec![5.0]).expect("value");
+    let text = with(
+        crate::scenario::builtin("pendulum").expect("shipped"),
+        &[
+            ("plant.input_limit", limit),
+            ("run.horizon", toml::Value::Float(0.05)),
+        ],
+    );
+    let s = crate::plant_memory::load(&text, "pendulum.toml", &["model.mass=1.3".into()])
+        .expect("settable")
+        .expect("a plant scenario");
+    let names = s.model.parameter_names();
+    let at =
+        |p: &dyn PlantSpec, n: &str| p.parameters()[names.iter().position(|x| x == n).expect(n)];
+    assert_eq!(at(s.model.as_ref(), "mass").to_bits(), 1.3_f64.to_bits());
+    assert_eq!(at(s.plant.as_ref(), "mass").to_bits(), 1.0_f64.to_bits());
+    for n in ["length", "damping", "g"] {
+        assert_eq!(
+            at(s.model.as_ref(), n).to_bits(),
+            at(s.plant.as_ref(), n).to_bits(),
+            "{n}"
+        );
+    }
+    assert_eq!(s.model.kind(), "pendulum");
+    let model = s.file.model.as_ref().expect("a [model] table");
+    assert!(!model.contains_key("input_limit"));
+    assert!(s.file.plant.contains_key("input_limit"));
+    // The same through the sweep's grid.
+    let vary = crate::sweep::parse_vary("model.mass=1.2,1.4").expect("valid");
+    let runs = plan(&text, "pendulum.toml", &[vary], None, 1).expect("plans");
+    let masses: Vec<f64> = runs
+        .iter()
+        .map(|r| at(r.scenario.model.as_ref(), "mass"))
+        .collect();
+    assert_eq!(masses, [1.2, 1.4]);
+    assert!(runs
+        .iter()
+        .all(|r| at(r.scenario.plant.as_ref(), "mass").to_bits() == 1.0_f64.to_bits()));
+}
