@@ -9,15 +9,14 @@
 //! it through `sim::SimSettings::measurement_noise`); it never sees the true parameters, which are passed
 //! only to report the relative error.
 
-use critic::CostUndefined;
 use dynamics::{ControlAffine, LinearInParameters};
 use nalgebra::{DVector, SVector};
 use serde::Serialize;
 
-use crate::controller::{Control, ControlLaw, StageRates};
-use crate::cost::RunningCost;
+use crate::controller::{ControlLaw, StageRates};
 use crate::error::Result;
 use crate::identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
+use crate::wrap::Around;
 
 /// A loop whose plant model can be replaced while it runs.
 pub trait AdaptiveModel<S> {
@@ -340,26 +339,20 @@ where
     }
 }
 
-impl<C, S, const N: usize, const M: usize, const P: usize> ControlLaw<N, M>
+impl<C, S, const N: usize, const M: usize, const P: usize> Around<N, M>
     for Identified<C, S, N, M, P>
 where
     C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: LinearInParameters<N, M, P> + ControlAffine<N, M> + Clone,
 {
-    fn parameter_count(&self) -> usize {
-        self.inner.parameter_count()
+    type Inner = C;
+
+    fn inner(&self) -> &C {
+        &self.inner
     }
 
-    fn initial_parameters(&self) -> DVector<f64> {
-        self.inner.initial_parameters()
-    }
-
-    fn reference(&self, t: f64) -> SVector<f64, N> {
-        self.inner.reference(t)
-    }
-
-    fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
-        self.inner.control(t, x, w)
+    fn inner_mut(&mut self) -> &mut C {
+        &mut self.inner
     }
 
     fn parameter_rate(
@@ -464,38 +457,6 @@ where
         self.start = Some(end);
         self.awaiting_start = true;
         Ok(())
-    }
-
-    fn check_step(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        dt: f64,
-        y_norm2: Option<f64>,
-    ) -> Result<()> {
-        self.inner.check_step(t, x, w, dt, y_norm2)
-    }
-
-    fn cost(&self) -> &RunningCost<N, M> {
-        self.inner.cost()
-    }
-
-    fn running_cost(
-        &self,
-        t: f64,
-        x: &SVector<f64, N>,
-        mu: &SVector<f64, M>,
-    ) -> std::result::Result<f64, CostUndefined> {
-        self.inner.running_cost(t, x, mu)
-    }
-
-    fn learns(&self) -> bool {
-        self.inner.learns()
-    }
-
-    fn diagnostics(&mut self) -> Option<&mut dyn crate::Diagnostics> {
-        self.inner.diagnostics()
     }
 }
 

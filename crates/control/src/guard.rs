@@ -20,7 +20,6 @@
 //! position term `s(z_j)` turns a position error near its bound into an acceleration toward
 //! the reference. The cost sees `mu = u − nu`, guard included.
 
-use critic::CostUndefined;
 use dynamics::ControlAffine;
 use nalgebra::{DVector, SVector};
 use serde::{Deserialize, Serialize};
@@ -28,7 +27,8 @@ use serde::{Deserialize, Serialize};
 use crate::adaptive::AdaptiveModel;
 use crate::controller::{Control, ControlLaw, StageRates};
 use crate::cost::RunningCost;
-use crate::error::{invalid, Result};
+use crate::error::{invalid, Error, Result};
+use crate::wrap::Around;
 
 /// Settings of [`FunnelGuarded`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -92,11 +92,26 @@ pub struct FunnelGuarded<C, S> {
 }
 
 impl<C, S> FunnelGuarded<C, S> {
-    /// Wraps `inner`.
+    /// Wraps `inner`, whose model `S` must be a plant with the state `[q; q̇]` (`N = 2M`).
     ///
     /// # Errors
-    /// As [`GuardSettings::validate`].
-    pub fn new(inner: C, settings: &GuardSettings) -> Result<Self> {
+    /// [`Error::DimensionMismatch`] naming the plant when `N != 2M`; as
+    /// [`GuardSettings::validate`].
+    pub fn new<const N: usize, const M: usize>(inner: C, settings: &GuardSettings) -> Result<Self>
+    where
+        C: ControlLaw<N, M>,
+        S: ControlAffine<N, M>,
+    {
+        if N != 2 * M {
+            return Err(Error::DimensionMismatch {
+                what: format!(
+                    "the states of the funnel guard's plant `{}` (the guard acts on q̈ through the inputs: it needs the state [q; q̇] with one input per q, N = 2 M, and this plant has M = {M} inputs and N = {N} states)",
+                    std::any::type_name::<S>()
+                ),
+                expected: 2 * M,
+                got: N,
+            });
+        }
         Ok(Self {
             inner,
             settings: settings.validate()?,
@@ -112,7 +127,10 @@ impl<C, S> FunnelGuarded<C, S> {
 
 impl<C, S> FunnelGuarded<C, S> {
     /// The guard input at `(t, x)` for a loop with cost `cost` and model `model`; zero when
-    /// the cost has no funnel, the state is not `[q; q̇]`, or every `|z_i| < z0`.
+    /// the cost has no funnel or every `|z_i| < z0`.
+    ///
+    /// # Errors
+    /// The model's `g⁺(x)` does not exist where the guard acts.
     fn guard<const N: usize, const M: usize>(
         &self,
         cost: &RunningCost<N, M>,
@@ -120,21 +138,21 @@ impl<C, S> FunnelGuarded<C, S> {
         t: f64,
         x: &SVector<f64, N>,
         x_r: &SVector<f64, N>,
-    ) -> SVector<f64, M>
+    ) -> Result<SVector<f64, M>>
     where
         S: ControlAffine<N, M>,
     {
         let Some(funnel) = cost.error_funnel() else {
-            return SVector::zeros();
+            return Ok(SVector::zeros());
         };
-        if N != 2 * M || self.settings.gain <= 0.0 {
-            return SVector::zeros();
+        if self.settings.gain <= 0.0 {
+            return Ok(SVector::zeros());
         }
         let e = x - x_r;
         let z = funnel.ratios(&e, t).component_mul(&e.map(f64::signum));
         let z0 = self.settings.threshold;
         if z.iter().all(|v| v.abs() < z0) {
-            return SVector::zeros();
+            return Ok(SVector::zeros());
         }
         let mut accel = SVector::<f64, N>::zeros();
         for j in 0..M {
@@ -143,47 +161,32 @@ impl<C, S> FunnelGuarded<C, S> {
             accel[M + j] =
                 -self.settings.gain * scale * (guard_shape(z[j], z0) + guard_shape(z[M + j], z0));
         }
-        match model.g_plus(x) {
-            Ok(gp) => gp * accel,
-            Err(_) => SVector::zeros(),
-        }
+        Ok(model.g_plus(x)? * accel)
     }
 }
 
-impl<C, S, const N: usize, const M: usize> ControlLaw<N, M> for FunnelGuarded<C, S>
+impl<C, S, const N: usize, const M: usize> Around<N, M> for FunnelGuarded<C, S>
 where
     C: ControlLaw<N, M> + AdaptiveModel<S>,
     S: ControlAffine<N, M>,
 {
-    fn parameter_count(&self) -> usize {
-        self.inner.parameter_count()
+    type Inner = C;
+
+    fn inner(&self) -> &C {
+        &self.inner
     }
 
-    fn initial_parameters(&self) -> DVector<f64> {
-        self.inner.initial_parameters()
-    }
-
-    fn reference(&self, t: f64) -> SVector<f64, N> {
-        self.inner.reference(t)
+    fn inner_mut(&mut self) -> &mut C {
+        &mut self.inner
     }
 
     fn control(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<Control<M>> {
         let mut c = self.inner.control(t, x, w)?;
         let x_r = self.inner.reference(t);
-        let g = self.guard(self.inner.cost(), self.inner.model(), t, x, &x_r);
+        let g = self.guard(self.inner.cost(), self.inner.model(), t, x, &x_r)?;
         c.u += g;
         c.mu += g;
         Ok(c)
-    }
-
-    fn parameter_rate(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        out: &mut DVector<f64>,
-    ) -> Result<()> {
-        self.inner.parameter_rate(t, x, w, out)
     }
 
     /// The inner rates with the guard added to the input.
@@ -196,7 +199,7 @@ where
     ) -> Result<StageRates<M>> {
         let mut r = self.inner.rates(t, x, w, wdot)?;
         let x_r = self.inner.reference(t);
-        let g = self.guard(self.inner.cost(), self.inner.model(), t, x, &x_r);
+        let g = self.guard(self.inner.cost(), self.inner.model(), t, x, &x_r)?;
         // `theta` stays the critic's (its own policy's cost, what it learns from); the
         // simulator's comparison cost sees the applied `mu`, guard included.
         if g.iter().any(|v| v.abs() > 0.0) {
@@ -204,46 +207,6 @@ where
             r.control.mu += g;
         }
         Ok(r)
-    }
-
-    fn evaluation_epoch(&self) -> Option<u64> {
-        self.inner.evaluation_epoch()
-    }
-
-    fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
-        self.inner.before_step(t, x, w)
-    }
-
-    fn check_step(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        dt: f64,
-        y_norm2: Option<f64>,
-    ) -> Result<()> {
-        self.inner.check_step(t, x, w, dt, y_norm2)
-    }
-
-    fn cost(&self) -> &RunningCost<N, M> {
-        self.inner.cost()
-    }
-
-    fn running_cost(
-        &self,
-        t: f64,
-        x: &SVector<f64, N>,
-        mu: &SVector<f64, M>,
-    ) -> std::result::Result<f64, CostUndefined> {
-        self.inner.running_cost(t, x, mu)
-    }
-
-    fn learns(&self) -> bool {
-        self.inner.learns()
-    }
-
-    fn diagnostics(&mut self) -> Option<&mut dyn crate::Diagnostics> {
-        self.inner.diagnostics()
     }
 }
 

@@ -63,6 +63,7 @@ mod ppc;
 mod preflight;
 mod problem;
 mod settings;
+mod wrap;
 
 pub use adaptive::{AdaptiveModel, IdentificationRow, IdentificationSummary, Identified};
 pub use baselines::{ComputedTorquePd, FeedforwardOnly};
@@ -91,3 +92,4 @@ pub use settings::{
     ControllerSettings, CostSettings, InitialWeights, PrescribedSettings, ReferencePpf,
     ValidSettings, PAPER_L, PAPER_RHO_0, PAPER_RHO_INF,
 };
+pub use wrap::Around;

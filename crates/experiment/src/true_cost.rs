@@ -15,7 +15,7 @@
 //! same points as the simulator's metrics (each step's end point, whose input is the last
 //! evaluation at that time), so a loop costs one feedforward evaluation more per step.
 
-use control::{Control, ControlLaw, RunningCost, StageRates};
+use control::{Around, Control, ControlLaw, StageRates};
 use dynamics::{ControlAffine, Reference};
 use nalgebra::{DVector, SVector};
 
@@ -105,20 +105,19 @@ where
     }
 }
 
-impl<C, S, R, const N: usize, const M: usize> ControlLaw<N, M> for TrueCost<'_, C, S, R, N, M>
+impl<C, S, R, const N: usize, const M: usize> Around<N, M> for TrueCost<'_, C, S, R, N, M>
 where
     C: ControlLaw<N, M>,
     S: ControlAffine<N, M>,
     R: Reference<N>,
 {
-    fn parameter_count(&self) -> usize {
-        self.inner.parameter_count()
+    type Inner = C;
+
+    fn inner(&self) -> &C {
+        &self.inner
     }
-    fn initial_parameters(&self) -> DVector<f64> {
-        self.inner.initial_parameters()
-    }
-    fn reference(&self, t: f64) -> SVector<f64, N> {
-        self.inner.reference(t)
+    fn inner_mut(&mut self) -> &mut C {
+        &mut self.inner
     }
     fn control(
         &mut self,
@@ -129,15 +128,6 @@ where
         let c = self.inner.control(t, x, w)?;
         self.last = Some((t, *x, c.u));
         Ok(c)
-    }
-    fn parameter_rate(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        out: &mut DVector<f64>,
-    ) -> control::Result<()> {
-        self.inner.parameter_rate(t, x, w, out)
     }
     fn rates(
         &mut self,
@@ -150,9 +140,6 @@ where
         self.last = Some((t, *x, r.control.u));
         Ok(r)
     }
-    fn evaluation_epoch(&self) -> Option<u64> {
-        self.inner.evaluation_epoch()
-    }
     fn before_step(
         &mut self,
         t: f64,
@@ -161,32 +148,5 @@ where
     ) -> control::Result<()> {
         self.accumulate(t);
         self.inner.before_step(t, x, w)
-    }
-    fn check_step(
-        &mut self,
-        t: f64,
-        x: &SVector<f64, N>,
-        w: &DVector<f64>,
-        dt: f64,
-        y_norm2: Option<f64>,
-    ) -> control::Result<()> {
-        self.inner.check_step(t, x, w, dt, y_norm2)
-    }
-    fn cost(&self) -> &RunningCost<N, M> {
-        self.inner.cost()
-    }
-    fn running_cost(
-        &self,
-        t: f64,
-        x: &SVector<f64, N>,
-        mu: &SVector<f64, M>,
-    ) -> std::result::Result<f64, critic::CostUndefined> {
-        self.inner.running_cost(t, x, mu)
-    }
-    fn learns(&self) -> bool {
-        self.inner.learns()
-    }
-    fn diagnostics(&mut self) -> Option<&mut dyn control::Diagnostics> {
-        self.inner.diagnostics()
     }
 }

@@ -117,3 +117,66 @@ fn settings_are_validated_with_their_key() {
         assert!(e.to_string().contains(key), "{e}");
     }
 }
+
+/// A first-order plant `xdot = -x + u` with three states and three inputs: not `[q; q̇]`.
+#[derive(Debug, Clone)]
+struct FirstOrder3;
+
+impl dynamics::ControlAffine<3, 3> for FirstOrder3 {
+    fn f(&self, x: &SVector<f64, 3>) -> SVector<f64, 3> {
+        -x
+    }
+    fn g(&self, _: &SVector<f64, 3>) -> nalgebra::SMatrix<f64, 3, 3> {
+        nalgebra::SMatrix::identity()
+    }
+}
+
+/// A loop without parameters on [`FirstOrder3`]: zero input, a quadratic cost.
+struct Zero3(control::RunningCost<3, 3>);
+
+impl ControlLaw<3, 3> for Zero3 {
+    fn reference(&self, _: f64) -> SVector<f64, 3> {
+        SVector::zeros()
+    }
+    fn control(
+        &mut self,
+        _: f64,
+        _: &SVector<f64, 3>,
+        _: &DVector<f64>,
+    ) -> control::Result<control::Control<3>> {
+        Ok(control::Control {
+            u: SVector::zeros(),
+            mu: SVector::zeros(),
+            nu: SVector::zeros(),
+        })
+    }
+    fn cost(&self) -> &control::RunningCost<3, 3> {
+        &self.0
+    }
+}
+
+/// The guard acts through `q̈`: a plant whose state is not `[q; q̇]` (N ≠ 2M) is refused, by
+/// the plant's name and its sizes, instead of being guarded by nothing.
+#[test]
+fn a_plant_that_is_not_second_order_is_refused_by_name() {
+    let cost = control::RunningCost::quadratic(
+        nalgebra::SMatrix::identity(),
+        nalgebra::SMatrix::identity(),
+    )
+    .expect("valid");
+    let e = FunnelGuarded::<_, FirstOrder3>::new(Zero3(cost), &GuardSettings::default())
+        .err()
+        .expect("N = 3 states, M = 3 inputs: refused");
+    let m = e.to_string();
+    for word in ["FirstOrder3", "[q; q̇]", "N = 3", "M = 3"] {
+        assert!(m.contains(word), "{word} not in: {m}");
+    }
+    assert!(matches!(
+        e,
+        control::Error::DimensionMismatch {
+            expected: 6,
+            got: 3,
+            ..
+        }
+    ));
+}
