@@ -545,6 +545,11 @@ pub fn simulate_loop<C: control::ControlLaw<4, 2>>(
     obj.insert("deviations".into(), json!(devs));
     obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
     obj.insert("wall_time_s".into(), json!(wall));
+    // A run that stopped before its horizon integrated its cost over a shorter time.
+    obj.insert(
+        "cost_comparable".into(),
+        json!(run.metrics.status.is_completed()),
+    );
     // SPEC §11: `identification` is null for a run without it (`extra` of an identified run
     // fills it in).
     obj.insert("identification".into(), Value::Null);
