@@ -92,17 +92,19 @@ pub struct FunnelGuarded<C, S> {
 }
 
 impl<C, S> FunnelGuarded<C, S> {
-    /// Wraps `inner`, whose model `S` must be a plant with the state `[q; q̇]` (`N = 2M`).
+    /// Wraps `inner`, whose model `S` must be a plant with the state `[q; q̇]` (`N = 2M`)
+    /// unless the guard's gain is 0 (a guard that never acts).
     ///
     /// # Errors
-    /// [`Error::DimensionMismatch`] naming the plant when `N != 2M`; as
+    /// [`Error::DimensionMismatch`] naming the plant when `N != 2M` and the gain is not 0; as
     /// [`GuardSettings::validate`].
     pub fn new<const N: usize, const M: usize>(inner: C, settings: &GuardSettings) -> Result<Self>
     where
         C: ControlLaw<N, M>,
         S: ControlAffine<N, M>,
     {
-        if N != 2 * M {
+        // A guard of gain 0 acts on nothing (a loop type that is guarded only where asked).
+        if N != 2 * M && settings.gain > 0.0 {
             return Err(Error::DimensionMismatch {
                 what: format!(
                     "the states of the funnel guard's plant `{}` (the guard acts on q̈ through the inputs: it needs the state [q; q̇] with one input per q, N = 2 M, and this plant has M = {M} inputs and N = {N} states)",

@@ -156,7 +156,8 @@ impl ControlLaw<3, 3> for Zero3 {
 }
 
 /// The guard acts through `q̈`: a plant whose state is not `[q; q̇]` (N ≠ 2M) is refused, by
-/// the plant's name and its sizes, instead of being guarded by nothing.
+/// the plant's name and its sizes, instead of being guarded by nothing (a guard of gain 0,
+/// which never acts, is accepted).
 #[test]
 fn a_plant_that_is_not_second_order_is_refused_by_name() {
     let cost = control::RunningCost::quadratic(
@@ -164,6 +165,14 @@ fn a_plant_that_is_not_second_order_is_refused_by_name() {
         nalgebra::SMatrix::identity(),
     )
     .expect("valid");
+    let off = GuardSettings {
+        gain: 0.0,
+        ..GuardSettings::default()
+    };
+    assert!(
+        FunnelGuarded::<_, FirstOrder3>::new(Zero3(cost.clone()), &off).is_ok(),
+        "a guard of gain 0 never acts: any plant"
+    );
     let e = FunnelGuarded::<_, FirstOrder3>::new(Zero3(cost), &GuardSettings::default())
         .err()
         .expect("N = 3 states, M = 3 inputs: refused");
