@@ -2,7 +2,7 @@
 
 use critic::{Basis, BufferDiagnostics, CostUndefined, Critic, EvaluationPoint, LawRule, Problem};
 use dynamics::{ControlAffine, Reference};
-use nalgebra::{DVector, SVector};
+use nalgebra::{DVector, SMatrix, SVector};
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -174,6 +174,18 @@ pub trait ControlLaw<const N: usize, const M: usize> {
     ) -> Result<StageRates<M>> {
         separate_rates(self, t, x, w, wdot)
     }
+    /// The rate `f(x) + g(x) u` of the controller's own model at `x` when the last
+    /// [`rates`](Self::rates) call evaluated the model's `f`, `g` at exactly this `x`, with the
+    /// model's [`dynamics::ModelKey`]: a simulator whose true plant has the same key may use
+    /// it as the plant's rate (the same bits as the plant's `xdot`). Provided: `None`.
+    fn model_rate(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> Option<(dynamics::ModelKey, SVector<f64, N>)> {
+        let _ = (x, u);
+        None
+    }
     /// A token of the state, other than `(t, x, w)`, that [`rates`](Self::rates) depends on
     /// (e.g. the experience buffer): it must change whenever that state changes. The simulator
     /// reuses the rates of a step's end point as the next step's first stage (same `t`, `x`,
@@ -315,6 +327,9 @@ where
     /// The reference part of the last point (RK4's middle stages share their time); dropped
     /// when the model changes.
     reference_memo: Option<ReferenceAt<N, M>>,
+    /// The model's `f(x)`, `g(x)` at the state `x` of the last shared rates (when computed
+    /// there exactly), for [`ControlLaw::model_rate`]; dropped with the model.
+    model_at_x: Option<ModelAtX<N, M>>,
     /// The policy-iteration rule's state ([`LawRule::PolicyIteration`]); `None` for the
     /// paper's law.
     iteration: Option<IterationState<N>>,
@@ -343,6 +358,10 @@ pub struct IterationReport {
     /// Relative Bellman residual (`residual_rms / cost_rms`) of the last evaluation.
     pub last_relative_residual: Option<f64>,
 }
+
+/// A state `x` with the model's `f(x)` and `g(x)`.
+type ModelAtX<const N: usize, const M: usize> =
+    (SVector<f64, N>, SVector<f64, N>, SMatrix<f64, N, M>);
 
 /// The policy-iteration rule's state.
 #[derive(Debug, Clone)]
@@ -559,6 +578,7 @@ where
             epoch: 0,
             status: None,
             reference_memo: None,
+            model_at_x: None,
             iteration,
         })
     }
@@ -826,6 +846,7 @@ where
     {
         let old = self.problem.plant().clone();
         self.reference_memo = None;
+        self.model_at_x = None;
         self.problem.set_plant(plant);
         self.epoch = self.epoch.wrapping_add(1);
         if let Err(e) = self.critic.refresh_slot_cache(&self.problem, w) {
@@ -982,6 +1003,7 @@ where
             }
         };
         let point = self.problem.point_from(&at, x);
+        self.model_at_x = point.model_at_x().map(|(f, g)| (*x, f, g));
         let ev = self.critic.wdot(&point, point.eta(), t, w, wdot)?;
         let nu = *point.nu();
         let u = ev.mu + nu;
@@ -1056,6 +1078,25 @@ where
         }
     }
 
+    /// From the last shared rates' `f(x)`, `g(x)`: `f + g u`, the expression of
+    /// [`dynamics::ControlAffine::xdot`] for a model with a key.
+    fn model_rate(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> Option<(dynamics::ModelKey, SVector<f64, N>)> {
+        let (xm, f, g) = self.model_at_x.as_ref()?;
+        let same = xm
+            .iter()
+            .zip(x.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            return None;
+        }
+        let key = self.problem.plant().model_key()?;
+        Some((key, f + g * u))
+    }
+
     /// Changes whenever the recorder stores or replaces a point (or an offer fails).
     fn evaluation_epoch(&self) -> Option<u64> {
         Some(self.epoch)
@@ -1063,8 +1104,11 @@ where
 
     /// The recorder's offer when due; with the policy-iteration rule, its round when due.
     fn before_step(&mut self, t: f64, x: &SVector<f64, N>, w: &DVector<f64>) -> Result<()> {
-        let eta = self.problem.eta(t, x);
-        self.offer_if_due(t, &eta, Some(w))?;
+        // `eta` (its `x_r(t)`) only at a recording instant.
+        if self.record_due(t) {
+            let eta = self.problem.eta(t, x);
+            self.offer_if_due(t, &eta, Some(w))?;
+        }
         self.iteration_round(t, x);
         Ok(())
     }
@@ -1130,14 +1174,16 @@ where
             }
         };
         if stale {
-            if let Ok(d) = self.buffer_diagnostics(w) {
+            // The counts alone (singular values and Gram eigenvalues): no singular vectors,
+            // null space or names, which the status does not show.
+            if let Ok(d) = self.critic.summary(&self.problem, w) {
                 self.status = Some((
                     t,
                     BufferStatus {
                         stored: d.stored,
                         rank_b: d.rank_b,
                         rank_bbt: d.rank_bbt,
-                        required_rank: d.required_rank,
+                        required_rank: self.critic.len(),
                         sigma_min: d.sigma_min,
                     },
                 ));

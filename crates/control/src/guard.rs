@@ -206,6 +206,14 @@ where
         Ok(r)
     }
 
+    fn model_rate(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> Option<(dynamics::ModelKey, SVector<f64, N>)> {
+        self.inner.model_rate(x, u)
+    }
+
     fn evaluation_epoch(&self) -> Option<u64> {
         self.inner.evaluation_epoch()
     }

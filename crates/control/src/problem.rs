@@ -206,8 +206,7 @@ where
         let e = x - x_r;
         let eta = stack::<N, D>(&e, &x_r);
         let x_eta = e + x_r;
-        let f_x = self.plant.f(&x_eta);
-        let g_x = self.plant.g(&x_eta);
+        let (f_x, g_x) = self.plant.f_and_g(&x_eta);
         let x_exact = x_eta
             .iter()
             .zip(x.iter())
@@ -318,6 +317,13 @@ where
     #[must_use]
     pub fn nu(&self) -> &SVector<f64, M> {
         &self.nu
+    }
+
+    /// `f(x)`, `g(x)` of the model at the point's `x`, when they were evaluated there exactly
+    /// (`x' = e + x_r` is `x` to the bit).
+    #[must_use]
+    pub(crate) fn model_at_x(&self) -> Option<(SVector<f64, N>, SMatrix<f64, N, M>)> {
+        self.x_exact.then_some((self.f_x, self.g_x))
     }
 
     /// The plant rate `f(x) + g(x) u` at the point's `x`: from the shared `f`, `g` when

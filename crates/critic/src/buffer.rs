@@ -1014,8 +1014,10 @@ impl<const D: usize> ExperienceBuffer<D> {
         )
     }
 
-    /// Stored count, rank of `B`, `σ_min`, `σ_max` only (singular values, no vectors, no
-    /// names): for per-sample traces.
+    /// Stored count, ranks of `B` and `BᵀB`, `σ_min`, `σ_max` only (singular values and Gram
+    /// eigenvalues, no vectors, no names): for per-sample traces. The ranks are those of
+    /// [`ExperienceBuffer::diagnostics`] (the same tolerances; the singular values from a
+    /// decomposition without vectors, equal to round-off).
     ///
     /// # Errors
     /// As [`ExperienceBuffer::diagnostics`].

@@ -92,9 +92,12 @@ fn gemv_acc_group<S: pulp::Simd, const G: usize>(
 ) {
     let acc = &mut acc[..G];
     let mut r: [S::f64s; G] = core::array::from_fn(|g| acc[g]);
-    for (j, &xj) in x.iter().enumerate() {
+    // Column j's registers are `a[j cv + g0 ..][..G]`: one bounds check per product, not
+    // one per column.
+    let a = &a[g0..];
+    for (colv, &xj) in a.chunks(cv).zip(x) {
         let xs = simd.splat_f64s(xj);
-        let col = &a[j * cv + g0..j * cv + g0 + G];
+        let col = &colv[..G];
         for g in 0..G {
             r[g] = simd.mul_add_e_f64s(col[g], xs, r[g]);
         }
@@ -159,21 +162,23 @@ fn gemv_tr_group<S: pulp::Simd, const G: usize>(
     z: &mut [S::f64s],
 ) {
     let zero = simd.splat_f64s(0.0);
-    let row = |i: usize| &at[i * rv + g0..i * rv + g0 + G];
+    // Row i's registers are `at[i rv + g0 ..][..G]`; two rows at a time.
+    let at = &at[..w.len() * rv];
     // Two chains (even and odd rows), so that consecutive rows' multiply–adds overlap.
     let mut even = [zero; G];
     let mut odd = [zero; G];
     let mut pairs = w.chunks_exact(2);
-    for (p, wp) in (&mut pairs).enumerate() {
+    for (wp, rows) in (&mut pairs).zip(at.chunks_exact(2 * rv)) {
         let (we, wo) = (simd.splat_f64s(wp[0]), simd.splat_f64s(wp[1]));
-        let (ae, ao) = (row(2 * p), row(2 * p + 1));
+        let (ae, ao) = (&rows[g0..g0 + G], &rows[rv + g0..rv + g0 + G]);
         for g in 0..G {
             even[g] = simd.mul_add_e_f64s(ae[g], we, even[g]);
             odd[g] = simd.mul_add_e_f64s(ao[g], wo, odd[g]);
         }
     }
     if let [wl] = pairs.remainder() {
-        let (a, ws) = (row(w.len() - 1), simd.splat_f64s(*wl));
+        let last = (w.len() - 1) * rv + g0;
+        let (a, ws) = (&at[last..last + G], simd.splat_f64s(*wl));
         for g in 0..G {
             even[g] = simd.mul_add_e_f64s(a[g], ws, even[g]);
         }

@@ -100,7 +100,7 @@ use serde::{Deserialize, Serialize};
 use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay, Slot};
 use crate::error::{Error, Result};
 use crate::kernels::{self, Simd};
-use crate::{Basis, BufferDiagnostics, Problem};
+use crate::{Basis, BufferDiagnostics, BufferSummary, Problem};
 
 /// Real-axis stability bound of classical RK4: `|R(−x)| = 1` at `x = 2.785293563405282`,
 /// `R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`.
@@ -1717,6 +1717,26 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 self.current_rows(problem, w)?;
                 let k = self.buffer.stored();
                 self.buffer.diagnostics(&self.basis, Some(&self.ws.rows[k]))
+            }
+        }
+    }
+
+    /// [`Critic::diagnostics`]' counts alone ([`ExperienceBuffer::summary`]: stored, ranks,
+    /// extreme singular values; no vectors, no null space, no names), in the critic's reading.
+    ///
+    /// # Errors
+    /// As [`Critic::diagnostics`].
+    pub fn summary<P: Problem<D, M>>(
+        &mut self,
+        problem: &P,
+        w: &DVector<f64>,
+    ) -> Result<BufferSummary> {
+        match self.buffer.replay() {
+            Replay::Frozen => self.buffer.summary(None),
+            Replay::Reevaluated => {
+                self.current_rows(problem, w)?;
+                let k = self.buffer.stored();
+                self.buffer.summary(Some(&self.ws.rows[k]))
             }
         }
     }

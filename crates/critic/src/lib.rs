@@ -22,8 +22,8 @@ pub mod law;
 pub mod projection;
 pub use basis::PolynomialBasis;
 pub use buffer::{
-    regressor_diagnostics, BufferDiagnostics, BufferSettings, ExperienceBuffer, NullDirection,
-    OfferOutcome, RecorderKind, Replay, RowSource, SkipReason, Slot, SwapSearch,
+    regressor_diagnostics, BufferDiagnostics, BufferSettings, BufferSummary, ExperienceBuffer,
+    NullDirection, OfferOutcome, RecorderKind, Replay, RowSource, SkipReason, Slot, SwapSearch,
     ValidBufferSettings,
 };
 pub use care::{care, solve_care, solve_care_with, CareMethod, CareOptions, CareSolution};

@@ -126,4 +126,6 @@ pub use planar_arm::{
 };
 pub use reference::{rk4_reference, LinearReference, PaperReference, RK4_MAX_STEPS};
 pub use sines::{Sine, SumOfSines};
-pub use system::{left_inverse, linearise, ControlAffine, Reference, LEFT_INVERSE_RCOND_TOL};
+pub use system::{
+    left_inverse, linearise, ControlAffine, ModelKey, Reference, LEFT_INVERSE_RCOND_TOL,
+};

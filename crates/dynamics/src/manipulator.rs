@@ -4,7 +4,7 @@ use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::system::ControlAffine;
+use crate::system::{ControlAffine, ModelKey};
 
 /// Physical parameters of the 2-DoF manipulator (SPEC §3).
 ///
@@ -236,14 +236,48 @@ fn split(x: &SVector<f64, 4>) -> (Vector2<f64>, Vector2<f64>) {
     (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]))
 }
 
+impl Manipulator {
+    /// `f(x)` and `M(q)⁻¹` from one evaluation of `sin q2`, `cos q2` and one inverse: the
+    /// expressions of [`Manipulator::coriolis`], [`Manipulator::mass_matrix_inverse`] and
+    /// [`Manipulator::static_friction`], so the same bits as `f` and `g` separately.
+    #[inline]
+    fn drift_and_inverse(&self, x: &SVector<f64, 4>) -> (SVector<f64, 4>, Matrix2<f64>) {
+        let (q, qd) = split(x);
+        let m_inv = self.mass_matrix_inverse(q[1]);
+        let rhs =
+            -(self.coriolis(&q, &qd) + self.viscous_friction()) * qd - self.static_friction(&qd);
+        let qdd = m_inv * rhs;
+        (SVector::<f64, 4>::new(qd[0], qd[1], qdd[0], qdd[1]), m_inv)
+    }
+}
+
 impl ControlAffine<4, 2> for Manipulator {
     /// `f(x) = [q̇; M⁻¹(−(C + F_d) q̇ − F_s(q̇))]` (\[R3\]: `F_s` inside `M⁻¹`); `f(0) = 0`.
     fn f(&self, x: &SVector<f64, 4>) -> SVector<f64, 4> {
-        let (q, qd) = split(x);
-        let rhs =
-            -(self.coriolis(&q, &qd) + self.viscous_friction()) * qd - self.static_friction(&qd);
-        let qdd = self.mass_matrix_inverse(q[1]) * rhs;
-        SVector::<f64, 4>::new(qd[0], qd[1], qdd[0], qdd[1])
+        self.drift_and_inverse(x).0
+    }
+
+    /// `f` and `g` with `M(q)⁻¹` (and its `cos q2`) computed once: bit-identical to the two.
+    fn f_and_g(&self, x: &SVector<f64, 4>) -> (SVector<f64, 4>, SMatrix<f64, 4, 2>) {
+        let (f, m_inv) = self.drift_and_inverse(x);
+        let mut g = SMatrix::<f64, 4, 2>::zeros();
+        g.fixed_view_mut::<2, 2>(2, 0).copy_from(&m_inv);
+        (f, g)
+    }
+
+    /// The kind `manipulator` with `p1, p2, p3, fd1, fd2, fs1, fs2`.
+    fn model_key(&self) -> Option<ModelKey> {
+        let p = &self.params;
+        ModelKey::new(
+            "manipulator",
+            &[p.p1, p.p2, p.p3, p.fd1, p.fd2, p.fs1, p.fs2],
+        )
+    }
+
+    /// `f(x) + g(x) u` from [`ControlAffine::f_and_g`]: bit-identical to the provided version.
+    fn xdot(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
+        let (f, g) = self.f_and_g(x);
+        f + g * u
     }
 
     /// `g(x) = [0₂ₓ₂; M(q)⁻¹]`.

@@ -24,6 +24,19 @@ pub trait ControlAffine<const N: usize, const M: usize> {
     fn f(&self, x: &SVector<f64, N>) -> SVector<f64, N>;
     /// Input matrix `g(x)` (N × M).
     fn g(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, M>;
+    /// `f(x)` and `g(x)` together: override when they share work (the same values as the two
+    /// methods, to round-off; the provided version calls them).
+    fn f_and_g(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, M>) {
+        (self.f(x), self.g(x))
+    }
+    /// A key naming these dynamics exactly ([`ModelKey`]): two systems with equal keys have the
+    /// same `f`, `g` and `xdot` to the bit, so a caller holding one's `f(x)`, `g(x)` may use
+    /// them for the other at the same `x`. An implementor returning `Some` must keep `xdot`
+    /// equal to `f(x) + g(x) u` computed from [`ControlAffine::f_and_g`] (nalgebra's
+    /// expression). `None` (the default): never shared.
+    fn model_key(&self) -> Option<ModelKey> {
+        None
+    }
     /// `f(x) + g(x) u`.
     fn xdot(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
         self.f(x) + self.g(x) * u
@@ -34,6 +47,38 @@ pub trait ControlAffine<const N: usize, const M: usize> {
     /// See [`left_inverse`].
     fn g_plus(&self, x: &SVector<f64, N>) -> Result<SMatrix<f64, M, N>> {
         left_inverse(&self.g(x), x)
+    }
+}
+
+/// The identity of a system's dynamics: its kind and the bits of up to
+/// [`ModelKey::MAX_PARAMETERS`] parameters ([`ControlAffine::model_key`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ModelKey {
+    kind: &'static str,
+    len: usize,
+    bits: [u64; ModelKey::MAX_PARAMETERS],
+}
+
+impl ModelKey {
+    /// Most parameters a key holds.
+    pub const MAX_PARAMETERS: usize = 8;
+
+    /// The key of a system of `kind` with `parameters` (compared by their bits); `None` for
+    /// more than [`ModelKey::MAX_PARAMETERS`].
+    #[must_use]
+    pub fn new(kind: &'static str, parameters: &[f64]) -> Option<Self> {
+        if parameters.len() > Self::MAX_PARAMETERS {
+            return None;
+        }
+        let mut bits = [0; Self::MAX_PARAMETERS];
+        for (b, p) in bits.iter_mut().zip(parameters) {
+            *b = p.to_bits();
+        }
+        Some(Self {
+            kind,
+            len: parameters.len(),
+            bits,
+        })
     }
 }
 

@@ -201,6 +201,8 @@ where
         cl,
         sensor: Sensor::new(settings.measurement_noise.as_ref()),
         limit: input_limit,
+        // The straightforward path: the true plant's own `xdot` at every stage.
+        plant_key: None,
     };
 
     // The initial point: a learning loop whose cost is undefined here cannot start.

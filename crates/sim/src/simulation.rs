@@ -225,6 +225,32 @@ pub(crate) struct Loop<'a, P, C, const N: usize> {
     pub(crate) sensor: Sensor<N>,
     /// The actuator limits, one per input ([`SimSettings::input_limit`], checked).
     pub(crate) limit: Option<&'a [f64]>,
+    /// The true plant's [`ControlAffine::model_key`]: when the controller's model has the same
+    /// key, its `f`, `g` at the stage's state are the plant's ([`ControlLaw::model_rate`]).
+    pub(crate) plant_key: Option<dynamics::ModelKey>,
+}
+
+impl<P, C, const N: usize> Loop<'_, P, C, N> {
+    /// The true plant's rate at `(x, u)`: the controller model's, when it has the plant's key
+    /// and evaluated `f`, `g` at `x` in the last rates (the same bits), else the plant's `xdot`.
+    pub(crate) fn plant_rate<const M: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> SVector<f64, N>
+    where
+        P: ControlAffine<N, M>,
+        C: ControlLaw<N, M>,
+    {
+        if let Some(key) = &self.plant_key {
+            if let Some((k, xdot)) = self.cl.model_rate(x, u) {
+                if k == *key {
+                    return xdot;
+                }
+            }
+        }
+        self.plant.xdot(x, u)
+    }
 }
 
 /// `u` clipped to the actuator limits `limit` (`[−limit_i, limit_i]`), and whether an entry
@@ -268,7 +294,7 @@ impl<P, C, const N: usize> Loop<'_, P, C, N> {
             .cl
             .rates(t, &self.sensor.seen(x), w, wdot)
             .map_err(|e| classify(e, t))?;
-        let xdot = self.plant.xdot(x, &applied(&r.control.u, self.limit).0);
+        let xdot = self.plant_rate(x, &applied(&r.control.u, self.limit).0);
         Ok((r, xdot))
     }
 }
@@ -310,7 +336,7 @@ where
     let xs = lp.sensor.seen(x);
     let (ctrl, theta, stage) = match lp.cl.rates(t, &xs, w, wdot) {
         Ok(r) => {
-            let xdot = lp.plant.xdot(x, &applied(&r.control.u, lp.limit).0);
+            let xdot = lp.plant_rate(x, &applied(&r.control.u, lp.limit).0);
             (
                 r.control,
                 r.theta,
@@ -524,6 +550,7 @@ where
                 cl,
                 sensor: Sensor::new(settings.measurement_noise.as_ref()),
                 limit: input_limit,
+                plant_key: plant.model_key(),
             },
             n_steps,
             dt: settings.dt,

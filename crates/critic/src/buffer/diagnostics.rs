@@ -145,6 +145,9 @@ pub struct BufferSummary {
     pub sigma_min: f64,
     /// `σ_1(B)`.
     pub sigma_max: f64,
+    /// Numerical rank of `BᵀB` (its eigenvalues, with [`BufferDiagnostics::rank_bbt`]'s
+    /// tolerance).
+    pub rank_bbt: usize,
 }
 
 fn to_faer(rows: &DMatrix<f64>) -> Mat<f64> {
@@ -175,7 +178,23 @@ pub(crate) fn summarise(rows: &DMatrix<f64>, configured: Option<f64>) -> Result<
         rank_b: s.iter().filter(|&&v| v > tol).count(),
         sigma_min: if m >= n { s[n - 1] } else { 0.0 },
         sigma_max,
+        rank_bbt: gram_rank(rows, tol)?.0,
     })
+}
+
+/// Numerical rank of `BᵀB` and its tolerance (eigenvalues above
+/// `max(tol_b², max(rows, N) ε λ_max)`), `tol_b` the rank tolerance of `B`.
+fn gram_rank(rows: &DMatrix<f64>, tol_b: f64) -> Result<(usize, f64)> {
+    let (m, n) = rows.shape();
+    let g = rows.transpose() * rows;
+    let lam = to_faer(&g)
+        .self_adjoint_eigenvalues(faer::Side::Lower)
+        .map_err(|e| Error::Decomposition {
+            what: format!("eigenvalues of BᵀB: {e:?}"),
+        })?;
+    let lam_max = lam.last().copied().unwrap_or(0.0).max(0.0);
+    let tol_g = (tol_b * tol_b).max((m.max(n) as f64) * f64::EPSILON * lam_max);
+    Ok((lam.iter().filter(|&&x| x > tol_g).count(), tol_g))
 }
 
 pub(crate) fn diagnose(
@@ -201,16 +220,7 @@ pub(crate) fn diagnose(
     let sigma_min = if m >= n { s[n - 1] } else { 0.0 };
     let condition = (sigma_min > 0.0).then(|| sigma_max / sigma_min);
 
-    // Gram matrix eigenvalues.
-    let g = rows.transpose() * rows;
-    let lam = to_faer(&g)
-        .self_adjoint_eigenvalues(faer::Side::Lower)
-        .map_err(|e| Error::Decomposition {
-            what: format!("eigenvalues of BᵀB: {e:?}"),
-        })?;
-    let lam_max = lam.last().copied().unwrap_or(0.0).max(0.0);
-    let tol_g = (tol_b * tol_b).max((m.max(n) as f64) * f64::EPSILON * lam_max);
-    let rank_bbt = lam.iter().filter(|&&x| x > tol_g).count();
+    let (rank_bbt, tol_g) = gram_rank(rows, tol_b)?;
 
     let null_space: Vec<NullDirection> = (rank_b..n)
         .map(|j| {

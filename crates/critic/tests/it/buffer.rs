@@ -626,3 +626,46 @@ fn diagnostics_of_empty_and_small_buffers_serialise_without_nan() {
     let summary = one.summary(None).expect("summary");
     assert_eq!((summary.stored, summary.rank_b), (1, 1));
 }
+
+/// The trace's summary (singular values without vectors, the Gram eigenvalues) reports the
+/// ranks of the full diagnostics exactly and its extreme singular values to round-off, on
+/// buffers filling from empty, full-rank and rank-deficient (rank 3 of 6, rows spread over
+/// six orders of magnitude) ones.
+#[test]
+fn summary_agrees_with_the_full_diagnostics() {
+    let n = 6;
+    let names: Vec<String> = (0..n).map(|i| format!("f{i}")).collect();
+    let mut seq = Seq(7);
+    let base: Vec<DVector<f64>> = (0..3).map(|_| seq.vector(n)).collect();
+    for deficient in [false, true] {
+        let s = settings(10, RecorderKind::Schedule { period: 0.1 });
+        let mut buf = ExperienceBuffer::<2>::new(&s, n).expect("valid");
+        let mut seen_ranks = Vec::new();
+        for k in 0..10 {
+            let y = if deficient {
+                let scale = 10f64.powi(k % 7 - 3);
+                (&base[0] * seq.uniform() + &base[1] * seq.uniform() + &base[2] * seq.uniform())
+                    * scale
+            } else {
+                seq.vector(n)
+            };
+            buf.offer(0.1 * f64::from(k), &ETA, &y, 0.0, None)
+                .expect("finite");
+            let d = buf.diagnostics_named(&names, None).expect("diagnostics");
+            let sm = buf.summary(None).expect("summary");
+            assert_eq!(
+                (sm.stored, sm.rank_b, sm.rank_bbt),
+                (d.stored, d.rank_b, d.rank_bbt),
+                "k = {k}, deficient = {deficient}"
+            );
+            let tol = 1e-12 * d.sigma_max;
+            assert!((sm.sigma_max - d.sigma_max).abs() <= tol, "k = {k}");
+            assert!((sm.sigma_min - d.sigma_min).abs() <= tol, "k = {k}");
+            seen_ranks.push(sm.rank_b);
+        }
+        // The cases covered: rank growing with the rows, then full (6) or capped at 3.
+        let top = if deficient { 3 } else { n };
+        assert_eq!(seen_ranks[..3], [1, 2, 3]);
+        assert_eq!(*seen_ranks.last().expect("ten"), top);
+    }
+}

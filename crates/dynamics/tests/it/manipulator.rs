@@ -209,6 +209,29 @@ proptest! {
             "xdot {xdot}, expected {expected}");
     }
 
+    /// The fused `f_and_g` and `xdot` (one `M(q)⁻¹`, one `sin`/`cos` of `q2`) are the separate
+    /// `f`, `g` and the provided `f(x) + g(x) u` to the bit; `g` is `[0; M⁻¹]` from the mass
+    /// matrix and `f` solves `M q̈ = −(C + F_d) q̇ − F_s` (independent of the fused code).
+    #[test]
+    fn fused_f_and_g_equal_the_separate_ones(q in vec2(10.0), qd in vec2(5.0), u in vec2(20.0)) {
+        let sys = Manipulator::paper();
+        let x = state(q, qd);
+        let (f, g) = sys.f_and_g(&x);
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(p, r)| p.to_bits() == r.to_bits());
+        prop_assert!(same(f.as_slice(), sys.f(&x).as_slice()));
+        prop_assert!(same(g.as_slice(), sys.g(&x).as_slice()));
+        let separate = sys.f(&x) + sys.g(&x) * u;
+        prop_assert!(same(sys.xdot(&x, &u).as_slice(), separate.as_slice()));
+        let m = sys.mass_matrix(q[1]);
+        let m_g = m * g.fixed_view::<2, 2>(2, 0);
+        prop_assert!((m_g - Matrix2::identity()).amax() < 1e-13);
+        prop_assert!(g.fixed_view::<2, 2>(0, 0).iter().all(|v| v.to_bits() == 0));
+        let rhs = -(sys.coriolis(&q, &qd) + sys.viscous_friction()) * qd - sys.static_friction(&qd);
+        let qdd = Vector2::new(f[2], f[3]);
+        prop_assert!((m * qdd - rhs).amax() < 1e-12 * (1.0 + rhs.amax()));
+        prop_assert!(same(&[f[0], f[1]], qd.as_slice()));
+    }
+
     /// The generic linearisation of the plant at an arbitrary state agrees with a second
     /// step size (a consistency check of the difference scheme away from rest).
     #[test]

@@ -24,6 +24,12 @@ impl<P: ControlAffine<N, M>, const N: usize, const M: usize> ControlAffine<N, M>
     fn g(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, M> {
         self.0.g(x)
     }
+    fn f_and_g(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, M>) {
+        self.0.f_and_g(x)
+    }
+    fn model_key(&self) -> Option<dynamics::ModelKey> {
+        self.0.model_key()
+    }
     fn xdot(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
         self.0.xdot(x, u)
     }

@@ -214,6 +214,12 @@ impl<const N: usize, const M: usize> ControlAffine<N, M> for DynPlant<N, M> {
     fn g(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, M> {
         self.inner.g(x)
     }
+    fn f_and_g(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, M>) {
+        self.inner.f_and_g(x)
+    }
+    fn model_key(&self) -> Option<dynamics::ModelKey> {
+        self.inner.model_key()
+    }
     fn xdot(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
         self.inner.xdot(x, u)
     }

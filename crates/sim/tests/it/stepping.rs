@@ -183,3 +183,42 @@ fn the_core_rejects_what_simulate_rejects() {
         .expect("one limit");
     assert!(matches!(err, sim::Error::DimensionMismatch { .. }), "{err}");
 }
+
+/// The controller's model rate, which the core uses as the true plant's when the keys agree:
+/// after the rates at `x` it is the plant's `xdot` at `x` to the bit with the plant's key, at
+/// any other state there is none, and a plant with other parameters has another key (so a
+/// mismatched model is never used for it). The runs above check that the shared rates leave
+/// whole runs equal to the reference's, which always calls the plant.
+#[test]
+fn the_model_rate_is_the_plants_xdot_at_the_last_state() {
+    let plant = dynamics::Manipulator::paper();
+    let mut cl = ManipulatorController::paper(&ControllerSettings::pp()).expect("settings");
+    // Near the reference (inside the funnel, so the cost is defined).
+    let t = 0.3;
+    let x = cl.reference(t) + SVector::<f64, 4>::new(1e-3, -2e-3, 3e-3, -1e-3);
+    let w = cl.initial_parameters();
+    let mut wdot = DVector::zeros(w.len());
+    let r = cl.rates(t, &x, &w, &mut wdot).expect("rates");
+    let u = r.control.u;
+    let (key, xdot) = cl.model_rate(&x, &u).expect("f, g at x");
+    assert_eq!(Some(key), dynamics::ControlAffine::model_key(&plant));
+    let want = dynamics::ControlAffine::xdot(&plant, &x, &u);
+    assert!(xdot
+        .iter()
+        .zip(want.iter())
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    let mut other = x;
+    other[2] += 1e-12;
+    assert!(cl.model_rate(&other, &u).is_none());
+    let heavier = dynamics::ManipulatorParams {
+        p1: 3.5,
+        ..dynamics::ManipulatorParams::default()
+    }
+    .validate()
+    .expect("valid");
+    assert_ne!(
+        dynamics::ControlAffine::model_key(&heavier),
+        Some(key),
+        "another plant, another key"
+    );
+}
