@@ -105,6 +105,15 @@ pub trait Around<const N: usize, const M: usize> {
     ) -> Result<StageRates<M>> {
         self.inner_mut().rates(t, x, w, wdot)
     }
+    /// As [`ControlLaw::model_rate`]; provided: the inner loop's (a wrapper that changes the
+    /// input passes the applied input on, so the model's `f + g u` stays the plant's rate).
+    fn model_rate(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> Option<(dynamics::ModelKey, SVector<f64, N>)> {
+        self.inner().model_rate(x, u)
+    }
     /// As [`ControlLaw::evaluation_epoch`]; provided: the inner loop's.
     fn evaluation_epoch(&self) -> Option<u64> {
         self.inner().evaluation_epoch()
@@ -186,6 +195,13 @@ impl<T: Around<N, M>, const N: usize, const M: usize> ControlLaw<N, M> for T {
         wdot: &mut DVector<f64>,
     ) -> Result<StageRates<M>> {
         Around::rates(self, t, x, w, wdot)
+    }
+    fn model_rate(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> Option<(dynamics::ModelKey, SVector<f64, N>)> {
+        Around::model_rate(self, x, u)
     }
     fn evaluation_epoch(&self) -> Option<u64> {
         Around::evaluation_epoch(self)
