@@ -557,8 +557,8 @@ mod tests {
         let moved = SVector::<f64, 3>::new(1.02, 0.5, 1e-9);
         assert!((settle_change(&moved, &old) - 0.02).abs() < 1e-12);
         assert!((settle_change(&moved, &old) - max_rel_error(&moved, &old)).abs() < 1e-12);
-        // An all-zero vector: absolute change.
+        // An all-zero vector: the absolute change, the largest entry's (the mass 1.0).
         let zero = SVector::<f64, 3>::zeros();
-        assert!((settle_change(&new, &zero) - 0.5).abs() < 1e-15);
+        assert!((settle_change(&new, &zero) - 1.0).abs() < 1e-15);
     }
 }
