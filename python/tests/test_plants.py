@@ -262,8 +262,9 @@ def test_a_monte_carlo_of_a_plant_scenario_draws_its_parameters_by_name(xtask, t
     planned = prescribed.plan("pendulum", monte_carlo=3, seed=5, set={"run.horizon": 0.5})
     again = [prescribed.row(p, prescribed.run(p["scenario"])) for p in planned]
     assert [{k: v for k, v in r.items() if k != "wall_time_s"} for r in again] == expected
-    grid = prescribed.sweep("linear", vary={"controller.law.k_c": [1, 2]}, set={"run.horizon": 0.3})
-    assert [r["controller.law.k_c"] for r in grid] == [1, 2]
+    # linear.toml learns by policy iteration (k_c = k_e = 0 are required): vary its leakage.
+    grid = prescribed.sweep("linear", vary={"controller.law.leakage": [10, 20]}, set={"run.horizon": 0.3})
+    assert [r["controller.law.leakage"] for r in grid] == [10, 20]
 
 
 def test_any_plant_runs_any_plant_scenario_of_its_size():
