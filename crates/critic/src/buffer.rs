@@ -56,6 +56,13 @@
 //!   trial costs `O(N²)` (forming `z`) instead of `O(N³)`. Like LAPACK's `dstebz`, bisection on
 //!   an inertia count is backward stable: the eigenvalue is exact for a matrix within
 //!   `O(eps ‖H‖)`, the same accuracy as the `Gram` route.
+//!   For the `σ_N` criterion (`SvMax`) the route first tries a Rayleigh bound: with `v` the
+//!   last eigendecomposition's eigenvector of the smallest eigenvalue of `H`, every trial has
+//!   `λ_min(G') ≤ (‖B v‖² + (cᵀv)²)/vᵀv`; when the square root of that is at most half the
+//!   acceptance floor, no trial can be accepted and the offer is kept without any eigenvalue
+//!   (`O(P N)`; [`SwapSearchReport::bounded`]). Where `σ_N(B)` is structurally zero (the
+//!   paper's buffers, rank 17 of 23: see below) `v` stays a null direction and every offer is
+//!   decided so. The `Gram` and `Plain` routes never take the bound.
 //!
 //! **Precision (\[R6\]).** Eigenvalues of a Gram matrix carry an absolute error
 //! `~ max(P, N) eps λ_max = max(P, N) eps σ_max²`, so a singular value obtained as `sqrt(λ)` is
@@ -451,6 +458,11 @@ pub struct SwapSearchReport {
     pub floor: f64,
     /// Whether the swap was made.
     pub accepted: bool,
+    /// Whether a Rayleigh bound decided that no trial can pass (the `RankOne` route's `σ_N`
+    /// criterion, see the module docs): then `current` and `best` are upper bounds of the
+    /// two values, `best_slot` is 0, and no eigenvalue was computed.
+    #[serde(default)]
+    pub bounded: bool,
 }
 
 /// One stored point.

@@ -39,7 +39,15 @@ pub(crate) struct SearchWorkspace {
     race: Vec<usize>,
     /// Run-time SIMD selection of the lockstep bisection.
     arch: pulp::Arch,
+    /// `RankOne` route, `σ_N` criterion: the eigenvector of the smallest eigenvalue of `H` at
+    /// the last search that computed the eigendecomposition (the probe of
+    /// [`SearchWorkspace::bounded`]); `None` before the first one.
+    probe: Option<Vec<f64>>,
 }
+
+/// The `σ_N` search skips the eigendecomposition when the Rayleigh bound on every trial is at
+/// most this fraction of the acceptance floor ([`SearchWorkspace::bounded`]).
+pub(crate) const BOUND_FRACTION: f64 = 0.5;
 
 /// Bisection steps every `RankOne` trial gets before the trials that cannot win are dropped.
 const TRIAL_ROUND: usize = 12;
@@ -53,6 +61,7 @@ impl Clone for SearchWorkspace {
         let mut w = Self::new(self.n, self.p);
         w.bt.copy_from(&self.bt);
         w.rows = self.rows;
+        w.probe.clone_from(&self.probe);
         w
     }
 }
@@ -113,6 +122,7 @@ impl SearchWorkspace {
             z2g: vec![0.0; n * TRIAL_LANES],
             race: Vec::with_capacity(p),
             arch: pulp::Arch::new(),
+            probe: None,
         }
     }
 
@@ -217,10 +227,87 @@ impl SearchWorkspace {
             best_slot,
             floor,
             accepted: false,
+            bounded: false,
         })
     }
 
+    /// The `RankOne` route: [`SearchWorkspace::bounded`] first for the `σ_N` criterion, the
+    /// eigendecomposition and the trials when the bound does not decide.
     fn search_rank_one(&mut self, c: &DVector<f64>, k: usize) -> Result<SwapSearchReport> {
+        if k == self.n {
+            if let Some(report) = self.bounded(c) {
+                return Ok(report);
+            }
+        }
+        self.search_rank_one_full(c, k)
+    }
+
+    /// Decides "no swap" without an eigenvalue when a Rayleigh quotient proves it: for any
+    /// vector `v` and every trial `G' = H − y_l y_lᵀ` (`H = G + c cᵀ`),
+    /// `λ_min(G') ≤ vᵀG'v / vᵀv ≤ ρ = (‖B v‖² + (cᵀv)²) / vᵀv`, so no trial's `σ_N` exceeds
+    /// `sqrt(ρ)`. When `sqrt(ρ) ≤ BOUND_FRACTION · floor` no trial can pass the acceptance test
+    /// (`best > current + floor + …`, `current ≥ 0`): the offer is kept, and the report's
+    /// `current` and `best` are the upper bounds `‖B v‖ / ‖v‖` and `sqrt(ρ)` (`bounded`).
+    /// `v` is the last eigendecomposition's eigenvector of the smallest eigenvalue of `H`: where
+    /// `σ_N(B)` is structurally zero (rows confined to a subspace, as on the paper's reference
+    /// manifold) it stays a null direction from offer to offer, and `ρ` is round-off.
+    ///
+    /// The decision is the exact-arithmetic one. The eigenvalue route's computed trial values
+    /// carry an absolute error of a few `eps ‖H‖` in `σ²`; `floor² = max(P, N) eps ‖B‖_F²`
+    /// and the factor 2 of `BOUND_FRACTION` leave that route no room to accept a swap here
+    /// unless its error were about `18 eps ‖B‖_F²` or more. `O(P N)`, against the
+    /// eigendecomposition's `O(N³)` and the trials' `O(P N²)`.
+    fn bounded(&self, c: &DVector<f64>) -> Option<SwapSearchReport> {
+        let v = self.probe.as_ref()?;
+        let (n, rows) = (self.n, self.rows);
+        let mut bv2 = 0.0;
+        for l in 0..rows {
+            let col = self.bt.column(l);
+            let mut dot = 0.0;
+            for i in 0..n {
+                dot += col[i] * v[i];
+            }
+            bv2 += dot * dot;
+        }
+        let mut cv = 0.0;
+        let mut vv = 0.0;
+        for i in 0..n {
+            cv += c[i] * v[i];
+            vv += v[i] * v[i];
+        }
+        let floor = self.floor();
+        let rho = (bv2 + cv * cv) / vv;
+        let best = rho.sqrt();
+        // A NaN (no finite bound) compares false: the full search decides.
+        (best <= BOUND_FRACTION * floor).then(|| SwapSearchReport {
+            current: (bv2 / vv).sqrt(),
+            best,
+            best_slot: 0,
+            floor,
+            accepted: false,
+            bounded: true,
+        })
+    }
+
+    /// The Gram-route noise floor `sqrt(max(P, N) eps ‖B‖_F²)` from the rows, `‖B‖_F²`
+    /// summed as the trace of [`SearchWorkspace::form_gram`]'s `G` (feature by feature, rows
+    /// in order): the same value.
+    fn floor(&self) -> f64 {
+        let mut trace = 0.0;
+        for i in 0..self.n {
+            let mut gii = 0.0;
+            for l in 0..self.rows {
+                let y = self.bt[(i, l)];
+                gii += y * y;
+            }
+            trace += gii;
+        }
+        ((self.rows.max(self.n) as f64) * f64::EPSILON * trace.max(0.0)).sqrt()
+    }
+
+    /// The `RankOne` route without the bound: one eigendecomposition of `H`, then every
+    /// trial (the reference of [`SearchWorkspace::bounded`]'s tests).
+    fn search_rank_one_full(&mut self, c: &DVector<f64>, k: usize) -> Result<SwapSearchReport> {
         let n = self.n;
         let floor = self.form_gram();
         // H = G + c cᵀ = Q Λ Qᵀ, once.
@@ -231,6 +318,10 @@ impl SearchWorkspace {
             }
         }
         self.eig(true)?;
+        let probe = self.probe.get_or_insert_with(|| vec![0.0; n]);
+        for (i, p) in probe.iter_mut().enumerate() {
+            *p = self.u[(i, 0)];
+        }
         let idx = n - k;
         // Current: G = H − c cᵀ.
         for i in 0..n {
@@ -250,6 +341,7 @@ impl SearchWorkspace {
             best_slot,
             floor,
             accepted: false,
+            bounded: false,
         })
     }
 
@@ -393,6 +485,7 @@ impl SearchWorkspace {
             best_slot,
             floor,
             accepted: false,
+            bounded: false,
         })
     }
 }
@@ -730,5 +823,81 @@ mod tests {
             }
         }
         assert_eq!(cases, 240);
+    }
+
+    /// Loads `p` rows `basis · coef` (coefficients from `seq`) into `w`.
+    fn load_span(w: &mut SearchWorkspace, basis: &DMatrix<f64>, p: usize, seed: u64) {
+        for l in 0..p {
+            let coef = DVector::from_vec(seq(basis.ncols(), seed * 1000 + l as u64));
+            w.bt.column_mut(l).copy_from(&(basis * coef));
+        }
+        w.rows = p;
+    }
+
+    /// The Rayleigh bound decides only where the full search keeps, and it decides the
+    /// structurally zero `σ_N` of rows confined to a subspace (the paper's buffers: rank 17
+    /// of 23). Over offers whose rows move within the subspace (re-evaluated rows), the full
+    /// search on the same rows keeps every time with values below half the floor, and the
+    /// bound decides after the first offer.
+    #[test]
+    fn the_bound_decides_structurally_zero_criteria_as_the_full_search() {
+        let (n, p, rank) = (23, 25, 17);
+        let mut w = SearchWorkspace::new(n, p);
+        let basis = DMatrix::from_vec(n, rank, seq(n * rank, 7));
+        let mut decided = 0;
+        for offer in 0..60u64 {
+            load_span(&mut w, &basis, p, offer + 1);
+            let c = &basis * DVector::from_vec(seq(rank, 500 + offer));
+            let fast = w.search_rank_one(&c, n).expect("search");
+            let full = w.clone().search_rank_one_full(&c, n).expect("search");
+            let keeps = |r: &SwapSearchReport| {
+                r.best <= r.current + r.floor + super::super::SWAP_RELATIVE_MARGIN * r.current
+            };
+            assert!(keeps(&full), "offer {offer}: {full:?}");
+            assert!(keeps(&fast), "offer {offer}: {fast:?}");
+            if fast.bounded {
+                decided += 1;
+                assert!(fast.best <= BOUND_FRACTION * fast.floor, "{fast:?}");
+                assert_eq!(fast.floor.to_bits(), full.floor.to_bits(), "the same floor");
+                // The full search's values are round-off here, well below the floor.
+                assert!(full.best <= BOUND_FRACTION * full.floor, "{full:?}");
+            } else {
+                assert_eq!(fast, full, "offer {offer}: not bounded, so the full search");
+            }
+        }
+        assert!(decided >= 59, "the bound decided {decided} of 60 offers");
+    }
+
+    /// Where a trial can win (rows spanning N − 1 dimensions, a candidate with a component
+    /// outside them: the trial matrices have full rank), the bound does not decide and the
+    /// search swaps as the full one does, value for value.
+    #[test]
+    fn the_bound_leaves_winnable_offers_to_the_full_search() {
+        let (n, p) = (9, 12);
+        let mut w = SearchWorkspace::new(n, p);
+        let basis = DMatrix::from_vec(n, n - 1, seq(n * (n - 1), 3));
+        let mut swaps = 0;
+        for offer in 0..40u64 {
+            load_span(&mut w, &basis, p, offer + 1);
+            // Every other candidate inside the span (nothing to win), the others outside.
+            let inside = &basis * DVector::from_vec(seq(n - 1, 900 + offer));
+            let c = if offer % 2 == 0 {
+                inside
+            } else {
+                inside + DVector::from_vec(seq(n, 700 + offer))
+            };
+            let fast = w.search_rank_one(&c, n).expect("search");
+            let full = w.clone().search_rank_one_full(&c, n).expect("search");
+            let accept = |r: &SwapSearchReport| {
+                r.best > r.current + r.floor + super::super::SWAP_RELATIVE_MARGIN * r.current
+            };
+            assert_eq!(accept(&fast), accept(&full), "offer {offer}");
+            if accept(&full) {
+                swaps += 1;
+                assert!(!fast.bounded);
+                assert_eq!(fast, full, "offer {offer}");
+            }
+        }
+        assert!(swaps >= 15, "{swaps} winnable offers of 20");
     }
 }
