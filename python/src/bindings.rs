@@ -367,14 +367,14 @@ fn run_scenario(
     Ok(match out {
         None => {
             let r = experiment::memory::run_with(s, pb)?;
-            (r.metrics, r.run.trace, alpha, Some(r.run.sizes))
+            (r.record.to_json()?, r.run.trace, alpha, Some(r.run.sizes))
         }
         Some(out) => {
             let out = std::path::Path::new(out);
             let o = experiment::reproduce::run_scenario(s, out, pb)?;
             // The columns of the written `trace.csv`.
             let sizes = written_sizes(&out.join(&o.name))?;
-            (o.metrics, o.trace, alpha, Some(sizes))
+            (o.metrics_json()?, o.trace, alpha, Some(sizes))
         }
     })
 }
@@ -405,7 +405,7 @@ fn run_suite(name: &'static str, out: Option<&str>, pb: &ProgressBar) -> anyhow:
     };
     pb.set_length(1000);
     let result = experiment::reproduce::run_one(name, &args, pb).and_then(|o| {
-        let mut metrics = o.metrics;
+        let mut metrics = o.metrics_json()?;
         // A study's result is its summary.
         let summary = folder.join(name).join("summary.json");
         if let (Some(obj), Ok(text)) = (metrics.as_object_mut(), std::fs::read_to_string(summary)) {

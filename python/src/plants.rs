@@ -542,13 +542,13 @@ pub(crate) struct Finished {
 }
 
 impl Finished {
-    fn of(run: PlantRun, alpha: Vec<f64>) -> Self {
-        Self {
+    fn of(run: PlantRun, alpha: Vec<f64>) -> anyhow::Result<Self> {
+        Ok(Self {
             sizes: run.run.sizes,
             trace: run.run.trace,
-            metrics: run.metrics,
+            metrics: run.record.to_json()?,
             alpha,
-        }
+        })
     }
 }
 
@@ -570,11 +570,11 @@ fn write(out: &str, name: &str, run: &mut PlantRun) -> anyhow::Result<()> {
             staged.path(),
             &id.summary,
             &id.history,
-            &mut run.metrics,
+            &mut run.record,
             false,
         )?;
     }
-    sim::write_json_atomic(staged.path().join("metrics.json"), &run.metrics)?;
+    run.record.write(&staged.path().join("metrics.json"))?;
     run.run.write_trace_csv(staged.path().join("trace.csv"))?;
     staged.commit()
 }
@@ -597,13 +597,13 @@ pub(crate) fn run_plant_scenario(
     pb.set_length((s.file.run.horizon * 10.0).round() as u64);
     let alpha = alpha_of(&s.file);
     Ok(match out {
-        None => Finished::of(experiment::plant::simulate(s, observer(pb))?, alpha),
+        None => Finished::of(experiment::plant::simulate(s, observer(pb))?, alpha)?,
         Some(out) => {
             let out = std::path::Path::new(out);
             let o = experiment::plant::run_plant_scenario(s, out, pb)?;
             let sizes = crate::bindings::written_sizes(&out.join(&o.name))?;
             Finished {
-                metrics: o.metrics,
+                metrics: o.metrics_json()?,
                 trace: o.trace,
                 sizes,
                 alpha,
@@ -730,21 +730,16 @@ fn simulate_work(
         progress(t);
     };
     let mut run = experiment::plant::run_built(built, built_model, &f, timed)?;
-    if let Some(obj) = run.metrics.as_object_mut() {
-        obj.insert(
-            "config".into(),
-            json!({
-                "plant": describe(plant),
-                "model_plant": describe(model.unwrap_or(plant)),
-                "scenario": toml::to_string(&table)?,
-            }),
-        );
-        obj.insert("deviations".into(), json!([]));
-    }
+    run.record.config = Some(json!({
+        "plant": describe(plant),
+        "model_plant": describe(model.unwrap_or(plant)),
+        "scenario": toml::to_string(&table)?,
+    }));
+    run.record.deviations = Some(Vec::new());
     if let Some(out) = out {
         write(out, &f.name, &mut run)?;
     }
-    Ok(Finished::of(run, alpha_of(&f)))
+    Finished::of(run, alpha_of(&f))
 }
 
 /// `prescribed.simulate`: the closed loop of a plant scenario's settings on `plant` (the

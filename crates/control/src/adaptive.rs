@@ -11,7 +11,7 @@
 
 use dynamics::{ControlAffine, LinearInParameters};
 use nalgebra::{DVector, SVector};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::controller::{ControlLaw, StageRates};
 use crate::error::Result;
@@ -45,7 +45,7 @@ pub struct IdentificationRow {
 }
 
 /// The identification summary of a run (`metrics.json` `identification`, SPEC §11).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IdentificationSummary {
     /// Times the controller's model was replaced by the estimate.
     pub model_updates: u64,

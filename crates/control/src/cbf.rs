@@ -102,7 +102,7 @@ impl CbfSettings {
 
 /// The filter's statistics (`metrics.json` key `cbf`), taken at the start of every integration
 /// step.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CbfSummary {
     /// Steps sampled.
     pub steps: u64,

@@ -341,7 +341,7 @@ where
 }
 
 /// What the policy-iteration rule has done so far ([`Controller::iteration_report`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct IterationReport {
     /// Rounds run (evaluation, improvement, test).
     pub rounds: usize,

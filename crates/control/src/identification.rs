@@ -262,7 +262,7 @@ struct Snapshot<const M: usize, const P: usize> {
 }
 
 /// What the stack says about excitation (cold path).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StackDiagnostics {
     /// Windows stored.
     pub stored: usize,

@@ -163,7 +163,7 @@ struct NmpcStats {
 }
 
 /// The solve statistics of an [`Nmpc`] run (`metrics.json` key `nmpc`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NmpcSummary {
     /// The settings.
     pub settings: NmpcSettings,

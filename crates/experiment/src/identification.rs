@@ -6,6 +6,8 @@ use std::path::Path;
 
 use anyhow::Result;
 
+use crate::record::RunRecord;
+
 /// A float for the CSV: finite as is, anything else as an empty cell (never NaN in a file).
 fn cell(v: f64) -> String {
     if v.is_finite() {
@@ -15,8 +17,8 @@ fn cell(v: f64) -> String {
     }
 }
 
-/// Writes `identification.csv` and the figure into `dir` (the run's staging folder) and adds
-/// `identification` to `metrics`.
+/// Writes `identification.csv` and the figure into `dir` (the run's staging folder) and sets
+/// `identification` of `record`.
 ///
 /// # Errors
 /// I/O and serialisation errors.
@@ -24,7 +26,7 @@ pub fn write_outputs(
     dir: &Path,
     summary: &control::IdentificationSummary,
     rows: &[control::IdentificationRow],
-    metrics: &mut serde_json::Value,
+    record: &mut RunRecord,
     figures: bool,
 ) -> Result<()> {
     let names = &summary.names;
@@ -48,24 +50,9 @@ pub fn write_outputs(
         );
     }
     sim::write_bytes_atomic(dir.join("identification.csv"), csv.as_bytes())?;
-    add_summary(summary, metrics)?;
+    record.identification = Some(summary.clone());
     if figures {
         crate::figures::renderer().identification(dir, summary, rows)?;
-    }
-    Ok(())
-}
-
-/// Adds `identification` (the estimator's summary, SPEC §11) to `metrics`.
-///
-/// # Errors
-/// Serialisation errors.
-pub fn add_summary(
-    summary: &control::IdentificationSummary,
-    metrics: &mut serde_json::Value,
-) -> Result<()> {
-    let value = serde_json::to_value(summary)?;
-    if let Some(obj) = metrics.as_object_mut() {
-        obj.insert("identification".into(), value);
     }
     Ok(())
 }

@@ -348,7 +348,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     staged.commit()?;
     Ok(SuiteOutput {
         name: "known-lqr".into(),
-        metrics,
+        record: crate::runs::SuiteRecord::Known(metrics),
         trace: Vec::new(),
         extra_markdown: Some(md),
     })

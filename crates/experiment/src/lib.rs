@@ -18,6 +18,8 @@
 //! - [`check`]: the pinned results of `reproduce --check`; [`claims`] the paper's claims with
 //!   a verdict each, computed on the typed metrics.
 //! - [`output`]: staged, locked output folders (SPEC §14).
+//! - [`record`]: the typed record of a run ([`record::RunRecord`]), JSON only where it is
+//!   written or handed on.
 //!
 //! Nothing here parses a command line, draws a progress bar or a figure: progress goes through
 //! [`progress::Progress`] and figures through [`figures::Figures`], both implemented by the
@@ -38,6 +40,7 @@ pub mod paper;
 pub mod plant;
 pub mod plant_memory;
 pub mod progress;
+pub mod record;
 pub mod reproduce;
 pub mod robustness;
 pub mod runs;

@@ -1,6 +1,6 @@
 //! Runs and sweeps in memory: the code path of `cargo xtask run` and `sweep` up to the point
 //! where they write files, for callers that want the results as values (the Python package).
-//! The metrics object is the one `metrics.json` holds and the trace the rows of `trace.csv`,
+//! The record is the one `metrics.json` holds and the trace the rows of `trace.csv`,
 //! computed by the same functions ([`crate::reproduce::simulate_loop`],
 //! [`crate::sweep::prepare`], [`crate::sweep::run_all`]), so the numbers are bit-identical to
 //! the files of the command line (only `wall_time_s` differs from run to run).
@@ -8,16 +8,16 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use serde_json::Value;
 
 use crate::progress::ProgressBar;
+use crate::record::RunRecord;
 use crate::reproduce::simulate_loop;
 use crate::scenario::{Scenario, ScenarioLoop};
 
-/// A finished run: the `metrics.json` object and the simulator's run (trace rows, sizes).
+/// A finished run: the `metrics.json` record and the simulator's run (trace rows, sizes).
 pub struct MemoryRun {
-    /// The `metrics.json` object, as `cargo xtask run` writes it.
-    pub metrics: Value,
+    /// The `metrics.json` record, as `cargo xtask run` writes it.
+    pub record: RunRecord,
     /// The run (its `trace` holds the rows of `trace.csv`).
     pub run: sim::Run,
     /// The notes of the run (the basis pre-flight's warnings, …), each once, not printed.
@@ -66,35 +66,35 @@ pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
             )?
         };
     }
-    let (run, mut metrics) = match cl {
+    let (run, mut record) = match cl {
         ScenarioLoop::Learned(mut cl) => run_on!(cl),
         ScenarioLoop::Ppc(mut cl) => run_on!(cl),
         ScenarioLoop::Fixed(mut cl) => run_on!(cl),
         ScenarioLoop::Nmpc(mut cl) => {
-            let (run, mut metrics) = run_on!(cl);
-            metrics["nmpc"] = serde_json::to_value(cl.summary())?;
-            (run, metrics)
+            let (run, mut record) = run_on!(cl);
+            record.nmpc = Some(cl.summary());
+            (run, record)
         }
         ScenarioLoop::NmpcIdentified(mut cl) => {
-            let (run, mut metrics) = run_on!(cl);
-            crate::identification::add_summary(&cl.summary(), &mut metrics)?;
-            metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
-            (run, metrics)
+            let (run, mut record) = run_on!(cl);
+            record.identification = Some(cl.summary());
+            record.nmpc = Some(cl.inner().summary());
+            (run, record)
         }
         ScenarioLoop::Cbf(mut cl) => {
-            let (run, mut metrics) = run_on!(cl);
-            metrics["cbf"] = serde_json::to_value(cl.summary())?;
-            (run, metrics)
+            let (run, mut record) = run_on!(cl);
+            record.cbf = Some(cl.summary());
+            (run, record)
         }
         ScenarioLoop::Identified(mut cl) => {
-            let (run, mut metrics) = run_on!(cl);
-            crate::identification::add_summary(&cl.summary(), &mut metrics)?;
-            (run, metrics)
+            let (run, mut record) = run_on!(cl);
+            record.identification = Some(cl.summary());
+            (run, record)
         }
     };
-    crate::scenario::add_learning_checks(s, &mut metrics, preflight.as_ref(), pb)?;
+    crate::scenario::add_learning_checks(s, &mut record, preflight.as_ref(), pb)?;
     Ok(MemoryRun {
-        metrics,
+        record,
         run,
         notes: Vec::new(),
     })

@@ -20,12 +20,13 @@ use anyhow::{bail, Context, Result};
 use control::{OptimalControl, OptimalReplay, OptimalSettings, OptimalSolution, TrackingProblem};
 use dynamics::Manipulator;
 use nalgebra::SVector;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use crate::progress::ProgressBar;
+use crate::record::{Optimal, RunRecord};
 use crate::reproduce::Args;
-use crate::runs::SuiteOutput;
+use crate::runs::{SuiteOutput, SuiteRecord};
 use crate::scenario::{Scenario, ScenarioFixed, ScenarioLoop, ScenarioReference};
 
 /// The suite's name.
@@ -120,7 +121,7 @@ impl Refinement {
 }
 
 /// One row of the refinement table.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Level {
     /// `T_opt` (s).
     pub t_opt_s: f64,
@@ -406,23 +407,24 @@ pub fn run_with(args: &Args, refinement: &Refinement, pb: &ProgressBar) -> Resul
     let levels = optimum.levels.clone();
     let refined = optimum.refined();
     let sol = &optimum.solution;
-    let extra_info = json!({
-        "j_star": j_star,
-        "open_loop_cost": levels.last().map(|l| l.open_loop_cost),
-        "tail_cost": levels.last().map(|l| l.tail_cost),
-        "t_opt_s": optimum.settings.horizon,
-        "mesh_dt_s": optimum.settings.mesh_dt,
-        "substeps": optimum.settings.substeps,
-        "tolerance": optimum.settings.tolerance,
-        "iterations": sol.iterations,
-        "termination": sol.termination,
-        "gradient_norm": sol.gradient_norm,
-        "initial_gradient_norm": sol.initial_gradient_norm,
-        "refinement": levels,
-        "refined": refined,
-        "refined_tolerance": REFINED_TOLERANCE,
-        "solver_wall_time_s": solver_wall,
-    });
+    let mut record = OptimalRecord {
+        j_star,
+        open_loop_cost: levels.last().map(|l| l.open_loop_cost),
+        tail_cost: levels.last().map(|l| l.tail_cost),
+        t_opt_s: optimum.settings.horizon,
+        mesh_dt_s: optimum.settings.mesh_dt,
+        substeps: optimum.settings.substeps,
+        tolerance: optimum.settings.tolerance,
+        iterations: sol.iterations,
+        termination: sol.termination,
+        gradient_norm: sol.gradient_norm,
+        initial_gradient_norm: sol.initial_gradient_norm,
+        refinement: levels,
+        refined,
+        refined_tolerance: REFINED_TOLERANCE,
+        solver_wall_time_s: solver_wall,
+        replay: None,
+    };
     crate::reproduce::run_loop_with(
         SUITE,
         s.plant(),
@@ -435,23 +437,78 @@ pub fn run_with(args: &Args, refinement: &Refinement, pb: &ProgressBar) -> Resul
         &args.out,
         Some(&crate::reproduce::pp_alpha()),
         pb,
-        |_, _, metrics| {
-            let replayed = metrics
-                .get("comparison_cost_integral")
-                .and_then(Value::as_f64);
+        |_, _, run| {
+            let replayed = run.metrics.comparison_cost_integral;
             let rel = replayed.map(|c| (c - j_star).abs() / j_star);
-            let mut info = extra_info;
-            info["replay"] = json!({
-                "comparison_cost_integral": replayed,
-                "rel_error": rel,
-                "tolerance": REPLAY_TOLERANCE,
-                "holds": rel.is_some_and(|r| r < REPLAY_TOLERANCE),
-                "control": "mu_k + nu(t), mu_k latched at the start of each RK4 step (piecewise constant, the solver's discretisation), then the LQR-PP policy",
+            record.replay = Some(OptimalReplayRecord {
+                comparison_cost_integral: replayed,
+                rel_error: rel,
+                tolerance: REPLAY_TOLERANCE,
+                holds: rel.is_some_and(|r| r < REPLAY_TOLERANCE),
+                control: "mu_k + nu(t), mu_k latched at the start of each RK4 step (piecewise constant, the solver's discretisation), then the LQR-PP policy".into(),
             });
-            metrics["optimal"] = info;
+            run.optimal = Some(Some(Optimal::Suite(Box::new(record))));
             Ok(())
         },
     )
+}
+
+/// `optimal` of `baseline-optimal`'s `metrics.json`: the refined solution (its last level's
+/// settings and solver statistics, every level) and its replay on the suite's RK4.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OptimalRecord {
+    /// `J*`: open loop over `[0, T_opt]` plus the LQR-PP tail.
+    pub j_star: f64,
+    /// The last level's open-loop cost.
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub open_loop_cost: Option<f64>,
+    /// The last level's tail cost.
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub tail_cost: Option<f64>,
+    /// `T_opt` (s).
+    pub t_opt_s: f64,
+    /// Mesh (s).
+    pub mesh_dt_s: f64,
+    /// RK4 sub-steps per mesh interval.
+    pub substeps: usize,
+    /// Solver tolerance.
+    pub tolerance: f64,
+    /// iLQR iterations of the last level.
+    pub iterations: usize,
+    /// Why the last level's solver stopped.
+    pub termination: control::Termination,
+    /// `|∂J/∂mu|` at the solution.
+    pub gradient_norm: f64,
+    /// The same at the warm start.
+    pub initial_gradient_norm: f64,
+    /// One row per level.
+    pub refinement: Vec<Level>,
+    /// Whether the last level changed `J*` by less than [`REFINED_TOLERANCE`] and converged.
+    pub refined: bool,
+    /// [`REFINED_TOLERANCE`].
+    pub refined_tolerance: f64,
+    /// Wall time of the solver (s).
+    pub solver_wall_time_s: f64,
+    /// The replay of the control on the suite's RK4 (written with the run's metrics).
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub replay: Option<OptimalReplayRecord>,
+}
+
+/// `optimal.replay` of `baseline-optimal`'s `metrics.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OptimalReplayRecord {
+    /// The replay's `comparison_cost_integral`.
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub comparison_cost_integral: Option<f64>,
+    /// `|replay − J*| / J*`.
+    #[serde(deserialize_with = "Option::deserialize")]
+    pub rel_error: Option<f64>,
+    /// [`REPLAY_TOLERANCE`].
+    pub tolerance: f64,
+    /// Whether the replay reproduces `J*` to the tolerance.
+    pub holds: bool,
+    /// How the control is applied, in words.
+    pub control: String,
 }
 
 /// `J*` of a reproduction's outputs (`baseline-optimal`'s `optimal.j_star`), if it ran.
@@ -460,21 +517,19 @@ pub fn j_star_of(outputs: &[SuiteOutput]) -> Option<f64> {
     outputs
         .iter()
         .find(|o| o.name == SUITE)
-        .and_then(|o| o.metrics.get("optimal"))
-        .and_then(|o| o.get("j_star"))
-        .and_then(Value::as_f64)
+        .and_then(SuiteOutput::run)
+        .and_then(|r| match r.optimal.as_ref()?.as_ref()? {
+            Optimal::Suite(o) => Some(o.j_star),
+            Optimal::Plant(_) => None,
+        })
         .filter(|j| j.is_finite() && *j > 0.0)
 }
 
 /// The cost a suite is ranked by: `comparison_cost_integral` of a completed run.
-fn ranked_cost(m: &Value) -> Option<f64> {
-    let completed = m
-        .get("status")
-        .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
-        .is_some_and(sim::Status::is_completed);
-    m.get("comparison_cost_integral")
-        .and_then(Value::as_f64)
-        .filter(|_| completed)
+fn ranked_cost(m: &RunRecord) -> Option<f64> {
+    m.metrics
+        .comparison_cost_integral
+        .filter(|c| c.is_finite() && m.completed())
 }
 
 /// `optimality_gap = cost / J* − 1` (cost: the comparison cost of a completed run) and
@@ -482,13 +537,14 @@ fn ranked_cost(m: &Value) -> Option<f64> {
 /// controller with its weights frozen at `W0`; `J_learned` the run's own cost), `null` where
 /// they do not apply.
 #[must_use]
-pub fn gap_and_gain(m: &Value, j_star: Option<f64>) -> (Option<f64>, Option<f64>) {
+pub fn gap_and_gain(m: &RunRecord, j_star: Option<f64>) -> (Option<f64>, Option<f64>) {
     let cost = ranked_cost(m);
     let gap = cost.zip(j_star).map(|(c, j)| c / j - 1.0);
     let j0 = m
-        .get("initial_policy_check")
-        .and_then(|c| c.get("comparison_cost_integral"))
-        .and_then(Value::as_f64);
+        .initial_policy_check
+        .as_ref()
+        .and_then(|c| c.comparison_cost_integral)
+        .filter(|c| c.is_finite());
     let gain = match (j0, cost, j_star) {
         (Some(j0), Some(jl), Some(js)) if (j0 - js).abs() > 0.0 => Some((j0 - jl) / (j0 - js)),
         _ => None,
@@ -499,8 +555,9 @@ pub fn gap_and_gain(m: &Value, j_star: Option<f64>) -> (Option<f64>, Option<f64>
     )
 }
 
-/// Adds `optimality_gap` and `learning_gain` (SPEC §15) to every output's metrics and
-/// rewrites its `DIR/<suite>/metrics.json` (atomically) where one was written.
+/// Sets `optimality_gap` and `learning_gain` (SPEC §15) in every output's record and
+/// rewrites its `DIR/<suite>/metrics.json` (atomically) where one was written: the known-answer
+/// suite's keys are its own (`null` both: it is ranked by no cost).
 ///
 /// # Errors
 /// I/O errors.
@@ -508,17 +565,27 @@ pub fn annotate(outputs: &mut [SuiteOutput], out: &Path) -> Result<()> {
     let j_star = j_star_of(outputs);
     for o in outputs.iter_mut() {
         let path = out.join(&o.name).join("metrics.json");
-        let Some(obj) = o.metrics.as_object_mut() else {
-            continue;
-        };
         if !path.is_file() {
             continue;
         }
-        let (gap, gain) = gap_and_gain(&Value::Object(obj.clone()), j_star);
-        obj.insert("optimality_gap".into(), json!(gap));
-        obj.insert("learning_gain".into(), json!(gain));
-        sim::write_json_atomic(&path, &o.metrics)
-            .with_context(|| format!("rewriting {}", path.display()))?;
+        match &mut o.record {
+            SuiteRecord::Run(r) => {
+                let (gap, gain) = gap_and_gain(r, j_star);
+                r.optimality_gap = Some(gap);
+                r.learning_gain = Some(gain);
+                r.write(&path)
+            }
+            SuiteRecord::Known(v) => {
+                let Some(obj) = v.as_object_mut() else {
+                    continue;
+                };
+                obj.insert("optimality_gap".into(), Value::Null);
+                obj.insert("learning_gain".into(), Value::Null);
+                sim::write_json_atomic(&path, v).map_err(anyhow::Error::from)
+            }
+            SuiteRecord::Plants(_) | SuiteRecord::Study => continue,
+        }
+        .with_context(|| format!("rewriting {}", path.display()))?;
     }
     Ok(())
 }
@@ -529,18 +596,25 @@ mod tests {
 
     #[test]
     fn gap_and_gain_follow_their_definitions() {
-        let m = json!({"status": "completed", "comparison_cost_integral": 1.1,
-            "initial_policy_check": {"comparison_cost_integral": 1.3}});
+        let mut m = crate::record::sample();
+        m.metrics.status = sim::Status::Completed;
+        m.metrics.comparison_cost_integral = Some(1.1);
+        m.initial_policy_check
+            .as_mut()
+            .expect("a learning run")
+            .comparison_cost_integral = Some(1.3);
         let (gap, gain) = gap_and_gain(&m, Some(1.0));
         assert!((gap.expect("gap") - 0.1).abs() < 1e-12);
         assert!((gain.expect("gain") - (0.2 / 0.3)).abs() < 1e-12);
         // Without J*, or for a run that did not complete, or one that does not learn: null.
         assert_eq!(gap_and_gain(&m, None), (None, None));
-        let crossed = json!({"status": "barrier_crossed", "comparison_cost_integral": 0.2,
-            "initial_policy_check": {"comparison_cost_integral": 1.3}});
+        let mut crossed = m.clone();
+        crossed.metrics.status = sim::Status::BarrierCrossed;
+        crossed.metrics.comparison_cost_integral = Some(0.2);
         assert_eq!(gap_and_gain(&crossed, Some(1.0)), (None, None));
-        let fixed = json!({"status": "completed", "comparison_cost_integral": 1.2,
-            "initial_policy_check": null});
+        let mut fixed = m;
+        fixed.metrics.comparison_cost_integral = Some(1.2);
+        fixed.initial_policy_check = None;
         let (gap, gain) = gap_and_gain(&fixed, Some(1.0));
         assert!((gap.expect("gap") - 0.2).abs() < 1e-12 && gain.is_none());
     }

@@ -16,7 +16,8 @@ use serde_json::{json, Value};
 use sim::SimSettings;
 
 use crate::progress::ProgressBar;
-pub use crate::runs::SuiteOutput;
+use crate::record::RunRecord;
+pub use crate::runs::{SuiteOutput, SuiteRecord};
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
@@ -463,8 +464,8 @@ pub fn run_loop<C: control::ControlLaw<4, 2>>(
     )
 }
 
-/// [`run_loop`], with `extra(loop, staging folder, metrics)` run after the simulation and
-/// before anything is written, so that a wrapper's own files and metrics keys (an identified
+/// [`run_loop`], with `extra(loop, staging folder, record)` run after the simulation and
+/// before anything is written, so that a wrapper's own files and record keys (an identified
 /// model's) are staged and committed with the rest.
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop_with<C: control::ControlLaw<4, 2>>(
@@ -479,16 +480,16 @@ pub fn run_loop_with<C: control::ControlLaw<4, 2>>(
     out: &Path,
     figures: Option<&[f64]>,
     pb: &ProgressBar,
-    extra: impl FnOnce(&C, &Path, &mut Value) -> Result<()>,
+    extra: impl FnOnce(&C, &Path, &mut RunRecord) -> Result<()>,
 ) -> Result<SuiteOutput> {
     // Locked and staged before the simulation, so that a folder in use is refused at once.
     let staged = crate::output::Staged::begin(&out.join(name), crate::output::Kind::Run)?;
-    let (run, mut metrics) =
+    let (run, mut record) =
         simulate_loop(name, plant, cl, x0, sim_settings, config, devs, start, pb)?;
 
     let dir = staged.path();
-    extra(cl, dir, &mut metrics)?;
-    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
+    extra(cl, dir, &mut record)?;
+    record.write(&dir.join("metrics.json"))?;
     run.write_trace_csv(dir.join("trace.csv"))?;
     if let Some(alpha) = figures {
         crate::figures::renderer().suite_figures(
@@ -502,13 +503,14 @@ pub fn run_loop_with<C: control::ControlLaw<4, 2>>(
     staged.commit()?;
     Ok(SuiteOutput {
         name: name.to_string(),
-        metrics,
+        record: SuiteRecord::Run(Box::new(record)),
         trace: run.trace,
         extra_markdown: None,
     })
 }
 
-/// Simulates a loop and assembles its `metrics.json` object (SPEC §7) without writing
+/// Simulates a loop and assembles its `metrics.json` record (SPEC §7; `identification` and
+/// the learning checks of SPEC §12 left `null` for the caller to fill in) without writing
 /// anything: the computation of [`run_loop_with`], which the Python package calls directly.
 ///
 /// # Errors
@@ -524,7 +526,7 @@ pub fn simulate_loop<C: control::ControlLaw<4, 2>>(
     devs: Vec<String>,
     start: Instant,
     pb: &ProgressBar,
-) -> Result<(sim::Run, Value)> {
+) -> Result<(sim::Run, RunRecord)> {
     let run = sim::simulate(plant, cl, x0, sim_settings, |t: f64| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
@@ -536,28 +538,10 @@ pub fn simulate_loop<C: control::ControlLaw<4, 2>>(
         run.metrics.t_end_s, run.metrics.status
     ));
 
-    let mut metrics = serde_json::to_value(&run.metrics)?;
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(name));
-    obj.insert("config".into(), config);
-    obj.insert("deviations".into(), json!(devs));
-    obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
-    obj.insert("wall_time_s".into(), json!(wall));
-    // A run that stopped before its horizon integrated its cost over a shorter time.
-    obj.insert(
-        "cost_comparable".into(),
-        json!(run.metrics.status.is_completed()),
-    );
-    // SPEC §11: `identification` is null for a run without it (`extra` of an identified run
-    // fills it in).
-    obj.insert("identification".into(), Value::Null);
-    // SPEC §12: null for a run that does not learn (`extra` of a learning run fills them in).
-    obj.insert("basis_preflight".into(), Value::Null);
-    obj.insert("final_policy_check".into(), Value::Null);
-    obj.insert("initial_policy_check".into(), Value::Null);
-    Ok((run, metrics))
+    let mut record = RunRecord::new(name, &run, wall);
+    record.config = Some(config);
+    record.deviations = Some(devs);
+    Ok((run, record))
 }
 
 /// The PP cost of the `pp` suite as a `control` running cost (what baselines are judged by).
@@ -689,7 +673,7 @@ pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<Suit
         )?;
         Ok(SuiteOutput {
             name: name.to_string(),
-            metrics: json!({"suite": name}),
+            record: SuiteRecord::Study,
             trace: Vec::new(),
             extra_markdown: Some(md),
         })
@@ -730,7 +714,7 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
     let alpha = funnel_alpha(s);
     let figures = s.file().output.figures.then_some(alpha.as_slice());
     let preflight = basis_preflight_reported(s, pb);
-    let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
+    let checks = |record: &mut RunRecord| add_learning_checks(s, record, preflight.as_ref(), pb);
     match cl {
         ScenarioLoop::Learned(mut cl) => {
             run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
@@ -741,32 +725,18 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
         ScenarioLoop::Fixed(mut cl) => {
             run_in_harness(s, &mut cl, config, start, out, figures, pb, checks)
         }
-        ScenarioLoop::Nmpc(mut cl) => run_in_harness_with(
-            s,
-            &mut cl,
-            config,
-            start,
-            out,
-            figures,
-            pb,
-            |cl, metrics| {
-                metrics["nmpc"] = serde_json::to_value(cl.summary())?;
-                checks(metrics)
-            },
-        ),
-        ScenarioLoop::Cbf(mut cl) => run_in_harness_with(
-            s,
-            &mut cl,
-            config,
-            start,
-            out,
-            figures,
-            pb,
-            |cl, metrics| {
-                metrics["cbf"] = serde_json::to_value(cl.summary())?;
-                checks(metrics)
-            },
-        ),
+        ScenarioLoop::Nmpc(mut cl) => {
+            run_in_harness_with(s, &mut cl, config, start, out, figures, pb, |cl, record| {
+                record.nmpc = Some(cl.summary());
+                checks(record)
+            })
+        }
+        ScenarioLoop::Cbf(mut cl) => {
+            run_in_harness_with(s, &mut cl, config, start, out, figures, pb, |cl, record| {
+                record.cbf = Some(cl.summary());
+                checks(record)
+            })
+        }
         ScenarioLoop::NmpcIdentified(mut cl) => run_loop_with(
             s.name(),
             s.plant(),
@@ -779,16 +749,16 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             out,
             figures,
             pb,
-            |cl, dir, metrics| {
+            |cl, dir, record| {
                 crate::identification::write_outputs(
                     dir,
                     &cl.summary(),
                     cl.history(),
-                    metrics,
+                    record,
                     figures.is_some(),
                 )?;
-                metrics["nmpc"] = serde_json::to_value(cl.inner().summary())?;
-                checks(metrics)
+                record.nmpc = Some(cl.inner().summary());
+                checks(record)
             },
         ),
         ScenarioLoop::Identified(mut cl) => run_loop_with(
@@ -803,22 +773,22 @@ pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteO
             out,
             figures,
             pb,
-            |cl, dir, metrics| {
+            |cl, dir, record| {
                 crate::identification::write_outputs(
                     dir,
                     &cl.summary(),
                     cl.history(),
-                    metrics,
+                    record,
                     figures.is_some(),
                 )?;
-                checks(metrics)
+                checks(record)
             },
         ),
     }
 }
 
 /// [`run_loop_with`] with the scenario's name, start, settings and
-/// deviations, and `checks` adding the keys of SPEC §12 to the metrics.
+/// deviations, and `checks` adding the keys of SPEC §12 to the record.
 #[allow(clippy::too_many_arguments)]
 fn run_in_harness<C: control::ControlLaw<4, 2>>(
     s: &Scenario,
@@ -828,7 +798,7 @@ fn run_in_harness<C: control::ControlLaw<4, 2>>(
     out: &Path,
     figures: Option<&[f64]>,
     pb: &ProgressBar,
-    checks: impl FnOnce(&mut Value) -> Result<()>,
+    checks: impl FnOnce(&mut RunRecord) -> Result<()>,
 ) -> Result<SuiteOutput> {
     run_loop_with(
         s.name(),
@@ -842,12 +812,12 @@ fn run_in_harness<C: control::ControlLaw<4, 2>>(
         out,
         figures,
         pb,
-        |_, _, metrics| checks(metrics),
+        |_, _, record| checks(record),
     )
 }
 
-/// [`run_in_harness`] with `extra(loop, metrics)`: a loop's own statistics (NMPC solves, CBF
-/// interventions) added to the metrics with the checks.
+/// [`run_in_harness`] with `extra(loop, record)`: a loop's own statistics (NMPC solves, CBF
+/// interventions) added to the record with the checks.
 #[allow(clippy::too_many_arguments)]
 fn run_in_harness_with<C: control::ControlLaw<4, 2>>(
     s: &Scenario,
@@ -857,7 +827,7 @@ fn run_in_harness_with<C: control::ControlLaw<4, 2>>(
     out: &Path,
     figures: Option<&[f64]>,
     pb: &ProgressBar,
-    extra: impl FnOnce(&C, &mut Value) -> Result<()>,
+    extra: impl FnOnce(&C, &mut RunRecord) -> Result<()>,
 ) -> Result<SuiteOutput> {
     run_loop_with(
         s.name(),
@@ -871,7 +841,7 @@ fn run_in_harness_with<C: control::ControlLaw<4, 2>>(
         out,
         figures,
         pb,
-        |cl, _, metrics| extra(cl, metrics),
+        |cl, _, record| extra(cl, record),
     )
 }
 

@@ -6,6 +6,8 @@ use serde::Serialize;
 use serde_json::Value;
 use sim::{Status, TraceRow};
 
+use crate::record::RunRecord;
+
 /// One `--vary`: a key and its values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Vary {
@@ -71,10 +73,54 @@ impl RunResult {
 pub struct SuiteOutput {
     /// Suite name.
     pub name: String,
-    /// The `metrics.json` object as written.
-    pub metrics: Value,
+    /// What its `metrics.json` holds, typed.
+    pub record: SuiteRecord,
     /// The trace (for comparison figures).
     pub trace: Vec<TraceRow>,
     /// Markdown section for the report (known answers).
     pub extra_markdown: Option<String>,
+}
+
+impl SuiteOutput {
+    /// The run's record, for a suite of one run.
+    #[must_use]
+    pub fn run(&self) -> Option<&RunRecord> {
+        match &self.record {
+            SuiteRecord::Run(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// The suite's metrics as the JSON object of its `metrics.json` (for a suite of one run;
+    /// `{suite, runs: {NAME: metrics.json}}` for the `plants` suite, `{suite}` for a study).
+    ///
+    /// # Errors
+    /// Serialisation errors.
+    pub fn metrics_json(&self) -> anyhow::Result<Value> {
+        Ok(match &self.record {
+            SuiteRecord::Run(r) => r.to_json()?,
+            SuiteRecord::Known(v) => v.clone(),
+            SuiteRecord::Plants(runs) => {
+                let mut map = serde_json::Map::new();
+                for (name, r) in runs {
+                    map.insert(name.clone(), r.to_json()?);
+                }
+                serde_json::json!({"suite": self.name, "runs": map})
+            }
+            SuiteRecord::Study => serde_json::json!({"suite": self.name}),
+        })
+    }
+}
+
+/// What a finished suite's `metrics.json` holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SuiteRecord {
+    /// A suite of one run.
+    Run(Box<RunRecord>),
+    /// The known-answer suite's own keys (`cases`, `w_star` and `rel_error` per reading).
+    Known(Value),
+    /// The `plants` suite: one run per shipped plant scenario, by name.
+    Plants(Vec<(String, RunRecord)>),
+    /// A study with its own files and no `metrics.json` (`robustness`).
+    Study,
 }

@@ -1773,31 +1773,24 @@ pub fn basis_preflight_reported(s: &Scenario, pb: &ProgressBar) -> Option<contro
     preflight
 }
 
-/// Adds `basis_preflight`, and after a learning run the final-policy and initial-policy checks
-/// (SPEC §12), to a run's metrics: the same for `cargo xtask run` and the in-memory runs.
+/// Sets `basis_preflight`, and after a learning run the final-policy and initial-policy checks
+/// (SPEC §12), in a run's record: the same for `cargo xtask run` and the in-memory runs.
 ///
 /// # Errors
 /// Hard errors of the checks' runs.
 pub fn add_learning_checks(
     s: &Scenario,
-    metrics: &mut Value,
+    record: &mut crate::record::RunRecord,
     preflight: Option<&control::BasisPreflight>,
     pb: &ProgressBar,
 ) -> Result<()> {
-    let weights = |key: &str| -> Vec<f64> {
-        metrics
-            .get(key)
-            .and_then(Value::as_array)
-            .map(|a| a.iter().filter_map(Value::as_f64).collect())
-            .unwrap_or_default()
-    };
     let (check, initial) = if s.file.policy.is_learned() {
         let c = s
-            .final_policy_check(&weights("final_weights"))
+            .final_policy_check(&record.metrics.final_weights)
             .with_context(|| format!("{}: final-policy check", s.source))?;
         // The same check of W0: what learning is measured against.
         let i = s
-            .final_policy_check(&weights("initial_weights"))
+            .final_policy_check(&record.metrics.initial_weights)
             .with_context(|| format!("{}: initial-policy check", s.source))?;
         if !c.keeps_funnel() {
             pb.note(&format!(
@@ -1812,12 +1805,9 @@ pub fn add_learning_checks(
     } else {
         (None, None)
     };
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("basis_preflight".into(), json!(preflight));
-    obj.insert("final_policy_check".into(), json!(check));
-    obj.insert("initial_policy_check".into(), json!(initial));
+    record.basis_preflight = preflight.cloned();
+    record.final_policy_check = check;
+    record.initial_policy_check = initial;
     Ok(())
 }
 
@@ -2351,11 +2341,10 @@ pub fn apply_overrides(text: &str, file: &str, overrides: &[Override]) -> Result
 
 /// The run's cost as the summaries print it: a run that stopped before its horizon has the
 /// integral up to the stop, marked as not comparable with a run that went on.
-fn cost_text(m: &Value) -> String {
-    let completed = m.get("status").and_then(Value::as_str) == Some("completed");
-    match m.get("cost_integral").and_then(Value::as_f64) {
+fn cost_text(m: &crate::record::RunRecord) -> String {
+    match m.metrics.cost_integral {
         None => "n/a (undefined past a barrier)".into(),
-        Some(c) if completed => crate::sig(c),
+        Some(c) if m.completed() => crate::sig(c),
         Some(c) => format!(
             "{} up to the stop (not comparable: the run ended before its horizon)",
             crate::sig(c)
@@ -2366,30 +2355,33 @@ fn cost_text(m: &Value) -> String {
 /// The one-line summary of a run on stdout: plain numbers, `none` / `n/a` where a metric does
 /// not apply (never Rust debug output).
 #[must_use]
-pub fn run_summary(name: &str, m: &Value) -> String {
-    let num = |k: &str, unit: &str, absent: &str| {
-        m.get(k).and_then(Value::as_f64).map_or_else(
+pub fn run_summary(name: &str, m: &crate::record::RunRecord) -> String {
+    let num = |v: Option<f64>, unit: &str, absent: &str| {
+        v.map_or_else(
             || absent.to_string(),
             |v| format!("{}{unit}", crate::sig(v)),
         )
     };
     let ratios = m
-        .get("max_funnel_ratio")
-        .and_then(Value::as_array)
-        .map(|a| {
-            a.iter()
-                .map(|v| v.as_f64().map_or_else(|| "n/a".into(), crate::sig))
-                .collect::<Vec<_>>()
-                .join(", ")
+        .metrics
+        .max_funnel_ratio
+        .iter()
+        .map(|v| {
+            if v.is_finite() {
+                crate::sig(*v)
+            } else {
+                "n/a".into()
+            }
         })
-        .map_or_else(|| "n/a".to_string(), |r| format!("[{r}]"));
+        .collect::<Vec<_>>()
+        .join(", ");
     format!(
-        "{name}: status {}, t_end {}, max funnel ratio {ratios}, first violation {}, cost {}, wall {}",
-        m.get("status").and_then(Value::as_str).unwrap_or("unknown"),
-        num("t_end_s", " s", "n/a"),
-        num("first_violation_time_s", " s", "none"),
+        "{name}: status {}, t_end {}, max funnel ratio [{ratios}], first violation {}, cost {}, wall {}",
+        m.metrics.status,
+        num(Some(m.metrics.t_end_s).filter(|t| t.is_finite()), " s", "n/a"),
+        num(m.metrics.first_violation_time_s, " s", "none"),
         cost_text(m),
-        num("wall_time_s", " s", "n/a"),
+        num(Some(m.wall_time_s).filter(|t| t.is_finite()), " s", "n/a"),
     )
 }
 

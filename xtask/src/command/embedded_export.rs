@@ -7,6 +7,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use embedded::host::{flat, flat_header, flat_text, settings_from, MAX_EXPORT_FEATURES};
 use embedded::Settings;
+use experiment::record::RunRecord;
 use experiment::scenario::{PolicySpec, ReferenceSpec, Scenario};
 
 /// The embedded settings of `scenario` with final weights `w_final` (`None`: `W0`, for the
@@ -89,16 +90,19 @@ pub fn write(settings: &Settings<MAX_EXPORT_FEATURES>, source: &str, path: &Path
 }
 
 /// Writes the export of a finished run: the settings of `scenario` with the final weights of
-/// its `metrics.json` (`final_weights`).
+/// its record (`final_weights`).
 ///
 /// # Errors
-/// No `final_weights` in the metrics (a run that ended before its first step), as
-/// [`settings`] and [`write()`].
-pub fn export_run(scenario: &Scenario, metrics: &serde_json::Value, path: &Path) -> Result<()> {
-    let w_final: Vec<f64> = metrics
-        .get("final_weights")
-        .and_then(|v| serde_json::from_value(v.clone()).ok())
-        .ok_or_else(|| anyhow!("--export-embedded: the run's metrics have no final_weights"))?;
-    let s = settings(scenario, Some(&w_final))?;
+/// A final weight that is not finite (a run that diverged), as [`settings`] and [`write()`].
+pub fn export_run(scenario: &Scenario, record: &RunRecord, path: &Path) -> Result<()> {
+    let w_final = &record.metrics.final_weights;
+    if let Some(i) = w_final.iter().position(|w| !w.is_finite()) {
+        anyhow::bail!(
+            "--export-embedded: the run's final weight w{} is {} (not finite)",
+            i + 1,
+            w_final[i]
+        );
+    }
+    let s = settings(scenario, Some(w_final))?;
     write(&s, scenario.source(), path)
 }

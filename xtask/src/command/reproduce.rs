@@ -7,9 +7,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
+use experiment::record::RunRecord;
 use experiment::reproduce::{
     self, pp_alpha, run_manipulator_suite, run_one, run_tried, selected, sim_settings, SuiteOutput,
-    TRIED_PREFIX,
+    SuiteRecord, TRIED_PREFIX,
 };
 use indicatif::{MultiProgress, ProgressBar};
 use rayon::prelude::*;
@@ -187,7 +188,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
     for r in results {
         for o in r? {
             if let Some(label) = o.name.strip_prefix(TRIED_PREFIX) {
-                tried.push((label.to_string(), o.metrics));
+                tried.push((label.to_string(), o.metrics_json()?));
             } else {
                 outputs.push(o);
             }
@@ -238,15 +239,14 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
             &pp_alpha(),
             "every controller",
         )?;
-        let bars = |key: &str| -> Vec<(String, Option<f64>, plotters::style::RGBColor)> {
+        let bars = |key: fn(&RunRecord) -> Option<f64>| -> Vec<(String, Option<f64>, plotters::style::RGBColor)> {
             all.iter()
                 .enumerate()
                 .map(|(k, c)| {
                     let (label, v) = by_name
                         .get(c.name.as_str())
-                        .map_or((c.name.clone(), None), |o| {
-                            cost_bar(&c.name, &o.metrics, key)
-                        });
+                        .and_then(|o| o.run())
+                        .map_or((c.name.clone(), None), |r| cost_bar(&c.name, r, key));
                     (
                         label,
                         v,
@@ -268,7 +268,7 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                     title: "PP cost ∫ Θ dt of the pp suite (n/a: the run ended early or crossed a barrier, as in the report's table)"
                         .into(),
                     y_label: "∫ Θ dt [-]".into(),
-                    bars: bars("comparison_cost_integral"),
+                    bars: bars(|r| r.metrics.comparison_cost_integral),
                     line: j_star.map(|j| ("J* (baseline-optimal)".to_string(), j)),
                     y_max: None,
                 },
@@ -279,14 +279,14 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                         "the same, zoomed to [0, {zoom_top}] (taller bars cut at the top, their label gives the value)"
                     ),
                     y_label: "∫ Θ dt [-]".into(),
-                    bars: bars("comparison_cost_integral"),
+                    bars: bars(|r| r.metrics.comparison_cost_integral),
                     line: j_star.map(|j| ("J* (baseline-optimal)".to_string(), j)),
                     y_max: Some(zoom_top),
                 },
                 crate::plot::BarPanel {
                     title: "feedback effort ∫ μᵀμ dt, μ = u − ν (the feedforward ν is the same for all; n/a: the run ended early)".into(),
                     y_label: "∫ μᵀμ dt [(N·m)²·s]".into(),
-                    bars: bars("feedback_energy"),
+                    bars: bars(|r| Some(r.metrics.feedback_energy)),
                     line: None,
                     y_max: None,
                 },
@@ -302,8 +302,8 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
                 && o.name != "robustness"
                 && o.name != experiment::plant::suite::SUITE
         })
-        .map(|o| (o.name.clone(), o.metrics.clone()))
-        .collect();
+        .map(|o| Ok((o.name.clone(), o.metrics_json()?)))
+        .collect::<Result<_>>()?;
     let known_md = outputs
         .iter()
         .find(|o| o.name == "known-lqr")
@@ -379,18 +379,20 @@ pub fn reproduce(cli: &Args) -> Result<crate::Finished> {
 /// completed run; issue 14 item 17: pp-paper's 0.26 over its 0.52 s was drawn beside 100 s
 /// runs), else `None` with the end time in the label.
 #[must_use]
-pub fn cost_bar(name: &str, m: &Value, key: &str) -> (String, Option<f64>) {
-    let completed = m
-        .get("status")
-        .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
-        .is_some_and(sim::Status::is_completed);
-    if completed {
-        (name.to_string(), m.get(key).and_then(Value::as_f64))
+pub fn cost_bar(
+    name: &str,
+    m: &RunRecord,
+    key: fn(&RunRecord) -> Option<f64>,
+) -> (String, Option<f64>) {
+    if m.completed() {
+        (name.to_string(), key(m).filter(|v| v.is_finite()))
     } else {
-        let t = m
-            .get("t_end_s")
-            .and_then(Value::as_f64)
-            .map_or_else(|| "?".into(), experiment::sig);
+        let t = m.metrics.t_end_s;
+        let t = if t.is_finite() {
+            experiment::sig(t)
+        } else {
+            "?".into()
+        };
         (format!("{name} (ended at {t} s)"), None)
     }
 }
@@ -411,38 +413,49 @@ pub fn summary_table(outputs: &[SuiteOutput]) -> String {
         "wall[s]".into(),
     ]];
     for o in outputs {
-        let m = &o.metrics;
-        let f = |k: &str| m.get(k).and_then(Value::as_f64);
-        let ratios = m
-            .get("max_funnel_ratio")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(Value::as_f64)
-                    .map(experiment::sig)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .filter(|r| !r.is_empty())
-            .unwrap_or_else(dash);
-        let rank = m
-            .get("buffer")
-            .and_then(|b| b.get("rank_bbt"))
-            .and_then(Value::as_u64)
-            .map_or_else(dash, |r| r.to_string());
-        rows.push([
-            o.name.clone(),
-            m.get("status")
-                .and_then(Value::as_str)
-                .unwrap_or("-")
-                .into(),
-            f("t_end_s").map_or_else(dash, experiment::sig),
-            f("convergence_time_s").map_or_else(dash, experiment::sig),
-            ratios,
-            f("rms_error_last_20s").map_or_else(dash, experiment::sig),
-            rank,
-            f("wall_time_s").map_or_else(dash, |w| format!("{w:.2}")),
-        ]);
+        let f = |v: Option<f64>| v.filter(|x| x.is_finite());
+        let row = if let Some(r) = o.run() {
+            let m = &r.metrics;
+            let ratios = m
+                .max_funnel_ratio
+                .iter()
+                .filter(|x| x.is_finite())
+                .map(|x| experiment::sig(*x))
+                .collect::<Vec<_>>()
+                .join(",");
+            [
+                o.name.clone(),
+                m.status.to_string(),
+                f(Some(m.t_end_s)).map_or_else(dash, experiment::sig),
+                f(m.convergence_time_s).map_or_else(dash, experiment::sig),
+                if ratios.is_empty() { dash() } else { ratios },
+                f(Some(m.rms_error_last_20s)).map_or_else(dash, experiment::sig),
+                m.buffer
+                    .as_ref()
+                    .map_or_else(dash, |b| b.rank_bbt.to_string()),
+                f(Some(r.wall_time_s)).map_or_else(dash, |w| format!("{w:.2}")),
+            ]
+        } else {
+            // The known answers, the plants and the studies have their own sections.
+            let (status, wall) = match &o.record {
+                SuiteRecord::Known(k) => (
+                    k.get("status").and_then(Value::as_str).map(str::to_string),
+                    k.get("wall_time_s").and_then(Value::as_f64),
+                ),
+                _ => (None, None),
+            };
+            [
+                o.name.clone(),
+                status.unwrap_or_else(dash),
+                dash(),
+                dash(),
+                dash(),
+                dash(),
+                dash(),
+                wall.map_or_else(dash, |w| format!("{w:.2}")),
+            ]
+        };
+        rows.push(row);
     }
     let width = |c: usize| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0);
     let widths: Vec<usize> = (0..8).map(width).collect();
@@ -469,20 +482,29 @@ pub fn summary_table(outputs: &[SuiteOutput]) -> String {
 #[cfg(test)]
 mod summary_tests {
     use super::*;
-    use serde_json::json;
+
+    /// A learning run's record as a reproduction writes it.
+    fn record() -> RunRecord {
+        serde_json::from_str(include_str!(
+            "../../../crates/experiment/tests/data/metrics/pp-robust.json"
+        ))
+        .expect("reads")
+    }
 
     #[test]
     fn only_completed_runs_get_a_cost_bar() {
-        let done =
-            json!({"status": "completed", "t_end_s": 100.0, "comparison_cost_integral": 1.2});
-        let early =
-            json!({"status": "barrier_crossed", "t_end_s": 0.52, "comparison_cost_integral": 0.26});
+        let mut done = record();
+        done.metrics.status = sim::Status::Completed;
+        done.metrics.t_end_s = 100.0;
+        done.metrics.comparison_cost_integral = Some(1.2);
+        let mut early = done.clone();
+        early.metrics.status = sim::Status::BarrierCrossed;
+        early.metrics.t_end_s = 0.52;
+        early.metrics.comparison_cost_integral = Some(0.26);
+        let cost = |r: &RunRecord| r.metrics.comparison_cost_integral;
+        assert_eq!(cost_bar("pp", &done, cost), ("pp".to_string(), Some(1.2)));
         assert_eq!(
-            cost_bar("pp", &done, "comparison_cost_integral"),
-            ("pp".to_string(), Some(1.2))
-        );
-        assert_eq!(
-            cost_bar("pp-paper", &early, "comparison_cost_integral"),
+            cost_bar("pp-paper", &early, cost),
             ("pp-paper (ended at 0.5200 s)".to_string(), None)
         );
     }
@@ -490,15 +512,25 @@ mod summary_tests {
     /// Issue 14 item 19: every row's columns start at the same place, whatever the names.
     #[test]
     fn the_summary_table_aligns_long_suite_names() {
-        let out = |name: &str, status: &str| SuiteOutput {
-            name: name.into(),
-            metrics: json!({"status": status, "t_end_s": 100.0, "max_funnel_ratio": [0.5, 0.25, 0.125, 1.5e-5], "wall_time_s": 1.0}),
-            trace: Vec::new(),
-            extra_markdown: None,
+        let out = |name: &str, status: sim::Status| {
+            let mut r = record();
+            r.metrics.status = status;
+            r.metrics.t_end_s = 100.0;
+            r.metrics.max_funnel_ratio = vec![0.5, 0.25, 0.125, 1.5e-5];
+            r.wall_time_s = 1.0;
+            SuiteOutput {
+                name: name.into(),
+                record: SuiteRecord::Run(Box::new(r)),
+                trace: Vec::new(),
+                extra_markdown: None,
+            }
         };
         let t = summary_table(&[
-            out("pp", "completed"),
-            out("baseline-feedforward-with-a-long-name", "barrier_crossed"),
+            out("pp", sim::Status::Completed),
+            out(
+                "baseline-feedforward-with-a-long-name",
+                sim::Status::BarrierCrossed,
+            ),
         ]);
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines.len(), 3);

@@ -69,24 +69,20 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
     let pb = super::Bar::new(pb, super::SIMULATION).handle();
     pb.set_prefix(scenario.name().to_string());
     let o = run_scenario(&scenario, &out, &pb)?;
-    crate::say_line(&run_summary(&o.name, &o.metrics));
+    let record = one_run(&o)?;
+    crate::say_line(&run_summary(&o.name, record));
     crate::say_line(&format!("wrote {}", out.join(&o.name).display()));
     if let Some(path) = &args.export_embedded {
-        super::embedded_export::export_run(&scenario, &o.metrics, path)?;
+        super::embedded_export::export_run(&scenario, record, path)?;
         crate::say_line(&format!("wrote {}", path.display()));
     }
-    // A status that is missing or none of sim::Status's (not written by this program) counts
-    // as not completed.
-    Ok(
-        match o
-            .metrics
-            .get("status")
-            .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
-        {
-            Some(s) => crate::Finished::of([s]),
-            None => crate::Finished::NotAllCompleted,
-        },
-    )
+    Ok(crate::Finished::of([record.metrics.status]))
+}
+
+/// The record of a run's output (a scenario's run has one).
+fn one_run(o: &experiment::reproduce::SuiteOutput) -> Result<&experiment::record::RunRecord> {
+    o.run()
+        .with_context(|| format!("{}: a scenario's run has one record", o.name))
 }
 
 /// The output root of a run: `--out`, else the file's `[output] dir` (confined to the file's
@@ -124,16 +120,8 @@ fn run_plant(args: &RunArgs, text: &str, file: &str) -> Result<crate::Finished> 
     let pb = super::Bar::new(pb, super::SIMULATION).handle();
     pb.set_prefix(scenario.name().to_string());
     let o = experiment::plant::run_plant_scenario(&scenario, &out, &pb)?;
-    crate::say_line(&run_summary(&o.name, &o.metrics));
+    let record = one_run(&o)?;
+    crate::say_line(&run_summary(&o.name, record));
     crate::say_line(&format!("wrote {}", out.join(&o.name).display()));
-    Ok(
-        match o
-            .metrics
-            .get("status")
-            .and_then(|s| serde_json::from_value::<sim::Status>(s.clone()).ok())
-        {
-            Some(s) => crate::Finished::of([s]),
-            None => crate::Finished::NotAllCompleted,
-        },
-    )
+    Ok(crate::Finished::of([record.metrics.status]))
 }

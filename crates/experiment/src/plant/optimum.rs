@@ -18,13 +18,13 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use control::{OptimalControl, OptimalReplay, OptimalSettings, OptimalSolution, Termination};
-use serde::Serialize;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
 
 use super::file::PlantScenario;
 use super::run::{at_size, controller};
 use super::spec::{DynPlant, SizeVisitor};
 use crate::optimal::{REFINED_TOLERANCE, REPLAY_TOLERANCE};
+use crate::record::{Optimal, RunRecord};
 
 /// The refinement levels of a plant scenario's `J*`, coarse to fine; each level is
 /// warm-started from the previous one's control.
@@ -96,7 +96,7 @@ impl PlantRefinement {
 }
 
 /// One refinement level of a plant scenario's `J*`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantLevel {
     /// Mesh (s).
     pub mesh_dt_s: f64,
@@ -123,7 +123,7 @@ pub struct PlantLevel {
 }
 
 /// The refined optimum of a plant scenario and its replay.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantOptimum {
     /// `J*`: the last level's.
     pub j_star: f64,
@@ -143,8 +143,8 @@ pub struct PlantOptimum {
     pub replay_holds: bool,
     /// The replay's largest funnel ratio.
     pub replay_max_funnel_ratio: Option<f64>,
-    /// The method, in words.
-    pub method: &'static str,
+    /// The method, in words ([`METHOD`]).
+    pub method: String,
     /// Wall time of the levels and the replay (s).
     pub wall_time_s: f64,
     /// The last level's mesh (s).
@@ -250,7 +250,7 @@ impl SizeVisitor for OptimumVisitor<'_> {
                     .copied()
                     .fold(0.0, f64::max),
             ),
-            method: METHOD,
+            method: METHOD.to_string(),
             wall_time_s: started.elapsed().as_secs_f64(),
             mesh_dt_s: last.mesh_dt,
             controls,
@@ -277,21 +277,19 @@ pub fn optimum(s: &PlantScenario, refinement: &PlantRefinement) -> Result<PlantO
         .with_context(|| format!("{}: J*", s.source))
 }
 
-/// Adds SPEC §15's keys to a plant run's `metrics.json`: `optimal` (the [`PlantOptimum`]),
+/// Sets SPEC §15's keys of a plant run's record: `optimal` (the [`PlantOptimum`]),
 /// `optimal_cost` (`J*`), `optimality_gap = cost / J* − 1` and `learning_gain = (J0 −
 /// J_learned) / (J0 − J*)` (`J0`: `initial_policy_check`), `null` where they do not apply (a
 /// run that did not complete, a fixed policy).
-pub fn annotate(metrics: &mut Value, optimum: Option<&PlantOptimum>) {
+pub fn annotate(record: &mut RunRecord, optimum: Option<&PlantOptimum>) {
     let j_star = optimum
         .map(|o| o.j_star)
         .filter(|j| j.is_finite() && *j > 0.0);
-    let (gap, gain) = crate::optimal::gap_and_gain(metrics, j_star);
-    if let Some(obj) = metrics.as_object_mut() {
-        obj.insert("optimal".into(), json!(optimum));
-        obj.insert("optimal_cost".into(), json!(j_star));
-        obj.insert("optimality_gap".into(), json!(gap));
-        obj.insert("learning_gain".into(), json!(gain));
-    }
+    let (gap, gain) = crate::optimal::gap_and_gain(record, j_star);
+    record.optimal = Some(optimum.map(|o| Optimal::Plant(Box::new(o.clone()))));
+    record.optimal_cost = Some(j_star);
+    record.optimality_gap = Some(gap);
+    record.learning_gain = Some(gain);
 }
 
 #[cfg(test)]

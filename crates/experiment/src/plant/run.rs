@@ -18,6 +18,7 @@ use super::file::{
 };
 use super::spec::{BuiltPlant, DynPlant, IdentifiedVisitor, SizeVisitor, SupportedSize};
 use crate::progress::ProgressBar;
+use crate::record::RunRecord;
 use crate::runs::SuiteOutput;
 
 /// The reference of a plant scenario at size N.
@@ -438,14 +439,14 @@ pub(crate) fn check_at_size(
         .map_err(|(p, m)| problem("model", format!("sizes {p:?} and {m:?} differ")))?
 }
 
-/// One finished run of a plant scenario: the simulator's run and its `metrics.json` object.
+/// One finished run of a plant scenario: the simulator's run and its `metrics.json` record.
 #[derive(Debug, Clone)]
 pub struct PlantRun {
     /// The run (metrics, trace).
     pub run: sim::Run,
     /// `metrics.json` (SPEC §7's keys, `config` with the plant kind and its parameters, the
     /// learning checks of SPEC §12).
-    pub metrics: Value,
+    pub record: RunRecord,
     /// The identification's summary and rows, with `[identification]`.
     pub identification: Option<PlantIdentification>,
 }
@@ -556,7 +557,7 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
     model: &DynPlant<N, M>,
     observer: impl sim::Observer,
     wrap: impl Wrap<N, M>,
-) -> Result<(sim::Run, Value, Option<PlantIdentification>)> {
+) -> Simulated {
     let at = at_size::<N, M, D>(file).map_err(|(k, m)| anyhow::anyhow!("`{k}`: {m}"))?;
     let ctrl = controller(file, &file.controller, model, &at)?;
     let preflight = match file.policy {
@@ -594,7 +595,6 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
             wrap.simulate(cl, plant, &sim_at, observer)?
         }
     };
-    let mut metrics = serde_json::to_value(&run.metrics)?;
     let fixed_check = |w: &[f64]| -> Result<sim::FinalPolicyCheck> {
         let mut settings = file.controller.clone();
         settings.initial_weights = control::InitialWeights::Given(w.to_vec());
@@ -603,39 +603,20 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
         Ok(sim::FinalPolicyCheck::of(&r.metrics))
     };
     let (final_check, initial_check) = match file.policy {
-        AnyPolicySpec::Learned => {
-            let weights = |key: &str| -> Vec<f64> {
-                metrics
-                    .get(key)
-                    .and_then(Value::as_array)
-                    .map(|a| a.iter().filter_map(Value::as_f64).collect())
-                    .unwrap_or_default()
-            };
-            let (fw, iw) = (weights("final_weights"), weights("initial_weights"));
-            (
-                Some(fixed_check(&fw).context("final-policy check")?),
-                Some(fixed_check(&iw).context("initial-policy check")?),
-            )
-        }
+        AnyPolicySpec::Learned => (
+            Some(fixed_check(&run.metrics.final_weights).context("final-policy check")?),
+            Some(fixed_check(&run.metrics.initial_weights).context("initial-policy check")?),
+        ),
         AnyPolicySpec::Fixed => (None, None),
     };
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("preflight".into(), serde_json::to_value(&run.preflight)?);
-    obj.insert("identification".into(), Value::Null);
-    obj.insert("basis_preflight".into(), json!(preflight));
-    obj.insert("final_policy_check".into(), json!(final_check));
-    obj.insert("initial_policy_check".into(), json!(initial_check));
-    obj.insert("policy_iteration".into(), json!(iteration));
-    obj.insert(
-        "cost_comparable".into(),
-        json!(run.metrics.status.is_completed()),
-    );
-    if let Some(id) = &identification {
-        crate::identification::add_summary(&id.summary, &mut metrics)?;
-    }
-    Ok((run, metrics, identification))
+    // `suite` and `wall_time_s` are the caller's (the whole run, checks included).
+    let mut record = RunRecord::new("", &run, 0.0);
+    record.basis_preflight = preflight;
+    record.final_policy_check = final_check;
+    record.initial_policy_check = initial_check;
+    record.policy_iteration = Some(iteration);
+    record.identification = identification.as_ref().map(|id| id.summary.clone());
+    Ok((run, record, identification))
 }
 
 struct RunVisitor<'a, O> {
@@ -643,7 +624,7 @@ struct RunVisitor<'a, O> {
     observer: O,
 }
 
-type Simulated = Result<(sim::Run, Value, Option<PlantIdentification>)>;
+type Simulated = Result<(sim::Run, RunRecord, Option<PlantIdentification>)>;
 
 impl<O: sim::Observer> SizeVisitor for RunVisitor<'_, O> {
     type Output = Simulated;
@@ -752,24 +733,21 @@ pub fn simulate(s: &PlantScenario, observer: impl sim::Observer) -> Result<Plant
         .model
         .build()
         .map_err(|m| anyhow::anyhow!("{}: `model`: {m}", s.source))?;
-    let (run, mut metrics, identification) = visit_run(plant, model, &s.file, observer)
+    let (run, mut record, identification) = visit_run(plant, model, &s.file, observer)
         .with_context(|| format!("{}: simulation", s.source))?;
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(s.name()));
-    obj.insert("config".into(), config(s)?);
-    let deviations: Vec<String> = s
-        .file
-        .deviations
-        .iter()
-        .map(|(k, v)| format!("{k}: {v}"))
-        .collect();
-    obj.insert("deviations".into(), json!(deviations));
-    obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
+    record.suite = s.name().to_string();
+    record.config = Some(config(s)?);
+    record.deviations = Some(
+        s.file
+            .deviations
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect(),
+    );
+    record.wall_time_s = start.elapsed().as_secs_f64();
     Ok(PlantRun {
         run,
-        metrics,
+        record,
         identification,
     })
 }
@@ -801,16 +779,13 @@ where
         Some(m) => DynPlant::new(m)?,
         None => plant.clone(),
     };
-    let (run, mut metrics, identification) =
+    let (run, mut record, identification) =
         visit_run(plant.into_built(), model.into_built(), file, observer)?;
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(file.name));
-    obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
+    record.suite.clone_from(&file.name);
+    record.wall_time_s = start.elapsed().as_secs_f64();
     Ok(PlantRun {
         run,
-        metrics,
+        record,
         identification,
     })
 }
@@ -829,15 +804,12 @@ pub fn run_built(
 ) -> Result<PlantRun> {
     let start = Instant::now();
     let model = model.unwrap_or_else(|| plant.clone());
-    let (run, mut metrics, identification) = visit_run(plant, model, file, observer)?;
-    let obj = metrics
-        .as_object_mut()
-        .context("metrics must serialise to a JSON object")?;
-    obj.insert("suite".into(), json!(file.name));
-    obj.insert("wall_time_s".into(), json!(start.elapsed().as_secs_f64()));
+    let (run, mut record, identification) = visit_run(plant, model, file, observer)?;
+    record.suite.clone_from(&file.name);
+    record.wall_time_s = start.elapsed().as_secs_f64();
     Ok(PlantRun {
         run,
-        metrics,
+        record,
         identification,
     })
 }
@@ -858,17 +830,17 @@ pub fn run_plant_scenario(s: &PlantScenario, out: &Path, pb: &ProgressBar) -> Re
         r.run.metrics.t_end_s, r.run.metrics.status
     ));
     let dir = staged.path();
-    let mut metrics = r.metrics;
+    let mut record = r.record;
     if let Some(id) = &r.identification {
         crate::identification::write_outputs(
             dir,
             &id.summary,
             &id.history,
-            &mut metrics,
+            &mut record,
             s.file.output.figures,
         )?;
     }
-    sim::write_json_atomic(dir.join("metrics.json"), &metrics)?;
+    record.write(&dir.join("metrics.json"))?;
     r.run.write_trace_csv(dir.join("trace.csv"))?;
     if s.file.output.figures {
         let alpha: Vec<f64> = match &s.file.controller.cost {
@@ -886,7 +858,7 @@ pub fn run_plant_scenario(s: &PlantScenario, out: &Path, pb: &ProgressBar) -> Re
     staged.commit()?;
     Ok(SuiteOutput {
         name: s.name().to_string(),
-        metrics,
+        record: crate::runs::SuiteRecord::Run(Box::new(record)),
         trace: r.run.trace,
         extra_markdown: None,
     })

@@ -11,18 +11,19 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use rayon::prelude::*;
-use serde_json::{json, Value};
 
 use super::optimum::PlantRefinement;
 use super::{run_plant_scenario, PlantScenario, BUILTIN_PLANT_SCENARIOS};
 use crate::progress::ProgressBar;
-use crate::runs::SuiteOutput;
+use crate::record::{Optimal, RunRecord};
+use crate::runs::{SuiteOutput, SuiteRecord};
 
 /// The suite's name.
 pub const SUITE: &str = "plants";
 
-fn num(m: &Value, pointer: &str) -> Option<f64> {
-    m.pointer(pointer).and_then(Value::as_f64)
+/// A number as the file holds it: a non-finite one is written as `null`.
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|x| x.is_finite())
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -31,9 +32,8 @@ fn cell(v: Option<f64>) -> String {
 }
 
 /// Whether a run (or a policy check) kept its funnel: completed, no sample at a ratio ≥ 1.
-fn kept(m: &Value) -> Option<bool> {
-    let status = m.get("status")?.as_str()?;
-    Some(status == "completed" && m.get("first_violation_time_s").is_some_and(Value::is_null))
+fn kept(status: sim::Status, first_violation_time_s: Option<f64>) -> bool {
+    status.is_completed() && first_violation_time_s.is_none()
 }
 
 fn yes_no(v: Option<bool>) -> &'static str {
@@ -44,35 +44,52 @@ fn yes_no(v: Option<bool>) -> &'static str {
     }
 }
 
-/// One row of the section (`metrics` of the run of `name`).
-fn row(name: &str, m: &Value) -> String {
+/// One row of the section (`m`: the record of the run of `name`).
+fn row(name: &str, m: &RunRecord) -> String {
     let size = m
-        .pointer("/config/plant/kind")
-        .and_then(Value::as_str)
+        .config
+        .as_ref()
+        .and_then(|c| c.pointer("/plant/kind"))
+        .and_then(serde_json::Value::as_str)
         .unwrap_or("?");
-    let ratio = m
-        .get("max_funnel_ratio")
-        .and_then(Value::as_array)
-        .map(|a| a.iter().filter_map(Value::as_f64).fold(0.0, f64::max));
-    let comparable = m.get("cost_comparable").and_then(Value::as_bool) == Some(true);
-    let cost = num(m, "/comparison_cost_integral");
-    let j_star = num(m, "/optimal_cost");
-    let gain = num(m, "/learning_gain");
-    let j_star_cell = match (j_star, m.pointer("/optimal")) {
+    let ratio = Some(
+        m.metrics
+            .max_funnel_ratio
+            .iter()
+            .copied()
+            .filter(|r| r.is_finite())
+            .fold(0.0, f64::max),
+    );
+    let cost = finite(m.metrics.comparison_cost_integral);
+    let j_star = finite(m.optimal_cost.flatten());
+    let gain = finite(m.learning_gain.flatten());
+    let j_star_cell = match (j_star, m.optimal.as_ref()) {
         (Some(j), Some(o)) => {
+            let plant = match o {
+                Some(Optimal::Plant(p)) => Some(p),
+                _ => None,
+            };
             let mut c = format!("{j:.4}");
-            if o.get("refined").and_then(Value::as_bool) != Some(true) {
+            if !plant.is_some_and(|p| p.refined) {
                 c.push_str(" (not refined)");
             }
-            if o.get("replay_holds").and_then(Value::as_bool) != Some(true) {
+            if !plant.is_some_and(|p| p.replay_holds) {
                 c.push_str(" (replay differs)");
             }
             c
         }
         _ => "n/a".into(),
     };
-    let initial = num(m, "/initial_policy_check/comparison_cost_integral");
-    let last = num(m, "/final_policy_check/comparison_cost_integral");
+    let initial = finite(
+        m.initial_policy_check
+            .as_ref()
+            .and_then(|c| c.comparison_cost_integral),
+    );
+    let last = finite(
+        m.final_policy_check
+            .as_ref()
+            .and_then(|c| c.comparison_cost_integral),
+    );
     let pays = match (initial, last) {
         (Some(a), Some(b)) => {
             if b < a {
@@ -85,26 +102,33 @@ fn row(name: &str, m: &Value) -> String {
     };
     format!(
         "| `{name}` | {size} | {} | {} | {} | {}{} | {} | {} | {} | {} | {j_star_cell} | {} | {} |",
-        m.get("status").and_then(Value::as_str).unwrap_or("?"),
-        yes_no(kept(m)),
+        m.metrics.status,
+        yes_no(Some(kept(
+            m.metrics.status,
+            m.metrics.first_violation_time_s
+        ))),
         cell(ratio),
         cell(cost),
-        if comparable || cost.is_none() {
+        if m.cost_comparable || cost.is_none() {
             ""
         } else {
             " (not comparable: stopped early)"
         },
         cell(initial),
         cell(last),
-        yes_no(m.get("final_policy_check").and_then(kept)),
+        yes_no(
+            m.final_policy_check
+                .as_ref()
+                .map(|c| kept(c.status, c.first_violation_time_s))
+        ),
         pays,
         gain.map_or_else(|| "n/a".to_string(), |g| format!("{g:.3}")),
-        cell(num(m, "/wall_time_s")),
+        cell(Some(m.wall_time_s)),
     )
 }
 
 /// Runs every shipped plant scenario (on rayon's pool) into `out/plants/<name>/` and returns
-/// the suite's output: `metrics` = `{suite, runs: {name: metrics.json}}` and the REPORT.md
+/// the suite's output: one record per scenario ([`SuiteRecord::Plants`]) and the REPORT.md
 /// section. `horizon` overrides the scenarios' horizons (s).
 ///
 /// # Errors
@@ -112,7 +136,7 @@ fn row(name: &str, m: &Value) -> String {
 pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOutput> {
     let dir = out.join(SUITE);
     pb.set_length(BUILTIN_PLANT_SCENARIOS.len() as u64);
-    let outputs: Vec<Result<(String, Value)>> = BUILTIN_PLANT_SCENARIOS
+    let outputs: Vec<Result<(String, RunRecord)>> = BUILTIN_PLANT_SCENARIOS
         .par_iter()
         .map(|(name, text)| {
             let sets: Vec<String> = horizon
@@ -122,19 +146,23 @@ pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOu
             let text = crate::scenario::apply_sets(text, name, &sets)?;
             let s = PlantScenario::load_str(&text, name)
                 .with_context(|| format!("the shipped plant scenario `{name}`"))?;
-            let mut o = run_plant_scenario(&s, &dir, &ProgressBar::hidden())?;
+            let o = run_plant_scenario(&s, &dir, &ProgressBar::hidden())?;
+            let SuiteRecord::Run(mut record) = o.record else {
+                anyhow::bail!("`{name}`: a plant scenario's run has one record");
+            };
             let optimum = super::optimum::optimum(&s, &PlantRefinement::for_step(s.file.run.dt))
                 .with_context(|| format!("the optimum of `{name}`"))?;
-            super::optimum::annotate(&mut o.metrics, Some(&optimum));
+            super::optimum::annotate(&mut record, Some(&optimum));
             let path = dir.join(name).join("metrics.json");
-            sim::write_json_atomic(&path, &o.metrics)
+            record
+                .write(&path)
                 .with_context(|| format!("rewriting {}", path.display()))?;
             pb.inc(1);
-            Ok(((*name).to_string(), o.metrics))
+            Ok(((*name).to_string(), *record))
         })
         .collect();
     pb.finish();
-    let outputs: Vec<(String, Value)> = outputs.into_iter().collect::<Result<_>>()?;
+    let outputs: Vec<(String, RunRecord)> = outputs.into_iter().collect::<Result<_>>()?;
     let mut md = String::from("\n## Plants other than the paper's arm (SPEC §16)\n\n");
     md.push_str(
         "The shipped plant scenarios, each run as `cargo xtask run NAME` runs it (files in `plants/NAME/`), each judged by its own cost on its own funnel (`comparison_cost_integral`, J_learned). *W(0) / final policy*: the critic's policy at its initial / final weights, fixed, on the same plant and horizon (the learning checks of SPEC §12; W(0)'s cost is J0): learning pays when the final policy's cost is below the initial one's. *J\\**: the open-loop optimum of the same cost over the same horizon on the model from the same x0 (iLQR, `experiment::plant::optimum`, replayed on the simulator); *gain* = (J0 − J_learned) / (J0 − J\\*) (SPEC §15).\n\n",
@@ -143,10 +171,9 @@ pub fn run(out: &Path, horizon: Option<f64>, pb: &ProgressBar) -> Result<SuiteOu
     for (name, m) in &outputs {
         let _ = writeln!(md, "{}", row(name, m));
     }
-    let runs: serde_json::Map<String, Value> = outputs.into_iter().collect();
     Ok(SuiteOutput {
         name: SUITE.to_string(),
-        metrics: json!({"suite": SUITE, "runs": runs}),
+        record: SuiteRecord::Plants(outputs),
         trace: Vec::new(),
         extra_markdown: Some(md),
     })

@@ -110,12 +110,7 @@ impl Sweepable for PlantScenario {
     }
     fn simulate(&self) -> Result<(sim::Metrics, f64)> {
         let r = super::run::simulate(self, |_: f64| {})?;
-        let wall = r
-            .metrics
-            .get("wall_time_s")
-            .and_then(serde_json::Value::as_f64)
-            .unwrap_or(0.0);
-        Ok((r.run.metrics, wall))
+        Ok((r.run.metrics, r.record.wall_time_s))
     }
 }
 

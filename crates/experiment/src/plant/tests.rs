@@ -35,15 +35,12 @@ fn every_shipped_plant_scenario_runs_inside_its_funnel() {
             m.max_funnel_ratio
         );
         assert!(m.cost_integral.is_some_and(f64::is_finite), "{name}");
-        for key in [
-            "final_policy_check",
-            "initial_policy_check",
-            "basis_preflight",
-            "config",
-        ] {
-            assert!(!r.metrics[key].is_null(), "{name}: {key}");
-        }
-        assert_eq!(r.metrics["cost_comparable"], true);
+        let rec = &r.record;
+        assert!(rec.final_policy_check.is_some(), "{name}");
+        assert!(rec.initial_policy_check.is_some(), "{name}");
+        assert!(rec.basis_preflight.is_some(), "{name}");
+        assert!(rec.config.is_some(), "{name}");
+        assert!(rec.cost_comparable);
     }
 }
 
@@ -430,7 +427,10 @@ fn identification_recovers_the_parameters_of_every_kind() {
             r.run.metrics.status
         );
         assert!(
-            r.metrics["identification"]["theta_final"].is_array(),
+            r.record
+                .identification
+                .as_ref()
+                .is_some_and(|i| !i.theta_final.is_empty()),
             "{name}"
         );
     }
@@ -463,7 +463,10 @@ fn an_input_limit_clips_the_plant_and_the_identifier_sees_the_clipped_input() {
         err < 1e-6,
         "an exact model drifted by {err:e} under saturation"
     );
-    assert_eq!(r.metrics["config"]["input_limit"], serde_json::json!([0.6]));
+    assert_eq!(
+        r.record.config.as_ref().map(|c| &c["input_limit"]),
+        Some(&serde_json::json!([0.6]))
+    );
     // The limit is the plant's: refused in [model], refused of the wrong length.
     let refuse = |sets: &[(&str, toml::Value)], key: &str| {
         let e = PlantScenario::load_str(&with(&text, sets), "t.toml").expect_err("refused");
@@ -784,8 +787,12 @@ fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
             .find(|l| l.starts_with(&format!("| `{name}` |")))
             .unwrap_or_else(|| panic!("no row for {name}: {md}"));
         assert!(row.contains("| completed | yes |"), "{row}");
+        let crate::runs::SuiteRecord::Plants(runs) = &o.record else {
+            panic!("the plants suite has one record per scenario");
+        };
         assert!(
-            o.metrics["runs"][name]["final_policy_check"].is_object(),
+            runs.iter()
+                .any(|(n, r)| n == name && r.final_policy_check.is_some()),
             "{name}"
         );
     }
@@ -802,18 +809,19 @@ fn arm3_learning_pays_and_its_final_policy_is_no_worse_than_its_start() {
     let text = crate::scenario::builtin("arm3").expect("shipped");
     let s = PlantScenario::load_str(text, "arm3.toml").expect("valid");
     let r = simulate(&s, |_: f64| {}).expect("runs");
-    let m = &r.metrics;
-    assert!(
-        m["policy_iteration"]["accepted"].as_u64() >= Some(1),
-        "{}",
-        m["policy_iteration"]
-    );
-    let j = m["comparison_cost_integral"].as_f64().expect("completed");
-    let j0 = m["initial_policy_check"]["comparison_cost_integral"]
-        .as_f64()
+    let m = &r.record;
+    let iteration = m.policy_iteration.flatten().expect("policy iteration");
+    assert!(iteration.accepted >= 1, "{iteration:?}");
+    let j = m.metrics.comparison_cost_integral.expect("completed");
+    let j0 = m
+        .initial_policy_check
+        .as_ref()
+        .and_then(|c| c.comparison_cost_integral)
         .expect("start kept its funnel");
-    let jf = m["final_policy_check"]["comparison_cost_integral"]
-        .as_f64()
+    let jf = m
+        .final_policy_check
+        .as_ref()
+        .and_then(|c| c.comparison_cost_integral)
         .expect("final kept its funnel");
     assert!(j < j0 && jf <= j0, "J {j}, J0 {j0}, final {jf}");
 }

@@ -650,10 +650,13 @@ fn noise_and_identification_values_name_their_key() {
 /// Issue 14 item 15: the summary printed `Some(Array [Number(0.48…)])` and `None s`.
 #[test]
 fn the_run_summary_has_no_debug_output() {
-    let m = serde_json::json!({
-        "status": "barrier_crossed", "t_end_s": 0.52, "max_funnel_ratio": [0.48, 0.38, 0.02, 0.99],
-        "first_violation_time_s": null, "cost_integral": null, "wall_time_s": 0.01
-    });
+    let mut m = crate::record::sample();
+    m.metrics.status = sim::Status::BarrierCrossed;
+    m.metrics.t_end_s = 0.52;
+    m.metrics.max_funnel_ratio = vec![0.48, 0.38, 0.02, 0.99];
+    m.metrics.first_violation_time_s = None;
+    m.metrics.cost_integral = None;
+    m.wall_time_s = 0.01;
     let s = run_summary("pp", &m);
     assert_eq!(
         s,
