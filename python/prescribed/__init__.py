@@ -582,6 +582,7 @@ def sweep(
     seed: int = 1,
     set: Optional[Mapping[str, SetValue]] = None,
     progress: Optional[Any] = None,
+    plant: Optional[Plant] = None,
 ) -> List[Dict[str, Any]]:
     """Run a sweep in memory; the rows of ``sweep.csv`` of ``cargo xtask sweep`` (nothing is
     written).
@@ -598,6 +599,14 @@ def sweep(
         set: fixed overrides for every run, as for :func:`run`.
         progress: a callable ``progress(fraction, runs_done)``, called on the calling thread
             as runs finish; an exception it raises stops the sweep and propagates.
+        plant: your own plant (a :class:`Plant` of numpy callables, or any :class:`Plant`)
+            instead of the scenario's ``[plant]``: every run is :func:`simulate` of the
+            planned run's scenario (the same runs, seeds and draws as without ``plant``) on
+            ``plant`` with the drawn ``plant.NAME`` values applied by name
+            (:meth:`Plant.with_parameters`), the controller designed on ``plant`` itself
+            (the model stays nominal, as the file's sweep keeps its ``[model]``). A drawn
+            name that ``plant`` does not have is a ``ValueError`` before any run. Runs one
+            after the other on the calling thread (the callables need the GIL).
 
     Returns:
         one dict per run, keyed by ``sweep.csv``'s columns: ``run``, ``seed``, the varied keys,
@@ -617,6 +626,8 @@ def sweep(
 
     Runs go in parallel on rayon's pool (``RAYON_NUM_THREADS``), with the GIL released.
     """
+    if plant is not None:
+        return _sweep_plant(plant, scenario, vary, monte_carlo, seed, set, progress)
     source, sets = _source(scenario, set)
     mc = None if monte_carlo is None else _whole("monte_carlo", monte_carlo, 0, _U64)
     text, notes = _native.sweep(
@@ -629,6 +640,55 @@ def sweep(
     )
     _warn(f"sweep of {_label(source)}", notes)
     return _rows(text)
+
+
+def _sweep_plant(
+    plant: Plant,
+    scenario: Union[ScenarioLike, Scenario],
+    vary: Optional[Union[Mapping[str, VaryValues], Sequence[str]]],
+    monte_carlo: Optional[int],
+    seed: int,
+    set: Optional[Mapping[str, SetValue]],
+    progress: Optional[Any],
+) -> List[Dict[str, Any]]:
+    """:func:`sweep` on the caller's plant: the planned runs, each simulated on the plant with
+    its drawn ``plant.*`` values, the controller designed on the plant as given."""
+    if not isinstance(plant, Plant):
+        raise TypeError(
+            "plant must be a prescribed.Plant (Plant(f, g, n, m), Plant.builtin(kind, ...), "
+            f"LinearPlant(A, B)) or None, not {type(plant).__name__}"
+        )
+    check = _check_progress(progress)
+    planned = plan(scenario, vary=vary, monte_carlo=monte_carlo, seed=seed, set=set)
+    # Every drawn plant parameter must be one of the plant's, checked before any run.
+    names = plant.parameters
+    draws = []
+    for entry in planned:
+        changes = {}
+        for key, value in entry["drawn"]:
+            if not key.startswith("plant."):
+                continue  # x0 and other draws are in the run's scenario text
+            name = key[len("plant.") :]
+            if name not in names:
+                raise ValueError(
+                    f"run {entry['run']}: the scenario's [monte_carlo] draws {key!r}, which this "
+                    f"{plant.kind} plant does not have; its parameters: " + ", ".join(names)
+                )
+            changes[name] = float(value)
+        draws.append(changes)
+    rows: List[Dict[str, Any]] = []
+    notes: List[str] = []
+    for k, (entry, changes) in enumerate(zip(planned, draws), start=1):
+        truth = plant.with_parameters(changes) if changes else plant
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore", PrescribedWarning)
+            result = simulate(truth, entry["scenario"], model=plant)
+        notes += [n for n in result.notes if n not in notes]
+        rows.append(row(entry, result))
+        if check is not None:
+            check(k / len(planned), k)
+    _warn(f"sweep of {_label(_source(scenario, None)[0])}", notes)
+    return rows
 
 
 def plan(

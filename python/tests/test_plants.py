@@ -267,6 +267,37 @@ def test_a_monte_carlo_of_a_plant_scenario_draws_its_parameters_by_name(xtask, t
     assert [r["controller.law.leakage"] for r in grid] == [10, 20]
 
 
+def test_a_monte_carlo_over_a_numpy_plant_is_the_built_in_kinds_row_for_row():
+    """`sweep(name, monte_carlo=…, plant=…)` runs the planned draws on the caller's plant (the
+    drawn parameters applied by name, the model nominal): on the numpy pendulum the rows are
+    the built-in kind's sweep rows (same draws, statuses, costs to 1e-9)."""
+    args = dict(monte_carlo=3, seed=5, set={"run.horizon": 0.5})
+    seen = []
+    ours = prescribed.sweep("pendulum", plant=numpy_pendulum(), progress=lambda f, k: seen.append((f, k)), **args)
+    built = prescribed.sweep("pendulum", **args)
+    assert seen == [(1 / 3, 1), (2 / 3, 2), (1.0, 3)]
+    assert [sorted(r) for r in ours] == [sorted(r) for r in built]
+    masses = [r["plant.mass"] for r in ours]
+    assert len(set(masses)) == 3 and masses == [r["plant.mass"] for r in built]
+    for a, b in zip(ours, built):
+        for k, y in b.items():
+            x = a[k]
+            if k == "wall_time_s":
+                continue
+            if isinstance(y, float) and isinstance(x, float):
+                assert abs(x - y) <= 1e-9 * (1 + abs(y)), (k, x, y)
+            else:
+                assert x == y, (k, x, y)
+    # The drawn plant differs from the nominal one: the costs differ between draws.
+    assert len({r["cost_integral"] for r in ours}) == 3
+    # A plant without a drawn parameter is refused before any run, naming it.
+    linear = prescribed.LinearPlant([[0.0, 1.0], [-2.0, -0.5]], [0.0, 1.0])
+    with pytest.raises(ValueError, match=r"draws 'plant\.mass'.*A\.1\.1"):
+        prescribed.sweep("pendulum", plant=linear, **args)
+    with pytest.raises(TypeError, match="plant must be"):
+        prescribed.sweep("pendulum", plant="pendulum", **args)
+
+
 def test_any_plant_runs_any_plant_scenario_of_its_size():
     """A plant of another kind than the file's (whose [monte_carlo] names the file's
     parameters) and a Scenario object: the file's settings on this plant."""
