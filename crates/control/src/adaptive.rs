@@ -27,6 +27,22 @@ pub trait AdaptiveModel<S> {
     /// # Errors
     /// When the loop cannot rebuild what depends on the model (then the old model stays).
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()>;
+
+    /// Designs the loop's start policy again on its current model (see
+    /// [`crate::Controller::redesign_start`]) and returns whether it changed. Default: a loop
+    /// without a designed start changes nothing.
+    ///
+    /// # Errors
+    /// When the design fails on this model (then the old start stays).
+    fn redesign_start(&mut self) -> Result<bool> {
+        Ok(false)
+    }
+
+    /// The start policy's parameters `W0` (as [`crate::ControlLaw::initial_parameters`], but
+    /// after any [`AdaptiveModel::redesign_start`]); `None` for a loop without one.
+    fn start_parameters(&self) -> Option<&DVector<f64>> {
+        None
+    }
 }
 
 /// One row of `identification.csv` (SPEC §11).
@@ -49,6 +65,9 @@ pub struct IdentificationRow {
 pub struct IdentificationSummary {
     /// Times the controller's model was replaced by the estimate.
     pub model_updates: u64,
+    /// Times the start policy was designed again on a new model
+    /// ([`IdentificationSettings::redesign_rate`]; 0 without it).
+    pub start_redesigns: u64,
     /// When the critic's learning hold was released (s; `None`: never, or no hold).
     pub learning_since_s: Option<f64>,
     /// Parameter names.
@@ -129,6 +148,8 @@ pub struct Identified<C, S, const N: usize, const M: usize, const P: usize> {
     theta_true: Option<SVector<f64, P>>,
     /// Bumped when the model changes (part of the evaluation epoch).
     version: u64,
+    /// Start redesigns ([`IdentificationSettings::redesign_rate`]).
+    redesigns: u64,
     next_model_update: u64,
     model_theta: SVector<f64, P>,
     step_t: Option<f64>,
@@ -193,6 +214,7 @@ where
             estimator,
             theta_true,
             version: 0,
+            redesigns: 0,
             next_model_update: 0,
             step_t: None,
             awaiting_start: false,
@@ -271,6 +293,7 @@ where
         let rel = self.theta_true.map(|tt| max_rel_error(&theta, &tt));
         IdentificationSummary {
             model_updates: self.version,
+            start_redesigns: self.redesigns,
             learning_since_s: self
                 .learning_since
                 .filter(|_| self.estimator.settings().hold_learning),
@@ -327,6 +350,20 @@ where
             .is_some_and(|old| settle_change(&theta, &old) < s.settle_tolerance);
         if settled && self.estimator.excites_all() {
             self.learning_since = Some(t);
+        }
+    }
+
+    /// The weights' rate while the learning is held: 0, or with a `redesign_rate` `r`,
+    /// `−r (W − W0)` towards the start designed on the current model.
+    fn held_rate(&self, w: &DVector<f64>, out: &mut DVector<f64>) {
+        let rate = self.estimator.settings().redesign_rate;
+        match self.inner.start_parameters() {
+            Some(w0) if rate > 0.0 && w0.len() == w.len() && out.len() == w.len() => {
+                for ((o, wi), si) in out.iter_mut().zip(w.iter()).zip(w0.iter()) {
+                    *o = -rate * (wi - si);
+                }
+            }
+            _ => out.fill(0.0),
         }
     }
 
@@ -389,7 +426,7 @@ where
     ) -> Result<()> {
         self.inner.parameter_rate(t, x, w, out)?;
         if !self.learning() {
-            out.fill(0.0);
+            self.held_rate(w, out);
         }
         Ok(())
     }
@@ -406,7 +443,7 @@ where
     ) -> Result<StageRates<M>> {
         let r = self.inner.rates(t, x, w, wdot)?;
         if !self.learning() {
-            wdot.fill(0.0);
+            self.held_rate(w, wdot);
         }
         let seen = Seen {
             t,
@@ -461,6 +498,21 @@ where
                     if self.inner.set_model(model, w).is_ok() {
                         self.model_theta = theta;
                         self.version = self.version.wrapping_add(1);
+                        // A start that fails to design on this model stays as it was.
+                        // Only on an estimate the data pins down (standard error within
+                        // `redesign_tolerance`), and a start that fails to design on this
+                        // model stays as it was.
+                        let s = self.estimator.settings();
+                        if s.redesign_rate > 0.0
+                            && !self.learning()
+                            && self
+                                .estimator
+                                .standard_error()
+                                .is_some_and(|e| e <= s.redesign_tolerance)
+                            && self.inner.redesign_start().unwrap_or(false)
+                        {
+                            self.redesigns += 1;
+                        }
                     }
                 }
             }
@@ -499,6 +551,14 @@ where
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
         crate::Controller::set_model(self, model, w)
     }
+
+    fn redesign_start(&mut self) -> Result<bool> {
+        crate::Controller::redesign_start(self)
+    }
+
+    fn start_parameters(&self) -> Option<&DVector<f64>> {
+        Some(self.initial_weights())
+    }
 }
 
 impl<C: AdaptiveModel<S>, S> AdaptiveModel<S> for crate::Fixed<C> {
@@ -508,6 +568,11 @@ impl<C: AdaptiveModel<S>, S> AdaptiveModel<S> for crate::Fixed<C> {
 
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
         self.0.set_model(model, w)
+    }
+
+    /// A fixed policy keeps its start: it is never redesigned.
+    fn redesign_start(&mut self) -> Result<bool> {
+        Ok(false)
     }
 }
 
@@ -536,6 +601,14 @@ where
 
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
         self.inner.set_model(model, w)
+    }
+
+    fn redesign_start(&mut self) -> Result<bool> {
+        self.inner.redesign_start()
+    }
+
+    fn start_parameters(&self) -> Option<&DVector<f64>> {
+        self.inner.start_parameters()
     }
 }
 

@@ -10,7 +10,7 @@ use crate::cost::RunningCost;
 use crate::error::{Error, Result};
 use crate::initial::{lqr_design, project_value, Linearise, LqrProjection};
 use crate::problem::{split, ReferenceAt, TrackingProblem};
-use crate::settings::{ControllerSettings, InitialWeights};
+use crate::settings::{ControllerSettings, InitialWeights, ValidSettings};
 
 /// Span (s) of the reference sampled by the least-squares LQR projection
 /// ([`LqrProjection::LeastSquares`]).
@@ -338,6 +338,38 @@ where
     /// The policy-iteration rule's state ([`LawRule::PolicyIteration`]); `None` for the
     /// paper's law.
     iteration: Option<IterationState<N>>,
+    /// How an LQR start is designed on the current model ([`Controller::redesign_start`]);
+    /// `None` for a start that is not an LQR design (zero, given).
+    start_design: Option<StartDesign<S, R, N, M, D>>,
+    /// The least-squares projections of the symmetric unit matrices `E_ii`, `E_ij + E_ji`
+    /// (`i < j`, row by row), built at the first redesign: `W0(P)` is linear in `P`.
+    start_map: Vec<DVector<f64>>,
+}
+
+/// The LQR design of a start on a tracking problem's model: the settings it is checked
+/// against, the CARE solution `P` of the model's linearisation (`None`: no LQR start), and
+/// the rule that projects `V = eᵀPe` on the basis.
+struct StartDesign<S, R, const N: usize, const M: usize, const D: usize> {
+    valid: ValidSettings<N, M>,
+    value: LqrValueFn<S, R, N, M, D>,
+    projection: LqrProjection,
+}
+
+/// `P` of [`lqr_design`] on a problem's plant (a function pointer: the plant's
+/// [`Linearise`] bound is met where it is built, not where it is called).
+type LqrValueFn<S, R, const N: usize, const M: usize, const D: usize> =
+    fn(&TrackingProblem<S, R, N, M, D>, &ValidSettings<N, M>) -> Result<Option<SMatrix<f64, N, N>>>;
+
+/// [`LqrValueFn`] for a plant with a linearisation.
+fn lqr_value_of<S, R, const N: usize, const M: usize, const D: usize>(
+    problem: &TrackingProblem<S, R, N, M, D>,
+    valid: &ValidSettings<N, M>,
+) -> Result<Option<SMatrix<f64, N, N>>>
+where
+    S: Linearise<N, M>,
+    R: Reference<N>,
+{
+    Ok(lqr_design(problem.plant(), valid)?.map(|(_, p)| p))
 }
 
 /// What the policy-iteration rule has done so far ([`Controller::iteration_report`]).
@@ -486,7 +518,7 @@ where
     where
         S: Linearise<N, M>,
     {
-        Self::build(
+        let mut c = Self::build(
             plant,
             reference,
             basis,
@@ -497,7 +529,18 @@ where
                 }
                 None => Ok(DVector::zeros(basis.len())),
             },
-        )
+        )?;
+        if matches!(
+            settings.initial_weights,
+            InitialWeights::Lqr { .. } | InitialWeights::LqrPp { .. }
+        ) {
+            c.start_design = Some(StartDesign {
+                valid: settings.validate::<N, M>()?,
+                value: lqr_value_of::<S, R, N, M, D>,
+                projection,
+            });
+        }
+        Ok(c)
     }
 
     /// [`Controller::new`] for a plant without a linearisation ([`Linearise`]): the initial
@@ -585,6 +628,8 @@ where
             reference_memo: None,
             model_at_x: None,
             iteration,
+            start_design: None,
+            start_map: Vec::new(),
         })
     }
 
@@ -833,6 +878,96 @@ where
     /// `W0`.
     pub fn initial_weights(&self) -> &DVector<f64> {
         &self.w0
+    }
+
+    /// Designs the LQR start again on the current model ([`Controller::set_model`]): `W0`,
+    /// the critic's anchor and the policy-iteration rule's accepted policy become the
+    /// projected LQR value of the model's linearisation, by the rule and weights the
+    /// controller was built with (the certainty-equivalent start on an identified model).
+    /// Returns whether `W0` changed. Nothing changes (`Ok(false)`) for a start that is not
+    /// an LQR design, or once the rule has switched to a policy of its own. The weights `W`
+    /// are the caller's: they follow the new anchor through the law's leakage, or as
+    /// [`crate::Identified`] makes them.
+    ///
+    /// The least-squares projection is linear in `P`: the projections of the `N (N + 1) / 2`
+    /// symmetric unit matrices are computed at the first call, and each design after it costs
+    /// one CARE and a sum.
+    ///
+    /// # Errors
+    /// As [`crate::initial::lqr_value`] (no stabilising CARE solution on this model) and the
+    /// projection; then nothing changes.
+    pub fn redesign_start(&mut self) -> Result<bool> {
+        let Some(design) = &self.start_design else {
+            return Ok(false);
+        };
+        if self
+            .iteration
+            .as_ref()
+            .is_some_and(|st| st.report.accepted > 0)
+        {
+            return Ok(false);
+        }
+        let Some(p) = (design.value)(&self.problem, &design.valid)? else {
+            return Ok(false);
+        };
+        let w0 = match design.projection {
+            LqrProjection::LeastSquares => self.projected(&p)?,
+            rule => project_value(
+                self.critic.basis(),
+                self.problem.reference(),
+                &p,
+                PROJECTION_SPAN,
+                rule,
+            )?,
+        };
+        if w0 == self.w0 {
+            return Ok(false);
+        }
+        self.critic.set_anchor(&w0)?;
+        if let Some(st) = self.iteration.as_mut() {
+            st.accepted.copy_from(&w0);
+        }
+        self.w0 = w0;
+        self.epoch = self.epoch.wrapping_add(1);
+        Ok(true)
+    }
+
+    /// The least-squares projection of `V = eᵀPe` ([`LqrProjection::LeastSquares`]) as the
+    /// sum `Σ_i P_ii W(E_ii) + Σ_{i<j} ½ (P_ij + P_ji) W(E_ij + E_ji)` of the cached unit
+    /// projections.
+    fn projected(&mut self, p: &SMatrix<f64, N, N>) -> Result<DVector<f64>> {
+        if self.start_map.is_empty() {
+            let mut map = Vec::with_capacity(N * (N + 1) / 2);
+            for i in 0..N {
+                for j in i..N {
+                    let mut unit = SMatrix::<f64, N, N>::zeros();
+                    unit[(i, j)] = 1.0;
+                    unit[(j, i)] = 1.0;
+                    map.push(project_value(
+                        self.critic.basis(),
+                        self.problem.reference(),
+                        &unit,
+                        PROJECTION_SPAN,
+                        LqrProjection::LeastSquares,
+                    )?);
+                }
+            }
+            self.start_map = map;
+        }
+        let mut w = DVector::zeros(self.w0.len());
+        let mut k = 0;
+        for i in 0..N {
+            for j in i..N {
+                let c = if i == j {
+                    p[(i, i)]
+                } else {
+                    0.5 * (p[(i, j)] + p[(j, i)])
+                };
+                w.axpy(c, &self.start_map[k], 1.0);
+                k += 1;
+            }
+        }
+        Ok(w)
     }
 
     /// Sets `W` of the discrete-time loop.

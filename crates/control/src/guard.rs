@@ -223,4 +223,12 @@ where
     fn set_model(&mut self, model: S, w: &DVector<f64>) -> Result<()> {
         self.inner.set_model(model, w)
     }
+
+    fn redesign_start(&mut self) -> Result<bool> {
+        self.inner.redesign_start()
+    }
+
+    fn start_parameters(&self) -> Option<&DVector<f64>> {
+        self.inner.start_parameters()
+    }
 }

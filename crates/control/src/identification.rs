@@ -91,6 +91,26 @@ pub struct IdentificationSettings {
     /// from: with measurement noise the rule's choice among many overlapping windows favours
     /// those the noise enlarged.
     pub ramp_period: f64,
+    /// Rate (1/s) at which the critic's weights follow the start policy designed on the
+    /// current estimate while the learning is held ([`crate::Identified`]): every
+    /// replacement of the model during the hold designs the start again on it
+    /// ([`crate::AdaptiveModel::redesign_start`], the LQR start of the controller's
+    /// settings), and the weights move as `Ẇ = −rate (W − W0(θ̂))` instead of standing
+    /// still. 0 (default): the start is the one designed on the prior, and the weights stand
+    /// still during the hold. The start of a known-model controller is designed on the
+    /// plant itself; without this, an identified one keeps the feedback gain designed for
+    /// the prior after its feedforward is right (measured on the paper's arm at ±50 %
+    /// plant error: most of the cost above the known-model twin's is paid there). With an
+    /// explicit RK4 step `dt`, `rate · dt` must stay below 2.78 (the method's stability
+    /// interval on the real axis).
+    pub redesign_rate: f64,
+    /// With `redesign_rate`: the start is designed again only on an estimate whose largest
+    /// standard error ([`IclEstimator::standard_error`], relative to the prior's magnitudes)
+    /// is at most this. Default 0.05. Without measurement noise the windows agree and the
+    /// error is round-off from the first windows on; with noise the first short windows
+    /// leave it large (measured: an LQR start designed on the estimate of the first 30 ms,
+    /// frictions near 0, lost the funnel at ±20 % plant error with 1e-3 noise).
+    pub redesign_tolerance: f64,
 }
 
 impl Default for IdentificationSettings {
@@ -110,6 +130,8 @@ impl Default for IdentificationSettings {
             settle_time: 1.0,
             ramp_windows: false,
             ramp_period: 0.0,
+            redesign_rate: 0.0,
+            redesign_tolerance: 0.05,
         }
     }
 }
@@ -172,6 +194,20 @@ impl IdentificationSettings {
                 "identification.margin",
                 self.margin,
                 "must be in (0, 0.5)",
+            ));
+        }
+        if !(self.redesign_rate.is_finite() && self.redesign_rate >= 0.0) {
+            return Err(invalid(
+                "identification.redesign_rate",
+                self.redesign_rate,
+                "must be finite and >= 0 (1/s; 0: no redesign)",
+            ));
+        }
+        if !(self.redesign_tolerance.is_finite() && self.redesign_tolerance > 0.0) {
+            return Err(invalid(
+                "identification.redesign_tolerance",
+                self.redesign_tolerance,
+                "must be finite and > 0",
             ));
         }
         if self.stack_size == 0 || self.stack_size > MAX_STACK_SIZE {
@@ -308,6 +344,8 @@ pub struct IclEstimator<const M: usize, const P: usize> {
     windows: Vec<(SMatrix<f64, M, P>, SVector<f64, M>)>,
     s: SMatrix<f64, P, P>,
     b: SVector<f64, P>,
+    /// `Σ_i |U_i|²` of the stack (for the residual of [`Self::standard_error`]).
+    uu: f64,
     min_eig: f64,
     max_eig: f64,
     gain: SMatrix<f64, P, P>,
@@ -404,6 +442,7 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             windows: Vec::with_capacity(cap),
             s: SMatrix::zeros(),
             b: SVector::zeros(),
+            uu: 0.0,
             min_eig: 0.0,
             max_eig: 0.0,
             gain: SMatrix::zeros(),
@@ -588,6 +627,7 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             self.windows.push((*y, *u));
             self.s += yty;
             self.b += ytu;
+            self.uu += u.norm_squared();
         } else {
             let mut best: Option<(usize, f64)> = None;
             for (l, (yl, _)) in self.windows.iter().enumerate() {
@@ -607,6 +647,7 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
             let (yl, ul) = self.windows[l];
             self.s += yty - yl.transpose() * yl;
             self.b += ytu - yl.transpose() * ul;
+            self.uu += u.norm_squared() - ul.norm_squared();
             self.windows[l] = (*y, *u);
             self.swaps += 1;
         }
@@ -650,6 +691,27 @@ impl<const M: usize, const P: usize> IclEstimator<M, P> {
         if model.project_physical(&mut theta, self.settings.settings.margin) {
             self.phi = theta.component_div(&self.scale);
         }
+    }
+
+    /// The largest standard error of the estimate's relative parameters `φ = D⁻¹ θ̂` on the
+    /// stack: `max_j sqrt(σ̂² [(S + κ λ_max I)⁻¹]_jj)` with the residual variance `σ̂² =
+    /// Σ_i |U_i − 𝒴̃_i φ|² / (M · stored − P)` (the least-squares formula, windows taken as
+    /// independent; the residual from `Σ|U|² − 2 bᵀφ + φᵀ S φ`, clamped at 0). `None` while
+    /// the stack has no more rows than parameters, or no gain. O(P²), no allocation.
+    #[must_use]
+    pub fn standard_error(&self) -> Option<f64> {
+        let rows = M * self.windows.len();
+        if rows <= P || self.gain.iter().all(|v| *v == 0.0) {
+            return None;
+        }
+        let phi = &self.phi;
+        let residual = (self.uu - 2.0 * self.b.dot(phi) + (self.s * phi).dot(phi)).max(0.0);
+        let var = residual / (rows - P) as f64;
+        let rate = self.settings.settings.rate;
+        let worst = (0..P)
+            .map(|j| (var * self.gain[(j, j)] / rate).max(0.0).sqrt())
+            .fold(0.0, f64::max);
+        worst.is_finite().then_some(worst)
     }
 
     /// The stack's excitation diagnostics (eigen-decomposition; cold path).
@@ -722,6 +784,61 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `standard_error` against the least-squares formula computed from the windows
+    /// themselves: the residual summed window by window and `(S + κ λ_max I)⁻¹` by an LU
+    /// inverse of the explicit sum; `None` with too few rows; 0 for windows that agree.
+    #[test]
+    fn the_standard_error_is_the_least_squares_formula_of_the_windows() {
+        let model = dynamics::Manipulator::paper();
+        let settings = IdentificationSettings {
+            rate: 7.0,
+            ..IdentificationSettings::default()
+        };
+        let mut est = IclEstimator::<2, 7>::new(&model, &settings).expect("valid");
+        let y = |k: usize| {
+            SMatrix::<f64, 2, 7>::from_fn(|r, c| ((k * 14 + r * 7 + c) as f64 * 0.731).sin())
+        };
+        let phi_true = SVector::<f64, 7>::from_fn(|i, _| 1.0 + 0.1 * i as f64);
+        for k in 0..3 {
+            est.offer(&y(k), &(y(k) * phi_true));
+        }
+        assert_eq!(est.standard_error(), None, "6 rows, 7 parameters");
+        for k in 3..6 {
+            est.offer(&y(k), &(y(k) * phi_true));
+        }
+        est.phi = phi_true;
+        // Agreeing windows: round-off of `Σ|U|² − 2 bᵀφ + φᵀSφ` only, far below any tolerance.
+        let agree = est.standard_error().expect("12 rows");
+        assert!(agree < 1e-3, "agreeing windows: {agree:e}");
+        // Disagreeing windows, and an estimate that is not their fit.
+        let noise = |k: usize| {
+            SVector::<f64, 2>::new((k as f64).cos() * 0.01, (k as f64 * 1.7).sin() * 0.02)
+        };
+        let mut est = IclEstimator::<2, 7>::new(&model, &settings).expect("valid");
+        for k in 0..9 {
+            est.offer(&y(k), &(y(k) * phi_true + noise(k)));
+        }
+        est.phi = phi_true * 1.01;
+        let mut residual = 0.0;
+        let mut s = SMatrix::<f64, 7, 7>::zeros();
+        for k in 0..9 {
+            residual += (y(k) * phi_true + noise(k) - y(k) * est.phi).norm_squared();
+            s += y(k).transpose() * y(k);
+        }
+        let lmax = eigenvalues(&s)[6];
+        let inv = (s + SMatrix::<f64, 7, 7>::identity() * (1e-6 * lmax))
+            .lu()
+            .try_inverse()
+            .expect("regular");
+        let var = residual / (18 - 7) as f64;
+        let expect = (0..7)
+            .map(|j| (var * inv[(j, j)]).sqrt())
+            .fold(0.0, f64::max);
+        let got = est.standard_error().expect("18 rows");
+        assert!(expect > 1e-3, "the windows disagree: {expect}");
+        assert!((got - expect).abs() < 1e-6 * expect, "{got} vs {expect}");
     }
 
     /// It prunes what is clearly below: a bar a little above `λ_min` (by more than the margin)

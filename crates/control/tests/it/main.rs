@@ -13,6 +13,7 @@ mod nmpc_cbf;
 mod optimal;
 mod ppc;
 mod preflight;
+mod redesign;
 mod settings;
 mod sum_of_sines;
 mod transform;

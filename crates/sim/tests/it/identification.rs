@@ -71,3 +71,83 @@ fn measurement_noise_is_seeded_and_reaches_only_the_controller() {
     // The trace records the true state: the first row is x0 exactly, noise or not.
     assert_eq!(a.trace[0].x, clean.trace[0].x);
 }
+
+/// The paper's controller (Q = 8 I start, paper projection) on `truth()` with a fast
+/// identifier (ramp windows every step, rate 200/s, the model replaced every step), with or
+/// without the start's redesign; 1 s, inside the learning hold (it needs a settled second).
+fn held_run(
+    redesign_rate: f64,
+) -> (
+    sim::Run,
+    control::IdentificationSummary,
+    ManipulatorController,
+) {
+    let mut settings = ControllerSettings::pp();
+    settings.initial_weights = control::InitialWeights::Lqr { q: vec![8.0; 4] };
+    let ctrl = ManipulatorController::paper(&settings).expect("valid");
+    let guarded = FunnelGuarded::new(ctrl, &GuardSettings::default()).expect("valid");
+    let id = IdentificationSettings {
+        ramp_windows: true,
+        ramp_period: 0.001,
+        rate: 200.0,
+        model_update_period: 0.001,
+        redesign_rate,
+        ..IdentificationSettings::default()
+    };
+    let mut cl =
+        Identified::new(guarded, &id, Some(truth().parameters()), 0.01, 1.0).expect("valid");
+    let run = simulate(
+        &truth(),
+        &mut cl,
+        &SVector::<f64, 4>::new(0.4, 1.1, 0.0, 0.0),
+        &paper_settings::manipulator(1.0),
+        &mut |_| {},
+    )
+    .expect("runs");
+    let summary = cl.summary();
+    // The independent answer: the constructor's start on the true plant.
+    let on_truth = control::Controller::with_lqr_projection(
+        truth(),
+        dynamics::PaperReference,
+        critic::PolynomialBasis::<8>::paper(),
+        &settings,
+        control::LqrProjection::PaperRule,
+    )
+    .expect("valid");
+    (run, summary, on_truth)
+}
+
+/// While the learning is held, the weights stand still at the nominal start without a
+/// redesign, and with one follow the start designed on the estimate: after 1 s (estimate
+/// within 1e-4) they are the start of a controller built on the true plant, whose distance
+/// from the nominal start is 100 times larger than what is left.
+#[test]
+fn during_the_hold_the_weights_follow_the_start_designed_on_the_estimate() {
+    let (still, id0, on_truth) = held_run(0.0);
+    let nominal = ManipulatorController::paper(&{
+        let mut s = ControllerSettings::pp();
+        s.initial_weights = control::InitialWeights::Lqr { q: vec![8.0; 4] };
+        s
+    })
+    .expect("valid")
+    .initial_weights()
+    .clone();
+    assert_eq!(id0.learning_since_s, None, "held for the whole second");
+    assert_eq!(id0.start_redesigns, 0);
+    assert_eq!(
+        still.metrics.final_weights,
+        nominal.iter().copied().collect::<Vec<_>>()
+    );
+
+    let (moved, id, _) = held_run(200.0);
+    assert_eq!(id.learning_since_s, None);
+    assert!(id.start_redesigns > 10, "{}", id.start_redesigns);
+    assert!(id.rel_error_final.expect("known truth") < 1e-4, "{id:?}");
+    let w = nalgebra::DVector::from_vec(moved.metrics.final_weights.clone());
+    let target = on_truth.initial_weights();
+    let left = (&w - target).norm();
+    let span = (&nominal - target).norm();
+    assert!(span > 1e-2 * target.norm(), "the starts differ: {span}");
+    assert!(left < 1e-2 * span, "left {left} of {span}");
+    assert_eq!(moved.metrics.first_violation_time_s, None);
+}
