@@ -66,7 +66,9 @@ pub struct IdentificationSummary {
     /// Times the controller's model was replaced by the estimate.
     pub model_updates: u64,
     /// Times the start policy was designed again on a new model
-    /// ([`IdentificationSettings::redesign_rate`]; 0 without it).
+    /// ([`IdentificationSettings::redesign_rate`]; 0 without it; 0 when read from a file
+    /// written before the setting existed).
+    #[serde(default)]
     pub start_redesigns: u64,
     /// When the critic's learning hold was released (s; `None`: never, or no hold).
     pub learning_since_s: Option<f64>,
