@@ -227,10 +227,17 @@ where
         self.input_limit = match limit {
             None => None,
             Some(l) => {
-                crate::error::check_len("input_limit (one limit per input)", M, l.len())?;
+                crate::error::check_len(
+                    (
+                        crate::Field::key("input_limit"),
+                        "input_limit (one limit per input)",
+                    ),
+                    M,
+                    l.len(),
+                )?;
                 if let Some(i) = l.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
                     return Err(crate::error::invalid(
-                        format!("input_limit[{}]", i + 1),
+                        crate::Field::entry("input_limit", i + 1),
                         l[i],
                         "must be finite and > 0",
                     ));

@@ -102,8 +102,9 @@ pub fn preflight_samples<R: Reference<N>, const N: usize, const D: usize>(
     error_box: &SVector<f64, N>,
     settings: &BasisPreflightSettings,
 ) -> Result<Vec<(f64, SVector<f64, D>)>> {
-    let invalid = |name: &str, value: f64, reason: &str| Error::InvalidSetting {
+    let invalid = |name: &'static str, value: f64, reason: &str| Error::InvalidSetting {
         name: name.into(),
+        field: Some(crate::Field::key(name)),
         value,
         reason: reason.into(),
     };
@@ -172,6 +173,7 @@ where
         .try_inverse()
         .ok_or_else(|| Error::InvalidSetting {
             name: "r".into(),
+            field: Some(crate::Field::key("r")),
             value: f64::NAN,
             reason: "R is not invertible".into(),
         })?;

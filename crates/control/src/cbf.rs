@@ -282,6 +282,7 @@ where
         if N != 2 * M {
             return Err(Error::DimensionMismatch {
                 what: "CBF filter state (positions then velocities: N = 2M)".into(),
+                field: None,
                 expected: 2 * M,
                 got: N,
             });

@@ -553,6 +553,7 @@ where
         if w0.len() != basis.len() {
             return Err(Error::DimensionMismatch {
                 what: "initial weights".into(),
+                field: None,
                 expected: basis.len(),
                 got: w0.len(),
             });
@@ -843,6 +844,7 @@ where
         if w.len() != self.w.len() {
             return Err(Error::DimensionMismatch {
                 what: "weights".into(),
+                field: None,
                 expected: self.w.len(),
                 got: w.len(),
             });

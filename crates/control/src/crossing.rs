@@ -144,6 +144,7 @@ where
         .try_inverse()
         .ok_or_else(|| Error::InvalidSetting {
             name: "r".into(),
+            field: Some(crate::Field::key("r")),
             value: f64::NAN,
             reason: "R is not invertible".into(),
         })?;

@@ -1,5 +1,7 @@
 //! The crate's error type: its own failures, and those of `ppf`, `dynamics` and `critic`.
 
+pub use critic::Field;
+
 /// Errors of the `control` crate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -7,8 +9,11 @@ pub enum Error {
     /// Sizes of two objects do not agree (e.g. `D != 2 N`, a settings vector of the wrong length).
     #[error("dimension mismatch for `{what}`: expected {expected}, got {got}")]
     DimensionMismatch {
-        /// What was checked.
+        /// What was checked, as the message shows it.
         what: String,
+        /// The setting whose length is wrong, in typed form, when it is one (`None` for an
+        /// argument or an internal size).
+        field: Option<Field>,
         /// Expected size.
         expected: usize,
         /// Given size.
@@ -17,8 +22,13 @@ pub enum Error {
     /// A setting is out of its domain.
     #[error("invalid setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
-        /// Setting name, 1-based index where it applies (`r[2]`, `record_period`).
+        /// Setting name, 1-based index where it applies (`r[2]`, `record_period`), as the
+        /// message shows it.
         name: String,
+        /// The setting in typed form (key below the settings struct that was checked, and
+        /// 1-based list index), `None` for a name that is not one setting (`q[1,2]`, a model
+        /// parameter's description).
+        field: Option<Field>,
         /// Offending value.
         value: f64,
         /// Why it is rejected.
@@ -92,22 +102,71 @@ impl From<critic::CostUndefined> for Error {
 /// Crate result alias.
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// `InvalidSetting` with a formatted reason.
-pub(crate) fn invalid(name: impl Into<String>, value: f64, reason: impl Into<String>) -> Error {
+/// The name of a rejected setting: a field in typed form (a static key names one), or a
+/// description that is not one setting.
+pub(crate) enum Setting {
+    /// One setting.
+    Field(Field),
+    /// A description (`q[1,2]`, `model parameter p1`).
+    Described(String),
+    /// One setting, with a longer description for the message (`r (diagonal of R)`).
+    Named(Field, &'static str),
+}
+
+impl From<(Field, &'static str)> for Setting {
+    fn from((field, name): (Field, &'static str)) -> Self {
+        Setting::Named(field, name)
+    }
+}
+
+impl Setting {
+    fn split(self) -> (String, Option<Field>) {
+        match self {
+            Setting::Field(f) => (f.to_string(), Some(f)),
+            Setting::Described(d) => (d, None),
+            Setting::Named(f, name) => (name.to_string(), Some(f)),
+        }
+    }
+}
+
+impl From<&'static str> for Setting {
+    fn from(key: &'static str) -> Self {
+        Setting::Field(Field::key(key))
+    }
+}
+
+impl From<Field> for Setting {
+    fn from(field: Field) -> Self {
+        Setting::Field(field)
+    }
+}
+
+impl From<String> for Setting {
+    fn from(name: String) -> Self {
+        Setting::Described(name)
+    }
+}
+
+/// `InvalidSetting` with a formatted reason; the message's name is the field's.
+pub(crate) fn invalid(name: impl Into<Setting>, value: f64, reason: impl Into<String>) -> Error {
+    let (name, field) = name.into().split();
     Error::InvalidSetting {
-        name: name.into(),
+        name,
+        field,
         value,
         reason: reason.into(),
     }
 }
 
 /// Checks that a settings vector has the expected length.
-pub(crate) fn check_len(what: &str, expected: usize, got: usize) -> Result<()> {
+pub(crate) fn check_len(what: impl Into<Setting>, expected: usize, got: usize) -> Result<()> {
     if expected == got {
         Ok(())
     } else {
+        let (what, field) = what.into().split();
         Err(Error::DimensionMismatch {
-            what: what.into(),
+            what,
+            field,
             expected,
             got,
         })

@@ -106,6 +106,7 @@ impl<C, S> FunnelGuarded<C, S> {
         // A guard of gain 0 acts on nothing (a loop type that is guarded only where asked).
         if N != 2 * M && settings.gain > 0.0 {
             return Err(Error::DimensionMismatch {
+                field: None,
                 what: format!(
                     "the states of the funnel guard's plant `{}` (the guard acts on q̈ through the inputs: it needs the state [q; q̇] with one input per q, N = 2 M, and this plant has M = {M} inputs and N = {N} states)",
                     std::any::type_name::<S>()

@@ -152,6 +152,7 @@ pub fn lqr_value<const N: usize, const M: usize>(
     if p.nrows() != N || p.ncols() != N {
         return Err(Error::DimensionMismatch {
             what: "CARE solution".into(),
+            field: None,
             expected: N,
             got: p.nrows(),
         });
@@ -224,6 +225,7 @@ pub fn project_value<B: Basis<D>, R: Reference<N>, const N: usize, const D: usiz
         LqrProjection::PaperRule => {
             let mismatch = |what: &str, expected, got| Error::DimensionMismatch {
                 what: format!("{what} of the paper's projection rule (LqrProjection::PaperRule)"),
+                field: None,
                 expected,
                 got,
             };

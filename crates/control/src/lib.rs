@@ -75,7 +75,7 @@ pub use controller::{
 };
 pub use cost::{RunningCost, StateCost};
 pub use crossing::{crossing_preflight, CrossingPreflight, CrossingPreflightSettings};
-pub use error::{Error, Result};
+pub use error::{Error, Field, Result};
 pub use guard::{FunnelGuarded, GuardSettings};
 pub use identification::{IclEstimator, IclSample, IdentificationSettings, StackDiagnostics};
 pub use initial::{Linearise, LqrProjection};

@@ -115,9 +115,23 @@ impl NmpcSettings {
             Ok(_) => Ok(optimal),
             Err(Error::InvalidSetting {
                 name,
+                field,
                 value,
                 reason,
             }) => Err(Error::InvalidSetting {
+                // The optimal-control problem's field as the NMPC's own.
+                field: field.map(|f| {
+                    let key = match f.key {
+                        "optimal.horizon" => "nmpc.horizon",
+                        "optimal.mesh_dt" => "nmpc.step",
+                        "optimal.substeps" => "nmpc.substeps",
+                        "optimal.tolerance" => "nmpc.tolerance",
+                        "optimal.max_iterations" => "nmpc.max_iterations",
+                        "optimal.fd_step" => "nmpc.fd_step",
+                        other => other,
+                    };
+                    crate::Field { key, ..f }
+                }),
                 name: name
                     .replace("optimal.mesh_dt", "nmpc.step")
                     .replace("optimal.", "nmpc.")

@@ -458,6 +458,7 @@ where
         if controls.len() != self.intervals {
             return Err(Error::DimensionMismatch {
                 what: "optimal controls (one per mesh interval)".into(),
+                field: None,
                 expected: self.intervals,
                 got: controls.len(),
             });

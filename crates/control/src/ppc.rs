@@ -136,7 +136,7 @@ impl PpcSettings {
         ] {
             if let Some(i0) = values.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(invalid(
-                    format!("{name}[{}]", i0 + 1),
+                    crate::Field::entry(name, i0 + 1),
                     values[i0],
                     "must be finite and > 0",
                 ));

@@ -34,6 +34,7 @@ pub fn check_eta_dim<const N: usize, const D: usize>() -> Result<()> {
     } else {
         Err(Error::DimensionMismatch {
             what: "D = dim eta (must be 2 N)".into(),
+            field: None,
             expected: 2 * N,
             got: D,
         })

@@ -15,7 +15,7 @@ use ppf::{BarrierPenalty, Funnel, PpfSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::cost::RunningCost;
-use crate::error::{check_len, invalid, Result};
+use crate::error::{check_len, invalid, Field, Result};
 
 /// `rho_0 = 60π/180` of the paper's PPF (rad).
 pub const PAPER_RHO_0: f64 = 60.0 * PI / 180.0;
@@ -218,12 +218,12 @@ impl ControllerSettings {
     /// [`crate::Error::DimensionMismatch`] for a vector of the wrong length;
     /// [`crate::Error::InvalidSetting`] / [`crate::Error::Ppf`] for a value out of its domain.
     pub fn validate<const N: usize, const M: usize>(&self) -> Result<ValidSettings<N, M>> {
-        check_len("r (diagonal of R)", M, self.r.len())?;
+        check_len((Field::key("r"), "r (diagonal of R)"), M, self.r.len())?;
         let mut r = SMatrix::<f64, M, M>::zeros();
         for (i0, &v) in self.r.iter().enumerate() {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(
-                    format!("r[{}]", i0 + 1),
+                    Field::entry("r", i0 + 1),
                     v,
                     "must be finite and > 0",
                 ));
@@ -263,7 +263,7 @@ impl ControllerSettings {
         if let InitialWeights::Given(w) = &self.initial_weights {
             if let Some((i0, v)) = w.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(invalid(
-                    format!("initial_weights.given[{}]", i0 + 1),
+                    Field::entry("initial_weights.given", i0 + 1),
                     *v,
                     "must be finite",
                 ));
@@ -277,11 +277,11 @@ impl ControllerSettings {
     }
 }
 
-fn check_diag_nonneg(name: &str, q: &[f64]) -> Result<()> {
+fn check_diag_nonneg(name: &'static str, q: &[f64]) -> Result<()> {
     for (i0, &v) in q.iter().enumerate() {
         if !(v.is_finite() && v >= 0.0) {
             return Err(invalid(
-                format!("{name}[{}]", i0 + 1),
+                Field::entry(name, i0 + 1),
                 v,
                 "must be finite and >= 0",
             ));
@@ -290,14 +290,14 @@ fn check_diag_nonneg(name: &str, q: &[f64]) -> Result<()> {
     Ok(())
 }
 
-fn to_array<const N: usize>(what: &str, v: &[f64]) -> Result<[f64; N]> {
+fn to_array<const N: usize>(what: &'static str, v: &[f64]) -> Result<[f64; N]> {
     check_len(what, N, v.len())?;
     let mut a = [0.0; N];
     a.copy_from_slice(v);
     Ok(a)
 }
 
-fn build_ppfs<const N: usize>(what: &str, specs: &[PpfSpec]) -> Result<[ppf::AnyPpf; N]> {
+fn build_ppfs<const N: usize>(what: &'static str, specs: &[PpfSpec]) -> Result<[ppf::AnyPpf; N]> {
     check_len(what, N, specs.len())?;
     let mut out = Vec::with_capacity(N);
     for s in specs {
@@ -306,6 +306,7 @@ fn build_ppfs<const N: usize>(what: &str, specs: &[PpfSpec]) -> Result<[ppf::Any
     out.try_into()
         .map_err(|v: Vec<ppf::AnyPpf>| crate::Error::DimensionMismatch {
             what: what.into(),
+            field: Some(Field::key(what)),
             expected: N,
             got: v.len(),
         })
@@ -365,15 +366,23 @@ impl PrescribedSettings {
         Funnel::new(beta, rho)
             .map_err(|e| match e {
                 ppf::Error::InvalidParameter {
-                    name,
+                    field,
                     value,
                     reason,
-                } => ppf::Error::InvalidParameter {
-                    name: name.replacen("alpha[", "beta[", 1),
-                    value,
-                    reason,
+                    ..
+                } if field.key == "alpha" => {
+                    let field = ppf::Field {
+                        key: "beta",
+                        ..field
+                    };
+                    ppf::Error::InvalidParameter {
+                        name: field.to_string(),
+                        field,
+                        value,
+                        reason,
+                    }
+                    .into()
                 }
-                .into(),
                 other => other.into(),
             })
             .map(Some)
@@ -408,7 +417,7 @@ impl CostSettings {
     ) -> Result<RunningCost<N, M>> {
         match self {
             CostSettings::Quadratic { q } => {
-                check_len("cost.q (diagonal of Q)", N, q.len())?;
+                check_len((Field::key("cost.q"), "cost.q (diagonal of Q)"), N, q.len())?;
                 check_diag_nonneg("cost.q", q)?;
                 let mut qm = SMatrix::<f64, N, N>::zeros();
                 for (i0, &v) in q.iter().enumerate() {

@@ -526,6 +526,7 @@ impl<const D: usize> PolynomialBasis<D> {
         if exponents.is_empty() {
             return Err(Error::InvalidSetting {
                 name: "basis".into(),
+                field: None,
                 value: 0.0,
                 reason: "a basis needs at least one feature".into(),
             });
@@ -535,6 +536,7 @@ impl<const D: usize> PolynomialBasis<D> {
             if !s.is_finite() || s.abs() < f64::MIN_POSITIVE {
                 return Err(Error::InvalidSetting {
                     name: format!("basis scale {}", k + 1),
+                    field: None,
                     value: s,
                     reason: "scales must be finite and non-zero".into(),
                 });
@@ -542,6 +544,7 @@ impl<const D: usize> PolynomialBasis<D> {
             if let Some(&e) = p.iter().find(|&&e| e > 64) {
                 return Err(Error::InvalidSetting {
                     name: format!("basis exponent of feature {}", k + 1),
+                    field: None,
                     value: f64::from(e),
                     reason: "exponents above 64 are not supported".into(),
                 });
@@ -549,6 +552,7 @@ impl<const D: usize> PolynomialBasis<D> {
             if let Some(j) = exponents[..k].iter().position(|q| q == p) {
                 return Err(Error::InvalidSetting {
                     name: format!("basis feature {}", k + 1),
+                    field: None,
                     value: (j + 1) as f64,
                     reason: format!(
                         "duplicate monomial (same exponents as feature {}, given as value)",
@@ -628,6 +632,7 @@ impl<const D: usize> PolynomialBasis<D> {
         if vars.is_empty() {
             return Err(Error::InvalidSetting {
                 name: "quadratic_in vars".into(),
+                field: None,
                 value: 0.0,
                 reason: "at least one variable is needed".into(),
             });
@@ -636,6 +641,7 @@ impl<const D: usize> PolynomialBasis<D> {
             if v >= D {
                 return Err(Error::InvalidSetting {
                     name: "quadratic_in vars".into(),
+                    field: None,
                     value: v as f64,
                     reason: format!("variable index must be < D = {D} (0-based)"),
                 });
@@ -643,6 +649,7 @@ impl<const D: usize> PolynomialBasis<D> {
             if vars[..k].contains(&v) {
                 return Err(Error::InvalidSetting {
                     name: "quadratic_in vars".into(),
+                    field: None,
                     value: v as f64,
                     reason: "repeated variable index".into(),
                 });

@@ -107,7 +107,7 @@
 use nalgebra::{DMatrix, DVector, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::{Basis, Error, Result};
+use crate::{Basis, Error, Field, Result};
 
 mod diagnostics;
 mod search;
@@ -135,6 +135,7 @@ pub fn regressor_diagnostics(rows: &DMatrix<f64>, names: &[String]) -> Result<Bu
     if let Some(v) = rows.iter().find(|v| !v.is_finite()) {
         return Err(Error::InvalidSetting {
             name: "regressor rows".into(),
+            field: None,
             value: *v,
             reason: "non-finite entry".into(),
         });
@@ -275,9 +276,10 @@ impl ValidBufferSettings {
     }
 }
 
-fn invalid(name: &str, value: f64, reason: &str) -> Error {
+fn invalid(name: &'static str, value: f64, reason: &str) -> Error {
     Error::InvalidSetting {
         name: name.into(),
+        field: Some(Field::key(name)),
         value,
         reason: reason.into(),
     }

@@ -51,7 +51,7 @@ use faer::linalg::solvers::{DenseSolveCore, Solve, SolveLstsq};
 use faer::{Mat, MatRef, Scale, Side};
 use nalgebra::DMatrix;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Field, Result};
 
 /// Largest state dimension `n` (and input dimension `m`) [`solve_care`] accepts. The sign
 /// iteration holds about six `2n × 2n` matrices of doubles (`≈ 200 n²` bytes: 200 MB at
@@ -185,6 +185,7 @@ pub fn solve_care_with(
     if !(options.accept_residual.is_finite() && options.accept_residual > 0.0) {
         return Err(Error::InvalidSetting {
             name: "accept_residual".into(),
+            field: Some(Field::key("accept_residual")),
             value: options.accept_residual,
             reason: "must be a positive finite number".into(),
         });
@@ -201,6 +202,7 @@ pub fn solve_care_with(
         if q_min < -1e-12 * q.norm().max(f64::MIN_POSITIVE) {
             return Err(Error::InvalidSetting {
                 name: "Q".into(),
+                field: Some(Field::key("Q")),
                 value: q_min,
                 reason: "must be positive semidefinite (smallest eigenvalue shown)".into(),
             });
@@ -789,13 +791,14 @@ fn dim(what: &str, expected: usize, got: usize) -> Error {
     }
 }
 
-fn check_finite(name: &str, m: &DMatrix<f64>) -> Result<()> {
+fn check_finite(name: &'static str, m: &DMatrix<f64>) -> Result<()> {
     for j in 0..m.ncols() {
         for i in 0..m.nrows() {
             let v = m[(i, j)];
             if !v.is_finite() {
                 return Err(Error::InvalidSetting {
                     name: name.into(),
+                    field: Some(Field::key(name)),
                     value: v,
                     reason: format!("non-finite entry at row {i}, column {j} (0-based)"),
                 });
@@ -805,11 +808,12 @@ fn check_finite(name: &str, m: &DMatrix<f64>) -> Result<()> {
     Ok(())
 }
 
-fn check_symmetric(name: &str, m: &DMatrix<f64>) -> Result<()> {
+fn check_symmetric(name: &'static str, m: &DMatrix<f64>) -> Result<()> {
     let asym = (m - m.transpose()).norm();
     if asym > 1e-12 * m.norm() {
         return Err(Error::InvalidSetting {
             name: name.into(),
+            field: Some(Field::key(name)),
             value: asym,
             reason: "must be symmetric (‖M − Mᵀ‖_F shown)".into(),
         });

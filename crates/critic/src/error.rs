@@ -1,5 +1,44 @@
 //! The crate's error type. Both critic modules add variants here (keep data in variants).
 
+/// A setting named in typed form, for a caller that maps it to its own keys without reading
+/// the message (the model: Clarabel's `SettingsError::BadFieldValue(&'static str)`): the key
+/// as the settings struct's serde fields spell it, dotted below the struct that was checked
+/// (`k_c`, `gamma.scale`, `law.rule.policy_iteration.window`) and, for an entry of a list,
+/// the entry's 1-based index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Field {
+    /// The dotted key (`k_c`, `gamma.scale`).
+    pub key: &'static str,
+    /// The 1-based index of a list entry (`r[2]` → `Some(2)`), `None` for a scalar.
+    pub index: Option<usize>,
+}
+
+impl Field {
+    /// A scalar setting.
+    #[must_use]
+    pub const fn key(key: &'static str) -> Self {
+        Self { key, index: None }
+    }
+
+    /// Entry `index` (1-based) of list `key`.
+    #[must_use]
+    pub const fn entry(key: &'static str, index: usize) -> Self {
+        Self {
+            key,
+            index: Some(index),
+        }
+    }
+}
+
+impl std::fmt::Display for Field {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.index {
+            Some(i) => write!(f, "{}[{i}]", self.key),
+            None => f.write_str(self.key),
+        }
+    }
+}
+
 /// Errors of the `critic` crate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -7,8 +46,11 @@ pub enum Error {
     /// A setting is out of its domain.
     #[error("invalid setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
-        /// Setting name, e.g. `k_c`, `capacity`, `gamma`.
+        /// Setting name, e.g. `k_c`, `capacity`, `gamma`, as the message shows it.
         name: String,
+        /// The setting in typed form, when it is one of a settings struct (`None` for an
+        /// argument such as a basis's evaluation points).
+        field: Option<Field>,
         /// Offending value (a representative number for matrices).
         value: f64,
         /// Why it is rejected.

@@ -33,7 +33,7 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Field, Result};
 use crate::{Basis, Problem};
 
 /// A point at which the Bellman equation is imposed: `eta` and its time (s; the running
@@ -138,6 +138,7 @@ where
     if !ridge.is_finite() || ridge < 0.0 {
         return Err(Error::InvalidSetting {
             name: "ridge".into(),
+            field: Some(Field::key("ridge")),
             value: ridge,
             reason: "must be finite and >= 0".into(),
         });
@@ -145,6 +146,7 @@ where
     if points.is_empty() || (ridge == 0.0 && points.len() < n) {
         return Err(Error::InvalidSetting {
             name: "evaluation points".into(),
+            field: None,
             value: points.len() as f64,
             reason: format!("at least N = {n} points are needed without a ridge"),
         });
@@ -212,6 +214,7 @@ where
     if iterations == 0 {
         return Err(Error::InvalidSetting {
             name: "iterations".into(),
+            field: Some(Field::key("iterations")),
             value: 0.0,
             reason: "at least one evaluation is needed".into(),
         });
@@ -333,17 +336,24 @@ impl PolicyIterationSettings {
     /// # Errors
     /// [`Error::InvalidSetting`] naming the field (`law.rule.policy_iteration.<field>`).
     pub fn validate(&self) -> Result<()> {
-        let bad = |name: &str, value: f64, reason: &str| {
+        // The field's key in full, as the message names it.
+        macro_rules! key {
+            ($name:literal) => {
+                concat!("law.rule.policy_iteration.", $name)
+            };
+        }
+        let bad = |name: &'static str, value: f64, reason: &str| {
             Err(Error::InvalidSetting {
-                name: format!("law.rule.policy_iteration.{name}"),
+                name: name.into(),
+                field: Some(Field::key(name)),
                 value,
                 reason: reason.into(),
             })
         };
         let positive = [
-            ("period", self.period),
-            ("window", self.window),
-            ("rollout_dt", self.rollout_dt),
+            (key!("period"), self.period),
+            (key!("window"), self.window),
+            (key!("rollout_dt"), self.rollout_dt),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -351,12 +361,12 @@ impl PolicyIterationSettings {
             }
         }
         let nonneg = [
-            ("start", self.start),
-            ("ridge", self.ridge),
-            ("lookahead", self.lookahead),
-            ("reference_span", self.reference_span),
-            ("certify_horizon", self.certify_horizon),
-            ("min_change", self.min_change),
+            (key!("start"), self.start),
+            (key!("ridge"), self.ridge),
+            (key!("lookahead"), self.lookahead),
+            (key!("reference_span"), self.reference_span),
+            (key!("certify_horizon"), self.certify_horizon),
+            (key!("min_change"), self.min_change),
         ];
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
@@ -365,30 +375,34 @@ impl PolicyIterationSettings {
         }
         if let Some(s) = self.stop {
             if !(s.is_finite() && s >= self.start) {
-                return bad("stop", s, "must be finite and >= start");
+                return bad(key!("stop"), s, "must be finite and >= start");
             }
         }
         if !(self.spread > 0.0 && self.spread < 1.0) {
-            return bad("spread", self.spread, "must be in (0, 1)");
+            return bad(key!("spread"), self.spread, "must be in (0, 1)");
         }
         if !(self.max_funnel_ratio > 0.0 && self.max_funnel_ratio <= 1.0) {
             return bad(
-                "max_funnel_ratio",
+                key!("max_funnel_ratio"),
                 self.max_funnel_ratio,
                 "must be in (0, 1]",
             );
         }
         if self.samples == 0 {
-            return bad("samples", 0.0, "must be >= 1");
+            return bad(key!("samples"), 0.0, "must be >= 1");
         }
         if self.designs == 0 {
-            return bad("designs", 0.0, "must be >= 1");
+            return bad(key!("designs"), 0.0, "must be >= 1");
         }
         if self.iterations == 0 {
-            return bad("iterations", 0.0, "must be >= 1");
+            return bad(key!("iterations"), 0.0, "must be >= 1");
         }
         if self.rollout_dt > self.window {
-            return bad("rollout_dt", self.rollout_dt, "must not exceed the window");
+            return bad(
+                key!("rollout_dt"),
+                self.rollout_dt,
+                "must not exceed the window",
+            );
         }
         Ok(())
     }

@@ -98,7 +98,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::buffer::{BufferSettings, ExperienceBuffer, OfferOutcome, Replay, Slot};
-use crate::error::{Error, Result};
+use crate::error::{Error, Field, Result};
 use crate::kernels::{self, Simd};
 use crate::{Basis, BufferDiagnostics, BufferSummary, Problem};
 
@@ -267,9 +267,10 @@ impl ValidLaw {
     }
 }
 
-fn invalid(name: &str, value: f64, reason: &str) -> Error {
+fn invalid(name: &'static str, value: f64, reason: &str) -> Error {
     Error::InvalidSetting {
         name: name.into(),
+        field: Some(Field::key(name)),
         value,
         reason: reason.into(),
     }

@@ -27,7 +27,7 @@ pub use buffer::{
     ValidBufferSettings,
 };
 pub use care::{care, solve_care, solve_care_with, CareMethod, CareOptions, CareSolution};
-pub use error::{Error, Result};
+pub use error::{Error, Field, Result};
 pub use iteration::{
     evaluate_policy, policy_iteration, CertifyAgainst, EvaluationPoint, PolicyEvaluation,
     PolicyIterationSettings,

@@ -110,6 +110,7 @@ pub fn project_quadratic_detailed<B: Basis<D>, const D: usize>(
     if let Some(v) = p.iter().find(|v| !v.is_finite()) {
         return Err(Error::InvalidSetting {
             name: "P".into(),
+            field: None,
             value: *v,
             reason: "non-finite entry".into(),
         });
@@ -140,6 +141,7 @@ pub fn project_values<B: Basis<D>, const D: usize>(
     if nf == 0 {
         return Err(Error::InvalidSetting {
             name: "basis".into(),
+            field: None,
             value: 0.0,
             reason: "the basis has no features".into(),
         });
@@ -147,6 +149,7 @@ pub fn project_values<B: Basis<D>, const D: usize>(
     if s == 0 {
         return Err(Error::InvalidSetting {
             name: "samples".into(),
+            field: None,
             value: 0.0,
             reason: "at least one sample point is needed".into(),
         });
@@ -168,6 +171,7 @@ pub fn project_values<B: Basis<D>, const D: usize>(
         {
             return Err(Error::InvalidSetting {
                 name: format!("samples[{k}]"),
+                field: None,
                 value: *v,
                 reason: "non-finite sample point or value".into(),
             });
@@ -184,6 +188,7 @@ pub fn project_values<B: Basis<D>, const D: usize>(
     if smax.is_nan() || smax <= 0.0 {
         return Err(Error::InvalidSetting {
             name: "samples".into(),
+            field: None,
             value: smax,
             reason: "the basis vanishes at every sample point".into(),
         });

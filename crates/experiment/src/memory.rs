@@ -44,10 +44,11 @@ pub fn run(s: &Scenario) -> Result<MemoryRun> {
 pub fn run_with(s: &Scenario, pb: &ProgressBar) -> Result<MemoryRun> {
     let start = Instant::now();
     let config = s.run_config()?;
+    // The pre-flight first: it reads the controller the check built, which the run then takes.
+    let preflight = crate::scenario::basis_preflight_reported(s, pb);
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source()))?;
-    let preflight = crate::scenario::basis_preflight_reported(s, pb);
     let (x0, settings, devs) = (s.x0(), s.sim_settings(), s.deviations());
     // One closed loop of whichever kind, with the same arguments (the simulator is generic:
     // one monomorphised run per kind of loop).

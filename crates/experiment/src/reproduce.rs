@@ -724,12 +724,13 @@ fn funnel_alpha(s: &Scenario) -> Vec<f64> {
 pub fn run_scenario(s: &Scenario, out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     let start = Instant::now();
     let config = s.run_config()?;
+    // The pre-flight first: it reads the controller the check built, which the run then takes.
+    let preflight = basis_preflight_reported(s, pb);
     let cl = s
         .closed_loop()
         .with_context(|| format!("{}: building the controller", s.source()))?;
     let alpha = funnel_alpha(s);
     let figures = s.file().output.figures.then_some(alpha.as_slice());
-    let preflight = basis_preflight_reported(s, pb);
     let checks = |metrics: &mut Value| add_learning_checks(s, metrics, preflight.as_ref(), pb);
     match cl {
         ScenarioLoop::Learned(mut cl) => {

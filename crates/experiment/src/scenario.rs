@@ -461,7 +461,9 @@ macro_rules! with_loop {
     };
 }
 
-/// A checked scenario: every value has passed the crates' constructors.
+/// A checked scenario: every value has passed the crates' constructors, and the closed loop
+/// that the check built is kept for the run ([`Scenario::closed_loop`] hands it out once, then
+/// builds afresh).
 #[derive(Debug, Clone)]
 pub struct Scenario {
     file: ScenarioFile,
@@ -472,6 +474,45 @@ pub struct Scenario {
     basis: PolynomialBasis<8>,
     sim: SimSettings<4>,
     x0: SVector<f64, 4>,
+    built: Built,
+}
+
+/// The closed loop a check built, kept until a run takes it. A clone of the scenario starts
+/// without one (it may be changed before it runs, as [`Scenario::with_model`] does), and
+/// builds its own when asked.
+#[derive(Default)]
+struct Built(std::sync::Mutex<Option<ScenarioLoop>>);
+
+impl Clone for Built {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl std::fmt::Debug for Built {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kept = self.0.lock().is_ok_and(|b| b.is_some());
+        f.debug_struct("Built").field("kept", &kept).finish()
+    }
+}
+
+impl Built {
+    fn keep(&self, cl: ScenarioLoop) {
+        if let Ok(mut b) = self.0.lock() {
+            *b = Some(cl);
+        }
+    }
+
+    fn take(&self) -> Option<ScenarioLoop> {
+        self.0.lock().ok().and_then(|mut b| b.take())
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Controllers built by [`Scenario::controller`] on this thread (the tests count the builds
+    /// of a run).
+    pub(crate) static CONTROLLER_BUILDS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
 /// Path segments of a `serde_ignored` path (`Some`/newtype wrappers dropped).
@@ -753,6 +794,7 @@ fn ranking_cost() -> std::result::Result<sim::ComparisonCost<4>, control::Error>
         CostSettings::Quadratic { .. } => {
             return Err(control::Error::InvalidSetting {
                 name: "pp.cost".into(),
+                field: None,
                 value: f64::NAN,
                 reason: "the pp suite must have a prescribed-performance cost".into(),
             })
@@ -1214,6 +1256,7 @@ impl Scenario {
             basis,
             sim,
             x0,
+            built: Built::default(),
         };
         // Build the loop once: Controller::new checks the law, the buffer, the sizes (initial
         // weights against the basis) and solves the CARE of an LQR start; the PPC law checks
@@ -1229,7 +1272,7 @@ impl Scenario {
             scenario.file.controller.initial_weights,
             control::InitialWeights::Lqr { .. }
         );
-        scenario.closed_loop().map_err(|e| {
+        let built = scenario.closed_loop().map_err(|e| {
             let care = matches!(
                 e,
                 control::Error::Critic(
@@ -1241,32 +1284,40 @@ impl Scenario {
             if lqr && care && key == "controller" {
                 rejected("controller.initial_weights.lqr.q", e.into())
             } else if let control::Error::InvalidSetting {
-                name,
+                field: Some(field),
                 value,
                 reason,
+                ..
             } = &e
             {
                 // The NMPC's and the CBF filter's settings are `[policy]`'s keys (`nmpc.step`
                 // is `policy.step`, `cbf.gamma1` is `policy.gamma1`).
-                match name
+                match field
+                    .key
                     .strip_prefix("nmpc.")
-                    .or_else(|| name.strip_prefix("cbf."))
+                    .or_else(|| field.key.strip_prefix("cbf."))
                 {
-                    Some(field) => rejected(
-                        "policy",
-                        control::Error::InvalidSetting {
-                            name: field.to_string(),
-                            value: *value,
-                            reason: reason.clone(),
-                        }
-                        .into(),
-                    ),
+                    Some(key) => {
+                        let field = control::Field { key, ..*field };
+                        rejected(
+                            "policy",
+                            control::Error::InvalidSetting {
+                                name: field.to_string(),
+                                field: Some(field),
+                                value: *value,
+                                reason: reason.clone(),
+                            }
+                            .into(),
+                        )
+                    }
                     None => rejected(key, e.into()),
                 }
             } else {
                 rejected(key, e.into())
             }
         })?;
+        // The checked scenario keeps what it built: its run takes this loop.
+        scenario.built.keep(built);
         scenario.check_reasons(text)?;
         Ok(scenario)
     }
@@ -1332,6 +1383,8 @@ impl Scenario {
     /// # Errors
     /// As [`control::Controller::with_lqr_projection`].
     pub fn controller(&self) -> control::Result<ScenarioController> {
+        #[cfg(test)]
+        CONTROLLER_BUILDS.with(|b| b.set(b.get() + 1));
         control::Controller::with_lqr_projection(
             self.model,
             self.reference.clone(),
@@ -1392,13 +1445,28 @@ impl Scenario {
         &self.plant
     }
 
-    /// A fresh controller of this scenario's policy (simulated on [`Scenario::plant`], with
-    /// the measurement noise of [`Scenario::sim_settings`]).
+    /// The controller of this scenario's policy (simulated on [`Scenario::plant`], with the
+    /// measurement noise of [`Scenario::sim_settings`]): the loop the check built the first
+    /// time, a fresh one after.
     ///
     /// # Errors
     /// As [`control::Controller::new`] or [`control::LowComplexityPpc::new`].
     pub fn closed_loop(&self) -> control::Result<ScenarioLoop> {
         self.closed_loop_on(&self.plant)
+    }
+
+    /// `f` of the learned controller the check built (kept until the run takes it), else of
+    /// a fresh one.
+    fn with_controller<T>(&self, f: impl FnOnce(&ScenarioController) -> T) -> control::Result<T> {
+        if let Ok(kept) = self.built.0.lock() {
+            match kept.as_ref() {
+                Some(ScenarioLoop::Learned(g)) => return Ok(f(g.inner())),
+                Some(ScenarioLoop::Identified(i)) => return Ok(f(i.inner().inner())),
+                Some(ScenarioLoop::Fixed(c)) => return Ok(f(&c.0)),
+                _ => {}
+            }
+        }
+        Ok(f(&self.controller()?))
     }
 
     /// `Err` naming `[identification]` or `[guard]` when either is set, for a policy that
@@ -1413,6 +1481,7 @@ impl Scenario {
         };
         Err(control::Error::InvalidSetting {
             name: name.into(),
+            field: Some(control::Field::key(name)),
             value: f64::NAN,
             reason: reason.into(),
         })
@@ -1427,6 +1496,12 @@ impl Scenario {
     /// [`control::LowComplexityPpc::new`]; [`control::Error::InvalidSetting`] for
     /// `[identification]` with a model-free policy.
     pub fn closed_loop_on(&self, truth: &Manipulator) -> control::Result<ScenarioLoop> {
+        // The loop the check built is for the scenario's own plant.
+        if truth == &self.plant {
+            if let Some(cl) = self.built.take() {
+                return Ok(cl);
+            }
+        }
         if matches!(self.file.policy, PolicySpec::Fixed {}) {
             self.without_wrappers(
                 "the fixed policy is the critic's alone: neither identification nor a guard applies",
@@ -1437,6 +1512,7 @@ impl Scenario {
             if self.file.guard.is_some() {
                 return Err(control::Error::InvalidSetting {
                     name: "guard".into(),
+                    field: Some(control::Field::key("guard")),
                     value: f64::NAN,
                     reason: "the nmpc policy keeps the funnel through its own barrier cost: the guard does not apply".into(),
                 });
@@ -1536,20 +1612,25 @@ impl Scenario {
             .metrics_funnel
             .as_ref()
             .map_or_else(SVector::zeros, |f| f.bounds(0.0));
-        let controller = self.controller()?;
-        let mut p = control::basis_preflight(&controller, &error_box, &settings)?;
+        let (p, crossing) = self.with_controller(|controller| {
+            (
+                control::basis_preflight(controller, &error_box, &settings),
+                control::crossing_preflight(
+                    controller,
+                    &self.x0,
+                    &control::CrossingPreflightSettings {
+                        dt: self.sim.dt,
+                        horizon: self.sim.horizon,
+                        seed: self.file.run.seed,
+                        ..control::CrossingPreflightSettings::default()
+                    },
+                ),
+            )
+        })?;
+        let mut p = p?;
         // The crossing pre-flight does not hide the basis pre-flight when it cannot be
         // computed: its error becomes a warning and the key stays null.
-        match control::crossing_preflight(
-            &controller,
-            &self.x0,
-            &control::CrossingPreflightSettings {
-                dt: self.sim.dt,
-                horizon: self.sim.horizon,
-                seed: self.file.run.seed,
-                ..control::CrossingPreflightSettings::default()
-            },
-        ) {
+        match crossing {
             Ok(crossing) => {
                 p.warnings.extend(crossing.warnings.iter().cloned());
                 p.crossing = Some(crossing);
@@ -1572,7 +1653,11 @@ impl Scenario {
         fixed.file.guard = None;
         fixed.file.identification = None;
         fixed.file.controller.initial_weights = control::InitialWeights::Given(weights.to_vec());
-        fixed.controller()?;
+        // Checked by building it, and kept for its run.
+        let controller = fixed.controller()?;
+        fixed
+            .built
+            .keep(ScenarioLoop::Fixed(control::Fixed(controller)));
         Ok(fixed)
     }
 
@@ -2032,33 +2117,56 @@ pub fn note_reason(table: &mut toml::Table, key: &str, reason: String) {
     }
 }
 
-/// The setting a crate's typed error rejects, from the variant's own fields: its name as the
-/// crate spells it (`k_c`, `buffer.record_period`, `alpha[2]`, `rho_0`, `p1`) and, where the
-/// variant has one, the rejected value.
-fn rejected_setting(e: &CrateError) -> Option<(&str, Option<f64>)> {
-    fn ppf_(e: &ppf::Error) -> Option<(&str, Option<f64>)> {
+/// The setting a crate's typed error rejects, from the variant's typed field: the segments
+/// of its key as the crate's settings spell it (`k_c`; `buffer`, `record_period`; `alpha`,
+/// `2` for `alpha[2]`) and, where the variant has one, the rejected value. `None` when the
+/// error names no setting (a description such as `q[1,2]`, a failure that is no setting's).
+pub(crate) fn rejected_setting(e: &CrateError) -> Option<(Vec<String>, Option<f64>)> {
+    /// A typed field's segments: the dotted static key's, then the 1-based index.
+    fn segments(key: &str, index: Option<usize>) -> Vec<String> {
+        key.split('.')
+            .map(str::to_string)
+            .chain(index.map(|i| i.to_string()))
+            .collect()
+    }
+    fn ppf_(e: &ppf::Error) -> Option<(Vec<String>, Option<f64>)> {
         match e {
-            ppf::Error::InvalidParameter { name, value, .. } => Some((name, Some(*value))),
+            ppf::Error::InvalidParameter { field, value, .. } => {
+                Some((segments(field.key, field.index), Some(*value)))
+            }
             _ => None,
         }
     }
-    fn critic_(e: &critic::Error) -> Option<(&str, Option<f64>)> {
+    fn critic_(e: &critic::Error) -> Option<(Vec<String>, Option<f64>)> {
         match e {
-            critic::Error::InvalidSetting { name, value, .. } => Some((name, Some(*value))),
-            critic::Error::DimensionMismatch { what, .. } => Some((what, None)),
+            critic::Error::InvalidSetting {
+                field: Some(f),
+                value,
+                ..
+            } => Some((segments(f.key, f.index), Some(*value))),
             _ => None,
         }
     }
-    fn dynamics_(e: &dynamics::Error) -> Option<(&str, Option<f64>)> {
+    // A plant's parameter is named by its key (`p1`, `links.2.mass`): the plant kinds'
+    // parameters are runtime names, so dynamics carries the key itself.
+    fn dynamics_(e: &dynamics::Error) -> Option<(Vec<String>, Option<f64>)> {
         match e {
-            dynamics::Error::InvalidParameter { name, value, .. } => Some((name, Some(*value))),
+            dynamics::Error::InvalidParameter { name, value, .. } => {
+                Some((segments(name, None), Some(*value)))
+            }
             _ => None,
         }
     }
-    fn control_(e: &control::Error) -> Option<(&str, Option<f64>)> {
+    fn control_(e: &control::Error) -> Option<(Vec<String>, Option<f64>)> {
         match e {
-            control::Error::InvalidSetting { name, value, .. } => Some((name, Some(*value))),
-            control::Error::DimensionMismatch { what, .. } => Some((what, None)),
+            control::Error::InvalidSetting {
+                field: Some(f),
+                value,
+                ..
+            } => Some((segments(f.key, f.index), Some(*value))),
+            control::Error::DimensionMismatch { field: Some(f), .. } => {
+                Some((segments(f.key, f.index), None))
+            }
             control::Error::Ppf(p) => ppf_(p),
             control::Error::Critic(c) => critic_(c),
             control::Error::Dynamics(d) => dynamics_(d),
@@ -2069,35 +2177,13 @@ fn rejected_setting(e: &CrateError) -> Option<(&str, Option<f64>)> {
         CrateError::Control(c) => control_(c),
         CrateError::Critic(c) => critic_(c),
         CrateError::Dynamics(d) => dynamics_(d),
-        CrateError::Sim(sim::Error::InvalidSetting { name, value, .. }) => {
-            Some((name, Some(*value)))
-        }
-        CrateError::Sim(sim::Error::DimensionMismatch { what, .. }) => Some((what, None)),
+        CrateError::Sim(sim::Error::InvalidSetting {
+            field: Some(f),
+            value,
+            ..
+        }) => Some((segments(f.key, f.index), Some(*value))),
         CrateError::Sim(_) => None,
     }
-}
-
-/// The segments of a crate's setting name: `alpha[2]` is `alpha`, `2`; `buffer.record_period`
-/// is `buffer`, `record_period`; a description after the name (`r (diagonal of R)`) is
-/// dropped.
-fn name_segments(name: &str) -> Vec<String> {
-    let name = name.split(' ').next().unwrap_or(name);
-    let mut out = Vec::new();
-    for part in name.split('.') {
-        let mut rest = part;
-        while let Some((head, tail)) = rest.split_once('[') {
-            if !head.is_empty() {
-                out.push(head.to_string());
-            }
-            let (index, after) = tail.split_once(']').unwrap_or((tail, ""));
-            out.push(index.to_string());
-            rest = after;
-        }
-        if !rest.is_empty() {
-            out.push(rest.to_string());
-        }
-    }
-    out
 }
 
 /// The key of the file (below `section`) that a crate's error rejects: the key whose dotted
@@ -2111,8 +2197,7 @@ fn rejected_key(
     section: &str,
     error: &CrateError,
 ) -> Option<Vec<Segment>> {
-    let (name, value) = rejected_setting(error)?;
-    let segments = name_segments(name);
+    let (segments, value) = rejected_setting(error)?;
     let base = key_path(section);
     let all = spans::subtree(root, &base);
     // The same number (NaN for NaN), as the file writes it.
@@ -2204,42 +2289,59 @@ pub fn relocate(
     let Some(key) = e.key().map(str::to_string) else {
         return e;
     };
-    let text = e.to_string();
     let leaf = |k: &str| {
         k.rsplit('.')
             .find(|s| s.parse::<usize>().is_err())
             .unwrap_or(k)
             .to_string()
     };
-    // An override at or below the key caused it; an override inside a section that a crate
-    // rejected caused it when the crate's message names that setting.
     // A crate's error about a setting may come from another setting of its table (`rho_0`
     // must exceed the `rho_inf` that was set, `trace_period` must be a multiple of the `dt`
     // that was set): its scope is that table.
-    let scope = match &e {
-        ScenarioError::Rejected { .. } if key.contains('.') => key
+    let rejected = match &e {
+        ScenarioError::Rejected { error, .. } => Some(error),
+        _ => None,
+    };
+    let scope = match rejected {
+        Some(_) if key.contains('.') => key
             .rsplit_once('.')
             .map_or(key.clone(), |(p, _)| p.to_string()),
         _ => key.clone(),
     };
-    let cause = overrides.iter().find(|(k, _)| {
-        is_within(k, &key)
-            || (is_within(&scope, k)
-                && (!matches!(e, ScenarioError::Rejected { .. }) || {
-                    // The crate's message names the setting (`rho_0`, `k[2]`,
-                    // `buffer.record_period`): as a whole word.
-                    // Or a setting on the way to it (`own` of `reference_ppf`).
-                    let words: Vec<&str> = text
-                        .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-                        .collect();
-                    let l = leaf(k);
-                    words.contains(&l.as_str())
-                        || k[scope.len()..]
-                            .split('.')
-                            .filter(|s| !s.is_empty() && s.parse::<usize>().is_err())
-                            .any(|s| words.contains(&s))
-                }))
-    });
+    // The setting the crate's error names, from its typed field (`rho_0` of `rho_0`,
+    // `record_period` of `buffer.record_period`).
+    let named = rejected
+        .and_then(|error| rejected_setting(error))
+        .and_then(|(segments, _)| {
+            segments
+                .into_iter()
+                .rev()
+                .find(|s| s.parse::<usize>().is_err())
+        });
+    let in_scope: Vec<&(String, String)> = overrides
+        .iter()
+        .filter(|(k, _)| is_within(&scope, k))
+        .collect();
+    // An override at or below the key caused it; for a crate's error, an override of its
+    // table that sets the setting it names; else one of its table, when the file alone does
+    // not give this error (the override changed what the crate checked against).
+    let cause = overrides
+        .iter()
+        .find(|(k, _)| is_within(k, &key))
+        .or_else(|| match rejected {
+            None => in_scope.first().copied(),
+            Some(_) => in_scope
+                .iter()
+                .find(|(k, _)| named.as_deref() == Some(leaf(k).as_str()))
+                .or_else(|| {
+                    let file_alone = load_str(original, file)
+                        .err()
+                        .and_then(|o| o.key().map(str::to_string));
+                    (!in_scope.is_empty() && file_alone.as_deref() != Some(key.as_str()))
+                        .then(|| &in_scope[0])
+                })
+                .copied(),
+        });
     if let Some((_, label)) = cause {
         return e.relocated(label, None);
     }

@@ -3,7 +3,7 @@
 use nalgebra::SVector;
 
 use crate::funnel::{finite_time, finite_vector, Role};
-use crate::{AnyPpf, Error, Funnel, Ppf, Result};
+use crate::{AnyPpf, Error, Field, Funnel, Ppf, Result};
 
 /// One barrier term without its weight, and its derivative.
 ///
@@ -29,11 +29,12 @@ pub(crate) fn barrier_parts(s: f64, b: f64) -> (f64, f64) {
     }
 }
 
-fn check_weights<const N: usize>(name: &str, w: &[f64; N]) -> Result<()> {
+fn check_weights<const N: usize>(name: &'static str, w: &[f64; N]) -> Result<()> {
     for (i0, &v) in w.iter().enumerate() {
         if !(v.is_finite() && v >= 0.0) {
             return Err(Error::InvalidParameter {
                 name: format!("{name}[{}]", i0 + 1),
+                field: Field::entry(name, i0 + 1),
                 value: v,
                 reason: "must be finite and >= 0",
             });

@@ -1,5 +1,42 @@
 //! The error type of the crate.
 
+/// A parameter named in typed form, for a caller that maps it to its own keys without
+/// reading the message: the key as the constructor's argument or the serde field spells it
+/// (`rho_0`, `alpha`) and, for an entry of a list, the entry's 1-based index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Field {
+    /// The key (`rho_0`, `alpha`, `horizon`).
+    pub key: &'static str,
+    /// The 1-based index of a list entry (`alpha[2]` → `Some(2)`), `None` for a scalar.
+    pub index: Option<usize>,
+}
+
+impl Field {
+    /// A scalar parameter.
+    #[must_use]
+    pub const fn key(key: &'static str) -> Self {
+        Self { key, index: None }
+    }
+
+    /// Entry `index` (1-based) of list `key`.
+    #[must_use]
+    pub const fn entry(key: &'static str, index: usize) -> Self {
+        Self {
+            key,
+            index: Some(index),
+        }
+    }
+}
+
+impl std::fmt::Display for Field {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.index {
+            Some(i) => write!(f, "{}[{i}]", self.key),
+            None => f.write_str(self.key),
+        }
+    }
+}
+
 /// Errors of the `ppf` crate.
 ///
 /// Every variant carries the data needed to act on it (which parameter or component, at which
@@ -11,8 +48,12 @@ pub enum Error {
     /// A constructor parameter is out of its domain.
     #[error("invalid parameter `{name}` = {value:?}: {reason}")]
     InvalidParameter {
-        /// Parameter name, e.g. `rho_inf` or `alpha[2]` (1-based index).
+        /// Parameter name, e.g. `rho_inf` or `alpha[2]` (1-based index), as the message
+        /// shows it.
         name: String,
+        /// The parameter in typed form: its key and, for an entry of a list, the entry's
+        /// 1-based index (`alpha[2]` is key `alpha`, index 2).
+        field: Field,
         /// Offending value (for a length, the length as a number).
         value: f64,
         /// Why it is rejected.

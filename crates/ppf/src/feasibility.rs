@@ -4,7 +4,7 @@ use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 use crate::funnel::{finite_time, finite_vector};
-use crate::{Error, Funnel, Ppf, Result};
+use crate::{Error, Field, Funnel, Ppf, Result};
 
 /// Largest number of grid intervals [`check_signal`] accepts (a guard against a `dt` so small
 /// that the check would never end).
@@ -85,9 +85,10 @@ fn feasible(best: (f64, usize, f64)) -> Feasibility {
     }
 }
 
-fn horizon_parameter(name: &str, value: f64, reason: &'static str) -> Error {
+fn horizon_parameter(field: Field, value: f64, reason: &'static str) -> Error {
     Error::InvalidParameter {
-        name: name.to_owned(),
+        name: field.to_string(),
+        field,
         value,
         reason,
     }
@@ -134,19 +135,19 @@ where
 {
     for (name, v) in [("t0", t0), ("t1", t1), ("dt", dt)] {
         if !v.is_finite() {
-            return Err(horizon_parameter(name, v, "must be finite"));
+            return Err(horizon_parameter(Field::key(name), v, "must be finite"));
         }
     }
     if t1 < t0 {
-        return Err(horizon_parameter("t1", t1, "must be >= t0"));
+        return Err(horizon_parameter(Field::key("t1"), t1, "must be >= t0"));
     }
     if dt <= 0.0 {
-        return Err(horizon_parameter("dt", dt, "must be > 0"));
+        return Err(horizon_parameter(Field::key("dt"), dt, "must be > 0"));
     }
     let span = (t1 - t0) / dt;
     if !span.is_finite() || span > MAX_GRID_INTERVALS {
         return Err(horizon_parameter(
-            "dt",
+            Field::key("dt"),
             dt,
             "too small for the horizon: more than MAX_GRID_INTERVALS grid intervals",
         ));
@@ -242,7 +243,7 @@ pub fn check_samples<const N: usize, P: Ppf + Clone>(
     }
     if times.is_empty() {
         return Err(horizon_parameter(
-            "times",
+            Field::key("times"),
             0.0,
             "at least one sample is required",
         ));
@@ -252,7 +253,7 @@ pub fn check_samples<const N: usize, P: Ppf + Clone>(
         finite_vector("signal", s, t)?;
         if k > 0 && t <= times[k - 1] {
             return Err(horizon_parameter(
-                &format!("times[{}]", k + 1),
+                Field::entry("times", k + 1),
                 t,
                 "sample times must be strictly increasing",
             ));

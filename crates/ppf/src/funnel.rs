@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use crate::{AnyPpf, Error, Ppf, Result};
+use crate::{AnyPpf, Error, Field, Ppf, Result};
 
 /// Per-component funnel `|s_i(t)| < alpha_i rho_i(t)` (paper eq. (3)).
 ///
@@ -105,6 +105,7 @@ impl<const N: usize, P: Ppf + Clone> Funnel<N, P> {
             if !(a.is_finite() && a > 0.0) {
                 return Err(Error::InvalidParameter {
                     name: format!("alpha[{}]", i0 + 1),
+                    field: Field::entry("alpha", i0 + 1),
                     value: a,
                     reason: "must be finite and > 0",
                 });
@@ -115,6 +116,7 @@ impl<const N: usize, P: Ppf + Clone> Funnel<N, P> {
             if !(r0.is_finite() && r0 > 0.0) {
                 return Err(Error::InvalidParameter {
                     name: format!("rho[{}](0)", i0 + 1),
+                    field: Field::entry("rho", i0 + 1),
                     value: r0,
                     reason: "a PPF must be finite and > 0",
                 });

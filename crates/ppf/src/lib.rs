@@ -71,7 +71,7 @@ mod funnel;
 mod shape;
 
 pub use barrier::BarrierPenalty;
-pub use error::{Error, Result};
+pub use error::{Error, Field, Result};
 pub use feasibility::{
     check_samples, check_signal, Feasibility, CROSSING_TIME_TOLERANCE, MAX_GRID_INTERVALS,
 };

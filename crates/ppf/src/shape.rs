@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result};
+use crate::{Error, Field, Result};
 
 /// A prescribed performance function (paper, Definition 1): smooth, positive, non-increasing,
 /// with a positive limit `rho_inf`.
@@ -41,12 +41,13 @@ impl<P: Ppf + ?Sized> Ppf for &P {
     }
 }
 
-fn finite(name: &str, value: f64) -> Result<f64> {
+fn finite(name: &'static str, value: f64) -> Result<f64> {
     if value.is_finite() {
         Ok(value)
     } else {
         Err(Error::InvalidParameter {
             name: name.to_owned(),
+            field: Field::key(name),
             value,
             reason: "must be finite",
         })
@@ -103,6 +104,7 @@ impl ExponentialPpf {
         if rho_inf <= 0.0 {
             return Err(Error::InvalidParameter {
                 name: "rho_inf".into(),
+                field: Field::key("rho_inf"),
                 value: rho_inf,
                 reason: "must be > 0",
             });
@@ -110,6 +112,7 @@ impl ExponentialPpf {
         if rho_0 <= rho_inf {
             return Err(Error::InvalidParameter {
                 name: "rho_0".into(),
+                field: Field::key("rho_0"),
                 value: rho_0,
                 reason: "must be > rho_inf",
             });
@@ -117,6 +120,7 @@ impl ExponentialPpf {
         if l <= 0.0 {
             return Err(Error::InvalidParameter {
                 name: "l".into(),
+                field: Field::key("l"),
                 value: l,
                 reason: "must be > 0",
             });
@@ -191,6 +195,7 @@ impl ConstantPpf {
         if rho <= 0.0 {
             return Err(Error::InvalidParameter {
                 name: "rho".into(),
+                field: Field::key("rho"),
                 value: rho,
                 reason: "must be > 0",
             });

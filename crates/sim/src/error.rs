@@ -1,5 +1,7 @@
 //! The crate's error type.
 
+pub use control::Field;
+
 /// Errors of the `sim` crate: bad settings, hard failures of the closed loop (not numerical
 /// outcomes of a run, which are [`crate::Outcome`]s), and file-system failures.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -8,8 +10,11 @@ pub enum Error {
     /// A simulation setting is out of its domain.
     #[error("invalid simulation setting `{name}` = {value:?}: {reason}")]
     InvalidSetting {
-        /// Setting name (`dt`, `horizon`, `trace_period`, ...).
+        /// Setting name (`dt`, `horizon`, `trace_period`, ...), as the message shows it.
         name: String,
+        /// The setting in typed form (its key, 1-based list index), `None` for a name that
+        /// is not one setting.
+        field: Option<Field>,
         /// Offending value.
         value: f64,
         /// Why it is rejected.
@@ -75,9 +80,42 @@ pub enum Error {
 /// Crate result alias.
 pub type Result<T> = std::result::Result<T, Error>;
 
-pub(crate) fn invalid(name: &str, value: f64, reason: impl Into<String>) -> Error {
+/// The name of a rejected setting: a field in typed form (a static key names one), or a
+/// description that is not one setting.
+pub(crate) enum Setting {
+    /// One setting.
+    Field(Field),
+    /// A description.
+    Described(String),
+}
+
+impl From<&'static str> for Setting {
+    fn from(key: &'static str) -> Self {
+        Setting::Field(Field::key(key))
+    }
+}
+
+impl From<Field> for Setting {
+    fn from(field: Field) -> Self {
+        Setting::Field(field)
+    }
+}
+
+impl From<String> for Setting {
+    fn from(name: String) -> Self {
+        Setting::Described(name)
+    }
+}
+
+/// `InvalidSetting` with a formatted reason; the message's name is the field's.
+pub(crate) fn invalid(name: impl Into<Setting>, value: f64, reason: impl Into<String>) -> Error {
+    let (name, field) = match name.into() {
+        Setting::Field(f) => (f.to_string(), Some(f)),
+        Setting::Described(d) => (d, None),
+    };
     Error::InvalidSetting {
-        name: name.into(),
+        name,
+        field,
         value,
         reason: reason.into(),
     }

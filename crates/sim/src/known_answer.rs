@@ -281,7 +281,13 @@ where
     }
 }
 
-fn check_diagonal(what: &str, name: &str, v: &[f64], n: usize, positive: bool) -> Result<()> {
+fn check_diagonal(
+    what: &str,
+    name: &'static str,
+    v: &[f64],
+    n: usize,
+    positive: bool,
+) -> Result<()> {
     if v.len() != n {
         return Err(Error::DimensionMismatch {
             what: what.into(),
@@ -295,7 +301,7 @@ fn check_diagonal(what: &str, name: &str, v: &[f64], n: usize, positive: bool) -
         .find(|(_, x)| !(x.is_finite() && (**x > 0.0 || (!positive && **x >= 0.0))))
     {
         return Err(invalid(
-            &format!("{name}[{}]", i0 + 1),
+            crate::Field::entry(name, i0 + 1),
             *x,
             if positive {
                 "must be finite and > 0"
@@ -681,7 +687,11 @@ fn check_settings<const N: usize>(s: &KnownAnswerSettings, features: usize) -> R
         });
     }
     if let Some((i0, v)) = e0.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(invalid(&format!("e0[{}]", i0 + 1), *v, "must be finite"));
+        return Err(invalid(
+            crate::Field::entry("e0", i0 + 1),
+            *v,
+            "must be finite",
+        ));
     }
     let w0 = s
         .initial_weights

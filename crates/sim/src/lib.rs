@@ -36,7 +36,7 @@ pub mod simulation;
 pub mod study;
 mod trace;
 
-pub use error::{Error, Result};
+pub use error::{Error, Field, Result};
 pub use io::{write_bytes_atomic, write_json_atomic};
 pub use known_answer::{run_known_answer, KnownAnswerReport, KnownAnswerSettings, LinearQuadratic};
 pub use metrics::{

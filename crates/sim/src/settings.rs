@@ -108,7 +108,7 @@ impl<const N: usize> MeasurementNoise<N> {
             .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
         {
             return Err(invalid(
-                &format!("measurement_noise[{}]", i0 + 1),
+                crate::Field::entry("measurement_noise", i0 + 1),
                 *v,
                 "must be finite and >= 0 (state units)",
             ));
@@ -267,7 +267,7 @@ impl<const N: usize> SimSettings<N> {
             .find(|(_, v)| v.is_nan() || **v <= 0.0)
         {
             return Err(invalid(
-                &format!("input_limit[{}]", i0 + 1),
+                crate::Field::entry("input_limit", i0 + 1),
                 *v,
                 "must be > 0 (the input's units; inf for no limit)",
             ));
@@ -318,7 +318,7 @@ impl<const N: usize> SimSettings<N> {
                     .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
             {
                 return Err(invalid(
-                    &format!("comparison_cost.r[{}]", i0 + 1),
+                    crate::Field::entry("comparison_cost.r", i0 + 1),
                     *v,
                     "must be finite and >= 0",
                 ));

@@ -85,6 +85,7 @@ fn validation_names_the_offending_setting() {
         s.validate::<4, 2>().err(),
         Some(Error::DimensionMismatch {
             what: "r (diagonal of R)".into(),
+            field: Some(control::Field::key("r")),
             expected: 2,
             got: 1
         })
@@ -184,6 +185,7 @@ fn a_prescribed_controller_for_any_plant_has_the_working_defaults() -> Res {
             what,
             expected,
             got,
+            ..
         }) => {
             assert!(what.contains('r'), "{what}");
             assert_eq!((expected, got), (2, 1));

@@ -31,6 +31,7 @@ fn d_must_be_twice_n() {
         err,
         Some(Error::DimensionMismatch {
             what: "D = dim eta (must be 2 N)".into(),
+            field: None,
             expected: 8,
             got: 7
         })

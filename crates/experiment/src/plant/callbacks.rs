@@ -236,6 +236,7 @@ impl<const N: usize, const M: usize> Linearise<N, M> for FnPlant<N, M> {
             FnLinearisation::Given => {
                 let invalid = |reason: String| control::Error::InvalidSetting {
                     name: "linearisation".into(),
+                    field: Some(control::Field::key("linearisation")),
                     value: f64::NAN,
                     reason,
                 };
@@ -258,6 +259,7 @@ impl<const N: usize, const M: usize> Linearise<N, M> for FnPlant<N, M> {
         if let Some(v) = a.iter().chain(b.iter()).find(|v| !v.is_finite()) {
             return Err(control::Error::InvalidSetting {
                 name: "linearisation".into(),
+                field: Some(control::Field::key("linearisation")),
                 value: *v,
                 reason: "the linearisation at the origin is not finite".into(),
             });

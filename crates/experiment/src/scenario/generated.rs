@@ -564,16 +564,13 @@ fn constructor_refusals_name_the_mutated_key() {
         // an array (`sv_max = [1.0]`, read by serde as the table's fields in order) leaves the
         // setting's name nowhere in the file.
         // A derived quantity (`initial_weights.lqr_pp: Q[1] = k[1] / (alpha[1] rho[1](t))^2`
-        // of an LQR start) is no key: it is reported at its section, and its message names
-        // the settings it is made of.
-        let derived = rejected_setting(error).is_some_and(|(n, _)| n.contains(": "))
-            && names_word(&e.to_string(), leaf(&key));
+        // of an LQR start) is no field: its error names no setting in typed form, and it is
+        // reported at its section.
         // A removed key whose default another setting refuses (the policy-iteration rule
         // refuses the law's default `k_c = 100` and `leakage = 0`) has no line in the file:
         // its section's line is the place, and the message must name the setting.
         let removed_and_named = m == "Remove" && names_word(&e.to_string(), leaf(&key));
         if rejected_setting(error).is_none()
-            || derived
             || removed_and_named
             || (m.starts_with("Replace(Array(") && !named.contains('.'))
         {

@@ -1056,3 +1056,34 @@ fn many_unknown_keys_cost_linear_work() {
         "{lookups} table lookups for {n} unknown keys"
     );
 }
+
+/// The checked scenario keeps the loop its check built: a learning run builds its controller
+/// once for the check (which the pre-flight reads and the run takes) and once for each
+/// fixed-policy check (the final and the initial weights), three in all.
+#[test]
+fn a_learning_run_builds_its_controller_once_per_policy() {
+    let builds = || CONTROLLER_BUILDS.with(std::cell::Cell::get);
+    CONTROLLER_BUILDS.with(|b| b.set(0));
+    let (_, s) = load_with_sets(
+        builtin("pp").expect("embedded"),
+        "pp",
+        &["run.horizon=0.05".into()],
+    )
+    .expect("valid");
+    assert_eq!(builds(), 1, "the check");
+    let r = crate::memory::run(&s).expect("runs");
+    assert!(
+        r.metrics["final_policy_check"].is_object(),
+        "{:?}",
+        r.metrics
+    );
+    assert_eq!(builds(), 3, "the check and the two fixed-policy checks");
+    // A second run of the same scenario builds afresh: the kept loop was taken.
+    CONTROLLER_BUILDS.with(|b| b.set(0));
+    crate::memory::run(&s).expect("runs again");
+    assert_eq!(
+        builds(),
+        4,
+        "a fresh loop, the pre-flight's and the two checks'"
+    );
+}
