@@ -1076,9 +1076,9 @@ fn a_learning_run_builds_its_controller_once_per_policy() {
     assert_eq!(builds(), 1, "the check");
     let r = crate::memory::run(&s).expect("runs");
     assert!(
-        r.metrics["final_policy_check"].is_object(),
+        r.record.final_policy_check.is_some(),
         "{:?}",
-        r.metrics
+        r.record.to_json()
     );
     assert_eq!(builds(), 3, "the check and the two fixed-policy checks");
     // A second run of the same scenario builds afresh: the kept loop was taken.
