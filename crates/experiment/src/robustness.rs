@@ -1033,8 +1033,11 @@ mod tests {
 
     /// The fixed start of a learned run is the same loop with no policy-iteration round: over
     /// 3.5 s on a drawn plant (rounds due at 2 s and 3 s) the learned loop runs rounds, the
-    /// start runs none and ends on its initial weights to the bit, and both identify under
-    /// the same settings. A law without the rule has no start to switch off.
+    /// start runs none, and both identify under the same settings. The file's start follows
+    /// its start policy designed again on each estimate (`identification.redesign_rate`), so
+    /// its weights move (they follow `W0(θ̂)` at a finite rate: at 3.5 s they are 5e-2 of
+    /// the last design away, measured); without the redesign they end on the initial weights
+    /// to the bit. A law without the rule has no start to switch off.
     #[test]
     fn the_fixed_start_is_the_same_loop_with_learning_off() {
         let learned = loaded("pp-learned-robust").expect("embedded");
@@ -1065,13 +1068,29 @@ mod tests {
                 ctl.iteration_report().expect("the rule").rounds,
                 ctl.weights() == ctl.initial_weights(),
                 cl.summary().learning_since_s,
+                cl.summary().start_redesigns,
             )
         };
-        let (rounds, _, learning) = run(&learned);
+        let (rounds, _, learning, _) = run(&learned);
         assert!(learning.is_some_and(|t| t < 3.0), "{learning:?}");
         assert!(rounds >= 1, "{rounds}");
-        let (rounds, unchanged, _) = run(&start);
+        let (rounds, unchanged, _, redesigns) = run(&start);
         assert_eq!(rounds, 0);
+        assert!(
+            redesigns >= 1,
+            "the file's start is designed again: {redesigns}"
+        );
+        assert!(!unchanged, "the redesigned start moves the weights");
+        // Without the redesign the start's weights never move.
+        let (_, plain) = scenario::load_with_sets(
+            scenario::builtin("pp-learned-robust").expect("embedded"),
+            "pp-learned-robust.toml",
+            &["identification.redesign_rate=0.0".into()],
+        )
+        .expect("valid");
+        let (rounds, unchanged, _, redesigns) =
+            run(&plain.without_learning().expect("a policy-iteration rule"));
+        assert_eq!((rounds, redesigns), (0, 0));
         assert!(unchanged);
     }
 
