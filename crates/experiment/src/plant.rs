@@ -34,7 +34,7 @@
 //! let s = PlantScenario::load_str(&text, "linear.toml")?;
 //! assert_eq!(s.plant.parameter_names()[2], "A.2.1");
 //! let run = simulate(&s, |_: f64| {})?;
-//! assert_eq!(run.metrics["status"], "completed");
+//! assert!(run.record.completed());
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
