@@ -401,6 +401,7 @@ fn run_suite(name: &'static str, out: Option<&str>, pb: &ProgressBar) -> anyhow:
         robustness_draws: 100,
         robustness_controllers: Vec::new(),
         robustness_seed: 1,
+        robustness_levels: Vec::new(),
         check: false,
     };
     pb.set_length(1000);

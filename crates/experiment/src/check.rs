@@ -55,6 +55,14 @@ pub struct Pin {
     /// `--robustness-controller` left it out).
     #[serde(default)]
     pub controller: Option<String>,
+    /// For `robustness/summary.json`: the error level of the row the pin reads, skipped when
+    /// the study did not run it (its `levels_run`, `--robustness-level`).
+    #[serde(default)]
+    pub level: Option<f64>,
+    /// For `robustness/summary.json`: the pin reads the noise row, skipped when the study did
+    /// not run it (its `noise_row_run`).
+    #[serde(default)]
+    pub noise_row: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -147,6 +155,27 @@ fn same(found: &Value, expected: &toml::Value) -> bool {
     }
 }
 
+/// Why a pin of a study row is skipped: its file names the rows it ran (`levels_run`,
+/// `noise_row_run`), and the pin's row is not among them. A file without them ran every row;
+/// an unreadable file is left to the check itself (which then fails).
+fn row_not_run(pin: &Pin, out: &Path) -> Option<String> {
+    if pin.level.is_none() && !pin.noise_row {
+        return None;
+    }
+    let text = std::fs::read_to_string(out.join(&pin.file)).ok()?;
+    let v: Value = serde_json::from_str(&text).ok()?;
+    if pin.noise_row && v.get("noise_row_run").and_then(Value::as_bool) == Some(false) {
+        return Some("the study did not run its noise row".into());
+    }
+    let level = pin.level?;
+    let levels = v.get("levels_run")?.as_array()?;
+    (!levels
+        .iter()
+        .filter_map(Value::as_f64)
+        .any(|l| (l - level).abs() < 1e-9))
+    .then(|| format!("the study did not run level ±{:.0} %", level * 100.0))
+}
+
 /// Checks one pin against the files under `out`; `ran` are the suites this reproduction ran,
 /// `controllers` the controllers of its robustness study.
 #[must_use]
@@ -158,6 +187,9 @@ pub fn check(pin: &Pin, out: &Path, ran: &BTreeSet<&str>, controllers: &[&str]) 
         if !controllers.contains(&c.as_str()) {
             return Outcome::Skipped(format!("controller `{c}` not in the robustness study"));
         }
+    }
+    if let Some(why) = row_not_run(pin, out) {
+        return Outcome::Skipped(why);
     }
     if let Some(expected) = &pin.equals {
         return match read(out, &pin.file, &pin.pointer) {
@@ -331,6 +363,91 @@ mod tests {
             Outcome::Held(_)
         ));
         let _ = std::fs::remove_dir_all(&out);
+    }
+
+    /// A study pin names its row: skipped when the study's `levels_run` / `noise_row_run` left
+    /// it out, checked (and failing on `null`) when the row ran or the file names no rows.
+    #[test]
+    fn a_study_pin_is_skipped_when_its_row_did_not_run() {
+        let out = scratch("rows");
+        std::fs::create_dir_all(out.join("robustness")).expect("mkdir");
+        let summary = out.join("robustness/summary.json");
+        std::fs::write(
+            &summary,
+            r#"{"levels_run": [0.0, 0.2], "noise_row_run": false,
+                "controllers": {"pp": {"kept": [5, null, null, 3, null, null],
+                                       "noise_row": {"kept": null}}}}"#,
+        )
+        .expect("write");
+        let ran: BTreeSet<&str> = ["robustness"].into_iter().collect();
+        let at = |i: usize, level: f64| {
+            pin(&format!(
+                "file = \"robustness/summary.json\"\npointer = \"/controllers/pp/kept/{i}\"\nequals = 3\nlevel = {level:?}"
+            ))
+        };
+        assert!(matches!(
+            check(&at(3, 0.2), &out, &ran, &[]),
+            Outcome::Held(_)
+        ));
+        assert!(matches!(
+            check(&at(2, 0.1), &out, &ran, &[]),
+            Outcome::Skipped(_)
+        ));
+        let noise = pin("file = \"robustness/summary.json\"\npointer = \"/controllers/pp/noise_row/kept\"\nequals = 99\nnoise_row = true");
+        assert!(matches!(
+            check(&noise, &out, &ran, &[]),
+            Outcome::Skipped(_)
+        ));
+        // Without its row named, a pin on a row not run reads null: a change, not agreement.
+        let unnamed = pin(
+            "file = \"robustness/summary.json\"\npointer = \"/controllers/pp/kept/2\"\nequals = 3",
+        );
+        assert!(matches!(
+            check(&unnamed, &out, &ran, &[]),
+            Outcome::Changed(_)
+        ));
+        // A summary that names no rows ran them all: the pin is checked.
+        std::fs::write(
+            &summary,
+            r#"{"controllers": {"pp": {"kept": [5, 1, 2, 3, 4, 5]}}}"#,
+        )
+        .expect("write");
+        assert!(matches!(
+            check(&at(2, 0.1), &out, &ran, &[]),
+            Outcome::Changed(_)
+        ));
+        assert!(matches!(
+            check(&at(3, 0.2), &out, &ran, &[]),
+            Outcome::Held(_)
+        ));
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    /// Every committed study pin on a level array names the level of its index, and every pin
+    /// on the noise row says so: a pin that named the wrong row would be skipped (or checked)
+    /// for the wrong run.
+    #[test]
+    fn the_committed_study_pins_name_their_rows() {
+        let mut named = 0;
+        for p in parse(EXPECTED).expect("pins") {
+            if p.file != "robustness/summary.json" || !p.pointer.starts_with("/controllers/") {
+                continue;
+            }
+            if p.pointer.contains("/noise_row/") {
+                assert!(p.noise_row && p.level.is_none(), "{}", p.claim);
+                named += 1;
+            } else if let Some(i) = p
+                .pointer
+                .rsplit('/')
+                .next()
+                .and_then(|x| x.parse::<usize>().ok())
+            {
+                assert_eq!(p.level, Some(crate::robustness::LEVELS[i]), "{}", p.claim);
+                assert!(!p.noise_row, "{}", p.claim);
+                named += 1;
+            }
+        }
+        assert!(named >= 10, "{named} study pins");
     }
 
     #[test]

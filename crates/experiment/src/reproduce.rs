@@ -285,6 +285,9 @@ pub struct Args {
     pub robustness_controllers: Vec<String>,
     /// Seed of the `robustness` suite's plant draws and noise.
     pub robustness_seed: u64,
+    /// Rows of the `robustness` suite (levels of [`crate::robustness::LEVELS`] and `noise`,
+    /// [`crate::robustness::Rows::parse`]); every row when empty.
+    pub robustness_levels: Vec<String>,
     /// After the run, compare the written results with the committed pins of
     /// `xtask/reproduce-expected.toml` (the README's headline numbers, each with its
     /// tolerance); pins of suites not run are skipped. Exit 4 when one changed.
@@ -638,6 +641,7 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
 /// A [`crate::UsageError`] for an unknown suite or `--robustness-controller`.
 pub fn selected(args: &Args) -> Result<Vec<&'static str>> {
     crate::robustness::check_controllers(&args.robustness_controllers)?;
+    crate::robustness::Rows::parse(&args.robustness_levels)?;
     if args.suites.is_empty() {
         return Ok(SUITES.to_vec());
     }
@@ -669,6 +673,7 @@ pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<Suit
             usize::try_from(args.robustness_draws)?,
             args.robustness_seed,
             &args.robustness_controllers,
+            &crate::robustness::Rows::parse(&args.robustness_levels)?,
             pb,
         )?;
         Ok(SuiteOutput {
@@ -860,6 +865,7 @@ mod tests {
             robustness_draws: 1,
             robustness_controllers: Vec::new(),
             robustness_seed: 1,
+            robustness_levels: Vec::new(),
             check: false,
         }
     }

@@ -49,6 +49,103 @@ pub const CONTROLLERS: [&str; 9] = [
 /// Level and noise (rad, rad/s on every state) of the extra row.
 pub const NOISE_ROW: (f64, f64) = (0.2, 1e-3);
 
+/// The rows of the study a run computes: a subset of [`LEVELS`] and whether the noise row
+/// ([`NOISE_ROW`]) runs. [`Rows::all`] is the study of SPEC §11; a subset is for a check that
+/// needs only some rows (CI's pins read levels 0, ±5 % and ±20 %). `summary.json` keeps one
+/// entry per level of [`LEVELS`] either way, `null` for a row not run, and names the rows run
+/// (`levels_run`, `noise_row_run`), so that a pointer means the same level in any summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rows {
+    levels: Vec<f64>,
+    noise: bool,
+}
+
+impl Default for Rows {
+    fn default() -> Self {
+        Self::all()
+    }
+}
+
+impl Rows {
+    /// Every level and the noise row.
+    #[must_use]
+    pub fn all() -> Self {
+        Self {
+            levels: LEVELS.to_vec(),
+            noise: true,
+        }
+    }
+
+    /// The rows named by `names` (`--robustness-level`): each a level of [`LEVELS`] as a
+    /// fraction (`0.2`) or a percentage (`20%`), or `noise` for the noise row; none names
+    /// every row.
+    ///
+    /// # Errors
+    /// A [`crate::UsageError`] naming a name that is neither, with the valid ones.
+    pub fn parse(names: &[String]) -> Result<Self> {
+        if names.is_empty() {
+            return Ok(Self::all());
+        }
+        let mut rows = Self {
+            levels: Vec::new(),
+            noise: false,
+        };
+        for name in names {
+            let n = name.trim();
+            if n == "noise" {
+                rows.noise = true;
+                continue;
+            }
+            let value = match n.strip_suffix('%') {
+                Some(p) => p.trim().parse::<f64>().map(|v| v / 100.0),
+                None => n.parse::<f64>(),
+            };
+            match value
+                .ok()
+                .and_then(|v| LEVELS.iter().copied().find(|l| (l - v).abs() < 1e-9))
+            {
+                Some(l) if !rows.levels.contains(&l) => rows.levels.push(l),
+                Some(_) => {}
+                None => {
+                    return Err(crate::usage(format!(
+                        "unknown robustness level `{name}`; the levels are {} (or as percentages, `20%`) and `noise` (the ±{:.0} % row with noise {:.0e})",
+                        LEVELS.map(|l| l.to_string()).join(", "),
+                        NOISE_ROW.0 * 100.0,
+                        NOISE_ROW.1
+                    )))
+                }
+            }
+        }
+        rows.levels
+            .sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        Ok(rows)
+    }
+
+    /// Whether level `level` (of [`LEVELS`]) runs.
+    #[must_use]
+    pub fn runs_level(&self, level: f64) -> bool {
+        self.levels.iter().any(|l| l.to_bits() == level.to_bits())
+    }
+
+    /// Whether the noise row runs.
+    #[must_use]
+    pub fn runs_noise(&self) -> bool {
+        self.noise
+    }
+
+    /// The levels that run, in increasing order.
+    #[must_use]
+    pub fn levels(&self) -> &[f64] {
+        &self.levels
+    }
+
+    /// Every row: [`LEVELS`] and the noise row.
+    #[must_use]
+    pub fn is_all(&self) -> bool {
+        self.noise && self.levels.len() == LEVELS.len()
+    }
+}
+
 /// One closed-loop run of the study.
 #[derive(Debug, Clone, Serialize)]
 pub struct StudyRun {
@@ -507,6 +604,7 @@ pub fn run(
     draws: usize,
     seed: u64,
     only: &[String],
+    study_rows: &Rows,
     pb: &ProgressBar,
 ) -> Result<String> {
     let started = std::time::Instant::now();
@@ -535,16 +633,19 @@ pub fn run(
     };
     let mut cases: Vec<(usize, f64, f64, usize)> = Vec::new(); // (controller, level, noise, draw)
     for c in (0..CONTROLLERS.len()).filter(|c| chosen.contains(&CONTROLLERS[*c])) {
-        for &l in &LEVELS {
+        for &l in study_rows.levels() {
             for k in 0..draws {
                 cases.push((c, l, 0.0, k));
             }
         }
-        for k in 0..draws {
-            cases.push((c, NOISE_ROW.0, NOISE_ROW.1, k));
+        if study_rows.runs_noise() {
+            for k in 0..draws {
+                cases.push((c, NOISE_ROW.0, NOISE_ROW.1, k));
+            }
         }
     }
-    let redraws: usize = LEVELS
+    let redraws: usize = study_rows
+        .levels()
         .iter()
         .map(|&l| (0..draws).map(|k| draw_plant(seed, k, l).1).sum::<usize>())
         .sum();
@@ -622,7 +723,7 @@ pub fn run(
     let dir = staged.path();
 
     // Per controller: one entry per level, then the noise row.
-    let rows = |c: &str, level: f64, noise: f64| -> Vec<&StudyRun> {
+    let rows_of = |c: &str, level: f64, noise: f64| -> Vec<&StudyRun> {
         runs.iter()
             .filter(|r| {
                 r.controller == c
@@ -671,7 +772,34 @@ pub fn run(
             .chain([NOISE_ROW])
             .collect();
         for (l, n) in levels {
-            let r = rows(c, l, n);
+            let run_row = if n == 0.0 {
+                study_rows.runs_level(l)
+            } else {
+                study_rows.runs_noise()
+            };
+            if !run_row {
+                for v in [&mut fv, &mut ratio, &mut cost, &mut id_median, &mut id_max] {
+                    v.push(None);
+                }
+                for v in [
+                    &mut cost_q,
+                    &mut regret_q,
+                    &mut true_cost_q,
+                    &mut true_regret_q,
+                    &mut start_q,
+                    &mut start_true_q,
+                ] {
+                    v.push(None);
+                }
+                within.push(None);
+                true_within.push(None);
+                kept.push(None);
+                start_kept.push(None);
+                id_reached.push(None);
+                cells.push("not run".to_string());
+                continue;
+            }
+            let r = rows_of(c, l, n);
             let k = r.iter().filter(|x| x.kept).count();
             let med_fv = median(r.iter().filter_map(|x| x.first_violation_s).collect());
             let med_cost = median(r.iter().filter_map(|x| x.cost).collect());
@@ -697,16 +825,16 @@ pub fn run(
             start_true_q.push(quartiles(
                 r.iter().filter_map(|x| x.start_true_cost).collect(),
             ));
-            start_kept.push(r.iter().filter(|x| x.start_cost.is_some()).count());
+            start_kept.push(Some(r.iter().filter(|x| x.start_cost.is_some()).count()));
             let t1: Vec<f64> = r.iter().filter_map(|x| x.time_to_1pct_s).collect();
-            id_reached.push(t1.len());
+            id_reached.push(Some(t1.len()));
             id_max.push(
                 t1.iter()
                     .copied()
                     .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
             );
             id_median.push(median(t1));
-            kept.push(k);
+            kept.push(Some(k));
             fv.push(med_fv);
             ratio.push(median(r.iter().map(|x| x.max_funnel_ratio).collect()));
             cost.push(med_cost);
@@ -727,10 +855,18 @@ pub fn run(
         let (i20, i50) = (at(0.2).unwrap_or(0), at(0.5).unwrap_or(0));
         let cost_text =
             |v: Option<f64>| v.map_or("n/a (none kept it)".to_string(), |c| format!("{c:.3}"));
+        let cost_at = |i: usize| {
+            if kept[i].is_some() {
+                cost_text(cost[i])
+            } else {
+                "— (row not run)".to_string()
+            }
+        };
+        let count = |k: Option<usize>| k.map_or("— (row not run)".to_string(), |k| k.to_string());
         sentences.push_str(&format!(
             "- `{c}` keeps the funnel in {} of {draws} draws nominally, {} at ±20 %, {} at ±50 % and {} at ±20 % with noise {:.0e}; its median PP cost among the draws that kept it is {} nominally and {} at ±20 %.\n",
-            kept[0], kept[i20], kept[i50], kept[LEVELS.len()], NOISE_ROW.1,
-            cost_text(cost[0]), cost_text(cost[i20]),
+            count(kept[0]), count(kept[i20]), count(kept[i50]), count(kept[LEVELS.len()]), NOISE_ROW.1,
+            cost_at(0), cost_at(i20),
         ));
         let q_text = |q: Option<[f64; 3]>| {
             q.map_or("n/a".to_string(), |q| {
@@ -768,7 +904,7 @@ pub fn run(
             };
             sentences.push_str(&format!(
                 "  Its fixed start (the same loop, identification and guard included, with learning off) keeps the funnel in {} and {} draws at ±20 % and ±50 %; its cost quartiles {} and {}, true-cost quartiles {} and {} (the learned median {} the start's at ±20 %, {} at ±50 %; on the true cost {} and {}).\n",
-                start_kept[i20], start_kept[i50],
+                count(start_kept[i20]), count(start_kept[i50]),
                 q_text(start_q[i20]), q_text(start_q[i50]),
                 q_text(start_true_q[i20]), q_text(start_true_q[i50]),
                 le(cost_q[i20], start_q[i20]), le(cost_q[i50], start_q[i50]),
@@ -779,8 +915,8 @@ pub fn run(
             let t = |v: Option<f64>| v.map_or("n/a".to_string(), |t| format!("{t:.2} s"));
             sentences.push_str(&format!(
                 "  Its identified parameters stay within 1 % of the true ones from a median {} (latest {}) at ±20 %, reached in {} of {draws} draws; at ±50 % from {} (latest {}), in {} of {draws}; with noise in {} of {draws}.\n",
-                t(id_median[i20]), t(id_max[i20]), id_reached[i20],
-                t(id_median[i50]), t(id_max[i50]), id_reached[i50], id_reached[LEVELS.len()],
+                t(id_median[i20]), t(id_max[i20]), count(id_reached[i20]),
+                t(id_median[i50]), t(id_max[i50]), count(id_reached[i50]), count(id_reached[LEVELS.len()]),
             ));
         }
         controllers.insert(
@@ -815,7 +951,7 @@ pub fn run(
                     "true_cost_quartiles": true_cost_q[LEVELS.len()],
                     "true_regret_quartiles": true_regret_q[LEVELS.len()],
                     "true_regret_within_bound": true_within[LEVELS.len()],
-                    "start_kept": with_start.then_some(start_kept[LEVELS.len()]),
+                    "start_kept": if with_start { json!(start_kept[LEVELS.len()]) } else { Value::Null },
                     "start_cost_quartiles": start_q[LEVELS.len()],
                     "start_true_cost_quartiles": start_true_q[LEVELS.len()],
                 },
@@ -824,6 +960,8 @@ pub fn run(
     }
     let summary = json!({
         "levels": LEVELS,
+        "levels_run": study_rows.levels(),
+        "noise_row_run": study_rows.runs_noise(),
         "draws": draws,
         "seed": seed,
         "redrawn_non_spd": redraws,
@@ -840,6 +978,20 @@ pub fn run(
         runs.len(),
         ran.len()
     ));
+    let partial = if study_rows.is_all() {
+        String::new()
+    } else {
+        format!(
+            " Only some rows were run (`--robustness-level`): the levels {}{}; the others read \"not run\" and are `null` in `summary.json`.",
+            study_rows
+                .levels()
+                .iter()
+                .map(|l| format!("±{:.0} %", l * 100.0))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if study_rows.runs_noise() { " and the noise row" } else { "" }
+        )
+    };
     Ok(format!(
         "## Robustness to plant error (SPEC §11)\n\n\
          Each cell: runs that kept the full-state funnel over 100 s / draws (median time the funnel \
@@ -847,7 +999,7 @@ pub fn run(
          kept it; for a learned controller the median regret, its cost over that of its known-model \
          twin: the same settings with the model = the drawn true plant). {draws} seeded draws per level (seed {seed}; the same plants for every \
          controller; {redraws} draws redrawn for a non-positive-definite M); the models stay \
-         nominal. Wall time {wall:.0} s.\n\n{table}\n{sentences}\n\
+         nominal. Wall time {wall:.0} s.{partial}\n\n{table}\n{sentences}\n\
          ![robustness](robustness/robustness.png)\n"
     ))
 }
@@ -1155,6 +1307,66 @@ mod tests {
     }
 
     #[test]
+    fn rows_are_levels_of_the_study_or_the_noise_row() {
+        let all = Rows::parse(&[]).expect("all");
+        assert!(all.is_all() && all == Rows::all());
+        let some =
+            Rows::parse(&["0.2".into(), "5%".into(), "noise".into(), "20 %".into()]).expect("some");
+        assert_eq!(some.levels(), &[0.05, 0.2]);
+        assert!(some.runs_noise() && some.runs_level(0.2) && !some.runs_level(0.1));
+        assert!(!some.is_all());
+        let no_noise = Rows::parse(&["0".into()]).expect("nominal");
+        assert!(!no_noise.runs_noise() && no_noise.runs_level(0.0));
+        for bad in ["0.4", "x", "-0.2", "noisy"] {
+            let e = Rows::parse(&[bad.into()]).expect_err(bad);
+            assert!(e.downcast_ref::<crate::UsageError>().is_some(), "{bad}");
+            let text = e.to_string();
+            assert!(
+                text.contains(bad) && text.contains("0.05") && text.contains("noise"),
+                "{text}"
+            );
+        }
+    }
+
+    /// A study of some rows runs only those, and its summary keeps one entry per level of
+    /// [`LEVELS`], `null` where the row did not run, with the rows it ran named.
+    #[test]
+    fn a_study_of_some_rows_runs_those_and_writes_null_for_the_others() {
+        let dir = std::env::temp_dir().join(format!("study-rows-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let rows = Rows::parse(&["0.05".into()]).expect("rows");
+        let md = run(
+            &dir,
+            2,
+            3,
+            &["baseline-lqr".to_string()],
+            &rows,
+            &ProgressBar::hidden(),
+        )
+        .expect("study");
+        assert!(
+            md.contains("not run") && md.contains("Only some rows"),
+            "{md}"
+        );
+        let summary: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("read"))
+                .expect("json");
+        assert_eq!(summary["levels_run"], json!([0.05]));
+        assert_eq!(summary["noise_row_run"], json!(false));
+        let kept = summary["controllers"]["baseline-lqr"]["kept"]
+            .as_array()
+            .expect("kept");
+        assert_eq!(kept.len(), LEVELS.len());
+        for (i, k) in kept.iter().enumerate() {
+            assert_eq!(k.is_null(), i != 1, "level {}: {k}", LEVELS[i]);
+        }
+        assert!(summary["controllers"]["baseline-lqr"]["noise_row"]["kept"].is_null());
+        let csv = std::fs::read_to_string(dir.join("runs.csv")).expect("runs.csv");
+        assert_eq!(csv.lines().count(), 1 + 2, "{csv}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn medians_skip_what_is_not_a_number() {
         assert_eq!(median(vec![]), None);
         assert_eq!(median(vec![3.0, f64::NAN, 1.0]), Some(2.0));
@@ -1164,7 +1376,15 @@ mod tests {
     #[test]
     fn an_unknown_controller_is_refused() {
         let dir = std::env::temp_dir().join("prescribed-robustness-refused");
-        let e = run(&dir, 1, 1, &["lqr".to_string()], &ProgressBar::hidden()).expect_err("unknown");
+        let e = run(
+            &dir,
+            1,
+            1,
+            &["lqr".to_string()],
+            &Rows::all(),
+            &ProgressBar::hidden(),
+        )
+        .expect_err("unknown");
         assert!(e.to_string().contains("--robustness-controller lqr"), "{e}");
         assert!(
             e.downcast_ref::<crate::UsageError>().is_some(),

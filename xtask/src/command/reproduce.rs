@@ -76,6 +76,12 @@ pub struct Args {
     /// Seed of the `robustness` suite's plant draws and noise.
     #[arg(long, default_value_t = 1)]
     pub robustness_seed: u64,
+    /// Rows of the `robustness` suite (repeatable): a level of the study (`0`, `0.05`, `0.1`,
+    /// `0.2`, `0.3`, `0.5`, or as a percentage, `20%`) or `noise` (the ±20 % row with
+    /// measurement noise); every row when absent. `summary.json` keeps every level's entry,
+    /// `null` for a row not run; `--check` skips the pins of rows not run.
+    #[arg(long = "robustness-level", value_name = "LEVEL")]
+    pub robustness_levels: Vec<String>,
     /// After the run, compare the written results with the committed pins of
     /// `xtask/reproduce-expected.toml` (the README's headline numbers, each with its
     /// tolerance); pins of suites not run are skipped. Exit 4 when one changed.
@@ -117,6 +123,7 @@ impl Args {
             robustness_draws: self.robustness_draws,
             robustness_controllers: self.robustness_controllers.clone(),
             robustness_seed: self.robustness_seed,
+            robustness_levels: self.robustness_levels.clone(),
             check: self.check,
         }
     }

@@ -38,12 +38,14 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
         #[allow(clippy::cast_precision_loss)]
         let dx = 0.7 * (j as f64 - 0.5 * (present.len() as f64 - 1.0));
         let at = |l: f64| l * 100.0 + dx;
+        // A study without its noise row (`--robustness-level`) draws no hollow marker for it.
+        let noise_run = summary["noise_row_run"].as_bool() != Some(false);
         let noise = &entry["noise_row"];
         let noise_at = at(NOISE_ROW.0);
         let pts: Vec<(f64, f64)> = LEVELS
             .iter()
             .zip(entry["kept"].as_array().into_iter().flatten())
-            .map(|(l, k)| (at(*l), share(k).unwrap_or(0.0)))
+            .filter_map(|(l, k)| share(k).map(|f| (at(*l), f)))
             .collect();
         let fv: Vec<(f64, f64)> = LEVELS
             .iter()
@@ -71,7 +73,10 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
         };
         let noise_name = format!("{c}, noise {:.0e}", NOISE_ROW.1);
         kept_series.push(marked((*c).into(), pts));
-        kept_series.push(hollow(
+        let hollow = |name: String, points: Vec<(f64, f64)>| {
+            noise_run.then(|| hollow(name, points)).into_iter()
+        };
+        kept_series.extend(hollow(
             noise_name.clone(),
             share(&noise["kept"])
                 .map(|f| (noise_at, f))
@@ -79,7 +84,7 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
                 .collect(),
         ));
         fv_series.push(marked((*c).into(), fv));
-        fv_series.push(hollow(
+        fv_series.extend(hollow(
             noise_name.clone(),
             noise["median_first_violation_s"]
                 .as_f64()
@@ -119,7 +124,7 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
                 format!("{c} (median)"),
                 quartiles.iter().map(|(l, q)| (*l, q[1])).collect(),
             ));
-            regret_series.push(hollow(
+            regret_series.extend(hollow(
                 format!("{noise_name} (median)"),
                 noise["regret_quartiles"]
                     .get(1)
