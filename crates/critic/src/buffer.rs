@@ -167,6 +167,18 @@ pub enum Replay {
     Reevaluated,
 }
 
+impl Replay {
+    /// The reading's name as settings and `metrics.json` write it (its serde form):
+    /// `frozen`, `reevaluated`.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Replay::Frozen => "frozen",
+            Replay::Reevaluated => "reevaluated",
+        }
+    }
+}
+
 /// The recording rule (SPEC §4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -753,6 +753,7 @@ mod tests {
             (critic::Replay::Reevaluated, "reevaluated"),
         ] {
             assert_eq!(round_trip(&v), (format!("\"{s}\""), v));
+            assert_eq!(v.as_str(), s);
         }
     }
 
