@@ -404,15 +404,21 @@ fn run_suite(name: &'static str, out: Option<&str>, pb: &ProgressBar) -> anyhow:
         check: false,
     };
     pb.set_length(1000);
-    let result = experiment::reproduce::run_one(name, &args, pb).and_then(|o| {
-        let mut metrics = o.metrics_json()?;
-        // A study's result is its summary.
-        let summary = folder.join(name).join("summary.json");
-        if let (Some(obj), Ok(text)) = (metrics.as_object_mut(), std::fs::read_to_string(summary)) {
-            obj.insert("summary".into(), serde_json::from_str(&text)?);
-        }
-        Ok((metrics, o.trace))
-    });
+    let result = name
+        .parse::<experiment::Suite>()
+        .map_err(anyhow::Error::from)
+        .and_then(|suite| experiment::reproduce::run_one(suite, &args, pb))
+        .and_then(|o| {
+            let mut metrics = o.metrics_json()?;
+            // A study's result is its summary.
+            let summary = folder.join(name).join("summary.json");
+            if let (Some(obj), Ok(text)) =
+                (metrics.as_object_mut(), std::fs::read_to_string(summary))
+            {
+                obj.insert("summary".into(), serde_json::from_str(&text)?);
+            }
+            Ok((metrics, o.trace))
+        });
     if temporary {
         let _ = std::fs::remove_dir_all(&folder);
     }

@@ -1,21 +1,25 @@
 //! `REPORT.md`, rendered: the claims of the paper with the measured value and a verdict each
-//! (computed by [`experiment::claims`] on the typed metrics), the comparison with the
+//! (computed by [`experiment::claims`] on the typed records), the comparison with the
 //! baselines, the tried configurations, the pre-flight results, the deviations per suite, and
-//! a summary table. Every cell is read from the `metrics.json` objects written beside it.
+//! a summary table. Every cell is read from the suites' [`RunRecord`]s, which their
+//! `metrics.json` files hold; only the free-form `config` object is read as JSON.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use experiment::claims::claims;
+use experiment::claims::{claims, failure_text};
+use experiment::record::{Optimal, RunRecord};
+use experiment::Suite;
 use serde_json::Value;
-use sim::Status;
 
-fn num(v: &Value, key: &str) -> Option<f64> {
-    v.get(key).and_then(Value::as_f64)
+/// A number as `metrics.json` holds it: a non-finite value is written `null`, and reads as
+/// none.
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
 }
 
 fn fmt_opt(x: Option<f64>, unit: &str) -> String {
-    match x {
+    match x.and_then(finite) {
         Some(x) => format!("{}{unit}", sig(x)),
         None => "null".to_string(),
     }
@@ -23,75 +27,33 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
 
 pub use experiment::sig;
 
-/// `status` as written, for the report's text (`missing` when absent).
-fn status_str(m: &Value) -> &str {
-    m.get("status").and_then(Value::as_str).unwrap_or("missing")
-}
-
-/// Whether the run completed: its `status` is [`Status::Completed`] (an absent status, or one
-/// that is none of [`Status`]'s values, is not).
-fn completed(m: &Value) -> bool {
-    m.get("status")
-        .and_then(|s| serde_json::from_value::<Status>(s.clone()).ok())
-        == Some(Status::Completed)
-}
-
-fn ratios(m: &Value, key: &str) -> Vec<f64> {
-    m.get(key)
-        .and_then(Value::as_array)
-        .map(|a| a.iter().filter_map(Value::as_f64).collect())
-        .unwrap_or_default()
-}
-
-fn failure_text(m: &Value) -> String {
-    match m.get("failure") {
-        Some(f) if !f.is_null() => {
-            let kind = f.get("kind").and_then(Value::as_str).unwrap_or("?");
-            let t = f.get("time_s").and_then(Value::as_f64);
-            let msg = f.get("message").and_then(Value::as_str).unwrap_or("");
-            format!(
-                "{kind} at t = {} s: {msg}",
-                t.map(sig).unwrap_or_else(|| "?".into())
-            )
-        }
-        _ => String::new(),
-    }
+/// The finite entries of a ratio list (a non-finite one is `null` in the file).
+fn ratios(r: &[f64]) -> Vec<f64> {
+    r.iter().copied().filter(|x| x.is_finite()).collect()
 }
 
 /// The basis pre-flight of every learning suite (SPEC §12).
 #[must_use]
-pub fn basis_preflight_section(metrics: &BTreeMap<String, Value>) -> Option<String> {
+pub fn basis_preflight_section(metrics: &BTreeMap<String, RunRecord>) -> Option<String> {
     let mut out = String::new();
     for (name, m) in metrics {
-        let Some(p) = m.get("basis_preflight").filter(|p| !p.is_null()) else {
+        let Some(p) = &m.basis_preflight else {
             continue;
         };
-        let u = |k: &str| {
-            p.get(k)
-                .and_then(Value::as_u64)
-                .map_or_else(|| "?".into(), |v| v.to_string())
-        };
-        let warnings: Vec<&str> = p
-            .get("warnings")
-            .and_then(Value::as_array)
-            .map(|a| a.iter().filter_map(Value::as_str).collect())
-            .unwrap_or_default();
         let _ = writeln!(
             out,
             "| `{name}` | {} | {} / {} | {} | {} | {} |",
-            u("samples"),
-            u("rank"),
-            u("required_rank"),
-            fmt_opt(num(p, "lqr_value_residual"), ""),
-            p.get("admissible")
-                .and_then(Value::as_bool)
-                .map_or_else(|| "?".into(), |b| b.to_string()),
-            if warnings.is_empty() {
+            p.samples,
+            p.rank,
+            p.required_rank,
+            fmt_opt(Some(p.lqr_value_residual), ""),
+            p.admissible,
+            if p.warnings.is_empty() {
                 "none".to_string()
             } else {
                 // The null directions are listed in metrics.json; the table keeps the sentence.
                 escape(
-                    &warnings
+                    &p.warnings
                         .iter()
                         .map(|w| w.split(" (").next().unwrap_or(w))
                         .collect::<Vec<_>>()
@@ -143,10 +105,11 @@ fn law_summary(l: &Value) -> String {
     out
 }
 
-/// The recorder of a run's buffer settings, with its first recording time when not 0.
-fn recorder_text(buffer: Option<&Value>, fallback: Option<&Value>) -> String {
+/// The recorder of a run's buffer settings (from its `config`), with its first recording time
+/// when not 0; the run's own `recorder` without them.
+fn recorder_text(buffer: Option<&Value>, fallback: Option<sim::Recorder>) -> String {
     let Some(b) = buffer else {
-        return compact(fallback);
+        return fallback.map_or("-", sim::Recorder::as_str).to_string();
     };
     let start = b
         .get("record_start")
@@ -162,78 +125,68 @@ fn recorder_text(buffer: Option<&Value>, fallback: Option<&Value>) -> String {
 }
 
 /// One row of the tried-configurations table (issue 11): what was run and what it gave.
-fn configuration_row(label: &str, m: &Value, lqr_cost: Option<f64>) -> String {
-    let cfg = m.get("config");
+fn configuration_row(label: &str, m: &RunRecord, lqr_cost: Option<f64>) -> String {
+    let run = &m.metrics;
+    let cfg = m.config.as_ref();
     let ctl = cfg.and_then(|c| c.get("controller"));
     let law = ctl.and_then(|c| c.get("law"));
     let law_text = format!(
         "{} {}",
-        m.get("replay").and_then(Value::as_str).unwrap_or("-"),
+        run.replay.map_or("-", critic::Replay::as_str),
         law.map_or_else(|| "-".into(), law_summary)
     );
-    let r = ratios(m, "max_funnel_ratio");
-    let st = status_str(m);
-    let cost = num(m, "comparison_cost_integral").filter(|_| completed(m));
+    let r = ratios(&run.max_funnel_ratio);
+    let cost = ranking_cost(m).filter(|_| m.completed());
     let rel = match (cost, lqr_cost) {
         (Some(c), Some(l)) if l > 0.0 => sig(c / l),
         _ => "n/a".into(),
     };
-    let check = m.get("final_policy_check").filter(|c| !c.is_null());
-    let check_text = check.map_or_else(
+    let check_text = m.final_policy_check.as_ref().map_or_else(
         || "-".into(),
         |c| {
-            let first = num(c, "first_violation_time_s");
             format!(
                 "{}{}, cost {}",
-                c.get("status").and_then(Value::as_str).unwrap_or("?"),
-                first.map_or_else(
+                c.status,
+                c.first_violation_time_s.and_then(finite).map_or_else(
                     || ", funnel kept".to_string(),
                     |t| format!(", leaves the funnel at {} s", sig(t))
                 ),
-                fmt_opt(num(c, "comparison_cost_integral"), "")
+                fmt_opt(c.comparison_cost_integral, "")
             )
         },
     );
     let w0_rel = match (
         cost,
-        m.get("initial_policy_check")
-            .and_then(|c| num(c, "comparison_cost_integral")),
+        m.initial_policy_check
+            .as_ref()
+            .and_then(|c| c.comparison_cost_integral.and_then(finite)),
     ) {
         (Some(c), Some(f)) if f > 0.0 => format!("{:+.2e}", (c - f) / f),
         _ => "n/a".into(),
     };
-    let rank = m
-        .get("basis_preflight")
-        .filter(|p| !p.is_null())
-        .map_or_else(
-            || "-".into(),
-            |p| {
-                format!(
-                    "{} / {}",
-                    p.get("rank").and_then(Value::as_u64).unwrap_or(0),
-                    p.get("required_rank").and_then(Value::as_u64).unwrap_or(0)
-                )
-            },
-        );
+    let rank = m.basis_preflight.as_ref().map_or_else(
+        || "-".into(),
+        |p| format!("{} / {}", p.rank, p.required_rank),
+    );
     format!(
         "| {label} | {} | {} | {} | {} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
         escape(&compact(cfg.and_then(|c| c.get("basis")))),
         escape(&recorder_text(
             ctl.and_then(|c| c.get("buffer")),
-            m.get("recorder")
+            run.recorder
         )),
         escape(&law_text),
         escape(&compact(ctl.and_then(|c| c.get("initial_weights")))),
-        m.get("converged").and_then(Value::as_bool).unwrap_or(false),
-        if completed(m) {
+        run.converged,
+        if m.completed() {
             String::new()
         } else {
-            format!(" ({st} at {} s)", fmt_opt(num(m, "t_end_s"), ""))
+            format!(" ({} at {} s)", run.status, fmt_opt(Some(run.t_end_s), ""))
         },
-        fmt_opt(num(m, "weight_change_norm"), ""),
-        fmt_opt(num(m, "convergence_time_s"), ""),
-        fmt_opt(num(m, "wdot_norm_last_1s"), ""),
-        fmt_opt(num(m, "hjb_residual_rms"), ""),
+        fmt_opt(Some(run.weight_change_norm), ""),
+        fmt_opt(run.convergence_time_s, ""),
+        fmt_opt(run.wdot_norm_last_1s, ""),
+        fmt_opt(run.hjb_residual_rms, ""),
         if r.is_empty() {
             "n/a".into()
         } else {
@@ -250,13 +203,13 @@ fn configuration_row(label: &str, m: &Value, lqr_cost: Option<f64>) -> String {
 /// reproduction and the `tried` runs (label, metrics), failures included.
 #[must_use]
 pub fn configurations_table(
-    metrics: &BTreeMap<String, Value>,
-    tried: &[(String, Value)],
+    metrics: &BTreeMap<String, RunRecord>,
+    tried: &[(String, RunRecord)],
 ) -> Option<String> {
-    let lqr_cost = metrics.get("baseline-lqr").and_then(ranking_cost);
+    let lqr_cost = of(metrics, Suite::BaselineLqr).and_then(ranking_cost);
     let mut rows = Vec::new();
     for (name, m) in metrics {
-        if m.get("final_policy_check").is_some_and(|c| !c.is_null()) {
+        if m.final_policy_check.is_some() {
             rows.push(configuration_row(&format!("`{name}`"), m, lqr_cost));
         }
     }
@@ -273,102 +226,104 @@ pub fn configurations_table(
 }
 
 /// Controllers of the comparison, in table order, with a short description.
-pub const COMPARED: [(&str, &str); 15] = [
-    ("pp", "learned, PP cost (working)"),
-    ("otcp", "learned, quadratic cost (working)"),
+pub const COMPARED: [(Suite, &str); 15] = [
+    (Suite::Pp, "learned, PP cost (working)"),
+    (Suite::Otcp, "learned, quadratic cost (working)"),
     (
-        "pp-robust",
+        Suite::PpRobust,
         "learned, PP cost, online identification + funnel guard",
     ),
     (
-        "pp-converged",
+        Suite::PpConverged,
         "learned, PP cost, configuration that converges",
     ),
     (
-        "pp-learned",
+        Suite::PpLearned,
         "learned, policy iteration with evaluated switches",
     ),
-    ("baseline-lqr", "fixed projected-LQR critic"),
+    (Suite::BaselineLqr, "fixed projected-LQR critic"),
     (
-        "baseline-lqr-pp",
+        Suite::BaselineLqrPp,
         "fixed LQR critic designed for the PP cost",
     ),
-    ("baseline-ctpd", "computed torque + PD"),
-    ("baseline-ppc", "model-free PPC (no model)"),
+    (Suite::BaselineCtpd, "computed torque + PD"),
+    (Suite::BaselinePpc, "model-free PPC (no model)"),
     (
-        "baseline-nmpc",
+        Suite::BaselineNmpc,
         "NMPC of the PP cost on the model (iLQR, 0.5 s horizon, 25 ms steps)",
     ),
     (
-        "baseline-cbf",
+        Suite::BaselineCbf,
         "fixed LQR-PP critic behind a CBF-QP filter of the funnel",
     ),
-    ("baseline-feedforward", "u = nu (W0 = 0)"),
+    (Suite::BaselineFeedforward, "u = nu (W0 = 0)"),
     (
-        "baseline-optimal",
+        Suite::BaselineOptimal,
         "the optimum J* of the PP cost (iLQR on [0, T_opt], then LQR-PP; SPEC §15)",
     ),
-    ("pp-paper", "learned, PP cost (literal)"),
-    ("otcp-paper", "learned, quadratic cost (literal)"),
+    (Suite::PpPaper, "learned, PP cost (literal)"),
+    (Suite::OtcpPaper, "learned, quadratic cost (literal)"),
 ];
+
+/// The record of `suite`, when it ran.
+fn of(metrics: &BTreeMap<String, RunRecord>, suite: Suite) -> Option<&RunRecord> {
+    metrics.get(suite.as_str())
+}
 
 /// Wall time per simulated step (µs) of a run: `wall_time_s` over `t_end_s / dt` (every
 /// suite's whole closed loop, the integrator included; the controller's own time is what the
 /// benches measure).
-fn per_step_us(m: &Value) -> Option<f64> {
-    let wall = num(m, "wall_time_s")?;
-    let t = num(m, "t_end_s")?;
-    let dt = m
-        .get("config")?
-        .get("run")
-        .and_then(|r| num(r, "dt"))
-        .unwrap_or(1e-3);
-    (t > 0.0).then(|| 1e6 * wall / (t / dt))
+fn per_step_us(m: &RunRecord) -> Option<f64> {
+    let wall = finite(m.wall_time_s)?;
+    let t = finite(m.metrics.t_end_s)?;
+    let dt = m.metrics.dt;
+    (t > 0.0 && dt > 0.0).then(|| 1e6 * wall / (t / dt))
 }
 
 /// The NMPC's solve statistics and the CBF filter's interventions (metrics `nmpc`, `cbf`),
 /// with the compute per step of every compared controller.
 #[must_use]
-pub fn alternatives(metrics: &BTreeMap<String, Value>) -> Option<String> {
-    let nmpc = metrics.get("baseline-nmpc").and_then(|m| m.get("nmpc"));
-    let cbf = metrics.get("baseline-cbf").and_then(|m| m.get("cbf"));
+pub fn alternatives(metrics: &BTreeMap<String, RunRecord>) -> Option<String> {
+    let nmpc = of(metrics, Suite::BaselineNmpc).and_then(|m| m.nmpc.as_ref());
+    let cbf = of(metrics, Suite::BaselineCbf).and_then(|m| m.cbf.as_ref());
     if nmpc.is_none() && cbf.is_none() {
         return None;
     }
     let mut out = String::new();
-    let us = |v: Option<f64>| v.map_or_else(|| "n/a".into(), |x| sig(1e6 * x));
-    // Counts as whole numbers (`sig` would write 0 as 0.000).
-    let count = |v: Option<f64>| v.map_or_else(|| "null".into(), |x| format!("{x:.0}"));
+    let us = |v: Option<f64>| {
+        v.and_then(finite)
+            .map_or_else(|| "n/a".into(), |x| sig(1e6 * x))
+    };
     if let Some(n) = nmpc {
         let _ = writeln!(
             out,
             "`baseline-nmpc` solves the horizon problem of the PP cost on the model every `step` from the measured state (the iLQR of `control::optimal`, warm-started from the shifted plan, at most `max_iterations`); a failed solve applies the shifted plan, or the LQR law without one (never a zero input). Solve times are wall-clock times of each sample under the reproduction's parallel load: a sample does at most `iterations max + 1` linearisations of the horizon (and a cold start at most twice that), so a tail far above that many medians is time the thread was not running, not solver work (`cargo bench -p prescribed-benches --bench baselines` times one sample alone).\n\n| samples | solve time median / p99 / max [µs] | iterations mean / max | not converged | failures | applied shifted plan / LQR law | cold starts |\n|---|---|---|---|---|---|---|\n| {} | {} / {} / {} | {} / {} | {} | {} | {} / {} | {} |\n",
-            count(num(n, "samples")),
-            us(num(n, "solve_time_median_s")),
-            us(num(n, "solve_time_p99_s")),
-            us(num(n, "solve_time_max_s")),
-            fmt_opt(num(n, "iterations_mean"), ""),
-            count(num(n, "iterations_max")),
-            count(num(n, "not_converged")),
-            count(num(n, "failures")),
-            count(num(n, "applied_shifted_plan")),
-            count(num(n, "applied_lqr")),
-            count(num(n, "cold_starts")),
+            n.samples,
+            us(n.solve_time_median_s),
+            us(n.solve_time_p99_s),
+            us(n.solve_time_max_s),
+            fmt_opt(n.iterations_mean, ""),
+            n.iterations_max,
+            n.not_converged,
+            n.failures,
+            n.applied_shifted_plan,
+            n.applied_lqr,
+            n.cold_starts,
         );
     }
     if let Some(c) = cbf {
         let _ = writeln!(
             out,
             "`baseline-cbf` filters the fixed LQR-PP policy by the QP `min (u − u_nom)ᵀR(u − u_nom)` under the high-order CBF conditions of the funnel (Clarabel; statistics at every step start, QPs at every evaluation).\n\n| steps | interventions (fraction) | max / mean correction \\|u − u_nom\\| [N·m] | QPs solved | infeasible (relaxed QP applied) | nominal applied (solver failed) | smallest barrier margin |\n|---|---|---|---|---|---|---|\n| {} | {} ({}) | {} / {} | {} | {} | {} | {} |\n",
-            count(num(c, "steps")),
-            count(num(c, "interventions")),
-            fmt_opt(num(c, "intervention_fraction"), ""),
-            fmt_opt(num(c, "max_correction"), ""),
-            fmt_opt(num(c, "mean_correction"), ""),
-            count(num(c, "qp_solves")),
-            count(num(c, "infeasible")),
-            count(num(c, "applied_nominal")),
-            fmt_opt(num(c, "min_margin"), ""),
+            c.steps,
+            c.interventions,
+            fmt_opt(Some(c.intervention_fraction), ""),
+            fmt_opt(Some(c.max_correction), ""),
+            fmt_opt(Some(c.mean_correction), ""),
+            c.qp_solves,
+            c.infeasible,
+            c.applied_nominal,
+            fmt_opt(Some(c.min_margin), ""),
         );
     }
     let _ = writeln!(
@@ -376,7 +331,7 @@ pub fn alternatives(metrics: &BTreeMap<String, Value>) -> Option<String> {
         "Compute per simulated step (the suite's wall time over its steps, the integrator and the true plant included; under the reproduction's parallel load):\n\n| controller | µs per step |\n|---|---|"
     );
     for (name, _) in COMPARED {
-        if let Some(m) = metrics.get(name) {
+        if let Some(m) = of(metrics, name) {
             let _ = writeln!(
                 out,
                 "| `{name}` | {} |",
@@ -387,26 +342,30 @@ pub fn alternatives(metrics: &BTreeMap<String, Value>) -> Option<String> {
     Some(out)
 }
 
-fn ranking_cost(m: &Value) -> Option<f64> {
-    num(m, "comparison_cost_integral")
+fn ranking_cost(m: &RunRecord) -> Option<f64> {
+    m.metrics.comparison_cost_integral.and_then(finite)
 }
 
 /// `J*` of `baseline-optimal` (its `optimal.j_star`), when it ran.
 #[must_use]
-pub fn optimum(metrics: &BTreeMap<String, Value>) -> Option<f64> {
-    metrics
-        .get(experiment::optimal::SUITE)
-        .and_then(|m| m.get("optimal"))
-        .and_then(|o| num(o, "j_star"))
+pub fn optimum(metrics: &BTreeMap<String, RunRecord>) -> Option<f64> {
+    match of(metrics, Suite::BaselineOptimal)?.optimal.as_ref()? {
+        Some(Optimal::Suite(o)) => finite(o.j_star),
+        Some(Optimal::Plant(o)) => finite(o.j_star),
+        None => None,
+    }
 }
 
 /// The comparison of every controller on the same funnel and the same (PP) cost.
-pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
-    if !COMPARED.iter().any(|(n, _)| metrics.contains_key(*n)) {
+pub fn comparison(metrics: &BTreeMap<String, RunRecord>) -> Option<String> {
+    if !COMPARED
+        .iter()
+        .any(|(n, _)| metrics.contains_key(n.as_str()))
+    {
         return None;
     }
     let mut out = String::new();
-    let lqr_cost = metrics.get("baseline-lqr").and_then(ranking_cost);
+    let lqr_cost = of(metrics, Suite::BaselineLqr).and_then(ranking_cost);
     let _ = writeln!(
         out,
         "Every controller is judged on the same funnel (the PP-OTCP `alpha`, `rho`) and the same cost: the `pp` suite's PP running cost `P(eta, t) + mu^T R mu` with the loose reference barrier, integrated over the run (`comparison_cost_integral`; `null` when the run crosses a barrier, where the cost is undefined). `∫ u^T u` is in (N·m)²·s. *Gap to J\\** is `optimality_gap = cost / J* − 1` (SPEC §15), `J*` the optimum of the same cost from the same `x0` (`baseline-optimal`; n/a without it).\n"
@@ -416,50 +375,47 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
         "| controller | what | status | first funnel violation [s] | max funnel ratio e1, e2, e3, e4 | settling \\|e\\| < 1e-2 / 1e-3 [s] | ∫ u^T u dt | PP cost ∫ Θ dt | cost / baseline-lqr | gap to J\\* |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for (name, what) in COMPARED {
-        let Some(m) = metrics.get(name) else {
+        let Some(m) = of(metrics, name) else {
             continue;
         };
-        let r = ratios(m, "max_funnel_ratio");
-        let settle = |k: &str| {
-            m.get("settling_time_s")
-                .and_then(|s| s.get(k))
-                .and_then(Value::as_f64)
-        };
-        let st = status_str(m);
+        let run = &m.metrics;
+        let r = ratios(&run.max_funnel_ratio);
         // A run that ended early integrated its cost over a shorter horizon: not comparable.
-        let cost = ranking_cost(m).filter(|_| completed(m));
+        let cost = ranking_cost(m).filter(|_| m.completed());
         let rel = match (cost, lqr_cost) {
             (Some(c), Some(l)) if l > 0.0 => sig(c / l),
-            _ if !completed(m) => "n/a (ended early)".into(),
+            _ if !m.completed() => "n/a (ended early)".into(),
             _ => "n/a".into(),
         };
-        let status_text = if completed(m) {
-            st.to_string()
+        let status_text = if m.completed() {
+            run.status.to_string()
         } else {
-            format!("{st} at {} s", fmt_opt(num(m, "t_end_s"), ""))
+            format!("{} at {} s", run.status, fmt_opt(Some(run.t_end_s), ""))
         };
         let _ = writeln!(
             out,
             "| `{name}` | {what} | {status_text} | {} | {} | {} / {} | {} | {} | {rel} | {} |",
-            fmt_opt(num(m, "first_violation_time_s"), ""),
+            fmt_opt(run.first_violation_time_s, ""),
             if r.is_empty() {
                 "n/a".into()
             } else {
                 r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
             },
-            fmt_opt(settle("1e-2"), ""),
-            fmt_opt(settle("1e-3"), ""),
-            fmt_opt(num(m, "control_energy"), ""),
+            fmt_opt(run.settling_time_s.below_1e_2, ""),
+            fmt_opt(run.settling_time_s.below_1e_3, ""),
+            fmt_opt(Some(run.control_energy), ""),
             fmt_opt(cost, ""),
-            num(m, "optimality_gap")
+            m.optimality_gap
+                .flatten()
+                .and_then(finite)
                 .map_or_else(|| "n/a".into(), |g| format!("{:+.2} %", 100.0 * g)),
         );
     }
-    let cost_of = |n: &str| metrics.get(n).and_then(ranking_cost);
+    let cost_of = |s: Suite| of(metrics, s).and_then(ranking_cost);
     let pct = |a: f64, b: f64| 100.0 * (b - a) / b;
     let mut sentence = String::new();
-    if let Some(pp) = cost_of("pp") {
-        match cost_of("baseline-lqr") {
+    if let Some(pp) = cost_of(Suite::Pp) {
+        match cost_of(Suite::BaselineLqr) {
             Some(l) => {
                 let _ = write!(
                     sentence,
@@ -474,7 +430,7 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
                 let _ = write!(sentence, "The fixed LQR policy was not run");
             }
         }
-        match cost_of("baseline-ctpd") {
+        match cost_of(Suite::BaselineCtpd) {
             Some(c) => {
                 let _ = write!(
                     sentence,
@@ -492,7 +448,7 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
             }
         }
         let _ = write!(sentence, ".");
-        if let Some(q) = cost_of("otcp") {
+        if let Some(q) = cost_of(Suite::Otcp) {
             let _ = write!(
                 sentence,
                 " The quadratic-cost learner (`otcp`), started from the same LQR policy, scores {} on the same PP cost: {}.",
@@ -504,9 +460,9 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
                 }
             );
         }
-        if let (Some(m), Some(l)) = (metrics.get("pp"), metrics.get("baseline-lqr")) {
-            let rp = ratios(m, "max_funnel_ratio");
-            let rl = ratios(l, "max_funnel_ratio");
+        if let (Some(m), Some(l)) = (of(metrics, Suite::Pp), of(metrics, Suite::BaselineLqr)) {
+            let rp = ratios(&m.metrics.max_funnel_ratio);
+            let rl = ratios(&l.metrics.max_funnel_ratio);
             let _ = write!(
                 sentence,
                 " Both keep the funnel: largest ratio {} (pp) and {} (baseline-lqr).",
@@ -520,7 +476,7 @@ pub fn comparison(metrics: &BTreeMap<String, Value>) -> Option<String> {
             sentence,
             " The optimum of this cost from this start is J* = {} (`baseline-optimal`){}.",
             sig(j),
-            cost_of("pp").map_or_else(String::new, |pp| format!(
+            cost_of(Suite::Pp).map_or_else(String::new, |pp| format!(
                 ": `pp` is {:.1} % above it",
                 100.0 * (pp / j - 1.0)
             ))
@@ -553,10 +509,10 @@ fn escape(s: &str) -> String {
 
 /// The whole `REPORT.md`.
 pub fn render(
-    metrics: &BTreeMap<String, Value>,
+    metrics: &BTreeMap<String, RunRecord>,
     header: &str,
     known_lqr: Option<&str>,
-    tried: &[(String, Value)],
+    tried: &[(String, RunRecord)],
 ) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "# Reproduction report\n");
@@ -603,71 +559,44 @@ pub fn render(
         "| suite | status | t_end [s] | failure | convergence [s] | max funnel ratio e1..e4 | RMS e (last 20 s) | buffer rank B / rank B^T B / required | full rank at [s] | wall [s] |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for (name, m) in metrics {
-        let r = ratios(m, "max_funnel_ratio");
-        let buf = m.get("buffer");
-        let rank = buf.and_then(|b| b.get("rank_bbt")).and_then(Value::as_u64);
-        let rank_b = buf.and_then(|b| b.get("rank_b")).and_then(Value::as_u64);
-        let req = buf
-            .and_then(|b| b.get("required_rank"))
-            .and_then(Value::as_u64);
-        let full = buf
-            .and_then(|b| b.get("full_rank_time_s"))
-            .and_then(Value::as_f64);
+        let run = &m.metrics;
+        let r = ratios(&run.max_funnel_ratio);
         let _ = writeln!(
             out,
             "| `{name}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            status_str(m),
-            fmt_opt(num(m, "t_end_s"), ""),
-            escape(&failure_text(m)),
-            fmt_opt(num(m, "convergence_time_s"), ""),
+            run.status,
+            fmt_opt(Some(run.t_end_s), ""),
+            escape(&failure_text(run)),
+            fmt_opt(run.convergence_time_s, ""),
             if r.is_empty() {
                 "n/a".to_string()
             } else {
                 r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
             },
-            fmt_opt(num(m, "rms_error_last_20s"), ""),
-            match (rank_b, rank, req) {
-                (Some(rb), Some(a), Some(b)) => format!("{rb} / {a} / {b}"),
-                _ => "n/a".into(),
-            },
-            fmt_opt(full, ""),
-            fmt_opt(num(m, "wall_time_s"), ""),
+            fmt_opt(Some(run.rms_error_last_20s), ""),
+            run.buffer.as_ref().map_or_else(
+                || "n/a".into(),
+                |b| format!("{} / {} / {}", b.rank_b, b.rank_bbt, b.required_rank)
+            ),
+            fmt_opt(run.buffer.as_ref().and_then(|b| b.full_rank_time_s), ""),
+            fmt_opt(Some(m.wall_time_s), ""),
         );
     }
     let _ = writeln!(out, "\n## Pre-flight checks (SPEC [R2])\n");
     let _ = writeln!(out, "| suite | feasible | failure |\n|---|---|---|");
     for (name, m) in metrics {
-        let Some(p) = m.get("preflight").filter(|p| !p.is_null()) else {
+        let Some(p) = &m.preflight else {
             continue;
         };
-        let feasible = p.get("feasible").and_then(Value::as_bool);
-        let failure = match p.get("failure") {
-            Some(f) if !f.is_null() => f
-                .get("message")
-                .and_then(Value::as_str)
-                .map(str::to_string)
-                .unwrap_or_else(|| f.to_string()),
-            _ => String::new(),
-        };
-        let _ = writeln!(
-            out,
-            "| `{name}` | {} | {} |",
-            feasible
-                .map(|b| b.to_string())
-                .unwrap_or_else(|| "?".into()),
-            escape(&failure)
-        );
+        let failure = p.failure.as_ref().map_or("", |f| f.message.as_str());
+        let _ = writeln!(out, "| `{name}` | {} | {} |", p.feasible, escape(failure));
     }
     let _ = writeln!(
         out,
         "\n## Deviations from the paper's literal setting, per suite\n"
     );
     for (name, m) in metrics {
-        let devs: Vec<&str> = m
-            .get("deviations")
-            .and_then(Value::as_array)
-            .map(|a| a.iter().filter_map(Value::as_str).collect())
-            .unwrap_or_default();
+        let devs = m.deviations.as_deref().unwrap_or_default();
         let _ = writeln!(out, "### `{name}`\n");
         if devs.is_empty() {
             let _ = writeln!(out, "- none\n");
@@ -687,27 +616,53 @@ pub fn render(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use serde_json::json;
+    use sim::Status;
 
-    fn suite(status: &str, converged: bool, tc: f64, ratios: [f64; 4]) -> Value {
-        json!({
-            "status": status, "converged": converged, "convergence_time_s": tc,
-            "convergence_time_paper_s": tc, "wdot_norm_last_1s": 1e-6, "hjb_residual_rms": 1e-5,
-            "max_funnel_ratio": ratios, "first_violation_time_s": if ratios.iter().any(|r| *r >= 1.0) { json!(1.0) } else { Value::Null },
-            "rms_error_last_20s": 1e-3, "settling_time_s": {"1e-2": 5.0, "1e-3": null},
-            "t_end_s": 100.0, "failure": null, "deviations": ["x"], "preflight": {"feasible": true, "failure": null},
-        })
+    const FIXTURE: &str = include_str!("../../crates/experiment/tests/data/metrics/pp-robust.json");
+
+    /// A suite's record: a reproduction's (the `pp-robust` fixture, read as a file is) with
+    /// the numbers the tables read set here, and no learning checks or optimum.
+    fn suite(status: Status, tc: f64, ratios: [f64; 4]) -> RunRecord {
+        let mut r = RunRecord::from_json(serde_json::from_str(FIXTURE).expect("json"))
+            .expect("the fixture reads");
+        let m = &mut r.metrics;
+        m.status = status;
+        m.failure = None;
+        m.t_end_s = 100.0;
+        m.converged = false;
+        m.convergence_time_s = Some(tc);
+        m.max_funnel_ratio = ratios.to_vec();
+        m.first_violation_time_s = ratios.iter().any(|r| *r >= 1.0).then_some(1.0);
+        m.settling_time_s = sim::SettlingTimes {
+            below_1e_2: Some(5.0),
+            below_1e_3: None,
+        };
+        m.comparison_cost_integral = None;
+        r.final_policy_check = None;
+        r.initial_policy_check = None;
+        r.basis_preflight = None;
+        r.optimality_gap = None;
+        r.optimal = None;
+        r
+    }
+
+    fn check(first: Option<f64>, r0: f64, cost: Option<f64>) -> sim::FinalPolicyCheck {
+        sim::FinalPolicyCheck {
+            status: Status::Completed,
+            first_violation_time_s: first,
+            max_funnel_ratio: vec![r0, 0.4, 0.3, 0.6],
+            comparison_cost_integral: cost,
+        }
     }
 
     #[test]
     fn the_comparison_ranks_on_the_shared_cost() {
         let mut m = BTreeMap::new();
-        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
-        pp["comparison_cost_integral"] = json!(0.9);
-        let mut lqr = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
-        lqr["comparison_cost_integral"] = json!(1.0);
-        let mut ff = suite("completed", false, 0.0, [9.0, 1.4, 0.1, 0.1]);
-        ff["comparison_cost_integral"] = Value::Null;
+        let mut pp = suite(Status::Completed, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp.metrics.comparison_cost_integral = Some(0.9);
+        let mut lqr = suite(Status::Completed, 0.0, [0.5, 0.4, 0.3, 0.6]);
+        lqr.metrics.comparison_cost_integral = Some(1.0);
+        let ff = suite(Status::Completed, 0.0, [9.0, 1.4, 0.1, 0.1]);
         m.insert("pp".to_string(), pp);
         m.insert("baseline-lqr".to_string(), lqr);
         m.insert("baseline-feedforward".to_string(), ff);
@@ -722,53 +677,130 @@ mod tests {
     /// SPEC §15: the gap column reads `optimality_gap`, and the sentence names J*.
     #[test]
     fn the_comparison_shows_the_gap_to_the_optimum() {
+        let optimal: RunRecord = serde_json::from_str(include_str!(
+            "../../crates/experiment/tests/data/metrics/baseline-optimal.json"
+        ))
+        .expect("reads");
+        let Some(Some(Optimal::Suite(o))) = &optimal.optimal else {
+            panic!("baseline-optimal holds its solution");
+        };
+        let j = o.j_star;
         let mut m = BTreeMap::new();
-        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
-        pp["comparison_cost_integral"] = json!(0.9);
-        pp["optimality_gap"] = json!(0.125);
-        let mut opt = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
-        opt["comparison_cost_integral"] = json!(0.8);
-        opt["optimality_gap"] = json!(1e-5);
-        opt["optimal"] = json!({"j_star": 0.8});
+        let mut pp = suite(Status::Completed, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp.metrics.comparison_cost_integral = Some(1.125 * j);
+        pp.optimality_gap = Some(Some(0.125));
+        let mut opt = optimal.clone();
+        opt.optimality_gap = Some(Some(1e-5));
         m.insert("pp".to_string(), pp);
         m.insert("baseline-optimal".to_string(), opt);
         let text = comparison(&m).unwrap_or_default();
         assert!(text.contains("| +12.50 % |"), "{text}");
         assert!(text.contains("| +0.00 % |"), "{text}");
         assert!(
-            text.contains("J* = 0.8000 (`baseline-optimal`): `pp` is 12.5 % above it"),
+            text.contains(&format!(
+                "J* = {} (`baseline-optimal`): `pp` is 12.5 % above it",
+                sig(j)
+            )),
             "{text}"
         );
+        assert_eq!(optimum(&m), Some(j));
     }
 
     /// SPEC §12: every learning run and every tried configuration gets a row of the table, a
     /// failed one too (the claims' verdicts are `experiment::claims`' tests).
     #[test]
     fn the_configurations_table_has_every_configuration() {
+        let fixture: RunRecord = serde_json::from_str(FIXTURE).expect("reads");
         let mut m = BTreeMap::new();
-        let mut pp = suite("completed", false, 90.0, [0.5, 0.4, 0.3, 0.6]);
-        pp["comparison_cost_integral"] = json!(0.9);
-        pp["final_policy_check"] = json!({"status": "completed", "first_violation_time_s": 2.5,
-            "max_funnel_ratio": [1.2, 0.4, 0.3, 0.6], "comparison_cost_integral": null});
-        pp["basis_preflight"] = json!({"samples": 400, "rank": 17, "required_rank": 23,
-            "null_space": [], "lqr_value_residual": 0.0215, "admissible": true, "warnings": ["w"]});
+        let mut pp = suite(Status::Completed, 90.0, [0.5, 0.4, 0.3, 0.6]);
+        pp.metrics.comparison_cost_integral = Some(0.9);
+        pp.final_policy_check = Some(check(Some(2.5), 1.2, None));
+        let mut preflight = fixture.basis_preflight.clone().expect("a learning run");
+        preflight.rank = 17;
+        preflight.required_rank = 23;
+        pp.basis_preflight = Some(preflight);
         let mut conv = pp.clone();
-        conv["final_policy_check"] = json!({"status": "completed", "first_violation_time_s": null,
-            "max_funnel_ratio": [0.5, 0.4, 0.3, 0.6], "comparison_cost_integral": 0.91});
-        let mut lqr = suite("completed", false, 0.0, [0.5, 0.4, 0.3, 0.6]);
-        lqr["comparison_cost_integral"] = json!(1.0);
+        conv.final_policy_check = Some(check(None, 0.5, Some(0.91)));
+        let mut lqr = suite(Status::Completed, 0.0, [0.5, 0.4, 0.3, 0.6]);
+        lqr.metrics.comparison_cost_integral = Some(1.0);
         m.insert("pp".to_string(), pp);
         m.insert("pp-converged".to_string(), conv);
         m.insert("baseline-lqr".to_string(), lqr);
-        let crashed = json!({"status": "barrier_crossed", "t_end_s": 35.5, "converged": false,
-            "max_funnel_ratio": [0.5, 0.4, 0.2, 1.0], "config": {"basis": {"kind": "quadratic_e"}}});
+        let mut crashed = suite(Status::BarrierCrossed, 0.0, [0.5, 0.4, 0.2, 1.0]);
+        crashed.metrics.t_end_s = 35.5;
+        crashed.config = Some(serde_json::json!({"basis": {"kind": "quadratic_e"}}));
         let table = configurations_table(&m, &[("tried one".into(), crashed)]).unwrap_or_default();
         assert_eq!(table.matches("\n| ").count(), 4, "{table}");
         assert!(table.contains("leaves the funnel at 2.500 s"), "{table}");
         assert!(table.contains("| 0.9000 |"), "{table}");
         assert!(table.contains("(barrier_crossed at 35.50 s)"), "{table}");
         assert!(table.contains("| 17 / 23 |"), "{table}");
+        assert!(
+            table.contains("| tried one | kind=quadratic_e |"),
+            "{table}"
+        );
         let text = render(&m, "header", None, &[]);
         assert!(text.contains("## Basis pre-flight"), "{text}");
+    }
+
+    /// The fixtures of the suites render every section they have numbers for: the NMPC and
+    /// CBF statistics, the basis pre-flight, the pre-flight and the deviations, each cell
+    /// from its record's field.
+    #[test]
+    fn the_fixtures_render_their_sections() {
+        let read = |text: &str| -> RunRecord { serde_json::from_str(text).expect("reads") };
+        let nmpc = read(include_str!(
+            "../../crates/experiment/tests/data/metrics/baseline-nmpc.json"
+        ));
+        let cbf = read(include_str!(
+            "../../crates/experiment/tests/data/metrics/baseline-cbf.json"
+        ));
+        let robust = read(FIXTURE);
+        let n = nmpc.nmpc.clone().expect("the NMPC's statistics");
+        let c = cbf.cbf.clone().expect("the CBF's statistics");
+        let p = robust.basis_preflight.clone().expect("a learning run");
+        let m = BTreeMap::from([
+            ("baseline-nmpc".to_string(), nmpc),
+            ("baseline-cbf".to_string(), cbf),
+            ("pp-robust".to_string(), robust.clone()),
+        ]);
+        let text = alternatives(&m).expect("a section");
+        assert!(
+            text.contains(&format!(
+                "| {} | {} / {} / {} | {} / {} |",
+                n.samples,
+                sig(1e6 * n.solve_time_median_s.expect("solved")),
+                sig(1e6 * n.solve_time_p99_s.expect("solved")),
+                sig(1e6 * n.solve_time_max_s.expect("solved")),
+                sig(n.iterations_mean.expect("solved")),
+                n.iterations_max
+            )),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!(
+                "| {} | {} ({}) |",
+                c.steps,
+                c.interventions,
+                sig(c.intervention_fraction)
+            )),
+            "{text}"
+        );
+        let text = render(&m, "header", None, &[]);
+        assert!(
+            text.contains(&format!(
+                "| `pp-robust` | {} | {} / {} |",
+                p.samples, p.rank, p.required_rank
+            )),
+            "{text}"
+        );
+        let pre = robust.preflight.as_ref().expect("a reference barrier");
+        assert!(
+            text.contains(&format!("| `pp-robust` | {} |", pre.feasible)),
+            "{text}"
+        );
+        for d in robust.deviations.as_deref().unwrap_or_default() {
+            assert!(text.contains(&format!("- {d}\n")), "{d}");
+        }
     }
 }

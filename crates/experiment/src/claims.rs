@@ -1,21 +1,20 @@
 //! The paper's claims, each with the measured value and a verdict, computed on the typed
-//! metrics of the suites (`REPORT.md`'s first table; xtask renders it).
+//! records of the suites (`REPORT.md`'s first table; xtask renders it).
 //!
-//! Every suite's `metrics.json` object is read into [`SuiteMetrics`] (the run's
-//! [`sim::Metrics`] plus the policy checks of SPEC §12) before any claim looks at it. Every key
-//! is required, also those whose value may be `null` (`first_violation_time_s: null` is "no
-//! violation"; an absent key is "not measured"): a suite whose metrics lack one, or hold a
-//! value of the wrong type, gets **not applicable** on every claim, with the reason, never a
-//! verdict read off a default.
+//! Every claim reads a suite's [`RunRecord`]: the run's [`sim::Metrics`] and the policy checks
+//! of SPEC §12. A record read from a file has every key of the contract (a missing one is
+//! refused when the file is read, [`RunRecord::read`]), so a verdict is never read off a
+//! default: `first_violation_time_s: null` is "no violation", and an absent key cannot be.
 //!
 //! Each row states its rule in the *measured* column, so a reader can check the verdict.
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
+use crate::record::RunRecord;
 use crate::sig;
+use crate::suite::Suite;
 
 /// Verdict of a claim.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -25,8 +24,8 @@ pub enum Verdict {
     Holds,
     /// The measurement contradicts the claim.
     Fails,
-    /// The claim cannot be evaluated on this suite (not run, metrics unreadable, or the run
-    /// ended before the claim applies).
+    /// The claim cannot be evaluated on this suite (not run, or the run ended before the
+    /// claim applies).
     NotApplicable,
 }
 
@@ -59,45 +58,21 @@ pub struct ClaimRow {
     pub figure: String,
 }
 
-/// The keys of one suite's `metrics.json` that the claims read: the run's metrics and the two
-/// policy checks (`null` where the suite has none). Every key is required (module docs).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct SuiteMetrics {
-    /// The run's metrics (SPEC §7).
-    #[serde(flatten)]
-    pub run: sim::Metrics,
-    /// The final weights as a fixed policy (SPEC §12), `null` for a suite without it.
-    #[serde(deserialize_with = "Option::deserialize")]
-    pub final_policy_check: Option<sim::FinalPolicyCheck>,
-    /// The initial weights as a fixed policy (issue 11), `null` for a suite without it.
-    #[serde(deserialize_with = "Option::deserialize")]
-    pub initial_policy_check: Option<sim::FinalPolicyCheck>,
-}
-
-impl SuiteMetrics {
-    /// Reads a suite's `metrics.json` object.
-    ///
-    /// # Errors
-    /// The first key that is missing or of the wrong type, as serde names it.
-    pub fn from_json(v: &Value) -> Result<Self, String> {
-        Self::deserialize(v).map_err(|e| e.to_string())
-    }
-}
-
-/// What a claim is evaluated on: a suite's typed metrics, or why there are none.
+/// What a claim is evaluated on: a suite's record, or none when the suite did not run.
 #[derive(Debug, Clone, Copy)]
 enum Input<'a> {
     NotRun,
-    Unreadable(&'a str),
-    Read(&'a SuiteMetrics),
+    Read(&'a RunRecord),
 }
 
 fn completed(m: &sim::Metrics) -> bool {
     m.status.is_completed()
 }
 
+/// A number as `metrics.json` holds it: `null` for none and for a non-finite value (which the
+/// file writes as `null`).
 fn fmt_opt(x: Option<f64>, unit: &str) -> String {
-    match x {
+    match x.filter(|v| v.is_finite()) {
         Some(x) => format!("{}{unit}", sig(x)),
         None => "null".to_string(),
     }
@@ -107,12 +82,20 @@ fn list(r: &[f64]) -> String {
     r.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
 }
 
-/// `"{kind} at t = {t} s: {message}"` of the run's failure, empty without one.
+/// `"{kind} at t = {t} s: {message}"` of the run's failure (`?` for a time that is not
+/// finite), empty without one.
 #[must_use]
 pub fn failure_text(m: &sim::Metrics) -> String {
     m.failure
         .as_ref()
-        .map(|f| format!("{} at t = {} s: {}", f.kind, sig(f.time_s), f.message))
+        .map(|f| {
+            let t = if f.time_s.is_finite() {
+                sig(f.time_s)
+            } else {
+                "?".to_string()
+            };
+            format!("{} at t = {t} s: {}", f.kind, f.message)
+        })
         .unwrap_or_default()
 }
 
@@ -131,7 +114,6 @@ impl Input<'_> {
         match self {
             Input::Read(_) => String::new(),
             Input::NotRun => "suite not run".to_string(),
-            Input::Unreadable(e) => format!("metrics.json unreadable ({e}): not evaluated"),
         }
     }
 }
@@ -160,7 +142,7 @@ fn convergence_claim(paper_case: &str, t_paper: f64, suite: &str, input: Input<'
     let paper = format!("{t_paper} s");
     let figure = format!("[weights]({suite}/weights.png)");
     let m = match input {
-        Input::Read(m) => &m.run,
+        Input::Read(m) => &m.metrics,
         other => return not_evaluated(other, &claim, &paper, suite, &figure),
     };
     let measured = format!(
@@ -193,7 +175,7 @@ fn precise_claim(suite: &str, input: Input<'_>) -> ClaimRow {
     let paper = "qualitative (Figs. 3-4)";
     let figure = format!("[states]({suite}/states.png), [errors]({suite}/errors.png)");
     let m = match input {
-        Input::Read(m) => &m.run,
+        Input::Read(m) => &m.metrics,
         other => return not_evaluated(other, claim, paper, suite, &figure),
     };
     let rms = m.rms_error_last_20s;
@@ -221,7 +203,7 @@ fn funnel_claim(suite: &str, input: Input<'_>) -> ClaimRow {
     let paper = "all t in [0, 100] s";
     let figure = format!("[errors]({suite}/errors.png)");
     let m = match input {
-        Input::Read(m) => &m.run,
+        Input::Read(m) => &m.metrics,
         other => return not_evaluated(other, claim, paper, suite, &figure),
     };
     let r = &m.max_funnel_ratio;
@@ -249,7 +231,7 @@ fn quadratic_violates_claim(quad_suite: &str, input: Input<'_>) -> ClaimRow {
     let paper = "e1, e2 leave the funnel (Figs. 7-8)";
     let figure = "[compare/e1](compare/e1.png), [compare/e2](compare/e2.png)";
     let m = match input {
-        Input::Read(m) => &m.run,
+        Input::Read(m) => &m.metrics,
         other => return not_evaluated(other, claim, paper, quad_suite, figure),
     };
     let r = &m.max_funnel_ratio;
@@ -276,21 +258,9 @@ fn quadratic_violates_claim(quad_suite: &str, input: Input<'_>) -> ClaimRow {
     }
 }
 
-/// The two policy-check claims: metrics key, claim, paper, figure.
-const POLICY_CLAIMS: [(&str, &str, &str, &str); 2] = [
-    (
-        "final_policy_check",
-        FINAL_POLICY_CLAIM,
-        "implied: the converged critic is the optimal policy",
-        "errors",
-    ),
-    (
-        "initial_policy_check",
-        NOT_WORSE_CLAIM,
-        "implied: policy iteration improves on an admissible start",
-        "weights",
-    ),
-];
+/// The paper's side of the two policy-check claims.
+const FINAL_POLICY_PAPER: &str = "implied: the converged critic is the optimal policy";
+const NOT_WORSE_PAPER: &str = "implied: policy iteration improves on an admissible start";
 
 const FINAL_POLICY_CLAIM: &str = "the learned policy keeps the funnel on its own (final weights as a fixed policy, no learning, same x0 and horizon)";
 const NOT_WORSE_CLAIM: &str = "learning never makes it worse: the learning run's PP cost <= its initial weights' as a fixed policy";
@@ -298,12 +268,12 @@ const NOT_WORSE_CLAIM: &str = "learning never makes it worse: the learning run's
 /// Claim "the learned policy keeps the funnel on its own" (SPEC §12): the final weights as a
 /// fixed policy from the same start over the same horizon. `None` for a suite without the
 /// check.
-fn final_policy_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
+fn final_policy_claim(suite: &str, m: &RunRecord) -> Option<ClaimRow> {
     let c = m.final_policy_check.as_ref()?;
     let keeps = c.keeps_funnel() && !c.max_funnel_ratio.is_empty();
     Some(ClaimRow {
         claim: FINAL_POLICY_CLAIM.into(),
-        paper: POLICY_CLAIMS[0].2.into(),
+        paper: FINAL_POLICY_PAPER.into(),
         suite: suite.into(),
         measured: format!(
             "fixed-policy run: status {}; first violation at {}; max funnel ratio [{}]; PP cost {} (learning run: {}) (rule: completed, no ratio >= 1)",
@@ -311,7 +281,7 @@ fn final_policy_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
             fmt_opt(c.first_violation_time_s, " s"),
             list(&c.max_funnel_ratio),
             fmt_opt(c.comparison_cost_integral, ""),
-            fmt_opt(m.run.comparison_cost_integral, ""),
+            fmt_opt(m.metrics.comparison_cost_integral, ""),
         ),
         verdict: if keeps { Verdict::Holds } else { Verdict::Fails },
         figure: format!("[errors]({suite}/errors.png)"),
@@ -320,10 +290,13 @@ fn final_policy_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
 
 /// Claim "learning never makes it worse" (issue 11): the learning run's PP cost against its
 /// own initial weights as a fixed policy. `None` for a suite without the check.
-fn learning_not_worse_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
+fn learning_not_worse_claim(suite: &str, m: &RunRecord) -> Option<ClaimRow> {
     let i = m.initial_policy_check.as_ref()?;
     let fixed = i.comparison_cost_integral;
-    let own = m.run.comparison_cost_integral.filter(|_| completed(&m.run));
+    let own = m
+        .metrics
+        .comparison_cost_integral
+        .filter(|_| completed(&m.metrics));
     let (verdict, rel) = match (own, fixed) {
         (Some(a), Some(b)) if b > 0.0 => (
             if a <= b {
@@ -337,7 +310,7 @@ fn learning_not_worse_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
     };
     Some(ClaimRow {
         claim: NOT_WORSE_CLAIM.into(),
-        paper: POLICY_CLAIMS[1].2.into(),
+        paper: NOT_WORSE_PAPER.into(),
         suite: suite.into(),
         measured: format!(
             "learning run {} vs W0 fixed {} (relative difference {rel}) (rule: completed runs, <=)",
@@ -350,25 +323,18 @@ fn learning_not_worse_claim(suite: &str, m: &SuiteMetrics) -> Option<ClaimRow> {
 }
 
 /// Suites whose final policy is checked in the claims table, in order.
-pub const FINAL_POLICY_SUITES: [&str; 4] = ["otcp", "pp", "pp-robust", "pp-converged"];
+pub const FINAL_POLICY_SUITES: [Suite; 4] =
+    [Suite::Otcp, Suite::Pp, Suite::PpRobust, Suite::PpConverged];
 
 /// Every claim, for the literal and the working pair of suites and the policy checks, from the
-/// suites' `metrics.json` objects (by suite name). Each object is read into [`SuiteMetrics`]
-/// once; an unreadable one makes its claims not applicable, with serde's reason.
+/// suites' records (by suite name).
 #[must_use]
-pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
-    let typed: BTreeMap<&str, Result<SuiteMetrics, String>> = metrics
-        .iter()
-        .map(|(k, v)| (k.as_str(), SuiteMetrics::from_json(v)))
-        .collect();
-    let get = |s: &str| match typed.get(s) {
-        None => Input::NotRun,
-        Some(Ok(m)) => Input::Read(m),
-        Some(Err(e)) => Input::Unreadable(e),
-    };
+pub fn claims(records: &BTreeMap<String, RunRecord>) -> Vec<ClaimRow> {
+    let get = |s: &str| records.get(s).map_or(Input::NotRun, Input::Read);
     let mut rows = Vec::new();
-    for (otcp, pp) in [("otcp-paper", "pp-paper"), ("otcp", "pp")] {
-        if !typed.contains_key(otcp) && !typed.contains_key(pp) {
+    for (otcp, pp) in [(Suite::OtcpPaper, Suite::PpPaper), (Suite::Otcp, Suite::Pp)] {
+        let (otcp, pp) = (otcp.as_str(), pp.as_str());
+        if !records.contains_key(otcp) && !records.contains_key(pp) {
             continue;
         }
         rows.push(convergence_claim("OTCP", 40.0, otcp, get(otcp)));
@@ -377,28 +343,10 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
         rows.push(funnel_claim(pp, get(pp)));
         rows.push(quadratic_violates_claim(otcp, get(otcp)));
     }
-    for suite in FINAL_POLICY_SUITES {
-        match get(suite) {
-            Input::Read(m) => {
-                rows.extend(final_policy_claim(suite, m));
-                rows.extend(learning_not_worse_claim(suite, m));
-            }
-            Input::Unreadable(e) => {
-                // A check the file holds but that cannot be read is shown, not dropped.
-                for (key, claim, paper, figure) in POLICY_CLAIMS {
-                    if metrics[suite].get(key).is_some_and(|c| !c.is_null()) {
-                        let figure = format!("[{figure}]({suite}/{figure}.png)");
-                        rows.push(not_evaluated(
-                            Input::Unreadable(e),
-                            claim,
-                            paper,
-                            suite,
-                            &figure,
-                        ));
-                    }
-                }
-            }
-            Input::NotRun => {}
+    for suite in FINAL_POLICY_SUITES.map(Suite::as_str) {
+        if let Some(m) = records.get(suite) {
+            rows.extend(final_policy_claim(suite, m));
+            rows.extend(learning_not_worse_claim(suite, m));
         }
     }
     rows
@@ -407,133 +355,70 @@ pub fn claims(metrics: &BTreeMap<String, Value>) -> Vec<ClaimRow> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use serde_json::json;
     use sim::Status;
 
-    /// A whole `metrics.json` object of a suite (every key of [`SuiteMetrics`]).
-    fn suite(status: Status, converged: bool, tc: f64, ratios: [f64; 4]) -> Value {
+    /// A suite's whole record: a reproduction's (the `pp-robust` fixture) with the metrics the
+    /// claims read set here, and no policy checks.
+    fn suite(status: Status, converged: bool, tc: f64, ratios: [f64; 4]) -> RunRecord {
         let violated = ratios.iter().any(|r| *r >= 1.0);
-        let m = sim::Metrics {
-            status,
-            failure: None,
-            t_end_s: 100.0,
-            steps: 100_000,
-            dt: 1e-3,
-            integrator: sim::Integrator::Rk4,
-            replay: Some(critic::Replay::Reevaluated),
-            recorder: Some(sim::Recorder::SvMax),
-            final_weights: vec![1.0, 2.0],
-            initial_weights: vec![0.0, 0.0],
-            weight_change_norm: 5f64.sqrt(),
-            convergence_time_s: Some(tc),
-            convergence_time_paper_s: Some(tc),
-            wdot_norm_last_1s: Some(1e-6),
-            hjb_residual_rms: Some(1e-5),
-            converged,
-            max_funnel_ratio: ratios.to_vec(),
-            max_funnel_ratio_after_10s: Some(ratios.to_vec()),
-            first_violation_time_s: violated.then_some(1.0),
-            settling_time_s: sim::SettlingTimes {
-                below_1e_2: Some(5.0),
-                below_1e_3: None,
-            },
-            rms_error_last_20s: 1e-3,
-            control_energy: 10.0,
-            feedback_energy: 1.0,
-            cost_integral: Some(2.0),
-            comparison_cost_integral: Some(0.9),
-            saturated_time_s: None,
-            buffer: None,
+        let mut r = crate::record::sample();
+        let m = &mut r.metrics;
+        m.status = status;
+        m.failure = None;
+        m.t_end_s = 100.0;
+        m.converged = converged;
+        m.convergence_time_s = Some(tc);
+        m.convergence_time_paper_s = Some(tc);
+        m.wdot_norm_last_1s = Some(1e-6);
+        m.hjb_residual_rms = Some(1e-5);
+        m.max_funnel_ratio = ratios.to_vec();
+        m.first_violation_time_s = violated.then_some(1.0);
+        m.settling_time_s = sim::SettlingTimes {
+            below_1e_2: Some(5.0),
+            below_1e_3: None,
         };
-        let mut v = serde_json::to_value(&m).expect("metrics serialise");
-        v["final_policy_check"] = Value::Null;
-        v["initial_policy_check"] = Value::Null;
-        v["deviations"] = json!(["x"]);
-        v
+        m.rms_error_last_20s = 1e-3;
+        m.comparison_cost_integral = Some(0.9);
+        r.final_policy_check = None;
+        r.initial_policy_check = None;
+        r
     }
 
-    fn one(name: &str, v: Value) -> BTreeMap<String, Value> {
-        BTreeMap::from([(name.to_string(), v)])
+    fn one(name: &str, r: RunRecord) -> BTreeMap<String, RunRecord> {
+        BTreeMap::from([(name.to_string(), r)])
     }
 
+    fn check(first: Option<f64>, r0: f64, cost: Option<f64>) -> sim::FinalPolicyCheck {
+        sim::FinalPolicyCheck {
+            status: Status::Completed,
+            first_violation_time_s: first,
+            max_funnel_ratio: vec![r0, 0.4, 0.3, 0.6],
+            comparison_cost_integral: cost,
+        }
+    }
+
+    /// The claims read a record as the file holds it: the fixture, read from its JSON, gives
+    /// the verdicts of its numbers (a file missing a key the claims read is refused when it is
+    /// read: `record`'s tests).
     #[test]
-    fn a_whole_metrics_object_reads_back_as_written() {
-        let v = suite(Status::Completed, true, 30.0, [0.5; 4]);
-        let m = SuiteMetrics::from_json(&v).expect("reads");
-        assert_eq!(
-            serde_json::to_value(&m.run)
-                .ok()
-                .as_ref()
-                .map(|r| &r["t_end_s"]),
-            Some(&json!(100.0))
+    fn the_claims_read_a_record_from_its_file() {
+        let r = RunRecord::from_json(
+            serde_json::from_str(include_str!("../tests/data/metrics/pp-robust.json"))
+                .expect("json"),
+        )
+        .expect("reads");
+        let rows = claims(&one("pp-robust", r.clone()));
+        let fin = rows
+            .iter()
+            .find(|row| row.claim == FINAL_POLICY_CLAIM)
+            .expect("the final-policy row");
+        let c = r.final_policy_check.as_ref().expect("a learning run");
+        assert_eq!(fin.verdict == Verdict::Holds, c.keeps_funnel());
+        assert!(
+            fin.measured.contains(&format!("status {}", c.status)),
+            "{}",
+            fin.measured
         );
-        assert_eq!(m.run.first_violation_time_s, None);
-        assert_eq!(m.final_policy_check, None);
-    }
-
-    /// The defect the typed reading exists for: `first_violation_time_s` absent must not read
-    /// as `null` ("no violation") and let the funnel claim hold.
-    #[test]
-    fn a_missing_key_is_not_applicable_never_a_default() {
-        for key in [
-            "first_violation_time_s",
-            "converged",
-            "status",
-            "initial_policy_check",
-            "settling_time_s",
-        ] {
-            let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
-            pp.as_object_mut().expect("an object").remove(key);
-            let rows = claims(&one("pp", pp));
-            assert!(!rows.is_empty());
-            for r in rows.iter().filter(|r| r.suite == "pp") {
-                assert_eq!(r.verdict, Verdict::NotApplicable, "{key}: {r:?}");
-                assert!(r.measured.contains(key), "{key}: {}", r.measured);
-            }
-        }
-        // Nested keys too: a failure without `time_s`.
-        let mut pp = suite(Status::BarrierCrossed, false, 1.0, [0.9, 0.4, 0.3, 1.0]);
-        pp["failure"] = json!({"kind": "error_barrier", "index": 4, "value": 1.0, "bound": 1.0, "message": "e4"});
-        let rows = claims(&one("pp", pp));
-        let funnel = rows
-            .iter()
-            .find(|r| r.claim.contains("stays inside"))
-            .expect("row");
-        assert_eq!(funnel.verdict, Verdict::NotApplicable);
-        assert!(funnel.measured.contains("time_s"), "{}", funnel.measured);
-    }
-
-    /// A status that is none of `sim::Status`'s values (not written by this program) makes
-    /// the suite unreadable, with serde's message naming it: no claim reads it as completed or
-    /// not.
-    #[test]
-    fn an_unknown_status_is_not_applicable_and_named() {
-        let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
-        pp["status"] = json!("finished");
-        let rows = claims(&one("pp", pp));
-        let on_pp: Vec<_> = rows.iter().filter(|r| r.suite == "pp").collect();
-        assert!(!on_pp.is_empty());
-        for r in on_pp {
-            assert_eq!(r.verdict, Verdict::NotApplicable, "{r:?}");
-            assert!(
-                r.measured.contains("unknown variant `finished`"),
-                "{}",
-                r.measured
-            );
-        }
-    }
-
-    #[test]
-    fn a_value_of_the_wrong_type_is_not_applicable() {
-        let mut pp = suite(Status::Completed, true, 30.0, [0.5; 4]);
-        pp["converged"] = json!("yes");
-        let rows = claims(&one("pp", pp));
-        let conv = rows
-            .iter()
-            .find(|r| r.claim.starts_with("PP-OTCP: W"))
-            .expect("row");
-        assert_eq!(conv.verdict, Verdict::NotApplicable);
-        assert!(conv.measured.contains("unreadable"), "{}", conv.measured);
     }
 
     #[test]
@@ -582,8 +467,14 @@ mod tests {
     #[test]
     fn a_failed_run_fails_its_claims() {
         let mut pp = suite(Status::BarrierCrossed, false, 1.0, [0.9, 0.4, 0.3, 1.0]);
-        pp["failure"] = json!({"kind": "error_barrier", "time_s": 0.8, "index": 4,
-            "value": 0.2, "bound": 0.2, "message": "e4"});
+        pp.metrics.failure = Some(sim::Failure {
+            kind: sim::FailureKind::ErrorBarrier,
+            time_s: 0.8,
+            index: Some(4),
+            value: Some(0.2),
+            bound: Some(0.2),
+            message: "e4".into(),
+        });
         let rows = claims(&one("pp-paper", pp));
         let own: Vec<&ClaimRow> = rows.iter().filter(|r| r.suite == "pp-paper").collect();
         assert_eq!(own.len(), 2);
@@ -618,16 +509,12 @@ mod tests {
     /// without the checks has no such rows.
     #[test]
     fn the_policy_claims_follow_the_checks() {
-        let check = |first: Option<f64>, r0: f64, cost: Option<f64>| {
-            json!({"status": "completed", "first_violation_time_s": first,
-                "max_funnel_ratio": [r0, 0.4, 0.3, 0.6], "comparison_cost_integral": cost})
-        };
         let mut pp = suite(Status::Completed, false, 90.0, [0.5, 0.4, 0.3, 0.6]);
-        pp["final_policy_check"] = check(Some(2.5), 1.2, None);
-        pp["initial_policy_check"] = check(None, 0.5, Some(0.8));
+        pp.final_policy_check = Some(check(Some(2.5), 1.2, None));
+        pp.initial_policy_check = Some(check(None, 0.5, Some(0.8)));
         let mut conv = suite(Status::Completed, true, 20.0, [0.5, 0.4, 0.3, 0.6]);
-        conv["final_policy_check"] = check(None, 0.5, Some(0.91));
-        conv["initial_policy_check"] = check(None, 0.5, Some(0.95));
+        conv.final_policy_check = Some(check(None, 0.5, Some(0.91)));
+        conv.initial_policy_check = Some(check(None, 0.5, Some(0.95)));
         let mut m = one("pp", pp);
         m.insert("pp-converged".into(), conv);
         m.insert(
@@ -654,17 +541,9 @@ mod tests {
             .find(|r| r.suite == "pp" && r.claim == NOT_WORSE_CLAIM)
             .expect("row");
         assert!(worse.measured.contains("+1.250e-1"), "{}", worse.measured);
-        // An unreadable suite keeps its policy rows, not applicable.
-        let mut bad = m["pp"].clone();
-        bad.as_object_mut().expect("object").remove("dt");
-        let rows = claims(&one("pp", bad));
-        let na: Vec<&ClaimRow> = rows
+        // The `otcp` suite has no checks, so no policy rows.
+        assert!(!rows
             .iter()
-            .filter(|r| r.claim == FINAL_POLICY_CLAIM || r.claim == NOT_WORSE_CLAIM)
-            .collect();
-        assert_eq!(na.len(), 2);
-        assert!(na
-            .iter()
-            .all(|r| r.verdict == Verdict::NotApplicable && r.measured.contains("dt")));
+            .any(|r| r.suite == "otcp" && r.claim == FINAL_POLICY_CLAIM));
     }
 }

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
 
+use crate::record::RunRecord;
 use crate::scenario;
 use crate::sweep::{self, RunResult, Vary};
 
@@ -367,11 +368,12 @@ fn check_arm_values(at: &str, l: &Listed, s: &scenario::Scenario) -> Result<()> 
     Ok(())
 }
 
-/// The sweep row of a finished run, from its `metrics.json` object (the numbers
-/// [`sweep::run_one`] takes from the simulator's metrics, and the run's wall time).
+/// The sweep row of a finished run, from its `metrics.json` object (read into a
+/// [`RunRecord`] first; see [`result_from_record`]).
 ///
 /// # Errors
-/// A metrics object without the keys of SPEC §7.
+/// An object that is not a run's `metrics.json`: the first key that is missing or of the
+/// wrong type, named.
 pub fn result_from_metrics(
     run: usize,
     seed: u64,
@@ -379,39 +381,57 @@ pub fn result_from_metrics(
     drawn: Vec<(String, f64)>,
     m: &Value,
 ) -> Result<RunResult> {
-    let num = |k: &str| m.get(k).and_then(Value::as_f64);
-    let ratios = m
-        .get("max_funnel_ratio")
-        .and_then(Value::as_array)
-        .context("metrics without max_funnel_ratio")?;
+    let record = RunRecord::from_json(m.clone())?;
+    Ok(result_from_record(run, seed, varied, drawn, &record))
+}
+
+/// The sweep row of a finished run, from its record (the numbers [`sweep::run_one`] takes
+/// from the simulator's metrics, and the run's wall time).
+#[must_use]
+pub fn result_from_record(
+    run: usize,
+    seed: u64,
+    varied: Vec<(String, String)>,
+    drawn: Vec<(String, f64)>,
+    m: &RunRecord,
+) -> RunResult {
+    let metrics = &m.metrics;
     // Non-finite ratios are null in JSON; run_one skips them too.
-    let largest = ratios
+    let largest = metrics
+        .max_funnel_ratio
         .iter()
+        .copied()
         .enumerate()
-        .filter_map(|(i, v)| v.as_f64().filter(|x| x.is_finite()).map(|x| (i, x)))
+        .filter(|(_, x)| x.is_finite())
         .max_by(|a, b| a.1.total_cmp(&b.1));
-    let settling = |k: &str| {
-        m.get("settling_time_s")
-            .and_then(|s| s.get(k))
-            .and_then(Value::as_f64)
-    };
-    Ok(RunResult {
+    RunResult {
         run,
         seed,
         varied,
         drawn,
-        status: serde_json::from_value(m.get("status").context("metrics without status")?.clone())
-            .context("metrics.json: status")?,
-        t_end_s: num("t_end_s").context("metrics without t_end_s")?,
-        first_violation_time_s: num("first_violation_time_s"),
+        status: metrics.status,
+        t_end_s: metrics.t_end_s,
+        first_violation_time_s: metrics.first_violation_time_s,
         max_funnel_ratio: largest.map(|(_, v)| v),
         max_funnel_index: largest.map(|(i, _)| i + 1),
-        settling_1e_2_s: settling("1e-2"),
-        settling_1e_3_s: settling("1e-3"),
-        cost_integral: num("cost_integral"),
-        comparison_cost_integral: num("comparison_cost_integral"),
-        wall_time_s: num("wall_time_s").unwrap_or(0.0),
-    })
+        settling_1e_2_s: metrics.settling_time_s.below_1e_2,
+        settling_1e_3_s: metrics.settling_time_s.below_1e_3,
+        cost_integral: metrics.cost_integral,
+        comparison_cost_integral: metrics.comparison_cost_integral,
+        wall_time_s: m.wall_time_s,
+    }
+}
+
+/// Reads a run's `metrics.json` (within the batch files' size limit) into its record.
+///
+/// # Errors
+/// I/O errors; a file that is not a run's `metrics.json`, naming the file and the first key
+/// that is missing or of the wrong type.
+pub fn read_result(path: &Path) -> Result<RunRecord> {
+    let text = crate::limits::read_text(path, crate::limits::MAX_BATCH_FILE_BYTES)
+        .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a run's metrics.json", path.display()))
 }
 
 /// The `--vary` options of the listed runs (their keys, and their values in order of first
@@ -491,25 +511,21 @@ fn gather_as<S: Emitted>(args: &Args, listed: Vec<Listed>) -> Result<Gathered> {
             missing.push((l.run, l.name().to_string()));
             continue;
         }
-        let text = crate::limits::read_text(&path, crate::limits::MAX_BATCH_FILE_BYTES)
-            .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
-        let m: Value = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a metrics.json", path.display()))?;
-        let ran = m.pointer("/config/scenario").and_then(Value::as_str);
-        if ran != Some(s.scenario_toml()?.as_str()) {
+        let m = read_result(&path)?;
+        if m.scenario_text() != Some(s.scenario_toml()?.as_str()) {
             bail!(
                 "{} is not the result of {} (its config.scenario differs: a result of another --emit?); remove it or rerun the file",
                 path.display(),
                 dir.join(&l.file).display()
             );
         }
-        results.push(result_from_metrics(
+        results.push(result_from_record(
             l.run,
             l.seed,
             l.varied.clone(),
             l.drawn.clone(),
             &m,
-        )?);
+        ));
     }
     let failed: Vec<(usize, String, sim::Status)> = results
         .iter()
@@ -723,6 +739,76 @@ mod tests {
         assert!(m.contains("the limit is 64.0 MiB"), "{m}");
         std::fs::write(&csv, text).expect("restore");
         let _ = std::fs::remove_dir_all(emit.parent().expect("parent"));
+    }
+
+    const FIXTURE: &str = include_str!("../tests/data/metrics/pp-robust.json");
+
+    /// A finished run's `metrics.json` (a reproduction's `pp-robust`) reads into its record,
+    /// and its sweep row carries the record's numbers.
+    #[test]
+    fn a_result_reads_into_its_sweep_row() {
+        let dir = std::env::temp_dir().join(format!("gather-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("folder");
+        let path = dir.join("metrics.json");
+        std::fs::write(&path, FIXTURE).expect("write");
+        let m = read_result(&path).expect("reads");
+        let r = result_from_record(3, 7, Vec::new(), Vec::new(), &m);
+        assert_eq!((r.run, r.seed, r.status), (3, 7, m.metrics.status));
+        assert_eq!(r.t_end_s.to_bits(), m.metrics.t_end_s.to_bits());
+        assert_eq!(r.wall_time_s.to_bits(), m.wall_time_s.to_bits());
+        assert_eq!(
+            r.comparison_cost_integral,
+            m.metrics.comparison_cost_integral
+        );
+        assert_eq!(r.settling_1e_2_s, m.metrics.settling_time_s.below_1e_2);
+        let largest = m
+            .metrics
+            .max_funnel_ratio
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(r.max_funnel_ratio, Some(largest));
+        let i = r.max_funnel_index.expect("an index") - 1;
+        assert_eq!(m.metrics.max_funnel_ratio[i].to_bits(), largest.to_bits());
+        // The JSON route (Python's `row`) gives the same row.
+        let v: Value = serde_json::from_str(FIXTURE).expect("json");
+        let again = result_from_metrics(3, 7, Vec::new(), Vec::new(), &v).expect("reads");
+        assert_eq!(sweep::csv(&[again]), sweep::csv(&[r]));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A `metrics.json` without a key of the contract (top level or nested) is refused with
+    /// the file and the key named, never read as a default.
+    #[test]
+    fn a_result_missing_a_key_is_refused_naming_file_and_key() {
+        let dir = std::env::temp_dir().join(format!("gather-missing-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("folder");
+        let path = dir.join("metrics.json");
+        for (at, key) in [
+            ("", "status"),
+            ("", "t_end_s"),
+            ("", "wall_time_s"),
+            ("", "first_violation_time_s"),
+            ("/settling_time_s", "1e-2"),
+        ] {
+            let mut v: Value = serde_json::from_str(FIXTURE).expect("json");
+            v.pointer_mut(at)
+                .and_then(Value::as_object_mut)
+                .expect("an object")
+                .remove(key);
+            std::fs::write(&path, serde_json::to_string(&v).expect("text")).expect("write");
+            let e = format!("{:#}", read_result(&path).expect_err(key));
+            assert!(
+                e.contains(&path.display().to_string()) && e.contains(&format!("`{key}`")),
+                "{key}: {e}"
+            );
+            let e = format!(
+                "{:#}",
+                result_from_metrics(1, 1, Vec::new(), Vec::new(), &v).expect_err(key)
+            );
+            assert!(e.contains(&format!("`{key}`")), "{key}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -173,9 +173,12 @@ pub struct CaseReport {
     pub report: KnownAnswerReport,
 }
 
+/// The suite's name.
+pub const SUITE: &str = crate::Suite::KnownLqr.as_str();
+
 /// Runs the known-answer problems and writes `DIR/known-lqr/`.
 pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
-    let staged = crate::output::Staged::begin(&out.join("known-lqr"), crate::output::Kind::Run)?;
+    let staged = crate::output::Staged::begin(&out.join(SUITE), crate::output::Kind::Run)?;
     let start = Instant::now();
     let jobs: Vec<(KnownAnswerCase, Replay)> = KnownAnswerCase::ALL
         .iter()
@@ -258,7 +261,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
         .collect::<serde_json::Result<_>>()?;
     let dt = KnownAnswerSettings::default().dt;
     let metrics = json!({
-        "suite": "known-lqr",
+        "suite": SUITE,
         "config": Value::Object(config),
         "deviations": [
             "not a paper experiment: the linear known-answer problems of SPEC §8 (F-16 of Vrabie et al. 2009; linear tracking through the auxiliary transform)",
@@ -347,7 +350,7 @@ pub fn run(out: &Path, pb: &ProgressBar) -> Result<SuiteOutput> {
     }
     staged.commit()?;
     Ok(SuiteOutput {
-        name: "known-lqr".into(),
+        name: SUITE.into(),
         record: crate::runs::SuiteRecord::Known(metrics),
         trace: Vec::new(),
         extra_markdown: Some(md),

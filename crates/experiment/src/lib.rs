@@ -19,7 +19,7 @@
 //!   a verdict each, computed on the typed metrics.
 //! - [`output`]: staged, locked output folders (SPEC §14).
 //! - [`record`]: the typed record of a run ([`record::RunRecord`]), JSON only where it is
-//!   written or handed on.
+//!   written or handed on; [`suite`] the suites by name ([`Suite`]).
 //!
 //! Nothing here parses a command line, draws a progress bar or a figure: progress goes through
 //! [`progress::Progress`] and figures through [`figures::Figures`], both implemented by the
@@ -45,8 +45,11 @@ pub mod reproduce;
 pub mod robustness;
 pub mod runs;
 pub mod scenario;
+pub mod suite;
 pub mod sweep;
 pub mod true_cost;
+
+pub use suite::Suite;
 
 /// How a command that did its work ended (SPEC §14).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -30,7 +30,7 @@ use crate::runs::{SuiteOutput, SuiteRecord};
 use crate::scenario::{Scenario, ScenarioFixed, ScenarioLoop, ScenarioReference};
 
 /// The suite's name.
-pub const SUITE: &str = "baseline-optimal";
+pub const SUITE: &str = crate::Suite::BaselineOptimal.as_str();
 
 /// `J*` is refined when the last refinement level changes it by less than this (relative).
 pub const REFINED_TOLERANCE: f64 = 1e-4;

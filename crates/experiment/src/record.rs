@@ -184,6 +184,13 @@ impl RunRecord {
         Ok(())
     }
 
+    /// The text of the scenario file the run was built from (`config.scenario`), for a run
+    /// of a scenario file; `None` for a suite built in code and for an in-memory run.
+    #[must_use]
+    pub fn scenario_text(&self) -> Option<&str> {
+        self.config.as_ref()?.get("scenario")?.as_str()
+    }
+
     /// Whether the run completed its horizon.
     #[must_use]
     pub fn completed(&self) -> bool {
@@ -282,6 +289,41 @@ mod tests {
             let e = RunRecord::from_json(v).expect_err(key);
             assert!(format!("{e:#}").contains(key), "{key}: {e:#}");
         }
+        // The keys the claims' verdicts turn on: an absent `first_violation_time_s` must not
+        // read as `null` ("no violation").
+        for key in [
+            "first_violation_time_s",
+            "converged",
+            "settling_time_s",
+            "initial_policy_check",
+            "comparison_cost_integral",
+        ] {
+            let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+            v.as_object_mut().expect("object").remove(key);
+            let e = RunRecord::from_json(v).expect_err(key);
+            assert!(
+                format!("{e:#}").contains(&format!("`{key}`")),
+                "{key}: {e:#}"
+            );
+        }
+        // Nested keys too: a failure without `time_s`.
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["failure"] = serde_json::json!({"kind": "error_barrier", "index": 4, "value": 1.0,
+            "bound": 1.0, "message": "e4"});
+        let e = RunRecord::from_json(v).expect_err("time_s");
+        assert!(format!("{e:#}").contains("`time_s`"), "{e:#}");
+        // A status none of `sim::Status`'s values, and a value of the wrong type.
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["status"] = serde_json::json!("finished");
+        let e = RunRecord::from_json(v).expect_err("status");
+        assert!(
+            format!("{e:#}").contains("unknown variant `finished`"),
+            "{e:#}"
+        );
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["converged"] = serde_json::json!("yes");
+        let e = RunRecord::from_json(v).expect_err("converged");
+        assert!(format!("{e:#}").contains("invalid type"), "{e:#}");
         // A key only some runs carry may be absent.
         let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
         v.as_object_mut().expect("object").remove("learning_gain");

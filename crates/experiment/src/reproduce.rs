@@ -19,28 +19,10 @@ use crate::progress::ProgressBar;
 use crate::record::RunRecord;
 pub use crate::runs::{SuiteOutput, SuiteRecord};
 use crate::scenario::{add_learning_checks, basis_preflight_reported, Scenario, ScenarioLoop};
+use crate::suite::Suite;
 
 /// Names of the suites, in report order (part of the contract of SPEC §7).
-pub const SUITES: [&str; 18] = [
-    "otcp-paper",
-    "pp-paper",
-    "otcp",
-    "pp",
-    "pp-robust",
-    "pp-converged",
-    "pp-learned",
-    "baseline-feedforward",
-    "baseline-lqr",
-    "baseline-lqr-pp",
-    "baseline-ctpd",
-    "baseline-ppc",
-    "baseline-nmpc",
-    "baseline-cbf",
-    "baseline-optimal",
-    "known-lqr",
-    "robustness",
-    "plants",
-];
+pub const SUITES: [&str; 18] = Suite::NAMES;
 
 /// The learning configurations tried for `pp-converged` besides its own (issue 11), run with
 /// it and listed in REPORT.md's table of tried configurations, failures included: `(label,
@@ -550,15 +532,16 @@ fn pp_running_cost() -> Result<control::RunningCost<4, 2>> {
 }
 
 /// The baseline suites of SPEC §7 (issue 6): fixed policies judged by the `pp` suite's PP cost.
-pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+pub fn run_baseline(suite: Suite, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let name = suite.as_str();
     let sim_settings = sim_settings(args.dt)?;
     let x0 = paper_x0();
     let plant = dynamics::Manipulator::paper();
     let reference = dynamics::PaperReference;
     let common = "not a paper experiment: a fixed-policy baseline, judged by the pp suite's PP cost (loose reference barrier); a funnel violation does not end its run (recorded in first_violation_time_s; cost_integral is null past the bound)".to_string();
     let start = Instant::now();
-    match name {
-        "baseline-feedforward" => {
+    match suite {
+        Suite::BaselineFeedforward => {
             let controller = json!({"kind": "feedforward", "u": "nu = g+(x_r)(y(x_r) - f(x_r))"});
             let config = run_config(&controller, &sim_settings, &x0);
             let mut cl = control::FeedforwardOnly::<_, _, 4, 2, 8>::new(
@@ -580,7 +563,7 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
                 pb,
             )
         }
-        "baseline-lqr" => {
+        Suite::BaselineLqr => {
             let settings = ControllerSettings::pp();
             let controller = json!({"kind": "fixed_critic", "weights": "projected LQR W0 of SPEC §10 [R7], never updated", "settings": settings});
             let config = run_config(&controller, &sim_settings, &x0);
@@ -602,7 +585,7 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
                 pb,
             )
         }
-        "baseline-ctpd" => {
+        Suite::BaselineCtpd => {
             let controller = json!({"kind": "computed_torque_pd", "k_p": [25.0, 25.0], "k_d": [10.0, 10.0],
                 "law": "tau = M(q)(qdd_r - K_d de_q - K_p e_q) + (C + F_d) qd + F_s(qd); mu = u - nu"});
             let config = run_config(&controller, &sim_settings, &x0);
@@ -625,68 +608,75 @@ pub fn run_baseline(name: &str, args: &Args, pb: &ProgressBar) -> Result<SuiteOu
             )
         }
         // A scenario file (embedded), the path of `cargo xtask run`.
-        "baseline-ppc" | "baseline-lqr-pp" | "baseline-nmpc" | "baseline-cbf" => {
+        Suite::BaselinePpc | Suite::BaselineLqrPp | Suite::BaselineNmpc | Suite::BaselineCbf => {
             run_manipulator_suite(name, args, pb)
         }
-        other => bail!("unknown baseline `{other}`"),
+        other => bail!("`{other}` is not a baseline of this harness"),
     }
 }
 
 /// The suites `args.suites` names, in report order (all when empty).
 ///
 /// # Errors
-/// A [`crate::UsageError`] for an unknown suite or `--robustness-controller`.
-pub fn selected(args: &Args) -> Result<Vec<&'static str>> {
+/// A [`crate::UsageError`] for an unknown suite (listing the known ones) or
+/// `--robustness-controller`.
+pub fn selected(args: &Args) -> Result<Vec<Suite>> {
     crate::robustness::check_controllers(&args.robustness_controllers)?;
     if args.suites.is_empty() {
-        return Ok(SUITES.to_vec());
+        return Ok(Suite::ALL.to_vec());
     }
     let mut out = Vec::new();
     for s in &args.suites {
-        match SUITES.iter().find(|k| **k == s.as_str()) {
-            Some(k) if !out.contains(k) => out.push(*k),
-            Some(_) => {}
-            None => {
-                return Err(crate::usage(format!(
-                    "unknown suite `{s}`; known suites: {}",
-                    SUITES.join(", ")
-                )))
-            }
+        let suite: Suite = s
+            .parse()
+            .map_err(|e: crate::suite::UnknownSuite| crate::usage(e.to_string()))?;
+        if !out.contains(&suite) {
+            out.push(suite);
         }
     }
     Ok(out)
 }
 
 /// Runs one suite (every suite but `pp-converged`, whose tried configurations come with it).
-pub fn run_one(name: &'static str, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
-    if name == "known-lqr" {
-        crate::known::run(&args.out, pb)
-    } else if name == "robustness" {
-        // SPEC §11: every controller on the same seeded plant draws per error level.
-        pb.set_message(format!("{} draws per level", args.robustness_draws));
-        let md = crate::robustness::run(
-            &args.out.join(name),
-            usize::try_from(args.robustness_draws)?,
-            args.robustness_seed,
-            &args.robustness_controllers,
-            pb,
-        )?;
-        Ok(SuiteOutput {
-            name: name.to_string(),
-            record: SuiteRecord::Study,
-            trace: Vec::new(),
-            extra_markdown: Some(md),
-        })
-    } else if name == crate::plant::suite::SUITE {
+pub fn run_one(suite: Suite, args: &Args, pb: &ProgressBar) -> Result<SuiteOutput> {
+    let name = suite.as_str();
+    match suite {
+        Suite::KnownLqr => crate::known::run(&args.out, pb),
+        Suite::Robustness => {
+            // SPEC §11: every controller on the same seeded plant draws per error level.
+            pb.set_message(format!("{} draws per level", args.robustness_draws));
+            let md = crate::robustness::run(
+                &args.out.join(name),
+                usize::try_from(args.robustness_draws)?,
+                args.robustness_seed,
+                &args.robustness_controllers,
+                pb,
+            )?;
+            Ok(SuiteOutput {
+                name: name.to_string(),
+                record: SuiteRecord::Study,
+                trace: Vec::new(),
+                extra_markdown: Some(md),
+            })
+        }
         // SPEC §16: the shipped plant scenarios, one REPORT.md section.
-        crate::plant::suite::run(&args.out, None, pb)
-    } else if name == crate::optimal::SUITE {
+        Suite::Plants => crate::plant::suite::run(&args.out, None, pb),
         // SPEC §15: the optimum of the comparison cost, the yardstick of every suite.
-        crate::optimal::run(args, pb)
-    } else if name.starts_with("baseline-") {
-        run_baseline(name, args, pb)
-    } else {
-        run_manipulator_suite(name, args, pb)
+        Suite::BaselineOptimal => crate::optimal::run(args, pb),
+        Suite::BaselineFeedforward
+        | Suite::BaselineLqr
+        | Suite::BaselineLqrPp
+        | Suite::BaselineCtpd
+        | Suite::BaselinePpc
+        | Suite::BaselineNmpc
+        | Suite::BaselineCbf => run_baseline(suite, args, pb),
+        Suite::OtcpPaper
+        | Suite::PpPaper
+        | Suite::Otcp
+        | Suite::Pp
+        | Suite::PpRobust
+        | Suite::PpConverged
+        | Suite::PpLearned => run_manipulator_suite(name, args, pb),
     }
 }
 
@@ -878,6 +868,24 @@ mod tests {
         );
         a.robustness_controllers = vec!["pp".into()];
         assert!(selected(&a).is_ok());
+    }
+
+    /// `--suite` takes exactly the suites' names: an unknown one is a usage error (exit 2)
+    /// listing them all, and a repeated one runs once, in the order given.
+    #[test]
+    fn an_unknown_suite_is_a_usage_error_listing_the_suites() {
+        let mut a = args();
+        a.suites = vec!["pp".into(), "nope".into()];
+        let e = selected(&a).expect_err("unknown");
+        assert!(e.downcast_ref::<crate::UsageError>().is_some(), "{e:#}");
+        assert_eq!(
+            e.to_string(),
+            format!("unknown suite `nope`; known suites: {}", SUITES.join(", "))
+        );
+        a.suites = vec!["pp".into(), "otcp".into(), "pp".into()];
+        assert_eq!(selected(&a).expect("known"), vec![Suite::Pp, Suite::Otcp]);
+        a.suites.clear();
+        assert_eq!(selected(&a).expect("all"), Suite::ALL.to_vec());
     }
 
     /// A `--dt` that a suite's `[run]` refuses is named as `--dt`.

@@ -19,7 +19,7 @@ use crate::record::{Optimal, RunRecord};
 use crate::runs::{SuiteOutput, SuiteRecord};
 
 /// The suite's name.
-pub const SUITE: &str = "plants";
+pub const SUITE: &str = crate::Suite::Plants.as_str();
 
 /// A number as the file holds it: a non-finite one is written as `null`.
 fn finite(v: Option<f64>) -> Option<f64> {
