@@ -380,7 +380,7 @@ pub fn result_from_metrics(
     varied: Vec<(String, String)>,
     drawn: Vec<(String, f64)>,
     m: &Value,
-) -> Result<RunResult> {
+) -> crate::Result<RunResult> {
     let record = RunRecord::from_json(m.clone())?;
     Ok(result_from_record(run, seed, varied, drawn, &record))
 }
@@ -427,11 +427,16 @@ pub fn result_from_record(
 /// # Errors
 /// I/O errors; a file that is not a run's `metrics.json`, naming the file and the first key
 /// that is missing or of the wrong type.
-pub fn read_result(path: &Path) -> Result<RunRecord> {
-    let text = crate::limits::read_text(path, crate::limits::MAX_BATCH_FILE_BYTES)
-        .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+pub fn read_result(path: &Path) -> crate::Result<RunRecord> {
+    let text =
+        crate::limits::read_text(path, crate::limits::MAX_BATCH_FILE_BYTES).map_err(|message| {
+            crate::Error::File {
+                path: path.to_path_buf(),
+                message,
+            }
+        })?;
     serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a run's metrics.json", path.display()))
+        .map_err(|e| crate::Error::json(format!("{}: not a run's metrics.json", path.display()), e))
 }
 
 /// The `--vary` options of the listed runs (their keys, and their values in order of first

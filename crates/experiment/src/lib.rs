@@ -19,7 +19,8 @@
 //!   a verdict each, computed on the typed metrics.
 //! - [`output`]: staged, locked output folders (SPEC §14).
 //! - [`record`]: the typed record of a run ([`record::RunRecord`]), JSON only where it is
-//!   written or handed on; [`suite`] the suites by name ([`Suite`]).
+//!   written or handed on; [`suite`] the suites by name ([`Suite`]); [`error`] the crate's
+//!   error ([`Error`]) of the signatures that read and write records.
 //!
 //! Nothing here parses a command line, draws a progress bar or a figure: progress goes through
 //! [`progress::Progress`] and figures through [`figures::Figures`], both implemented by the
@@ -28,6 +29,7 @@
 pub mod check;
 pub mod claims;
 pub mod deviations;
+pub mod error;
 pub mod figures;
 pub mod gather;
 pub mod identification;
@@ -49,6 +51,7 @@ pub mod suite;
 pub mod sweep;
 pub mod true_cost;
 
+pub use error::{Error, Result};
 pub use suite::Suite;
 
 /// How a command that did its work ended (SPEC §14).

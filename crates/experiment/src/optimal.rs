@@ -581,7 +581,7 @@ pub fn annotate(outputs: &mut [SuiteOutput], out: &Path) -> Result<()> {
                 };
                 obj.insert("optimality_gap".into(), Value::Null);
                 obj.insert("learning_gain".into(), Value::Null);
-                sim::write_json_atomic(&path, v).map_err(anyhow::Error::from)
+                sim::write_json_atomic(&path, v).map_err(crate::Error::from)
             }
             SuiteRecord::Plants(_) | SuiteRecord::Study => continue,
         }

@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::{Error, Result};
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::Value;
 
@@ -151,7 +151,8 @@ impl RunRecord {
     /// # Errors
     /// Serialisation errors.
     pub fn to_json(&self) -> Result<Value> {
-        serde_json::to_value(self).context("metrics.json: serialising the run's record")
+        serde_json::to_value(self)
+            .map_err(|e| Error::json("metrics.json: serialising the run's record", e))
     }
 
     /// A record from the JSON object of a `metrics.json`.
@@ -159,7 +160,7 @@ impl RunRecord {
     /// # Errors
     /// A key of the contract missing or of the wrong type (named in the message).
     pub fn from_json(value: Value) -> Result<Self> {
-        serde_json::from_value(value).context("not a run's metrics.json")
+        serde_json::from_value(value).map_err(|e| Error::json("not a run's metrics.json", e))
     }
 
     /// Reads `path` (a run's `metrics.json`).
@@ -167,10 +168,12 @@ impl RunRecord {
     /// # Errors
     /// I/O errors; not a run's `metrics.json` (named with the path).
     pub fn read(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| Error::File {
+            path: path.to_path_buf(),
+            message: format!("cannot be read: {}", crate::limits::io_message(&e)),
+        })?;
         serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a run's metrics.json", path.display()))
+            .map_err(|e| Error::json(format!("{}: not a run's metrics.json", path.display()), e))
     }
 
     /// Writes the record to `path` as pretty JSON, atomically (SPEC §7).
@@ -272,6 +275,33 @@ mod tests {
         let arm3 = read(4);
         assert!(matches!(arm3.optimal, Some(Some(Optimal::Plant(_)))));
         assert!(arm3.policy_iteration.is_some() && arm3.optimal_cost.is_some());
+    }
+
+    /// Reading a file that is absent, or not a run's `metrics.json`, is a typed error naming
+    /// the file (and serde's key); the error crosses into `anyhow` with `?` unchanged.
+    #[test]
+    fn a_file_that_does_not_read_is_a_typed_error_naming_it() {
+        fn send_sync<T: Send + Sync + 'static>() {}
+        send_sync::<Error>();
+        let dir = std::env::temp_dir().join(format!("record-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("folder");
+        let path = dir.join("metrics.json");
+        let e = RunRecord::read(&path).expect_err("absent");
+        assert!(matches!(&e, Error::File { path: p, .. } if *p == path), "{e}");
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v.as_object_mut().expect("object").remove("wall_time_s");
+        std::fs::write(&path, v.to_string()).expect("write");
+        let e = RunRecord::read(&path).expect_err("a key missing");
+        assert!(matches!(e, Error::Json { .. }), "{e}");
+        let text = anyhow::Error::from(e).to_string();
+        assert!(
+            text.starts_with(&format!("{}: not a run's metrics.json", path.display()))
+                && text.contains("`wall_time_s`"),
+            "{text}"
+        );
+        std::fs::write(&path, FILES[0].1).expect("write");
+        assert!(RunRecord::read(&path).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A key the contract always writes is required on reading, also when its value may be

@@ -96,7 +96,7 @@ impl SuiteOutput {
     ///
     /// # Errors
     /// Serialisation errors.
-    pub fn metrics_json(&self) -> anyhow::Result<Value> {
+    pub fn metrics_json(&self) -> crate::Result<Value> {
         Ok(match &self.record {
             SuiteRecord::Run(r) => r.to_json()?,
             SuiteRecord::Known(v) => v.clone(),
