@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::{Error, Result};
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::Value;
 
@@ -151,7 +151,8 @@ impl RunRecord {
     /// # Errors
     /// Serialisation errors.
     pub fn to_json(&self) -> Result<Value> {
-        serde_json::to_value(self).context("metrics.json: serialising the run's record")
+        serde_json::to_value(self)
+            .map_err(|e| Error::json("metrics.json: serialising the run's record", e))
     }
 
     /// A record from the JSON object of a `metrics.json`.
@@ -159,7 +160,7 @@ impl RunRecord {
     /// # Errors
     /// A key of the contract missing or of the wrong type (named in the message).
     pub fn from_json(value: Value) -> Result<Self> {
-        serde_json::from_value(value).context("not a run's metrics.json")
+        serde_json::from_value(value).map_err(|e| Error::json("not a run's metrics.json", e))
     }
 
     /// Reads `path` (a run's `metrics.json`).
@@ -167,10 +168,12 @@ impl RunRecord {
     /// # Errors
     /// I/O errors; not a run's `metrics.json` (named with the path).
     pub fn read(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| Error::File {
+            path: path.to_path_buf(),
+            message: format!("cannot be read: {}", crate::limits::io_message(&e)),
+        })?;
         serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a run's metrics.json", path.display()))
+            .map_err(|e| Error::json(format!("{}: not a run's metrics.json", path.display()), e))
     }
 
     /// Writes the record to `path` as pretty JSON, atomically (SPEC §7).
@@ -182,6 +185,13 @@ impl RunRecord {
         // always were.
         sim::write_json_atomic(path, &self.to_json()?)?;
         Ok(())
+    }
+
+    /// The text of the scenario file the run was built from (`config.scenario`), for a run
+    /// of a scenario file; `None` for a suite built in code and for an in-memory run.
+    #[must_use]
+    pub fn scenario_text(&self) -> Option<&str> {
+        self.config.as_ref()?.get("scenario")?.as_str()
     }
 
     /// Whether the run completed its horizon.
@@ -267,6 +277,33 @@ mod tests {
         assert!(arm3.policy_iteration.is_some() && arm3.optimal_cost.is_some());
     }
 
+    /// Reading a file that is absent, or not a run's `metrics.json`, is a typed error naming
+    /// the file (and serde's key); the error crosses into `anyhow` with `?` unchanged.
+    #[test]
+    fn a_file_that_does_not_read_is_a_typed_error_naming_it() {
+        fn send_sync<T: Send + Sync + 'static>() {}
+        send_sync::<Error>();
+        let dir = std::env::temp_dir().join(format!("record-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("folder");
+        let path = dir.join("metrics.json");
+        let e = RunRecord::read(&path).expect_err("absent");
+        assert!(matches!(&e, Error::File { path: p, .. } if *p == path), "{e}");
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v.as_object_mut().expect("object").remove("wall_time_s");
+        std::fs::write(&path, v.to_string()).expect("write");
+        let e = RunRecord::read(&path).expect_err("a key missing");
+        assert!(matches!(e, Error::Json { .. }), "{e}");
+        let text = anyhow::Error::from(e).to_string();
+        assert!(
+            text.starts_with(&format!("{}: not a run's metrics.json", path.display()))
+                && text.contains("`wall_time_s`"),
+            "{text}"
+        );
+        std::fs::write(&path, FILES[0].1).expect("write");
+        assert!(RunRecord::read(&path).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// A key the contract always writes is required on reading, also when its value may be
     /// `null`: an absent key is named, not read as "none".
     #[test]
@@ -282,6 +319,41 @@ mod tests {
             let e = RunRecord::from_json(v).expect_err(key);
             assert!(format!("{e:#}").contains(key), "{key}: {e:#}");
         }
+        // The keys the claims' verdicts turn on: an absent `first_violation_time_s` must not
+        // read as `null` ("no violation").
+        for key in [
+            "first_violation_time_s",
+            "converged",
+            "settling_time_s",
+            "initial_policy_check",
+            "comparison_cost_integral",
+        ] {
+            let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+            v.as_object_mut().expect("object").remove(key);
+            let e = RunRecord::from_json(v).expect_err(key);
+            assert!(
+                format!("{e:#}").contains(&format!("`{key}`")),
+                "{key}: {e:#}"
+            );
+        }
+        // Nested keys too: a failure without `time_s`.
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["failure"] = serde_json::json!({"kind": "error_barrier", "index": 4, "value": 1.0,
+            "bound": 1.0, "message": "e4"});
+        let e = RunRecord::from_json(v).expect_err("time_s");
+        assert!(format!("{e:#}").contains("`time_s`"), "{e:#}");
+        // A status none of `sim::Status`'s values, and a value of the wrong type.
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["status"] = serde_json::json!("finished");
+        let e = RunRecord::from_json(v).expect_err("status");
+        assert!(
+            format!("{e:#}").contains("unknown variant `finished`"),
+            "{e:#}"
+        );
+        let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
+        v["converged"] = serde_json::json!("yes");
+        let e = RunRecord::from_json(v).expect_err("converged");
+        assert!(format!("{e:#}").contains("invalid type"), "{e:#}");
         // A key only some runs carry may be absent.
         let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
         v.as_object_mut().expect("object").remove("learning_gain");
