@@ -372,6 +372,11 @@ where
     Ok(lqr_design(problem.plant(), valid)?.map(|(_, p)| p))
 }
 
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// What the policy-iteration rule has done so far ([`Controller::iteration_report`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct IterationReport {
@@ -385,6 +390,10 @@ pub struct IterationReport {
     pub refused_funnel: usize,
     /// Candidates refused by the certification from the initial state.
     pub refused_certification: usize,
+    /// Candidates refused because their policy, linearised about the reference, decays
+    /// slower than `min_decay_rate` (or not at all).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub refused_unstable: usize,
     /// Rounds whose evaluation failed (a sampled point outside a barrier, singular normal
     /// equations, non-finite data).
     pub failed: usize,
@@ -733,6 +742,35 @@ where
             .collect()
     }
 
+    /// The slowest decay rate (1/s, `−max Re λ`) of the policy of weights `w`, linearised
+    /// about the reference on the controller's model: the closed loop `ẋ = f(x) + g(x) u(t', x)`
+    /// differentiated (central differences) at `x = x_r(t')` for eight reference times `t'`
+    /// in `[t, t + span)`, the smallest over them. Negative: a mode that grows. `None` when a
+    /// control or an eigenvalue is not finite.
+    pub fn slowest_decay_rate(&mut self, t: f64, w: &DVector<f64>, span: f64) -> Option<f64> {
+        const TIMES: usize = 8;
+        let mut slowest = f64::INFINITY;
+        for k in 0..TIMES {
+            let tr = t + span * k as f64 / TIMES as f64;
+            let x_r = self.problem.reference().x_r(tr);
+            let mut a = SMatrix::<f64, N, N>::zeros();
+            for j in 0..N {
+                let h = 1e-6 * (1.0 + x_r[j].abs());
+                let mut rate = |sign: f64| -> Option<SVector<f64, N>> {
+                    let mut x = x_r;
+                    x[j] += sign * h;
+                    let u = self.control_with(tr, &x, w).ok()?.u;
+                    Some(self.problem.plant().xdot(&x, &u))
+                };
+                let (plus, minus) = (rate(1.0)?, rate(-1.0)?);
+                a.set_column(j, &((plus - minus) / (2.0 * h)));
+            }
+            let re = crate::basis_check::max_real_part(&a, tr).ok()?;
+            slowest = slowest.min(-re);
+        }
+        slowest.is_finite().then_some(slowest)
+    }
+
     /// One round of the policy-iteration rule at `(t, x)` when one is due: for each design
     /// time, evaluate and improve the accepted policy at extrapolated points; test every
     /// candidate by rollouts on the model; switch the anchor to the best one that passes.
@@ -794,6 +832,16 @@ where
             if (&candidate - &accepted).norm() <= s.min_change * accepted.norm() {
                 bump(self, &|r| r.unchanged += 1);
                 continue;
+            }
+            if let Some(rate) = s.min_decay_rate {
+                let span = s.reference_span.max(s.period);
+                if self
+                    .slowest_decay_rate(t, &candidate, span)
+                    .is_none_or(|d| d < rate)
+                {
+                    bump(self, &|r| r.refused_unstable += 1);
+                    continue;
+                }
             }
             if current_window.is_none() {
                 current_window = Some(self.rollout(t, x, &accepted, s.window, dt, 1.0));

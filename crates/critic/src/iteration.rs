@@ -304,6 +304,13 @@ pub struct PolicyIterationSettings {
     pub rollout_dt: f64,
     /// Seed of the sampled points.
     pub seed: u64,
+    /// When set: a candidate is refused (counted as unstable) when its policy, linearised on
+    /// the model about the reference at any of eight reference times in `[t, t +
+    /// max(reference_span, period)]`, has a mode that decays slower than this rate (1/s;
+    /// `0`: a mode that does not decay). A policy that is slowly unstable about the
+    /// reference can pass both rollouts (a nonlinear term holds its error from `x0` and over
+    /// the window) and then settle on a static offset in the run. `None` (default): no test.
+    pub min_decay_rate: Option<f64>,
 }
 
 impl Default for PolicyIterationSettings {
@@ -326,6 +333,7 @@ impl Default for PolicyIterationSettings {
             min_change: 1e-6,
             rollout_dt: 1e-3,
             seed: 1,
+            min_decay_rate: None,
         }
     }
 }
@@ -371,6 +379,11 @@ impl PolicyIterationSettings {
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, v, "must be finite and >= 0");
+            }
+        }
+        if let Some(r) = self.min_decay_rate {
+            if !r.is_finite() {
+                return bad(key!("min_decay_rate"), r, "must be finite (1/s)");
             }
         }
         if let Some(s) = self.stop {

@@ -114,3 +114,88 @@ fn the_paper_law_has_no_rounds() -> Res {
     assert!(controller(bad).is_err());
     Ok(())
 }
+
+/// `slowest_decay_rate` against the closed form: on `ẋ = A x + B u` with `V = eᵀ P e`, the
+/// policy is `u = −R⁻¹ Bᵀ P e + ν` and the loop about the reference is `A − B R⁻¹ Bᵀ P`,
+/// whose eigenvalues solve `λ² + (1 + p22) λ + 1 = 0` for `A = [[0, 1], [−1, −1]]`, `B = [0,
+/// 1]`, `R = 1` and `P = diag(1, p22)` (the `e1 e2` weight 0).
+#[test]
+fn the_slowest_decay_rate_is_that_of_the_linear_closed_loop() -> Res {
+    use control::{CostSettings, InitialWeights};
+    use dynamics::{LinearReference, LinearSystem};
+    use nalgebra::{Matrix2, SMatrix, Vector2};
+    let plant = LinearSystem::<2, 1>::new(
+        Matrix2::new(0.0, 1.0, -1.0, -1.0),
+        SMatrix::<f64, 2, 1>::new(0.0, 1.0),
+    )?;
+    let reference =
+        LinearReference::<2>::new(Matrix2::new(0.0, 1.0, -1.0, 0.0), Vector2::new(1.0, 0.0))?;
+    let basis =
+        PolynomialBasis::<4>::new(vec![[2, 0, 0, 0], [1, 1, 0, 0], [0, 2, 0, 0]], vec![1.0; 3])?;
+    let mut s = ControllerSettings::otcp();
+    s.cost = CostSettings::Quadratic { q: vec![1.0; 2] };
+    s.r = vec![1.0];
+    s.initial_weights = InitialWeights::Zero;
+    let mut c = Controller::new(plant, reference, basis, &s)?;
+    for (p22, tol) in [
+        (1.0, 1e-4),
+        (0.25, 1e-7),
+        (-0.25, 1e-7),
+        (-1.0, 1e-7),
+        (-1.5, 1e-7),
+    ] {
+        // λ = (−(1 + p22) ± sqrt((1 + p22)² − 4)) / 2; here (1 + p22)² < 4 but for p22 = 1
+        // (a double root at −1): Re λ = −(1 + p22) / 2.
+        let want = (1.0 + p22) / 2.0;
+        let w = DVector::from_vec(vec![1.0, 0.0, p22]);
+        let got = c
+            .slowest_decay_rate(0.3, &w, 6.3)
+            .expect("a finite linearisation");
+        // The double root of p22 = 1 is sensitive to the differences' round-off (~sqrt): a
+        // looser tolerance there.
+        assert!((got - want).abs() < tol, "p22 = {p22}: {got} vs {want}");
+    }
+    Ok(())
+}
+
+/// With a decay rate no policy reaches, every candidate is refused before its rollouts, and
+/// counted; without the test the same round switches (the first test).
+#[test]
+fn a_candidate_that_decays_too_slowly_is_refused() -> Res {
+    let pi = PolicyIterationSettings {
+        period: 1.0,
+        stop: Some(0.0),
+        samples: 120,
+        designs: 2,
+        iterations: 2,
+        reference_span: 6.3,
+        lookahead: 4.0,
+        window: 4.0,
+        certify_horizon: 4.0,
+        rollout_dt: 2e-3,
+        min_decay_rate: Some(1e3),
+        ..PolicyIterationSettings::default()
+    };
+    let mut c = controller(pi.clone())?;
+    let w0 = c.initial_weights().clone();
+    c.before_step(0.0, &x0(), &w0)?;
+    let report = c.iteration_report().expect("the rule's report");
+    assert_eq!(
+        (report.accepted, report.refused_unstable),
+        (0, 2),
+        "{report:?}"
+    );
+    assert_eq!(report.refused_cost + report.refused_funnel, 0, "{report:?}");
+    // The start itself decays at a finite positive rate on the paper's arm.
+    let rate = c.slowest_decay_rate(0.0, &w0, 6.3).expect("finite");
+    assert!(rate > 0.0 && rate < 1e3, "{rate}");
+    let bad = PolicyIterationSettings {
+        min_decay_rate: Some(f64::NAN),
+        ..pi
+    };
+    let Err(e) = controller(bad) else {
+        panic!("a NaN min_decay_rate was accepted");
+    };
+    assert!(e.to_string().contains("min_decay_rate"), "{e}");
+    Ok(())
+}
