@@ -287,7 +287,10 @@ mod tests {
         std::fs::create_dir_all(&dir).expect("folder");
         let path = dir.join("metrics.json");
         let e = RunRecord::read(&path).expect_err("absent");
-        assert!(matches!(&e, Error::File { path: p, .. } if *p == path), "{e}");
+        assert!(
+            matches!(&e, Error::File { path: p, .. } if *p == path),
+            "{e}"
+        );
         let mut v: Value = serde_json::from_str(FILES[0].1).expect("json");
         v.as_object_mut().expect("object").remove("wall_time_s");
         std::fs::write(&path, v.to_string()).expect("write");
