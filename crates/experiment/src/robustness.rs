@@ -139,7 +139,7 @@ impl Rows {
         &self.levels
     }
 
-    /// Every row: [`LEVELS`] and the noise row.
+    /// Whether every row runs: each level of [`LEVELS`] and the noise row.
     #[must_use]
     pub fn is_all(&self) -> bool {
         self.noise && self.levels.len() == LEVELS.len()
