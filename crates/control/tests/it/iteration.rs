@@ -59,9 +59,10 @@ fn fixed_cost(c: &mut Ctl, w: &DVector<f64>, horizon: f64, dt: f64) -> Option<f6
     Some(j)
 }
 
-#[test]
-fn a_switched_policy_is_no_worse_than_the_start_from_x0() -> Res {
-    let pi = PolicyIterationSettings {
+/// One round at t = 0 with two candidates, certified over 4 s: on the paper's arm one of them
+/// passes.
+fn one_round() -> PolicyIterationSettings {
+    PolicyIterationSettings {
         period: 1.0,
         stop: Some(0.0),
         samples: 120,
@@ -73,8 +74,12 @@ fn a_switched_policy_is_no_worse_than_the_start_from_x0() -> Res {
         certify_horizon: 4.0,
         rollout_dt: 2e-3,
         ..PolicyIterationSettings::default()
-    };
-    let mut c = controller(pi)?;
+    }
+}
+
+#[test]
+fn a_switched_policy_is_no_worse_than_the_start_from_x0() -> Res {
+    let mut c = controller(one_round())?;
     let w0 = c.initial_weights().clone();
     c.before_step(0.0, &x0(), &w0)?;
     let report = c.iteration_report().expect("the rule's report");
@@ -163,18 +168,8 @@ fn the_slowest_decay_rate_is_that_of_the_linear_closed_loop() -> Res {
 #[test]
 fn a_candidate_that_decays_too_slowly_is_refused() -> Res {
     let pi = PolicyIterationSettings {
-        period: 1.0,
-        stop: Some(0.0),
-        samples: 120,
-        designs: 2,
-        iterations: 2,
-        reference_span: 6.3,
-        lookahead: 4.0,
-        window: 4.0,
-        certify_horizon: 4.0,
-        rollout_dt: 2e-3,
         min_decay_rate: Some(1e3),
-        ..PolicyIterationSettings::default()
+        ..one_round()
     };
     let mut c = controller(pi.clone())?;
     let w0 = c.initial_weights().clone();
