@@ -512,11 +512,13 @@ pub fn simulate_loop<C: control::ControlLaw<4, 2>>(
     start: Instant,
     pb: &ProgressBar,
 ) -> Result<(sim::Run, RunRecord)> {
-    let run = sim::simulate(plant, cl, x0, sim_settings, |t: f64| {
+    // The observer type of `Scenario::simulate`, so that a loop run by both is compiled once.
+    let observer: &mut dyn FnMut(f64) = &mut |t: f64| {
         pb.set_position((t * 10.0).round() as u64);
         pb.set_message(format!("{t:6.1}"));
-    })
-    .with_context(|| format!("suite {name}: simulation"))?;
+    };
+    let run = sim::simulate(plant, cl, x0, sim_settings, observer)
+        .with_context(|| format!("suite {name}: simulation"))?;
     let wall = start.elapsed().as_secs_f64();
     pb.finish_with_message(format!(
         "{:6.1} {}",

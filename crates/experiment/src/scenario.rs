@@ -1580,12 +1580,14 @@ impl Scenario {
     ///
     /// # Errors
     /// Hard errors of the simulator (numerical events are outcomes in the run).
-    pub fn simulate(&self, progress: impl sim::Observer) -> Result<(sim::Run, f64)> {
+    pub fn simulate(&self, mut progress: impl sim::Observer) -> Result<(sim::Run, f64)> {
         let start = Instant::now();
         let cl = self
             .closed_loop()
             .with_context(|| format!("{}: building the controller", self.source))?;
-        let run = with_loop!(cl, cl => sim::simulate(&self.plant, &mut cl, &self.x0, &self.sim, progress))
+        // One observer type for every caller: each loop is compiled once, here.
+        let observer: &mut dyn FnMut(f64) = &mut |t| progress.progress(t);
+        let run = with_loop!(cl, cl => sim::simulate(&self.plant, &mut cl, &self.x0, &self.sim, &mut *observer))
             .with_context(|| format!("{}: simulation", self.source))?;
         Ok((run, start.elapsed().as_secs_f64()))
     }

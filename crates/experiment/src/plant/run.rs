@@ -468,6 +468,11 @@ type Wrapped = (
     Option<control::IterationReport>,
 );
 
+/// The observer every simulation of this module is given: one type, so that the loop of each
+/// size is compiled once here, whatever observer a caller passes (each closure type would
+/// otherwise compile every size's loop again, in every crate that calls [`simulate`]).
+type Progress<'a> = &'a mut dyn FnMut(f64);
+
 /// What closes the loop around the guarded controller and simulates it: nothing
 /// ([`Plain`]), or online identification of the model ([`WithIdentification`]).
 trait Wrap<const N: usize, const M: usize> {
@@ -476,7 +481,7 @@ trait Wrap<const N: usize, const M: usize> {
         cl: C,
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
-        observer: impl sim::Observer,
+        observer: Progress<'_>,
     ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>;
@@ -496,7 +501,7 @@ impl<const N: usize, const M: usize> Wrap<N, M> for Plain {
         mut cl: C,
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
-        observer: impl sim::Observer,
+        observer: Progress<'_>,
     ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
@@ -523,7 +528,7 @@ where
         cl: C,
         plant: &DynPlant<N, M>,
         at: &AtSizeSim<'_, N>,
-        observer: impl sim::Observer,
+        observer: Progress<'_>,
     ) -> Result<Wrapped>
     where
         C: control::ControlLaw<N, M> + control::AdaptiveModel<DynPlant<N, M>>,
@@ -555,7 +560,7 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
     file: &PlantScenarioFile,
     plant: &DynPlant<N, M>,
     model: &DynPlant<N, M>,
-    observer: impl sim::Observer,
+    observer: Progress<'_>,
     wrap: impl Wrap<N, M>,
 ) -> Simulated {
     let at = at_size::<N, M, D>(file).map_err(|(k, m)| anyhow::anyhow!("`{k}`: {m}"))?;
@@ -599,7 +604,14 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
         let mut settings = file.controller.clone();
         settings.initial_weights = control::InitialWeights::Given(w.to_vec());
         let c = controller(file, &settings, model, &at)?;
-        let r = sim::simulate(plant, &mut control::Fixed(c), &at.x0, &at.sim, |_: f64| {})?;
+        let mut quiet = |_: f64| {};
+        let r = sim::simulate(
+            plant,
+            &mut control::Fixed(c),
+            &at.x0,
+            &at.sim,
+            &mut quiet as Progress<'_>,
+        )?;
         Ok(sim::FinalPolicyCheck::of(&r.metrics))
     };
     let (final_check, initial_check) = match file.policy {
@@ -619,14 +631,14 @@ fn simulate_at<const N: usize, const M: usize, const D: usize>(
     Ok((run, record, identification))
 }
 
-struct RunVisitor<'a, O> {
+struct RunVisitor<'a, 'o> {
     file: &'a PlantScenarioFile,
-    observer: O,
+    observer: Progress<'o>,
 }
 
 type Simulated = Result<(sim::Run, RunRecord, Option<PlantIdentification>)>;
 
-impl<O: sim::Observer> SizeVisitor for RunVisitor<'_, O> {
+impl SizeVisitor for RunVisitor<'_, '_> {
     type Output = Simulated;
     fn visit<const N: usize, const M: usize, const D: usize>(
         self,
@@ -637,7 +649,7 @@ impl<O: sim::Observer> SizeVisitor for RunVisitor<'_, O> {
     }
 }
 
-impl<O: sim::Observer> IdentifiedVisitor for RunVisitor<'_, O> {
+impl IdentifiedVisitor for RunVisitor<'_, '_> {
     type Output = Simulated;
     fn visit<const N: usize, const M: usize, const D: usize, const K: usize>(
         self,
@@ -673,7 +685,7 @@ fn visit_run(
     plant: BuiltPlant,
     model: BuiltPlant,
     file: &PlantScenarioFile,
-    observer: impl sim::Observer,
+    observer: Progress<'_>,
 ) -> Simulated {
     let visitor = RunVisitor { file, observer };
     if file.identification.is_some() && file.policy == AnyPolicySpec::Learned {
@@ -723,7 +735,7 @@ fn config(s: &PlantScenario) -> Result<Value> {
 ///
 /// # Errors
 /// Hard errors of the simulation and the checks.
-pub fn simulate(s: &PlantScenario, observer: impl sim::Observer) -> Result<PlantRun> {
+pub fn simulate(s: &PlantScenario, mut observer: impl sim::Observer) -> Result<PlantRun> {
     let start = Instant::now();
     let plant = s
         .plant
@@ -733,8 +745,9 @@ pub fn simulate(s: &PlantScenario, observer: impl sim::Observer) -> Result<Plant
         .model
         .build()
         .map_err(|m| anyhow::anyhow!("{}: `model`: {m}", s.source))?;
-    let (run, mut record, identification) = visit_run(plant, model, &s.file, observer)
-        .with_context(|| format!("{}: simulation", s.source))?;
+    let (run, mut record, identification) =
+        visit_run(plant, model, &s.file, &mut |t| observer.progress(t))
+            .with_context(|| format!("{}: simulation", s.source))?;
     record.suite = s.name().to_string();
     record.config = Some(config(s)?);
     record.deviations = Some(
@@ -767,7 +780,7 @@ pub fn run_plant<P, const N: usize, const M: usize>(
     plant: P,
     model: Option<P>,
     file: &PlantScenarioFile,
-    observer: impl sim::Observer,
+    mut observer: impl sim::Observer,
 ) -> Result<PlantRun>
 where
     P: Linearise<N, M> + Send + Sync + 'static,
@@ -780,7 +793,9 @@ where
         None => plant.clone(),
     };
     let (run, mut record, identification) =
-        visit_run(plant.into_built(), model.into_built(), file, observer)?;
+        visit_run(plant.into_built(), model.into_built(), file, &mut |t| {
+            observer.progress(t)
+        })?;
     record.suite.clone_from(&file.name);
     record.wall_time_s = start.elapsed().as_secs_f64();
     Ok(PlantRun {
@@ -800,11 +815,12 @@ pub fn run_built(
     plant: BuiltPlant,
     model: Option<BuiltPlant>,
     file: &PlantScenarioFile,
-    observer: impl sim::Observer,
+    mut observer: impl sim::Observer,
 ) -> Result<PlantRun> {
     let start = Instant::now();
     let model = model.unwrap_or_else(|| plant.clone());
-    let (run, mut record, identification) = visit_run(plant, model, file, observer)?;
+    let (run, mut record, identification) =
+        visit_run(plant, model, file, &mut |t| observer.progress(t))?;
     record.suite.clone_from(&file.name);
     record.wall_time_s = start.elapsed().as_secs_f64();
     Ok(PlantRun {
