@@ -45,23 +45,7 @@ pub fn run_command(args: &RunArgs) -> Result<crate::Finished> {
         return run_plant(args, &text, &file);
     }
     let (_, scenario) = load_with_sets(&text, &file, &args.set)?;
-    let out = match (&args.out, &scenario.file().output.dir) {
-        (Some(out), _) => out.clone(),
-        (None, Some(dir)) => {
-            // A scenario file is confined to its own folder: a stranger's file must not pick
-            // where the runner writes.
-            let file = (file == args.scenario).then(|| Path::new(&args.scenario));
-            let out = scenario_output_dir(dir, file, args.allow_output_dir_anywhere).with_context(
-                || format!("{file_name}: `[output] dir`", file_name = args.scenario),
-            )?;
-            crate::say_line(&format!(
-                "output root {} (the scenario's `[output] dir`)",
-                out.display()
-            ));
-            out
-        }
-        (None, None) => PathBuf::from("target/scenarios"),
-    };
+    let out = output_root(args, &file, scenario.file().output.dir.as_ref())?;
     if args.export_embedded.is_some() {
         super::embedded_export::settings(&scenario, None)?;
     }
