@@ -75,6 +75,8 @@ fn output_root(args: &RunArgs, file: &str, dir: Option<&String>) -> Result<PathB
     Ok(match (&args.out, dir) {
         (Some(out), _) => out.clone(),
         (None, Some(dir)) => {
+            // A scenario file is confined to its own folder: a stranger's file must not pick
+            // where the runner writes.
             let file = (file == args.scenario).then(|| Path::new(&args.scenario));
             let out = scenario_output_dir(dir, file, args.allow_output_dir_anywhere).with_context(
                 || format!("{file_name}: `[output] dir`", file_name = args.scenario),
