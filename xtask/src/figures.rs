@@ -139,6 +139,7 @@ pub fn suite_figures(
             .collect(),
         bands: vec![],
         y_range: None,
+        y_counts: false,
     };
     let weights = weight_panel(format!("critic weights Ŵ(t), {suite}"), "W_i [-]", false);
     let change = weight_panel(
@@ -189,6 +190,7 @@ pub fn suite_figures(
             ],
             bands: vec![],
             y_range: None,
+            y_counts: false,
         })
         .collect();
     write_figure(
@@ -216,6 +218,7 @@ pub fn suite_figures(
             )],
             bands: vec![funnel_band(trace, alpha, i)],
             y_range: None,
+            y_counts: false,
         })
         .collect();
     write_figure(
@@ -232,7 +235,14 @@ pub fn suite_figures(
     if !has_buffer {
         return Ok(());
     }
-    // buffer
+    // buffer: the axis holds the stored count too (the buffer may hold more points than N).
+    let most = trace
+        .iter()
+        .map(|r| r.buffer_stored.max(r.buffer_rank))
+        .chain(std::iter::once(nw))
+        .max()
+        .unwrap_or(nw)
+        .max(1);
     let rank = Panel {
         title: "experience buffer: stored points and numerical rank of B".into(),
         x_label: T_LABEL.into(),
@@ -261,7 +271,8 @@ pub fn suite_figures(
             ),
         ],
         bands: vec![],
-        y_range: Some((0.0, (nw.max(1) as f64) * 1.15 + 1.0)),
+        y_range: Some((0.0, (most as f64) * 1.15 + 1.0)),
+        y_counts: true,
     };
     let sigma = Panel {
         title: "smallest singular value of B, log10 (round-off level while rank B < N, SPEC [R6])"
@@ -288,6 +299,7 @@ pub fn suite_figures(
         )],
         bands: vec![],
         y_range: None,
+        y_counts: false,
     };
     write_figure(
         dir,
@@ -379,6 +391,7 @@ pub fn compare_figures(
             bands: vec![band],
             // A diverging literal run must not squash the others: clip to 1.5× the funnel.
             y_range: Some((-1.5 * bound_max, 1.5 * bound_max)),
+            y_counts: false,
         };
         let zoom = Panel {
             title: format!("e{}: the first {t_zoom:.0} s", i + 1),
@@ -393,6 +406,7 @@ pub fn compare_figures(
                 .collect(),
             bands: vec![early_band],
             y_range: Some((-1.2 * early_max, 1.2 * early_max)),
+            y_counts: false,
             ..panel.clone()
         };
         write_figure(

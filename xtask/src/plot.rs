@@ -85,6 +85,8 @@ pub struct Panel {
     pub bands: Vec<Band>,
     /// Optional fixed y range; otherwise fitted to the data (and bands).
     pub y_range: Option<(f64, f64)>,
+    /// The y values are counts (runs per bin): ticks are labelled at whole numbers only.
+    pub y_counts: bool,
 }
 
 /// A figure: panels on a grid.
@@ -344,6 +346,17 @@ impl Panel {
     }
 }
 
+/// The label of a tick on a count axis: the whole number it is at, or nothing between two
+/// (a tick at 0.5 runs names no count).
+fn count_label(v: f64) -> String {
+    let r = v.round();
+    if (v - r).abs() <= 1e-9 * r.abs().max(1.0) {
+        format!("{:.0}", r + 0.0) // + 0.0: -0 prints as 0
+    } else {
+        String::new()
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -372,7 +385,13 @@ where
         .x_desc(&panel.x_label)
         .y_desc(&y_desc)
         .x_label_formatter(&|v| axis_label(*v))
-        .y_label_formatter(&|v| axis.label(*v))
+        .y_label_formatter(&|v| {
+            if panel.y_counts {
+                count_label(*v)
+            } else {
+                axis.label(*v)
+            }
+        })
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .light_line_style(RGBColor(235, 235, 235))
@@ -756,6 +775,7 @@ mod tests {
                     .collect(),
             }],
             y_range: None,
+            y_counts: false,
         }
     }
 
@@ -797,6 +817,17 @@ mod tests {
     /// Ten tick steps over ranges narrow against their distance from zero (an identified
     /// parameter that converged to 0.196002), ordinary, tiny and huge: neighbouring tick
     /// labels differ, and offset + label gives the tick back to within half a step.
+    #[test]
+    fn count_ticks_are_labelled_at_whole_numbers_only() {
+        assert_eq!(count_label(0.0), "0");
+        assert_eq!(count_label(-0.0), "0");
+        assert_eq!(count_label(3.0), "3");
+        assert_eq!(count_label(2.999_999_999_999), "3");
+        assert_eq!(count_label(0.5), "");
+        assert_eq!(count_label(0.1), "");
+        assert_eq!(count_label(1e6 + 0.25), "");
+    }
+
     #[test]
     fn tick_labels_of_any_range_differ_and_name_their_value() {
         for (lo, hi) in [

@@ -58,6 +58,7 @@ pub fn figure(
             ],
             bands: Vec::new(),
             y_range: None,
+            y_counts: false,
         },
         Panel {
             title: format!(
@@ -69,6 +70,7 @@ pub fn figure(
             series: vec![line("lambda_min", palette::SECOND, Stroke::Solid, eig)],
             bands: Vec::new(),
             y_range: None,
+            y_counts: false,
         },
     ];
     for (i, name) in summary.names.iter().enumerate() {
@@ -89,6 +91,7 @@ pub fn figure(
             series,
             bands: Vec::new(),
             y_range: None,
+            y_counts: false,
         });
     }
     // Every parameter gets its panel (the paper's arm has 7, a 3-link arm 12): three

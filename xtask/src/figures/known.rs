@@ -50,6 +50,7 @@ pub fn figures(dir: &Path, reports: &[CaseReport]) -> Result<()> {
                 .collect(),
             bands: vec![],
             y_range: None,
+            y_counts: false,
         })
         .collect();
     write_figure(
@@ -108,6 +109,7 @@ pub fn figures(dir: &Path, reports: &[CaseReport]) -> Result<()> {
                 series: err_series,
                 bands: vec![],
                 y_range: None,
+                y_counts: false,
             }],
             size: (1200, 650),
         },

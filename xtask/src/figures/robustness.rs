@@ -158,6 +158,7 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
             series: kept_series,
             bands: Vec::new(),
             y_range: Some((-0.05, 1.05)),
+            y_counts: false,
         },
         Panel {
             title: "median time the funnel was lost (draws that lost it)".into(),
@@ -166,6 +167,7 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
             series: fv_series,
             bands: Vec::new(),
             y_range: Some((0.0, 105.0)),
+            y_counts: false,
         },
     ];
     // The regret panel only when a learned controller was run: an empty panel reads as a
@@ -179,6 +181,7 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
             series: regret_series,
             bands: regret_bands,
             y_range: None,
+            y_counts: false,
         });
     }
     let rows = panels.len();
