@@ -279,24 +279,30 @@ pub fn suite_figures(
             .into(),
         x_label: T_LABEL.into(),
         y_label: "log10 σ_min(B) [-]".into(),
-        series: vec![series(
-            "log10 σ_min",
-            palette::MEASURED,
-            Stroke::Solid,
-            trace
-                .iter()
-                .map(|r| {
-                    (
-                        r.t,
-                        if r.sigma_min > 0.0 {
-                            r.sigma_min.log10()
-                        } else {
-                            f64::NAN
-                        },
-                    )
-                })
-                .collect(),
-        )],
+        // One pixel wide: σ_min at round-off jumps by decades from row to row, and plotters'
+        // bitmap backend draws the miter joins of a wider line through such sharp turns as
+        // spikes far outside the panel (plotters-rs/plotters#549; the SVG was right).
+        series: vec![Series {
+            width: 1,
+            ..series(
+                "log10 σ_min",
+                palette::MEASURED,
+                Stroke::Solid,
+                trace
+                    .iter()
+                    .map(|r| {
+                        (
+                            r.t,
+                            if r.sigma_min > 0.0 {
+                                r.sigma_min.log10()
+                            } else {
+                                f64::NAN
+                            },
+                        )
+                    })
+                    .collect(),
+            )
+        }],
         bands: vec![],
         y_range: None,
         y_counts: false,
