@@ -813,10 +813,7 @@ mod tests {
         assert_eq!(axis_label(-3e-7), "-3.00e-7");
     }
 
-    /// Runs `f` on a thread and fails when it does not return within `secs` (a hang).
-    /// Ten tick steps over ranges narrow against their distance from zero (an identified
-    /// parameter that converged to 0.196002), ordinary, tiny and huge: neighbouring tick
-    /// labels differ, and offset + label gives the tick back to within half a step.
+    /// Count axes (runs per bin, stored points) name whole numbers only.
     #[test]
     fn count_ticks_are_labelled_at_whole_numbers_only() {
         assert_eq!(count_label(0.0), "0");
@@ -828,6 +825,9 @@ mod tests {
         assert_eq!(count_label(1e6 + 0.25), "");
     }
 
+    /// Ten tick steps over ranges narrow against their distance from zero (an identified
+    /// parameter that converged to 0.196002), ordinary, tiny and huge: neighbouring tick
+    /// labels differ, and offset + label gives the tick back to within half a step.
     #[test]
     fn tick_labels_of_any_range_differ_and_name_their_value() {
         for (lo, hi) in [
@@ -868,6 +868,7 @@ mod tests {
         assert!(YAxis::of(0.196_001_9, 0.196_002_1).offset != 0.0);
     }
 
+    /// Runs `f` on a thread and fails when it does not return within `secs` (a hang).
     fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
