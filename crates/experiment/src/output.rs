@@ -134,7 +134,8 @@ fn command_line() -> String {
         .join(" ")
 }
 
-fn write_manifest(
+#[doc(hidden)]
+pub fn write_manifest(
     dir: &Path,
     kind: Kind,
     name: &OsStr,
@@ -999,6 +1000,3 @@ impl Drop for Staged {
         }
     }
 }
-
-#[cfg(test)]
-mod tests;

@@ -47,15 +47,22 @@ pub const BUILTIN_PLANT_SCENARIOS: [(&str, &str); 4] = [
     ("arm3", include_str!("../../../scenarios/arm3.toml")),
 ];
 
-mod callbacks;
-mod file;
-mod identify;
-mod kinds;
+#[doc(hidden)]
+pub mod callbacks;
+#[doc(hidden)]
+pub mod file;
+#[doc(hidden)]
+pub mod identify;
+#[doc(hidden)]
+pub mod kinds;
 pub mod optimum;
-mod run;
-mod spec;
+#[doc(hidden)]
+pub mod run;
+#[doc(hidden)]
+pub mod spec;
 pub mod suite;
-mod sweep;
+#[doc(hidden)]
+pub mod sweep;
 
 pub use callbacks::{fn_plant_with, FnIdentification, FnLinearisation, FnPlantSpec, SliceDynamics};
 pub use file::{
@@ -74,6 +81,3 @@ pub use spec::{
     BUILTIN_KINDS, SUPPORTED_SIZES,
 };
 pub use sweep::{drawn_names, perturb, plan, run_one, sweep, PlannedPlantRun};
-
-#[cfg(test)]
-mod tests;

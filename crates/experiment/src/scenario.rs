@@ -19,7 +19,8 @@
 //!   their typed errors are reported as [`ScenarioError::Rejected`].
 
 pub mod error;
-mod reasons;
+#[doc(hidden)]
+pub mod reasons;
 pub mod reference;
 pub mod spans;
 
@@ -508,11 +509,11 @@ impl Built {
     }
 }
 
-#[cfg(test)]
 thread_local! {
     /// Controllers built by [`Scenario::controller`] on this thread (the tests count the builds
-    /// of a run).
-    pub(crate) static CONTROLLER_BUILDS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    /// of a run; one increment per build).
+    #[doc(hidden)]
+    pub static CONTROLLER_BUILDS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
 /// Path segments of a `serde_ignored` path (`Some`/newtype wrappers dropped).
@@ -787,7 +788,8 @@ pub fn load_str(text: &str, file: &str) -> std::result::Result<Scenario, Scenari
 
 /// The PP cost of the `pp` suite (loose reference barrier), by which every run is ranked
 /// (`comparison_cost_integral`, SPEC §7).
-fn ranking_cost() -> std::result::Result<sim::ComparisonCost<4>, control::Error> {
+#[doc(hidden)]
+pub fn ranking_cost() -> std::result::Result<sim::ComparisonCost<4>, control::Error> {
     let pp = ControllerSettings::pp();
     let penalty = match &pp.cost {
         CostSettings::Prescribed(p) => p.penalty::<4>()?,
@@ -1383,7 +1385,6 @@ impl Scenario {
     /// # Errors
     /// As [`control::Controller::with_lqr_projection`].
     pub fn controller(&self) -> control::Result<ScenarioController> {
-        #[cfg(test)]
         CONTROLLER_BUILDS.with(|b| b.set(b.get() + 1));
         control::Controller::with_lqr_projection(
             self.model,
@@ -1590,6 +1591,13 @@ impl Scenario {
         let run = with_loop!(cl, cl => sim::simulate(&self.plant, &mut cl, &self.x0, &self.sim, &mut *observer))
             .with_context(|| format!("{}: simulation", self.source))?;
         Ok((run, start.elapsed().as_secs_f64()))
+    }
+
+    /// The critic's basis (the tests read its size).
+    #[doc(hidden)]
+    #[must_use]
+    pub fn basis(&self) -> &PolynomialBasis<8> {
+        &self.basis
     }
 
     /// The basis pre-flight of SPEC §12 for a learning scenario (`None` for a fixed policy):
@@ -2113,7 +2121,8 @@ pub fn note_reason(table: &mut toml::Table, key: &str, reason: String) {
 /// of its key as the crate's settings spell it (`k_c`; `buffer`, `record_period`; `alpha`,
 /// `2` for `alpha[2]`) and, where the variant has one, the rejected value. `None` when the
 /// error names no setting (a description such as `q[1,2]`, a failure that is no setting's).
-pub(crate) fn rejected_setting(e: &CrateError) -> Option<(Vec<String>, Option<f64>)> {
+#[doc(hidden)]
+pub fn rejected_setting(e: &CrateError) -> Option<(Vec<String>, Option<f64>)> {
     /// A typed field's segments: the dotted static key's, then the 1-based index.
     fn segments(key: &str, index: Option<usize>) -> Vec<String> {
         key.split('.')
@@ -2488,8 +2497,3 @@ pub fn run_summary(name: &str, m: &crate::record::RunRecord) -> String {
         num(Some(m.wall_time_s).filter(|t| t.is_finite()), " s", "n/a"),
     )
 }
-
-#[cfg(test)]
-mod generated;
-#[cfg(test)]
-mod tests;

@@ -91,15 +91,15 @@ pub fn path_at(root: &Spanned<DeTable<'_>>, offset: usize) -> Vec<Segment> {
     best.map(|b| b.path).unwrap_or_default()
 }
 
-#[cfg(test)]
 thread_local! {
     /// Table lookups made by [`span_of`] on this thread (one per key segment): the work of
-    /// placing errors, which must grow linearly with the number of keys reported on.
+    /// placing errors, which must grow linearly with the number of keys reported on (the
+    /// tests read it; one increment per lookup, on the error path only).
+    #[doc(hidden)]
     pub static LOOKUPS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
 fn count_lookup() {
-    #[cfg(test)]
     LOOKUPS.with(|n| n.set(n.get() + 1));
 }
 
@@ -408,28 +408,4 @@ pub fn refine_missing(
         p.push(Segment::Key(field.to_string()));
         Some(p)
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const DOC: &str = "name = \"a\"\n[controller.law]\nk_c = 10.0\nk_e = [1.0, 2.0]\n";
-
-    #[test]
-    fn paths_and_lines_round_trip() {
-        let root = DeTable::parse(DOC).expect("valid");
-        let k_c = DOC.find("10.0").expect("present");
-        assert_eq!(dotted(&path_at(&root, k_c)), "controller.law.k_c");
-        let second = DOC.find("2.0").expect("present");
-        assert_eq!(dotted(&path_at(&root, second)), "controller.law.k_e.2");
-        let path = vec![
-            Segment::Key("controller".into()),
-            Segment::Key("law".into()),
-            Segment::Key("k_e".into()),
-        ];
-        assert_eq!(line_of(DOC, &root, &path), Some(4));
-        assert_eq!(line_col(DOC, 0), (1, 1));
-        assert_eq!(line_col(DOC, DOC.find("k_c").expect("present")), (3, 1));
-    }
 }

@@ -5,3 +5,4 @@
 
 mod known_answer;
 mod optimal;
+mod unit;

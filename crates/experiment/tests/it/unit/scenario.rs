@@ -1,7 +1,13 @@
 //! Tests of scenario files: the suites' files resolve to the suites' settings, errors name
 //! the key and line, and the scenario path reproduces the suite path bit for bit.
 
-use super::*;
+mod generated;
+mod reference;
+mod spans;
+
+use control::{ControllerSettings, CostSettings};
+use dynamics::ManipulatorParams;
+use experiment::scenario::*;
 
 fn load(name: &str) -> Scenario {
     let text = builtin(name).expect("embedded");
@@ -20,7 +26,7 @@ fn suite_files_resolve_to_the_named_settings() {
     assert_eq!(load("robustness-pp").settings(), &ControllerSettings::pp());
     let s = load("pp");
     assert_eq!(s.file().plant, ManipulatorParams::default());
-    assert_eq!(s.x0(), crate::reproduce::paper_x0());
+    assert_eq!(s.x0(), experiment::reproduce::paper_x0());
     assert_eq!(s.sim_settings().dt.to_bits(), sim::DEFAULT_DT.to_bits());
     assert!((s.sim_settings().horizon - 100.0).abs() < 1e-12);
 }
@@ -155,7 +161,7 @@ fn the_paper_basis_can_be_set_on_every_embedded_scenario() {
     for (name, text) in BUILTIN {
         let (_, s) = load_with_sets(text, name, &["basis.kind=paper".into()])
             .unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(critic::Basis::len(&s.basis), 23, "{name}");
+        assert_eq!(critic::Basis::len(s.basis()), 23, "{name}");
         assert_eq!(s.config()["basis"]["kind"], "paper", "{name}");
     }
     let (_, s) = load_with_sets(
@@ -397,16 +403,16 @@ fn set_path_edits_nested_keys_and_array_elements() {
 }
 
 /// The suite path of `reproduce` before scenarios: the named settings on the paper's plant,
-/// reference and basis, the paper's x0, ``crate::paper::sim_settings()` with the ranking cost.
+/// reference and basis, the paper's x0, ``experiment::paper::sim_settings()` with the ranking cost.
 fn suite_path_trace(settings: &ControllerSettings, horizon: f64) -> String {
     let mut c = control::ManipulatorController::paper(settings).expect("valid");
-    let mut s = crate::paper::sim_settings();
+    let mut s = experiment::paper::sim_settings();
     s.horizon = horizon;
     s.comparison_cost = Some(ranking_cost().expect("pp cost"));
     let run = sim::simulate(
         &dynamics::Manipulator::paper(),
         &mut c,
-        &crate::reproduce::paper_x0(),
+        &experiment::reproduce::paper_x0(),
         &s,
         (),
     )
@@ -650,7 +656,7 @@ fn noise_and_identification_values_name_their_key() {
 /// Issue 14 item 15: the summary printed `Some(Array [Number(0.48…)])` and `None s`.
 #[test]
 fn the_run_summary_has_no_debug_output() {
-    let mut m = crate::record::sample();
+    let mut m = crate::unit::record::sample();
     m.metrics.status = sim::Status::BarrierCrossed;
     m.metrics.t_end_s = 0.52;
     m.metrics.max_funnel_ratio = vec![0.48, 0.38, 0.02, 0.99];
@@ -787,11 +793,11 @@ fn overflowing_magnitudes_are_refused_with_their_key() {
 #[test]
 fn basis_kinds_and_the_fixed_policy_load() {
     let base = builtin("pp").expect("embedded");
-    assert_eq!(critic::Basis::len(&load("pp").basis), 23);
+    assert_eq!(critic::Basis::len(load("pp").basis()), 23);
     for (kind, n) in [("quadratic_e", 10), ("extended", 35)] {
         let sets = [format!("basis.kind={kind}")];
         let (_, s) = load_with_sets(base, "pp", &sets).unwrap_or_else(|e| panic!("{kind}: {e}"));
-        assert_eq!(critic::Basis::len(&s.basis), n, "{kind}");
+        assert_eq!(critic::Basis::len(s.basis()), n, "{kind}");
         let p = s.basis_preflight().expect("pre-flight").expect("learning");
         assert_eq!(p.required_rank, n);
     }
@@ -1019,7 +1025,7 @@ fn special_and_huge_scenario_files_are_refused() {
     assert!(e.to_string().contains("character device"), "{e}");
     let big = dir.join("big.toml");
     let f = std::fs::File::create(&big).expect("create");
-    f.set_len(crate::limits::MAX_SCENARIO_BYTES + 1)
+    f.set_len(experiment::limits::MAX_SCENARIO_BYTES + 1)
         .expect("sparse");
     let e = scenario_text(big.to_str().expect("utf-8")).expect_err("too big");
     assert!(e.to_string().contains("the limit is 16.0 MiB"), "{e}");
@@ -1050,9 +1056,9 @@ fn many_unknown_keys_cost_linear_work() {
         "[controller.buffer]\n",
         &format!("{extra}[controller.buffer]\n"),
     );
-    spans::LOOKUPS.with(|c| c.set(0));
+    experiment::scenario::spans::LOOKUPS.with(|c| c.set(0));
     let e = err(&text);
-    let lookups = spans::LOOKUPS.with(std::cell::Cell::get);
+    let lookups = experiment::scenario::spans::LOOKUPS.with(std::cell::Cell::get);
     assert_eq!(e.key(), Some("controller.law.zz000000"), "{e}");
     assert!(
         lookups <= 10 * n,
@@ -1074,7 +1080,7 @@ fn a_learning_run_builds_its_controller_once_per_policy() {
     )
     .expect("valid");
     assert_eq!(builds(), 1, "the check");
-    let r = crate::memory::run(&s).expect("runs");
+    let r = experiment::memory::run(&s).expect("runs");
     assert!(
         r.record.final_policy_check.is_some(),
         "{:?}",
@@ -1083,7 +1089,7 @@ fn a_learning_run_builds_its_controller_once_per_policy() {
     assert_eq!(builds(), 3, "the check and the two fixed-policy checks");
     // A second run of the same scenario builds afresh: the kept loop was taken.
     CONTROLLER_BUILDS.with(|b| b.set(0));
-    crate::memory::run(&s).expect("runs again");
+    experiment::memory::run(&s).expect("runs again");
     assert_eq!(
         builds(),
         4,

@@ -17,9 +17,12 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use proptest::prelude::*;
 
-use super::*;
-use crate::reproduce::run_scenario;
-use crate::scenario::spans::Segment;
+use experiment::progress::ProgressBar;
+use experiment::scenario::spans::dotted;
+use experiment::scenario::*;
+
+use experiment::reproduce::run_scenario;
+use experiment::scenario::spans::Segment;
 
 /// Every path in a document: tables, arrays and leaves, depth first.
 fn paths(v: &toml::Value, prefix: &mut Vec<Segment>, out: &mut Vec<Vec<Segment>>) {
@@ -182,7 +185,7 @@ fn judge_error(
 ) -> Option<String> {
     let text = format!("{e:#}");
     if e.chain()
-        .any(|c| c.downcast_ref::<crate::UsageError>().is_some())
+        .any(|c| c.downcast_ref::<experiment::UsageError>().is_some())
     {
         return (!text.contains("--set")).then(|| format!("usage error names no --set: {text}"));
     }
@@ -615,10 +618,10 @@ proptest! {
     #[test]
     fn bounded_reads_refuse_exactly_beyond_the_limit(limit in 0u64..5_000, extra in 0u64..3) {
         let data = vec![b'a'; usize::try_from(limit + extra).expect("small")];
-        match crate::limits::read_limited(&data[..], limit) {
+        match experiment::limits::read_limited(&data[..], limit) {
             Ok(t) => prop_assert!(extra == 0 && t.len() as u64 == limit),
-            Err(crate::limits::Limited::TooBig(n)) => prop_assert!(extra > 0 && n == limit + 1),
-            Err(crate::limits::Limited::Io(m)) => prop_assert!(false, "{}", m),
+            Err(experiment::limits::Limited::TooBig(n)) => prop_assert!(extra > 0 && n == limit + 1),
+            Err(experiment::limits::Limited::Io(m)) => prop_assert!(false, "{}", m),
         }
     }
 }
@@ -660,7 +663,7 @@ fn special_files_are_refused_without_blocking() {
         let arg = path.to_str().expect("utf-8");
         let e = scenario_text(arg).expect_err(arg);
         assert!(e.to_string().contains(what), "{arg}: {e}");
-        let e = crate::limits::read_text(&path, 1 << 20).expect_err(arg);
+        let e = experiment::limits::read_text(&path, 1 << 20).expect_err(arg);
         assert!(e.contains(what) || what == "folder", "{arg}: {e}");
     }
     let (text, _) = scenario_text(link.to_str().expect("utf-8")).expect("through links");

@@ -1,11 +1,19 @@
-use super::*;
-use crate::progress::ProgressBar;
+mod callbacks;
+mod identify;
+mod kinds;
+mod optimum;
+mod run;
+mod spec;
+
+use experiment::plant::*;
+
+use experiment::progress::ProgressBar;
 
 /// `text` with `key = value` set (dotted, as `--set`).
 fn with(text: &str, sets: &[(&str, toml::Value)]) -> String {
     let mut t: toml::Table = text.parse().expect("toml");
     for (k, v) in sets {
-        crate::scenario::set_path(&mut t, k, v.clone()).expect("settable");
+        experiment::scenario::set_path(&mut t, k, v.clone()).expect("settable");
     }
     toml::to_string(&t).expect("serialises")
 }
@@ -46,7 +54,7 @@ fn every_shipped_plant_scenario_runs_inside_its_funnel() {
 
 /// The pp suite's file, as a plant scenario (`kind = "manipulator2"`).
 fn pp_as_kind() -> (String, String) {
-    let legacy = crate::scenario::builtin("pp").expect("embedded");
+    let legacy = experiment::scenario::builtin("pp").expect("embedded");
     let mut t: toml::Table = legacy.parse().expect("toml");
     t.remove("compare_with");
     t.get_mut("plant")
@@ -64,7 +72,7 @@ fn the_arm_through_the_generic_path_matches_its_own_path() {
     let (legacy, generic) = pp_as_kind();
     let h = toml::Value::Float(0.3);
     let legacy = with(&legacy, &[("run.horizon", h.clone())]);
-    let old = crate::scenario::load_str(&legacy, "pp.toml").expect("valid");
+    let old = experiment::scenario::load_str(&legacy, "pp.toml").expect("valid");
     let (old_run, _) = old.simulate(&mut |_| {}).expect("runs");
     let new = short(&generic, 0.3);
     assert_eq!(new.plant.kind(), "manipulator2");
@@ -98,7 +106,7 @@ fn the_arm_through_the_generic_path_matches_its_own_path() {
 #[test]
 fn the_arms_seven_spreads_draw_as_the_arms_own_sweep() {
     let (legacy, generic) = pp_as_kind();
-    let old = crate::sweep::plan(
+    let old = experiment::sweep::plan(
         legacy.as_str(),
         "pp.toml",
         &[],
@@ -125,7 +133,7 @@ fn the_arms_seven_spreads_draw_as_the_arms_own_sweep() {
 /// leave the model nominal.
 #[test]
 fn linear_spreads_by_name_move_the_true_plant_only() {
-    let text = crate::scenario::builtin("linear").expect("shipped");
+    let text = experiment::scenario::builtin("linear").expect("shipped");
     let runs = plan(text, "linear.toml", &[], Some(20), 3).expect("plans");
     let nominal = PlantScenario::load_str(text, "linear.toml").expect("valid");
     let names = nominal.plant.parameter_names();
@@ -157,7 +165,7 @@ fn linear_spreads_by_name_move_the_true_plant_only() {
 /// not `[q; q̇]`, an identification setting out of its range, a reference of the wrong size.
 #[test]
 fn plant_scenarios_refuse_what_does_not_fit_with_the_key() {
-    let text = crate::scenario::builtin("linear").expect("shipped");
+    let text = experiment::scenario::builtin("linear").expect("shipped");
     let refuse = |sets: &[(&str, toml::Value)], key: &str, says: &str| {
         let e = PlantScenario::load_str(&with(text, sets), "t.toml").expect_err("refused");
         assert_eq!(e.key(), Some(key), "{e}");
@@ -254,7 +262,7 @@ fn a_registered_user_plant_runs_from_a_file_and_from_code() {
     register::<UserPendulum>("user_pendulum").expect("registers");
     assert!(register::<UserPendulum>("linear").is_err());
     let text = with(
-        crate::scenario::builtin("linear").expect("shipped"),
+        experiment::scenario::builtin("linear").expect("shipped"),
         &[("run.horizon", toml::Value::Float(1.0))],
     );
     let mut t: toml::Table = text.parse().expect("toml");
@@ -299,7 +307,7 @@ fn a_registered_user_plant_runs_from_a_file_and_from_code() {
 #[test]
 fn a_plant_from_slice_functions_runs_as_the_same_kind() {
     let text = with(
-        crate::scenario::builtin("linear").expect("shipped"),
+        experiment::scenario::builtin("linear").expect("shipped"),
         &[("run.horizon", toml::Value::Float(0.5))],
     );
     let s = PlantScenario::load_str(&text, "linear.toml").expect("valid");
@@ -322,7 +330,7 @@ fn a_plant_from_slice_functions_runs_as_the_same_kind() {
 /// `text` (a shipped plant scenario) with `[identification]` (defaults) over `horizon` and
 /// its model moved by `model_sets` from the plant.
 fn identified(name: &str, horizon: f64, model_sets: &[(&str, toml::Value)]) -> PlantScenario {
-    let text = crate::scenario::builtin(name).expect("shipped");
+    let text = experiment::scenario::builtin(name).expect("shipped");
     let mut t: toml::Table = with(text, &[("run.horizon", toml::Value::Float(horizon))])
         .parse()
         .expect("toml");
@@ -341,7 +349,7 @@ fn identified(name: &str, horizon: f64, model_sets: &[(&str, toml::Value)]) -> P
         let toml::Value::Table(inner) = &mut m else {
             unreachable!()
         };
-        crate::scenario::set_path(inner, k, v.clone()).expect("settable");
+        experiment::scenario::set_path(inner, k, v.clone()).expect("settable");
     }
     t.insert("model".into(), m);
     PlantScenario::load_str(&toml::to_string(&t).expect("serialises"), name).expect("valid")
@@ -444,7 +452,7 @@ fn an_input_limit_clips_the_plant_and_the_identifier_sees_the_clipped_input() {
     let f = toml::Value::Float;
     let limit = toml::Value::try_from(vec![0.6]).expect("value");
     let text = with(
-        crate::scenario::builtin("linear").expect("shipped"),
+        experiment::scenario::builtin("linear").expect("shipped"),
         &[("plant.input_limit", limit), ("run.horizon", f(6.0))],
     );
     let mut t: toml::Table = text.parse().expect("toml");
@@ -519,7 +527,7 @@ fn an_input_limit_clips_the_plant_and_the_identifier_sees_the_clipped_input() {
 /// the other checks still name their keys.
 #[test]
 fn a_plant_scenario_without_a_buffer_table_takes_the_defaults() {
-    let text = crate::scenario::builtin("pendulum").expect("shipped");
+    let text = experiment::scenario::builtin("pendulum").expect("shipped");
     let mut t: toml::Table = text.parse().expect("toml");
     t.get_mut("controller")
         .and_then(toml::Value::as_table_mut)
@@ -544,7 +552,7 @@ fn a_plant_scenario_without_a_buffer_table_takes_the_defaults() {
 /// on `q` (not of the actuated-rows form).
 #[test]
 fn identification_is_refused_where_it_cannot_apply() {
-    let text = crate::scenario::builtin("linear").expect("shipped");
+    let text = experiment::scenario::builtin("linear").expect("shipped");
     let mut t: toml::Table = text.parse().expect("toml");
     t.insert(
         "identification".into(),
@@ -701,7 +709,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     let root = std::env::temp_dir().join(format!("plant-emit-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let emit = root.join("emit");
-    let args = crate::sweep::Args {
+    let args = experiment::sweep::Args {
         scenario: "pendulum".into(),
         vary: vec!["controller.law.leakage=0.5,1.0".into()],
         monte_carlo: Some(2),
@@ -711,7 +719,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
         out: None,
         emit: Some(emit.clone()),
     };
-    let text = crate::scenario::builtin("pendulum").expect("shipped");
+    let text = experiment::scenario::builtin("pendulum").expect("shipped");
     let (s, _) = sweep(&args, text, "pendulum", &ProgressBar::hidden()).expect("emits");
     assert_eq!(s.runs, 4);
     let csv = std::fs::read_to_string(emit.join("runs.csv")).expect("written");
@@ -731,7 +739,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
         }
     }
     let out = root.join("gathered");
-    let g = crate::gather::gather(&crate::gather::Args {
+    let g = experiment::gather::gather(&experiment::gather::Args {
         dir: emit.clone(),
         results: None,
         out: Some(out.clone()),
@@ -752,7 +760,7 @@ fn a_plant_sweep_emits_runs_and_gathers_them() {
     let mut tampered: Vec<String> = lines.iter().map(|l| (*l).to_string()).collect();
     tampered[2] = fields.join(",");
     std::fs::write(emit.join("runs.csv"), tampered.join("\n") + "\n").expect("write");
-    let e = crate::gather::gather(&crate::gather::Args {
+    let e = experiment::gather::gather(&experiment::gather::Args {
         dir: emit.clone(),
         results: None,
         out: Some(root.join("again")),
@@ -787,7 +795,7 @@ fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
             .find(|l| l.starts_with(&format!("| `{name}` |")))
             .unwrap_or_else(|| panic!("no row for {name}: {md}"));
         assert!(row.contains("| completed | yes |"), "{row}");
-        let crate::runs::SuiteRecord::Plants(runs) = &o.record else {
+        let experiment::runs::SuiteRecord::Plants(runs) = &o.record else {
             panic!("the plants suite has one record per scenario");
         };
         assert!(
@@ -806,7 +814,7 @@ fn the_plants_suite_writes_every_shipped_scenario_and_a_row_each() {
 /// the file's 20 s).
 #[test]
 fn arm3_learning_pays_and_its_final_policy_is_no_worse_than_its_start() {
-    let text = crate::scenario::builtin("arm3").expect("shipped");
+    let text = experiment::scenario::builtin("arm3").expect("shipped");
     let s = PlantScenario::load_str(text, "arm3.toml").expect("valid");
     let r = simulate(&s, |_: f64| {}).expect("runs");
     let m = &r.record;
@@ -833,13 +841,13 @@ fn arm3_learning_pays_and_its_final_policy_is_no_worse_than_its_start() {
 fn a_model_parameter_set_without_a_model_table_starts_from_the_plant() {
     let limit = toml::Value::try_from(vec![5.0]).expect("value");
     let text = with(
-        crate::scenario::builtin("pendulum").expect("shipped"),
+        experiment::scenario::builtin("pendulum").expect("shipped"),
         &[
             ("plant.input_limit", limit),
             ("run.horizon", toml::Value::Float(0.05)),
         ],
     );
-    let s = crate::plant_memory::load(&text, "pendulum.toml", &["model.mass=1.3".into()])
+    let s = experiment::plant_memory::load(&text, "pendulum.toml", &["model.mass=1.3".into()])
         .expect("settable")
         .expect("a plant scenario");
     let names = s.model.parameter_names();
@@ -859,7 +867,7 @@ fn a_model_parameter_set_without_a_model_table_starts_from_the_plant() {
     assert!(!model.contains_key("input_limit"));
     assert!(s.file.plant.contains_key("input_limit"));
     // The same through the sweep's grid.
-    let vary = crate::sweep::parse_vary("model.mass=1.2,1.4").expect("valid");
+    let vary = experiment::sweep::parse_vary("model.mass=1.2,1.4").expect("valid");
     let runs = plan(&text, "pendulum.toml", &[vary], None, 1).expect("plans");
     let masses: Vec<f64> = runs
         .iter()

@@ -1,7 +1,9 @@
 //! Staged output folders: whole or absent, locked, no leftovers, and nothing removed that xtask
 //! did not write.
 
-use super::*;
+use experiment::output::*;
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
 
 fn scratch(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("xtask-output-{tag}-{}", std::process::id()));

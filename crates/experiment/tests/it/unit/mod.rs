@@ -1,0 +1,55 @@
+//! The crate's unit tests, one module per module of `src` (`unit::plant::spec` tests
+//! `experiment::plant::spec`). They live in the `it` binary rather than in `src` under
+//! `cfg(test)`, so `cargo test` compiles the crate once: a `cfg(test)` build of the library was
+//! a second full compile of it, 212 s of a cold `cargo test --workspace --release` (issue 25).
+//! What they reach of the crate's internals is `#[doc(hidden)] pub`.
+
+mod check;
+mod claims;
+mod deviations;
+mod gather;
+mod limits;
+mod optimal;
+mod output;
+mod paper;
+mod plant;
+mod plant_memory;
+mod progress;
+mod record;
+mod reproduce;
+mod robustness;
+mod scenario;
+mod suite;
+mod sweep;
+
+/// The library has no `cfg(test)` build (`[lib] test = false`), so a test written in `src`
+/// would never run: there must be none.
+#[test]
+fn no_test_is_left_in_src() {
+    fn walk(dir: &std::path::Path, found: &mut Vec<String>) {
+        for entry in std::fs::read_dir(dir).expect("src is readable") {
+            let path = entry.expect("a directory entry").path();
+            if path.is_dir() {
+                walk(&path, found);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                let text = std::fs::read_to_string(&path).expect("a source file");
+                for (i, line) in text.lines().enumerate() {
+                    let l = line.trim_start();
+                    if l.starts_with("#[test]") || l.starts_with("#[cfg(test)]") {
+                        found.push(format!("{}:{}: {l}", path.display(), i + 1));
+                    }
+                }
+            }
+        }
+    }
+    let mut found = Vec::new();
+    walk(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src"),
+        &mut found,
+    );
+    assert!(
+        found.is_empty(),
+        "tests in experiment's src never run (its [lib] has test = false); move them to tests/it/unit/:\n{}",
+        found.join("\n")
+    );
+}
