@@ -4,7 +4,7 @@
 //! settings (the pp suite's, without a trace) unless `traced` is given.
 //!
 //! ```sh
-//! cargo run --release -p prescribed-benches --example study_times -- [DRAWS] [CONTROLLER] [traced]
+//! cargo run --release -p prescribed-benches --bin study_times -- [DRAWS] [CONTROLLER] [traced]
 //! ```
 //!
 //! `CONTROLLER` is one of the scenario-built controllers of the study (`pp`, `pp-robust`,

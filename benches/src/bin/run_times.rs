@@ -3,7 +3,7 @@
 //! the timing), and a digest of each run's result for bit-identity checks across revisions.
 //!
 //! ```sh
-//! cargo run --release -p prescribed-benches --example run_times -- [REPEATS] [DIGEST_FILE] [ONLY]
+//! cargo run --release -p prescribed-benches --bin run_times -- [REPEATS] [DIGEST_FILE] [ONLY]
 //! ```
 //!
 //! (`DIGEST_FILE` may be `""`; `ONLY` keeps the runs whose name contains it.)
