@@ -13,8 +13,10 @@
 
 pub mod command;
 pub mod figures;
-mod plot;
-mod report;
+#[doc(hidden)]
+pub mod plot;
+#[doc(hidden)]
+pub mod report;
 
 use anyhow::{Context, Result};
 pub use experiment::{usage, Finished, UsageError};

@@ -5,3 +5,4 @@
 
 mod cli;
 mod output_safety;
+mod unit;
