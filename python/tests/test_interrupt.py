@@ -19,9 +19,13 @@ import prescribed
 # when the call ends, what ended it and whether `out` holds anything.
 CHILD = textwrap.dedent(
     """
-    import os, sys, time
+    import os, signal, sys, time
     import numpy as np
     import prescribed
+    # Python's own Ctrl-C handler, whatever the child inherited: a shell without job control
+    # starts its background commands with SIGINT ignored, Python then installs no handler, and
+    # the signal would be lost (pytest run under `.ci/run &` made every call complete).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     out = sys.argv[2]
     # A plant of numpy callables: the run's thread calls Python at every step.
     pendulum = prescribed.Plant(
