@@ -172,9 +172,10 @@ pub struct StudyRun {
     pub time_to_1pct_s: Option<f64>,
     /// For an identified loop: `max_i |θ̂_i − θ_i| / |θ_i|` at the end.
     pub rel_error_final: Option<f64>,
-    /// For a learned controller: the PP cost of its known-model twin (the same settings with
-    /// the controller's model = this draw's true plant, SPEC §15), when the twin kept the
-    /// funnel; `None` for a fixed policy or a twin that left the funnel.
+    /// For a learned controller whose run kept the funnel: the PP cost of its known-model twin
+    /// (the same settings with the controller's model = this draw's true plant, SPEC §15), when
+    /// the twin kept the funnel too; `None` for a fixed policy, a run that left the funnel (its
+    /// twin is not run) or a twin that left it.
     pub twin_cost: Option<f64>,
     /// `cost / twin_cost`: what not knowing the plant cost this draw (1 at level 0).
     pub regret: Option<f64>,
@@ -317,6 +318,11 @@ fn kept_cost(m: &sim::Metrics) -> Option<f64> {
 /// Runs `controller` on `truth`, and for a learned controller its known-model twin: the same
 /// scenario with `[model]` = `truth`. When the model already is `truth` to the bit (every
 /// level-0 draw), the run is its own twin.
+///
+/// The twin runs only for a run that kept the funnel: the regret is defined on kept draws
+/// alone (SPEC §15), and a run that left the funnel has no cost to divide (SPEC §17: its
+/// outcome is decided at the violation). Its row's `twin_cost` and `twin_true_cost` are then
+/// empty. Most `pp` runs under plant error leave the funnel, so this halves their cost.
 fn run_case(
     controller: &str,
     files: &Files,
@@ -325,7 +331,7 @@ fn run_case(
     noise_seed: u64,
 ) -> Result<CaseResult> {
     let ran = run_one(controller, files, truth, sigma, noise_seed, Variant::Run)?;
-    let twin = if LEARNED.contains(&controller) {
+    let twin = if LEARNED.contains(&controller) && kept_cost(&ran.run.metrics).is_some() {
         let same =
             files.pp.model().parameters().map(f64::to_bits) == truth.parameters().map(f64::to_bits);
         Some(if same {

@@ -394,3 +394,44 @@ fn an_unknown_controller_is_refused() {
     );
     assert!(!dir.exists());
 }
+
+/// A learned run that leaves the funnel gets no twin (its regret is undefined: SPEC §15 takes
+/// it over kept draws), and one that keeps it gets one: `pp` at ±30 % loses the funnel within
+/// seconds, at level 0 it keeps it and is its own twin.
+#[test]
+fn the_twin_runs_only_for_a_run_that_kept_the_funnel() {
+    let dir = std::env::temp_dir().join(format!("study-twin-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let rows = Rows::parse(&["0".into(), "0.3".into()]).expect("rows");
+    run(
+        &dir,
+        1,
+        1,
+        &["pp".to_string()],
+        &rows,
+        &ProgressBar::hidden(),
+    )
+    .expect("study");
+    let csv = std::fs::read_to_string(dir.join("runs.csv")).expect("runs.csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |row: &[&str], name: &str| -> String {
+        let i = header.iter().position(|h| *h == name).expect(name);
+        row[i].to_string()
+    };
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    let (nominal, drawn) = (&rows[0], &rows[1]);
+    assert_eq!(col(nominal, "level"), "0");
+    assert_eq!(col(nominal, "kept"), "true", "{csv}");
+    assert_eq!(col(nominal, "twin_cost"), col(nominal, "cost"));
+    assert_eq!(col(nominal, "regret"), "1");
+    assert_eq!(col(drawn, "level"), "0.3");
+    assert_eq!(col(drawn, "kept"), "false", "{csv}");
+    let lost: f64 = col(drawn, "first_violation_s").parse().expect("a time");
+    assert!(lost < 50.0, "{csv}");
+    for c in ["twin_cost", "regret", "twin_true_cost", "true_regret"] {
+        assert_eq!(col(drawn, c), "", "{c}: {csv}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
