@@ -142,13 +142,7 @@ impl<const N: usize, const M: usize> RunningCost<N, M> {
     /// The cost's time dependence: `rho_i(t)` of the error funnel (`None` for a quadratic cost).
     #[must_use]
     pub fn rho(&self, t: f64) -> Option<SVector<f64, N>> {
-        self.error_funnel().map(|f| {
-            let mut rho = SVector::<f64, N>::zeros();
-            for i0 in 0..N {
-                rho[i0] = ppf::Ppf::value(f.ppf(i0), t);
-            }
-            rho
-        })
+        self.error_funnel().map(|f| SVector::from(f.rhos(t)))
     }
 
     /// The quadratic approximation `eᵀ Q(t) e` of the state cost's error part at `e = 0`

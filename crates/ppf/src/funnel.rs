@@ -22,6 +22,10 @@ use crate::{AnyPpf, Error, Field, Ppf, Result};
 pub struct Funnel<const N: usize, P: Ppf = AnyPpf> {
     alpha: [f64; N],
     ppf: [P; N],
+    /// Per component, the first component whose PPF is the same function
+    /// ([`Ppf::same_as`]; itself when none before it is): the bounds evaluate each distinct
+    /// PPF once per time (the paper's four equal exponentials: one `exp`, not four).
+    first_same: [usize; N],
 }
 
 /// Which barrier a check belongs to: decides the error variant and the signal's name.
@@ -122,7 +126,29 @@ impl<const N: usize, P: Ppf + Clone> Funnel<N, P> {
                 });
             }
         }
-        Ok(Self { alpha, ppf })
+        let first_same =
+            std::array::from_fn(|i| (0..i).find(|&j| ppf[j].same_as(&ppf[i])).unwrap_or(i));
+        Ok(Self {
+            alpha,
+            ppf,
+            first_same,
+        })
+    }
+
+    /// `rho_i(t)` of every component, each distinct PPF evaluated once (the same values as
+    /// `ppf(i).value(t)`, bit for bit). Unchecked, as [`Funnel::bound`].
+    #[inline]
+    pub fn rhos(&self, t: f64) -> [f64; N] {
+        let mut rho = [0.0; N];
+        for i0 in 0..N {
+            let j = self.first_same[i0];
+            rho[i0] = if j < i0 {
+                rho[j]
+            } else {
+                self.ppf[i0].value(t)
+            };
+        }
+        rho
     }
 
     /// Builds a funnel whose components all share one PPF.
@@ -162,19 +188,22 @@ impl<const N: usize, P: Ppf + Clone> Funnel<N, P> {
 
     /// All bounds `alpha_i rho_i(t)` (unchecked, see [`Funnel::bound`]).
     pub fn bounds(&self, t: f64) -> SVector<f64, N> {
-        SVector::from_fn(|i0, _| self.bound(i0, t))
+        let rho = self.rhos(t);
+        SVector::from_fn(|i0, _| self.alpha[i0] * rho[i0])
     }
 
     /// Normalised coordinates `zeta_i = s_i / rho_i(t)` (dimensionless; the funnel is
     /// `|zeta_i| < alpha_i`). Unchecked: non-finite inputs propagate.
     pub fn zeta(&self, s: &SVector<f64, N>, t: f64) -> SVector<f64, N> {
-        SVector::from_fn(|i0, _| s[i0] / self.ppf[i0].value(t))
+        let rho = self.rhos(t);
+        SVector::from_fn(|i0, _| s[i0] / rho[i0])
     }
 
     /// Ratios `|s_i| / (alpha_i rho_i(t))`; the signal is inside iff every ratio is `< 1`.
     /// Unchecked: non-finite inputs propagate.
     pub fn ratios(&self, s: &SVector<f64, N>, t: f64) -> SVector<f64, N> {
-        SVector::from_fn(|i0, _| s[i0].abs() / self.bound(i0, t))
+        let rho = self.rhos(t);
+        SVector::from_fn(|i0, _| s[i0].abs() / (self.alpha[i0] * rho[i0]))
     }
 
     /// `true` iff `|s_i| < alpha_i rho_i(t)` for every `i`, with finite `s`, `t` and bounds.
@@ -197,8 +226,9 @@ impl<const N: usize, P: Ppf + Clone> Funnel<N, P> {
     pub(crate) fn checked_bounds(&self, t: f64) -> Result<[f64; N]> {
         finite_time(t)?;
         let mut b = [0.0; N];
+        let rhos = self.rhos(t);
         for (i0, bi) in b.iter_mut().enumerate() {
-            let rho = self.ppf[i0].value(t);
+            let rho = rhos[i0];
             let bound = self.alpha[i0] * rho;
             if !(rho.is_finite() && rho > 0.0) {
                 return Err(Error::InvalidPpfValue {

@@ -30,6 +30,17 @@ pub trait Ppf {
     fn value(&self, t: f64) -> f64;
     /// `d rho / dt` at `t` (unit of `rho` per second).
     fn derivative(&self, t: f64) -> f64;
+    /// `true` when `other` is the same function (`value` and `derivative` equal to the bit at
+    /// every `t`): a [`crate::Funnel`] then evaluates it once per time for every component
+    /// that shares it. The default, `false`, is always correct; the built-in shapes compare
+    /// their parameters.
+    fn same_as(&self, other: &Self) -> bool
+    where
+        Self: Sized,
+    {
+        let _ = other;
+        false
+    }
 }
 
 impl<P: Ppf + ?Sized> Ppf for &P {
@@ -161,6 +172,10 @@ impl Ppf for ExponentialPpf {
     fn derivative(&self, t: f64) -> f64 {
         -self.l * (self.rho_0 - self.rho_inf) * (-self.l * t).exp()
     }
+    fn same_as(&self, other: &Self) -> bool {
+        [self.rho_0, self.rho_inf, self.l].map(f64::to_bits)
+            == [other.rho_0, other.rho_inf, other.l].map(f64::to_bits)
+    }
 }
 
 /// Constant `rho(t) = rho > 0`: the loose reference barrier of SPEC \[R2\]
@@ -215,6 +230,9 @@ impl Ppf for ConstantPpf {
     }
     fn derivative(&self, _t: f64) -> f64 {
         0.0
+    }
+    fn same_as(&self, other: &Self) -> bool {
+        self.rho.to_bits() == other.rho.to_bits()
     }
 }
 
@@ -317,6 +335,13 @@ impl Ppf for AnyPpf {
         match self {
             AnyPpf::Exponential(p) => p.derivative(t),
             AnyPpf::Constant(p) => p.derivative(t),
+        }
+    }
+    fn same_as(&self, other: &Self) -> bool {
+        match (self, other) {
+            (AnyPpf::Exponential(a), AnyPpf::Exponential(b)) => a.same_as(b),
+            (AnyPpf::Constant(a), AnyPpf::Constant(b)) => a.same_as(b),
+            _ => false,
         }
     }
 }

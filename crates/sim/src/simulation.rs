@@ -181,12 +181,17 @@ pub(crate) fn check_divergence<const N: usize>(
     w: &DVector<f64>,
     limit: f64,
 ) -> std::result::Result<(), Stop> {
-    // The common case in one branch-free pass (vectorisable); the first offender is looked for
-    // only when there is one.
-    let fine = x.as_slice().iter().fold(true, |ok, v| ok & v.is_finite())
-        & w.as_slice()
-            .iter()
-            .fold(true, |ok, v| ok & v.is_finite() & (v.abs() <= limit));
+    // The common case in one branch-free pass of one comparison per entry (vectorisable):
+    // `|v| <= f64::MAX` holds exactly for a finite `v` (false for NaN and ±∞), and with the
+    // validated finite `limit` `|v| <= limit` implies it. The first offender is looked for only
+    // when there is one.
+    let within = |v: &[f64], bound: f64| v.iter().fold(true, |ok, v| ok & (v.abs() <= bound));
+    let fine = within(x.as_slice(), f64::MAX)
+        & if limit.is_finite() {
+            within(w.as_slice(), limit)
+        } else {
+            within(w.as_slice(), f64::MAX) & (limit > 0.0)
+        };
     if fine {
         return Ok(());
     }

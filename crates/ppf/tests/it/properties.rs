@@ -31,6 +31,8 @@
 //!
 //! **Funnel and pre-flight**:
 //! * [`membership_agrees_with_the_ratios`]: `contains ⇔ max_i |s_i|/b_i < 1`.
+//! * [`shared_ppfs_give_each_components_own_bounds_to_the_bit`]: components with the same PPF
+//!   share one evaluation per time, with no change to any bound.
 //! * [`first_crossing_is_refined_onto_the_bound`]: a ramp `s(t) = v t` leaves a constant
 //!   funnel at `b / v`; `check_signal` reports that instant to 1e-9 s whatever the grid.
 
@@ -283,6 +285,45 @@ proptest! {
             let fd = (p.value(&e, &xp, t)? - p.value(&e, &xm, t)?) / (2.0 * h);
             prop_assert!((fd - gx[i0]).abs() <= 1e-6 * gx[i0].abs() + 1e-7 * (k_sum + h_sum) / c,
                 "xr{}: fd {fd} analytic {}", i0 + 1, gx[i0]);
+        }
+    }
+
+    /// A funnel evaluates each distinct PPF once per time (`Ppf::same_as`); whether the
+    /// components share PPFs or not, the bounds, ratios and `rhos` are each component's own
+    /// `alpha_i · ppf_i.value(t)` to the bit, and a user PPF (no `same_as`) is evaluated per
+    /// component.
+    #[test]
+    fn shared_ppfs_give_each_components_own_bounds_to_the_bit(
+        a in widths(),
+        p in any_ppf(),
+        q in any_ppf(),
+        pattern in proptest::array::uniform4(0usize..2),
+        t in time(),
+        r in ratios(2.0),
+    ) {
+        let ppfs = pattern.map(|k| if k == 0 { p } else { q });
+        let f = Funnel::new(a, ppfs).expect("valid");
+        let s = scale(&f, &r, t);
+        let rhos = f.rhos(t);
+        let bounds = f.bounds(t);
+        let ratios = f.ratios(&s, t);
+        for i0 in 0..4 {
+            let rho = ppfs[i0].value(t);
+            prop_assert_eq!(rhos[i0].to_bits(), rho.to_bits());
+            prop_assert_eq!(bounds[i0].to_bits(), (a[i0] * rho).to_bits());
+            prop_assert_eq!(bounds[i0].to_bits(), f.bound(i0, t).to_bits());
+            prop_assert_eq!(ratios[i0].to_bits(), (s[i0].abs() / (a[i0] * rho)).to_bits());
+        }
+        prop_assert_eq!(p.same_as(&q), p == q);
+        #[derive(Clone)]
+        struct Halving(f64);
+        impl Ppf for Halving {
+            fn value(&self, t: f64) -> f64 { self.0 / (1.0 + t) }
+            fn derivative(&self, t: f64) -> f64 { -self.0 / ((1.0 + t) * (1.0 + t)) }
+        }
+        let user = Funnel::new(a, [1.0, 2.0, 1.0, 1.0].map(Halving)).expect("valid");
+        for (i0, c) in [1.0, 2.0, 1.0, 1.0].into_iter().enumerate() {
+            prop_assert_eq!(user.rhos(t)[i0].to_bits(), (c / (1.0 + t)).to_bits());
         }
     }
 
