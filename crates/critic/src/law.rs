@@ -725,10 +725,15 @@ impl SlotCache {
 
     /// `mu_l = −½ R⁻¹ A_lᵀ W`, `Θ~_l = q_l + mu_lᵀ R mu_l + c_lᵀ W + (A_lᵀ W)ᵀ mu_l` from the
     /// last [`SlotCache::project`] (`t` = the slot's time, for errors only). `O(M²)`.
+    ///
+    /// With that `mu_l`, `mu_lᵀ R mu_l = −½ (A_lᵀ W)ᵀ mu_l` (R symmetric): the running cost is
+    /// `Θ_l = q_l − ½ a` with `a = (A_lᵀ W)ᵀ mu_l`, one dot product instead of `R mu_l` and a
+    /// second one, equal to round-off (`Critic::wdot_reference` evaluates `muᵀ R mu`). A value
+    /// that is not finite shows in the residual, which alone is tested in the common case; the
+    /// error then names the first quantity that is not.
     fn eval<const M: usize>(
         &self,
         l: usize,
-        r: &SMatrix<f64, M, M>,
         r_inv: &SMatrix<f64, M, M>,
         t: f64,
     ) -> Result<SlotEval<M>> {
@@ -736,16 +741,17 @@ impl SlotCache {
         let wc = self.z[base];
         let aw = SVector::<f64, M>::from_fn(|j, _| self.z[base + 1 + j]);
         let mu: SVector<f64, M> = -0.5 * (r_inv * aw);
-        if mu.iter().any(|v| !v.is_finite()) {
-            return Err(nonfinite("policy mu", t));
-        }
-        let theta = self.q[l] + mu.dot(&(r * mu));
-        if !theta.is_finite() {
-            return Err(nonfinite("running cost Theta", t));
-        }
-        let residual = theta + (wc + aw.dot(&mu));
+        let a = aw.dot(&mu);
+        let theta = self.q[l] - 0.5 * a;
+        let residual = theta + (wc + a);
         if !residual.is_finite() {
-            return Err(nonfinite("Bellman residual", t));
+            return Err(if mu.iter().any(|v| !v.is_finite()) {
+                nonfinite("policy mu", t)
+            } else if !theta.is_finite() {
+                nonfinite("running cost Theta", t)
+            } else {
+                nonfinite("Bellman residual", t)
+            });
         }
         Ok(SlotEval { mu, residual })
     }
@@ -782,7 +788,6 @@ impl SlotCache {
         &mut self,
         slots: &[Slot<D>],
         w: &DVector<f64>,
-        r: &SMatrix<f64, M, M>,
         r_inv: &SMatrix<f64, M, M>,
         k_e: f64,
         law: &ValidLaw,
@@ -795,7 +800,7 @@ impl SlotCache {
         self.project(k, w);
         let wd = self.width();
         for (l, slot) in slots.iter().enumerate() {
-            let ev = self.eval(l, r, r_inv, slot.t)?;
+            let ev = self.eval(l, r_inv, slot.t)?;
             let weight = if law.settings.normalise {
                 let mut y = std::mem::take(&mut self.y);
                 let y_norm2 = self.regressor(l, &ev.mu, slot.t, &mut y);
@@ -831,7 +836,6 @@ impl SlotCache {
 fn cached_rows_into<const D: usize, const M: usize>(
     cache: &mut SlotCache,
     law: &ValidLaw,
-    r: &SMatrix<f64, M, M>,
     r_inv: &SMatrix<f64, M, M>,
     slots: &[Slot<D>],
     w: &DVector<f64>,
@@ -841,7 +845,7 @@ fn cached_rows_into<const D: usize, const M: usize>(
     cache.project(k, w);
     let mut ss = 0.0;
     for (l, slot) in slots.iter().enumerate() {
-        let ev = cache.eval(l, r, r_inv, slot.t)?;
+        let ev = cache.eval(l, r_inv, slot.t)?;
         let y_norm2 = cache.regressor(l, &ev.mu, slot.t, &mut ws.y_l)?;
         ws.rows[k].row_mut(l).tr_copy_from(&ws.y_l);
         ws.row_weights[l] = law.weight(y_norm2);
@@ -880,7 +884,7 @@ where
         // dot products, then its policy and regressor.
         self.cache.project_slot(l, self.w);
         let t_l = slots[l].t;
-        let ev = self.cache.eval(l, self.r, self.r_inv, t_l)?;
+        let ev = self.cache.eval(l, self.r_inv, t_l)?;
         self.cache.regressor(l, &ev.mu, t_l, &mut self.ws.y_l)?;
         let row = &self.ws.y_l;
         Ok(crate::buffer::novelty_distance2(y, |i| row[i]))
@@ -888,9 +892,7 @@ where
 
     fn rows(&mut self, slots: &[Slot<D>]) -> Result<&DMatrix<f64>> {
         let k = slots.len();
-        cached_rows_into(
-            self.cache, self.law, self.r, self.r_inv, slots, self.w, self.ws,
-        )?;
+        cached_rows_into(self.cache, self.law, self.r_inv, slots, self.w, self.ws)?;
         self.rows_of = Some(k);
         Ok(&self.ws.rows[k])
     }
@@ -1210,7 +1212,6 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                 Replay::Reevaluated => self.cache.replay_sum(
                     self.buffer.slots(),
                     w,
-                    &self.r,
                     &self.r_inv,
                     k_e,
                     &self.law,
@@ -1311,7 +1312,6 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
             return cached_rows_into(
                 &mut self.cache,
                 &self.law,
-                &self.r,
                 &self.r_inv,
                 self.buffer.slots(),
                 w,
@@ -1479,7 +1479,6 @@ impl<B: Basis<D>, const D: usize, const M: usize> Critic<B, D, M> {
                         cached_rows_into(
                             &mut self.cache,
                             &self.law,
-                            &self.r,
                             &self.r_inv,
                             &self.buffer.slots()[..k],
                             w,
