@@ -322,7 +322,8 @@ fn kept_cost(m: &sim::Metrics) -> Option<f64> {
 /// The twin runs only for a run that kept the funnel: the regret is defined on kept draws
 /// alone (SPEC §15), and a run that left the funnel has no cost to divide (SPEC §17: its
 /// outcome is decided at the violation). Its row's `twin_cost` and `twin_true_cost` are then
-/// empty. Most `pp` runs under plant error leave the funnel, so this halves their cost.
+/// empty. Most `pp` runs under plant error leave the funnel within seconds: without their
+/// full-length twins `pp`'s share of the 100-draw study fell from 651 to 65 CPU-s.
 fn run_case(
     controller: &str,
     files: &Files,
