@@ -76,7 +76,7 @@ impl<'a, const N: usize> MetricsObserver<'a, N> {
     }
 }
 
-impl<C: ControlLaw<N, M>, const N: usize, const M: usize> StepObserver<C, N, M>
+impl<C: ControlLaw<N, M> + ?Sized, const N: usize, const M: usize> StepObserver<C, N, M>
     for MetricsObserver<'_, N>
 {
     fn sample(&mut self, cl: &mut C, s: &Sample<'_, N, M>) {
@@ -155,7 +155,7 @@ impl<const N: usize> TraceObserver<N> {
     }
 }
 
-impl<C: ControlLaw<N, M>, const N: usize, const M: usize> StepObserver<C, N, M>
+impl<C: ControlLaw<N, M> + ?Sized, const N: usize, const M: usize> StepObserver<C, N, M>
     for TraceObserver<N>
 {
     fn sample(&mut self, cl: &mut C, s: &Sample<'_, N, M>) {
@@ -217,7 +217,7 @@ impl<O: Observer> Progress<O> {
     }
 }
 
-impl<C, O: Observer, const N: usize, const M: usize> StepObserver<C, N, M> for Progress<O> {
+impl<C: ?Sized, O: Observer, const N: usize, const M: usize> StepObserver<C, N, M> for Progress<O> {
     fn sample(&mut self, _cl: &mut C, s: &Sample<'_, N, M>) {
         if s.step > 0 && s.t + 1e-9 >= self.next {
             self.observer.progress(s.t);

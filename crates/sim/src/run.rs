@@ -74,7 +74,7 @@ impl Run {
 ///
 /// # Errors
 /// [`crate::Error::InvalidSetting`] (`metrics_funnel`) when neither has one.
-pub fn metrics_funnel_for<'a, C: ControlLaw<N, M>, const N: usize, const M: usize>(
+pub fn metrics_funnel_for<'a, C: ControlLaw<N, M> + ?Sized, const N: usize, const M: usize>(
     cl: &'a C,
     settings: &'a SimSettings<N>,
 ) -> Result<&'a Funnel<N>> {
@@ -97,7 +97,7 @@ pub fn metrics_funnel_for<'a, C: ControlLaw<N, M>, const N: usize, const M: usiz
 ///
 /// # Errors
 /// [`crate::Error::Control`] from [`control::preflight`]; as [`metrics_funnel_for`].
-pub fn preflight_for<C: ControlLaw<N, M>, const N: usize, const M: usize>(
+pub fn preflight_for<C: ControlLaw<N, M> + ?Sized, const N: usize, const M: usize>(
     cl: &C,
     x0: &SVector<f64, N>,
     settings: &SimSettings<N>,
@@ -265,12 +265,40 @@ pub fn simulate<P, C, O, const N: usize, const M: usize>(
     cl: &mut C,
     x0: &SVector<f64, N>,
     settings: &SimSettings<N>,
-    observer: O,
+    mut observer: O,
 ) -> Result<Run>
 where
     P: ControlAffine<N, M>,
     C: ControlLaw<N, M>,
     O: Observer,
+{
+    simulate_dyn(plant, cl, x0, settings, DynObserver(&mut observer))
+}
+
+/// [`Observer`] behind a pointer, so that [`simulate_dyn`] is one function per plant and size.
+struct DynObserver<'a>(&'a mut dyn Observer);
+
+impl Observer for DynObserver<'_> {
+    fn progress(&mut self, t: f64) {
+        self.0.progress(t);
+    }
+}
+
+/// [`simulate`] with the control law and the observer behind pointers: its loop (about a
+/// tenth of the LLVM IR of `experiment`, whose study and plant sizes close 56 kinds of loop
+/// around one plant type per size, `cargo llvm-lines`) is compiled once per plant type and
+/// size instead of once per control law and observer type. The law's methods are called
+/// through its vtable, a few calls per RK4 stage against the microseconds of the stage
+/// itself; the arithmetic, and so every result, is the same to the bit.
+fn simulate_dyn<P, const N: usize, const M: usize>(
+    plant: &P,
+    cl: &mut dyn ControlLaw<N, M>,
+    x0: &SVector<f64, N>,
+    settings: &SimSettings<N>,
+    observer: DynObserver<'_>,
+) -> Result<Run>
+where
+    P: ControlAffine<N, M>,
 {
     let mut sim = Simulation::new(plant, cl, x0, settings)?;
     let (dt, t0, limit) = (settings.dt, settings.t0, settings.divergence_limit);

@@ -62,7 +62,7 @@ impl<const N: usize> Sensor<N> {
 
 /// The loop's evaluation epoch, `None` (nothing reusable) under measurement noise: the
 /// measured state changes at every step.
-pub(crate) fn epoch<C: ControlLaw<N, M>, const N: usize, const M: usize>(
+pub(crate) fn epoch<C: ControlLaw<N, M> + ?Sized, const N: usize, const M: usize>(
     cl: &C,
     sensor: &Sensor<N>,
 ) -> Option<u64> {
@@ -224,7 +224,7 @@ pub(crate) fn check_divergence<const N: usize>(
 
 /// The plant, the controller and the sensor between them: one RK4 stage at `(t, x, w)` is
 /// the controller's rates at the measured state and the true plant's `xdot` at the true state.
-pub(crate) struct Loop<'a, P, C, const N: usize> {
+pub(crate) struct Loop<'a, P, C: ?Sized, const N: usize> {
     pub(crate) plant: &'a P,
     pub(crate) cl: &'a mut C,
     pub(crate) sensor: Sensor<N>,
@@ -235,7 +235,7 @@ pub(crate) struct Loop<'a, P, C, const N: usize> {
     pub(crate) plant_key: Option<dynamics::ModelKey>,
 }
 
-impl<P, C, const N: usize> Loop<'_, P, C, N> {
+impl<P, C: ?Sized, const N: usize> Loop<'_, P, C, N> {
     /// The true plant's rate at `(x, u)`: the controller model's, when it has the plant's key
     /// and evaluated `f`, `g` at `x` in the last rates (the same bits), else the plant's `xdot`.
     pub(crate) fn plant_rate<const M: usize>(
@@ -277,7 +277,7 @@ pub(crate) fn applied<const M: usize>(
     (out, clipped)
 }
 
-impl<P, C, const N: usize> Loop<'_, P, C, N> {
+impl<P, C: ?Sized, const N: usize> Loop<'_, P, C, N> {
     /// Evaluates one RK4 stage at `(t, x, w)`: `wdot` into `wdot`, the controller's rates
     /// ([`ControlLaw::rates`]: input, for a learning loop the running cost, whose being
     /// undefined — a barrier crossed — ends the run) and the true plant's `xdot` at the
@@ -336,7 +336,7 @@ pub(crate) fn end_point<P, C, const N: usize, const M: usize>(
 ) -> std::result::Result<EndPoint<N, M>, Stop>
 where
     P: ControlAffine<N, M>,
-    C: ControlLaw<N, M>,
+    C: ControlLaw<N, M> + ?Sized,
 {
     let xs = lp.sensor.seen(x);
     let (ctrl, theta, stage) = match lp.cl.rates(t, &xs, w, wdot) {
@@ -404,7 +404,7 @@ pub struct Sample<'s, const N: usize, const M: usize> {
 /// What a run records, called by the [`Simulation`] core. Every method has a no-op default;
 /// `()` observes nothing; a pair, a triple and `&mut` of observers are observers (called in
 /// order).
-pub trait StepObserver<C, const N: usize, const M: usize> {
+pub trait StepObserver<C: ?Sized, const N: usize, const M: usize> {
     /// A sample: the initial point, then the end point of every step.
     fn sample(&mut self, cl: &mut C, s: &Sample<'_, N, M>) {
         let _ = (cl, s);
@@ -415,10 +415,10 @@ pub trait StepObserver<C, const N: usize, const M: usize> {
     }
 }
 
-impl<C, const N: usize, const M: usize> StepObserver<C, N, M> for () {}
+impl<C: ?Sized, const N: usize, const M: usize> StepObserver<C, N, M> for () {}
 
-impl<C, T: StepObserver<C, N, M> + ?Sized, const N: usize, const M: usize> StepObserver<C, N, M>
-    for &mut T
+impl<C: ?Sized, T: StepObserver<C, N, M> + ?Sized, const N: usize, const M: usize>
+    StepObserver<C, N, M> for &mut T
 {
     fn sample(&mut self, cl: &mut C, s: &Sample<'_, N, M>) {
         (**self).sample(cl, s);
@@ -428,7 +428,7 @@ impl<C, T: StepObserver<C, N, M> + ?Sized, const N: usize, const M: usize> StepO
     }
 }
 
-impl<C, A, B, const N: usize, const M: usize> StepObserver<C, N, M> for (A, B)
+impl<C: ?Sized, A, B, const N: usize, const M: usize> StepObserver<C, N, M> for (A, B)
 where
     A: StepObserver<C, N, M>,
     B: StepObserver<C, N, M>,
@@ -443,7 +443,7 @@ where
     }
 }
 
-impl<C, A, B, D, const N: usize, const M: usize> StepObserver<C, N, M> for (A, B, D)
+impl<C: ?Sized, A, B, D, const N: usize, const M: usize> StepObserver<C, N, M> for (A, B, D)
 where
     A: StepObserver<C, N, M>,
     B: StepObserver<C, N, M>,
@@ -475,7 +475,7 @@ enum Phase {
 /// parameters, as documented at [`crate::simulate`] (which is this core with the default
 /// observers). [`Simulation::step`] takes one step (the first call evaluates the initial point
 /// first), [`Simulation::run`] steps to the end. Allocation-free per step.
-pub struct Simulation<'a, P, C, const N: usize, const M: usize> {
+pub struct Simulation<'a, P, C: ?Sized, const N: usize, const M: usize> {
     lp: Loop<'a, P, C, N>,
     n_steps: u64,
     dt: f64,
@@ -500,7 +500,7 @@ pub struct Simulation<'a, P, C, const N: usize, const M: usize> {
     stop_funnel: Option<ppf::Funnel<N>>,
 }
 
-impl<'a, P, C, const N: usize, const M: usize> Simulation<'a, P, C, N, M>
+impl<'a, P, C: ?Sized, const N: usize, const M: usize> Simulation<'a, P, C, N, M>
 where
     P: ControlAffine<N, M>,
     C: ControlLaw<N, M>,
@@ -853,7 +853,7 @@ where
     }
 }
 
-impl<C, T: StepObserver<C, N, M>, const N: usize, const M: usize> StepObserver<C, N, M>
+impl<C: ?Sized, T: StepObserver<C, N, M>, const N: usize, const M: usize> StepObserver<C, N, M>
     for Option<T>
 {
     fn sample(&mut self, cl: &mut C, s: &Sample<'_, N, M>) {
