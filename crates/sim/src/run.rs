@@ -284,12 +284,13 @@ impl Observer for DynObserver<'_> {
     }
 }
 
-/// [`simulate`] with the control law and the observer behind pointers: its loop (about a
-/// tenth of the LLVM IR of `experiment`, whose study and plant sizes close 56 kinds of loop
-/// around one plant type per size, `cargo llvm-lines`) is compiled once per plant type and
-/// size instead of once per control law and observer type. The law's methods are called
-/// through its vtable, a few calls per RK4 stage against the microseconds of the stage
-/// itself; the arithmetic, and so every result, is the same to the bit.
+/// [`simulate`] with the control law and the observer behind pointers, so that its loop is
+/// compiled once per plant type and size instead of once per control law and observer type.
+/// `experiment`'s study and plant sizes close 56 kinds of loop around about ten plant types:
+/// generic, sim's functions were 11 % of that crate's LLVM IR, and 3 % behind the pointer
+/// (`cargo llvm-lines`, docs/PERFORMANCE.md, issue 25). The law's methods are called through
+/// its vtable, a few calls per RK4 stage against the microseconds of the stage itself; the
+/// arithmetic, and so every result, is the same to the bit.
 fn simulate_dyn<P, const N: usize, const M: usize>(
     plant: &P,
     cl: &mut dyn ControlLaw<N, M>,
