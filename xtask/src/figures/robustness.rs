@@ -141,17 +141,23 @@ pub fn figure(dir: &Path, summary: &Value, draws: usize) -> Result<()> {
         }
     }
     let bound = summary["regret_bound"].as_f64().unwrap_or(1.2);
-    let levels_run: Vec<f64> = summary["levels_run"].as_array().map_or_else(
+    // The regret bound's line spans the levels that ran (`levels_run`; all of them in an
+    // older summary) and the noise row's level when it ran, so that a study of some rows
+    // keeps the other panels' range and a noise-only study still shows the bound.
+    let mut levels_run: Vec<f64> = summary["levels_run"].as_array().map_or_else(
         || LEVELS.to_vec(),
         |a| a.iter().filter_map(Value::as_f64).collect(),
     );
+    if summary["noise_row_run"].as_bool() != Some(false) {
+        levels_run.push(NOISE_ROW.0);
+    }
+    levels_run.sort_by(f64::total_cmp);
+    levels_run.dedup();
     if !regret_series.is_empty() {
         regret_series.push(Series {
             name: format!("regret {bound}"),
             color: palette::REFERENCE,
             stroke: Stroke::Dashed,
-            // Across the levels that ran (`levels_run`; all of them in an older summary), so
-            // that a study of some rows keeps the other panels' range.
             points: levels_run.iter().map(|l| (l * 100.0, bound)).collect(),
             width: 1,
         });
